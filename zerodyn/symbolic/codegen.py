@@ -1,0 +1,280 @@
+"""Compile symbolic expressions to C, with an on-disk cache that is checked before use.
+
+A *kernel* is a named C function ``void name(const double *a0, const double *a1, …,
+double *out)`` that writes a flat list of expressions into ``out``. Expressions are
+reduced by common-subexpression elimination (:func:`sympy.cse`) per kernel and
+compiled with the system C compiler into one shared library, loaded with
+:mod:`ctypes`.
+
+The cache lives in ``$ZERODYN_CACHE_DIR`` (default ``~/.cache/zerodyn``), in a folder
+named by a key that hashes the model's source text, the versions of Python, sympy
+and numpy, and the compiler. A cache entry is used only if its manifest parses, its
+key matches, the library's SHA-256 matches the manifest, and every kernel reproduces,
+at stored random inputs, the values sympy computed when the entry was built; anything
+else is rebuilt. Building takes a file lock so that parallel workers do not race.
+
+References
+----------
+Paper eq (7): the kernels of :mod:`zerodyn.model` evaluate its terms.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import fcntl
+import hashlib
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["KernelSpec", "CompiledLibrary", "cache_dir", "build_or_load", "CodegenError"]
+
+
+class CodegenError(RuntimeError):
+    """The C compiler is missing or failed."""
+
+
+@dataclass(frozen=True)
+class KernelSpec:
+    """One kernel to compile.
+
+    Attributes
+    ----------
+    name : str
+        C function name.
+    args : tuple of (str, int)
+        Named input arrays and their lengths, in order.
+    outputs : tuple of (str, tuple of int)
+        Named output blocks and their shapes, filled row-major in order.
+    symbols : tuple of tuple of sympy.Symbol
+        For each input array, the symbols it holds (empty for a layout-only spec).
+    exprs : tuple of sympy.Expr
+        Flat expressions filling the outputs (empty for a layout-only spec).
+    """
+
+    name: str
+    args: tuple
+    outputs: tuple
+    symbols: tuple = ()
+    exprs: tuple = ()
+
+    @property
+    def size(self) -> int:
+        return int(sum(np.prod(shape, dtype=int) for _, shape in self.outputs))
+
+    def docstring(self) -> str:
+        ins = ", ".join(f"{n}[{k}]" for n, k in self.args)
+        outs = ", ".join(f"{n} {tuple(shape)}" for n, shape in self.outputs)
+        return f"{self.name}({ins}) -> {outs} (row-major, flat)"
+
+
+def cache_dir() -> Path:
+    """The root of the compiled-model cache."""
+    root = os.environ.get("ZERODYN_CACHE_DIR")
+    return Path(root) if root else Path.home() / ".cache" / "zerodyn"
+
+
+def _compiler() -> str:
+    cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+    if not cc:
+        raise CodegenError("no C compiler found (set CC or install gcc); zerodyn compiles "
+                           "its model to C")
+    return cc
+
+
+def _compiler_version(cc: str) -> str:
+    try:
+        return subprocess.run([cc, "--version"], capture_output=True, text=True,
+                              timeout=30).stdout.splitlines()[0]
+    except (OSError, subprocess.SubprocessError, IndexError):
+        return "unknown"
+
+
+def _c_source(specs) -> str:
+    import sympy as sp
+    from sympy.printing.c import C99CodePrinter
+
+    printer = C99CodePrinter()
+    lines = ["#include <math.h>", ""]
+    for spec in specs:
+        arg_decl = ", ".join(f"const double *restrict {n}" for n, _ in spec.args)
+        lines.append(f"void {spec.name}({arg_decl}, double *restrict out) {{")
+        if len(spec.exprs) != spec.size:
+            raise CodegenError(f"{spec.name}: {len(spec.exprs)} expressions for "
+                               f"{spec.size} outputs")
+        subs = {}
+        for (name, _), syms in zip(spec.args, spec.symbols):
+            for i, s in enumerate(syms):
+                subs[s] = sp.Symbol(f"{name}[{i}]")
+        exprs = [sp.sympify(e).xreplace(subs) for e in spec.exprs]
+        reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t_"))
+        for sym, expr in reps:
+            lines.append(f"  const double {sym} = {printer.doprint(expr)};")
+        for i, expr in enumerate(reduced):
+            lines.append(f"  out[{i}] = {printer.doprint(expr)};")
+        lines.append("}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+class CompiledLibrary:
+    """A loaded shared library of kernels.
+
+    ``lib.call(name, *arrays)`` evaluates kernel ``name`` and returns its flat output
+    (a new array); :meth:`kernel` returns a faster bound caller that writes into a
+    preallocated buffer.
+    """
+
+    def __init__(self, path: Path, specs):
+        self.path = path
+        self.specs = {s.name: s for s in specs}
+        self._lib = ctypes.CDLL(str(path))
+        for spec in specs:
+            fn = getattr(self._lib, spec.name)
+            fn.restype = None
+            fn.argtypes = [ctypes.c_void_p] * (len(spec.args) + 1)
+
+    def kernel(self, name: str):
+        """A caller ``f(*arrays) -> out`` for kernel ``name``.
+
+        Each array must be C-contiguous float64 of the length the kernel declares; the
+        returned buffer is reused by the next call of the same caller, so copy it if
+        it must be kept.
+        """
+        spec = self.specs[name]
+        fn = getattr(self._lib, name)
+        out = np.zeros(spec.size)
+        out_ptr = out.ctypes.data
+        lengths = tuple(k for _, k in spec.args)
+        names = tuple(n for n, _ in spec.args)
+
+        def call(*arrays):
+            ptrs = []
+            for arr, n, arg_name in zip(arrays, lengths, names):
+                if arr.dtype != np.float64 or arr.shape != (n,) or not arr.flags.c_contiguous:
+                    raise ValueError(f"{name}: argument {arg_name!r} must be a contiguous "
+                                     f"float64 array of shape ({n},), got {arr.dtype} "
+                                     f"{arr.shape}")
+                ptrs.append(arr.ctypes.data)
+            if len(ptrs) != len(lengths):
+                raise TypeError(f"{name} takes {len(lengths)} arrays ({', '.join(names)})")
+            fn(*ptrs, out_ptr)
+            return out
+
+        call.__doc__ = spec.docstring()
+        call.__name__ = name
+        return call
+
+    def call(self, name: str, *arrays) -> np.ndarray:
+        """Evaluate kernel ``name`` once; returns a new flat array."""
+        arrays = [np.ascontiguousarray(a, dtype=float) for a in arrays]
+        return self.kernel(name)(*arrays).copy()
+
+
+def _selftest_data(specs, rng):
+    import sympy as sp
+
+    data = {}
+    for spec in specs:
+        inputs = [rng.uniform(0.2, 1.3, k) for _, k in spec.args]
+        subs = {s: sp.Float(float(v), 20) for syms, vals in zip(spec.symbols, inputs)
+                for s, v in zip(syms, vals)}
+        values = [float(sp.sympify(e).xreplace(subs).evalf(17)) for e in spec.exprs]
+        data[spec.name] = dict(inputs=[v.tolist() for v in inputs], outputs=values)
+    return data
+
+
+def _valid(entry: Path, key: str, specs) -> CompiledLibrary | None:
+    try:
+        manifest = json.loads((entry / "manifest.json").read_text())
+        so = entry / "kernels.so"
+        if manifest.get("key") != key:
+            return None
+        if hashlib.sha256(so.read_bytes()).hexdigest() != manifest["so_sha256"]:
+            return None
+        lib = CompiledLibrary(so, specs)
+        for spec in specs:
+            ref = manifest["selftest"][spec.name]
+            got = lib.call(spec.name, *[np.array(v) for v in ref["inputs"]])
+            want = np.array(ref["outputs"])
+            if got.shape != want.shape or not np.allclose(got, want, rtol=1e-10, atol=1e-12):
+                return None
+        return lib
+    except (OSError, ValueError, KeyError, TypeError, json.JSONDecodeError):
+        return None
+
+
+def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> CompiledLibrary:
+    """Load the cached library for ``definition`` or derive, compile and cache it.
+
+    Parameters
+    ----------
+    tag : str
+        Folder-name prefix of the cache entry.
+    definition : str
+        Text that defines the kernels (the source of the modules that build them);
+        it is part of the cache key.
+    make_specs : callable
+        ``make_specs(symbolic) -> list[KernelSpec]``. With ``symbolic=False`` it must be
+        cheap and return the layout only (names, argument lengths, output shapes);
+        with ``symbolic=True`` (only on a cache miss) it derives the expressions.
+    progress : callable, optional
+        ``progress(message)`` for the slow steps of a cold build.
+
+    Returns
+    -------
+    CompiledLibrary
+    """
+    from importlib.metadata import version
+
+    cc = _compiler()
+    key_text = "\n".join([definition, sys.version, version("sympy"), np.__version__,
+                          platform.machine(), _compiler_version(cc)])
+    key = hashlib.sha256(key_text.encode()).hexdigest()[:20]
+    root = cache_dir()
+    root.mkdir(parents=True, exist_ok=True)
+    entry = root / f"{tag}-{key}"
+    layout = make_specs(symbolic=False)
+    lib = _valid(entry, key, layout) if entry.exists() else None
+    if lib is not None:
+        return lib
+    with open(root / f"{tag}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        lib = _valid(entry, key, layout) if entry.exists() else None
+        if lib is not None:
+            return lib
+        say = progress or (lambda message: None)
+        say("deriving the symbolic model")
+        specs = make_specs(symbolic=True)
+        say("generating C code")
+        source = _c_source(specs)
+        tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{tag}-"))
+        (tmp / "kernels.c").write_text(source)
+        say("compiling")
+        result = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(tmp / "kernels.so"),
+                                 str(tmp / "kernels.c"), "-lm"], capture_output=True,
+                                text=True)
+        if result.returncode != 0:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise CodegenError(f"C compiler failed:\n{result.stderr[-2000:]}")
+        say("checking the compiled kernels")
+        selftest = _selftest_data(specs, np.random.default_rng(20260))
+        manifest = dict(key=key, tag=tag,
+                        so_sha256=hashlib.sha256((tmp / "kernels.so").read_bytes()).hexdigest(),
+                        kernels={s.name: s.docstring() for s in specs}, selftest=selftest)
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1))
+        if _valid(tmp, key, layout) is None:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise CodegenError("compiled kernels disagree with the symbolic expressions")
+        if entry.exists():
+            shutil.rmtree(entry)
+        os.replace(tmp, entry)
+        return _valid(entry, key, layout)
