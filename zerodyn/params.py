@@ -112,15 +112,15 @@ class Params:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParamsError(f"{f.name} = {value!r} must be a number, "
                                   f"not {type(value).__name__}")
-            value = float(value)
+            given, value = value, float(value)
             object.__setattr__(self, f.name, value)
             if not math.isfinite(value):
-                raise ParamsError(f"{f.name} = {value!r} must be finite")
+                raise ParamsError(f"{f.name} = {given!r} must be finite")
             if f.metadata["positive"] and value <= 0.0:
-                raise ParamsError(f"{f.name} = {value!r} must be positive")
+                raise ParamsError(f"{f.name} = {given!r} must be positive")
             minimum = f.metadata["minimum"]
             if minimum is not None and value < minimum:
-                raise ParamsError(f"{f.name} = {value!r} must be >= {minimum}")
+                raise ParamsError(f"{f.name} = {given!r} must be >= {minimum}")
         if self.damping_ratio >= 1.0:
             raise ParamsError(f"damping_ratio = {self.damping_ratio!r} must be below 1 "
                               "(modal damping ratio of lightly damped links)")

@@ -443,7 +443,9 @@ class SympyTrajectory(Trajectory):
         object.__setattr__(self, "_funcs", tuple(funcs))
 
     def _derivatives(self, t: float, n: int) -> np.ndarray:
-        return np.array([float(f(t)) for f in self._funcs[: n + 1]])
+        # numpy scalars turn a pole into inf (caught by the caller), not an exception
+        with np.errstate(all="ignore"):
+            return np.array([float(f(np.float64(t))) for f in self._funcs[: n + 1]])
 
     def evaluate(self, times: Sequence[float] | np.ndarray, n: int) -> np.ndarray:
         """Vectorised :meth:`Trajectory.evaluate`; returns ndarray, shape (n+1, m)."""

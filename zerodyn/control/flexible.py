@@ -1,0 +1,229 @@
+"""The paper's dynamic hybrid position/force controller for the flexible arm (eqs 8–24).
+
+Approximations 5 and 6 of the paper are made here, explicitly and only here: the
+controller's model evaluates M and J at zero deflection (M0(θ), J0(θ)) and drops h.
+With them the tip acceleration of eq (11) is
+
+    g(x, F) = −J0 M0⁻¹ (J0ᵀ F + K x) = J_F F + J_P x,
+
+and J̃_P = ∂g/∂x (ERRATA: the text's "J̈_P"). Its time derivatives are evaluated
+exactly along (ẋ, Ḟ) by differentiating M0 w = J0ᵀF + Kx implicitly, so no
+symbolic inverse of M0 is ever formed:
+
+    r⃛2 = J̃_P ẋ + J_F Ḟ                                   (eq 12)
+    r2⁽⁴⁾ = J̃_P ẍ + J_F F̈ + v1,  v1 = d²g/dt²|ẍ=0, F̈=0     (eqs 13–14)
+    τ* = (J̃_P M0⁻¹ D)⁻¹ {r2d⁽⁴⁾ − J_F F̈_d + J̃_P M0⁻¹(J0ᵀF + Kx) − v1}   (eq 17)
+
+with r2d⁽⁴⁾ and F̈_d from eqs (18)–(19) and the servo of eq (24) (ERRATA: its third
+term multiplies the velocity error).
+
+References
+----------
+Paper eqs (8)–(24); ERRATA.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from zerodyn.control.force_rate import ForceRateEstimator
+from zerodyn.model import ArmModel
+from zerodyn.trajectories import Constraint, Trajectory, inv_T_derivatives, require_order
+
+__all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationError"]
+
+
+class SingularConfigurationError(RuntimeError):
+    """The decoupling matrix of eq (15) lost rank; names the time and condition number."""
+
+    def __init__(self, t: float, condition: float, threshold: float):
+        super().__init__(f"singular configuration at t = {t:.6g} s: condition number of "
+                         f"J̃_P M0⁻¹ D is {condition:.3e} (limit {threshold:.1e})")
+        self.t = t
+        self.condition = condition
+
+
+@dataclass(frozen=True)
+class HybridTerms:
+    """The controller's model quantities at one state (eqs 11–15).
+
+    Attributes
+    ----------
+    J_F : ndarray, shape (2, 2)
+    J_P : ndarray, shape (2, 6)
+    J_tilde : ndarray, shape (2, 6)
+        J̃_P = ∂(J_P x + J_F F)/∂x at fixed F.
+    v1 : ndarray, shape (2,)
+    decoupling : ndarray, shape (2, 2)
+        J̃_P M0⁻¹ D, the coefficient of τ in eq (15).
+    w : ndarray, shape (6,)
+        M0⁻¹ (J0ᵀ F + K x).
+    r2_ddot, r2_dddot : ndarray, shape (2,)
+        The model's r̈2 = g (eq 11) and r⃛2 (eq 12).
+    M0_inv : ndarray, shape (6, 6)
+    J0 : ndarray, shape (2, 6)
+    """
+
+    J_F: np.ndarray
+    J_P: np.ndarray
+    J_tilde: np.ndarray
+    v1: np.ndarray
+    decoupling: np.ndarray
+    w: np.ndarray
+    r2_ddot: np.ndarray
+    r2_dddot: np.ndarray
+    M0_inv: np.ndarray
+    J0: np.ndarray
+
+
+def hybrid_terms(arm: ArmModel, q, qd, F, Fdot, *, K=None, damping=None) -> HybridTerms:
+    """Evaluate the quantities of eqs (11)–(15) under approximations 5 and 6.
+
+    Parameters
+    ----------
+    arm : ArmModel
+    q, qd : ndarray, shape (6,)
+    F, Fdot : ndarray, shape (2,)
+        Measured force of the end effector on the environment and its rate.
+    K : ndarray, shape (6, 6), optional
+        Stiffness matrix of the controller's model (default ``arm.K``).
+    """
+    K = arm.K if K is None else K
+    M0, dM0, ddM0, J0, dJ0, ddJ0 = arm.hybrid_terms(q)
+    thd = qd[:2]
+    Minv = np.linalg.inv(M0)
+    dM = np.tensordot(thd, dM0, 1)
+    ddM = np.tensordot(thd, np.tensordot(thd, ddM0, 1), 1)
+    dJ = np.tensordot(thd, dJ0, 1)
+    ddJ = np.tensordot(thd, np.tensordot(thd, ddJ0, 1), 1)
+
+    b = J0.T @ F + K @ q
+    w = Minv @ b
+    g = -J0 @ w
+    J_F = -J0 @ Minv @ J0.T
+    J_P = -J0 @ Minv @ K
+    J_tilde = J_P.copy()
+    for j in range(2):
+        J_tilde[:, j] += -dJ0[j] @ w - J0 @ (Minv @ (dJ0[j].T @ F - dM0[j] @ w))
+    b_dot = dJ.T @ F + J0.T @ Fdot + K @ qd
+    w_dot = Minv @ (b_dot - dM @ w)
+    b_ddot = ddJ.T @ F + 2.0 * dJ.T @ Fdot
+    w_ddot = Minv @ (b_ddot - 2.0 * dM @ w_dot - ddM @ w)
+    v1 = -ddJ @ w - 2.0 * dJ @ w_dot - J0 @ w_ddot
+    r3 = -dJ @ w - J0 @ w_dot
+    decoupling = J_tilde @ Minv[:, :2]
+    return HybridTerms(J_F, J_P, J_tilde, v1, decoupling, w, g, r3, Minv, J0)
+
+
+class FlexibleHybridController:
+    """Dynamic hybrid position/force controller of the paper, sampled every T.
+
+    Parameters
+    ----------
+    arm : ArmModel
+        Supplies the controller's model and the gains (``arm.params``).
+    position : Trajectory
+        Desired along-surface coordinate y_Pd(t) (eq 31); needs 4 derivatives.
+    force : Trajectory
+        Desired normal force f_Fd(t) (eq 32); needs 2 derivatives.
+    constraint : Constraint, optional
+        Default: plane y = ``surface_y``.
+    force_rate : ForceRateEstimator
+        How Ḟ is obtained (see :mod:`zerodyn.control.force_rate`).
+    max_condition : float
+        Largest condition number of J̃_P M0⁻¹ D accepted before
+        :class:`SingularConfigurationError` is raised.
+
+    Notes
+    -----
+    The measurement is ``y = [x, ẋ, F, Ḟ_true]`` (see :data:`zerodyn.plant.MEASUREMENT_NAMES`).
+    """
+
+    requires = (4, 2)
+
+    def __init__(self, arm: ArmModel, position: Trajectory, force: Trajectory,
+                 constraint: Constraint | None = None, *,
+                 force_rate: ForceRateEstimator | None = None,
+                 max_condition: float = 1e8):
+        require_order(position, 4, "position", consumer="the flexible hybrid controller")
+        require_order(force, 2, "force", consumer="the flexible hybrid controller")
+        self.arm = arm
+        self.position = position
+        self.force = force
+        self.constraint = constraint or Constraint.plane_y(arm.params.surface_y)
+        self.period = arm.params.sampling_period
+        self.force_rate = force_rate or ForceRateEstimator("ideal", self.period)
+        self.max_condition = max_condition
+        g = arm.params
+        self.gains = (g.K_Pt, g.K_Pa, g.K_Pv, g.K_Pp, g.K_Fv, g.K_Fp)
+
+    @property
+    def nstates(self) -> int:
+        return self.force_rate.nstates
+
+    def initial_state(self, y0) -> np.ndarray:
+        return self.force_rate.initial_state(y0[12:14])
+
+    def step(self, t, xc, y):
+        """One sample: (τ, next controller state)."""
+        q, qd, F = y[:6], y[6:12], y[12:14]
+        Fdot, xc_next = self.force_rate.step(xc, F, y[14:16])
+        return self.torque(t, q, qd, F, Fdot), xc_next
+
+    def servo_signals(self, t, q, qd, F, Fdot, terms: HybridTerms):
+        """Measured and desired constraint-frame signals and the servo inputs (eq 24).
+
+        Returns
+        -------
+        dict
+            ``y_P`` (4,) = [y_P, ẏ_P, ÿ_P, y_P⁽³⁾], ``y_Pd`` (5,), ``f_F`` (2,) =
+            [f_F, ḟ_F], ``f_Fd`` (3,), ``u_P``, ``u_F``, the E derivatives and the
+            tip derivatives r2, ṙ2, r̈2, r⃛2.
+        """
+        out = self.arm.raw_dynamics(q, qd)
+        r = out[54:56].copy()
+        rd = out[42:54].reshape(2, 6) @ qd
+        rdd, rddd = terms.r2_ddot, terms.r2_dddot
+        Ed = self.constraint.E_derivatives(r, rd, rdd, rddd)
+        E, E1, E2, E3 = Ed
+        s = self.constraint.s(r)
+        yv = np.array([s, E[0] @ rd, E[0] @ rdd + E1[0] @ rd,
+                       E[0] @ rddd + 2 * E1[0] @ rdd + E2[0] @ rd])
+        yd = self.position.derivatives(t, 4)
+        K_Pt, K_Pa, K_Pv, K_Pp, K_Fv, K_Fp = self.gains
+        u_P = (yd[4] + K_Pt * (yd[3] - yv[3]) + K_Pa * (yd[2] - yv[2])
+               + K_Pv * (yd[1] - yv[1]) + K_Pp * (yd[0] - yv[0]))
+        Ei = inv_T_derivatives(E, E1, E2)
+        f = Ei.E_inv_T @ F
+        fdot = Ei.E_inv_T_dot @ F + Ei.E_inv_T @ Fdot
+        fd = self.force.derivatives(t, 2)
+        u_F = fd[2] + K_Fv * (fd[1] - fdot[1]) + K_Fp * (fd[0] - f[1])
+        return dict(r=r, rd=rd, rdd=rdd, rddd=rddd, E=Ed, E_inv_T=Ei, y_P=yv, y_Pd=yd,
+                    f_F=np.array([f[1], fdot[1]]), f_Fd=fd, u_P=u_P, u_F=u_F)
+
+    def torque(self, t, q, qd, F, Fdot) -> np.ndarray:
+        """τ* of eq (17) at time t for the measured state, force and force rate.
+
+        Raises
+        ------
+        SingularConfigurationError
+            If J̃_P M0⁻¹ D is (near) singular.
+        """
+        terms = hybrid_terms(self.arm, q, qd, F, Fdot)
+        cond = np.linalg.cond(terms.decoupling)
+        if not np.isfinite(cond) or cond > self.max_condition:
+            raise SingularConfigurationError(t, float(cond), self.max_condition)
+        sig = self.servo_signals(t, q, qd, F, Fdot, terms)
+        E, E1, E2, E3 = sig["E"]
+        Ei = sig["E_inv_T"]
+        r4d = np.linalg.solve(E, np.array([sig["u_P"], 0.0]) - 3 * E1 @ sig["rddd"]
+                              - 3 * E2 @ sig["rdd"] - E3 @ sig["rd"])
+        Fdd_d = E.T @ (np.array([0.0, sig["u_F"]]) - Ei.E_inv_T_ddot @ F
+                       - 2 * Ei.E_inv_T_dot @ Fdot)
+        rhs = r4d - terms.J_F @ Fdd_d + terms.J_tilde @ terms.w - terms.v1
+        tau = np.linalg.solve(terms.decoupling, rhs)
+        if not np.all(np.isfinite(tau)):
+            raise SingularConfigurationError(t, float(cond), self.max_condition)
+        return tau

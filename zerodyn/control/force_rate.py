@@ -1,0 +1,87 @@
+"""How a controller obtains the contact-force rate Ḟ from sampled measurements.
+
+The paper's controller needs Ḟ (eqs 12, 14, 19, 24) but does not say where it comes
+from. Three estimators are offered, chosen by name:
+
+``ideal``
+    A force-rate sensor without noise or delay: the true Ḟ of the contact model at
+    the sampling instant (the plant computes it from its state and acceleration).
+    This is what a simulation study without sensor models assumes.
+``difference``
+    Backward difference of the sampled force, Ḟₖ ≈ (Fₖ − Fₖ₋₁)/T (Ḟ₀ = 0). It lags
+    by about T/2.
+``filtered``
+    A first-order "dirty" derivative, Ḟ ≈ ω_c s/(s + ω_c) F, discretised exactly for
+    a piecewise-constant force sample: ξₖ₊₁ = ξₖ + (1 − e^{−ω_c T})(Fₖ − ξₖ),
+    Ḟₖ = ω_c (Fₖ − ξₖ). Default cutoff 2π·50 Hz.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FORCE_RATE_METHODS", "ForceRateEstimator", "force_rate_estimator"]
+
+FORCE_RATE_METHODS = ("ideal", "difference", "filtered")
+
+
+@dataclass(frozen=True)
+class ForceRateEstimator:
+    """A force-rate estimator with its own state (kept outside, python-control style).
+
+    Attributes
+    ----------
+    method : {'ideal', 'difference', 'filtered'}
+    period : float, s
+        Sampling period T.
+    cutoff : float, rad/s
+        Cutoff ω_c of the ``filtered`` method.
+    """
+
+    method: str
+    period: float
+    cutoff: float = 2 * math.pi * 50.0
+
+    def __post_init__(self):
+        if self.method not in FORCE_RATE_METHODS:
+            raise ValueError(f"force_rate = {self.method!r} is not one of "
+                             f"{', '.join(FORCE_RATE_METHODS)}")
+        if not (self.period > 0 and math.isfinite(self.period)):
+            raise ValueError(f"sampling period = {self.period!r} must be positive")
+        if not (self.cutoff > 0 and math.isfinite(self.cutoff)):
+            raise ValueError(f"force-rate cutoff = {self.cutoff!r} must be positive")
+
+    @property
+    def nstates(self) -> int:
+        """Length of the estimator state (2 for the difference and filter, else 0)."""
+        return 0 if self.method == "ideal" else 2
+
+    def initial_state(self, F0) -> np.ndarray:
+        """State before the first sample, given the first force sample F0."""
+        return np.array(F0, dtype=float) if self.nstates else np.zeros(0)
+
+    def step(self, xe, F, Fdot_true):
+        """One sample: returns (Ḟ estimate, next state).
+
+        Parameters
+        ----------
+        xe : ndarray, shape (nstates,)
+        F, Fdot_true : ndarray, shape (2,)
+            Sampled force and the plant's true force rate, N and N/s.
+        """
+        if self.method == "ideal":
+            return np.asarray(Fdot_true, float), xe
+        if self.method == "difference":
+            return (F - xe) / self.period, np.array(F, float)
+        alpha = 1.0 - math.exp(-self.cutoff * self.period)
+        return self.cutoff * (F - xe), xe + alpha * (F - xe)
+
+
+def force_rate_estimator(method: str, period: float, cutoff: float | None = None):
+    """Build a :class:`ForceRateEstimator` by checked name."""
+    if cutoff is None:
+        return ForceRateEstimator(method, period)
+    return ForceRateEstimator(method, period, cutoff)
