@@ -24,7 +24,8 @@ __all__ = ["ArmPlant", "MEASUREMENT_NAMES"]
 
 #: Layout of the sampled measurement vector handed to controllers.
 MEASUREMENT_NAMES = (tuple(f"x[{i}]" for i in range(6)) + tuple(f"xd[{i}]" for i in range(6))
-                     + ("F_x", "F_y", "Fdot_x", "Fdot_y"))
+                     + ("r2_x", "r2_y", "r2dot_x", "r2dot_y", "F_x", "F_y", "Fdot_x",
+                        "Fdot_y"))
 
 
 class ArmPlant:
@@ -102,7 +103,8 @@ class ArmPlant:
         return np.concatenate([X[6:], qdd])
 
     def measure(self, t, X, tau) -> np.ndarray:
-        """The sampled measurement [x, ẋ, F, Ḟ] (16,), see :data:`MEASUREMENT_NAMES`.
+        """The sampled measurement [x, ẋ, r2, ṙ2, F, Ḟ] (20,), see
+        :data:`MEASUREMENT_NAMES`.
 
         Ḟ is the exact rate of the contact force (the ``ideal`` sensor), computed from
         the acceleration under the torque ``tau`` held at that instant.
@@ -118,7 +120,7 @@ class ArmPlant:
             fn_dot = self.k * rate + self.c * acc
             n_dot = (np.eye(2) - np.outer(n, n)) @ (H @ v) / norm
             Fdot = fn_dot * n + fn * n_dot
-        return np.concatenate([X, F, Fdot])
+        return np.concatenate([X, r2, v, F, Fdot])
 
     def outputs(self, X) -> np.ndarray:
         """[tip x, tip y, F_x, F_y] (4,): the outputs of the NonlinearIOSystem."""

@@ -294,7 +294,29 @@ class PolynomialTrajectory(Trajectory):
             k += 1
 
     def _derivatives(self, t: float, n: int) -> np.ndarray:
-        return self.evaluate(np.array([t]), n)[:, 0]
+        # scalar fast path (controllers call this every sample): Horner on the
+        # precomputed derivative coefficients
+        if self.hold and (t < self.t_start or t > self.t_end):
+            t = min(max(t, self.t_start), self.t_end)
+            out = np.zeros(n + 1)
+            out[0] = self._derivatives(t, 0)[0]
+            return out
+        offset, scale = self._affine()
+        u = (t - offset) / scale
+        out = np.empty(n + 1)
+        for k, c in enumerate(self._derivative_coeffs(n)):
+            acc = 0.0
+            for ck in reversed(c):
+                acc = acc * u + ck
+            out[k] = acc / scale**k
+        return out
+
+    def _derivative_coeffs(self, n: int) -> tuple:
+        cache = self.__dict__.setdefault("_dcoeffs", [tuple(self.coeffs)])
+        while len(cache) <= n:
+            prev = cache[-1]
+            cache.append(tuple(i * prev[i] for i in range(1, len(prev))) or (0.0,))
+        return cache[: n + 1]
 
     def evaluate(self, times: Sequence[float] | np.ndarray, n: int) -> np.ndarray:
         """Vectorised :meth:`Trajectory.evaluate`; returns ndarray, shape (n+1, m)."""

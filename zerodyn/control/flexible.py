@@ -78,7 +78,7 @@ class HybridTerms:
     J0: np.ndarray
 
 
-def hybrid_terms(arm: ArmModel, q, qd, F, Fdot, *, K=None, damping=None) -> HybridTerms:
+def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
     """Evaluate the quantities of eqs (11)–(15) under approximations 5 and 6.
 
     Parameters
@@ -87,34 +87,41 @@ def hybrid_terms(arm: ArmModel, q, qd, F, Fdot, *, K=None, damping=None) -> Hybr
     q, qd : ndarray, shape (6,)
     F, Fdot : ndarray, shape (2,)
         Measured force of the end effector on the environment and its rate.
-    K : ndarray, shape (6, 6), optional
-        Stiffness matrix of the controller's model (default ``arm.K``).
     """
-    K = arm.K if K is None else K
+    K = arm.K
     M0, dM0, ddM0, J0, dJ0, ddJ0 = arm.hybrid_terms(q)
-    thd = qd[:2]
+    a, c = qd[0], qd[1]
     Minv = np.linalg.inv(M0)
-    dM = np.tensordot(thd, dM0, 1)
-    ddM = np.tensordot(thd, np.tensordot(thd, ddM0, 1), 1)
-    dJ = np.tensordot(thd, dJ0, 1)
-    ddJ = np.tensordot(thd, np.tensordot(thd, ddJ0, 1), 1)
+    # directional derivatives along θ̇ (M0 and J0 depend on θ only)
+    dM = a * dM0[0] + c * dM0[1]
+    ddM = a * a * ddM0[0, 0] + a * c * (ddM0[0, 1] + ddM0[1, 0]) + c * c * ddM0[1, 1]
+    dJ = a * dJ0[0] + c * dJ0[1]
+    ddJ = a * a * ddJ0[0, 0] + a * c * (ddJ0[0, 1] + ddJ0[1, 0]) + c * c * ddJ0[1, 1]
 
-    b = J0.T @ F + K @ q
-    w = Minv @ b
+    J0M = J0 @ Minv
+    w = Minv @ (J0.T @ F + K @ q)
     g = -J0 @ w
-    J_F = -J0 @ Minv @ J0.T
-    J_P = -J0 @ Minv @ K
+    J_F = -J0M @ J0.T
+    J_P = -J0M @ K
     J_tilde = J_P.copy()
     for j in range(2):
-        J_tilde[:, j] += -dJ0[j] @ w - J0 @ (Minv @ (dJ0[j].T @ F - dM0[j] @ w))
-    b_dot = dJ.T @ F + J0.T @ Fdot + K @ qd
-    w_dot = Minv @ (b_dot - dM @ w)
-    b_ddot = ddJ.T @ F + 2.0 * dJ.T @ Fdot
-    w_ddot = Minv @ (b_ddot - 2.0 * dM @ w_dot - ddM @ w)
+        J_tilde[:, j] -= dJ0[j] @ w + J0M @ (dJ0[j].T @ F - dM0[j] @ w)
+    w_dot = Minv @ (dJ.T @ F + J0.T @ Fdot + K @ qd - dM @ w)
+    w_ddot = Minv @ (ddJ.T @ F + 2.0 * dJ.T @ Fdot - 2.0 * dM @ w_dot - ddM @ w)
     v1 = -ddJ @ w - 2.0 * dJ @ w_dot - J0 @ w_ddot
     r3 = -dJ @ w - J0 @ w_dot
     decoupling = J_tilde @ Minv[:, :2]
     return HybridTerms(J_F, J_P, J_tilde, v1, decoupling, w, g, r3, Minv, J0)
+
+
+def _condition_2x2(A) -> float:
+    """2-norm condition number of a 2×2 matrix in closed form (inf if singular)."""
+    fro2 = A[0, 0] ** 2 + A[0, 1] ** 2 + A[1, 0] ** 2 + A[1, 1] ** 2
+    det = abs(A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])
+    if det == 0.0 or not np.isfinite(fro2):
+        return float("inf")
+    root = np.sqrt(max(fro2 * fro2 - 4.0 * det * det, 0.0))
+    return float(np.sqrt((fro2 + root) / (fro2 - root))) if fro2 > root else float("inf")
 
 
 class FlexibleHybridController:
@@ -138,7 +145,10 @@ class FlexibleHybridController:
 
     Notes
     -----
-    The measurement is ``y = [x, ẋ, F, Ḟ_true]`` (see :data:`zerodyn.plant.MEASUREMENT_NAMES`).
+    The measurement is ``y = [x, ẋ, r2, ṙ2, F, Ḟ_true]`` (see
+    :data:`zerodyn.plant.MEASUREMENT_NAMES`): joint and elastic coordinates with their
+    rates, the tip position and velocity, the contact force and its true rate (used
+    only by the ``ideal`` force-rate estimator).
     """
 
     requires = (4, 2)
@@ -164,15 +174,15 @@ class FlexibleHybridController:
         return self.force_rate.nstates
 
     def initial_state(self, y0) -> np.ndarray:
-        return self.force_rate.initial_state(y0[12:14])
+        """Controller state before the first sample (the force-rate estimator's)."""
+        return self.force_rate.initial_state(y0[16:18])
 
     def step(self, t, xc, y):
         """One sample: (τ, next controller state)."""
-        q, qd, F = y[:6], y[6:12], y[12:14]
-        Fdot, xc_next = self.force_rate.step(xc, F, y[14:16])
-        return self.torque(t, q, qd, F, Fdot), xc_next
+        Fdot, xc_next = self.force_rate.step(xc, y[16:18], y[18:20])
+        return self.torque(t, y, Fdot), xc_next
 
-    def servo_signals(self, t, q, qd, F, Fdot, terms: HybridTerms):
+    def servo_signals(self, t, y, Fdot, terms: HybridTerms):
         """Measured and desired constraint-frame signals and the servo inputs (eq 24).
 
         Returns
@@ -182,9 +192,7 @@ class FlexibleHybridController:
             [f_F, ḟ_F], ``f_Fd`` (3,), ``u_P``, ``u_F``, the E derivatives and the
             tip derivatives r2, ṙ2, r̈2, r⃛2.
         """
-        out = self.arm.raw_dynamics(q, qd)
-        r = out[54:56].copy()
-        rd = out[42:54].reshape(2, 6) @ qd
+        r, rd, F = y[12:14], y[14:16], y[16:18]
         rdd, rddd = terms.r2_ddot, terms.r2_dddot
         Ed = self.constraint.E_derivatives(r, rd, rdd, rddd)
         E, E1, E2, E3 = Ed
@@ -203,19 +211,20 @@ class FlexibleHybridController:
         return dict(r=r, rd=rd, rdd=rdd, rddd=rddd, E=Ed, E_inv_T=Ei, y_P=yv, y_Pd=yd,
                     f_F=np.array([f[1], fdot[1]]), f_Fd=fd, u_P=u_P, u_F=u_F)
 
-    def torque(self, t, q, qd, F, Fdot) -> np.ndarray:
-        """τ* of eq (17) at time t for the measured state, force and force rate.
+    def torque(self, t, y, Fdot) -> np.ndarray:
+        """τ* of eq (17) at time t for the measurement ``y`` and force rate ``Fdot``.
 
         Raises
         ------
         SingularConfigurationError
             If J̃_P M0⁻¹ D is (near) singular.
         """
-        terms = hybrid_terms(self.arm, q, qd, F, Fdot)
-        cond = np.linalg.cond(terms.decoupling)
-        if not np.isfinite(cond) or cond > self.max_condition:
-            raise SingularConfigurationError(t, float(cond), self.max_condition)
-        sig = self.servo_signals(t, q, qd, F, Fdot, terms)
+        F = y[16:18]
+        terms = hybrid_terms(self.arm, y[:6], y[6:12], F, Fdot)
+        cond = _condition_2x2(terms.decoupling)
+        if not cond <= self.max_condition:
+            raise SingularConfigurationError(t, cond, self.max_condition)
+        sig = self.servo_signals(t, y, Fdot, terms)
         E, E1, E2, E3 = sig["E"]
         Ei = sig["E_inv_T"]
         r4d = np.linalg.solve(E, np.array([sig["u_P"], 0.0]) - 3 * E1 @ sig["rddd"]
