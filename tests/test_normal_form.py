@@ -15,8 +15,6 @@ import dataclasses
 import numpy as np
 import pytest
 import sympy as sp
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from zerodyn.symbolic.normal_form import (
     RelativeDegree,
@@ -334,16 +332,20 @@ def test_flexible_joint_motor_output_oscillator(motor_output_zero_dynamics):
                           [[0, 1], [-(MgL + k_) / I_, 0]])
 
 
-@settings(max_examples=15, deadline=None)
-@given(st.tuples(*[st.floats(0.1, 10.0)] * 4), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0))
-def test_flexible_joint_poles_and_coordinate_routes(motor_output_zero_dynamics, values, a, b):
+@pytest.mark.parametrize("seed", range(8))
+def test_flexible_joint_poles_and_coordinate_routes(motor_output_zero_dynamics, seed):
+    # Parameters over two decades and a state away from the equilibrium.
+    rng = np.random.default_rng(seed)
+    values = tuple(10.0 ** rng.uniform(-1, 1, 4))
+    a, b = rng.uniform(-1, 1, 2)
     zd = motor_output_zero_dynamics
     params = dict(zip((I_, J_, k_, MgL), values))
     inertia, _, stiffness, gravity = values
     lin = linearize_zero_dynamics(zd, [0.0, 0.0], params=params)
     omega = np.sqrt((gravity + stiffness) / inertia)
-    np.testing.assert_allclose(np.sort_complex(lin.eigenvalues), [-1j * omega, 1j * omega],
-                               rtol=RTOL)
+    # Sorted by imaginary part: rounding leaves real parts of order 1e-16.
+    poles = sorted(lin.eigenvalues, key=lambda z: z.imag)
+    np.testing.assert_allclose(poles, [-1j * omega, 1j * omega], rtol=0, atol=RTOL * omega)
     np.testing.assert_allclose(lin.rhs_value, [0.0, 0.0], atol=1e-15)
     # Away from the equilibrium the two routes must agree as well.
     by_eta = linearize_zero_dynamics(zd, [a, b], params=params)
@@ -423,7 +425,7 @@ def test_mimo_tracking():
     by_eta = linearize_zero_dynamics(track, [0.6], params=params)
     by_state = linearize_zero_dynamics(track, [0.3, -0.2, 0.4, 0.6], coordinates="state",
                                        params=params)
-    expected = -1 + 2 * 0.4 / (1 + 0.3**2) - 2  # d(rhs_eta)/de by hand
+    expected = -1 + 0.4 / (1 + 0.3**2) - 2  # d(rhs_eta)/de = -1 + zd/(1 + yd^2) - 2
     np.testing.assert_allclose(by_eta.matrix, [[expected]], rtol=RTOL)
     np.testing.assert_allclose(by_state.matrix, [[expected]], rtol=RTOL)
     assert by_state.manifold_residual < 1e-15
@@ -449,6 +451,10 @@ def test_numeric_rank_of_rank_one_matrices():
     s = numeric_singular_values(M, [a, b], points)
     assert s.shape == (6, 2) and np.all(s[:, 1] <= 1e-15 * s[:, 0])
     assert numeric_rank(M, [a, b], points[0]).shape == (1,)
+    # Entries that cancel exactly leave ~1e-31 residues: rank 0, not 1.
+    hidden = sp.Matrix([[sp.sin(a) ** 2 + sp.cos(a) ** 2 - 1, 0], [0, (a + b) ** 3
+                         - sp.expand((a + b) ** 3)]])
+    np.testing.assert_array_equal(numeric_rank(hidden, [a, b], points), np.zeros(6, dtype=int))
 
 
 def test_numeric_rank_of_a_constrained_mass_matrix_product():
@@ -472,6 +478,8 @@ def test_results_are_frozen_and_options_checked():
         rd.orders = (1, 1)
     with pytest.raises(TypeError):
         relative_degree(f, G, h, x, maxorder=3)
+    with pytest.raises(ValueError, match="too small for dps"):
+        relative_degree(f, G, h, x, dps=15)
     with pytest.raises(ValueError, match="as many outputs as inputs"):
         zero_dynamics(f, G, h[:1, :], x, [x[1], x[2], x[3]])
     with pytest.raises(ValueError, match="eta must have"):

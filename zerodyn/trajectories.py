@@ -759,6 +759,11 @@ class Constraint:
         with np.errstate(all="ignore"):
             return self._checked(self._geometry.jet(r, k), ("E", "dE", "d2E", "d3E")[k], r)
 
+    @property
+    def is_line(self) -> bool:
+        """True for a straight line: E is then constant and its derivatives vanish."""
+        return isinstance(self._geometry, _LineGeometry)
+
     def p(self, r: Sequence[float] | np.ndarray) -> float:
         """Constraint function of eq (21), m for a line; ``> 0`` inside the environment.
 

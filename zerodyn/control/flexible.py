@@ -30,7 +30,8 @@ import numpy as np
 
 from zerodyn.control.force_rate import ForceRateEstimator
 from zerodyn.model import ArmModel
-from zerodyn.trajectories import Constraint, Trajectory, inv_T_derivatives, require_order
+from zerodyn.trajectories import (Constraint, EDerivatives, Trajectory, inv_T_derivatives,
+                                  require_order)
 
 __all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationError"]
 
@@ -166,6 +167,11 @@ class FlexibleHybridController:
         self.period = arm.params.sampling_period
         self.force_rate = force_rate or ForceRateEstimator("ideal", self.period)
         self.max_condition = max_condition
+        self._frame = None
+        if self.constraint.is_line:
+            E = self.constraint.E(arm.x0[:2] * 0.0)
+            Z = np.zeros((2, 2))
+            self._frame = (EDerivatives(E, Z, Z, Z), inv_T_derivatives(E, Z, Z))
         g = arm.params
         self.gains = (g.K_Pt, g.K_Pa, g.K_Pv, g.K_Pp, g.K_Fv, g.K_Fp)
 
@@ -194,7 +200,11 @@ class FlexibleHybridController:
         """
         r, rd, F = y[12:14], y[14:16], y[16:18]
         rdd, rddd = terms.r2_ddot, terms.r2_dddot
-        Ed = self.constraint.E_derivatives(r, rd, rdd, rddd)
+        if self._frame is None:
+            Ed = self.constraint.E_derivatives(r, rd, rdd, rddd)
+            Ei = inv_T_derivatives(Ed.E, Ed.E_dot, Ed.E_ddot)
+        else:
+            Ed, Ei = self._frame
         E, E1, E2, E3 = Ed
         s = self.constraint.s(r)
         yv = np.array([s, E[0] @ rd, E[0] @ rdd + E1[0] @ rd,
@@ -203,7 +213,6 @@ class FlexibleHybridController:
         K_Pt, K_Pa, K_Pv, K_Pp, K_Fv, K_Fp = self.gains
         u_P = (yd[4] + K_Pt * (yd[3] - yv[3]) + K_Pa * (yd[2] - yv[2])
                + K_Pv * (yd[1] - yv[1]) + K_Pp * (yd[0] - yv[0]))
-        Ei = inv_T_derivatives(E, E1, E2)
         f = Ei.E_inv_T @ F
         fdot = Ei.E_inv_T_dot @ F + Ei.E_inv_T @ Fdot
         fd = self.force.derivatives(t, 2)

@@ -39,17 +39,20 @@ systems.
 
 References
 ----------
-.. [1] A. Isidori, *Nonlinear Control Systems*, 3rd ed., Springer, 1995:
-   Sec. 4.1 (relative degree, normal form), Sec. 4.3 (zero dynamics),
-   Sec. 4.5 (output tracking), Sec. 5.1 (vector relative degree, decoupling
-   matrix and normal form of multivariable systems).
-.. [2] H. K. Khalil, *Nonlinear Systems*, 3rd ed., Prentice Hall, 2002,
-   Sec. 13.2 (input-output linearisation, zero dynamics).
+The docstrings below cite these two books by author and year.
+
+* A. Isidori, *Nonlinear Control Systems*, 3rd ed., Springer, 1995:
+  Sec. 4.1 (relative degree, normal form), Sec. 4.3 (zero dynamics),
+  Sec. 4.5 (output tracking), Sec. 5.1 (vector relative degree, decoupling
+  matrix and normal form of multivariable systems).
+* H. K. Khalil, *Nonlinear Systems*, 3rd ed., Prentice Hall, 2002,
+  Sec. 13.2 (input-output linearisation, zero dynamics).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import functools
+from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -79,7 +82,7 @@ __all__ = [
 _STATE_RANGE = (-1.0, 1.0)
 _PARAMETER_RANGE = (0.5, 1.5)
 # Singular values below this fraction of the largest one count as zero when a
-# generic rank is estimated; entries are evaluated at >= 30 digits, so an exact
+# rank is estimated; entries are evaluated in extended precision, so an exact
 # rank drop shows up near 1e-16 (float rounding of the entries), far below it.
 _RANK_RTOL = 1e-9
 _COORDINATES = ("eta", "state")
@@ -113,7 +116,7 @@ class RelativeDegree:
 
     References
     ----------
-    Isidori [1]_, Sec. 4.1 (SISO) and Sec. 5.1 (vector relative degree).
+    Isidori (1995), Sec. 4.1 (SISO) and Sec. 5.1 (vector relative degree).
     """
 
     orders: tuple[int, ...]
@@ -133,7 +136,7 @@ class RelativeDegree:
         """True when A has full row rank generically and at the given point.
 
         Only then is the vector relative degree defined in the sense of
-        Isidori [1]_ (Sec. 5.1) and the zero dynamics unique.
+        Isidori (1995, Sec. 5.1) and the zero dynamics unique.
         """
         p = len(self.orders)
         return self.generic_rank == p and self.rank_at_point in (None, p)
@@ -154,7 +157,7 @@ class NormalFormCoordinates:
 
     References
     ----------
-    Isidori [1]_, Prop. 4.1.3 and Sec. 5.1.
+    Isidori (1995), Sec. 4.1 and Sec. 5.1.
     """
 
     states: tuple[sp.Symbol, ...]
@@ -234,7 +237,7 @@ class ZeroDynamics:
 
     References
     ----------
-    Isidori [1]_, Sec. 4.3 (zero dynamics) and Sec. 4.5 (tracking).
+    Isidori (1995), Sec. 4.3 (zero dynamics) and Sec. 4.5 (tracking).
     """
 
     states: tuple[sp.Symbol, ...]
@@ -366,10 +369,11 @@ def _real_if_close(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _rank(singular_values: np.ndarray, tol: float) -> int:
-    if singular_values.size == 0 or singular_values[0] == 0:
+def _rank(singular_values: np.ndarray, tol: float, atol: float) -> int:
+    """Number of singular values above max(atol, tol * largest)."""
+    if singular_values.size == 0:
         return 0
-    return int(np.sum(singular_values > tol * singular_values[0]))
+    return int(np.sum(singular_values > max(atol, tol * singular_values[0])))
 
 
 def _point_values(point, order, params) -> tuple[tuple, list]:
@@ -394,6 +398,11 @@ class _Sampler:
     def __init__(self, states, exprs, *, params, n_points, seed, dps, zero_tol):
         if n_points < 1:
             raise ValueError(f"n_points must be >= 1, got {n_points}")
+        # Exact cancellations leave residues near 10**-dps times the size of
+        # the terms; the threshold must sit well above them.
+        if not zero_tol >= 10.0 ** (5 - dps):
+            raise ValueError(f"zero_tol = {zero_tol} is too small for dps = {dps}; "
+                             f"use zero_tol >= 1e{5 - dps} or raise dps")
         fixed = _params(params)
         if set(fixed) & set(states):
             raise ValueError("params may not fix states; use point instead")
@@ -429,7 +438,8 @@ class _Sampler:
         if 0 in matrix.shape:
             return 0
         values = self.values(list(matrix)).reshape(-1, *matrix.shape)
-        return max(_rank(np.linalg.svd(v, compute_uv=False), _RANK_RTOL) for v in values)
+        return max(_rank(np.linalg.svd(v, compute_uv=False), _RANK_RTOL, self.zero_tol)
+                   for v in values)
 
 
 def _orders(orders, p: int) -> tuple[int, ...]:
@@ -485,7 +495,7 @@ def lie_derivative(h, f, x, *, order=1):
 
     References
     ----------
-    Isidori [1]_, Sec. 1.2 (Lie derivative) and Sec. 4.1.
+    Isidori (1995), Sec. 4.1.
     """
     states = _states(x)
     fields = _fields(f, len(states), "f")
@@ -553,7 +563,7 @@ def relative_degree(
 
     References
     ----------
-    Isidori [1]_, Sec. 4.1 and Sec. 5.1; Khalil [2]_, Sec. 13.2.
+    Isidori (1995), Sec. 4.1 and Sec. 5.1; Khalil (2002), Sec. 13.2.
     """
     states = _states(x)
     n = len(states)
@@ -590,7 +600,7 @@ def relative_degree(
         if not np.all(np.isfinite(entries)):
             raise ValueError("the decoupling matrix is undefined at the given point")
         rank_at_point = _rank(np.linalg.svd(entries.reshape(A.shape), compute_uv=False),
-                              _RANK_RTOL)
+                              _RANK_RTOL, zero_tol)
     return RelativeDegree(
         orders=tuple(orders),
         decoupling_matrix=A,
@@ -618,7 +628,7 @@ def decoupling_matrix(f, G, h, x, orders) -> sp.ImmutableMatrix:
 
     References
     ----------
-    Isidori [1]_, Sec. 5.1.
+    Isidori (1995), Sec. 5.1.
     """
     states = _states(x)
     f, G = _fields(f, len(states), "f"), _fields(G, len(states), "G")
@@ -663,7 +673,9 @@ def numeric_singular_values(matrix, symbols, points, *, params=None, dps=30) -> 
         len(rows), min(matrix.shape))
 
 
-def numeric_rank(matrix, symbols, points, *, params=None, tol=1e-9, dps=30) -> np.ndarray:
+def numeric_rank(
+    matrix, symbols, points, *, params=None, tol=1e-9, atol=1e-20, dps=30,
+) -> np.ndarray:
     """Numerical rank of a symbolic matrix at given points, via the SVD.
 
     Parameters
@@ -672,6 +684,9 @@ def numeric_rank(matrix, symbols, points, *, params=None, tol=1e-9, dps=30) -> n
         As for :func:`numeric_singular_values`.
     tol : float
         Singular values at most ``tol`` times the largest one count as zero.
+    atol : float
+        So do singular values at most ``atol`` (a matrix whose entries all
+        cancel exactly has rank 0, not 1).
 
     Returns
     -------
@@ -679,11 +694,16 @@ def numeric_rank(matrix, symbols, points, *, params=None, tol=1e-9, dps=30) -> n
 
     Examples
     --------
-    ``numeric_rank(J * M.inv() * D, q, rng.uniform(-1, 1, (5, len(q))),
-    params=values)`` checks a rank statement at five random states.
+    A rank statement checked at two states, without simplifying the matrix:
+
+    >>> import sympy as sp
+    >>> a, b = sp.symbols("a b")
+    >>> M = sp.Matrix([[sp.sin(a) ** 2, b], [1 - sp.cos(a) ** 2, b]])
+    >>> numeric_rank(M, [a, b], [[0.3, -0.7], [1.0, 2.0]])
+    array([1, 1])
     """
     singular_values = numeric_singular_values(matrix, symbols, points, params=params, dps=dps)
-    return np.array([_rank(s, tol) for s in singular_values], dtype=int)
+    return np.array([_rank(s, tol, atol) for s in singular_values], dtype=int)
 
 
 def normal_form_coordinates(f, h, x, orders, *, eta=None) -> NormalFormCoordinates:
@@ -706,7 +726,7 @@ def normal_form_coordinates(f, h, x, orders, *, eta=None) -> NormalFormCoordinat
 
     References
     ----------
-    Isidori [1]_, Prop. 4.1.3 and Sec. 5.1.
+    Isidori (1995), Sec. 4.1 and Sec. 5.1.
     """
     states = _states(x)
     h = _column(h, "h")
@@ -725,7 +745,9 @@ def normal_form_coordinates(f, h, x, orders, *, eta=None) -> NormalFormCoordinat
                                  xi=sp.ImmutableMatrix(len(xi), 1, xi), eta=eta)
 
 
-def check_local_diffeomorphism(mapping, x, point, *, params=None, tol=1e-9, dps=30):
+def check_local_diffeomorphism(
+    mapping, x, point, *, params=None, tol=1e-9, dps=30,
+) -> DiffeomorphismCheck:
     """Check that x ↦ Φ(x) is a local diffeomorphism at a point.
 
     Parameters
@@ -746,7 +768,7 @@ def check_local_diffeomorphism(mapping, x, point, *, params=None, tol=1e-9, dps=
 
     References
     ----------
-    Isidori [1]_, Sec. 4.1 (inverse function theorem argument).
+    Isidori (1995), Sec. 4.1 (the inverse function theorem argument).
     """
     states = _states(x)
     if isinstance(mapping, NormalFormCoordinates):
@@ -773,11 +795,12 @@ def check_local_diffeomorphism(mapping, x, point, *, params=None, tol=1e-9, dps=
 
 
 def _solve_linear(A, rhs, sampler) -> sp.ImmutableMatrix:
+    """A^-1 rhs; ``sampler`` is a callable returning the _Sampler to use."""
     if A.shape == (1, 1):
         return sp.ImmutableMatrix([[rhs[0] / A[0, 0]]])
     # Pivots are chosen by the numeric zero test; the default test could take
     # a hidden zero for a pivot or spend long in assumptions on big entries.
-    return sp.ImmutableMatrix(A.LUsolve(rhs, iszerofunc=lambda e: sampler.is_zero([e])[0]))
+    return sp.ImmutableMatrix(A.LUsolve(rhs, iszerofunc=lambda e: sampler().is_zero([e])[0]))
 
 
 def _solve_inverse(manifold, eta, eta_symbols, states) -> dict:
@@ -843,7 +866,7 @@ def zero_dynamics(
 
     References
     ----------
-    Isidori [1]_, Sec. 4.3, Sec. 4.5 and Sec. 5.1; Khalil [2]_, Sec. 13.2.
+    Isidori (1995), Sec. 4.3, Sec. 4.5 and Sec. 5.1; Khalil (2002), Sec. 13.2.
     """
     states = _states(x)
     n = len(states)
@@ -851,8 +874,12 @@ def zero_dynamics(
     m = G.cols
     if h.rows != m:
         raise ValueError(f"zero dynamics need as many outputs as inputs, got {h.rows} and {m}")
-    sampler = _Sampler(states, [*f, *G, *h], params=params, n_points=4, seed=seed,
-                       dps=30, zero_tol=1e-20)
+
+    @functools.cache
+    def sampler() -> _Sampler:
+        return _Sampler(states, [*f, *G, *h], params=params, n_points=4, seed=seed,
+                        dps=30, zero_tol=1e-20)
+
     if orders is None:
         orders = relative_degree(f, G, h, states, params=params, seed=seed)
     if isinstance(orders, RelativeDegree):
@@ -861,12 +888,12 @@ def zero_dynamics(
     else:
         orders = _orders(orders, m)
         chains, A, b = _structure(f, G, h, states, orders)
-        rank = sampler.rank(A)
+        rank = sampler().rank(A)
     if rank < m:
         raise ValueError(f"the decoupling matrix has generic rank {rank} < {m}: "
                          "no vector relative degree, u* is not defined")
     k = n - sum(orders)
-    eta = sp.ImmutableMatrix(0, 1, []) if len(eta) == 0 else _column(eta, "eta")
+    eta = _column(eta, "eta")
     if eta.rows != k:
         raise ValueError(f"eta must have n - sum(orders) = {k} entries, got {eta.rows}")
 
@@ -940,7 +967,9 @@ def zero_dynamics_jacobian(dynamics: ZeroDynamics) -> sp.ImmutableMatrix:
     return sp.ImmutableMatrix(dynamics.rhs_eta.jacobian(dynamics.eta_symbols))
 
 
-def linearize_zero_dynamics(dynamics, point, *, coordinates=None, params=None, dps=30):
+def linearize_zero_dynamics(
+    dynamics, point, *, coordinates=None, params=None, dps=30,
+) -> ZeroDynamicsLinearization:
     """Linearisation of the zero dynamics at a point, e.g. an equilibrium.
 
     Parameters
@@ -967,7 +996,7 @@ def linearize_zero_dynamics(dynamics, point, *, coordinates=None, params=None, d
 
     References
     ----------
-    Isidori [1]_, Sec. 4.3 (local stability from the linear approximation).
+    Isidori (1995), Sec. 4.3 (local stability from the linear approximation).
     """
     if coordinates is None:
         coordinates = "eta" if dynamics.rhs_eta is not None else "state"
