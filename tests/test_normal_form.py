@@ -365,6 +365,10 @@ def test_linearisation_reports_points_off_the_manifold(motor_output_zero_dynamic
                                 params=params)
     with pytest.raises(ValueError, match="no numeric value"):
         linearize_zero_dynamics(motor_output_zero_dynamics, [0.0, 0.0])
+    f, G = flexible_joint()
+    singular = zero_dynamics(f, G, sp.Matrix([Q[2]]), Q, [Q[2] + Q[3], Q[3]], (2,))
+    with pytest.raises(ValueError, match="is singular at the given point"):
+        linearize_zero_dynamics(singular, [0.0] * 4, params=params)
 
 
 # --------------------------------------------------------------------------

@@ -1021,7 +1021,12 @@ def linearize_zero_dynamics(
         matrix, rest = numeric[:k * k].reshape(k, k), numeric[k * k:]
     else:
         d_rhs, d_phi = numeric[:k * n].reshape(k, n), numeric[k * n:k * n + n * n].reshape(n, n)
-        matrix, rest = d_rhs @ np.linalg.solve(d_phi, np.eye(n)[:, s:]), numeric[k * n + n * n:]
+        try:
+            along_manifold = np.linalg.solve(d_phi, np.eye(n)[:, s:])
+        except np.linalg.LinAlgError:
+            raise ValueError("x -> (xi, eta) is singular at the given point; "
+                             "choose another eta (see check_local_diffeomorphism)") from None
+        matrix, rest = d_rhs @ along_manifold, numeric[k * n + n * n:]
     return ZeroDynamicsLinearization(
         coordinates=coordinates,
         matrix=_real_if_close(matrix),
