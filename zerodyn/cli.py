@@ -15,6 +15,58 @@ def _progress(message: str) -> None:
     print(f"zerodyn: {message}", file=sys.stderr, flush=True)
 
 
+class _Bar:
+    """A tqdm progress bar on stderr fed with fractions (silent when not a TTY
+    unless ZERODYN_PROGRESS=1)."""
+
+    def __init__(self, desc: str):
+        import os
+
+        from tqdm import tqdm
+
+        disable = not (sys.stderr.isatty() or os.environ.get("ZERODYN_PROGRESS") == "1")
+        self._bar = tqdm(total=1000, desc=desc, file=sys.stderr, disable=disable,
+                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
+
+    def __call__(self, fraction: float) -> None:
+        n = int(round(1000 * min(max(fraction, 0.0), 1.0)))
+        if n > self._bar.n:
+            self._bar.update(n - self._bar.n)
+
+    def close(self):
+        self._bar.close()
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0 or value != value or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number")
+    return value
+
+
+def _ratio(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"damping ratio {text!r} must be in [0, 1)")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"{text!r} must be at least 2")
+    return value
+
+
 def _add_config(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE", help="TOML parameter file (default: the "
                    "paper's parameters and the documented assumptions)")
@@ -71,6 +123,46 @@ def _cmd_model(args) -> int:
     return 0
 
 
+def _cmd_poles(args) -> int:
+    from zerodyn.analysis.stability import zero_dynamics_study
+
+    params = load_params(args.config)
+    if args.damping is not None:
+        params = params.replace(damping_ratio=args.damping)
+    bar = _Bar("zero dynamics")
+    try:
+        study = zero_dynamics_study(params, damping_in=args.damping_in, points=args.points,
+                                    sampling_period=args.sampling_period, progress=bar)
+    finally:
+        bar.close()
+    data = study.to_dict()
+    if args.plot:
+        from zerodyn.reporting.figures import save_pole_figure
+
+        save_pole_figure(study, args.plot)
+        data["plot"] = args.plot
+
+    def table(d):
+        print(f"zerodyn poles: zero dynamics of eq (34) along the task "
+              f"({d['stiffness_model']} stiffness, damping ratio {d['damping_ratio']:g} "
+              f"in {d['damping_in']})")
+        print("  frozen-time pole frequencies at t = 0 (rad/s): "
+              + ", ".join(f"{w:.3f}" for w in d["frequencies_rad_s_at_t0"]))
+        for (lo, hi) in d["frequency_ranges_rad_s"]:
+            print(f"    range along the task: {lo:.3f} .. {hi:.3f} rad/s")
+        print(f"  largest frozen-time real part : {d['max_real_part']:+.4e} 1/s")
+        print(f"  FTLE of the transition matrix : {d['ftle_per_s']:+.4e} 1/s "
+              f"(max ||Phi|| = {d['transition_max_norm']:.4f})")
+        for T, v in d["sampled_max_real_part_by_period"].items():
+            print(f"  sampled-data (T = {float(T) * 1e3:g} ms) largest real part: {v:+.4e} 1/s")
+        print(f"  verdict (continuous, eq 34): {d['verdict']}; sampled at "
+              f"{d['sampling_period_s'] * 1e3:g} ms: {d['sampled_verdict']} "
+              f"(threshold ±{d['growth_threshold_per_s']:g} 1/s)")
+
+    _emit(data, args.json, table)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``zerodyn`` command."""
     parser = argparse.ArgumentParser(
@@ -88,6 +180,27 @@ def build_parser() -> argparse.ArgumentParser:
                    "config's, normally negative: elbow above the surface)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("poles", help="zero-dynamics poles along the task (Fig. 6), "
+                       "transition-matrix growth, sampled-data poles, verdict",
+                       description="Linearise the zero dynamics along the precisely "
+                       "tracked task (eq 34) and report frozen-time poles, the FTLE of the "
+                       "transition matrix, the sampled-data poles and a verdict.")
+    _add_config(p)
+    p.add_argument("--damping", type=_ratio, default=None, metavar="RATIO",
+                   help="modal damping ratio of the elastic modes (default: the config's, "
+                   "normally 0)")
+    p.add_argument("--damping-in", choices=("plant", "both"), default="plant",
+                   help="damping in the plant only, or also in the controller's model")
+    p.add_argument("--sampling-period", type=_positive, default=None, metavar="S",
+                   help="sampling period for sampled_max_real_part (default: the config's "
+                   "2 ms)")
+    p.add_argument("--points", type=_count, default=201, metavar="N",
+                   help="time grid points over the task (default 201)")
+    p.add_argument("--plot", metavar="FILE.png", help="write the pole map and poles "
+                   "against time")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_poles)
     return parser
 
 

@@ -143,6 +143,14 @@ class FlexibleHybridController:
     max_condition : float
         Largest condition number of J̃_P M0⁻¹ D accepted before
         :class:`SingularConfigurationError` is raised.
+    damping_matrix : ndarray, shape (6, 6), optional
+        Structural damping C_d in the controller's model (the paper has none). It
+        enters the substitution of eq (7) into eq (13), so eq (16) uses
+        M0⁻¹(J0ᵀF + Kx + C_d ẋ). It is left out of eq (11) on the same footing as
+        approximations 5–6: kept there, r̈2 would depend on ẋ and the input would
+        appear already in r2⁽³⁾ (relative degree 3; see
+        :mod:`zerodyn.analysis.structure`), which the paper's 4th-order servo cannot
+        use.
 
     Notes
     -----
@@ -157,7 +165,7 @@ class FlexibleHybridController:
     def __init__(self, arm: ArmModel, position: Trajectory, force: Trajectory,
                  constraint: Constraint | None = None, *,
                  force_rate: ForceRateEstimator | None = None,
-                 max_condition: float = 1e8):
+                 max_condition: float = 1e8, damping_matrix=None):
         require_order(position, 4, "position", consumer="the flexible hybrid controller")
         require_order(force, 2, "force", consumer="the flexible hybrid controller")
         self.arm = arm
@@ -167,6 +175,8 @@ class FlexibleHybridController:
         self.period = arm.params.sampling_period
         self.force_rate = force_rate or ForceRateEstimator("ideal", self.period)
         self.max_condition = max_condition
+        self.damping_matrix = None if damping_matrix is None else np.asarray(
+            damping_matrix, float)
         self._frame = None
         if self.constraint.is_line:
             E = self.constraint.E(arm.x0[:2] * 0.0)
@@ -220,8 +230,19 @@ class FlexibleHybridController:
         return dict(r=r, rd=rd, rdd=rdd, rddd=rddd, E=Ed, E_inv_T=Ei, y_P=yv, y_Pd=yd,
                     f_F=np.array([f[1], fdot[1]]), f_Fd=fd, u_P=u_P, u_F=u_F)
 
-    def torque(self, t, y, Fdot) -> np.ndarray:
+    def torque(self, t, y, Fdot, *, servo_inputs=None) -> np.ndarray:
         """τ* of eq (17) at time t for the measurement ``y`` and force rate ``Fdot``.
+
+        Parameters
+        ----------
+        t : float, s
+        y : ndarray, shape (20,)
+            Measurement (see class notes).
+        Fdot : ndarray, shape (2,), N/s
+            Force-rate estimate.
+        servo_inputs : (float, float), optional
+            (u_P, u_F) to use instead of the servo of eq (24): the input transformation
+            of eq (17) alone, as the zero-dynamics analysis needs it.
 
         Raises
         ------
@@ -236,11 +257,14 @@ class FlexibleHybridController:
         sig = self.servo_signals(t, y, Fdot, terms)
         E, E1, E2, E3 = sig["E"]
         Ei = sig["E_inv_T"]
-        r4d = np.linalg.solve(E, np.array([sig["u_P"], 0.0]) - 3 * E1 @ sig["rddd"]
+        u_P, u_F = (sig["u_P"], sig["u_F"]) if servo_inputs is None else servo_inputs
+        r4d = np.linalg.solve(E, np.array([u_P, 0.0]) - 3 * E1 @ sig["rddd"]
                               - 3 * E2 @ sig["rdd"] - E3 @ sig["rd"])
-        Fdd_d = E.T @ (np.array([0.0, sig["u_F"]]) - Ei.E_inv_T_ddot @ F
+        Fdd_d = E.T @ (np.array([0.0, u_F]) - Ei.E_inv_T_ddot @ F
                        - 2 * Ei.E_inv_T_dot @ Fdot)
-        rhs = r4d - terms.J_F @ Fdd_d + terms.J_tilde @ terms.w - terms.v1
+        w = terms.w if self.damping_matrix is None else (
+            terms.w + terms.M0_inv @ (self.damping_matrix @ y[6:12]))
+        rhs = r4d - terms.J_F @ Fdd_d + terms.J_tilde @ w - terms.v1
         tau = np.linalg.solve(terms.decoupling, rhs)
         if not np.all(np.isfinite(tau)):
             raise SingularConfigurationError(t, float(cond), self.max_condition)

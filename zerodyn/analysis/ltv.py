@@ -1,0 +1,123 @@
+"""Growth of a linear time-varying system ż = A(t) z: transition matrix and FTLE.
+
+Frozen-time eigenvalues of A(t) do not decide the stability of a time-varying
+system (parametric excitation can make a system with frozen poles on the imaginary
+axis grow, or one with poles in the left half-plane diverge). The state-transition
+matrix Φ(t, t0) does. It is computed as an ordered product of exponentials of A at
+the sub-interval midpoints (second-order Magnus / exponential midpoint rule, exact
+for piecewise-constant A and second order in the step for smooth A), with A(t)
+interpolated linearly on the given grid and each interval split into ``substeps``.
+
+Norms are taken in the real modal coordinates of A(t0): there a frozen, undamped
+oscillator has ‖e^{At}‖ = 1, so the finite-time Lyapunov exponent
+
+    λ_FTLE = ln ‖Φ(T, t0)‖₂ / (T − t0)
+
+reads zero for a marginal system, negative for a decaying and positive for a growing
+one, free of the arbitrary scale between φ and φ̇.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+__all__ = ["TransitionGrowth", "transition_growth", "modal_basis"]
+
+
+def modal_basis(A) -> np.ndarray:
+    """Real basis V in which V⁻¹AV is block diagonal with normal 2×2 blocks.
+
+    For each complex pair σ ± iω with eigenvector a + ib the columns (a, b) are used,
+    so that the block is [[σ, ω], [−ω, σ]]; real eigenvalues keep their eigenvectors.
+    Falls back to the identity if A is defective.
+    """
+    w, v = np.linalg.eig(A)
+    cols, used = [], np.zeros(len(w), bool)
+    for i in np.argsort(-np.abs(w.imag)):
+        if used[i]:
+            continue
+        used[i] = True
+        if abs(w[i].imag) > 1e-12 * max(1.0, abs(w[i])):
+            j = np.argmin(np.abs(w - np.conj(w[i])) + used * 1e300)
+            used[j] = True
+            # the block in the basis (Re c, Im c) is [[σ, ω], [−ω, σ]] whatever the
+            # eigenvector's phase; the phase is chosen to make the two columns
+            # orthogonal, which keeps V well conditioned
+            c = v[:, i] * np.exp(-0.5j * np.angle(np.dot(v[:, i], v[:, i])))
+            cols += [c.real, c.imag]
+        else:
+            cols.append(v[:, i].real)
+    V = np.array(cols).T
+    if np.linalg.cond(V) > 1e10:
+        return np.eye(A.shape[0])
+    return V
+
+
+@dataclass(frozen=True)
+class TransitionGrowth:
+    """Transition-matrix growth along the grid.
+
+    Attributes
+    ----------
+    times : ndarray, shape (N,), s
+    norms : ndarray, shape (N,)
+        ‖Φ(t, t0)‖₂ in the modal coordinates of A(t0).
+    ftle : float, 1/s
+        ln ‖Φ(T, t0)‖ / (T − t0).
+    max_norm : float
+        max over t of the norm (transient growth).
+    final : ndarray, shape (n, n)
+        Φ(T, t0) in the original coordinates.
+    """
+
+    times: np.ndarray
+    norms: np.ndarray
+    ftle: float
+    max_norm: float
+    final: np.ndarray
+
+    def to_pandas(self):
+        import pandas as pd
+
+        return pd.DataFrame({"t": self.times, "transition_norm": self.norms})
+
+
+def transition_growth(times, A, *, substeps: int = 4) -> TransitionGrowth:
+    """Φ(t, t0) of ż = A(t) z for A given on a grid.
+
+    Parameters
+    ----------
+    times : ndarray, shape (N,), s
+    A : ndarray, shape (N, n, n)
+    substeps : int
+        Exponential-midpoint steps per grid interval.
+
+    Returns
+    -------
+    TransitionGrowth
+    """
+    times = np.asarray(times, float)
+    A = np.asarray(A, float)
+    if A.ndim != 3 or A.shape[0] != times.size or A.shape[1] != A.shape[2]:
+        raise ValueError(f"A must have shape (N, n, n) with N = {times.size}, got {A.shape}")
+    if substeps < 1:
+        raise ValueError(f"substeps = {substeps!r} must be at least 1")
+    n = A.shape[1]
+    V = modal_basis(A[0])
+    Vinv = np.linalg.inv(V)
+    Phi = np.eye(n)
+    norms = [1.0]
+    for i in range(times.size - 1):
+        h = (times[i + 1] - times[i]) / substeps
+        for k in range(substeps):
+            a = (k + 0.5) / substeps
+            Am = (1 - a) * A[i] + a * A[i + 1]
+            Phi = expm(Am * h) @ Phi
+        norms.append(np.linalg.norm(Vinv @ Phi @ V, 2))
+    norms = np.array(norms)
+    span = times[-1] - times[0]
+    return TransitionGrowth(times, norms, float(np.log(norms[-1]) / span),
+                            float(norms.max()), Phi)

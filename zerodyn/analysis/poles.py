@@ -1,0 +1,96 @@
+"""Frozen-time poles of the zero dynamics (Fig. 6), computed with python-control.
+
+At each time of the grid the matrix Z2(t) of eq (34) is wrapped in a
+``control.ss`` object (inputs: the servo inputs through Z3; outputs: z) and its
+poles are taken with ``control.poles``. Frozen-time poles describe the zero dynamics
+as if the configuration stood still; :mod:`zerodyn.analysis.ltv` measures the real
+time-varying growth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FrozenPoles", "frozen_poles", "distinct_frequencies", "sorted_by_imag"]
+
+
+def sorted_by_imag(poles) -> np.ndarray:
+    """Poles ordered by imaginary part (then real part), shape preserved (k,)."""
+    poles = np.asarray(poles, complex)
+    return poles[np.lexsort((poles.real, poles.imag))]
+
+
+def distinct_frequencies(poles, *, rtol: float = 1e-6) -> np.ndarray:
+    """Distinct |Im p| values, ascending, merging those within ``rtol``."""
+    w = np.sort(np.abs(np.asarray(poles, complex).imag))
+    out = []
+    for v in w:
+        if not out or abs(v - out[-1]) > rtol * max(abs(v), 1.0):
+            out.append(v)
+    return np.array(out)
+
+
+@dataclass(frozen=True)
+class FrozenPoles:
+    """Frozen-time poles along the task.
+
+    Attributes
+    ----------
+    times : ndarray, shape (N,), s
+    poles : ndarray, shape (N, 4), complex, rad/s
+        Each row sorted by imaginary part.
+    label : str
+        Which case (e.g. ``"no damping"``).
+    """
+
+    times: np.ndarray
+    poles: np.ndarray
+    label: str = ""
+
+    @property
+    def max_real_part(self) -> float:
+        """Largest real part over the grid, 1/s."""
+        return float(self.poles.real.max())
+
+    @property
+    def frequencies_at_t0(self) -> np.ndarray:
+        """Distinct |imag| at the first time, ascending, rad/s."""
+        return distinct_frequencies(self.poles[0])
+
+    def frequency_range(self) -> np.ndarray:
+        """(min, max) over time of each distinct frequency at t0, shape (k, 2)."""
+        w = np.sort(np.abs(self.poles.imag), axis=1)[:, ::2]
+        return np.stack([w.min(axis=0), w.max(axis=0)], axis=1)
+
+    def to_pandas(self):
+        """Long table: t, index, real, imag, case."""
+        import pandas as pd
+
+        n, k = self.poles.shape
+        return pd.DataFrame({
+            "t": np.repeat(self.times, k), "index": np.tile(np.arange(k), n),
+            "real": self.poles.real.ravel(), "imag": self.poles.imag.ravel(),
+            "case": self.label})
+
+
+def frozen_poles(lin, *, label: str = "") -> FrozenPoles:
+    """Frozen-time poles of Z2(t) on the grid of ``lin``.
+
+    Parameters
+    ----------
+    lin : zerodyn.analysis.zero_dynamics.LinearizedZeroDynamics
+    label : str
+
+    Returns
+    -------
+    FrozenPoles
+    """
+    import control
+
+    rows = []
+    for Z2, Z3 in zip(lin.Z2, lin.Z3):
+        sys = control.ss(Z2, Z3, np.eye(4), np.zeros((4, 2)))
+        rows.append(sorted_by_imag(control.poles(sys)))
+    return FrozenPoles(np.asarray(lin.times), np.array(rows), label)

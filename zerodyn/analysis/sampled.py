@@ -1,0 +1,201 @@
+"""Poles of the linearised closed loop, continuous and sampled with a zero-order hold.
+
+At a frozen time t the arm's state on the precisely tracked task, X*(t), is known
+from the normal-form inverse (:mod:`zerodyn.analysis.zero_dynamics`). About it the
+closed loop is linearised by central differences, with the contact force held at
+its desired value (exogenous, as in eq 25):
+
+* plant  Ẋ ≈ A_p δX + B_p δτ  (eq 7 of the chosen arm, full M, h and damping),
+* control law  δτ ≈ K_c δX  (τ* of eq 17 with the servo of eq 24 closed).
+
+The continuous closed loop A_p + B_p K_c has twelve poles: the four zero-dynamics
+poles (they coincide with those of Z2 — a test checks it), the four poles of the
+position servo along the surface (the roots of s⁴ + K_Pt s³ + K_Pa s² + K_Pv s +
+K_Pp) and four at the origin for the normal direction, which with the force
+exogenous has no feedback. With the controller sampled every T and τ held, the
+one-sample map is Φ = A_d + B_d K_c where (A_d, B_d) is the zero-order-hold
+discretisation of (A_p, B_p) (``control.c2d``); its eigenvalues λ map to
+s = ln(λ)/T. The zero-dynamics modes are identified as the closed-loop poles
+nearest to the frozen-time poles of Z2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["ClosedLoopLinearization", "linearize_closed_loop", "SampledPoles",
+           "sampled_zero_dynamics_poles", "servo_poles"]
+
+
+def servo_poles(params) -> dict:
+    """Poles of eq (24) on the linearised chains y_P⁽⁴⁾ = u_P and f̈_F = u_F (eq 23).
+
+    Returns
+    -------
+    dict
+        ``position`` (4,) roots of s⁴ + K_Pt s³ + K_Pa s² + K_Pv s + K_Pp and
+        ``force`` (2,) roots of s² + K_Fv s + K_Fp, complex, rad/s.
+    """
+    return {"position": np.roots([1.0, params.K_Pt, params.K_Pa, params.K_Pv, params.K_Pp]),
+            "force": np.roots([1.0, params.K_Fv, params.K_Fp])}
+
+
+@dataclass(frozen=True)
+class ClosedLoopLinearization:
+    """Linearised plant and control law at one frozen time.
+
+    Attributes
+    ----------
+    t : float, s
+    A, B : ndarray, shape (12, 12), (12, 2)
+        Plant Jacobians.
+    K : ndarray, shape (2, 12)
+        Control-law Jacobian ∂τ*/∂X.
+    """
+
+    t: float
+    A: np.ndarray
+    B: np.ndarray
+    K: np.ndarray
+
+    @property
+    def continuous_poles(self) -> np.ndarray:
+        """Eigenvalues of A + B K, shape (12,)."""
+        return np.linalg.eigvals(self.A + self.B @ self.K)
+
+    def sampled_poles(self, period: float) -> np.ndarray:
+        """s = ln(λ)/T for the eigenvalues λ of the ZOH one-sample map, shape (12,)."""
+        import control
+
+        sysd = control.c2d(control.ss(self.A, self.B, np.eye(12), np.zeros((12, 2))),
+                           period, method="zoh")
+        lam = np.linalg.eigvals(sysd.A + sysd.B @ self.K)
+        with np.errstate(divide="ignore"):
+            return np.log(lam.astype(complex)) / period
+
+
+def linearize_closed_loop(zdm, t: float, X) -> ClosedLoopLinearization:
+    """Linearise plant and control law of :class:`ZeroDynamicsModel` ``zdm`` at (t, X).
+
+    Steps: 1e-7 for coordinates (rad, m), 1e-5 for rates, 1e-6 N m for torques.
+    """
+    ref = zdm.reference(t)
+    arm, plant_arm, ctl = zdm.arm, zdm.plant_arm, zdm.controller
+    F, Fdot = ref.F, ref.Fdot
+
+    def f(Xv, tau):
+        if zdm.model == "plant":
+            qdd = plant_arm.forward_dynamics(Xv[:6], Xv[6:], tau, F)
+        else:
+            qdd = zdm.accelerations_for_torque(Xv, tau, F)
+        return np.concatenate([Xv[6:], qdd])
+
+    def law(Xv):
+        q, qd = np.ascontiguousarray(Xv[:6]), np.ascontiguousarray(Xv[6:])
+        out = arm.raw_dynamics(q, qd)
+        y = np.concatenate([Xv, out[54:56], out[42:54].reshape(2, 6) @ qd, F, Fdot])
+        return ctl.torque(t, y, Fdot)
+
+    X = np.asarray(X, float)
+    tau0 = law(X)
+    steps = np.r_[np.full(6, 1e-7), np.full(6, 1e-5)]
+    A = np.empty((12, 12))
+    K = np.empty((2, 12))
+    for j in range(12):
+        e = np.zeros(12)
+        e[j] = steps[j]
+        A[:, j] = (f(X + e, tau0) - f(X - e, tau0)) / (2 * steps[j])
+        K[:, j] = (law(X + e) - law(X - e)) / (2 * steps[j])
+    B = np.empty((12, 2))
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = 1e-6
+        B[:, j] = (f(X, tau0 + e) - f(X, tau0 - e)) / 2e-6
+    return ClosedLoopLinearization(t, A, B, K)
+
+
+def _match(targets, candidates):
+    """For each target pick the nearest unused candidate; returns (k,) complex."""
+    cand = list(np.asarray(candidates, complex))
+    out = []
+    for p in targets:
+        i = int(np.argmin([abs(c - p) for c in cand]))
+        out.append(cand.pop(i))
+    return np.array(out)
+
+
+@dataclass(frozen=True)
+class SampledPoles:
+    """Zero-dynamics poles of the closed loop at frozen times.
+
+    Attributes
+    ----------
+    times : ndarray, shape (N,), s
+    continuous : ndarray, shape (N, 4), complex
+        Matched poles of the continuous closed loop A + BK.
+    sampled : dict of float -> ndarray, shape (N, 4), complex
+        s = ln(λ)/T of the matched poles of the ZOH loop, per sampling period T.
+    all_continuous : ndarray, shape (N, 12), complex
+    all_sampled : dict of float -> ndarray, shape (N, 12), complex
+    """
+
+    times: np.ndarray
+    continuous: np.ndarray
+    sampled: dict
+    all_continuous: np.ndarray
+    all_sampled: dict
+
+    def max_real_part(self, period: float) -> float:
+        """Largest real part of the matched sampled-data poles for ``period``, 1/s."""
+        return float(self.sampled[period].real.max())
+
+    def to_pandas(self):
+        import pandas as pd
+
+        rows = []
+        for i, t in enumerate(self.times):
+            for k in range(4):
+                rows.append(dict(t=t, index=k, case="continuous", period=0.0,
+                                 real=self.continuous[i, k].real,
+                                 imag=self.continuous[i, k].imag))
+                for T, P in self.sampled.items():
+                    rows.append(dict(t=t, index=k, case="sampled", period=T,
+                                     real=P[i, k].real, imag=P[i, k].imag))
+        return pd.DataFrame(rows)
+
+
+def sampled_zero_dynamics_poles(zdm, lin, frozen, periods, *, indices=None,
+                                progress=None) -> SampledPoles:
+    """Closed-loop zero-dynamics poles, continuous and sampled, at frozen times.
+
+    Parameters
+    ----------
+    zdm : ZeroDynamicsModel
+    lin : LinearizedZeroDynamics
+        Supplies the reference states X*(t).
+    frozen : FrozenPoles
+        The Z2 poles used to identify the zero-dynamics modes.
+    periods : sequence of float, s
+    indices : sequence of int, optional
+        Grid indices to evaluate (default all).
+    """
+    idx = np.arange(len(lin.times)) if indices is None else np.asarray(indices)
+    periods = [float(T) for T in periods]
+    cont, allc = [], []
+    samp = {T: [] for T in periods}
+    alls = {T: [] for T in periods}
+    for n, i in enumerate(idx):
+        cl = linearize_closed_loop(zdm, lin.times[i], lin.states[i])
+        pc = cl.continuous_poles
+        allc.append(pc)
+        cont.append(_match(frozen.poles[i], pc))
+        for T in periods:
+            ps = cl.sampled_poles(T)
+            alls[T].append(ps)
+            samp[T].append(_match(frozen.poles[i], ps))
+        if progress is not None:
+            progress((n + 1) / len(idx))
+    return SampledPoles(lin.times[idx], np.array(cont), {T: np.array(v) for T, v in samp.items()},
+                        np.array(allc), {T: np.array(v) for T, v in alls.items()})

@@ -1,0 +1,192 @@
+"""The zero-dynamics stability study of one configuration, and its verdict.
+
+:func:`zero_dynamics_study` runs, for a parameter set: the linearisation of eq (34)
+along the task, the frozen-time poles of Z2 (python-control), the transition-matrix
+growth and its finite-time Lyapunov exponent, and the zero-dynamics poles of the
+sampled-data closed loop for the chosen sampling periods.
+
+Verdict rule
+------------
+With the task duration T_task and the growth threshold ε = 1/(10 T_task) (a mode
+slower than ε needs more than ten task durations to grow by a factor e; 0.025 /s for
+the paper's 4 s task):
+
+* ``unstable`` if the FTLE > ε or the largest frozen-time real part > ε;
+* ``stable`` if the FTLE < −ε and the largest frozen-time real part < −ε;
+* ``marginal`` otherwise.
+
+``verdict`` applies the rule to the continuous-time zero dynamics of eq (34);
+``sampled_verdict`` applies the same threshold to the largest real part of the
+sampled-data zero-dynamics poles at the chosen sampling period.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from zerodyn.analysis.ltv import TransitionGrowth, transition_growth
+from zerodyn.analysis.poles import FrozenPoles, frozen_poles
+from zerodyn.analysis.sampled import SampledPoles, sampled_zero_dynamics_poles, servo_poles
+from zerodyn.analysis.zero_dynamics import LinearizedZeroDynamics, ZeroDynamicsModel
+from zerodyn.control.flexible import FlexibleHybridController
+from zerodyn.model import ArmModel
+from zerodyn.params import Params
+from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
+
+__all__ = ["ZeroDynamicsStudy", "zero_dynamics_study", "verdict", "growth_threshold",
+           "DAMPING_PLACES"]
+
+DAMPING_PLACES = ("plant", "both")
+
+
+def growth_threshold(t_task: float) -> float:
+    """ε = 1/(10 T_task), 1/s."""
+    return 1.0 / (10.0 * t_task)
+
+
+def verdict(max_real: float, ftle: float | None, eps: float) -> str:
+    """Apply the documented rule (see module docstring)."""
+    worst = max_real if ftle is None else max(max_real, ftle)
+    if worst > eps:
+        return "unstable"
+    if worst < -eps:
+        return "stable"
+    return "marginal"
+
+
+@dataclass(frozen=True)
+class ZeroDynamicsStudy:
+    """Results of :func:`zero_dynamics_study` for one configuration."""
+
+    params: Params
+    damping_in: str
+    linearization: LinearizedZeroDynamics
+    frozen: FrozenPoles
+    growth: TransitionGrowth
+    sampled: SampledPoles
+    sampling_period: float
+    wall_time: float
+    servo: dict = field(default_factory=dict)
+
+    @property
+    def threshold(self) -> float:
+        return growth_threshold(self.params.t_end)
+
+    @property
+    def verdict(self) -> str:
+        return verdict(self.frozen.max_real_part, self.growth.ftle, self.threshold)
+
+    @property
+    def sampled_max_real_part(self) -> float:
+        return self.sampled.max_real_part(self.sampling_period)
+
+    @property
+    def sampled_verdict(self) -> str:
+        return verdict(self.sampled_max_real_part, None, self.threshold)
+
+    def to_dict(self) -> dict:
+        """The JSON contract of ``zerodyn poles --json`` (see the CLI docs)."""
+        fp = self.frozen
+        ranges = fp.frequency_range()
+        return {
+            "times_s": fp.times.tolist(),
+            "poles_real": fp.poles.real.tolist(),
+            "poles_imag": fp.poles.imag.tolist(),
+            "max_real_part": fp.max_real_part,
+            "frequencies_rad_s_at_t0": fp.frequencies_at_t0.tolist(),
+            "frequency_ranges_rad_s": ranges.tolist(),
+            "ftle_per_s": self.growth.ftle,
+            "transition_max_norm": self.growth.max_norm,
+            "sampling_period_s": self.sampling_period,
+            "sampled_max_real_part": self.sampled_max_real_part,
+            "sampled_times_s": self.sampled.times.tolist(),
+            "sampled_poles": {f"{T:g}": {"real": P.real.tolist(), "imag": P.imag.tolist()}
+                              for T, P in self.sampled.sampled.items()},
+            "sampled_max_real_part_by_period": {f"{T:g}": float(P.real.max())
+                                                for T, P in self.sampled.sampled.items()},
+            "continuous_closed_loop_max_real_part": float(self.sampled.continuous.real.max()),
+            "transform_min_singular_value": float(
+                self.linearization.transform_min_singular_value.min()),
+            "growth_threshold_per_s": self.threshold,
+            "verdict": self.verdict,
+            "sampled_verdict": self.sampled_verdict,
+            "damping_ratio": self.params.damping_ratio,
+            "damping_in": self.damping_in,
+            "stiffness_model": self.params.stiffness_model,
+            "servo_poles": {k: {"real": v.real.tolist(), "imag": v.imag.tolist()}
+                            for k, v in self.servo.items()},
+            "wall_time_s": self.wall_time,
+        }
+
+
+def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plant",
+                        points: int = 201, sampling_period: float | None = None,
+                        periods=(5e-4, 1e-3, 2e-3), sampled_points: int = 21,
+                        position=None, force=None, constraint=None,
+                        blocks=("Z2",), progress=None) -> ZeroDynamicsStudy:
+    """Run the zero-dynamics study for one configuration.
+
+    Parameters
+    ----------
+    params : Params, optional
+        Default: the paper's. ``params.damping_ratio`` sets the structural damping.
+    damping_in : {'plant', 'both'}
+        Damping in the plant only, or also in the controller's model.
+    points : int
+        Grid points over [0, t_end] for the frozen poles and the transition matrix.
+    sampling_period : float, optional
+        The period whose sampled-data poles give ``sampled_max_real_part``
+        (default ``params.sampling_period``); it is added to ``periods``.
+    periods : sequence of float
+        Sampling periods for the sampled-data poles.
+    sampled_points : int
+        Frozen times (evenly spread over the grid) for the sampled-data poles.
+    position, force, constraint : optional
+        Task (default: eqs 31, 32 and the plane y = surface_y).
+    blocks : tuple of str
+        Which of Z1, Z2, Z3 of eq (34) to compute (Z2 always; Z1 and Z3 are needed
+        only to drive the linearised zero dynamics with tracking errors).
+    progress : callable, optional
+        ``progress(fraction)``.
+    """
+    start = time.perf_counter()
+    params = params or Params()
+    if damping_in not in DAMPING_PLACES:
+        raise ValueError(f"damping_in = {damping_in!r} is not one of "
+                         f"{', '.join(DAMPING_PLACES)}")
+    if int(points) < 2:
+        raise ValueError(f"points = {points!r} must be at least 2")
+    if int(sampled_points) < 1:
+        raise ValueError(f"sampled_points = {sampled_points!r} must be at least 1")
+    T = float(params.sampling_period if sampling_period is None else sampling_period)
+    if not T > 0:
+        raise ValueError(f"sampling_period = {sampling_period!r} must be positive")
+    periods = sorted(set(float(p) for p in periods) | {T})
+    say = progress or (lambda f: None)
+    arm = ArmModel(params)
+    ctl = FlexibleHybridController(
+        arm, position or paper_position_trajectory(), force or paper_force_trajectory(),
+        constraint,
+        damping_matrix=arm.damping_matrix if damping_in == "both" and params.damping_ratio > 0
+        else None)
+    zdm = ZeroDynamicsModel(ctl)
+    times = np.linspace(0.0, params.t_end, int(points))
+    lin = zdm.along_task(times, blocks=tuple(sorted(set(blocks) | {"Z2"})),
+                         progress=lambda f: say(0.8 * f))
+    fp = frozen_poles(lin, label=_label(params, damping_in))
+    growth = transition_growth(lin.times, lin.Z2)
+    idx = np.unique(np.linspace(0, len(times) - 1, int(sampled_points)).round().astype(int))
+    sp = sampled_zero_dynamics_poles(zdm, lin, fp, periods, indices=idx,
+                                     progress=lambda f: say(0.8 + 0.2 * f))
+    return ZeroDynamicsStudy(params, damping_in, lin, fp, growth, sp, T,
+                             time.perf_counter() - start, servo_poles(params))
+
+
+def _label(params, damping_in):
+    if params.damping_ratio == 0:
+        return "no damping"
+    where = "plant" if damping_in == "plant" else "plant and controller"
+    return f"ζ = {params.damping_ratio:g} in {where}"
