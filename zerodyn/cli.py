@@ -163,6 +163,51 @@ def _cmd_poles(args) -> int:
     return 0
 
 
+def _cmd_simulate(args) -> int:
+    from zerodyn.task import simulate_task
+
+    params = load_params(args.config)
+    changes = {}
+    if args.damping is not None:
+        changes["damping_ratio"] = args.damping
+    if args.sampling_period is not None:
+        changes["sampling_period"] = args.sampling_period
+    if args.t_end is not None:
+        changes["t_end"] = args.t_end
+    params = params.replace(**changes)
+    bar = _Bar(f"simulate ({args.controller})")
+    try:
+        result = simulate_task(params, controller=args.controller,
+                               force_rate=args.force_rate, damping_in=args.damping_in,
+                               progress=bar)
+    finally:
+        bar.close()
+    data = result.summary()
+    if args.csv:
+        result.to_pandas().to_csv(args.csv, index=False)
+        data["csv"] = args.csv
+    if args.plot:
+        from zerodyn.reporting.figures import save_tracking_figure
+
+        save_tracking_figure(result, args.plot)
+        data["plot"] = args.plot
+
+    def table(d):
+        print(f"zerodyn simulate: {d['controller']} controller, T = "
+              f"{d['sampling_period_s'] * 1e3:g} ms, force rate {d['force_rate']}")
+        print(f"  completed           : {d['completed']} (stopped at {d['t_end_s']:.4f} s)")
+        if d["diverged_reason"]:
+            print(f"  reason              : {d['diverged_reason']}")
+        print(f"  max |position error|: {d['max_position_error_m']:.4e} m "
+              f"(rms {d['rms_position_error_m']:.4e})")
+        print(f"  max |force error|   : {d['max_force_error_n']:.4e} N "
+              f"(rms {d['rms_force_error_n']:.4e})")
+        print(f"  wall time           : {d['wall_time_s']:.2f} s")
+
+    _emit(data, args.json, table)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``zerodyn`` command."""
     parser = argparse.ArgumentParser(
@@ -201,6 +246,30 @@ def build_parser() -> argparse.ArgumentParser:
                    "against time")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_poles)
+
+    p = sub.add_parser("simulate", help="run the task with the nonlinear arm and a "
+                       "sampled controller (Fig. 7-10)",
+                       description="Simulate the paper's task: the full nonlinear arm "
+                       "against the spring-damper environment, the controller sampled "
+                       "every T with a zero-order hold.")
+    p.add_argument("--controller", choices=("flexible", "rigid"), default="flexible",
+                   help="the paper's controller or the rigid-manipulator comparison")
+    _add_config(p)
+    p.add_argument("--damping", type=_ratio, default=None, metavar="RATIO",
+                   help="modal damping ratio of the elastic modes in the plant")
+    p.add_argument("--damping-in", choices=("plant", "both"), default="plant",
+                   help="also put the damping in the flexible controller's model")
+    p.add_argument("--force-rate", choices=("ideal", "difference", "filtered"),
+                   default="ideal", help="how the flexible controller obtains dF/dt "
+                   "(default: ideal sensor)")
+    p.add_argument("--sampling-period", type=_positive, default=None, metavar="S",
+                   help="controller sampling period (default: the config's 2 ms)")
+    p.add_argument("--t-end", type=_positive, default=None, metavar="S",
+                   help="duration (default: the task's 4 s)")
+    p.add_argument("--plot", metavar="FILE.png", help="write the error plot")
+    p.add_argument("--csv", metavar="FILE", help="write the time series")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_simulate)
     return parser
 
 

@@ -25,13 +25,15 @@ controller by name.
 Direct feedthrough and the algebraic loop
 -----------------------------------------
 Ḟ (``Fdot_x``, ``Fdot_y``) is the exact rate of the contact force. In contact it
-depends on the acceleration, hence on the torque applied at the same instant: the
-plant has direct feedthrough from τ to Ḟ (and only there). A controller using the
-``ideal`` force-rate sensor reads Ḟ and outputs τ, so plant and controller form an
-algebraic loop. python-control does not solve algebraic loops: the interconnected
-system propagates signals by fixed-point sweeps (as many as there are subsystems
-plus one) and stops when the inputs no longer change exactly, otherwise raising
-``RuntimeError('algebraic loop detected')`` at the first evaluation.
+depends on the tip acceleration, hence on the torque applied at the same instant:
+the plant has direct feedthrough from τ to Ḟ, and only there. (The dependence
+passes through J M⁻¹ D, which vanishes at zero deflection but not at a deflected
+state.) A controller using the ``ideal`` force-rate sensor reads Ḟ and outputs τ, so
+plant and controller form an algebraic loop. python-control does not solve
+algebraic loops: an interconnected system propagates its internal signals by
+fixed-point sweeps (as many as there are subsystems plus one) and accepts them only
+when a sweep leaves every input exactly unchanged; otherwise it raises
+``RuntimeError('algebraic loop detected')`` at the first evaluation in contact.
 
 :func:`closed_loop_iosys` therefore breaks the loop inside the controller: its
 continuous-time law is given the plant's contact model (:func:`controller_iosys`
@@ -124,8 +126,11 @@ def plant_iosys(plant: ArmPlant, *, outputs: str = "measurement",
     -----
     With ``outputs='measurement'`` the outputs ``Fdot_x, Fdot_y`` depend on the input
     (direct feedthrough: in contact Ḟ depends on the acceleration the present τ
-    produces), so a linearisation has a nonzero D matrix in those two rows only. All
-    other outputs, and every output of ``'tip'``, depend on the state alone.
+    produces), so a linearisation in contact at a deflected state has a nonzero D
+    matrix in those two rows only. All other outputs, and every output of ``'tip'``,
+    depend on the state alone. Connecting the Ḟ outputs back to a controller that
+    reads them forms an algebraic loop that python-control refuses (module
+    docstring; :func:`closed_loop_iosys` avoids it).
 
     Raises
     ------
@@ -178,13 +183,19 @@ def _provisional(u) -> bool:
 
 
 def _loop_solver(controller, plant: ArmPlant):
-    """τ(t, u) solving τ = τ*(y(Ḟ), Ḟ), Ḟ = Ḟ_plant(X, τ) for the ideal Ḟ sensor."""
+    """τ(t, u) solving τ = τ*(y(Ḟ), Ḟ), Ḟ = Ḟ_plant(X, τ) for the ideal Ḟ sensor.
+
+    Both maps are affine, Ḟ = Ḟ0 + G τ and τ = τ0 + B (Ḟ − Ḟ0), so three plant
+    measurements and three evaluations of the law give G and B exactly (up to
+    rounding) and τ = (I − B G)⁻¹ τ0 solves the loop without iteration.
+    """
     eye = np.eye(2)
 
     def solve(t, u):
         X = u[:12]
         Fdot0 = plant.measure(t, X, np.zeros(2))[_FDOT:]
-        G = np.column_stack([plant.measure(t, X, eye[j])[_FDOT:] - Fdot0 for j in range(2)])
+        G = np.column_stack([plant.measure(t, X, eye[j])[_FDOT:] - Fdot0
+                             for j in range(2)])
         tau0 = controller.torque(t, _measurement_vector(u, Fdot0), Fdot0)
         if not np.any(G):
             # off the contact (or at zero force) Ḟ does not depend on τ
@@ -198,7 +209,8 @@ def _loop_solver(controller, plant: ArmPlant):
     return solve
 
 
-def controller_iosys(controller, *, dt: float | None = None, plant: ArmPlant | None = None,
+def controller_iosys(controller, *, dt: float | None = None,
+                     plant: ArmPlant | None = None,
                      name: str = "controller") -> control.NonlinearIOSystem:
     """A zerodyn controller as a :class:`control.NonlinearIOSystem`.
 
@@ -292,7 +304,7 @@ def controller_iosys(controller, *, dt: float | None = None, plant: ArmPlant | N
         key = (t, u.tobytes())
         if cache.get("key") != key:
             cache["key"], cache["tau"] = key, np.asarray(law(t, u), dtype=float)
-        return cache["tau"]
+        return cache["tau"].copy()
 
     return control.nlsys(None, outfcn, inputs=list(inputs), outputs=list(INPUT_SIGNALS),
                          dt=0, name=name)
@@ -370,6 +382,7 @@ def closed_loop_iosys(plant: ArmPlant, controller, *,
     ValueError
         For the ``difference`` estimator (see :func:`controller_iosys`).
     """
+    _check_controller(controller)
     arm = plant_iosys(plant, outputs="measurement", name="arm")
     ideal = controller.force_rate.method == "ideal"
     ctrl = controller_iosys(controller, plant=plant if ideal else None, name="controller")

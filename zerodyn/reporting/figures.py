@@ -1,0 +1,189 @@
+"""Figures: the only module of zerodyn that imports matplotlib.
+
+Every ``plot_*`` function takes an optional ``ax`` (or ``axes``) and returns what it
+drew on; ``save_*`` functions build a whole figure and write it to a file.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["plot_tracking_errors", "plot_pole_map", "plot_poles_vs_time",
+           "plot_transition_growth", "save_pole_figure", "save_tracking_figure",
+           "save_figure", "plot_sweep"]
+
+
+def save_figure(fig, path) -> str:
+    """Write ``fig`` to ``path`` (PNG, 120 dpi) and close it; returns the path."""
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return str(path)
+
+
+def plot_tracking_errors(result, axes=None):
+    """Position error along the surface and force error against time (Fig. 7–10).
+
+    Parameters
+    ----------
+    result : zerodyn.task.TaskResult
+    axes : sequence of two Axes, optional
+    """
+    if axes is None:
+        _, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    name = {"flexible": "proposed (flexible) controller",
+            "rigid": "rigid-manipulator controller"}.get(result.controller, result.controller)
+    axes[0].plot(result.time, result.position_error * 1e3, lw=0.9)
+    axes[0].set_ylabel("position error e_P [mm]")
+    axes[0].set_title(f"{name}: tracking errors"
+                      + ("" if result.completed else f" (stopped at {result.t_end:.3f} s)"))
+    axes[1].plot(result.time, result.force_error, lw=0.9, color="tab:red")
+    axes[1].set_ylabel("force error e_F [N]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    return axes
+
+
+def save_tracking_figure(result, path) -> str:
+    """Figure of :func:`plot_tracking_errors` written to ``path``."""
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    plot_tracking_errors(result, axes=axes)
+    return save_figure(fig, path)
+
+
+def plot_pole_map(frozen, ax=None, *, sampled=None, marker_size=6, colorbar=True):
+    """Paths of the frozen-time poles in the complex plane, coloured by time (Fig. 6).
+
+    Parameters
+    ----------
+    frozen : FrozenPoles or sequence of FrozenPoles
+    sampled : SampledPoles, optional
+        Adds the sampled-data poles (one marker per period) and the continuous
+        closed-loop poles.
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 5))
+    cases = frozen if isinstance(frozen, (list, tuple)) else [frozen]
+    markers = ["o", "s", "^", "D"]
+    sc = None
+    for k, fp in enumerate(cases):
+        tt = np.repeat(fp.times, fp.poles.shape[1])
+        sc = ax.scatter(fp.poles.real.ravel(), fp.poles.imag.ravel(), c=tt, cmap="viridis",
+                        s=marker_size, marker=markers[k % 4], label=fp.label or None)
+    if sampled is not None:
+        for j, (T, P) in enumerate(sorted(sampled.sampled.items())):
+            ax.scatter(P.real.ravel(), P.imag.ravel(), s=14, facecolors="none",
+                       edgecolors=f"C{j + 1}", marker="o",
+                       label=f"sampled-data, T = {T * 1e3:g} ms")
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.set_xlabel("real part [1/s]")
+    ax.set_ylabel("imaginary part [rad/s]")
+    ax.grid(True, alpha=0.3)
+    if sc is not None and colorbar:
+        ax.figure.colorbar(sc, ax=ax, label="time along the task [s]")
+    ax.legend(loc="center left", fontsize=7)
+    return ax
+
+
+def plot_poles_vs_time(frozen, axes=None, *, sampled=None):
+    """Pole frequencies |Im p| and real parts against time.
+
+    Parameters
+    ----------
+    frozen : FrozenPoles or sequence of FrozenPoles
+    axes : two Axes, optional
+    sampled : SampledPoles, optional
+    """
+    if axes is None:
+        _, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    cases = frozen if isinstance(frozen, (list, tuple)) else [frozen]
+    for k, fp in enumerate(cases):
+        upper = fp.poles[:, fp.poles.shape[1] // 2:]
+        for j in range(upper.shape[1]):
+            lab = fp.label if j == 0 else None
+            axes[0].plot(fp.times, np.abs(upper[:, j].imag), color=f"C{k}", lw=1, label=lab)
+            axes[1].plot(fp.times, upper[:, j].real, color=f"C{k}", lw=1, label=lab)
+    if sampled is not None:
+        for j, (T, P) in enumerate(sorted(sampled.sampled.items())):
+            up = P[:, 2:]
+            axes[1].plot(sampled.times, up.real, ls="none", marker="o", ms=3,
+                         color=f"C{len(cases) + j}")
+            axes[1].plot([], [], ls="none", marker="o", ms=3, color=f"C{len(cases) + j}",
+                         label=f"sampled-data, T = {T * 1e3:g} ms")
+    axes[0].set_ylabel("frequency |Im p| [rad/s]")
+    axes[1].set_ylabel("real part [1/s]")
+    axes[1].set_xlabel("time [s]")
+    axes[1].axhline(0.0, color="k", lw=0.6)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[1].legend(fontsize=7)
+    return axes
+
+
+def plot_transition_growth(growths, ax=None, *, labels=None):
+    """‖Φ(t, 0)‖ in modal coordinates against time for one or several cases."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 3))
+    growths = growths if isinstance(growths, (list, tuple)) else [growths]
+    for k, g in enumerate(growths):
+        lab = labels[k] if labels else None
+        ax.semilogy(g.times, g.norms, label=lab)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("‖Φ(t, 0)‖ (modal norm)")
+    ax.grid(True, which="both", alpha=0.3)
+    if labels:
+        ax.legend(fontsize=7)
+    return ax
+
+
+def save_pole_figure(study, path, *, tracking=None) -> str:
+    """Pole map, poles against time and transition growth of a zero-dynamics study.
+
+    Parameters
+    ----------
+    study : ZeroDynamicsStudy
+    path : str or Path
+    tracking : TaskResult, optional
+        Adds the tracking error of the same run beneath (as Fig. 6 next to Fig. 7).
+    """
+    rows = 4 if tracking is not None else 3
+    fig = plt.figure(figsize=(12, 3.2 * rows))
+    grid = fig.add_gridspec(rows, 2)
+    plot_pole_map(study.frozen, fig.add_subplot(grid[:2, 0]), sampled=study.sampled)
+    ax1 = fig.add_subplot(grid[0, 1])
+    ax2 = fig.add_subplot(grid[1, 1], sharex=ax1)
+    plot_poles_vs_time(study.frozen, axes=(ax1, ax2), sampled=study.sampled)
+    plot_transition_growth(study.growth, fig.add_subplot(grid[2, :]),
+                           labels=[f"FTLE = {study.growth.ftle:+.3g} 1/s"])
+    if tracking is not None:
+        ax = fig.add_subplot(grid[3, :])
+        ax.plot(tracking.time, tracking.position_error * 1e3, lw=0.8)
+        ax.set_ylabel("e_P [mm]")
+        ax.set_xlabel("time [s]")
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"Zero dynamics: {study.frozen.label}; verdict {study.verdict} "
+                 f"(sampled at {study.sampling_period * 1e3:g} ms: {study.sampled_verdict})")
+    return save_figure(fig, path)
+
+
+def plot_sweep(table, x, y, ax=None, *, hue=None, logx=False, label=None):
+    """Line plot of column ``y`` against parameter ``x`` of a sweep table."""
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4))
+    groups = [(None, table)] if hue is None else list(table.groupby(hue))
+    for key, g in groups:
+        g = g.sort_values(x)
+        ax.plot(g[x], g[y], marker="o", ms=3,
+                label=label if key is None else f"{hue} = {key:g}")
+    if logx:
+        ax.set_xscale("log")
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    ax.grid(True, alpha=0.3)
+    if hue is not None or label:
+        ax.legend(fontsize=7)
+    return ax

@@ -1,0 +1,236 @@
+"""The paper's task, end to end: the arm, its environment, a controller, the run.
+
+:func:`simulate_task` builds the plant (the full nonlinear arm of eq 7 against the
+spring–damper environment), the chosen controller and the desired trajectories
+(eqs 31, 32 by default), runs the sampled-data loop of :mod:`zerodyn.simulation` and
+returns a :class:`TaskResult` with the tracking errors of Fig. 7–10:
+
+* position error along the surface e_P = y_Pd − s(r2),
+* force error along the normal e_F = f_Fd − f_F, f_F = (E⁻ᵀ F)₂ (the generalised
+  normal force of eq 19; for the default plane f_F = −F_y, the push into the
+  environment).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from zerodyn.control.flexible import FlexibleHybridController
+from zerodyn.control.force_rate import FORCE_RATE_METHODS, ForceRateEstimator
+from zerodyn.control.rigid import RigidHybridController
+from zerodyn.model import ArmModel
+from zerodyn.params import Params
+from zerodyn.plant import ArmPlant
+from zerodyn.simulation import simulate_sampled
+from zerodyn.trajectories import (Constraint, inv_T_derivatives, paper_force_trajectory,
+                                  paper_position_trajectory)
+
+__all__ = ["TaskResult", "simulate_task", "CONTROLLERS"]
+
+CONTROLLERS = ("flexible", "rigid")
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """Time series of one run of the task, sampled every T (one row per sample).
+
+    Attributes
+    ----------
+    controller : str
+    params : Params
+    time : ndarray, shape (N,), s
+    states : ndarray, shape (N, 12)
+        [x, ẋ] of the arm.
+    torques : ndarray, shape (N, 2), N m
+        τ computed at each sample and held to the next.
+    tip : ndarray, shape (N, 2), m
+    tip_velocity : ndarray, shape (N, 2), m/s
+    force : ndarray, shape (N, 2), N
+        Force of the end effector on the environment.
+    position, position_desired, position_error : ndarray, shape (N,), m
+        s(r2), y_Pd and e_P.
+    normal_force, force_desired, force_error : ndarray, shape (N,), N
+        f_F, f_Fd and e_F.
+    completed : bool
+    message : str or None
+        Why the run stopped early.
+    wall_time : float, s
+    force_rate : str
+        How the controller obtained Ḟ.
+    """
+
+    controller: str
+    params: Params
+    time: np.ndarray
+    states: np.ndarray
+    torques: np.ndarray
+    tip: np.ndarray
+    tip_velocity: np.ndarray
+    force: np.ndarray
+    position: np.ndarray
+    position_desired: np.ndarray
+    position_error: np.ndarray
+    normal_force: np.ndarray
+    force_desired: np.ndarray
+    force_error: np.ndarray
+    completed: bool
+    message: str | None
+    wall_time: float
+    force_rate: str = "ideal"
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last sample, s."""
+        return float(self.time[-1])
+
+    def summary(self) -> dict:
+        """The numbers of ``zerodyn simulate --json``."""
+        eP, eF = self.position_error, self.force_error
+
+        def fin(v):
+            return float(v) if math.isfinite(v) else None
+
+        return {
+            "controller": self.controller,
+            "force_rate": self.force_rate,
+            "sampling_period_s": self.params.sampling_period,
+            "stiffness_model": self.params.stiffness_model,
+            "elbow": self.params.elbow,
+            "damping_ratio": self.params.damping_ratio,
+            "max_position_error_m": fin(np.max(np.abs(eP))),
+            "max_force_error_n": fin(np.max(np.abs(eF))),
+            "rms_position_error_m": fin(np.sqrt(np.mean(eP ** 2))),
+            "rms_force_error_n": fin(np.sqrt(np.mean(eF ** 2))),
+            "max_deflection_m": fin(np.max(np.abs(self.states[:, 2:4]))),
+            "max_torque_nm": fin(np.max(np.abs(self.torques))),
+            "completed": self.completed,
+            "t_end_s": self.t_end,
+            "diverged_reason": self.message,
+            "wall_time_s": self.wall_time,
+        }
+
+    def to_pandas(self):
+        """One row per sample, SI units, column names with units."""
+        import pandas as pd
+
+        from zerodyn.model import STATE_NAMES
+
+        data = {"t_s": self.time}
+        for i, n in enumerate(STATE_NAMES):
+            data[n] = self.states[:, i]
+        for i, n in enumerate(STATE_NAMES):
+            data[n + "_dot"] = self.states[:, 6 + i]
+        data.update({
+            "tau1_nm": self.torques[:, 0], "tau2_nm": self.torques[:, 1],
+            "tip_x_m": self.tip[:, 0], "tip_y_m": self.tip[:, 1],
+            "F_x_n": self.force[:, 0], "F_y_n": self.force[:, 1],
+            "position_m": self.position, "position_desired_m": self.position_desired,
+            "position_error_m": self.position_error,
+            "normal_force_n": self.normal_force, "force_desired_n": self.force_desired,
+            "force_error_n": self.force_error})
+        return pd.DataFrame(data)
+
+    def plot(self, axes=None):
+        """Position and force errors against time (Fig. 7–10); returns the axes."""
+        from zerodyn.reporting.figures import plot_tracking_errors
+
+        return plot_tracking_errors(self, axes=axes)
+
+
+def _arm_guard(arm: ArmModel):
+    limit = 0.5 * min(arm.params.l1, arm.params.l2)
+
+    def guard(t, X):
+        big = np.max(np.abs(X[2:4]))
+        if big > limit:
+            return f"an elastic deflection reached {big:.3g} m (> half a link length)"
+        if np.max(np.abs(X[4:6])) > 1.0:
+            return "an elastic rotation exceeded 1 rad"
+        return None
+
+    return guard
+
+
+def simulate_task(params: Params | None = None, *, controller: str = "flexible",
+                  force_rate: str = "ideal", force_rate_cutoff: float | None = None,
+                  t_end: float | None = None, position=None, force=None,
+                  constraint: Constraint | None = None, rigid_gains=None,
+                  damping_in: str = "plant", method: str = "DOP853",
+                  progress=None) -> TaskResult:
+    """Run the task with the full nonlinear plant and a sampled controller.
+
+    Parameters
+    ----------
+    params : Params, optional
+    controller : {'flexible', 'rigid'}
+        The paper's controller (eqs 8–24) or the rigid comparison (ref [2]).
+    force_rate : {'ideal', 'difference', 'filtered'}
+        How the flexible controller obtains Ḟ (see :mod:`zerodyn.control.force_rate`).
+    force_rate_cutoff : float, optional
+        Cutoff of the ``filtered`` estimator, rad/s.
+    t_end : float, optional
+        Duration (default ``params.t_end``).
+    position, force : Trajectory, optional
+        Desired y_Pd(t) and f_Fd(t) (default eqs 31, 32).
+    constraint : Constraint, optional
+        Default: the plane y = ``params.surface_y``.
+    rigid_gains : RigidGains, optional
+    damping_in : {'plant', 'both'}
+        Whether the flexible controller's model includes the structural damping.
+    method : str
+        Integrator (see :mod:`zerodyn.simulation`).
+    progress : callable, optional
+        ``progress(fraction)``.
+
+    Returns
+    -------
+    TaskResult
+        Also when the run diverged: the data up to that point, ``completed=False``
+        and the reason.
+    """
+    params = params or Params()
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller = {controller!r} is not one of {', '.join(CONTROLLERS)}")
+    if force_rate not in FORCE_RATE_METHODS:
+        raise ValueError(f"force_rate = {force_rate!r} is not one of "
+                         f"{', '.join(FORCE_RATE_METHODS)}")
+    if damping_in not in ("plant", "both"):
+        raise ValueError(f"damping_in = {damping_in!r} is not one of plant, both")
+    t_end = params.t_end if t_end is None else float(t_end)
+    if not (t_end > 0 and math.isfinite(t_end)):
+        raise ValueError(f"t_end = {t_end!r} must be positive")
+    position = position or paper_position_trajectory()
+    force = force or paper_force_trajectory()
+    arm = ArmModel(params)
+    constraint = constraint or Constraint.plane_y(params.surface_y)
+    plant = ArmPlant(arm, constraint)
+    T = params.sampling_period
+    if controller == "flexible":
+        estimator = (ForceRateEstimator(force_rate, T) if force_rate_cutoff is None
+                     else ForceRateEstimator(force_rate, T, force_rate_cutoff))
+        ctl = FlexibleHybridController(
+            arm, position, force, constraint, force_rate=estimator,
+            damping_matrix=arm.damping_matrix if damping_in == "both" else None)
+    else:
+        ctl = RigidHybridController(arm, position, force, constraint, gains=rigid_gains)
+    run = simulate_sampled(plant, ctl, t_end=t_end, period=T, method=method,
+                           guard=_arm_guard(arm), progress=progress)
+    y = run.measurements
+    tip, tipv, F = y[:, 12:14], y[:, 14:16], y[:, 16:18]
+    s = np.array([constraint.s(r) for r in tip])
+    fF = np.empty(len(tip))
+    for i, r in enumerate(tip):
+        E = constraint.E(r)
+        fF[i] = (inv_T_derivatives(E, np.zeros((2, 2)), np.zeros((2, 2))).E_inv_T @ F[i])[1]
+    yd = position.evaluate(run.time, 0)[0]
+    fd = force.evaluate(run.time, 0)[0]
+    return TaskResult(controller=controller, params=params, time=run.time,
+                      states=run.states, torques=run.inputs, tip=tip, tip_velocity=tipv,
+                      force=F, position=s, position_desired=yd, position_error=yd - s,
+                      normal_force=fF, force_desired=fd, force_error=fd - fF,
+                      completed=run.completed, message=run.message,
+                      wall_time=run.wall_time,
+                      force_rate=force_rate if controller == "flexible" else "none")
