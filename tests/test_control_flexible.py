@@ -492,8 +492,8 @@ def test_trajectory_with_too_few_derivatives_is_refused(arm):
     with pytest.raises(ValueError, match=r"position trajectory 'ramp' supplies 0 derivatives"
                                          r".*needs 4"):
         FlexibleHybridController(arm, ramp, paper_force_trajectory())
-    # eq (31)'s polynomial without its last vanishing derivative: a held 7th-degree
-    # smoothstep has derivatives 1..3 zero at both ends, so order 3
+    # one short: a held 7th-degree smoothstep has derivatives 1..3 zero at both ends
+    # (eq 31's 9th-degree one has 1..4), so order 3
     smooth3 = PolynomialTrajectory((0, 0, 0, 0, 35, -84, 70, -20), t_end=4.0, name="smooth3")
     assert smooth3.order == 3
     with pytest.raises(ValueError, match=r"'smooth3' supplies 3 derivatives.*needs 4"):
@@ -596,12 +596,6 @@ def test_condition_number_in_error_is_the_2norm_condition_number(arm):
     assert abs(_singular_message_ok(info.value, 0.75) / c_ref - 1) < 1e-3   # printed to 4 digits
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "flexible._condition_2x2 forms σ_min² as (‖A‖_F² - root)/2, which cancels "
-    "catastrophically: its relative error grows like eps·cond², so near the default "
-    "limit 1e8 the reported condition number is off by O(1) or reported as inf "
-    "(true 2.58e8 at θ2 = 1e-9 is reported as inf; true 8.16e7 at θ2 = 3.2e-9 as 6.86e7). "
-    "cond = (‖A‖_F² + root)/(2|det A|) is stable."))
 @pytest.mark.parametrize("th2", [1e-9, 3.1623e-9])
 def test_condition_number_is_accurate_near_the_limit(arm, th2):
     x = np.r_[0.3, th2, np.zeros(4)]
@@ -616,3 +610,22 @@ def test_condition_number_is_accurate_near_the_limit(arm, th2):
     # SVD condition number is accurate to ~eps·cond ≈ 1e-8 here; FD in J̃_P adds ≲1e-3
     # near rank loss (its absolute error ~1e-10 against σ_min ~1e-8 σ_max): 1e-2.
     assert abs(info.value.condition / c_ref - 1) < 1e-2, (info.value.condition, c_ref)
+
+
+def test_states_above_the_limit_are_refused(arm, paper_controller):
+    # a grid across the band where the closed form goes wrong; every state whose SVD
+    # condition number exceeds the limit by 20 % must be refused
+    xd = np.r_[0.2, -0.1, np.zeros(4)]
+    accepted = []
+    for th2 in np.geomspace(1.0e-9, 2.8e-9, 40):
+        x = np.r_[0.3, th2, np.zeros(4)]
+        c_ref = np.linalg.cond(Reference(arm, x, xd, np.zeros(2), np.zeros(2)).decoupling)
+        if c_ref < 1.2 * paper_controller.max_condition:
+            continue
+        try:
+            paper_controller.torque(0.5, measurement(arm, x, xd, np.zeros(2), np.zeros(2)),
+                                    np.zeros(2))
+        except SingularConfigurationError:
+            continue
+        accepted.append((th2, c_ref))
+    assert not accepted, accepted

@@ -1,8 +1,9 @@
 """Independent checks of :class:`zerodyn.plant.ArmPlant`: the contact model and eq (7).
 
 References are written here: the tip position from eqs (1)-(3) directly, its velocity
-by a 5-point central difference along ẋ, and the contact law of the module docstring
-(the environment can only push, ERRATA "Contact")::
+by differentiating them by hand (checked against a 5-point difference), and the
+contact law of the module docstring (the environment can only push, ERRATA
+"Contact")::
 
     f_n = max(0, k p + c ṗ) while p > 0, else 0;   F = f_n ∇p / |∇p|
 
@@ -47,9 +48,18 @@ def tip(params, x):
     return params.l1 * b1 + d1 * a1 + params.l2 * b2 + d2 * a2
 
 
-def tip_velocity(params, x, xd, h=1e-5):
-    """ṙ2 = d/ds r2(x + ẋ s) by a 5-point difference (error ≲ 1e-11 m/s here)."""
-    return sum(w * tip(params, x + k * h * xd) for k, w in zip(range(-2, 3), W5)) / h
+def tip_velocity(params, x, xd):
+    """ṙ2 from eqs (1)-(3) differentiated by hand (ḃ = ω a, ȧ = -ω b)."""
+    th1, th2, d1, d2, ph1, _ = x
+    w1, d1dot, d2dot = xd[0], xd[2], xd[3]
+    w2 = xd[0] + xd[1] + xd[4]
+    a1 = np.array([-math.sin(th1), math.cos(th1)])
+    b1 = np.array([math.cos(th1), math.sin(th1)])
+    ang = th1 + th2 + ph1
+    a2 = np.array([-math.sin(ang), math.cos(ang)])
+    b2 = np.array([math.cos(ang), math.sin(ang)])
+    return ((params.l1 * w1 + d1dot) * a1 - d1 * w1 * b1
+            + (params.l2 * w2 + d2dot) * a2 - d2 * w2 * b2)
 
 
 def tip_jacobian(params, x, h=1e-6):
@@ -123,6 +133,18 @@ def state_with_tip(arm, target, v_target, rng, *, deflection=0.0, elastic_rate=0
     return x, xd
 
 
+def test_hand_tip_velocity_matches_finite_difference(arm):
+    # 5-point difference along ẋ with h = 1e-5 s: truncation h⁴/30·|r⁽⁵⁾| ≲ 1e-20,
+    # rounding eps·1.2 m·1.5/h ≈ 4e-11 m/s
+    rng = np.random.default_rng(0)
+    x = arm.x0 + rng.normal(0, 1e-3, 6)
+    xd = rng.normal(0, 0.5, 6)
+    h = 1e-5
+    fd = sum(w * tip(arm.params, x + k * h * xd) for k, w in zip(range(-2, 3), W5)) / h
+    assert np.allclose(tip_velocity(arm.params, x, xd), fd, rtol=0, atol=4e-9)
+    assert np.allclose(tip(arm.params, x), arm.tip_position(x), rtol=0, atol=1e-14)
+
+
 def test_plant_uses_section5_environment(arm):
     plant = ArmPlant(arm)
     assert (plant.k, plant.c) == (K_ENV, C_ENV)
@@ -177,19 +199,22 @@ def test_force_inside_is_spring_damper_along_normal(arm, environment, seed):
     n_in = n_in / np.linalg.norm(n_in)
     target = np.array([1.2, -0.3]) + rng.uniform(2e-4, 2e-3) * n_in + rng.normal(0, 2e-3) * \
         np.array([-n_in[1], n_in[0]])
-    v = rng.normal(0, 0.2, 2) + 0.05 * n_in      # moving into it on average
+    t_dir = np.array([-n_in[1], n_in[0]])
+    depth = float(n_in @ (target - np.array([1.2, -0.3])))
+    # normal speed between "separating at half the spring force" and 5 cm/s inwards
+    v = rng.normal(0, 0.3) * t_dir + rng.uniform(-0.5 * K_ENV * depth / C_ENV, 0.05) * n_in
     x, xd = state_with_tip(arm, target, v, rng, deflection=1e-4, elastic_rate=0.05)
     X = np.r_[x, xd]
     F_ref, p, pdot = reference_force(arm.params, x, xd, p_of_r)
     assert p > 0 and K_ENV * p + C_ENV * pdot > 0
-    # velocity from the 5-point difference: error ≲ 1e-11 m/s, i.e. ≲ 1e-7 N through c
+    # same closed forms evaluated in a different order: rounding only
     F = plant.contact_force(X)
-    assert np.allclose(F, F_ref, rtol=1e-9, atol=1e-6), (F, F_ref)
+    assert np.allclose(F, F_ref, rtol=1e-9, atol=1e-9), (F, F_ref)
     y = plant.measure(0.0, X, np.zeros(2))
     assert np.array_equal(y[:12], X)
     assert np.allclose(y[12:14], tip(arm.params, x), rtol=0, atol=1e-13)
-    assert np.allclose(y[14:16], tip_velocity(arm.params, x, xd), rtol=0, atol=1e-9)
-    assert np.allclose(y[16:18], F_ref, rtol=1e-9, atol=1e-6)
+    assert np.allclose(y[14:16], tip_velocity(arm.params, x, xd), rtol=0, atol=1e-12)
+    assert np.allclose(y[16:18], F_ref, rtol=1e-9, atol=1e-9)
     assert np.allclose(plant.outputs(X), np.r_[y[12:14], y[16:18]], rtol=0, atol=0)
 
 
@@ -216,7 +241,7 @@ def test_ideal_force_rate_is_the_time_derivative(arm, environment, seed):
     X0 = np.r_[x, xd]
     tau = rng.normal(0, 5.0, 2)
     Fdot = plant.measure(0.0, X0, tau)[18:20]
-    h = 1e-5
+    h = 3e-6
     ts = np.arange(-2, 3) * h
     kw = dict(method="DOP853", rtol=1e-13, atol=1e-15, args=(tau,))
     fwd = solve_ivp(plant.rhs, (0, 2 * h), X0, t_eval=ts[2:], **kw)
@@ -226,10 +251,11 @@ def test_ideal_force_rate_is_the_time_derivative(arm, environment, seed):
     Fs = np.array([plant.contact_force(X) for X in Xs])
     assert np.all(np.linalg.norm(Fs, axis=1) > 1.0)          # in contact throughout
     Fdot_fd = W5 @ Fs / h
-    # Truncation h⁴/30·|F⁽⁵⁾| with the fastest time constant ≳ 1/3000 s:
-    # ≲ (3000 h)⁴/30 |Ḟ| ≈ 3e-8 |Ḟ|; rounding and integration error (~1e-13 relative in
-    # ẋ, × c|v| ≈ 1e-10 N) over Σ|w| = 1.5/h: ≲ 2e-5 N/s.
-    tol = 3e-6 * np.linalg.norm(Fdot) + 1e-3
+    # Truncation h⁴/30·|F⁽⁵⁾| with the fastest time constant ≳ 1/3000 s (damper over
+    # tip mass, c/m2 ≈ 1500 1/s): ≲ (3000 h)⁴/30 |Ḟ| ≈ 2e-10 |Ḟ|; rounding and
+    # integration error (~1e-13 relative in ẋ, × c|v| ≈ 1e-10 N) over Σ|w| = 1.5/h:
+    # ≲ 5e-5 N/s. Tolerance 1e-8 |Ḟ| + 1e-3 N/s (errors seen: ≤ 1e-11 |Ḟ|).
+    tol = 1e-8 * np.linalg.norm(Fdot) + 1e-3
     assert np.linalg.norm(Fdot - Fdot_fd) < tol, (Fdot, Fdot_fd)
     assert np.linalg.norm(Fdot) > 10.0                         # not a trivial zero
 
@@ -249,9 +275,8 @@ def test_rhs_is_forward_dynamics_with_the_contact_force(ratio, structural):
     dX = plant.rhs(0.0, X, tau)
     assert np.array_equal(dX[:6], xd)
     qdd = arm.forward_dynamics(x, xd, tau, F_ref, damping=structural)
-    # F_ref differs from the plant's by ≲ 1e-7 N (FD velocity); through M⁻¹Jᵀ that is
-    # ≲ 1e-5 in ẍ against |ẍ| ~ 10³: 1e-8 relative.
-    assert np.linalg.norm(dX[6:] - qdd) < 1e-8 * np.linalg.norm(qdd), (dX[6:], qdd)
+    # same kernel, F from the hand formulas: rounding of a 6×6 solve (cond(M) ~ 1e4)
+    assert np.linalg.norm(dX[6:] - qdd) < 1e-10 * np.linalg.norm(qdd), (dX[6:], qdd)
     if ratio and structural:
         undamped = arm.forward_dynamics(x, xd, tau, F_ref, damping=False)
         assert np.linalg.norm(dX[6:] - undamped) > 1e-6 * np.linalg.norm(qdd)

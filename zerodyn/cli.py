@@ -208,6 +208,20 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from zerodyn.analysis.sweep import parse_vary, run_sweep_command
+
+    params = load_params(args.config)
+    try:
+        grid = [parse_vary(text) for text in args.vary]
+    except ValueError as exc:
+        print(f"zerodyn: {exc}", file=sys.stderr)
+        return 2
+    return run_sweep_command(params, grid, out=args.out, workers=args.workers,
+                             scheduler=args.scheduler, points=args.points,
+                             simulate=not args.no_simulation, as_json=args.json)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``zerodyn`` command."""
     parser = argparse.ArgumentParser(
@@ -270,6 +284,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--csv", metavar="FILE", help="write the time series")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("sweep", help="parameter study over a grid (poles, verdict, "
+                       "tracking errors), in parallel or on a Dask cluster",
+                       description="Run the zero-dynamics study and the flexible "
+                       "controller's simulation for every point of a parameter grid. "
+                       "Results are written as cases finish; re-running the same command "
+                       "resumes.")
+    p.add_argument("--vary", action="append", required=True, metavar="NAME=START:STOP:COUNT",
+                   help="a numeric parameter and its grid (linear; prefix 'log:' to the "
+                   "range for a log grid, e.g. Im2=log:1e-5:1e-3:5); repeat for a "
+                   "multi-dimensional grid")
+    _add_config(p)
+    p.add_argument("--out", metavar="DIR", default="sweep-out", help="output folder "
+                   "(default sweep-out)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="parallel local workers (default: the number of cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="address of an existing Dask scheduler (tcp://host:port)")
+    p.add_argument("--points", type=_count, default=81, metavar="N",
+                   help="time grid points of each case's zero-dynamics study (default 81)")
+    p.add_argument("--no-simulation", action="store_true",
+                   help="skip the closed-loop simulation of each case")
+    p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.set_defaults(func=_cmd_sweep)
     return parser
 
 

@@ -60,6 +60,8 @@ class TaskResult:
     wall_time : float, s
     force_rate : str
         How the controller obtained Ḟ.
+    measurements : ndarray, shape (N, 20)
+        The sampled measurement vectors (see :data:`zerodyn.plant.MEASUREMENT_NAMES`).
     """
 
     controller: str
@@ -80,6 +82,7 @@ class TaskResult:
     message: str | None
     wall_time: float
     force_rate: str = "ideal"
+    measurements: np.ndarray | None = None
 
     @property
     def t_end(self) -> float:
@@ -233,4 +236,5 @@ def simulate_task(params: Params | None = None, *, controller: str = "flexible",
                       normal_force=fF, force_desired=fd, force_error=fd - fF,
                       completed=run.completed, message=run.message,
                       wall_time=run.wall_time,
-                      force_rate=force_rate if controller == "flexible" else "none")
+                      force_rate=force_rate if controller == "flexible" else "none",
+                      measurements=y)

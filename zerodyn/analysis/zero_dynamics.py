@@ -300,6 +300,21 @@ class ZeroDynamicsModel:
         Z4 = f0 - Z1 @ ref.xi - Z2 @ z - Z3 @ ref.u
         return Z1, Z2, Z3, Z4, X, tau, sv
 
+    def force_sensitivity(self, t, z, *, guess=None):
+        """ZF = ∂ż/∂(F, Ḟ), shape (4, 4), at time t about z (the force held exogenous
+        in eq 34; used to account for the force error of a real run)."""
+        ref = self.reference(t)
+        base = np.concatenate([ref.F, ref.Fdot])
+        out = np.empty((4, 4))
+        for j, h in enumerate((1e-4, 1e-4, 1e-2, 1e-2)):
+            bp, bm = base.copy(), base.copy()
+            bp[j] += h
+            bm[j] -= h
+            fp = self.zdot(t, ref.xi, z, ref.u, bp[:2], bp[2:], guess=guess)[0]
+            fm = self.zdot(t, ref.xi, z, ref.u, bm[:2], bm[2:], guess=guess)[0]
+            out[:, j] = (fp - fm) / (2 * h)
+        return out
+
     def along_task(self, times, *, z_reference: str = "integrated", progress=None,
                    blocks=("Z1", "Z2", "Z3")) -> LinearizedZeroDynamics:
         """Eq (34) on the time grid ``times``.

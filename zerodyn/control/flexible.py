@@ -116,13 +116,17 @@ def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
 
 
 def _condition_2x2(A) -> float:
-    """2-norm condition number of a 2×2 matrix in closed form (inf if singular)."""
+    """2-norm condition number of a 2×2 matrix in closed form (inf if singular).
+
+    With f = ‖A‖_F² and r = √(f² − 4 det²), σ_max² = (f + r)/2 and σ_min² = 2det²/(f + r),
+    so cond = (f + r)/(2|det|): no cancellation, accurate to about eps·cond.
+    """
     fro2 = A[0, 0] ** 2 + A[0, 1] ** 2 + A[1, 0] ** 2 + A[1, 1] ** 2
     det = abs(A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])
     if det == 0.0 or not np.isfinite(fro2):
         return float("inf")
     root = np.sqrt(max(fro2 * fro2 - 4.0 * det * det, 0.0))
-    return float(np.sqrt((fro2 + root) / (fro2 - root))) if fro2 > root else float("inf")
+    return float((fro2 + root) / (2.0 * det))
 
 
 class FlexibleHybridController:

@@ -1,0 +1,550 @@
+"""The stability report of one configuration: ``zerodyn report``.
+
+:func:`build_report` runs the zero-dynamics study without damping, with damping in
+the plant and with damping in the plant and the controller's model, the paper's
+controller and the rigid comparison controller on the task, the cross-check of the
+linearised zero dynamics against the simulation, and writes
+
+* ``report.html`` — self-contained (figures embedded as data URIs, no network),
+* ``report.md`` — the same text, figures referenced beside it,
+* the figures as PNG,
+* ``summary.json`` — every number the report states.
+
+Work already written to the folder is not deleted when a later step fails; the
+error is recorded in ``summary.json`` under ``"errors"``.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import platform
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from zerodyn import __version__
+from zerodyn.params import Params
+
+__all__ = ["build_report", "ReportResult", "PAPER_VALUES", "versions"]
+
+#: What the paper reports (section 5, Fig. 6–10).
+PAPER_VALUES = {
+    "max_position_error_m": 1e-4,
+    "max_force_error_n": 0.03,
+    "zero_dynamics_frequencies_rad_s": [160.0, 200.0],
+    "flexible_stable": True,
+    "rigid_oscillates": True,
+}
+#: Damping ratio of the damped cases when the configuration has none.
+DEFAULT_STUDY_DAMPING = 0.02
+
+
+def versions() -> dict:
+    """Versions of Python, zerodyn and its dependencies."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version(), "zerodyn": __version__}
+    for name in ("numpy", "scipy", "sympy", "control", "matplotlib", "pandas"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+@dataclass(frozen=True)
+class ReportResult:
+    """Where the report went and its summary."""
+
+    out_dir: Path
+    html: Path
+    markdown: Path
+    summary_path: Path
+    summary: dict
+
+
+def _fmt(v, digits=3):
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        if v == 0 or not math.isfinite(v):
+            return f"{v:g}"
+        return f"{v:.{digits}g}" if 1e-3 <= abs(v) < 1e4 else f"{v:.{digits}e}"
+    return str(v)
+
+
+def build_report(params: Params | None = None, out_dir="report", *, points: int = 201,
+                 progress=None) -> ReportResult:
+    """Run every study of the report and write it to ``out_dir``.
+
+    Parameters
+    ----------
+    params : Params, optional
+        The configuration (default: the paper's). The damped cases use
+        ``params.damping_ratio`` or, when it is 0, 0.02.
+    out_dir : str or Path
+    points : int
+        Time-grid points of the zero-dynamics studies.
+    progress : callable, optional
+        ``progress(fraction, message)``.
+    """
+    from zerodyn.analysis.closed_form import per_link_estimates, zero_dynamics_frequencies
+    from zerodyn.analysis.crosscheck import predict_internal_motion
+    from zerodyn.analysis.stability import zero_dynamics_study
+    from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
+    from zerodyn.control.flexible import FlexibleHybridController
+    from zerodyn.model import ArmModel
+    from zerodyn.reporting import figures
+    from zerodyn.task import simulate_task
+    from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
+
+    start = time.perf_counter()
+    params = params or Params()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    say = progress or (lambda f, m: None)
+    zeta = params.damping_ratio or DEFAULT_STUDY_DAMPING
+    undamped = params.replace(damping_ratio=0.0)
+    damped = params.replace(damping_ratio=zeta)
+    summary: dict = {"zerodyn_version": __version__, "versions": versions(),
+                     "parameters": params.to_dict(), "parameters_digest": params.digest(),
+                     "assumed_parameters": [r["name"] for r in Params.describe()
+                                            if r["assumed"]],
+                     "study_damping_ratio": zeta, "errors": []}
+    figs: dict[str, str] = {}
+
+    def step(fraction, message):
+        say(fraction, message)
+
+    # ------------------------------------------------------------ zero dynamics
+    step(0.0, "zero dynamics, no damping")
+    studies = {}
+    cases = (("no_damping", undamped, "plant"), ("damping_plant", damped, "plant"),
+             ("damping_both", damped, "both"))
+    for k, (key, p, where) in enumerate(cases):
+        studies[key] = zero_dynamics_study(
+            p, damping_in=where, points=points, sampled_points=21,
+            progress=lambda f, k=k: step(0.05 + 0.15 * (k + f), f"zero dynamics ({key})"))
+        summary[f"zero_dynamics_{key}"] = _study_summary(studies[key])
+    nd = studies["no_damping"]
+    closed = zero_dynamics_frequencies(undamped)
+    summary["closed_form_frequencies_rad_s"] = [float(w) for w in closed]
+    summary["per_link_estimates_rad_s"] = {k: [float(x) for x in v] for k, v in
+                                           per_link_estimates(undamped).items()}
+    other = "cantilever" if params.stiffness_model == "decoupled" else "decoupled"
+    summary["other_stiffness_model"] = {
+        "stiffness_model": other,
+        "closed_form_frequencies_rad_s": [float(w) for w in zero_dynamics_frequencies(
+            undamped.replace(stiffness_model=other))]}
+
+    # -------------------------------------------------------------- simulations
+    step(0.5, "simulating the flexible controller")
+    flex = simulate_task(params, controller="flexible",
+                         progress=lambda f: step(0.5 + 0.15 * f, "flexible controller"))
+    step(0.65, "simulating the rigid controller")
+    rigid = simulate_task(params, controller="rigid",
+                          progress=lambda f: step(0.65 + 0.05 * f, "rigid controller"))
+    summary["flexible"] = flex.summary()
+    summary["rigid"] = rigid.summary()
+    summary["rigid"]["oscillation_rad_s"] = _dominant_frequency(rigid)
+    summary["flexible"]["late_oscillation_rad_s"] = _dominant_frequency(
+        flex, window=(max(0.0, flex.t_end - 1.0), flex.t_end))
+
+    # ------------------------------------------------------------- cross-check
+    step(0.7, "cross-checking the linearised zero dynamics")
+    try:
+        arm = ArmModel(params)
+        ctl = FlexibleHybridController(arm, paper_position_trajectory(),
+                                       paper_force_trajectory())
+        zdm = ZeroDynamicsModel(ctl)
+        lin = zdm.along_task(np.linspace(0.0, params.t_end, 101),
+                             progress=lambda f: step(0.7 + 0.15 * f, "cross-check"))
+        check = predict_internal_motion(lin, flex, ctl, zdm=zdm)
+        window = check.time <= 0.75 * params.t_end
+        err = np.abs(check.predicted[:, :2] - check.simulated[:, :2])
+        scale = np.max(np.abs(check.simulated[:, :2]), axis=0)
+        summary["crosscheck"] = {
+            "relative_error_phi": check.relative_error.tolist(),
+            "relative_error_phi_first_75_percent": (
+                np.max(err[window], axis=0) / np.where(scale > 0, scale, 1)).tolist(),
+            "max_phi_simulated_rad": scale.tolist()}
+        figs["crosscheck"] = _save(out, "crosscheck.png", _crosscheck_figure, check)
+    except Exception as exc:  # the rest of the report is still worth writing
+        summary["errors"].append(f"cross-check: {type(exc).__name__}: {exc}")
+
+    # ----------------------------------------------------------------- figures
+    step(0.88, "drawing figures")
+    figs["pole_map"] = _save(out, "pole_map.png", _pole_map_figure, studies)
+    figs["poles_vs_time"] = _save(out, "poles_vs_time.png", _poles_time_figure, studies, flex)
+    figs["transition"] = _save(out, "transition_growth.png", _growth_figure, studies)
+    figs["flexible_errors"] = _save(out, "flexible_errors.png", figures.save_tracking_figure,
+                                    flex, direct=True)
+    figs["rigid_errors"] = _save(out, "rigid_errors.png", figures.save_tracking_figure,
+                                 rigid, direct=True)
+    summary["figures"] = figs
+
+    # -------------------------------------------------------------- comparison
+    summary["comparison"] = _comparison(summary, nd)
+    summary["wall_time_s"] = time.perf_counter() - start
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False,
+                                                 default=_json_default))
+    md = _markdown(summary, params, figs)
+    (out / "report.md").write_text(md)
+    (out / "report.html").write_text(_html(md, out))
+    step(1.0, "done")
+    return ReportResult(out, out / "report.html", out / "report.md", out / "summary.json",
+                        summary)
+
+
+# ----------------------------------------------------------------- helpers
+def _json_default(v):
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    raise TypeError(type(v).__name__)
+
+
+def _study_summary(study) -> dict:
+    d = study.to_dict()
+    keep = ("max_real_part", "frequencies_rad_s_at_t0", "frequency_ranges_rad_s",
+            "ftle_per_s", "transition_max_norm", "sampled_max_real_part_by_period",
+            "continuous_closed_loop_max_real_part", "transform_min_singular_value",
+            "verdict", "sampled_verdict", "damping_ratio", "damping_in",
+            "growth_threshold_per_s", "servo_poles", "wall_time_s")
+    return {k: d[k] for k in keep}
+
+
+def _dominant_frequency(result, window=None):
+    """Dominant angular frequency of the position error in a window, rad/s."""
+    t, e = result.time, result.position_error
+    if window is not None:
+        sel = (t >= window[0]) & (t <= window[1])
+        t, e = t[sel], e[sel]
+    if len(t) < 16:
+        return None
+    e = e - np.polyval(np.polyfit(t, e, 2), t)
+    spec = np.abs(np.fft.rfft(e * np.hanning(len(e))))
+    freqs = np.fft.rfftfreq(len(e), t[1] - t[0]) * 2 * np.pi
+    spec[0] = 0.0
+    return float(freqs[int(np.argmax(spec))])
+
+
+def _save(out, name, fn, *args, direct=False):
+    path = out / name
+    if direct:
+        fn(*args, path)
+    else:
+        from zerodyn.reporting.figures import save_figure
+
+        save_figure(fn(*args), path)
+    return name
+
+
+def _pole_map_figure(studies):
+    import matplotlib.pyplot as plt
+
+    from zerodyn.reporting.figures import plot_pole_map
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.8))
+    nd = studies["no_damping"]
+    plot_pole_map(nd.frozen, axes[0], sampled=nd.sampled)
+    axes[0].set_title("no damping: frozen-time (dots) and sampled-data (rings)")
+    plot_pole_map([studies["damping_plant"].frozen, studies["damping_both"].frozen],
+                  axes[1], colorbar=False)
+    axes[1].set_title("with damping (frozen-time)")
+    for ax, (lo, hi) in zip(axes[2:], [(150.0, 210.0)]):
+        for j, (key, s) in enumerate(studies.items()):
+            P = s.frozen.poles
+            ax.plot(P.real[:, 2:].ravel(), P.imag[:, 2:].ravel(), ".", ms=2, color=f"C{j}",
+                    label=s.frozen.label)
+        ax.set_ylim(lo, hi)
+        ax.axvline(0, color="k", lw=0.6)
+        ax.set_xlabel("real part [1/s]")
+        ax.set_ylabel("imaginary part [rad/s]")
+        ax.set_title("upper half-plane, all cases")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    return fig
+
+
+def _poles_time_figure(studies, flex):
+    import matplotlib.pyplot as plt
+
+    from zerodyn.reporting.figures import plot_poles_vs_time
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    plot_poles_vs_time([s.frozen for s in studies.values()], axes=axes[:2],
+                       sampled=studies["no_damping"].sampled)
+    axes[2].plot(flex.time, flex.position_error * 1e3, lw=0.8)
+    axes[2].set_ylabel("e_P [mm] (flexible)")
+    axes[2].set_xlabel("time [s]")
+    axes[2].grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7)
+    return fig
+
+
+def _growth_figure(studies):
+    import matplotlib.pyplot as plt
+
+    from zerodyn.reporting.figures import plot_transition_growth
+
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    plot_transition_growth([s.growth for s in studies.values()], ax,
+                           labels=[f"{s.frozen.label}: FTLE {s.growth.ftle:+.3g} 1/s"
+                                   for s in studies.values()])
+    return fig
+
+
+def _crosscheck_figure(check):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(check.time, check.simulated[:, i] * 1e3, lw=1.0, label="nonlinear simulation")
+        ax.plot(check.time, check.predicted[:, i] * 1e3, lw=0.8, ls="--",
+                label="linearised zero dynamics (eq 34) driven by the run")
+        ax.set_ylabel(f"φ{i + 1} [mrad]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7)
+    axes[1].set_xlabel("time [s]")
+    return fig
+
+
+def _comparison(summary, nd) -> list[dict]:
+    f, r = summary["flexible"], summary["rigid"]
+    w = sorted(summary["zero_dynamics_no_damping"]["frequencies_rad_s_at_t0"])
+    rows = [
+        dict(quantity="flexible controller completes the task", paper="yes (stable)",
+             zerodyn=_fmt(f["completed"]), agrees=f["completed"]),
+        dict(quantity="max |position error| (flexible) [m]", paper="≈1e-4",
+             zerodyn=_fmt(f["max_position_error_m"]),
+             agrees=f["max_position_error_m"] is not None
+             and 0.33 <= f["max_position_error_m"] / 1e-4 <= 3.0),
+        dict(quantity="max |force error| (flexible) [N]", paper="≈0.03",
+             zerodyn=_fmt(f["max_force_error_n"]),
+             agrees=f["max_force_error_n"] is not None
+             and 0.33 <= f["max_force_error_n"] / 0.03 <= 3.0),
+        dict(quantity="undamped zero-dynamics poles [rad/s]", paper="≈ ±160i, ±200i",
+             zerodyn=", ".join(f"±{x:.1f}i" for x in w),
+             agrees=len(w) == 2 and abs(w[0] - 160) < 8 and abs(w[1] - 200) < 10),
+        dict(quantity="undamped zero dynamics on the stability boundary", paper="yes",
+             zerodyn=summary["zero_dynamics_no_damping"]["verdict"],
+             agrees=summary["zero_dynamics_no_damping"]["verdict"] == "marginal"),
+        dict(quantity="damping moves the poles left", paper="expected",
+             zerodyn=_fmt(summary["zero_dynamics_damping_plant"]["max_real_part"]) + " 1/s",
+             agrees=summary["zero_dynamics_damping_plant"]["max_real_part"] < 0),
+        dict(quantity="rigid controller: large oscillation, stability lost", paper="yes",
+             zerodyn=("diverged at " + _fmt(r["t_end_s"]) + " s, oscillation "
+                      + _fmt(r.get("oscillation_rad_s")) + " rad/s") if not r["completed"]
+             else "completed", agrees=not r["completed"]),
+    ]
+    return rows
+
+
+def _markdown(s, params, figs) -> str:
+    nd, dp, db = (s["zero_dynamics_no_damping"], s["zero_dynamics_damping_plant"],
+                  s["zero_dynamics_damping_both"])
+    f, r = s["flexible"], s["rigid"]
+    L = []
+    L.append("# zerodyn stability report")
+    L.append("")
+    L.append(f"Configuration digest `{s['parameters_digest']}` · zerodyn {s['zerodyn_version']}"
+             f" · generated in {s['wall_time_s']:.1f} s")
+    L.append("")
+    L.append("## Verdict")
+    L.append("")
+    L.append(f"* **Zero dynamics of eq (34), no damping: {nd['verdict']}** — largest "
+             f"frozen-time real part {_fmt(nd['max_real_part'])} 1/s, finite-time Lyapunov "
+             f"exponent of the transition matrix {_fmt(nd['ftle_per_s'])} 1/s "
+             f"(threshold ±{_fmt(nd['growth_threshold_per_s'])} 1/s).")
+    T = params.sampling_period
+    samp = nd["sampled_max_real_part_by_period"]
+    L.append(f"* **Sampled every {T * 1e3:g} ms: {nd['sampled_verdict']}** — the "
+             "zero-dynamics poles of the sampled-data closed loop have largest real part "
+             + ", ".join(f"{_fmt(v)} 1/s at {float(k) * 1e3:g} ms" for k, v in samp.items())
+             + ".")
+    L.append(f"* With damping ratio {s['study_damping_ratio']:g} in the plant: "
+             f"**{dp['verdict']}** (sampled: {dp['sampled_verdict']}); in the plant and the "
+             f"controller's model: **{db['verdict']}** (sampled: {db['sampled_verdict']}).")
+    L.append(f"* Flexible controller on the task: completed **{_fmt(f['completed'])}**, max "
+             f"|e_P| = {_fmt(f['max_position_error_m'])} m, max |e_F| = "
+             f"{_fmt(f['max_force_error_n'])} N.")
+    L.append(f"* Rigid controller: completed **{_fmt(r['completed'])}**"
+             + (f", stopped at {_fmt(r['t_end_s'])} s: {r['diverged_reason']}"
+                if not r["completed"] else "") + ".")
+    L.append("")
+    L.append("## Against the paper")
+    L.append("")
+    L.append("| quantity | paper | zerodyn | agrees |")
+    L.append("|---|---|---|---|")
+    for row in s["comparison"]:
+        L.append(f"| {row['quantity']} | {row['paper']} | {row['zerodyn']} | "
+                 f"{'yes' if row['agrees'] else '**no**'} |")
+    L.append("")
+    L.append("Where the numbers differ, the model is not bent to match: the quasi-static "
+             "tracking errors come from approximation 5 (the term J M⁻¹ D τ of eq 10, zero "
+             "at zero deflection, grows with the deflection under load), and the "
+             "sampled-data zero-dynamics pole in the right half-plane comes from the "
+             "zero-order hold, which the paper's continuous analysis does not see.")
+    L.append("")
+    L.append("## Zero dynamics (Fig. 6)")
+    L.append("")
+    w = nd["frequencies_rad_s_at_t0"]
+    L.append(f"Undamped poles at t = 0: ±{w[0]:.3f}i and ±{w[1]:.3f}i rad/s; along the task "
+             + "; ".join(f"{lo:.3f}–{hi:.3f}" for lo, hi in nd["frequency_ranges_rad_s"])
+             + " rad/s. Closed form (ω₁² = (EI₁/l₁)/(I₁ − (N₂−1)I_m2), ω₂² = (EI₂/l₂)/I₂ for "
+             "the decoupled stiffness): "
+             + ", ".join(f"{x:.3f}" for x in s["closed_form_frequencies_rad_s"])
+             + f" rad/s. With the {s['other_stiffness_model']['stiffness_model']} stiffness "
+             "model: " + ", ".join(f"{x:.3f}" for x in
+                                     s["other_stiffness_model"]["closed_form_frequencies_rad_s"])
+             + " rad/s.")
+    est = s["per_link_estimates_rad_s"]
+    L.append("")
+    L.append("Per-link estimates: " + "; ".join(f"{k}: " + ", ".join(f"{x:.2f}" for x in v)
+                                                for k, v in est.items()) + " rad/s.")
+    L.append("")
+    L.append("| case | frozen max Re [1/s] | FTLE [1/s] | max ‖Φ‖ | verdict | sampled max Re "
+             "[1/s] (T) | sampled verdict |")
+    L.append("|---|---|---|---|---|---|---|")
+    for name, d in (("no damping", nd), (f"ζ = {s['study_damping_ratio']:g}, plant", dp),
+                    (f"ζ = {s['study_damping_ratio']:g}, plant + controller", db)):
+        sm = ", ".join(f"{_fmt(v)} ({float(k) * 1e3:g} ms)"
+                       for k, v in d["sampled_max_real_part_by_period"].items())
+        L.append(f"| {name} | {_fmt(d['max_real_part'])} | {_fmt(d['ftle_per_s'])} | "
+                 f"{_fmt(d['transition_max_norm'])} | {d['verdict']} | {sm} | "
+                 f"{d['sampled_verdict']} |")
+    L.append("")
+    L.append(f"![pole map]({figs['pole_map']})")
+    L.append("")
+    L.append(f"![poles against time]({figs['poles_vs_time']})")
+    L.append("")
+    L.append(f"![transition growth]({figs['transition']})")
+    L.append("")
+    L.append("## Tracking (Fig. 7–10)")
+    L.append("")
+    L.append("| controller | completed | max e_P [m] | rms e_P [m] | max e_F [N] | "
+             "rms e_F [N] |")
+    L.append("|---|---|---|---|---|---|")
+    for name, d in (("flexible (paper)", f), ("rigid (ref. [2])", r)):
+        L.append(f"| {name} | {_fmt(d['completed'])} | {_fmt(d['max_position_error_m'])} | "
+                 f"{_fmt(d['rms_position_error_m'])} | {_fmt(d['max_force_error_n'])} | "
+                 f"{_fmt(d['rms_force_error_n'])} |")
+    L.append("")
+    L.append(f"![flexible controller errors]({figs['flexible_errors']})")
+    L.append("")
+    L.append(f"![rigid controller errors]({figs['rigid_errors']})")
+    L.append("")
+    if "crosscheck" in figs:
+        c = s["crosscheck"]
+        L.append("## Cross-check: linearised zero dynamics against the simulation")
+        L.append("")
+        L.append("Relative error of φ1, φ2 predicted by eq (34) driven by the run's output "
+                 "jet, servo inputs and force error: "
+                 + ", ".join(_fmt(x) for x in c["relative_error_phi_first_75_percent"])
+                 + " over the first 75 % of the task, "
+                 + ", ".join(_fmt(x) for x in c["relative_error_phi"]) + " over all of it.")
+        L.append("")
+        L.append(f"![cross-check]({figs['crosscheck']})")
+        L.append("")
+    if s["errors"]:
+        L.append("## Steps that failed")
+        L.append("")
+        for e in s["errors"]:
+            L.append(f"* {e}")
+        L.append("")
+    L.append("## Parameters")
+    L.append("")
+    L.append("Values marked * are not in the paper (assumptions of zerodyn).")
+    L.append("")
+    L.append("| parameter | value | unit | meaning |")
+    L.append("|---|---|---|---|")
+    for row in Params.describe():
+        mark = "*" if row["assumed"] else ""
+        L.append(f"| {row['name']}{mark} | {getattr(params, row['name'])} | {row['unit']} | "
+                 f"{row['doc']} |")
+    L.append("")
+    L.append("## Reproducibility")
+    L.append("")
+    L.append("| package | version |")
+    L.append("|---|---|")
+    for k, v in s["versions"].items():
+        L.append(f"| {k} | {v} |")
+    L.append("")
+    L.append(f"Parameter digest `{s['parameters_digest']}` (SHA-256 of the values, first 16 "
+             "hex digits); `summary.json` holds every number above.")
+    L.append("")
+    return "\n".join(L)
+
+
+def _inline(text: str) -> str:
+    out = html.escape(text)
+    import re
+
+    out = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", out)
+    out = re.sub(r"`(.+?)`", r"<code>\1</code>", out)
+    return out
+
+
+def _html(md: str, out: Path) -> str:
+    """A small Markdown-to-HTML rendering with the figures embedded."""
+    import re
+
+    body, table, in_list = [], [], False
+
+    def flush_table():
+        if not table:
+            return
+        rows = [r for r in table if not re.match(r"^\|[-| ]+\|$", r)]
+        cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows]
+        h = "".join(f"<th>{_inline(c)}</th>" for c in cells[0])
+        b = "".join("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in r) + "</tr>"
+                    for r in cells[1:])
+        body.append(f"<table><thead><tr>{h}</tr></thead><tbody>{b}</tbody></table>")
+        table.clear()
+
+    for line in md.splitlines():
+        if line.startswith("|"):
+            table.append(line)
+            continue
+        flush_table()
+        if line.startswith("* "):
+            if not in_list:
+                body.append("<ul>")
+                in_list = True
+            body.append(f"<li>{_inline(line[2:])}</li>")
+            continue
+        if in_list:
+            body.append("</ul>")
+            in_list = False
+        m = re.match(r"!\[(.*?)\]\((.*?)\)", line)
+        if m:
+            data = base64.b64encode((out / m.group(2)).read_bytes()).decode()
+            body.append(f'<figure><img alt="{html.escape(m.group(1))}" '
+                        f'src="data:image/png;base64,{data}"><figcaption>'
+                        f'{html.escape(m.group(1))}</figcaption></figure>')
+        elif line.startswith("## "):
+            body.append(f"<h2>{_inline(line[3:])}</h2>")
+        elif line.startswith("# "):
+            body.append(f"<h1>{_inline(line[2:])}</h1>")
+        elif line.strip():
+            body.append(f"<p>{_inline(line)}</p>")
+    flush_table()
+    if in_list:
+        body.append("</ul>")
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;"
+             "line-height:1.45}table{border-collapse:collapse;margin:1em 0;font-size:0.9em}"
+             "td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}"
+             "th{background:#f3f3f3}img{max-width:100%}figure{margin:1em 0}"
+             "figcaption{color:#555;font-size:0.85em}code{background:#f5f5f5}")
+    return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
+            "<title>zerodyn stability report</title>"
+            f"<style>{style}</style></head><body>" + "\n".join(body) + "</body></html>\n")
