@@ -222,6 +222,32 @@ def _cmd_sweep(args) -> int:
                              simulate=not args.no_simulation, as_json=args.json)
 
 
+def _cmd_report(args) -> int:
+    from zerodyn.reporting.report import build_report
+
+    params = load_params(args.config)
+    bar = _Bar("report")
+    try:
+        result = build_report(params, args.out, points=args.points,
+                              progress=lambda f, message: bar(f))
+    finally:
+        bar.close()
+    s = result.summary
+    nd = s["zero_dynamics_no_damping"]
+    print(f"zerodyn report written to {result.html}")
+    print(f"  zero dynamics (no damping): {nd['verdict']}, poles ±"
+          + "i, ±".join(f"{w:.1f}" for w in nd["frequencies_rad_s_at_t0"]) + "i rad/s; "
+          f"sampled at {params.sampling_period * 1e3:g} ms: {nd['sampled_verdict']}")
+    print(f"  flexible controller: completed {s['flexible']['completed']}, max |e_P| "
+          f"{s['flexible']['max_position_error_m']:.3e} m, max |e_F| "
+          f"{s['flexible']['max_force_error_n']:.3e} N")
+    print(f"  rigid controller: completed {s['rigid']['completed']}"
+          + (f" (stopped at {s['rigid']['t_end_s']:.3f} s)" if not s['rigid']['completed']
+             else ""))
+    print(f"  also: {result.markdown}, {result.summary_path}")
+    return 1 if s["errors"] else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``zerodyn`` command."""
     parser = argparse.ArgumentParser(
@@ -308,6 +334,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the closed-loop simulation of each case")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("report", help="the full stability report of one configuration "
+                       "(HTML, Markdown, PNG, summary.json)",
+                       description="Run the zero-dynamics studies (no damping, damping in "
+                       "the plant, in the plant and the controller), the paper's and the "
+                       "rigid controller on the task, and write a self-contained report.")
+    _add_config(p)
+    p.add_argument("--out", metavar="DIR", default="reports/paper",
+                   help="output folder (default reports/paper)")
+    p.add_argument("--points", type=_count, default=201, metavar="N",
+                   help="time grid points of the zero-dynamics studies (default 201)")
+    p.set_defaults(func=_cmd_report)
     return parser
 
 

@@ -78,7 +78,7 @@ def plot_pole_map(frozen, ax=None, *, sampled=None, marker_size=6, colorbar=True
         for j, (T, P) in enumerate(sorted(sampled.sampled.items())):
             ax.scatter(P.real.ravel(), P.imag.ravel(), s=14, facecolors="none",
                        edgecolors=f"C{j + 1}", marker="o",
-                       label=f"sampled-data, T = {T * 1e3:g} ms")
+                       label=f"sampled-data closed loop, T = {T * 1e3:g} ms")
     ax.axvline(0.0, color="k", lw=0.6)
     ax.set_xlabel("real part [1/s]")
     ax.set_ylabel("imaginary part [rad/s]")
@@ -113,7 +113,8 @@ def plot_poles_vs_time(frozen, axes=None, *, sampled=None):
             axes[1].plot(sampled.times, up.real, ls="none", marker="o", ms=3,
                          color=f"C{len(cases) + j}")
             axes[1].plot([], [], ls="none", marker="o", ms=3, color=f"C{len(cases) + j}",
-                         label=f"sampled-data, T = {T * 1e3:g} ms")
+                         label=f"sampled-data closed loop, T = {T * 1e3:g} ms"
+                         + (f" ({cases[0].label})" if cases[0].label else ""))
     axes[0].set_ylabel("frequency |Im p| [rad/s]")
     axes[1].set_ylabel("real part [1/s]")
     axes[1].set_xlabel("time [s]")

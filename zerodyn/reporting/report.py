@@ -153,7 +153,8 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
                           progress=lambda f: step(0.65 + 0.05 * f, "rigid controller"))
     summary["flexible"] = flex.summary()
     summary["rigid"] = rigid.summary()
-    summary["rigid"]["oscillation_rad_s"] = _dominant_frequency(rigid)
+    summary["rigid"]["oscillation_rad_s"] = _dominant_frequency(
+        rigid, window=(0.1, 0.1 + 0.8 * (rigid.t_end - 0.1)), signal=rigid.states[:, 2])
     summary["flexible"]["late_oscillation_rad_s"] = _dominant_frequency(
         flex, window=(max(0.0, flex.t_end - 1.0), flex.t_end))
 
@@ -222,9 +223,10 @@ def _study_summary(study) -> dict:
     return {k: d[k] for k in keep}
 
 
-def _dominant_frequency(result, window=None):
-    """Dominant angular frequency of the position error in a window, rad/s."""
-    t, e = result.time, result.position_error
+def _dominant_frequency(result, window=None, signal=None):
+    """Dominant angular frequency of a signal (default: the position error) in a
+    window, after removing a quadratic trend, rad/s."""
+    t, e = result.time, result.position_error if signal is None else signal
     if window is not None:
         sel = (t >= window[0]) & (t <= window[1])
         t, e = t[sel], e[sel]
@@ -253,7 +255,7 @@ def _pole_map_figure(studies):
 
     from zerodyn.reporting.figures import plot_pole_map
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.8))
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5), layout="constrained")
     nd = studies["no_damping"]
     plot_pole_map(nd.frozen, axes[0], sampled=nd.sampled)
     axes[0].set_title("no damping: frozen-time (dots) and sampled-data (rings)")
@@ -280,7 +282,7 @@ def _poles_time_figure(studies, flex):
 
     from zerodyn.reporting.figures import plot_poles_vs_time
 
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True, layout="constrained")
     plot_poles_vs_time([s.frozen for s in studies.values()], axes=axes[:2],
                        sampled=studies["no_damping"].sampled)
     axes[2].plot(flex.time, flex.position_error * 1e3, lw=0.8)
@@ -324,11 +326,11 @@ def _comparison(summary, nd) -> list[dict]:
     rows = [
         dict(quantity="flexible controller completes the task", paper="yes (stable)",
              zerodyn=_fmt(f["completed"]), agrees=f["completed"]),
-        dict(quantity="max |position error| (flexible) [m]", paper="≈1e-4",
+        dict(quantity="largest position error (flexible) [m]", paper="≈1e-4",
              zerodyn=_fmt(f["max_position_error_m"]),
              agrees=f["max_position_error_m"] is not None
              and 0.33 <= f["max_position_error_m"] / 1e-4 <= 3.0),
-        dict(quantity="max |force error| (flexible) [N]", paper="≈0.03",
+        dict(quantity="largest force error (flexible) [N]", paper="≈0.03",
              zerodyn=_fmt(f["max_force_error_n"]),
              agrees=f["max_force_error_n"] is not None
              and 0.33 <= f["max_force_error_n"] / 0.03 <= 3.0),

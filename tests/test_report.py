@@ -1,0 +1,56 @@
+"""zerodyn report: files, numbers consistent with summary.json, offline HTML in a browser."""
+
+import json
+
+import pytest
+
+from zerodyn.params import Params
+from zerodyn.reporting.report import build_report
+
+from browser import render, screenshot
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    return build_report(Params(), out, points=41)
+
+
+def test_report_files_exist(report):
+    for name in ("report.html", "report.md", "summary.json", "pole_map.png",
+                 "poles_vs_time.png", "transition_growth.png", "flexible_errors.png",
+                 "rigid_errors.png", "crosscheck.png"):
+        assert (report.out_dir / name).stat().st_size > 1000, name
+
+
+def test_summary_holds_the_numbers_the_report_states(report):
+    s = json.loads(report.summary_path.read_text())
+    md = report.markdown.read_text()
+    nd = s["zero_dynamics_no_damping"]
+    assert s["errors"] == []
+    assert f"Zero dynamics of eq (34), no damping: {nd['verdict']}" in md
+    assert f"{s['flexible']['max_position_error_m']:.3e}" in md
+    for w in nd["frequencies_rad_s_at_t0"]:
+        assert f"±{w:.3f}i" in md
+    assert s["parameters_digest"] in md and s["parameters_digest"] == Params().digest()
+    assert {"numpy", "scipy", "sympy", "control"} <= set(s["versions"])
+    assert "Im1" in s["assumed_parameters"] and "m2" not in s["assumed_parameters"]
+    # the comparison table names each paper value and says where it differs
+    assert {r["quantity"] for r in s["comparison"]} >= {
+        "largest position error (flexible) [m]", "largest force error (flexible) [N]"}
+
+
+def test_html_is_self_contained(report):
+    text = report.html.read_text()
+    assert "http://" not in text and "https://" not in text
+    assert text.count("data:image/png;base64,") == 6
+
+
+@pytest.mark.browser
+def test_report_renders_in_headless_chromium_with_every_image(report, tmp_path):
+    r = render(report.html, tmp_path)
+    assert r["images"] == 6
+    assert r["loaded"] == r["images"]
+    assert r["height"] > 2000
+    png = screenshot(report.html, tmp_path, tmp_path / "report.png")
+    assert png.stat().st_size > 20_000
