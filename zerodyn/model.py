@@ -42,9 +42,10 @@ def load_kernels(progress=None):
     """
     global _LIBRARY
     if _LIBRARY is None:
-        from zerodyn.symbolic import codegen, kernels, model
+        from zerodyn.symbolic import codegen, kernels, model, native
 
-        definition = "\n".join(inspect.getsource(mod) for mod in (model, kernels, codegen))
+        definition = "\n".join(inspect.getsource(mod)
+                               for mod in (model, kernels, codegen, native))
         _LIBRARY = codegen.build_or_load("arm", definition, kernels.kernel_specs,
                                          progress=progress)
     return _LIBRARY
@@ -91,12 +92,15 @@ class ArmModel:
         self._energy = lib.kernel("energy")
         self._hybrid = lib.kernel("hybrid")
         self._rigid = lib.kernel("rigid")
+        self._hybrid_full = lib.kernel("hybrid_full")
+        self._plant_line = lib.kernel("plant_line")
         self.p = np.array(self.params.model_vector(), dtype=float)
         K = np.zeros((6, 6))
         for link, (i_d, i_p) in ((1, (2, 4)), (2, (3, 5))):
             kb, ke, kd = self.params.link_stiffness(link)
             K[i_d, i_d], K[i_d, i_p], K[i_p, i_d], K[i_p, i_p] = kb, ke, ke, kd
         self.K = K
+        self.K_flat = np.ascontiguousarray(K.ravel())
         self.D = np.zeros((6, 2))
         self.D[0, 0] = self.D[1, 1] = 1.0
         self.x0 = self.initial_state(self.params.elbow)

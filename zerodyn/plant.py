@@ -56,6 +56,14 @@ class ArmPlant:
         self._K = arm.K
         self._p = arm.p
         self._kernel = arm._dyn
+        self._env = None
+        if self.constraint.is_line:
+            # straight line: the native kernel evaluates contact and eq (7) together
+            g = self.constraint.E(np.zeros(2))[1]
+            self._env = np.concatenate([self._K.ravel(), self._C.ravel(),
+                                        [g[0], g[1], self.constraint.p(np.zeros(2)),
+                                         self.k, self.c]])
+            self._line = arm._plant_line
 
     def initial_state(self) -> np.ndarray:
         """X0: the arm at rest at ``arm.x0``."""
@@ -74,16 +82,18 @@ class ArmPlant:
 
     def contact_force(self, X) -> np.ndarray:
         """F (2,), N: force of the end effector on the environment at state X."""
-        q, qd = X[:6], X[6:]
-        out = self._kernel(np.ascontiguousarray(q), np.ascontiguousarray(qd), self._p)
-        J = out[42:54].reshape(2, 6)
-        fn, n, _, _ = self._contact(out[54:56], J @ qd)
-        return fn * n
+        return self._accel(X, np.zeros(2))[1]
 
     # ---------------------------------------------------------------- dynamics
     def _accel(self, X, tau):
         q = np.ascontiguousarray(X[:6])
         qd = np.ascontiguousarray(X[6:])
+        if self._env is not None:
+            o = self._line(q, qd, np.ascontiguousarray(tau, dtype=float), self._p, self._env)
+            g = self._env[72:74]
+            return (o[:6].copy(), o[6:8].copy(), float(o[14]), g, float(o[15]),
+                    float(g @ o[10:12]), None, o[12:14].copy(), o[8:10].copy(),
+                    o[10:12].copy())
         out = self._kernel(q, qd, self._p)
         M = out[:36].reshape(6, 6)
         J = out[42:54].reshape(2, 6)
@@ -99,6 +109,10 @@ class ArmPlant:
 
     def rhs(self, t, X, tau) -> np.ndarray:
         """Ẋ = [ẋ, ẍ] (12,) for held torque τ."""
+        if self._env is not None:
+            o = self._line(np.ascontiguousarray(X[:6]), np.ascontiguousarray(X[6:]),
+                           tau, self._p, self._env)
+            return np.concatenate([X[6:], o[:6]])
         qdd = self._accel(X, tau)[0]
         return np.concatenate([X[6:], qdd])
 
@@ -112,6 +126,9 @@ class ArmPlant:
         qdd, F, fn, n, pen, rate, J, Jdqd, r2, v = self._accel(X, tau)
         Fdot = np.zeros(2)
         if fn > 0.0:
+            if J is None:
+                J = self._kernel(np.ascontiguousarray(X[:6]), np.ascontiguousarray(X[6:]),
+                                 self._p)[42:54].reshape(2, 6).copy()
             a = J @ qdd + Jdqd
             H = self.constraint.dE_dr(r2)[1]
             g = self.constraint.E(r2)[1]
@@ -124,12 +141,8 @@ class ArmPlant:
 
     def outputs(self, X) -> np.ndarray:
         """[tip x, tip y, F_x, F_y] (4,): the outputs of the NonlinearIOSystem."""
-        q, qd = np.ascontiguousarray(X[:6]), np.ascontiguousarray(X[6:])
-        out = self._kernel(q, qd, self._p)
-        J = out[42:54].reshape(2, 6)
-        r2 = out[54:56].copy()
-        fn, n, _, _ = self._contact(r2, J @ qd)
-        return np.concatenate([r2, fn * n])
+        _, F, _, _, _, _, _, _, r2, _ = self._accel(X, np.zeros(2))
+        return np.concatenate([r2, F])
 
     def total_energy(self, X) -> float:
         """Kinetic (eq 5) + potential (eq 6) energy of the arm, J (no environment)."""

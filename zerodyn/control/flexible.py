@@ -82,6 +82,17 @@ class HybridTerms:
 def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
     """Evaluate the quantities of eqs (11)–(15) under approximations 5 and 6.
 
+    With M0 = M(θ, 0), J0 = J(θ, 0), the directional derivatives M0' = Σ ∂M0/∂θk θ̇k,
+    M0'' = Σ ∂²M0/∂θk∂θl θ̇k θ̇l (likewise J0', J0'') and w = M0⁻¹(J0ᵀF + Kx):
+
+    * g = −J0 w, J_F = −J0 M0⁻¹ J0ᵀ, J_P = −J0 M0⁻¹ K;
+    * J̃_P = J_P, with its θ columns j adding −∂J0/∂θj w − J0 M0⁻¹(∂J0ᵀ/∂θj F − ∂M0/∂θj w);
+    * ẇ = M0⁻¹(J0'ᵀF + J0ᵀḞ + Kẋ − M0' w), r⃛2 = −J0' w − J0 ẇ;
+    * ẅ = M0⁻¹(J0''ᵀF + 2J0'ᵀḞ − 2M0' ẇ − M0'' w), v1 = −J0'' w − 2J0' ẇ − J0 ẅ.
+
+    The arithmetic runs in the native kernel ``hybrid_full``
+    (:mod:`zerodyn.symbolic.native`).
+
     Parameters
     ----------
     arm : ArmModel
@@ -89,29 +100,21 @@ def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
     F, Fdot : ndarray, shape (2,)
         Measured force of the end effector on the environment and its rate.
     """
-    K = arm.K
-    M0, dM0, ddM0, J0, dJ0, ddJ0 = arm.hybrid_terms(q)
-    a, c = qd[0], qd[1]
-    Minv = np.linalg.inv(M0)
-    # directional derivatives along θ̇ (M0 and J0 depend on θ only)
-    dM = a * dM0[0] + c * dM0[1]
-    ddM = a * a * ddM0[0, 0] + a * c * (ddM0[0, 1] + ddM0[1, 0]) + c * c * ddM0[1, 1]
-    dJ = a * dJ0[0] + c * dJ0[1]
-    ddJ = a * a * ddJ0[0, 0] + a * c * (ddJ0[0, 1] + ddJ0[1, 0]) + c * c * ddJ0[1, 1]
-
-    J0M = J0 @ Minv
-    w = Minv @ (J0.T @ F + K @ q)
-    g = -J0 @ w
-    J_F = -J0M @ J0.T
-    J_P = -J0M @ K
-    J_tilde = J_P.copy()
-    for j in range(2):
-        J_tilde[:, j] -= dJ0[j] @ w + J0M @ (dJ0[j].T @ F - dM0[j] @ w)
-    w_dot = Minv @ (dJ.T @ F + J0.T @ Fdot + K @ qd - dM @ w)
-    w_ddot = Minv @ (ddJ.T @ F + 2.0 * dJ.T @ Fdot - 2.0 * dM @ w_dot - ddM @ w)
-    v1 = -ddJ @ w - 2.0 * dJ @ w_dot - J0 @ w_ddot
-    r3 = -dJ @ w - J0 @ w_dot
-    decoupling = J_tilde @ Minv[:, :2]
+    out = arm._hybrid_full(np.ascontiguousarray(q, dtype=float),
+                           np.ascontiguousarray(qd, dtype=float),
+                           np.ascontiguousarray(F, dtype=float),
+                           np.ascontiguousarray(Fdot, dtype=float), arm.p, arm.K_flat)
+    out = out.copy()
+    J_F = out[0:4].reshape(2, 2)
+    J_P = out[4:16].reshape(2, 6)
+    J_tilde = out[16:28].reshape(2, 6)
+    v1 = out[28:30]
+    decoupling = out[30:34].reshape(2, 2)
+    w = out[34:40]
+    g = out[40:42]
+    r3 = out[42:44]
+    Minv = out[44:80].reshape(6, 6)
+    J0 = out[80:92].reshape(2, 6)
     return HybridTerms(J_F, J_P, J_tilde, v1, decoupling, w, g, r3, Minv, J0)
 
 
@@ -127,6 +130,13 @@ def _condition_2x2(A) -> float:
         return float("inf")
     root = np.sqrt(max(fro2 * fro2 - 4.0 * det * det, 0.0))
     return float((fro2 + root) / (2.0 * det))
+
+
+def _solve2(A, b):
+    """x = A⁻¹ b for a 2×2 A by Cramer's rule (A is checked nonsingular by the caller)."""
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    return np.array([(A[1, 1] * b[0] - A[0, 1] * b[1]) / det,
+                     (A[0, 0] * b[1] - A[1, 0] * b[0]) / det])
 
 
 class FlexibleHybridController:
@@ -186,6 +196,7 @@ class FlexibleHybridController:
             E = self.constraint.E(arm.x0[:2] * 0.0)
             Z = np.zeros((2, 2))
             self._frame = (EDerivatives(E, Z, Z, Z), inv_T_derivatives(E, Z, Z))
+            self._s_offset = self.constraint.s(np.zeros(2))
         g = arm.params
         self.gains = (g.K_Pt, g.K_Pa, g.K_Pv, g.K_Pp, g.K_Fv, g.K_Fp)
 
@@ -220,7 +231,7 @@ class FlexibleHybridController:
         else:
             Ed, Ei = self._frame
         E, E1, E2, E3 = Ed
-        s = self.constraint.s(r)
+        s = self.constraint.s(r) if self._frame is None else E[0] @ r + self._s_offset
         yv = np.array([s, E[0] @ rd, E[0] @ rdd + E1[0] @ rd,
                        E[0] @ rddd + 2 * E1[0] @ rdd + E2[0] @ rd])
         yd = self.position.derivatives(t, 4)
@@ -262,14 +273,14 @@ class FlexibleHybridController:
         E, E1, E2, E3 = sig["E"]
         Ei = sig["E_inv_T"]
         u_P, u_F = (sig["u_P"], sig["u_F"]) if servo_inputs is None else servo_inputs
-        r4d = np.linalg.solve(E, np.array([u_P, 0.0]) - 3 * E1 @ sig["rddd"]
+        r4d = _solve2(E, np.array([u_P, 0.0]) - 3 * E1 @ sig["rddd"]
                               - 3 * E2 @ sig["rdd"] - E3 @ sig["rd"])
         Fdd_d = E.T @ (np.array([0.0, u_F]) - Ei.E_inv_T_ddot @ F
                        - 2 * Ei.E_inv_T_dot @ Fdot)
         w = terms.w if self.damping_matrix is None else (
             terms.w + terms.M0_inv @ (self.damping_matrix @ y[6:12]))
         rhs = r4d - terms.J_F @ Fdd_d + terms.J_tilde @ w - terms.v1
-        tau = np.linalg.solve(terms.decoupling, rhs)
+        tau = _solve2(terms.decoupling, rhs)
         if not np.all(np.isfinite(tau)):
             raise SingularConfigurationError(t, float(cond), self.max_condition)
         return tau

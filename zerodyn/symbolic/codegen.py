@@ -58,6 +58,10 @@ class KernelSpec:
         For each input array, the symbols it holds (empty for a layout-only spec).
     exprs : tuple of sympy.Expr
         Flat expressions filling the outputs (empty for a layout-only spec).
+    source : str
+        Hand-written C body of a *native* kernel (numerical linear algebra on top of
+        the generated kernels); such a kernel has no expressions and is checked by
+        the test suite against the Python reference, not by the cache self-test.
     """
 
     name: str
@@ -65,6 +69,8 @@ class KernelSpec:
     outputs: tuple
     symbols: tuple = ()
     exprs: tuple = ()
+    source: str = ""
+    native: bool = False
 
     @property
     def size(self) -> int:
@@ -105,6 +111,8 @@ def _c_source(specs) -> str:
     printer = C99CodePrinter()
     lines = ["#include <math.h>", ""]
     for spec in specs:
+        if spec.native:
+            continue
         arg_decl = ", ".join(f"const double *restrict {n}" for n, _ in spec.args)
         lines.append(f"void {spec.name}({arg_decl}, double *restrict out) {{")
         if len(spec.exprs) != spec.size:
@@ -122,6 +130,7 @@ def _c_source(specs) -> str:
             lines.append(f"  out[{i}] = {printer.doprint(expr)};")
         lines.append("}")
         lines.append("")
+    lines += [spec.source for spec in specs if spec.native]
     return "\n".join(lines)
 
 
@@ -184,6 +193,8 @@ def _selftest_data(specs, rng):
 
     data = {}
     for spec in specs:
+        if spec.native:
+            continue
         inputs = [rng.uniform(0.2, 1.3, k) for _, k in spec.args]
         subs = {s: sp.Float(float(v), 20) for syms, vals in zip(spec.symbols, inputs)
                 for s, v in zip(syms, vals)}
@@ -202,6 +213,8 @@ def _valid(entry: Path, key: str, specs) -> CompiledLibrary | None:
             return None
         lib = CompiledLibrary(so, specs)
         for spec in specs:
+            if spec.native:
+                continue
             ref = manifest["selftest"][spec.name]
             got = lib.call(spec.name, *[np.array(v) for v in ref["inputs"]])
             want = np.array(ref["outputs"])

@@ -24,6 +24,7 @@ rigid(q, qd, p)
 from __future__ import annotations
 
 from zerodyn.symbolic.codegen import KernelSpec
+from zerodyn.symbolic.native import NATIVE_LAYOUT, NATIVE_SOURCE
 
 __all__ = ["kernel_specs", "LAYOUT"]
 
@@ -59,9 +60,15 @@ def _flat(*blocks):
 
 
 def kernel_specs(symbolic: bool = True) -> list[KernelSpec]:
-    """The kernel specifications (layout only unless ``symbolic``)."""
+    """The kernel specifications (layout only unless ``symbolic``), the native
+    kernels of :mod:`zerodyn.symbolic.native` last."""
+    native = [KernelSpec(name, args, outs, source="", native=True)
+              for name, (args, outs) in NATIVE_LAYOUT.items()]
+    if native:
+        native[0] = KernelSpec(native[0].name, native[0].args, native[0].outputs,
+                               source=NATIVE_SOURCE, native=True)
     if not symbolic:
-        return [KernelSpec(name, args, outs) for name, (args, outs) in LAYOUT.items()]
+        return [KernelSpec(name, args, outs) for name, (args, outs) in LAYOUT.items()] + native
     import sympy as sp
 
     from zerodyn.symbolic.model import derive
@@ -100,4 +107,4 @@ def kernel_specs(symbolic: bool = True) -> list[KernelSpec]:
     exprs = dict(dynamics=dynamics, energy=energy, hybrid=hybrid, rigid=rigid)
     symbols = dict(dynamics=(q, qd, p), energy=(q, qd, p), hybrid=(q, p), rigid=(q, qd, p))
     return [KernelSpec(name, args, outs, tuple(tuple(s) for s in symbols[name]),
-                       exprs[name]) for name, (args, outs) in LAYOUT.items()]
+                       exprs[name]) for name, (args, outs) in LAYOUT.items()] + native

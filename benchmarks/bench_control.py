@@ -1,0 +1,144 @@
+"""Speed of the paper's controller and of the whole 4 s closed-loop simulation.
+
+Measured in one run, as ratios:
+
+* τ*: µs per ``FlexibleHybridController.step`` at a state of the task, against the
+  2 ms sampling period (target: under 50 µs, i.e. 40× inside the period);
+* the 4 s closed loop (``zerodyn.task.simulate_task``, warm cache) against a
+  straightforward implementation of the same loop: the plant's M, h, J from
+  ``sympy.lambdify`` (numpy backend, no CSE) and ``scipy.integrate.solve_ivp``
+  (RK45, same tolerances) per sample, with the same controller (target: under 2 s).
+
+Run: ``python benchmarks/bench_control.py [--json] [--baseline-t-end S]``. The baseline
+is slow; by default it runs 1 s of the task and its time is scaled to 4 s (stated in
+the output).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import timeit
+
+import numpy as np
+
+
+def controller_step_us(repeats: int = 5, number: int = 2000) -> float:
+    from zerodyn.control.flexible import FlexibleHybridController
+    from zerodyn.model import ArmModel
+    from zerodyn.plant import ArmPlant
+    from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
+
+    arm = ArmModel()
+    plant = ArmPlant(arm)
+    ctl = FlexibleHybridController(arm, paper_position_trajectory(), paper_force_trajectory())
+    X = plant.initial_state()
+    X[2:6] = [1e-3, 5e-3, 2e-3, 1e-4]
+    X[6:] = 0.05
+    y = plant.measure(1.0, X, np.zeros(2))
+    xc = ctl.initial_state(y)
+    times = timeit.repeat(lambda: ctl.step(1.0, xc, y), repeat=repeats, number=number)
+    return min(times) / number * 1e6
+
+
+def zerodyn_loop_s() -> tuple[float, dict]:
+    from zerodyn.task import simulate_task
+
+    start = time.perf_counter()
+    res = simulate_task()
+    return time.perf_counter() - start, res.summary()
+
+
+def baseline_loop_s(t_end: float) -> tuple[float, float]:
+    """The same loop with lambdified M, h, J and solve_ivp (RK45) per sample."""
+    import sympy as sp
+    from scipy.integrate import solve_ivp
+
+    from zerodyn.control.flexible import FlexibleHybridController
+    from zerodyn.model import ArmModel
+    from zerodyn.symbolic.model import derive
+    from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
+
+    arm = ArmModel()
+    m = derive()
+    args = list(m.q) + list(m.qd) + list(m.params)
+    fM = sp.lambdify(args, m.M, "numpy")
+    fh = sp.lambdify(args, m.h, "numpy")
+    fJ = sp.lambdify(args, m.J, "numpy")
+    fr = sp.lambdify(args, m.r2, "numpy")
+    pv = list(arm.p)
+    K = arm.K
+    k, c, y0 = arm.params.env_stiffness, arm.params.env_damping, arm.params.surface_y
+
+    def contact(q, qd):
+        a = list(q) + list(qd) + pv
+        r = np.asarray(fr(*a), float).ravel()
+        J = np.asarray(fJ(*a), float)
+        v = J @ qd
+        pen, rate = y0 - r[1], -v[1]
+        fn = max(0.0, k * pen + c * rate) if pen > 0 else 0.0
+        return np.array([0.0, -fn]), r, v, J
+
+    def rhs(t, X, tau):
+        q, qd = X[:6], X[6:]
+        a = list(q) + list(qd) + pv
+        M = np.asarray(fM(*a), float)
+        h = np.asarray(fh(*a), float).ravel()
+        F, _, _, J = contact(q, qd)
+        f = -h - K @ q - J.T @ F
+        f[:2] += tau
+        return np.concatenate([qd, np.linalg.solve(M, f)])
+
+    ctl = FlexibleHybridController(arm, paper_position_trajectory(), paper_force_trajectory())
+    X = np.concatenate([arm.x0, np.zeros(6)])
+    T = arm.params.sampling_period
+    start = time.perf_counter()
+    for kstep in range(int(round(t_end / T))):
+        t = kstep * T
+        F, r, v, _ = contact(X[:6], X[6:])
+        y = np.concatenate([X, r, v, F, np.zeros(2)])
+        tau = ctl.torque(t, y, np.zeros(2))
+        X = solve_ivp(rhs, (t, t + T), X, method="RK45", rtol=1e-8, atol=1e-10,
+                      args=(tau,)).y[:, -1]
+    return time.perf_counter() - start, t_end
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--baseline-t-end", type=float, default=1.0)
+    args = ap.parse_args()
+    step = controller_step_us()
+    ours, summary = zerodyn_loop_s()
+    base, base_t = baseline_loop_s(args.baseline_t_end)
+    base4 = base * 4.0 / base_t
+    out = {
+        "controller_step_us": step,
+        "controller_step_fraction_of_period": step * 1e-6 / 2e-3,
+        "controller_target_us": 50.0,
+        "controller_target_met": step < 50.0,
+        "closed_loop_4s_wall_s": ours,
+        "closed_loop_target_s": 2.0,
+        "closed_loop_target_met": ours < 2.0,
+        "closed_loop_completed": summary["completed"],
+        "baseline_measured_s": base,
+        "baseline_measured_t_end_s": base_t,
+        "baseline_scaled_to_4s_s": base4,
+        "speedup_vs_baseline": base4 / ours,
+    }
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        print(f"controller step (tau*)      : {step:8.1f} us  ({step / 20:.2f} % of the 2 ms "
+              f"period; target < 50 us: {'met' if out['controller_target_met'] else 'missed'})")
+        print(f"4 s closed loop (zerodyn)   : {ours:8.2f} s   (target < 2 s: "
+              f"{'met' if out['closed_loop_target_met'] else 'missed'})")
+        print(f"baseline lambdify+solve_ivp : {base:8.2f} s for {base_t:g} s of the task "
+              f"-> {base4:.2f} s for 4 s")
+        print(f"speed-up                    : {base4 / ours:8.1f} x")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,306 @@
+"""Figures of a parameter sweep (:mod:`zerodyn.analysis.sweep`).
+
+Three figures, each drawn against the swept parameters — lines for one parameter, a
+heat map for two (with more, the first two, the others held at their first grid
+value, said in the title):
+
+* pole frequencies at t = 0 (and, for one parameter, the largest real parts and the
+  FTLE);
+* the flexible controller's max position and force errors (cases whose simulation
+  stopped early are marked ×);
+* the verdict map: stable / marginal / unstable / failed, for the continuous zero
+  dynamics and for the sampled-data loop.
+
+Every ``plot_*`` function takes an optional ``ax`` and returns what it drew on;
+:func:`save_sweep_plots` writes the PNG files.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm  # noqa: E402
+
+from zerodyn.reporting.figures import save_figure  # noqa: E402
+
+__all__ = ["plot_sweep_lines", "plot_sweep_heatmap", "plot_verdict_map",
+           "save_sweep_plots", "VERDICT_COLORS", "sweep_slice"]
+
+#: Colours of the verdict map; ``failed`` is a case without a verdict.
+VERDICT_COLORS = {"stable": "#2ca02c", "marginal": "#f2c12e", "unstable": "#d62728",
+                  "failed": "#9e9e9e"}
+_VERDICTS = tuple(VERDICT_COLORS)
+
+
+def _freq_columns(table):
+    return [c for c in table.columns if c.startswith("pole_frequency_")
+            and table[c].notna().any()]
+
+
+def sweep_slice(table, axes):
+    """The rows to draw and a note: all rows for one or two axes; for more, the
+    rows with the third and later axes at their first value.
+
+    Returns
+    -------
+    (DataFrame, str)
+    """
+    note = ""
+    if len(axes) > 2:
+        fixed = {a.name: a.values[0] for a in axes[2:]}
+        mask = np.ones(len(table), bool)
+        for name, value in fixed.items():
+            mask &= table[name].to_numpy() == value
+        table = table[mask]
+        note = " (" + ", ".join(f"{k} = {v:g}" for k, v in fixed.items()) + ")"
+    return table, note
+
+
+def _grid(table, x_axis, y_axis, column):
+    """Values of ``column`` on the (y, x) grid, NaN where there is no row."""
+    out = np.full((len(y_axis.values), len(x_axis.values)), np.nan, dtype=object)
+    xi = {v: i for i, v in enumerate(x_axis.values)}
+    yi = {v: i for i, v in enumerate(y_axis.values)}
+    for x, y, v in zip(table[x_axis.name], table[y_axis.name], table[column]):
+        if x in xi and y in yi:
+            out[yi[y], xi[x]] = v
+    return out
+
+
+def _ticks(ax, x_axis, y_axis):
+    def labels(axis):
+        n = len(axis.values)
+        step = max(1, int(np.ceil(n / 8)))
+        idx = list(range(0, n, step))
+        return idx, [f"{axis.values[i]:.3g}" for i in idx]
+
+    ix, lx = labels(x_axis)
+    iy, ly = labels(y_axis)
+    ax.set_xticks(ix, lx, rotation=45 if len(lx) > 5 else 0)
+    ax.set_yticks(iy, ly)
+    ax.set_xlabel(x_axis.name + (" (log grid)" if x_axis.scale == "log" else ""))
+    ax.set_ylabel(y_axis.name + (" (log grid)" if y_axis.scale == "log" else ""))
+
+
+def plot_sweep_lines(table, axis, columns, ax=None, *, labels=None, logy=False,
+                     ylabel=None, mark_incomplete=False):
+    """Columns of a sweep table against one swept parameter.
+
+    Parameters
+    ----------
+    table : DataFrame
+        A sweep table (rows in any order).
+    axis : VaryAxis
+        The parameter on the x axis (log scale for a log axis).
+    columns : sequence of str
+    labels : sequence of str, optional
+    logy : bool
+        Log y axis (non-positive values are not drawn).
+    mark_incomplete : bool
+        Mark with × the cases whose simulation stopped early.
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4))
+    t = table.sort_values(axis.name)
+    x = t[axis.name].to_numpy(float)
+    for i, col in enumerate(columns):
+        y = t[col].to_numpy(float)
+        if logy:
+            y = np.where(y > 0, y, np.nan)
+        line, = ax.plot(x, y, marker="o", ms=3,
+                        label=labels[i] if labels is not None else col)
+        if mark_incomplete and "completed" in t:
+            bad = (t["completed"] == False).to_numpy(bool, na_value=False)  # noqa: E712
+            if bad.any():
+                ax.plot(x[bad], y[bad], "x", color=line.get_color(), ms=8, mew=2)
+    if axis.scale == "log":
+        ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel(axis.name)
+    if ylabel:
+        ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    if len(columns) > 1 or labels is not None:
+        ax.legend(fontsize=7)
+    return ax
+
+
+def plot_sweep_heatmap(table, x_axis, y_axis, column, ax=None, *, log_color=False,
+                       label=None, mark_incomplete=False, colorbar=True):
+    """Heat map of one column over two swept parameters (grid cells, evenly drawn;
+    ticks give the values).
+
+    Parameters
+    ----------
+    table : DataFrame
+    x_axis, y_axis : VaryAxis
+    column : str
+    log_color : bool
+        Logarithmic colour scale (non-positive values left blank).
+    label : str, optional
+        Colour bar label (default ``column``).
+    mark_incomplete : bool
+        Mark with × the cells whose simulation stopped early.
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4.5))
+    z = _grid(table, x_axis, y_axis, column).astype(float)
+    norm = None
+    if log_color:
+        z = np.where(z > 0, z, np.nan)
+        if np.isfinite(z).any():
+            norm = LogNorm(np.nanmin(z), max(np.nanmax(z), np.nanmin(z) * (1 + 1e-12)))
+    image = ax.imshow(np.ma.masked_invalid(z), origin="lower", aspect="auto",
+                      cmap="viridis", norm=norm, interpolation="nearest")
+    if mark_incomplete and "completed" in table:
+        done = _grid(table, x_axis, y_axis, "completed")
+        for (iy, ix), v in np.ndenumerate(done):
+            if v is False or v is np.False_:
+                ax.text(ix, iy, "×", ha="center", va="center", color="white", fontsize=12)
+    _ticks(ax, x_axis, y_axis)
+    if colorbar:
+        ax.figure.colorbar(image, ax=ax, label=label or column)
+    return ax
+
+
+def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdict")):
+    """The stable / marginal / unstable / failed region.
+
+    For one swept parameter: one row of cells per verdict column; for two: the
+    verdict of ``columns[0]`` on the grid (call once per column for the others).
+
+    Parameters
+    ----------
+    table : DataFrame
+    axes : sequence of VaryAxis
+        One or two (more: the first two are used).
+    columns : sequence of str
+    """
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4))
+    cmap = ListedColormap([VERDICT_COLORS[v] for v in _VERDICTS])
+    norm = BoundaryNorm(np.arange(len(_VERDICTS) + 1) - 0.5, cmap.N)
+    code = {v: i for i, v in enumerate(_VERDICTS)}
+
+    def codes(values):
+        return np.array([[code.get(v, code["failed"]) if isinstance(v, str)
+                          else code["failed"] for v in row] for row in values], float)
+
+    if len(axes) == 1:
+        axis = axes[0]
+        rows = []
+        for col in columns:
+            by_value = dict(zip(table[axis.name], table[col]))
+            rows.append([by_value.get(v) for v in axis.values])
+        ax.imshow(codes(rows), origin="lower", aspect="auto", cmap=cmap, norm=norm,
+                  interpolation="nearest")
+        n = len(axis.values)
+        step = max(1, int(np.ceil(n / 10)))
+        idx = list(range(0, n, step))
+        ax.set_xticks(idx, [f"{axis.values[i]:.3g}" for i in idx],
+                      rotation=45 if len(idx) > 5 else 0)
+        ax.set_yticks(range(len(columns)), [c.replace("_", " ") for c in columns])
+        ax.set_xlabel(axis.name + (" (log grid)" if axis.scale == "log" else ""))
+    else:
+        x_axis, y_axis = axes[0], axes[1]
+        ax.imshow(codes(_grid(table, x_axis, y_axis, columns[0])), origin="lower",
+                  aspect="auto", cmap=cmap, norm=norm, interpolation="nearest")
+        _ticks(ax, x_axis, y_axis)
+        ax.set_title(columns[0].replace("_", " "), fontsize=9)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=VERDICT_COLORS[v]) for v in _VERDICTS]
+    ax.legend(handles, _VERDICTS, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1),
+              borderaxespad=0)
+    return ax
+
+
+def _save_poles(t, axes, note, path):
+    freqs = _freq_columns(t)
+    if len(axes) == 1:
+        fig, (a0, a1) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        if freqs:
+            plot_sweep_lines(t, axes[0], freqs, ax=a0,
+                             labels=[f"ω{c.split('_')[2]}" for c in freqs],
+                             ylabel="pole frequency at t = 0 [rad/s]")
+        plot_sweep_lines(t, axes[0], ["max_real_part", "ftle_per_s",
+                                      "sampled_max_real_part"], ax=a1,
+                         labels=["max Re (frozen, continuous)", "FTLE",
+                                 "max Re (sampled-data)"],
+                         ylabel="growth [1/s]")
+        a1.axhline(0.0, color="k", lw=0.6)
+        a0.set_xlabel("")
+    else:
+        n = max(1, len(freqs))
+        fig, axs = plt.subplots(1, n, figsize=(5.5 * n, 4.5), squeeze=False)
+        for a, col in zip(axs[0], freqs):
+            plot_sweep_heatmap(t, axes[0], axes[1], col, ax=a,
+                               label=f"ω{col.split('_')[2]} at t = 0 [rad/s]")
+        if not freqs:
+            axs[0][0].text(0.5, 0.5, "no pole frequencies (all cases failed)",
+                           ha="center", va="center", transform=axs[0][0].transAxes)
+    fig.suptitle("Zero-dynamics pole frequencies" + note)
+    return save_figure(fig, path)
+
+
+def _save_errors(t, axes, note, path):
+    cols = [("max_position_error_m", "max |e_P| [m]"), ("max_force_error_n",
+                                                        "max |e_F| [N]")]
+    if len(axes) == 1:
+        fig, axs = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        for a, (col, label) in zip(axs, cols):
+            plot_sweep_lines(t, axes[0], [col], ax=a, logy=True, ylabel=label,
+                             mark_incomplete=True)
+        axs[0].set_xlabel("")
+    else:
+        fig, axs = plt.subplots(1, 2, figsize=(11, 4.5))
+        for a, (col, label) in zip(axs, cols):
+            plot_sweep_heatmap(t, axes[0], axes[1], col, ax=a, log_color=True,
+                               label=label, mark_incomplete=True)
+    fig.suptitle("Flexible controller: max tracking errors (× = stopped early)" + note)
+    return save_figure(fig, path)
+
+
+def _save_verdicts(t, axes, note, path):
+    if len(axes) == 1:
+        fig, ax = plt.subplots(figsize=(7, 2.6))
+        plot_verdict_map(t, axes, ax=ax)
+    else:
+        fig, axs = plt.subplots(1, 2, figsize=(12, 4.5))
+        for a, col in zip(axs, ("verdict", "sampled_verdict")):
+            plot_verdict_map(t, axes[:2], ax=a, columns=(col,))
+    fig.suptitle("Zero-dynamics verdict (continuous eq 34; sampled-data loop)" + note)
+    return save_figure(fig, path)
+
+
+def save_sweep_plots(table, axes, out_dir, *, simulate=True) -> dict:
+    """Write the sweep figures to ``out_dir`` as PNG.
+
+    Parameters
+    ----------
+    table : DataFrame
+        The table of :func:`zerodyn.analysis.sweep.run_sweep`.
+    axes : sequence of VaryAxis
+    out_dir : str or Path
+    simulate : bool
+        Whether the cases ran the simulation (otherwise no error figure).
+
+    Returns
+    -------
+    dict
+        ``{'poles': path, 'errors': path, 'verdict': path}`` (no ``errors``
+        without simulation).
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    axes = tuple(axes)
+    t, note = sweep_slice(table, axes)
+    paths = {"poles": _save_poles(t, axes[:2], note, out_dir / "poles.png")}
+    if simulate:
+        paths["errors"] = _save_errors(t, axes[:2], note, out_dir / "errors.png")
+    paths["verdict"] = _save_verdicts(t, axes[:2], note, out_dir / "verdict.png")
+    return paths
