@@ -138,6 +138,12 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
     summary["closed_form_frequencies_rad_s"] = [float(w) for w in closed]
     summary["per_link_estimates_rad_s"] = {k: [float(x) for x in v] for k, v in
                                            per_link_estimates(undamped).items()}
+    from zerodyn.analysis.structure import input_output_structure, linear_zero_dynamics_poles
+
+    arm0 = ArmModel(undamped)
+    summary["structure"] = input_output_structure(arm0).to_dict()
+    summary["structure"]["invariant_zeros_at_rest_rad_s"] = sorted(
+        {round(abs(z.imag), 6) for z in linear_zero_dynamics_poles(arm0)})
     other = "cantilever" if params.stiffness_model == "decoupled" else "decoupled"
     summary["other_stiffness_model"] = {
         "stiffness_model": other,
@@ -409,6 +415,17 @@ def _markdown(s, params, figs) -> str:
              "model: " + ", ".join(f"{x:.3f}" for x in
                                      s["other_stiffness_model"]["closed_form_frequencies_rad_s"])
              + " rad/s.")
+    st = s["structure"]
+    L.append("")
+    L.append(f"Structure (computed at 50 task-like states): rank(J M⁻¹ D) = "
+             f"{st['rank_JMinvD']} when deflected (largest singular value "
+             f"{_fmt(st['max_norm_JMinvD'])}), {_fmt(st['max_norm_J0M0invD'])} at zero "
+             f"deflection; the decoupling matrix J̃_P M0⁻¹ D has rank {st['rank_decoupling']}"
+             f" (smallest singular value {_fmt(st['min_decoupling_singular_value'])}): "
+             f"relative degree {tuple(st['relative_degree'])}; with damping in eq (11) it "
+             f"would be {tuple(st['relative_degree_with_model_damping'])}. Invariant zeros "
+             "of the linearised model at rest (independent check): ±"
+             + "i, ±".join(f"{w:.3f}" for w in st["invariant_zeros_at_rest_rad_s"]) + "i rad/s.")
     est = s["per_link_estimates_rad_s"]
     L.append("")
     L.append("Per-link estimates: " + "; ".join(f"{k}: " + ", ".join(f"{x:.2f}" for x in v)

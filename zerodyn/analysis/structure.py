@@ -1,0 +1,173 @@
+"""Input–output structure of the arm with the tip as output, as computed facts.
+
+The relative degree of eqs (8)–(15) rests on three matrices:
+
+* J M⁻¹ D, the coefficient of τ in r̈2 (eq 10): rank 1 for the spring-mass model at a
+  deflected state, and zero at zero deflection — the paper's "first order small";
+* J̃_P M0⁻¹ D, the coefficient of τ in r2⁽⁴⁾ under approximations 5–6 (eq 15): rank 2
+  away from singular configurations, so the relative degree is (4, 4);
+* with structural damping C_d in the controller's model, eq (11) becomes
+  r̈2 ≈ −J0 M0⁻¹(J0ᵀF + Kx + C_d ẋ) and τ appears already in r2⁽³⁾ with coefficient
+  −J0 M0⁻¹ C_d M0⁻¹ D, of rank 2: the relative degree drops to (3, 3) and the
+  zero dynamics would have dimension 6, not 4. zerodyn therefore keeps C_d out of
+  eq (11) (see :class:`zerodyn.control.flexible.FlexibleHybridController`).
+
+Ranks are decided by singular values relative to the largest one (``rtol``).
+:func:`linear_zero_dynamics_poles` gives an independent check of the frozen-time
+zero-dynamics poles at rest: the invariant zeros (``control.zeros``) of the
+linearised approximate model with the tip as output.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from zerodyn.control.flexible import hybrid_terms
+from zerodyn.model import ArmModel
+
+__all__ = ["StructureFacts", "input_output_structure", "linear_zero_dynamics_poles",
+           "numeric_rank"]
+
+
+def numeric_rank(A, rtol: float = 1e-9) -> int:
+    """Number of singular values above ``rtol`` × the largest (0 for a zero matrix)."""
+    s = np.linalg.svd(np.atleast_2d(A), compute_uv=False)
+    if s.size == 0 or s[0] == 0.0:
+        return 0
+    return int(np.sum(s > rtol * s[0]))
+
+
+@dataclass(frozen=True)
+class StructureFacts:
+    """Ranks and singular values at a set of states.
+
+    Attributes
+    ----------
+    states : ndarray, shape (n, 12)
+    rank_JMinvD : ndarray, shape (n,)
+        rank(J M⁻¹ D) of the full model at each (deflected) state.
+    norm_JMinvD : ndarray, shape (n,)
+        Its largest singular value, m/(s² N m).
+    norm_J0M0invD : ndarray, shape (n,)
+        Largest singular value of J0 M0⁻¹ D (zero deflection): rounding level.
+    decoupling_min_sv : ndarray, shape (n,)
+        Smallest singular value of J̃_P M0⁻¹ D.
+    rank_decoupling : ndarray, shape (n,)
+    rank_damped_third_derivative : ndarray, shape (n,)
+        rank(J0 M0⁻¹ C_d M0⁻¹ D) with modal damping ``damping_ratio``.
+    relative_degree : tuple of int
+        (4, 4) when the decoupling matrix has rank 2 everywhere and τ is absent from
+        r⃛2 under approximations 5–6.
+    relative_degree_with_model_damping : tuple of int
+    """
+
+    states: np.ndarray
+    rank_JMinvD: np.ndarray
+    norm_JMinvD: np.ndarray
+    norm_J0M0invD: np.ndarray
+    decoupling_min_sv: np.ndarray
+    rank_decoupling: np.ndarray
+    rank_damped_third_derivative: np.ndarray
+    relative_degree: tuple
+    relative_degree_with_model_damping: tuple
+
+    def to_dict(self) -> dict:
+        return {
+            "rank_JMinvD": sorted(set(self.rank_JMinvD.tolist())),
+            "max_norm_JMinvD": float(self.norm_JMinvD.max()),
+            "max_norm_J0M0invD": float(self.norm_J0M0invD.max()),
+            "min_decoupling_singular_value": float(self.decoupling_min_sv.min()),
+            "rank_decoupling": sorted(set(self.rank_decoupling.tolist())),
+            "rank_damped_third_derivative": sorted(
+                set(self.rank_damped_third_derivative.tolist())),
+            "relative_degree": list(self.relative_degree),
+            "relative_degree_with_model_damping": list(
+                self.relative_degree_with_model_damping),
+        }
+
+
+def random_states(arm: ArmModel, n: int, *, seed: int = 0, deflection: float = 1e-2):
+    """States near the task: θ near x0, deflections ~``deflection``, rates O(1)."""
+    rng = np.random.default_rng(seed)
+    X = np.zeros((n, 12))
+    X[:, :2] = arm.x0[:2] + rng.uniform(-0.3, 0.3, (n, 2))
+    X[:, 2:6] = rng.normal(0.0, deflection, (n, 4))
+    X[:, 6:] = rng.normal(0.0, 1.0, (n, 6))
+    return X
+
+
+def input_output_structure(arm: ArmModel, states=None, *, damping_ratio: float = 0.02,
+                           rtol: float = 1e-9) -> StructureFacts:
+    """Compute the structure facts at ``states`` (default: 50 random task-like states).
+
+    Parameters
+    ----------
+    arm : ArmModel
+    states : ndarray, shape (n, 12), optional
+    damping_ratio : float
+        Modal damping used for the damped-model check.
+    rtol : float
+        Relative singular-value threshold of the rank decisions.
+    """
+    X = random_states(arm, 50) if states is None else np.atleast_2d(states)
+    C = arm.modal_damping_matrix(damping_ratio)
+    D = arm.D
+    r_full, n_full, n_zero, dmin, r_dec, r_damp = [], [], [], [], [], []
+    for Xi in X:
+        q, qd = Xi[:6], Xi[6:]
+        d = arm.dynamics(q, qd)
+        A = d.J @ np.linalg.solve(d.M, D)
+        r_full.append(numeric_rank(A, rtol))
+        n_full.append(np.linalg.norm(A, 2))
+        M0, _, _, J0, _, _ = arm.hybrid_terms(q)
+        M0iD = np.linalg.solve(M0, D)
+        n_zero.append(np.linalg.norm(J0 @ M0iD, 2))
+        terms = hybrid_terms(arm, q, qd, np.array([0.0, -5.0]), np.zeros(2))
+        s = np.linalg.svd(terms.decoupling, compute_uv=False)
+        dmin.append(s[-1])
+        r_dec.append(numeric_rank(terms.decoupling, rtol))
+        r_damp.append(numeric_rank(J0 @ np.linalg.solve(M0, C @ M0iD), rtol))
+    r_dec = np.array(r_dec)
+    r_damp = np.array(r_damp)
+    rd = (4, 4) if np.all(r_dec == 2) else tuple()
+    rd_damped = (3, 3) if np.all(r_damp == 2) else rd
+    return StructureFacts(X, np.array(r_full), np.array(n_full), np.array(n_zero),
+                          np.array(dmin), r_dec, r_damp, rd, rd_damped)
+
+
+def linear_zero_dynamics_poles(arm: ArmModel, q=None, *, damping=None) -> np.ndarray:
+    """Invariant zeros of the approximate model linearised at rest, output r2.
+
+    The model ẍ = M0⁻¹(Dτ − Kx − C ẋ) (approximations 5–6, F = 0) linearised at the
+    undeflected pose ``q`` (default x0) with output δr2 = J0 δx; its zeros
+    (``control.zeros``) are the zero-dynamics poles at that frozen pose.
+
+    Parameters
+    ----------
+    arm : ArmModel
+    q : ndarray, shape (6,), optional
+    damping : ndarray, shape (6, 6), optional
+        C of the model (default none).
+
+    Returns
+    -------
+    ndarray, complex, sorted by imaginary part
+        Four zeros without damping. With damping in the model the relative degree is
+        3 and there are six finite zeros: with the default arm and ζ = 0.02 the
+        160 rad/s pair lies in the right half-plane (+3.6 ± 156.5i), which is why an
+        exact relative-degree-3 inversion of the damped model is not used.
+    """
+    import control
+
+    q = arm.x0 if q is None else np.asarray(q, float)
+    M0, _, _, J0, _, _ = arm.hybrid_terms(q)
+    Minv = np.linalg.inv(M0)
+    C = np.zeros((6, 6)) if damping is None else np.asarray(damping, float)
+    A = np.block([[np.zeros((6, 6)), np.eye(6)], [-Minv @ arm.K, -Minv @ C]])
+    B = np.vstack([np.zeros((6, 2)), Minv @ arm.D])
+    Cout = np.hstack([J0, np.zeros((2, 6))])
+    z = np.asarray(control.zeros(control.ss(A, B, Cout, np.zeros((2, 2)))), complex)
+    z = z[np.abs(z) < 1e8]          # drop the numerically infinite zeros of the pencil
+    return z[np.lexsort((z.real, z.imag))]
