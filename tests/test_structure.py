@@ -56,3 +56,18 @@ def test_damped_model_has_six_zeros():
     arm = ArmModel(Params())
     z = linear_zero_dynamics_poles(arm, damping=arm.modal_damping_matrix(0.02))
     assert len(z) == 6
+
+
+def test_general_normal_form_tools_on_the_arm():
+    # the general module of zerodyn.symbolic.normal_form applied to the arm: relative
+    # degree (4, 4) and the same zero-dynamics poles as python-control's zeros
+    from zerodyn.analysis.structure import linear_normal_form
+    arm = ArmModel(Params())
+    orders, poles = linear_normal_form(arm)
+    assert orders == (4, 4)
+    zeros = linear_zero_dynamics_poles(arm)
+    assert np.allclose(np.sort(np.abs(poles.imag)), np.sort(np.abs(zeros.imag)), rtol=1e-9)
+    orders_d, poles_d = linear_normal_form(arm, damping=arm.modal_damping_matrix(0.02))
+    assert orders_d == (3, 3) and len(poles_d) == 6
+    zd = linear_zero_dynamics_poles(arm, damping=arm.modal_damping_matrix(0.02))
+    assert np.allclose(np.sort_complex(poles_d), np.sort_complex(zd), rtol=1e-6)

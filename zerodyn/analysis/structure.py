@@ -28,7 +28,7 @@ from zerodyn.control.flexible import hybrid_terms
 from zerodyn.model import ArmModel
 
 __all__ = ["StructureFacts", "input_output_structure", "linear_zero_dynamics_poles",
-           "numeric_rank"]
+           "linear_normal_form", "numeric_rank"]
 
 
 def numeric_rank(A, rtol: float = 1e-9) -> int:
@@ -137,6 +137,53 @@ def input_output_structure(arm: ArmModel, states=None, *, damping_ratio: float =
                           np.array(dmin), r_dec, r_damp, rd, rd_damped)
 
 
+def _linear_model(arm, q, damping):
+    q = arm.x0 if q is None else np.asarray(q, float)
+    M0, _, _, J0, _, _ = arm.hybrid_terms(q)
+    Minv = np.linalg.inv(M0)
+    C = np.zeros((6, 6)) if damping is None else np.asarray(damping, float)
+    A = np.block([[np.zeros((6, 6)), np.eye(6)], [-Minv @ arm.K, -Minv @ C]])
+    B = np.vstack([np.zeros((6, 2)), Minv @ arm.D])
+    Cout = np.hstack([J0, np.zeros((2, 6))])
+    return A, B, Cout
+
+
+def linear_normal_form(arm: ArmModel, q=None, *, damping=None, zero_tol: float = 1e-9):
+    """Relative degree and zero-dynamics poles of the linearised approximate model
+    through the general tools of :mod:`zerodyn.symbolic.normal_form`.
+
+    The model of :func:`linear_zero_dynamics_poles` is written as a control-affine
+    sympy system (numeric coefficients) with output δr2 = J0 δx and the internal
+    coordinates η = [φ1 φ2 φ̇1 φ̇2] (eq 33; with relative degree 3 also δ̇1, δ̇2).
+    ``zero_tol`` is the absolute level below which a Lie derivative counts as zero:
+    the coefficients are floating-point numbers, so structural zeros such as
+    J0 M0⁻¹ D = 0 leave rounding residues of ~1e-16.
+
+    Returns
+    -------
+    orders : tuple of int
+        Vector relative degree.
+    poles : ndarray, complex
+        Eigenvalues of the linearised zero dynamics (dimension 12 − Σ orders).
+    """
+    import sympy as sp
+
+    from zerodyn.symbolic import normal_form as nf
+
+    A, B, Cout = _linear_model(arm, q, damping)
+    X = sp.symbols("x0:12")
+    Xm = sp.Matrix(X)
+    f, G, h = sp.Matrix(A) * Xm, sp.Matrix(B), sp.Matrix(Cout) * Xm
+    rd = nf.relative_degree(f, G, h, X, zero_tol=zero_tol)
+    # internal coordinates: φ and φ̇, and for relative degree 3 also δ̇ (the two rates
+    # that the shorter output chain leaves free)
+    eta = [X[4], X[5], X[10], X[11]] + ([X[8], X[9]] if sum(rd.orders) == 6 else [])
+    zd = nf.zero_dynamics(f, G, h, X, eta, rd)
+    lin = nf.linearize_zero_dynamics(zd, np.zeros(12), coordinates="state")
+    poles = np.asarray(lin.eigenvalues, complex)
+    return tuple(rd.orders), poles[np.lexsort((poles.real, poles.imag))]
+
+
 def linear_zero_dynamics_poles(arm: ArmModel, q=None, *, damping=None) -> np.ndarray:
     """Invariant zeros of the approximate model linearised at rest, output r2.
 
@@ -161,13 +208,7 @@ def linear_zero_dynamics_poles(arm: ArmModel, q=None, *, damping=None) -> np.nda
     """
     import control
 
-    q = arm.x0 if q is None else np.asarray(q, float)
-    M0, _, _, J0, _, _ = arm.hybrid_terms(q)
-    Minv = np.linalg.inv(M0)
-    C = np.zeros((6, 6)) if damping is None else np.asarray(damping, float)
-    A = np.block([[np.zeros((6, 6)), np.eye(6)], [-Minv @ arm.K, -Minv @ C]])
-    B = np.vstack([np.zeros((6, 2)), Minv @ arm.D])
-    Cout = np.hstack([J0, np.zeros((2, 6))])
+    A, B, Cout = _linear_model(arm, q, damping)
     z = np.asarray(control.zeros(control.ss(A, B, Cout, np.zeros((2, 2)))), complex)
     z = z[np.abs(z) < 1e8]          # drop the numerically infinite zeros of the pencil
     return z[np.lexsort((z.real, z.imag))]
