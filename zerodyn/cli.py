@@ -16,16 +16,18 @@ def _progress(message: str) -> None:
 
 
 class _Bar:
-    """A tqdm progress bar on stderr fed with fractions (silent when not a TTY
-    unless ZERODYN_PROGRESS=1)."""
+    """A tqdm progress bar on stderr fed with fractions (``ZERODYN_PROGRESS=0``
+    silences it; away from a terminal it updates at most every 5 s)."""
 
     def __init__(self, desc: str):
         import os
 
         from tqdm import tqdm
 
-        disable = not (sys.stderr.isatty() or os.environ.get("ZERODYN_PROGRESS") == "1")
-        self._bar = tqdm(total=1000, desc=desc, file=sys.stderr, disable=disable,
+        tty = sys.stderr.isatty()
+        self._bar = tqdm(total=1000, desc=desc, file=sys.stderr,
+                         disable=os.environ.get("ZERODYN_PROGRESS") == "0",
+                         mininterval=0.1 if tty else 5.0,
                          bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
 
     def __call__(self, fraction: float) -> None:

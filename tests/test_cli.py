@@ -1,0 +1,85 @@
+"""The zerodyn command: --help everywhere, the JSON contracts, refusals."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from zerodyn.cli import build_parser, main
+
+SUBCOMMANDS = ("model", "poles", "simulate", "sweep", "report")
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "zerodyn.cli", *args], capture_output=True,
+                          text=True, timeout=600, env={"ZERODYN_PROGRESS": "0",
+                                                       **__import__("os").environ})
+
+
+@pytest.mark.parametrize("cmd", SUBCOMMANDS)
+def test_every_subcommand_has_help(cmd, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([cmd, "--help"])
+    assert e.value.code == 0
+    assert "usage: zerodyn " + cmd in capsys.readouterr().out
+
+
+def test_model_json_contract(capsys):
+    assert main(["model", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    for key in ("parameters", "x0", "tip_position_m", "mass_matrix", "stiffness_matrix",
+                "natural_frequencies_rad_s"):
+        assert key in d
+    assert np.allclose(d["tip_position_m"], [1.2, -0.3], atol=1e-12)
+    assert np.array(d["mass_matrix"]).shape == (6, 6)
+    w = d["natural_frequencies_rad_s"]
+    assert len(w) == 4 and w == sorted(w)
+    assert d["x0"][1] < 0
+
+
+def test_bad_config_is_refused_with_the_field_named(tmp_path, capsys):
+    f = tmp_path / "bad.toml"
+    f.write_text("[arm]\nEI2 = -3\n")
+    assert main(["model", "--config", str(f)]) == 2
+    assert "EI2 = -3 must be positive" in capsys.readouterr().err
+
+
+def test_bad_option_value_is_refused():
+    r = run("simulate", "--sampling-period", "-1")
+    assert r.returncode == 2 and "must be a positive number" in r.stderr
+
+
+def test_simulate_json_contract(tmp_path):
+    r = run("simulate", "--t-end", "0.1", "--json", "--csv", str(tmp_path / "s.csv"))
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    for key in ("controller", "max_position_error_m", "max_force_error_n",
+                "rms_position_error_m", "rms_force_error_n", "completed", "t_end_s",
+                "diverged_reason", "wall_time_s"):
+        assert key in d
+    assert d["completed"] is True and d["diverged_reason"] is None
+    assert abs(d["t_end_s"] - 0.1) < 1e-12
+    assert (tmp_path / "s.csv").read_text().startswith("t_s,")
+
+
+def test_poles_json_contract(tmp_path):
+    r = run("poles", "--points", "11", "--json", "--plot", str(tmp_path / "p.png"))
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert len(d["times_s"]) == 11
+    re, im = np.array(d["poles_real"]), np.array(d["poles_imag"])
+    assert re.shape == im.shape == (11, 4)
+    assert np.all(np.diff(im, axis=1) >= 0)                 # rows sorted by imaginary part
+    assert d["frequencies_rad_s_at_t0"] == sorted(d["frequencies_rad_s_at_t0"])
+    for key in ("max_real_part", "ftle_per_s", "sampled_max_real_part"):
+        assert isinstance(d[key], float)
+    assert d["verdict"] in ("stable", "marginal", "unstable")
+    assert (tmp_path / "p.png").stat().st_size > 10_000
+
+
+def test_parser_lists_all_subcommands():
+    text = build_parser().format_help()
+    for cmd in SUBCOMMANDS:
+        assert cmd in text
