@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-__all__ = ["PARAMETER_NAMES", "COORDINATE_NAMES", "SymbolicModel", "derive"]
+__all__ = ["PARAMETER_NAMES", "COORDINATE_NAMES", "SymbolicModel", "derive", "StateEquation",
+           "state_equation"]
 
 #: Order of the parameter vector taken by every compiled function.
 PARAMETER_NAMES = ("l1", "l2", "m1", "m2", "I1", "I2", "Im1", "Im2", "N1", "N2",
@@ -136,3 +137,40 @@ def derive() -> SymbolicModel:
     D[0, 0] = D[1, 1] = 1
     return SymbolicModel(q=q, qd=qd, params=tuple(params), r1=r1, r2=r2, M=M, h=h,
                          K=K, D=D, J=J2, kinetic=kinetic, potential=potential)
+
+
+@dataclass(frozen=True)
+class StateEquation:
+    """Eq (25) in the state X = [x; ẋ], in descriptor form (no symbolic M⁻¹):
+
+        E(x) Ẋ = f(X, F) + B τ,   E = blkdiag(I₆, M(x)),
+        f = [ẋ; −(Jᵀ F + K x) − h],  B = [0; D]
+
+    so that Ẋ = E⁻¹ f + E⁻¹ B τ is the paper's eq (25) (which drops h, as
+    approximation 6 does: ``coriolis=False``).
+
+    Attributes
+    ----------
+    X : sympy.Matrix, shape (12, 1)
+    F : sympy.Matrix, shape (2, 1)
+        Symbols of the contact force.
+    E : sympy.Matrix, shape (12, 12)
+    f : sympy.Matrix, shape (12, 1)
+    B : sympy.Matrix, shape (12, 2)
+    """
+
+    X: sp.Matrix
+    F: sp.Matrix
+    E: sp.Matrix
+    f: sp.Matrix
+    B: sp.Matrix
+
+
+def state_equation(model: SymbolicModel, *, coriolis: bool = True) -> StateEquation:
+    """The state equation (25) of ``model`` (see :class:`StateEquation`)."""
+    F = sp.Matrix(sp.symbols("F_x F_y", real=True))
+    E = sp.diag(sp.eye(6), model.M)
+    h = model.h if coriolis else sp.zeros(6, 1)
+    f = sp.Matrix.vstack(model.qd, -(model.J.T * F + model.K * model.q) - h)
+    B = sp.Matrix.vstack(sp.zeros(6, 2), model.D)
+    return StateEquation(sp.Matrix.vstack(model.q, model.qd), F, E, f, B)
