@@ -54,3 +54,18 @@ def test_report_renders_in_headless_chromium_with_every_image(report, tmp_path):
     assert r["height"] > 2000
     png = screenshot(report.html, tmp_path, tmp_path / "report.png")
     assert png.stat().st_size > 20_000
+
+
+def test_a_failing_step_keeps_what_finished(tmp_path, monkeypatch):
+    import zerodyn.task
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("simulated failure")
+
+    monkeypatch.setattr(zerodyn.task, "simulate_task", boom)
+    with pytest.raises(RuntimeError, match="simulated failure"):
+        build_report(Params(), tmp_path, points=11)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert "zero dynamics (no_damping)" in s["completed_steps"]
+    assert "zero_dynamics_no_damping" in s and s["errors"][-1].endswith("simulated failure")
+    assert "incomplete" in (tmp_path / "report.md").read_text()

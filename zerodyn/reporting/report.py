@@ -95,15 +95,7 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
     progress : callable, optional
         ``progress(fraction, message)``.
     """
-    from zerodyn.analysis.closed_form import per_link_estimates, zero_dynamics_frequencies
-    from zerodyn.analysis.crosscheck import predict_internal_motion
-    from zerodyn.analysis.stability import zero_dynamics_study
-    from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
-    from zerodyn.control.flexible import FlexibleHybridController
-    from zerodyn.model import ArmModel
     from zerodyn.reporting import figures
-    from zerodyn.task import simulate_task
-    from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
     start = time.perf_counter()
     params = params or Params()
@@ -120,71 +112,32 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
                      "study_damping_ratio": zeta, "errors": []}
     figs: dict[str, str] = {}
 
+    done: list[str] = []
+
     def step(fraction, message):
         say(fraction, message)
 
-    # ------------------------------------------------------------ zero dynamics
-    step(0.0, "zero dynamics, no damping")
-    studies = {}
-    cases = (("no_damping", undamped, "plant"), ("damping_plant", damped, "plant"),
-             ("damping_both", damped, "both"))
-    for k, (key, p, where) in enumerate(cases):
-        studies[key] = zero_dynamics_study(
-            p, damping_in=where, points=points, sampled_points=21,
-            progress=lambda f, k=k: step(0.05 + 0.15 * (k + f), f"zero dynamics ({key})"))
-        summary[f"zero_dynamics_{key}"] = _study_summary(studies[key])
-    nd = studies["no_damping"]
-    closed = zero_dynamics_frequencies(undamped)
-    summary["closed_form_frequencies_rad_s"] = [float(w) for w in closed]
-    summary["per_link_estimates_rad_s"] = {k: [float(x) for x in v] for k, v in
-                                           per_link_estimates(undamped).items()}
-    from zerodyn.analysis.structure import input_output_structure, linear_zero_dynamics_poles
+    def checkpoint(name):
+        done.append(name)
+        summary["completed_steps"] = list(done)
+        (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False,
+                                                     default=_json_default))
 
-    arm0 = ArmModel(undamped)
-    summary["structure"] = input_output_structure(arm0).to_dict()
-    summary["structure"]["invariant_zeros_at_rest_rad_s"] = sorted(
-        {round(abs(z.imag), 6) for z in linear_zero_dynamics_poles(arm0)})
-    other = "cantilever" if params.stiffness_model == "decoupled" else "decoupled"
-    summary["other_stiffness_model"] = {
-        "stiffness_model": other,
-        "closed_form_frequencies_rad_s": [float(w) for w in zero_dynamics_frequencies(
-            undamped.replace(stiffness_model=other))]}
-
-    # -------------------------------------------------------------- simulations
-    step(0.5, "simulating the flexible controller")
-    flex = simulate_task(params, controller="flexible",
-                         progress=lambda f: step(0.5 + 0.15 * f, "flexible controller"))
-    step(0.65, "simulating the rigid controller")
-    rigid = simulate_task(params, controller="rigid",
-                          progress=lambda f: step(0.65 + 0.05 * f, "rigid controller"))
-    summary["flexible"] = flex.summary()
-    summary["rigid"] = rigid.summary()
-    summary["rigid"]["oscillation_rad_s"] = _dominant_frequency(
-        rigid, window=(0.1, 0.1 + 0.8 * (rigid.t_end - 0.1)), signal=rigid.states[:, 2])
-    summary["flexible"]["late_oscillation_rad_s"] = _dominant_frequency(
-        flex, window=(max(0.0, flex.t_end - 1.0), flex.t_end))
-
-    # ------------------------------------------------------------- cross-check
-    step(0.7, "cross-checking the linearised zero dynamics")
     try:
-        arm = ArmModel(params)
-        ctl = FlexibleHybridController(arm, paper_position_trajectory(),
-                                       paper_force_trajectory())
-        zdm = ZeroDynamicsModel(ctl)
-        lin = zdm.along_task(np.linspace(0.0, params.t_end, 101),
-                             progress=lambda f: step(0.7 + 0.15 * f, "cross-check"))
-        check = predict_internal_motion(lin, flex, ctl, zdm=zdm)
-        window = check.time <= 0.75 * params.t_end
-        err = np.abs(check.predicted[:, :2] - check.simulated[:, :2])
-        scale = np.max(np.abs(check.simulated[:, :2]), axis=0)
-        summary["crosscheck"] = {
-            "relative_error_phi": check.relative_error.tolist(),
-            "relative_error_phi_first_75_percent": (
-                np.max(err[window], axis=0) / np.where(scale > 0, scale, 1)).tolist(),
-            "max_phi_simulated_rad": scale.tolist()}
-        figs["crosscheck"] = _save(out, "crosscheck.png", _crosscheck_figure, check)
-    except Exception as exc:  # the rest of the report is still worth writing
-        summary["errors"].append(f"cross-check: {type(exc).__name__}: {exc}")
+        studies, flex, rigid = _run_studies(params, undamped, damped, points, summary, figs,
+                                            out, step, checkpoint)
+    except Exception as exc:
+        summary["errors"].append(f"{type(exc).__name__}: {exc}")
+        summary["wall_time_s"] = time.perf_counter() - start
+        (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False,
+                                                     default=_json_default))
+        text = ("# zerodyn stability report (incomplete)\n\n"
+                f"A step failed: {summary['errors'][-1]}\n\n"
+                f"Finished steps, kept in summary.json: {', '.join(done) or 'none'}.\n")
+        (out / "report.md").write_text(text)
+        (out / "report.html").write_text(_html(text, out))
+        raise
+    nd = studies["no_damping"]
 
     # ----------------------------------------------------------------- figures
     step(0.88, "drawing figures")
@@ -208,6 +161,86 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
     step(1.0, "done")
     return ReportResult(out, out / "report.html", out / "report.md", out / "summary.json",
                         summary)
+
+
+def _run_studies(params, undamped, damped, points, summary, figs, out, step, checkpoint):
+    """The computing steps of :func:`build_report`: numbers go into ``summary``
+    (checkpointed to summary.json after each step); returns the study objects and
+    the two runs for the figures."""
+    from zerodyn.analysis.closed_form import per_link_estimates, zero_dynamics_frequencies
+    from zerodyn.analysis.crosscheck import predict_internal_motion
+    from zerodyn.analysis.stability import zero_dynamics_study
+    from zerodyn.analysis.structure import input_output_structure, linear_zero_dynamics_poles
+    from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
+    from zerodyn.control.flexible import FlexibleHybridController
+    from zerodyn.model import ArmModel
+    from zerodyn.task import simulate_task
+    from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
+
+    # ------------------------------------------------------------ zero dynamics
+    step(0.0, "zero dynamics, no damping")
+    studies = {}
+    cases = (("no_damping", undamped, "plant"), ("damping_plant", damped, "plant"),
+             ("damping_both", damped, "both"))
+    for k, (key, p, where) in enumerate(cases):
+        studies[key] = zero_dynamics_study(
+            p, damping_in=where, points=points, sampled_points=21,
+            progress=lambda f, k=k: step(0.05 + 0.15 * (k + f), f"zero dynamics ({key})"))
+        summary[f"zero_dynamics_{key}"] = _study_summary(studies[key])
+        checkpoint(f"zero dynamics ({key})")
+    closed = zero_dynamics_frequencies(undamped)
+    summary["closed_form_frequencies_rad_s"] = [float(w) for w in closed]
+    summary["per_link_estimates_rad_s"] = {k: [float(x) for x in v] for k, v in
+                                           per_link_estimates(undamped).items()}
+    arm0 = ArmModel(undamped)
+    summary["structure"] = input_output_structure(arm0).to_dict()
+    summary["structure"]["invariant_zeros_at_rest_rad_s"] = sorted(
+        {round(abs(z.imag), 6) for z in linear_zero_dynamics_poles(arm0)})
+    other = "cantilever" if params.stiffness_model == "decoupled" else "decoupled"
+    summary["other_stiffness_model"] = {
+        "stiffness_model": other,
+        "closed_form_frequencies_rad_s": [float(w) for w in zero_dynamics_frequencies(
+            undamped.replace(stiffness_model=other))]}
+    checkpoint("closed form and structure")
+
+    # -------------------------------------------------------------- simulations
+    step(0.5, "simulating the flexible controller")
+    flex = simulate_task(params, controller="flexible",
+                         progress=lambda f: step(0.5 + 0.15 * f, "flexible controller"))
+    step(0.65, "simulating the rigid controller")
+    rigid = simulate_task(params, controller="rigid",
+                          progress=lambda f: step(0.65 + 0.05 * f, "rigid controller"))
+    summary["flexible"] = flex.summary()
+    summary["rigid"] = rigid.summary()
+    summary["rigid"]["oscillation_rad_s"] = _dominant_frequency(
+        rigid, window=(0.1, 0.1 + 0.8 * (rigid.t_end - 0.1)), signal=rigid.states[:, 2])
+    summary["flexible"]["late_oscillation_rad_s"] = _dominant_frequency(
+        flex, window=(max(0.0, flex.t_end - 1.0), flex.t_end))
+    checkpoint("simulations")
+
+    # ------------------------------------------------------------- cross-check
+    step(0.7, "cross-checking the linearised zero dynamics")
+    try:
+        arm = ArmModel(params)
+        ctl = FlexibleHybridController(arm, paper_position_trajectory(),
+                                       paper_force_trajectory())
+        zdm = ZeroDynamicsModel(ctl)
+        lin = zdm.along_task(np.linspace(0.0, params.t_end, 101),
+                             progress=lambda f: step(0.7 + 0.15 * f, "cross-check"))
+        check = predict_internal_motion(lin, flex, ctl, zdm=zdm)
+        window = check.time <= 0.75 * params.t_end
+        err = np.abs(check.predicted[:, :2] - check.simulated[:, :2])
+        scale = np.max(np.abs(check.simulated[:, :2]), axis=0)
+        summary["crosscheck"] = {
+            "relative_error_phi": check.relative_error.tolist(),
+            "relative_error_phi_first_75_percent": (
+                np.max(err[window], axis=0) / np.where(scale > 0, scale, 1)).tolist(),
+            "max_phi_simulated_rad": scale.tolist()}
+        figs["crosscheck"] = _save(out, "crosscheck.png", _crosscheck_figure, check)
+    except Exception as exc:  # the rest of the report is still worth writing
+        summary["errors"].append(f"cross-check: {type(exc).__name__}: {exc}")
+    checkpoint("cross-check")
+    return studies, flex, rigid
 
 
 # ----------------------------------------------------------------- helpers
