@@ -430,11 +430,17 @@ def _markdown(s, params, figs) -> str:
         L.append(f"| {row['quantity']} | {row['paper']} | {row['zerodyn']} | "
                  f"{'yes' if row['agrees'] else '**no**'} |")
     L.append("")
-    L.append("Where the numbers differ, the model is not bent to match: the quasi-static "
-             "tracking errors come from approximation 5 (the term J M⁻¹ D τ of eq 10, zero "
-             "at zero deflection, grows with the deflection under load), and the "
-             "sampled-data zero-dynamics pole in the right half-plane comes from the "
-             "zero-order hold, which the paper's continuous analysis does not see.")
+    L.append("Where the numbers differ, the model is not bent to match. The quasi-static "
+             "tracking errors (largest at the force peak, independent of the sampling "
+             "period and of the Ḟ estimate) come from approximation 5: the controller "
+             "evaluates M and J at zero deflection, so at the pose deflected by the load "
+             "its prediction of r2⁽⁴⁾ (eq 15) is off — mostly in how the contact force maps "
+             "to elastic accelerations, −J̃_P(M⁻¹Jᵀ − M0⁻¹J0ᵀ)F — and by the term J M⁻¹ D τ "
+             "dropped from eq (10) (zero at zero deflection). The sampled-data "
+             "zero-dynamics pole in the right half-plane comes from the zero-order hold, "
+             "which the paper's continuous analysis does not see; it shows as a growing "
+             "≈160 rad/s oscillation late in the run. The reproduction study "
+             "(docs/reproduction_notes.md) quantifies both.")
     L.append("")
     L.append("## Zero dynamics (Fig. 6)")
     L.append("")
