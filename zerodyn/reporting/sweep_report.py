@@ -169,7 +169,12 @@ def plot_sweep_heatmap(table, x_axis, y_axis, column, ax=None, *, log_color=Fals
     return ax
 
 
-def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdict")):
+def _verdict_handles():
+    return [plt.Rectangle((0, 0), 1, 1, color=VERDICT_COLORS[v]) for v in _VERDICTS]
+
+
+def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdict"),
+                     legend=True):
     """The stable / marginal / unstable / failed region.
 
     For one swept parameter: one row of cells per verdict column; for two: the
@@ -181,6 +186,8 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
     axes : sequence of VaryAxis
         One or two (more: the first two are used).
     columns : sequence of str
+    legend : bool
+        Draw the colour key beside the axes.
     """
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 4))
@@ -213,16 +220,17 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
                   aspect="auto", cmap=cmap, norm=norm, interpolation="nearest")
         _ticks(ax, x_axis, y_axis)
         ax.set_title(columns[0].replace("_", " "), fontsize=9)
-    handles = [plt.Rectangle((0, 0), 1, 1, color=VERDICT_COLORS[v]) for v in _VERDICTS]
-    ax.legend(handles, _VERDICTS, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1),
-              borderaxespad=0)
+    if legend:
+        ax.legend(_verdict_handles(), _VERDICTS, fontsize=7, loc="upper left",
+                  bbox_to_anchor=(1.01, 1), borderaxespad=0)
     return ax
 
 
 def _save_poles(t, axes, note, path):
     freqs = _freq_columns(t)
     if len(axes) == 1:
-        fig, (a0, a1) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        fig, (a0, a1) = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
+                                     layout="constrained")
         if freqs:
             plot_sweep_lines(t, axes[0], freqs, ax=a0,
                              labels=[f"ω{c.split('_')[2]}" for c in freqs],
@@ -236,7 +244,8 @@ def _save_poles(t, axes, note, path):
         a0.set_xlabel("")
     else:
         n = max(1, len(freqs))
-        fig, axs = plt.subplots(1, n, figsize=(5.5 * n, 4.5), squeeze=False)
+        fig, axs = plt.subplots(1, n, figsize=(5.5 * n, 4.5), squeeze=False,
+                                layout="constrained")
         for a, col in zip(axs[0], freqs):
             plot_sweep_heatmap(t, axes[0], axes[1], col, ax=a,
                                label=f"ω{col.split('_')[2]} at t = 0 [rad/s]")
@@ -251,13 +260,14 @@ def _save_errors(t, axes, note, path):
     cols = [("max_position_error_m", "max |e_P| [m]"), ("max_force_error_n",
                                                         "max |e_F| [N]")]
     if len(axes) == 1:
-        fig, axs = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        fig, axs = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
+                                layout="constrained")
         for a, (col, label) in zip(axs, cols):
             plot_sweep_lines(t, axes[0], [col], ax=a, logy=True, ylabel=label,
                              mark_incomplete=True)
         axs[0].set_xlabel("")
     else:
-        fig, axs = plt.subplots(1, 2, figsize=(11, 4.5))
+        fig, axs = plt.subplots(1, 2, figsize=(11, 4.5), layout="constrained")
         for a, (col, label) in zip(axs, cols):
             plot_sweep_heatmap(t, axes[0], axes[1], col, ax=a, log_color=True,
                                label=label, mark_incomplete=True)
@@ -267,12 +277,13 @@ def _save_errors(t, axes, note, path):
 
 def _save_verdicts(t, axes, note, path):
     if len(axes) == 1:
-        fig, ax = plt.subplots(figsize=(7, 2.6))
-        plot_verdict_map(t, axes, ax=ax)
+        fig, ax = plt.subplots(figsize=(7, 2.6), layout="constrained")
+        plot_verdict_map(t, axes, ax=ax, legend=False)
     else:
-        fig, axs = plt.subplots(1, 2, figsize=(12, 4.5))
+        fig, axs = plt.subplots(1, 2, figsize=(11, 4.5), layout="constrained")
         for a, col in zip(axs, ("verdict", "sampled_verdict")):
-            plot_verdict_map(t, axes[:2], ax=a, columns=(col,))
+            plot_verdict_map(t, axes[:2], ax=a, columns=(col,), legend=False)
+    fig.legend(_verdict_handles(), _VERDICTS, loc="outside right upper", fontsize=8)
     fig.suptitle("Zero-dynamics verdict (continuous eq 34; sampled-data loop)" + note)
     return save_figure(fig, path)
 
