@@ -157,7 +157,8 @@ def _cmd_poles(args) -> int:
               f"(max ||Phi|| = {d['transition_max_norm']:.4f})")
         for T, v in d["sampled_max_real_part_by_period"].items():
             print(f"  sampled-data (T = {float(T) * 1e3:g} ms) largest real part: {v:+.4e} 1/s")
-        print(f"  verdict (continuous, eq 34): {d['verdict']}; sampled at "
+        print(f"  verdict (transition matrix, eq 34): {d['verdict']}; frozen-time poles: "
+              f"{d['frozen_verdict']}; sampled at "
               f"{d['sampling_period_s'] * 1e3:g} ms: {d['sampled_verdict']} "
               f"(threshold ±{d['growth_threshold_per_s']:g} 1/s)")
 

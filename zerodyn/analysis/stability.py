@@ -9,14 +9,15 @@ Verdict rule
 ------------
 With the task duration T_task and the growth threshold ε = 1/(10 T_task) (a mode
 slower than ε needs more than ten task durations to grow by a factor e; 0.025 /s for
-the paper's 4 s task):
+the paper's 4 s task), a growth rate σ is classed
 
-* ``unstable`` if the FTLE > ε or the largest frozen-time real part > ε;
-* ``stable`` if the FTLE < −ε and the largest frozen-time real part < −ε;
-* ``marginal`` otherwise.
+* ``unstable`` if σ > ε, ``stable`` if σ < −ε, ``marginal`` otherwise.
 
-``verdict`` applies the rule to the continuous-time zero dynamics of eq (34);
-``sampled_verdict`` applies the same threshold to the largest real part of the
+``verdict`` classes the FTLE of the transition matrix of ż = Z2(t) z over the task —
+the rigorous measure of the time-varying zero dynamics of eq (34). The frozen-time
+poles are classed on their own (``frozen_verdict``, by their largest real part): they
+describe each instant, not the passage through the task, and are reported beside the
+verdict, not folded into it. ``sampled_verdict`` classes the largest real part of the
 sampled-data zero-dynamics poles at the chosen sampling period.
 """
 
@@ -47,12 +48,11 @@ def growth_threshold(t_task: float) -> float:
     return 1.0 / (10.0 * t_task)
 
 
-def verdict(max_real: float, ftle: float | None, eps: float) -> str:
-    """Apply the documented rule (see module docstring)."""
-    worst = max_real if ftle is None else max(max_real, ftle)
-    if worst > eps:
+def verdict(rate: float, eps: float) -> str:
+    """Class a growth rate (1/s) by the documented rule (see module docstring)."""
+    if rate > eps:
         return "unstable"
-    if worst < -eps:
+    if rate < -eps:
         return "stable"
     return "marginal"
 
@@ -77,7 +77,13 @@ class ZeroDynamicsStudy:
 
     @property
     def verdict(self) -> str:
-        return verdict(self.frozen.max_real_part, self.growth.ftle, self.threshold)
+        """Class of the FTLE (the time-varying zero dynamics over the task)."""
+        return verdict(self.growth.ftle, self.threshold)
+
+    @property
+    def frozen_verdict(self) -> str:
+        """Class of the largest frozen-time real part."""
+        return verdict(self.frozen.max_real_part, self.threshold)
 
     @property
     def sampled_max_real_part(self) -> float:
@@ -85,7 +91,7 @@ class ZeroDynamicsStudy:
 
     @property
     def sampled_verdict(self) -> str:
-        return verdict(self.sampled_max_real_part, None, self.threshold)
+        return verdict(self.sampled_max_real_part, self.threshold)
 
     def to_dict(self) -> dict:
         """The JSON contract of ``zerodyn poles --json`` (see the CLI docs)."""
@@ -112,6 +118,7 @@ class ZeroDynamicsStudy:
                 self.linearization.transform_min_singular_value.min()),
             "growth_threshold_per_s": self.threshold,
             "verdict": self.verdict,
+            "frozen_verdict": self.frozen_verdict,
             "sampled_verdict": self.sampled_verdict,
             "damping_ratio": self.params.damping_ratio,
             "damping_in": self.damping_in,

@@ -126,7 +126,8 @@ TABLE_INTERVAL_S = 1.0
 
 _VARY_FORM = "NAME=START:STOP:COUNT (or NAME=log:START:STOP:COUNT)"
 _RESULT_KEYS = ("pole_frequencies_rad_s", "max_real_part", "ftle_per_s", "verdict",
-                "sampled_max_real_part", "sampled_verdict", "poles_wall_time_s",
+                "frozen_verdict", "sampled_max_real_part", "sampled_verdict",
+                "poles_wall_time_s",
                 "max_position_error_m", "max_force_error_n", "completed", "sim_t_end_s",
                 "diverged_reason", "sim_wall_time_s")
 
@@ -464,6 +465,7 @@ def run_case(params: Params, settings: SweepSettings) -> dict:
             max_real_part=_finite(study.frozen.max_real_part),
             ftle_per_s=_finite(study.growth.ftle),
             verdict=study.verdict,
+            frozen_verdict=study.frozen_verdict,
             sampled_max_real_part=_finite(study.sampled_max_real_part),
             sampled_verdict=study.sampled_verdict,
             poles_wall_time_s=float(study.wall_time))
@@ -504,7 +506,8 @@ _SIM_COLUMNS = ("max_position_error_m", "max_force_error_n", "completed", "sim_t
 
 
 def _columns(axes, n_freq: int) -> list[str]:
-    return (["case", *(a.name for a in axes), "status", "verdict", "sampled_verdict",
+    return (["case", *(a.name for a in axes), "status", "verdict", "frozen_verdict",
+             "sampled_verdict",
              *(f"pole_frequency_{i + 1}_rad_s" for i in range(n_freq)),
              "max_real_part", "ftle_per_s", "sampled_max_real_part", *_SIM_COLUMNS,
              "wall_time_s", "digest", "error", "worker"])
@@ -521,7 +524,8 @@ def _table(cases, records: dict, axes) -> pd.DataFrame:
         res = rec["results"]
         freqs = res.get("pole_frequencies_rad_s") or []
         row = {"case": case.index, **case.values, "status": rec["status"],
-               "verdict": res.get("verdict"), "sampled_verdict": res.get("sampled_verdict")}
+               "verdict": res.get("verdict"), "frozen_verdict": res.get("frozen_verdict"),
+               "sampled_verdict": res.get("sampled_verdict")}
         for i in range(n_freq):
             row[f"pole_frequency_{i + 1}_rad_s"] = freqs[i] if i < len(freqs) else None
         for key in ("max_real_part", "ftle_per_s", "sampled_max_real_part", *_SIM_COLUMNS):
@@ -538,8 +542,8 @@ def _table(cases, records: dict, axes) -> pd.DataFrame:
         df[c] = pd.to_numeric(df[c], errors="coerce").astype(float)
     df["case"] = df["case"].astype("int64")
     df["completed"] = df["completed"].astype("boolean")
-    for c in ("status", "verdict", "sampled_verdict", "diverged_reason", "digest", "error",
-              "worker"):
+    for c in ("status", "verdict", "frozen_verdict", "sampled_verdict", "diverged_reason",
+              "digest", "error", "worker"):
         df[c] = df[c].astype(object).where(df[c].notna(), None)
     return df
 

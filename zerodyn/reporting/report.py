@@ -257,7 +257,7 @@ def _study_summary(study) -> dict:
     keep = ("max_real_part", "frequencies_rad_s_at_t0", "frequency_ranges_rad_s",
             "ftle_per_s", "transition_max_norm", "sampled_max_real_part_by_period",
             "continuous_closed_loop_max_real_part", "transform_min_singular_value",
-            "verdict", "sampled_verdict", "damping_ratio", "damping_in",
+            "verdict", "frozen_verdict", "sampled_verdict", "damping_ratio", "damping_in",
             "growth_threshold_per_s", "servo_poles", "wall_time_s")
     return {k: d[k] for k in keep}
 
@@ -402,10 +402,11 @@ def _markdown(s, params, figs) -> str:
     L.append("")
     L.append("## Verdict")
     L.append("")
-    L.append(f"* **Zero dynamics of eq (34), no damping: {nd['verdict']}** — largest "
-             f"frozen-time real part {_fmt(nd['max_real_part'])} 1/s, finite-time Lyapunov "
-             f"exponent of the transition matrix {_fmt(nd['ftle_per_s'])} 1/s "
-             f"(threshold ±{_fmt(nd['growth_threshold_per_s'])} 1/s).")
+    L.append(f"* **Zero dynamics of eq (34), no damping: {nd['verdict']}** — finite-time "
+             f"Lyapunov exponent of the transition matrix {_fmt(nd['ftle_per_s'])} 1/s; "
+             f"beside it the largest frozen-time real part {_fmt(nd['max_real_part'])} 1/s "
+             f"({nd['frozen_verdict']}); threshold ±{_fmt(nd['growth_threshold_per_s'])} "
+             "1/s.")
     T = params.sampling_period
     samp = nd["sampled_max_real_part_by_period"]
     L.append(f"* **Sampled every {T * 1e3:g} ms: {nd['sampled_verdict']}** — the "
@@ -470,16 +471,16 @@ def _markdown(s, params, figs) -> str:
     L.append("Per-link estimates: " + "; ".join(f"{k}: " + ", ".join(f"{x:.2f}" for x in v)
                                                 for k, v in est.items()) + " rad/s.")
     L.append("")
-    L.append("| case | frozen max Re [1/s] | FTLE [1/s] | max ‖Φ‖ | verdict | sampled max Re "
-             "[1/s] (T) | sampled verdict |")
-    L.append("|---|---|---|---|---|---|---|")
+    L.append("| case | frozen max Re [1/s] | frozen verdict | FTLE [1/s] | max ‖Φ‖ | verdict "
+             "| sampled max Re [1/s] (T) | sampled verdict |")
+    L.append("|---|---|---|---|---|---|---|---|")
     for name, d in (("no damping", nd), (f"ζ = {s['study_damping_ratio']:g}, plant", dp),
                     (f"ζ = {s['study_damping_ratio']:g}, plant + controller", db)):
         sm = ", ".join(f"{_fmt(v)} ({float(k) * 1e3:g} ms)"
                        for k, v in d["sampled_max_real_part_by_period"].items())
-        L.append(f"| {name} | {_fmt(d['max_real_part'])} | {_fmt(d['ftle_per_s'])} | "
-                 f"{_fmt(d['transition_max_norm'])} | {d['verdict']} | {sm} | "
-                 f"{d['sampled_verdict']} |")
+        L.append(f"| {name} | {_fmt(d['max_real_part'])} | {d['frozen_verdict']} | "
+                 f"{_fmt(d['ftle_per_s'])} | {_fmt(d['transition_max_norm'])} | "
+                 f"{d['verdict']} | {sm} | {d['sampled_verdict']} |")
     L.append("")
     L.append(f"![pole map]({figs['pole_map']})")
     L.append("")
