@@ -70,7 +70,9 @@ class TransitionGrowth:
     max_norm : float
         max over t of the norm (transient growth).
     final : ndarray, shape (n, n)
-        Φ(T, t0) in the original coordinates.
+        Φ(T, t0) in the original coordinates (inf where it overflows).
+    log_norms : ndarray, shape (N,)
+        ln of ``norms``, finite also where the norms overflow.
     """
 
     times: np.ndarray
@@ -78,6 +80,7 @@ class TransitionGrowth:
     ftle: float
     max_norm: float
     final: np.ndarray
+    log_norms: np.ndarray | None = None
 
     def to_pandas(self):
         import pandas as pd
@@ -108,16 +111,27 @@ def transition_growth(times, A, *, substeps: int = 4) -> TransitionGrowth:
     n = A.shape[1]
     V = modal_basis(A[0])
     Vinv = np.linalg.inv(V)
-    Phi = np.eye(n)
-    norms = [1.0]
+    # Φ is kept as scale · P with ‖P‖ = 1 so that a fast-growing system does not
+    # overflow; the log of the scale accumulates
+    P = np.eye(n)
+    log_scale = 0.0
+    log_norms = [0.0]
     for i in range(times.size - 1):
         h = (times[i + 1] - times[i]) / substeps
         for k in range(substeps):
             a = (k + 0.5) / substeps
             Am = (1 - a) * A[i] + a * A[i + 1]
-            Phi = expm(Am * h) @ Phi
-        norms.append(np.linalg.norm(Vinv @ Phi @ V, 2))
-    norms = np.array(norms)
+            P = expm(Am * h) @ P
+            s = np.linalg.norm(P, 2)
+            if not np.isfinite(s) or s == 0.0:
+                raise ValueError(f"the transition matrix is not finite at t = {times[i]:.6g} s")
+            P /= s
+            log_scale += np.log(s)
+        log_norms.append(log_scale + np.log(np.linalg.norm(Vinv @ P @ V, 2)))
+    log_norms = np.array(log_norms)
     span = times[-1] - times[0]
-    return TransitionGrowth(times, norms, float(np.log(norms[-1]) / span),
-                            float(norms.max()), Phi)
+    with np.errstate(over="ignore"):
+        norms = np.exp(log_norms)
+    final = P * np.exp(log_scale) if log_scale < 700 else P * np.inf
+    return TransitionGrowth(times, norms, float(log_norms[-1] / span),
+                            float(norms.max()), final, log_norms)

@@ -101,6 +101,10 @@ class LinearizedZeroDynamics:
         τ* on the reference.
     transform_min_singular_value : ndarray, shape (N,)
         Smallest singular value of N = [J; J̃_P; S] (eq 26 invertible iff > 0).
+    z_reference : str
+        ``'integrated'`` or ``'zero'``: about which z the linearisation was made
+        (``'zero'`` also when the zero dynamics runs away, |φ*| > 0.5 rad, or cannot be
+        integrated — an unstable case with no tracked motion of z).
     """
 
     times: np.ndarray
@@ -112,6 +116,7 @@ class LinearizedZeroDynamics:
     states: np.ndarray
     torques: np.ndarray
     transform_min_singular_value: np.ndarray
+    z_reference: str = "integrated"
 
     def at(self, t: float):
         """(Z1, Z2, Z3, Z4) at time t, linear interpolation between grid points."""
@@ -360,15 +365,34 @@ class ZeroDynamicsModel:
                     progress(done[0] / total)
             return out
 
-        zs = np.zeros((times.size, 4))
-        if passes == 2:
-            first = sweep(zs, ("Z2",))
-            zs = _integrate_affine(times, np.array(first["Z2"]), np.array(first["f0"]))
-        out = sweep(zs, tuple(blocks) if passes == 1 or blocks else ("Z2",))
+        zeros = np.zeros((times.size, 4))
+        zs, used = zeros, "zero"
+        if passes == 1:
+            out = sweep(zeros, tuple(blocks))
+        else:
+            first = sweep(zeros, ("Z2",))
+            try:
+                zs = _integrate_affine(times, np.array(first["Z2"]), np.array(first["f0"]))
+                # a run-away z*(t) (an unstable case) is no tracked motion of z to
+                # linearise about: then the linearisation stays at z = 0
+                used = "integrated" if np.max(np.abs(zs[:, :2])) <= _Z_LIMIT else "zero"
+            except ZeroDynamicsError:
+                pass
+            if used == "integrated":
+                out = sweep(zs, tuple(blocks))
+            else:
+                zs = zeros
+                out = first if tuple(blocks) == ("Z2",) else sweep(zeros, tuple(blocks))
+        if progress is not None:
+            progress(1.0)
         return LinearizedZeroDynamics(times, np.array(out["Z1"]), np.array(out["Z2"]),
                                       np.array(out["Z3"]), np.array(out["Z4"]), zs,
                                       np.array(out["X"]), np.array(out["tau"]),
-                                      np.array(out["sv"]))
+                                      np.array(out["sv"]), used)
+
+
+#: Largest |φ| (rad) of an integrated z*(t) accepted as a tracked motion.
+_Z_LIMIT = 0.5
 
 
 def _integrate_affine(times, A, b):
@@ -378,8 +402,9 @@ def _integrate_affine(times, A, b):
 
     As = CubicSpline(times, A, axis=0)
     bs = CubicSpline(times, b, axis=0)
-    sol = solve_ivp(lambda t, z: As(t) @ z + bs(t), (times[0], times[-1]), np.zeros(4),
-                    method="DOP853", rtol=1e-9, atol=1e-13, t_eval=times)
+    with np.errstate(over="ignore", invalid="ignore"):   # a run-away case is reported
+        sol = solve_ivp(lambda t, z: As(t) @ z + bs(t), (times[0], times[-1]),
+                        np.zeros(4), method="DOP853", rtol=1e-9, atol=1e-13, t_eval=times)
     if not sol.success:
         raise ZeroDynamicsError(f"integrating the zero dynamics failed: {sol.message}")
     return sol.y.T
