@@ -132,6 +132,9 @@ def transition_growth(times, A, *, substeps: int = 4) -> TransitionGrowth:
     span = times[-1] - times[0]
     with np.errstate(over="ignore"):
         norms = np.exp(log_norms)
-    final = P * np.exp(log_scale) if log_scale < 700 else P * np.inf
+    if log_scale < 700:
+        final = P * np.exp(log_scale)
+    else:                                   # overflows: keep the signs, infinite size
+        final = np.where(P == 0.0, 0.0, np.copysign(np.inf, P))
     return TransitionGrowth(times, norms, float(log_norms[-1] / span),
                             float(norms.max()), final, log_norms)
