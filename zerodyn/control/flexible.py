@@ -33,7 +33,7 @@ from zerodyn.model import ArmModel
 from zerodyn.trajectories import (Constraint, EDerivatives, Trajectory, inv_T_derivatives,
                                   require_order)
 
-__all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationError"]
+__all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationError", "hybrid_terms"]
 
 
 class SingularConfigurationError(RuntimeError):
