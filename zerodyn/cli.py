@@ -39,34 +39,26 @@ class _Bar:
         self._bar.close()
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not value > 0 or value != value or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number")
-    return value
+def _checked(kind, accept, requirement):
+    """An argparse type: parse with ``kind`` and refuse values failing ``accept``."""
+    import math
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if not (math.isfinite(value) and accept(value)):
+            raise argparse.ArgumentTypeError(f"{text!r} must be {requirement}")
+        return value
+
+    return parse
 
 
-def _ratio(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"damping ratio {text!r} must be in [0, 1)")
-    return value
-
-
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"{text!r} must be at least 2")
-    return value
+_positive = _checked(float, lambda v: v > 0, "a positive number")
+_ratio = _checked(float, lambda v: 0.0 <= v < 1.0, "a damping ratio in [0, 1)")
+_count = _checked(int, lambda v: v >= 2, "at least 2")
 
 
 def _add_config(p: argparse.ArgumentParser) -> None:
