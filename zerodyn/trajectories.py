@@ -293,6 +293,18 @@ class PolynomialTrajectory(Trajectory):
                     return k
             k += 1
 
+    def derivatives(self, t: float, n: int) -> np.ndarray:
+        """Value and the first `n` time derivatives at one time (see
+        :meth:`Trajectory.derivatives`); the polynomial's output is finite and of the
+        right shape by construction, so only the arguments are checked."""
+        if type(n) is not int or type(t) not in (float, int):
+            return super().derivatives(t, n)
+        if not 0 <= n <= self.order:
+            return super().derivatives(t, n)           # raises with the full message
+        if not math.isfinite(t):
+            return super().derivatives(t, n)
+        return self._derivatives(float(t), n)
+
     def _derivatives(self, t: float, n: int) -> np.ndarray:
         # scalar fast path (controllers call this every sample): Horner on the
         # precomputed derivative coefficients
