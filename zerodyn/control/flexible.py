@@ -24,6 +24,7 @@ Paper eqs (8)–(24); ERRATA.md.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -231,9 +232,12 @@ class FlexibleHybridController:
         else:
             Ed, Ei = self._frame
         E, E1, E2, E3 = Ed
-        s = self.constraint.s(r) if self._frame is None else E[0] @ r + self._s_offset
-        yv = np.array([s, E[0] @ rd, E[0] @ rdd + E1[0] @ rd,
-                       E[0] @ rddd + 2 * E1[0] @ rdd + E2[0] @ rd])
+        if self._frame is None:
+            yv = np.array([self.constraint.s(r), E[0] @ rd, E[0] @ rdd + E1[0] @ rd,
+                           E[0] @ rddd + 2 * E1[0] @ rdd + E2[0] @ rd])
+        else:                           # a line: E is constant, its derivatives vanish
+            e = E[0]
+            yv = np.array([e @ r + self._s_offset, e @ rd, e @ rdd, e @ rddd])
         yd = self.position.derivatives(t, 4)
         K_Pt, K_Pa, K_Pv, K_Pp, K_Fv, K_Fp = self.gains
         u_P = (yd[4] + K_Pt * (yd[3] - yv[3]) + K_Pa * (yd[2] - yv[2])
@@ -273,14 +277,18 @@ class FlexibleHybridController:
         E, E1, E2, E3 = sig["E"]
         Ei = sig["E_inv_T"]
         u_P, u_F = (sig["u_P"], sig["u_F"]) if servo_inputs is None else servo_inputs
-        r4d = _solve2(E, np.array([u_P, 0.0]) - 3 * E1 @ sig["rddd"]
-                              - 3 * E2 @ sig["rdd"] - E3 @ sig["rd"])
-        Fdd_d = E.T @ (np.array([0.0, u_F]) - Ei.E_inv_T_ddot @ F
-                       - 2 * Ei.E_inv_T_dot @ Fdot)
+        if self._frame is None:
+            r4d = _solve2(E, np.array([u_P, 0.0]) - 3 * E1 @ sig["rddd"]
+                          - 3 * E2 @ sig["rdd"] - E3 @ sig["rd"])
+            Fdd_d = E.T @ (np.array([0.0, u_F]) - Ei.E_inv_T_ddot @ F
+                           - 2 * Ei.E_inv_T_dot @ Fdot)
+        else:                           # a line: eqs (18)-(19) without E derivatives
+            r4d = _solve2(E, np.array([u_P, 0.0]))
+            Fdd_d = E[1] * u_F
         w = terms.w if self.damping_matrix is None else (
             terms.w + terms.M0_inv @ (self.damping_matrix @ y[6:12]))
         rhs = r4d - terms.J_F @ Fdd_d + terms.J_tilde @ w - terms.v1
         tau = _solve2(terms.decoupling, rhs)
-        if not np.all(np.isfinite(tau)):
+        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
             raise SingularConfigurationError(t, float(cond), self.max_condition)
         return tau
