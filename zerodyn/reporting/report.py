@@ -212,10 +212,21 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
                           progress=lambda f: step(0.65 + 0.05 * f, "rigid controller"))
     summary["flexible"] = flex.summary()
     summary["rigid"] = rigid.summary()
-    summary["rigid"]["oscillation_rad_s"] = _dominant_frequency(
-        rigid, window=(0.1, 0.1 + 0.8 * (rigid.t_end - 0.1)), signal=rigid.states[:, 2])
-    summary["flexible"]["late_oscillation_rad_s"] = _dominant_frequency(
-        flex, window=(max(0.0, flex.t_end - 1.0), flex.t_end))
+    from zerodyn.analysis.reproduction import (contact_loss_time, dominant_oscillation,
+                                               exponential_modes)
+
+    late = dominant_oscillation(flex.time, flex.force_error)
+    summary["flexible"]["late_oscillation_rad_s"] = _finite_or_none(late.frequency)
+    summary["flexible"]["late_oscillation_growth_per_s"] = _finite_or_none(late.growth_rate)
+    if not rigid.completed:
+        t_lost = contact_loss_time(rigid)
+        t_lin = rigid.t_end if math.isnan(t_lost) else t_lost
+        modes = exponential_modes(rigid.time, rigid.force_error,
+                                  span=(max(0.0, t_lin - 1.0), t_lin))
+        if modes:
+            summary["rigid"]["oscillation_rad_s"] = _finite_or_none(modes[0].frequency)
+            summary["rigid"]["oscillation_growth_per_s"] = _finite_or_none(
+                modes[0].growth_rate)
     checkpoint("simulations")
 
     # ------------------------------------------------------------- cross-check
@@ -262,20 +273,8 @@ def _study_summary(study) -> dict:
     return {k: d[k] for k in keep}
 
 
-def _dominant_frequency(result, window=None, signal=None):
-    """Dominant angular frequency of a signal (default: the position error) in a
-    window, after removing a quadratic trend, rad/s."""
-    t, e = result.time, result.position_error if signal is None else signal
-    if window is not None:
-        sel = (t >= window[0]) & (t <= window[1])
-        t, e = t[sel], e[sel]
-    if len(t) < 16:
-        return None
-    e = e - np.polyval(np.polyfit(t, e, 2), t)
-    spec = np.abs(np.fft.rfft(e * np.hanning(len(e))))
-    freqs = np.fft.rfftfreq(len(e), t[1] - t[0]) * 2 * np.pi
-    spec[0] = 0.0
-    return float(freqs[int(np.argmax(spec))])
+def _finite_or_none(v):
+    return float(v) if v is not None and math.isfinite(v) else None
 
 
 def _save(out, name, fn, *args, direct=False):
@@ -368,11 +367,11 @@ def _comparison(summary, nd) -> list[dict]:
         dict(quantity="largest position error (flexible) [m]", paper="≈1e-4",
              zerodyn=_fmt(f["max_position_error_m"]),
              agrees=f["max_position_error_m"] is not None
-             and 0.33 <= f["max_position_error_m"] / 1e-4 <= 3.0),
+             and 0.5 <= f["max_position_error_m"] / 1e-4 <= 2.0),
         dict(quantity="largest force error (flexible) [N]", paper="≈0.03",
              zerodyn=_fmt(f["max_force_error_n"]),
              agrees=f["max_force_error_n"] is not None
-             and 0.33 <= f["max_force_error_n"] / 0.03 <= 3.0),
+             and 0.5 <= f["max_force_error_n"] / 0.03 <= 2.0),
         dict(quantity="undamped zero-dynamics poles [rad/s]", paper="≈ ±160i, ±200i",
              zerodyn=", ".join(f"±{x:.1f}i" for x in w),
              agrees=len(w) == 2 and abs(w[0] - 160) < 8 and abs(w[1] - 200) < 10),
@@ -384,7 +383,9 @@ def _comparison(summary, nd) -> list[dict]:
              agrees=summary["zero_dynamics_damping_plant"]["max_real_part"] < 0),
         dict(quantity="rigid controller: large oscillation, stability lost", paper="yes",
              zerodyn=("diverged at " + _fmt(r["t_end_s"]) + " s, oscillation "
-                      + _fmt(r.get("oscillation_rad_s")) + " rad/s") if not r["completed"]
+                      + _fmt(r.get("oscillation_rad_s")) + " rad/s growing at "
+                      + _fmt(r.get("oscillation_growth_per_s")) + " 1/s")
+             if not r["completed"]
              else "completed", agrees=not r["completed"]),
     ]
     return rows
@@ -418,7 +419,9 @@ def _markdown(s, params, figs) -> str:
              f"controller's model: **{db['verdict']}** (sampled: {db['sampled_verdict']}).")
     L.append(f"* Flexible controller on the task: completed **{_fmt(f['completed'])}**, max "
              f"|e_P| = {_fmt(f['max_position_error_m'])} m, max |e_F| = "
-             f"{_fmt(f['max_force_error_n'])} N.")
+             f"{_fmt(f['max_force_error_n'])} N; in the last second the force error "
+             f"oscillates at {_fmt(f.get('late_oscillation_rad_s'))} rad/s, growing at "
+             f"{_fmt(f.get('late_oscillation_growth_per_s'))} 1/s.")
     L.append(f"* Rigid controller: completed **{_fmt(r['completed'])}**"
              + (f", stopped at {_fmt(r['t_end_s'])} s: {r['diverged_reason']}"
                 if not r["completed"] else "") + ".")
