@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from zerodyn.params import ELBOWS, ParamsError, load_params
+from zerodyn.params import DAMPING_PLACES, ELBOWS, ParamsError, load_params
 
 __all__ = ["main"]
 
@@ -125,7 +125,8 @@ def _cmd_poles(args) -> int:
         params = params.replace(damping_ratio=args.damping)
     bar = _Bar("zero dynamics")
     try:
-        study = zero_dynamics_study(params, damping_in=args.damping_in, points=args.points,
+        study = zero_dynamics_study(params, damping_in=args.damping_in or params.damping_in,
+                                    points=args.points,
                                     sampling_period=args.sampling_period, progress=bar)
     finally:
         bar.close()
@@ -170,10 +171,16 @@ def _cmd_simulate(args) -> int:
     if args.t_end is not None:
         changes["t_end"] = args.t_end
     params = params.replace(**changes)
+    if args.controller == "rigid" and (args.force_rate != "ideal" or args.damping_in == "both"):
+        print("zerodyn: --force-rate and --damping-in both apply to the flexible controller "
+              "only (the rigid controller uses no force rate and no elastic model)",
+              file=sys.stderr)
+        return 2
     bar = _Bar(f"simulate ({args.controller})")
     try:
         result = simulate_task(params, controller=args.controller,
-                               force_rate=args.force_rate, damping_in=args.damping_in,
+                               force_rate=args.force_rate,
+                               damping_in=args.damping_in or params.damping_in,
                                progress=bar)
     finally:
         bar.close()
@@ -270,8 +277,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--damping", type=_ratio, default=None, metavar="RATIO",
                    help="modal damping ratio of the elastic modes (default: the config's, "
                    "normally 0)")
-    p.add_argument("--damping-in", choices=("plant", "both"), default="plant",
-                   help="damping in the plant only, or also in the controller's model")
+    p.add_argument("--damping-in", choices=DAMPING_PLACES, default=None,
+                   help="damping in the plant only, or also in the controller's model "
+                   "(default: the config's, normally plant)")
     p.add_argument("--sampling-period", type=_positive, default=None, metavar="S",
                    help="sampling period for sampled_max_real_part (default: the config's "
                    "2 ms)")
@@ -292,8 +300,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config(p)
     p.add_argument("--damping", type=_ratio, default=None, metavar="RATIO",
                    help="modal damping ratio of the elastic modes in the plant")
-    p.add_argument("--damping-in", choices=("plant", "both"), default="plant",
-                   help="also put the damping in the flexible controller's model")
+    p.add_argument("--damping-in", choices=DAMPING_PLACES, default=None,
+                   help="also put the damping in the flexible controller's model "
+                   "(default: the config's, normally plant)")
     p.add_argument("--force-rate", choices=("ideal", "difference", "filtered"),
                    default="ideal", help="how the flexible controller obtains dF/dt "
                    "(default: ideal sensor)")
@@ -348,11 +357,20 @@ def main(argv=None) -> int:
     """Entry point of the ``zerodyn`` command."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    from zerodyn.model import ModelError
+    from zerodyn.symbolic.codegen import CodegenError
+
     try:
         return args.func(args)
     except ParamsError as exc:
         print(f"zerodyn: invalid parameters: {exc}", file=sys.stderr)
         return 2
+    except (ModelError, CodegenError, ValueError) as exc:
+        print(f"zerodyn: {exc}", file=sys.stderr)
+        return 2
+    except RuntimeError as exc:   # singular configuration, failed zero-dynamics inverse
+        print(f"zerodyn: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

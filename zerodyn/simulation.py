@@ -33,6 +33,8 @@ from scipy.integrate import solve_ivp
 __all__ = ["simulate_sampled", "SampledRun", "INTEGRATORS"]
 
 INTEGRATORS = ("DOP853", "RK45", "Radau", "BDF", "LSODA")
+#: Largest number of samples of one run (a guard against a mistyped period).
+MAX_SAMPLES = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -89,7 +91,8 @@ def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,
     controller
         Sampled controller (see module docstring).
     t_end, period : float, s
-        Duration and sampling period T.
+        Duration and sampling period T; the run covers the whole samples up to
+        ``t_end`` (it ends at ⌊t_end/T⌋·T).
     X0 : ndarray, optional
         Initial plant state (default ``plant.initial_state()``).
     method : str
@@ -115,7 +118,11 @@ def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,
         raise ValueError(f"period = {period!r} must be positive")
     if not (t_end > 0 and math.isfinite(t_end)):
         raise ValueError(f"t_end = {t_end!r} must be positive")
-    n_steps = int(round(t_end / period))
+    # whole samples only: the run ends at the last sample not after t_end
+    n_steps = int(math.floor(t_end / period * (1 + 1e-12)))
+    if n_steps > MAX_SAMPLES:
+        raise ValueError(f"t_end / period = {n_steps} samples exceeds the limit of "
+                         f"{MAX_SAMPLES}; use a longer period or a shorter run")
     X = np.array(plant.initial_state() if X0 is None else X0, dtype=float)
     u_held = np.zeros(plant.ninputs)
     times, states, inputs, meas = [], [], [], []
@@ -159,7 +166,8 @@ def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,
         X = sol.y[:, -1]
         why = _check_divergence(X, state_limit) or (guard(t + period, X) if guard else None)
         if why:
-            message = f"diverged at t = {t + period:.6g} s: {why}"
+            message = (f"diverged in the sample [{t:.6g}, {t + period:.6g}] s (data kept up "
+                       f"to {t:.6g} s): {why}")
             break
         if progress is not None and k % report_every == 0:
             progress((k + 1) / n_steps)

@@ -257,8 +257,8 @@ def per_link_estimates(params: Params) -> dict:
             under a pure end moment.
         ``'rotational_spring'`` : ndarray, shape (2,), rad/s
             sqrt(K_id/I_i): the tip body on the diagonal spring constant of eq (4)
-            (equal to ``'bending'`` for the decoupled model, 2× its square for the
-            cantilever model).
+            (equal to ``'bending'`` for the decoupled model, 2× ``'bending'`` for the
+            cantilever model, since K_d = 4EI/l).
 
         Both indexed [link 1, link 2]. The link-2 zero-dynamics pair equals
         sqrt(k_2/I2): exactly ``'bending'`` (decoupled) or sqrt(2) × ``'bending'`` =

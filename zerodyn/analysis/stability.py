@@ -34,13 +34,12 @@ from zerodyn.analysis.sampled import SampledPoles, sampled_zero_dynamics_poles, 
 from zerodyn.analysis.zero_dynamics import LinearizedZeroDynamics, ZeroDynamicsModel
 from zerodyn.control.flexible import FlexibleHybridController
 from zerodyn.model import ArmModel
-from zerodyn.params import Params
+from zerodyn.params import DAMPING_PLACES, Params
 from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
 __all__ = ["ZeroDynamicsStudy", "zero_dynamics_study", "verdict", "growth_threshold",
            "DAMPING_PLACES"]
 
-DAMPING_PLACES = ("plant", "both")
 
 
 def growth_threshold(t_task: float) -> float:

@@ -5,8 +5,11 @@ from. Three estimators are offered, chosen by name:
 
 ``ideal``
     A force-rate sensor without noise or delay: the true Ḟ of the contact model at
-    the sampling instant (the plant computes it from its state and acceleration).
-    This is what a simulation study without sensor models assumes.
+    the sampling instant tₖ, computed by the plant from its state and its
+    acceleration under the torque held over the previous sample (the left limit at
+    tₖ, before the new torque is applied). This is what a simulation study without
+    sensor models assumes. (The continuous-time controller of :mod:`zerodyn.iosys`
+    has no sample and solves for Ḟ with the torque it applies.)
 ``difference``
     Backward difference of the sampled force, Ḟₖ ≈ (Fₖ − Fₖ₋₁)/T (Ḟ₀ = 0). It lags
     by about T/2.

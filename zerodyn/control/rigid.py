@@ -112,10 +112,12 @@ def default_rigid_gains(params: Params, *, placement: str = "critical") -> Rigid
 
     The paper does not give the rigid controller's gains. The defaults give its
     2nd-order position servo s² + K_v s + K_p the bandwidth of the slowest pole pair
-    of the paper's 4th-order servo s⁴ + K_Pt s³ + K_Pa s² + K_Pv s + K_Pp (eq 24), so
-    both controllers ask for the same speed of error decay and the comparison is one
-    of model, not of aggressiveness. With the default gains that pair is
-    −0.64 ± 26.6i rad/s (|λ| = 26.64 rad/s, damping ratio 0.024).
+    of the paper's 4th-order servo s⁴ + K_Pt s³ + K_Pa s² + K_Pv s + K_Pp (eq 24): the
+    same natural frequency |λ|, but critically damped, so the rigid servo decays
+    faster than that lightly damped pair (time constant 1/26.6 s instead of 1/0.64 s)
+    and any oscillation in a run comes from the arm, not from the servo. With the
+    default gains that pair is −0.64 ± 26.6i rad/s (|λ| = 26.64 rad/s, damping ratio
+    0.024).
 
     Parameters
     ----------
