@@ -8,11 +8,17 @@ its desired value (exogenous, as in eq 25):
 * plant  Ẋ ≈ A_p δX + B_p δτ  (eq 7 of the chosen arm, full M, h and damping),
 * control law  δτ ≈ K_c δX  (τ* of eq 17 with the servo of eq 24 closed).
 
-The continuous closed loop A_p + B_p K_c has twelve poles: the four zero-dynamics
-poles (they coincide with those of Z2 — a test checks it), the four poles of the
-position servo along the surface (the roots of s⁴ + K_Pt s³ + K_Pa s² + K_Pv s +
-K_Pp) and four at the origin for the normal direction, which with the force
-exogenous has no feedback. With the controller sampled every T and τ held, the
+The continuous closed loop A_p + B_p K_c has twelve poles. At rest (t = 0, no load)
+they are exactly the four zero-dynamics poles of Z2, the four poles of the position
+servo along the surface (the roots of s⁴ + K_Pt s³ + K_Pa s² + K_Pv s + K_Pp) and
+four at the origin for the normal direction, which with the force exogenous has no
+feedback (a test checks this). Under load they are not: the real arm's tip chain
+differs from the controller's model chain (approximations 5–6) by terms of the order
+of the deflection, so the outputs are no longer held exactly and the closed-loop
+zero-dynamics modes move away from Z2's (with the defaults at t = 2 s: real parts
+±0.02 1/s against −0.0013 for Z2; the normal chain splits into a real pair near
+±1 1/s). The closed-loop poles describe the actual linearised loop; Z2 describes the
+zero dynamics of eq (34) under exact tracking. Both are reported. With the controller sampled every T and τ held, the
 one-sample map is Φ = A_d + B_d K_c where (A_d, B_d) is the zero-order-hold
 discretisation of (A_p, B_p) (``control.c2d``); its eigenvalues λ map to
 s = ln(λ)/T. The zero-dynamics modes are identified as the closed-loop poles

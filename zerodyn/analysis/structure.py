@@ -58,8 +58,9 @@ class StructureFacts:
     rank_damped_third_derivative : ndarray, shape (n,)
         rank(J0 M0⁻¹ C_d M0⁻¹ D) with modal damping ``damping_ratio``.
     relative_degree : tuple of int
-        (4, 4) when the decoupling matrix has rank 2 everywhere and τ is absent from
-        r⃛2 under approximations 5–6.
+        Per output row, the first derivative of r2 whose τ-coefficient is nonzero
+        (relative to ``rtol`` × ‖J̃_P M0⁻¹ D‖) under approximations 5–6, the same at
+        every state (empty if it differs between states).
     relative_degree_with_model_damping : tuple of int
     """
 
@@ -115,6 +116,7 @@ def input_output_structure(arm: ArmModel, states=None, *, damping_ratio: float =
     C = arm.modal_damping_matrix(damping_ratio)
     D = arm.D
     r_full, n_full, n_zero, dmin, r_dec, r_damp = [], [], [], [], [], []
+    orders, orders_damped = [], []
     for Xi in X:
         q, qd = Xi[:6], Xi[6:]
         d = arm.dynamics(q, qd)
@@ -128,13 +130,33 @@ def input_output_structure(arm: ArmModel, states=None, *, damping_ratio: float =
         s = np.linalg.svd(terms.decoupling, compute_uv=False)
         dmin.append(s[-1])
         r_dec.append(numeric_rank(terms.decoupling, rtol))
-        r_damp.append(numeric_rank(J0 @ np.linalg.solve(M0, C @ M0iD), rtol))
+        damped3 = J0 @ np.linalg.solve(M0, C @ M0iD)
+        r_damp.append(numeric_rank(damped3, rtol))
+        # coefficient of τ in r̈2, r⃛2, r2⁽⁴⁾ of the controller's model, row by row:
+        # J0 M0⁻¹ D; zero (g of eq 11 has no ẋ); J̃_P M0⁻¹ D. With C_d kept in eq 11 the
+        # r⃛2 coefficient is −J0 M0⁻¹ C_d M0⁻¹ D.
+        scale = np.linalg.norm(terms.decoupling, 2)
+        chain = [J0 @ M0iD, np.zeros((2, 2)), terms.decoupling]
+        chain_d = [J0 @ M0iD, damped3, terms.decoupling]
+        orders.append(_row_orders(chain, rtol * scale))
+        orders_damped.append(_row_orders(chain_d, rtol * scale))
     r_dec = np.array(r_dec)
     r_damp = np.array(r_damp)
-    rd = (4, 4) if np.all(r_dec == 2) else tuple()
-    rd_damped = (3, 3) if np.all(r_damp == 2) else rd
+    rd = orders[0] if all(o == orders[0] for o in orders) else tuple()
+    rd_damped = (orders_damped[0] if all(o == orders_damped[0] for o in orders_damped)
+                 else tuple())
     return StructureFacts(X, np.array(r_full), np.array(n_full), np.array(n_zero),
                           np.array(dmin), r_dec, r_damp, rd, rd_damped)
+
+
+def _row_orders(chain, atol):
+    """Per output row, the derivative order (2, 3, 4) whose τ-coefficient is first
+    nonzero (0 if none is)."""
+    out = []
+    for i in range(2):
+        k = next((2 + j for j, C in enumerate(chain) if np.linalg.norm(C[i]) > atol), 0)
+        out.append(k)
+    return tuple(out)
 
 
 def _linear_model(arm, q, damping):

@@ -148,8 +148,11 @@ class ZeroDynamicsModel:
     model : {'plant', 'controller'}
         Equation of motion for ẍ: ``'plant'`` is the real arm (full M(x), h, the
         structural damping of ``plant_arm``); ``'controller'`` is the controller's
-        own model (M0, J0, no h, the controller's damping matrix if any), for which
-        the output jet of eq (27) is tracked exactly.
+        own model (M0, J0, no h, the controller's damping matrix if any). In both
+        the output jet ξ uses the exact tip kinematics r2(x), ṙ2 = J(x)ẋ and the
+        model's r̈2, r⃛2 (eqs 11–12), so the z-dynamics of eqs (28)–(30) are those of
+        exact tracking of ξ; the real arm under τ* tracks ξ only up to the model
+        error of approximations 5–6.
     plant_arm : ArmModel, optional
         The arm whose dynamics drive z under ``model='plant'`` (default: the
         controller's arm, including its damping matrix).

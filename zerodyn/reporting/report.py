@@ -215,6 +215,8 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
     from zerodyn.analysis.reproduction import (contact_loss_time, dominant_oscillation,
                                                exponential_modes)
 
+    t_lost_flex = contact_loss_time(flex)
+    summary["flexible"]["contact_lost_s"] = _finite_or_none(t_lost_flex)
     late = dominant_oscillation(flex.time, flex.force_error)
     summary["flexible"]["late_oscillation_rad_s"] = _finite_or_none(late.frequency)
     summary["flexible"]["late_oscillation_growth_per_s"] = _finite_or_none(late.growth_rate)
@@ -387,6 +389,16 @@ def _comparison(summary, nd) -> list[dict]:
                       + _fmt(r.get("oscillation_growth_per_s")) + " 1/s")
              if not r["completed"]
              else "completed", agrees=not r["completed"]),
+        dict(quantity="rigid force error as small as the proposed method's [N]",
+             paper="yes", zerodyn=_fmt(r["max_force_error_n"]) + " vs "
+             + _fmt(f["max_force_error_n"]) + (" (until it stopped)" if not r["completed"]
+                                              else ""),
+             agrees=r["max_force_error_n"] is not None and f["max_force_error_n"] is not None
+             and r["max_force_error_n"] <= 2.0 * f["max_force_error_n"]),
+        dict(quantity="flexible controller keeps the contact", paper="yes (implied)",
+             zerodyn="yes" if f.get("contact_lost_s") is None
+             else f"lost at {_fmt(f['contact_lost_s'])} s",
+             agrees=f.get("contact_lost_s") is None),
     ]
     return rows
 
@@ -434,17 +446,30 @@ def _markdown(s, params, figs) -> str:
         L.append(f"| {row['quantity']} | {row['paper']} | {row['zerodyn']} | "
                  f"{'yes' if row['agrees'] else '**no**'} |")
     L.append("")
-    L.append("Where the numbers differ, the model is not bent to match. The quasi-static "
-             "tracking errors (largest at the force peak, independent of the sampling "
-             "period and of the Ḟ estimate) come from approximation 5: the controller "
-             "evaluates M and J at zero deflection, so at the pose deflected by the load "
-             "its prediction of r2⁽⁴⁾ (eq 15) is off — mostly in how the contact force maps "
-             "to elastic accelerations, −J̃_P(M⁻¹Jᵀ − M0⁻¹J0ᵀ)F — and by the term J M⁻¹ D τ "
-             "dropped from eq (10) (zero at zero deflection). The sampled-data "
-             "zero-dynamics pole in the right half-plane comes from the zero-order hold, "
-             "which the paper's continuous analysis does not see; it shows as a growing "
-             "≈160 rad/s oscillation late in the run. The reproduction study "
-             "(docs/reproduction_notes.md) quantifies both.")
+    other = s["other_stiffness_model"]
+    L.append("Where the numbers differ, the model is not bent to match. Where they agree, "
+             "note what the agreement rests on: the zero-dynamics frequencies follow from "
+             f"the {params.stiffness_model} reading of eq (4) (the "
+             f"{other['stiffness_model']} reading gives ±"
+             + "i, ±".join(f"{x:.1f}" for x in other["closed_form_frequencies_rad_s"])
+             + "i rad/s) and, for the higher pair, from the motor data the paper omits "
+             f"((N₂ − 1)·I_m2 = {(params.N2 - 1) * params.Im2:.3g} kg m² enters ω₁).")
+    L.append("")
+    L.append("For the paper's configuration the reproduction study "
+             "(docs/reproduction_notes.md) found the quasi-static tracking errors "
+             "(largest at the force peak, independent of the sampling period and of the "
+             "Ḟ estimate) to come from approximation 5: the controller evaluates M and J "
+             "at zero deflection, so at the pose deflected by the load its prediction of "
+             "r2⁽⁴⁾ (eq 15) is off — mostly in how the contact force maps to elastic "
+             "accelerations, −J̃_P(M⁻¹Jᵀ − M0⁻¹J0ᵀ)F — and by the term J M⁻¹ D τ dropped "
+             "from eq (10).")
+    if nd["sampled_verdict"] == "unstable":
+        L.append("")
+        L.append(f"Sampled every {T * 1e3:g} ms the zero dynamics has a pole in the right "
+                 "half-plane that the paper's continuous analysis does not see: it comes "
+                 "from the zero-order hold. In this run the force error oscillates at "
+                 f"{_fmt(f.get('late_oscillation_rad_s'))} rad/s in the last second, "
+                 f"growing at {_fmt(f.get('late_oscillation_growth_per_s'))} 1/s.")
     L.append("")
     L.append("## Zero dynamics (Fig. 6)")
     L.append("")
@@ -475,15 +500,16 @@ def _markdown(s, params, figs) -> str:
                                                 for k, v in est.items()) + " rad/s.")
     L.append("")
     L.append("| case | frozen max Re [1/s] | frozen verdict | FTLE [1/s] | max ‖Φ‖ | verdict "
-             "| sampled max Re [1/s] (T) | sampled verdict |")
-    L.append("|---|---|---|---|---|---|---|---|")
+             "| closed loop max Re [1/s] | sampled max Re [1/s] (T) | sampled verdict |")
+    L.append("|---|---|---|---|---|---|---|---|---|")
     for name, d in (("no damping", nd), (f"ζ = {s['study_damping_ratio']:g}, plant", dp),
                     (f"ζ = {s['study_damping_ratio']:g}, plant + controller", db)):
         sm = ", ".join(f"{_fmt(v)} ({float(k) * 1e3:g} ms)"
                        for k, v in d["sampled_max_real_part_by_period"].items())
         L.append(f"| {name} | {_fmt(d['max_real_part'])} | {d['frozen_verdict']} | "
                  f"{_fmt(d['ftle_per_s'])} | {_fmt(d['transition_max_norm'])} | "
-                 f"{d['verdict']} | {sm} | {d['sampled_verdict']} |")
+                 f"{d['verdict']} | {_fmt(d['continuous_closed_loop_max_real_part'])} | "
+                 f"{sm} | {d['sampled_verdict']} |")
     L.append("")
     L.append(f"![pole map]({figs['pole_map']})")
     L.append("")

@@ -1,0 +1,138 @@
+"""Zero dynamics along the task: the linearisation, the reference motion z*, the
+closed-loop and sampled-data poles, and the transition-matrix measure, each against
+an independent computation."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from zerodyn.analysis.ltv import transition_growth
+from zerodyn.analysis.poles import frozen_poles
+from zerodyn.analysis.sampled import linearize_closed_loop, servo_poles
+from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
+from zerodyn.control.flexible import FlexibleHybridController
+from zerodyn.model import ArmModel
+from zerodyn.params import Params
+from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
+
+
+@pytest.fixture(scope="module")
+def zdm():
+    arm = ArmModel(Params())
+    ctl = FlexibleHybridController(arm, paper_position_trajectory(), paper_force_trajectory())
+    return ZeroDynamicsModel(ctl)
+
+
+def test_affine_form_of_eq34_predicts_perturbed_dynamics(zdm):
+    # eq (34) is a first-order expansion: for perturbations of size s of the output jet,
+    # internal state and servo inputs, the prediction error of the affine form against
+    # a direct evaluation of the nonlinear map must fall like s² (checked by halving s)
+    t = 2.0
+    z0 = np.array([5e-3, 1e-4, 1e-2, 1e-3])
+    Z1, Z2, Z3, Z4, X, _, _ = zdm.linearize(t, z0)
+    ref = zdm.reference(t)
+    rng = np.random.default_rng(5)
+    dxi = rng.normal(size=8) * np.repeat([1e-4, 1e-3, 1e-2, 1e-1], 2)
+    dz = rng.normal(size=4) * np.array([1e-3, 1e-3, 1e-1, 1e-1])
+    du = rng.normal(size=2) * 10.0
+    errs = []
+    for s in (1.0, 0.5):
+        xi, z, u = ref.xi + s * dxi, z0 + s * dz, ref.u + s * du
+        direct = zdm.zdot(t, xi, z, u, ref.F, ref.Fdot, guess=X[:6])[0]
+        affine = Z1 @ xi + Z2 @ z + Z3 @ u + Z4
+        errs.append(np.linalg.norm(direct - affine))
+    base = np.linalg.norm(zdm.zdot(t, ref.xi + dxi, z0 + dz, ref.u + du, ref.F, ref.Fdot,
+                                   guess=X[:6])[0] - zdm.zdot(t, ref.xi, z0, ref.u, ref.F,
+                                                             ref.Fdot, guess=X[:6])[0])
+    assert errs[0] < 1e-2 * base                     # the linear part dominates
+    assert 3.0 < errs[0] / errs[1] < 5.0             # quadratic remainder
+
+
+def test_two_pass_reference_motion_matches_the_nonlinear_zero_dynamics(zdm):
+    # z*(t) from the affine scheme against solve_ivp of the nonlinear ż = g(t, z) over
+    # the first second; the difference is second order in |z*| (~1e-2 rad), so the
+    # relative error budget is a few 1e-2
+    times = np.linspace(0.0, 1.0, 26)
+    lin = zdm.along_task(times, blocks=("Z2",))
+    sol = solve_ivp(lambda t, z: zdm.rhs_on_reference(t, z), (0, 1.0), np.zeros(4),
+                    method="DOP853", rtol=1e-8, atol=1e-12, t_eval=times)
+    scale = np.max(np.abs(sol.y[:2]), axis=1)
+    err = np.max(np.abs(lin.z[:, :2] - sol.y[:2].T), axis=0) / scale
+    assert lin.z_reference == "integrated"
+    assert np.all(err < 3e-2), err
+
+
+def test_closed_loop_at_rest_contains_the_zero_dynamics_and_servo_poles(zdm):
+    lin = zdm.along_task(np.array([0.0, 0.1]), z_reference="zero", blocks=("Z2",))
+    cl = linearize_closed_loop(zdm, 0.0, lin.states[0])
+    poles = cl.continuous_poles
+    expected = np.concatenate([np.linalg.eigvals(lin.Z2[0]),
+                               servo_poles(zdm.arm.params)["position"]])
+    for p in expected:                                # FD linearisation, ~1e-6 relative
+        assert np.min(np.abs(poles - p)) < 1e-5 * abs(p), p
+    near_zero = np.sort(np.abs(poles))[:4]            # the unfed normal chain
+    assert np.all(near_zero < 0.05)
+    # the zero-order-hold loop tends to the continuous one as T -> 0 (s = ln λ / T)
+    fast = cl.sampled_poles(1e-6)
+    for p in expected:
+        assert np.min(np.abs(fast - p)) < 1e-3 * abs(p), p
+
+
+def test_frozen_poles_are_sorted_and_match_eigenvalues(zdm):
+    lin = zdm.along_task(np.linspace(0, 4, 5), z_reference="zero", blocks=("Z2",))
+    fp = frozen_poles(lin)
+    for P, Z2 in zip(fp.poles, lin.Z2):
+        assert np.all(np.diff(P.imag) >= 0)
+        assert np.allclose(np.sort_complex(P), np.sort_complex(np.linalg.eigvals(Z2)))
+
+
+def test_transition_growth_of_a_time_varying_system_against_solve_ivp():
+    # Mathieu oscillator at parametric resonance (ν = 2w): ż = A(t) z, A given on a grid.
+    # transition_growth interpolates A linearly between grid points; the reference is
+    # solve_ivp of Φ̇ = A(t)Φ with the same interpolation, so what is compared is the
+    # exponential-midpoint integration alone: second order in the substep, checked by
+    # the error ratio on halving it, and small in absolute terms.
+    t = np.linspace(0.0, 4.0, 401)
+    w, e, nu, c = 20.0, 0.3, 40.0, 0.2
+    A = np.array([[[0.0, 1.0], [-w * w * (1 + e * np.cos(nu * s)), -c]] for s in t])
+
+    def rhs(s, y):
+        i = min(int(s / 0.01), 399)
+        a = A[i] + (s - t[i]) / 0.01 * (A[i + 1] - A[i])
+        return (a @ y.reshape(2, 2)).ravel()
+
+    ref = solve_ivp(rhs, (0, 4.0), np.eye(2).ravel(), method="DOP853", rtol=1e-12,
+                    atol=1e-12, max_step=0.01).y[:, -1].reshape(2, 2)
+    errs = [np.linalg.norm(transition_growth(t, A, substeps=n).final - ref)
+            / np.linalg.norm(ref) for n in (8, 16)]
+    assert 3.0 < errs[0] / errs[1] < 5.0, errs
+    assert errs[1] < 1e-3, errs
+    g = transition_growth(t, A, substeps=16)
+    assert g.ftle > 1.0                      # parametric resonance grows: FTLE sees it
+
+
+def test_undamped_oscillator_has_zero_ftle_in_modal_norm():
+    # the modal norm removes the arbitrary φ/φ̇ scale: a frozen undamped oscillator
+    # has ‖Φ‖ = 1 exactly, so FTLE = 0 (rounding only)
+    t = np.linspace(0.0, 4.0, 101)
+    A = np.repeat(np.array([[[0.0, 1.0], [-160.0 ** 2, 0.0]]]), t.size, axis=0)
+    g = transition_growth(t, A)
+    assert abs(g.ftle) < 1e-10
+    assert abs(g.max_norm - 1.0) < 1e-9
+
+
+def test_linearised_zero_dynamics_predicts_the_simulated_internal_motion(zdm):
+    # eq (34) driven by the output jet, servo inputs and force error of a nonlinear run
+    # (first second of the task) against that run's φ1: the neglected terms are second
+    # order in the deviations from the reference (tracking errors ~1e-5 m, |z| ~ 5e-3
+    # rad), so agreement to 1 % of max |φ1| is expected; without the force correction
+    # the prediction must be worse (the force error is then ignored)
+    from zerodyn.analysis.crosscheck import predict_internal_motion
+    from zerodyn.task import simulate_task
+
+    run = simulate_task(zdm.arm.params, t_end=1.0)
+    lin = zdm.along_task(np.linspace(0.0, 1.0, 51))
+    with_f = predict_internal_motion(lin, run, zdm.controller, zdm=zdm)
+    without = predict_internal_motion(lin, run, zdm.controller, force_correction=False)
+    assert with_f.relative_error[0] < 1e-2, with_f.relative_error
+    assert with_f.relative_error[0] < without.relative_error[0]
