@@ -8,7 +8,10 @@ p > 0 inside). The environment can only push::
     f_n = max(0, k p + c ṗ)  while p > 0,   f_n = 0 otherwise,
     F   = f_n ∇p/|∇p|        (force of the end effector on the environment)
 
-so the reaction −F on the arm points out of the environment.
+so the reaction −F on the arm points out of the environment. The spring acts on p
+itself: for a line (and any p that is a signed distance) p is the penetration depth in
+m and k is in N/m; for a curve given by a p that is not a distance, k and c multiply
+that p, so scale p to a distance (|∇p| = 1 on the surface) for k to keep its unit.
 
 State ``X = [x, ẋ]`` (12,), input τ (2,), N m.
 """
