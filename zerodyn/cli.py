@@ -61,6 +61,18 @@ _ratio = _checked(float, lambda v: 0.0 <= v < 1.0, "a damping ratio in [0, 1)")
 _count = _checked(int, lambda v: v >= 2, "at least 2")
 
 
+def _add_damping(p: argparse.ArgumentParser, *,
+                 sampling: str = "controller sampling period") -> None:
+    p.add_argument("--damping", type=_ratio, default=None, metavar="RATIO",
+                   help="modal damping ratio of the elastic modes (default: the config's, "
+                   "normally 0)")
+    p.add_argument("--damping-in", choices=DAMPING_PLACES, default=None,
+                   help="damping in the plant only, or also in the flexible controller's "
+                   "model (default: the config's, normally plant)")
+    p.add_argument("--sampling-period", type=_positive, default=None, metavar="S",
+                   help=f"{sampling} (default: the config's, normally 2 ms)")
+
+
 def _add_config(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE", help="TOML parameter file (default: the "
                    "paper's parameters and the documented assumptions)")
@@ -274,15 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "tracked task (eq 34) and report frozen-time poles, the FTLE of the "
                        "transition matrix, the sampled-data poles and a verdict.")
     _add_config(p)
-    p.add_argument("--damping", type=_ratio, default=None, metavar="RATIO",
-                   help="modal damping ratio of the elastic modes (default: the config's, "
-                   "normally 0)")
-    p.add_argument("--damping-in", choices=DAMPING_PLACES, default=None,
-                   help="damping in the plant only, or also in the controller's model "
-                   "(default: the config's, normally plant)")
-    p.add_argument("--sampling-period", type=_positive, default=None, metavar="S",
-                   help="sampling period for sampled_max_real_part (default: the config's "
-                   "2 ms)")
+    _add_damping(p, sampling="sampling period for sampled_max_real_part")
     p.add_argument("--points", type=_count, default=201, metavar="N",
                    help="time grid points over the task (default 201)")
     p.add_argument("--plot", metavar="FILE.png", help="write the pole map and poles "
@@ -298,16 +302,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=("flexible", "rigid"), default="flexible",
                    help="the paper's controller or the rigid-manipulator comparison")
     _add_config(p)
-    p.add_argument("--damping", type=_ratio, default=None, metavar="RATIO",
-                   help="modal damping ratio of the elastic modes in the plant")
-    p.add_argument("--damping-in", choices=DAMPING_PLACES, default=None,
-                   help="also put the damping in the flexible controller's model "
-                   "(default: the config's, normally plant)")
+    _add_damping(p)
     p.add_argument("--force-rate", choices=("ideal", "difference", "filtered"),
                    default="ideal", help="how the flexible controller obtains dF/dt "
                    "(default: ideal sensor)")
-    p.add_argument("--sampling-period", type=_positive, default=None, metavar="S",
-                   help="controller sampling period (default: the config's 2 ms)")
     p.add_argument("--t-end", type=_positive, default=None, metavar="S",
                    help="duration (default: the task's 4 s)")
     p.add_argument("--plot", metavar="FILE.png", help="write the error plot")
