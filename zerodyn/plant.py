@@ -146,8 +146,3 @@ class ArmPlant:
         """[tip x, tip y, F_x, F_y] (4,): the outputs of the NonlinearIOSystem."""
         _, F, _, _, _, _, _, _, r2, _ = self._accel(X, np.zeros(2))
         return np.concatenate([r2, F])
-
-    def total_energy(self, X) -> float:
-        """Kinetic (eq 5) + potential (eq 6) energy of the arm, J (no environment)."""
-        T, V = self.arm.energy(X[:6], X[6:])
-        return T + V
