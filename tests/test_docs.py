@@ -108,6 +108,7 @@ def fast_site(tmp_path_factory):
     return build_site(tmp, "-D", "zerodyn_docs_lane=fast")
 
 
+@pytest.mark.system
 def test_fast_build_is_complete_and_offline(fast_site):
     assert_offline(fast_site)
     for page in ("index", "getting_started", "results", "cli", "api", "development",

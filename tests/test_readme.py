@@ -1,0 +1,33 @@
+"""The README's two set-up commands, and CI running exactly the README's test command."""
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _first_block() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"```bash\n(.*?)```", text, re.DOTALL).group(1)
+    return [line.split("#")[0].strip() for line in block.splitlines() if line.strip()]
+
+
+def test_first_screen_gives_exactly_two_commands():
+    main, tests = _first_block()
+    assert "zerodyn report" in main
+    assert tests.endswith("python -m pytest")
+
+
+def test_test_command_updates_package_lists_before_installing():
+    _, tests = _first_block()
+    steps = [s.strip() for s in tests.split("&&")]
+    assert steps[0] == "apt-get update", steps
+    assert steps[1].startswith("apt-get install -y "), steps
+
+
+def test_ci_runs_the_readme_test_command_after_the_system_packages():
+    _, tests = _first_block()
+    python_part = " && ".join(s.strip() for s in tests.split("&&")
+                              if not s.strip().startswith("apt-get"))
+    ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    assert python_part in ci, f"{python_part!r} is not a line of .ci/run"
