@@ -1,0 +1,486 @@
+r"""The zero dynamics of a :class:`~zerodyn.symbolic.systems.ControlAffineSystem`, compiled.
+
+With normal-form coordinates Φ(x) = (ξ, η) and the relative degree (r_1, …, r_m),
+the input that makes the outputs follow a jet — y_i^(j) = y_d,i^(j) for j < r_i and
+y_i^(r_i) = v_i — is u* = A(x)⁻¹ (v − b(x)). On the manifold ξ(x) = ξ_d the
+complement then evolves as
+
+.. math::
+
+    \dot\eta = q(\xi_d, \eta, v) = L_f\eta(x) + L_G\eta(x)\,u^*(x),\qquad
+    x = \Phi^{-1}(\xi_d, \eta),
+
+the zero dynamics for ξ_d = 0, v = 0, the tracking dynamics otherwise. Its
+linearisation is the general form of the paper's eq (34),
+
+.. math::
+
+    \dot\eta \approx Z_1\,\xi_d + Z_2\,\eta + Z_3\,v + Z_4,
+
+with Z1 = ∂q/∂ξ (k × Σr), Z2 = ∂q/∂η (k × k), Z3 = ∂q/∂v (k × m) and Z4 the
+remainder that makes it exact at the point. Every block is exact: the Jacobians are
+symbolic, compiled to C through :func:`zerodyn.symbolic.codegen.build_or_load` (the
+arm's code generation and its checked on-disk cache), and
+∂q/∂(ξ, η) = ∂q/∂x · (∂Φ/∂x)⁻¹ on the manifold; x is found from (ξ_d, η) by
+Newton's method on Φ(x) = (ξ_d, η) with the exact Jacobian.
+
+References
+----------
+Isidori (1995), Sec. 4.3 (zero dynamics), 4.5 (tracking), 5.1 (multivariable
+normal form); paper eq (34) (the blocks Z1 … Z4 for the flexible arm).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from zerodyn.symbolic import normal_form as nf
+from zerodyn.symbolic.codegen import KernelSpec, build_or_load
+
+__all__ = ["CompiledZeroDynamics", "ZeroDynamicsPoint", "ClosedLoop", "ZeroDynamicsError"]
+
+
+class ZeroDynamicsError(ValueError):
+    """The zero dynamics cannot be evaluated at the requested point (message says why)."""
+
+
+@dataclass(frozen=True)
+class ZeroDynamicsPoint:
+    """The zero dynamics and its linearisation at one (ξ_d, η, v).
+
+    Attributes
+    ----------
+    eta : ndarray, shape (k,)
+    xi : ndarray, shape (Σr,)
+        ξ_d, the output jet held.
+    reference_input : ndarray, shape (m,)
+        v = (y_d,i^(r_i)).
+    state : ndarray, shape (n,)
+        x = Φ⁻¹(ξ_d, η).
+    input : ndarray, shape (m,)
+        u* = A⁻¹(v − b).
+    rate : ndarray, shape (k,)
+        η' = q(ξ_d, η, v).
+    Z1, Z2, Z3 : ndarray, shapes (k, Σr), (k, k), (k, m)
+    Z4 : ndarray, shape (k,)
+    decoupling_margin : float
+        σ_min(A(x)).
+    coordinate_margin : float
+        σ_min(∂Φ/∂x): how far x ↦ (ξ, η) is from singular.
+    """
+
+    eta: np.ndarray
+    xi: np.ndarray
+    reference_input: np.ndarray
+    state: np.ndarray
+    input: np.ndarray
+    rate: np.ndarray
+    Z1: np.ndarray
+    Z2: np.ndarray
+    Z3: np.ndarray
+    Z4: np.ndarray
+    decoupling_margin: float
+    coordinate_margin: float
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Eigenvalues of Z2, shape (k,), sorted by imaginary then real part."""
+        p = np.linalg.eigvals(self.Z2).astype(complex)
+        return p[np.lexsort((p.real, p.imag))]
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The plant under the exact input–output-linearising controller, linearised.
+
+    u = A(x)⁻¹ (v − b(x) − Σ_k c_ik (ξ_ik − ξ_d,ik)), the servo coefficients c from
+    the chosen servo poles; δẋ = A_p δx + B_p δu, δu = K δx.
+
+    Attributes
+    ----------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, m)
+    K : ndarray, shape (m, n)
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    K: np.ndarray
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Eigenvalues of A + B K, shape (n,)."""
+        return np.linalg.eigvals(self.A + self.B @ self.K).astype(complex)
+
+    def sampled_poles(self, period: float) -> np.ndarray:
+        """s = ln(λ)/T of the one-sample map with u held over each period, shape (n,).
+
+        The map is A_d + B_d K with (A_d, B_d) the zero-order-hold discretisation
+        exp([[A, B], [0, 0]] T).
+        """
+        from scipy.linalg import expm
+
+        n, m = self.B.shape
+        big = np.zeros((n + m, n + m))
+        big[:n, :n], big[:n, n:] = self.A, self.B
+        E = expm(big * period)
+        lam = np.linalg.eigvals(E[:n, :n] + E[:n, n:] @ self.K).astype(complex)
+        with np.errstate(divide="ignore"):
+            return np.log(lam) / period
+
+
+def servo_coefficients(servo_poles, orders) -> np.ndarray:
+    """Block-diagonal C (m × Σr) of the output-error feedback Σ_k c_ik (ξ_ik − ξ_d,ik).
+
+    Parameters
+    ----------
+    servo_poles : sequence of Σr complex, or None
+        The first r_1 are the poles of output 1's error chain, and so on; conjugate
+        pairs. None: no error feedback (all servo poles at 0).
+    orders : tuple of int
+    """
+    total = sum(orders)
+    C = np.zeros((len(orders), total))
+    if servo_poles is None:
+        return C
+    poles = np.asarray(servo_poles, complex).reshape(-1)
+    if poles.size != total:
+        raise ValueError(f"servo_poles must hold Σ r_i = {total} poles (orders {orders}), "
+                         f"got {poles.size}")
+    start = 0
+    for i, r in enumerate(orders):
+        coeffs = np.poly(poles[start:start + r])
+        if np.max(np.abs(coeffs.imag)) > 1e-9 * np.max(np.abs(coeffs)):
+            raise ValueError(f"servo_poles of output {i} are not closed under conjugation: "
+                             f"{poles[start:start + r]}")
+        C[i, start:start + r] = coeffs.real[::-1][:-1]
+        start += r
+    return C
+
+
+def _tag(name: str) -> str:
+    return "zd-" + (re.sub(r"[^A-Za-z0-9_-]+", "_", name)[:40] or "system")
+
+
+class CompiledZeroDynamics:
+    """Zero dynamics of a square control-affine system, compiled to C.
+
+    Built by :meth:`zerodyn.symbolic.systems.ControlAffineSystem.zero_dynamics`.
+
+    Attributes
+    ----------
+    system : ControlAffineSystem
+    normal_form : NormalForm
+    orders : tuple of int
+    dimension : int
+        k = n − Σ r_i.
+    input_law : sympy.ImmutableMatrix, shape (m, 1), or None
+        u*(x) = −A⁻¹ b of the zero dynamics (None with ``symbolic=False``).
+    rhs : sympy.ImmutableMatrix, shape (k, 1), or None
+        η' as a function of x on the manifold ξ(x) = 0.
+    eta_symbols : tuple of sympy.Symbol or None
+        The coordinates of ``rhs_eta`` (the chosen states when η is a set of states).
+    rhs_eta : sympy.ImmutableMatrix, shape (k, 1), or None
+        η' = q(η) in η, when ξ(x) = 0 is linear in the states outside η (else None).
+    """
+
+    def __init__(self, system, normal_form, *, symbolic: bool = True):
+        self.system = system
+        self.normal_form = normal_form
+        self.orders = tuple(normal_form.orders)
+        self.dimension = normal_form.eta.rows
+        self._n, self._m = system.nstates, system.ninputs
+        self._s = sum(self.orders)
+        self.input_law = self.rhs = self.eta_symbols = self.rhs_eta = None
+        if symbolic:
+            self._symbolic()
+        self._lib = build_or_load(_tag(system.name), self._definition(), self._specs)
+        self._coords = self._lib.kernel("coords")
+        self._terms = self._lib.kernel("terms")
+        self._plant = self._lib.kernel("plant")
+
+    def __repr__(self) -> str:
+        return (f"<CompiledZeroDynamics of {self.system.name!r}: orders {self.orders}, "
+                f"dimension {self.dimension}>")
+
+    # ---------------------------------------------------------------- symbolic
+    def _symbolic(self) -> None:
+        form, system = self.normal_form, self.system
+        sampler = system._sampler(system.params)
+        u = nf._solve_linear(form.decoupling_matrix, -form.drift, lambda: sampler)
+        self.input_law = u
+        self.rhs = sp.ImmutableMatrix(form.eta_drift + form.eta_input * u)
+        eta_states = [e for e in form.eta if e in system.states]
+        if len(eta_states) != self.dimension:
+            return
+        rest = [s for s in system.states if s not in eta_states]
+        try:
+            M, rhs = sp.linear_eq_to_matrix(list(form.xi), rest) if rest else (None, None)
+        except (sp.polys.polyerrors.PolynomialError, ValueError):
+            return
+        if rest:
+            if sampler.rank(sp.ImmutableMatrix(M)) < len(rest):
+                return
+            sol = M.LUsolve(rhs)
+            inverse = dict(zip(rest, sol))
+        else:
+            inverse = {}
+        rhs_eta = self.rhs.xreplace(inverse)
+        if sp.count_ops(rhs_eta) < 400:
+            rhs_eta = rhs_eta.applyfunc(sp.simplify)
+        self.eta_symbols = tuple(eta_states)
+        self.rhs_eta = sp.ImmutableMatrix(rhs_eta)
+
+    # ---------------------------------------------------------------- kernels
+    def _definition(self) -> str:
+        system, form = self.system, self.normal_form
+        text = sp.srepr((tuple(system.states), tuple(system.parameters), system.f, system.G,
+                         system.h, form.eta, self.orders))
+        return hashlib.sha256(text.encode()).hexdigest() + Path(__file__).read_text()
+
+    def _specs(self, symbolic: bool):
+        n, m, k, s = self._n, self._m, self.dimension, self._s
+        P = max(len(self.system.parameters), 1)
+        args = (("x", n), ("p", P))
+        layout = [
+            ("coords", (("phi", (n,)), ("dphi", (n, n)))),
+            ("terms", (("A", (m, m)), ("b", (m,)), ("dA", (m, m, n)), ("db", (m, n)),
+                       ("Lf_eta", (k,)), ("LG_eta", (k, m)), ("dLf_eta", (k, n)),
+                       ("dLG_eta", (k, m, n)), ("dxi", (s, n)))),
+            ("plant", (("f", (n,)), ("G", (n, m)), ("df", (n, n)), ("dG", (n, m, n)))),
+        ]
+        if not symbolic:
+            return [KernelSpec(name, args, outs) for name, outs in layout]
+        system, form = self.system, self.normal_form
+        x = system.states
+        params = tuple(system.parameters) or (sp.Dummy("unused"),)
+        phi = form.mapping
+        A, b = form.decoupling_matrix, form.drift
+
+        def jac3(T, rows, cols):
+            return [T[i, j].diff(xl) for i in range(rows) for j in range(cols) for xl in x]
+
+        exprs = {
+            "coords": [*phi, *phi.jacobian(x)],
+            "terms": [*A, *b, *jac3(A, m, m), *b.jacobian(x), *form.eta_drift,
+                      *form.eta_input,
+                      *(form.eta_drift.jacobian(x) if k else []),
+                      *jac3(form.eta_input, k, m),
+                      *(form.xi.jacobian(x) if s else [])],
+            "plant": [*system.f, *system.G, *system.f.jacobian(x), *jac3(system.G, n, m)],
+        }
+        return [KernelSpec(name, args, outs, symbols=(tuple(x), params),
+                           exprs=tuple(exprs[name])) for name, outs in layout]
+
+    # ---------------------------------------------------------------- numerics
+    def parameter_array(self, params=None) -> np.ndarray:
+        """The kernels' parameter vector, shape (max(1, P),), from defaults and ``params``."""
+        values = self.system.parameter_values(params)
+        return np.array([values[s] for s in self.system.parameters] or [0.0])
+
+    def jet(self, reference, *, where: str = "reference") -> tuple[np.ndarray, np.ndarray]:
+        """(ξ_d (Σr,), v (m,)) from per-output jets (y_d,i, y_d,i', …, y_d,i^(r_i)).
+
+        Parameters
+        ----------
+        reference : sequence of m sequences, or None
+            Entry i holds at least r_i + 1 values (extra derivatives are ignored);
+            None is the zero dynamics (all zero).
+        where : str, keyword-only
+            Names the argument in error messages.
+        """
+        if reference is None:
+            return np.zeros(self._s), np.zeros(self._m)
+        try:
+            rows = [np.asarray(r, float).reshape(-1) for r in reference]
+        except (TypeError, ValueError):
+            raise ValueError(f"{where} must give, per output, the values y, y', …, "
+                             "y^(r) as numbers") from None
+        if len(rows) != self._m:
+            raise ValueError(f"{where} gives {len(rows)} outputs, the system has {self._m}")
+        xi, v = [], []
+        for i, (row, r) in enumerate(zip(rows, self.orders)):
+            if row.size < r + 1:
+                raise ValueError(
+                    f"{where}: output {self.system.outputs[i]} gives {row.size} value"
+                    f"{'s' * (row.size != 1)}, but its relative degree {r} needs y and its "
+                    f"first {r} derivatives ({r + 1} values)")
+            if not np.all(np.isfinite(row[:r + 1])):
+                raise ValueError(f"{where}: output {self.system.outputs[i]} has non-finite "
+                                 f"values {row[:r + 1]}")
+            xi.extend(row[:r])
+            v.append(row[r])
+        return np.array(xi), np.array(v)
+
+    def _eta(self, eta) -> np.ndarray:
+        e = np.zeros(self.dimension) if eta is None else np.asarray(eta, float).reshape(-1)
+        if e.size != self.dimension:
+            raise ValueError(f"eta must have k = {self.dimension} entries, got {e.size}")
+        return e
+
+    def solve_state(self, xi, eta, p, guess=None) -> tuple[np.ndarray, np.ndarray]:
+        """x with Φ(x) = (ξ, η) by Newton's method, and ∂Φ/∂x there.
+
+        Parameters
+        ----------
+        xi : ndarray, shape (Σr,)
+        eta : ndarray, shape (k,)
+        p : ndarray
+            From :meth:`parameter_array`.
+        guess : ndarray, shape (n,), optional
+            Start (default zeros); picks the branch where Φ is not globally invertible.
+        """
+        n = self._n
+        target = np.concatenate([xi, eta])
+        x = np.zeros(n) if guess is None else np.array(guess, float)
+        scale = 1.0 + np.max(np.abs(target), initial=0.0)
+        for _ in range(50):
+            out = self._coords(x, p)
+            res = out[:n] - target
+            dphi = out[n:].reshape(n, n)
+            if np.max(np.abs(res), initial=0.0) <= 1e-13 * scale:
+                return x, dphi.copy()
+            try:
+                step = np.linalg.solve(dphi, res)
+            except np.linalg.LinAlgError:
+                raise ZeroDynamicsError(f"x ↦ (ξ, η) is singular at x = {x.tolist()}; "
+                                        "choose another eta") from None
+            x = x - step
+            if not np.all(np.isfinite(x)):
+                break
+        raise ZeroDynamicsError(f"no state with (ξ, η) = ({xi.tolist()}, {eta.tolist()}) "
+                                "found by Newton's method; give a guess near the manifold")
+
+    def _rate(self, xi, eta, v, p, guess=None) -> tuple[np.ndarray, np.ndarray]:
+        """(η', x) without the Jacobians: the integrator's right-hand side."""
+        m, k = self._m, self.dimension
+        x, _ = self.solve_state(xi, eta, p, guess)
+        t = self._terms(x, p)
+        A, b = t[:m * m].reshape(m, m), t[m * m:m * m + m]
+        i = m * m + m + m * m * self._n + m * self._n
+        Lf, LG = t[i:i + k], t[i + k:i + k + k * m].reshape(k, m)
+        try:
+            u = np.linalg.solve(A, v - b)
+        except np.linalg.LinAlgError:
+            raise ZeroDynamicsError(f"the decoupling matrix is singular at x = {x.tolist()}: "
+                                    "u* is not defined there") from None
+        return Lf + LG @ u, x
+
+    def _point(self, xi, eta, v, p, guess=None) -> ZeroDynamicsPoint:
+        n, m, k, s = self._n, self._m, self.dimension, self._s
+        x, dphi = self.solve_state(xi, eta, p, guess)
+        t = self._terms(x, p)
+        i = 0
+        parts = {}
+        for name, shape in (("A", (m, m)), ("b", (m,)), ("dA", (m, m, n)), ("db", (m, n)),
+                            ("Lf", (k,)), ("LG", (k, m)), ("dLf", (k, n)), ("dLG", (k, m, n)),
+                            ("dxi", (s, n))):
+            size = int(np.prod(shape))
+            parts[name] = t[i:i + size].reshape(shape).copy()
+            i += size
+        A = parts["A"]
+        sv_A = np.linalg.svd(A, compute_uv=False)
+        if not sv_A[-1] > 1e-12 * max(sv_A[0], 1e-300):
+            raise ZeroDynamicsError(f"the decoupling matrix is singular at x = {x.tolist()} "
+                                    f"(σ = {sv_A.tolist()}): u* is not defined there")
+        Ainv = np.linalg.inv(A)
+        u = Ainv @ (v - parts["b"])
+        rate = parts["Lf"] + parts["LG"] @ u
+        du = -Ainv @ (np.einsum("ijn,j->in", parts["dA"], u) + parts["db"])
+        dq = parts["dLf"] + np.einsum("kmn,m->kn", parts["dLG"], u) + parts["LG"] @ du
+        W = np.linalg.solve(dphi, np.eye(n))
+        Z1, Z2, Z3 = dq @ W[:, :s], dq @ W[:, s:], parts["LG"] @ Ainv
+        Z4 = rate - Z1 @ xi - Z2 @ eta - Z3 @ v
+        sv_phi = np.linalg.svd(dphi, compute_uv=False)
+        return ZeroDynamicsPoint(eta, xi, v, x, u, rate, Z1, Z2, Z3, Z4, float(sv_A[-1]),
+                                 float(sv_phi[-1]))
+
+    def at(self, eta=None, *, reference=None, params=None, guess=None) -> ZeroDynamicsPoint:
+        """The zero (or tracking) dynamics and its linearisation at η.
+
+        Parameters
+        ----------
+        eta : array_like, shape (k,), optional
+            Default zeros.
+        reference : sequence of m sequences, optional, keyword-only
+            Output jets (y_d,i, …, y_d,i^(r_i)); default the zero dynamics.
+        params : Mapping, optional, keyword-only
+        guess : array_like, shape (n,), optional, keyword-only
+            Start of the Newton search for x.
+
+        Returns
+        -------
+        ZeroDynamicsPoint
+        """
+        xi, v = self.jet(reference)
+        return self._point(xi, self._eta(eta), v, self.parameter_array(params),
+                           None if guess is None else np.asarray(guess, float))
+
+    def vector_field(self, eta, *, reference=None, params=None, guess=None) -> np.ndarray:
+        """η' = q(ξ_d, η, v), shape (k,) (see :meth:`at`)."""
+        return self.at(eta, reference=reference, params=params, guess=guess).rate
+
+    def linearize(self, eta=None, *, reference=None, params=None, guess=None):
+        """The linearised zero dynamics as ``control.ss(Z2, Z3, I, 0)``.
+
+        Inputs are v (the highest output derivatives), outputs η.
+
+        Returns
+        -------
+        control.StateSpace
+        """
+        import control
+
+        pt = self.at(eta, reference=reference, params=params, guess=guess)
+        k = self.dimension
+        names = [str(e) for e in self.normal_form.eta]
+        return control.ss(pt.Z2, pt.Z3, np.eye(k), np.zeros((k, self._m)),
+                          inputs=[f"{y}^({r})" for y, r in zip(self.system.outputs,
+                                                               self.orders)],
+                          outputs=names, states=names, name=f"{self.system.name} zero dynamics")
+
+    def poles(self, eta=None, *, reference=None, params=None, guess=None) -> np.ndarray:
+        """Eigenvalues of Z2 at η, shape (k,), sorted by imaginary then real part."""
+        return self.at(eta, reference=reference, params=params, guess=guess).poles
+
+    def closed_loop(self, point: ZeroDynamicsPoint, params=None, *, servo_poles=None
+                    ) -> ClosedLoop:
+        """Linearisation of the plant under the exact input–output-linearising controller.
+
+        Parameters
+        ----------
+        point : ZeroDynamicsPoint
+            From :meth:`at`: the state x* and input u* about which to linearise.
+        params : Mapping, optional
+        servo_poles : sequence of Σr complex, optional, keyword-only
+            Poles of the output-error chains (see :func:`servo_coefficients`).
+
+        Returns
+        -------
+        ClosedLoop
+        """
+        n, m = self._n, self._m
+        p = self.parameter_array(params)
+        x, u = point.state, point.input
+        t = self._plant(x, p)
+        G = t[n:n + n * m].reshape(n, m)
+        df = t[n + n * m:n + n * m + n * n].reshape(n, n)
+        dG = t[n + n * m + n * n:].reshape(n, m, n)
+        terms = self._terms(x, p)
+        s, k = self._s, self.dimension
+        sizes = [m * m, m, m * m * n, m * n, k, k * m, k * n, k * m * n, s * n]
+        offsets = np.cumsum([0] + sizes)
+        A = terms[offsets[0]:offsets[1]].reshape(m, m)
+        dA = terms[offsets[2]:offsets[3]].reshape(m, m, n)
+        db = terms[offsets[3]:offsets[4]].reshape(m, n)
+        dxi = terms[offsets[8]:offsets[9]].reshape(s, n)
+        C = servo_coefficients(servo_poles, self.orders)
+        K = -np.linalg.solve(A, np.einsum("ijn,j->in", dA, u) + db + C @ dxi)
+        Ap = df + np.einsum("nmk,m->nk", dG, u)
+        return ClosedLoop(Ap, G.copy(), K)

@@ -1,0 +1,795 @@
+r"""Control systems a user brings: control-affine and mechanical, with their structure.
+
+A :class:`ControlAffineSystem` is
+
+.. math::
+
+    \dot x = f(x, p) + G(x, p)\,u, \qquad y = h(x, p),
+
+with n states, m inputs and as many outputs, written in sympy; ``p`` are the
+remaining free symbols (parameters), whose values may be given when the system is
+built (defaults) or at each evaluation (``params=``). A :class:`MechanicalSystem`
+is the special case M(q) q̈ + c(q, q̇) = B(q) u with outputs y(q), given
+directly or taken from a :mod:`sympy.physics.mechanics` ``LagrangesMethod`` or
+``KanesMethod``.
+
+What a system answers:
+
+* :meth:`ControlAffineSystem.relative_degree` — the vector relative degree at a
+  state (or generically), with its numeric margin σ_min(A(x0)) and, where it is not
+  defined, the cause in plain words (:data:`CAUSES`);
+* :meth:`ControlAffineSystem.normal_form` — the coordinates ξ = (h_i, L_f h_i, …,
+  L_f^(r_i-1) h_i) and a complement η (chosen among the states when not given);
+* :meth:`ControlAffineSystem.zero_dynamics` — the zero dynamics, symbolic where
+  an inverse of the coordinate map is linear, always compiled to C
+  (:class:`zerodyn.symbolic.compiled.CompiledZeroDynamics`).
+
+Structural facts (an expression vanishes identically, a matrix has full rank) are
+decided numerically at seeded random states with the parameters at their values, as
+in :mod:`zerodyn.symbolic.normal_form`, never by :func:`sympy.simplify`.
+
+References
+----------
+A. Isidori, *Nonlinear Control Systems*, 3rd ed., Springer, 1995, Sec. 4.1 (relative
+degree, normal form), 4.3 (zero dynamics), 5.1 (vector relative degree, decoupling
+matrix). H. K. Khalil, *Nonlinear Systems*, 3rd ed., 2002, Sec. 13.2.
+"""
+
+from __future__ import annotations
+
+import functools
+import numbers
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+from sympy.core.function import AppliedUndef
+from sympy.matrices import MatrixBase
+
+from zerodyn.symbolic import normal_form as nf
+
+__all__ = ["CAUSES", "ControlAffineSystem", "MechanicalSystem", "NormalForm", "LieEntry",
+           "RelativeDegreeResult", "RelativeDegreeError"]
+
+#: Why a relative degree is not defined, by name (``RelativeDegreeResult.cause``).
+CAUSES = {
+    "no_input_path": "an output is never reached by the input",
+    "singular_decoupling_matrix": "the decoupling matrix has lower rank at every state",
+    "vanishing_lie_derivative": "a Lie derivative vanishes at the point but not identically",
+    "singular_at_point": "the decoupling matrix is singular at the point only",
+}
+
+
+class RelativeDegreeError(ValueError):
+    """No relative degree where one is needed; ``result`` says why."""
+
+    def __init__(self, result: RelativeDegreeResult):
+        super().__init__(result.message)
+        self.result = result
+
+
+@dataclass(frozen=True)
+class LieEntry:
+    """One Lie derivative L_G L_f^k h_i met while the relative degree is sought.
+
+    Attributes
+    ----------
+    output : int
+    k : int
+        Number of L_f applied before L_G.
+    expression : tuple of sympy.Expr, length m
+        The row L_G L_f^k h_i.
+    identically_zero : bool
+        Zero at every random state (the row that sets r_i is the first that is not).
+    norm_at_point : float or None
+        ‖L_G L_f^k h_i(x0)‖₂ at the point (None without a point).
+    generic_norm : float
+        Largest norm at the random states (0 for an identically zero row).
+    """
+
+    output: int
+    k: int
+    expression: tuple
+    identically_zero: bool
+    norm_at_point: float | None
+    generic_norm: float
+
+
+@dataclass(frozen=True)
+class RelativeDegreeResult:
+    """Vector relative degree at a point, its margin, and why it may not be defined.
+
+    Attributes
+    ----------
+    orders : tuple of int, length m
+        r_i = 1 + the first k with L_G L_f^k h_i not identically zero (0 for an output
+        the input never reaches).
+    is_defined : bool
+        The relative degree exists at the point (or generically without a point):
+        rows below r_i vanish near the point and A(x0) is nonsingular.
+    cause : str or None
+        A key of :data:`CAUSES`, None when defined.
+    message : str
+        The verdict in plain words.
+    point : ndarray, shape (n,), or None
+    margin : float
+        σ_min(A(x0)), the smallest singular value of the decoupling matrix at the point
+        (at the first random state without a point); units of y^(r) per unit of u.
+    singular_values : ndarray, shape (m,)
+    decoupling_matrix : ndarray, shape (m, m)
+        A at the point (or the first random state).
+    generic_rank : int
+        Rank of A(x) at random states.
+    lie_derivatives : tuple of LieEntry
+        Every row examined, with its size at the point.
+    """
+
+    orders: tuple
+    is_defined: bool
+    cause: str | None
+    message: str
+    point: np.ndarray | None
+    margin: float
+    singular_values: np.ndarray
+    decoupling_matrix: np.ndarray
+    generic_rank: int
+    lie_derivatives: tuple
+
+    @property
+    def total(self) -> int:
+        """Σ r_i, the number of output coordinates ξ."""
+        return sum(self.orders)
+
+    def __str__(self) -> str:
+        return self.message
+
+    def to_pandas(self):
+        """One row per Lie derivative examined: output, k, identically_zero, norms."""
+        import pandas as pd
+
+        return pd.DataFrame([dict(output=e.output, k=e.k, identically_zero=e.identically_zero,
+                                  norm_at_point=e.norm_at_point, generic_norm=e.generic_norm)
+                             for e in self.lie_derivatives])
+
+
+@dataclass(frozen=True)
+class NormalForm:
+    r"""Normal-form coordinates (ξ, η) and the equations in them.
+
+    ξ_i,j' = ξ_i,j+1 for j < r_i, ξ_i,r_i' = b_i(x) + A_i(x) u, and
+    η' = L_f η(x) + L_G η(x) u.
+
+    Attributes
+    ----------
+    states : tuple of sympy.Symbol, length n
+    orders : tuple of int, length m
+    xi : sympy.ImmutableMatrix, shape (Σ r_i, 1)
+        (h_1, L_f h_1, …, L_f^(r_1-1) h_1, h_2, …).
+    eta : sympy.ImmutableMatrix, shape (k, 1)
+        The complement, k = n − Σ r_i.
+    decoupling_matrix : sympy.ImmutableMatrix, shape (m, m)
+        A(x), row i = L_G L_f^(r_i-1) h_i.
+    drift : sympy.ImmutableMatrix, shape (m, 1)
+        b(x), entry i = L_f^(r_i) h_i.
+    eta_drift : sympy.ImmutableMatrix, shape (k, 1)
+        L_f η.
+    eta_input : sympy.ImmutableMatrix, shape (k, m)
+        L_G η (zero when η was chosen with L_G η = 0).
+
+    References
+    ----------
+    Isidori (1995), Sec. 5.1, eq (5.10)-(5.12).
+    """
+
+    states: tuple
+    orders: tuple
+    xi: sp.ImmutableMatrix
+    eta: sp.ImmutableMatrix
+    decoupling_matrix: sp.ImmutableMatrix
+    drift: sp.ImmutableMatrix
+    eta_drift: sp.ImmutableMatrix
+    eta_input: sp.ImmutableMatrix
+
+    @property
+    def mapping(self) -> sp.ImmutableMatrix:
+        """Φ(x) = (ξ, η), shape (n, 1)."""
+        return sp.ImmutableMatrix.vstack(self.xi, self.eta)
+
+
+# --------------------------------------------------------------------------
+# Input checking
+# --------------------------------------------------------------------------
+
+
+def _expr(value, where: str) -> sp.Expr:
+    if isinstance(value, sp.Basic):
+        return value
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return sp.sympify(value)
+    raise TypeError(f"{where} is a {type(value).__name__} ({value!r:.60}), not a sympy "
+                    "expression")
+
+
+def _matrix(value, where: str, *, column: bool) -> sp.ImmutableMatrix:
+    """A sympy matrix from a Matrix or nested sequences of sympy expressions."""
+    if isinstance(value, MatrixBase):
+        rows = value.tolist()
+    elif isinstance(value, (sp.Basic, numbers.Real)) and column:
+        rows = [[value]]
+    elif isinstance(value, (Sequence, np.ndarray)) and not isinstance(value, str):
+        items = list(value)
+        if column:
+            rows = [[e] for e in items]
+        else:
+            rows = [list(r) if isinstance(r, (Sequence, np.ndarray, MatrixBase))
+                    and not isinstance(r, str) else [r] for r in items]
+    else:
+        raise TypeError(f"{where} is a {type(value).__name__}, not a sympy matrix or a "
+                        "sequence of sympy expressions")
+    checked = [[_expr(e, f"{where}[{i}, {j}]" if not column else f"{where}[{i}]")
+                for j, e in enumerate(r)] for i, r in enumerate(rows)]
+    if column and any(len(r) != 1 for r in checked):
+        raise ValueError(f"{where} must be a column, got rows of lengths "
+                         f"{sorted({len(r) for r in checked})}")
+    if len({len(r) for r in checked}) > 1:
+        raise ValueError(f"{where} has rows of different lengths")
+    cols = len(checked[0]) if checked else 0
+    return sp.ImmutableMatrix(len(checked), cols, [e for r in checked for e in r])
+
+
+def _plain_symbols(values, where: str) -> tuple[tuple, dict]:
+    """States as plain Symbols; functions of time q(t) become Symbol('q')."""
+    out, renames = [], {}
+    for i, s in enumerate(values):
+        s = _expr(s, f"{where}[{i}]")
+        if isinstance(s, AppliedUndef):
+            renames[s] = sp.Symbol(s.func.__name__)
+            s = renames[s]
+        if not isinstance(s, sp.Symbol):
+            raise TypeError(f"{where}[{i}] = {s} is not a sympy Symbol")
+        out.append(s)
+    if len(set(out)) != len(out):
+        raise ValueError(f"{where} contain duplicates: {out}")
+    return tuple(out), renames
+
+
+def _names(names, default: str, count: int, where: str) -> tuple:
+    if names is None:
+        return tuple(f"{default}[{i}]" for i in range(count))
+    names = tuple(str(n) for n in names)
+    if len(names) != count:
+        raise ValueError(f"{where} must name {count} signals, got {len(names)}")
+    return names
+
+
+# --------------------------------------------------------------------------
+# Systems
+# --------------------------------------------------------------------------
+
+
+class ControlAffineSystem:
+    r"""ẋ = f(x, p) + G(x, p) u, y = h(x, p): a square control-affine system in sympy.
+
+    Parameters
+    ----------
+    f : sympy Matrix or sequence of n sympy expressions
+        Drift vector field.
+    G : sympy Matrix, shape (n, m), or nested sequences
+        Input vector fields as columns.
+    h : sympy Matrix or sequence of m sympy expressions
+        Outputs; as many as inputs, each depending on the state.
+    states : sequence of n sympy Symbols
+        The order of x. Functions of time ``q(t)`` are renamed to plain symbols.
+    inputs, outputs : sequence of str, optional, keyword-only
+        Signal names (default ``u[i]``, ``y[i]``), as in python-control.
+    params : Mapping, optional, keyword-only
+        Default values of parameters (symbol or its name -> float); every other free
+        symbol is a parameter whose value must come with each evaluation.
+    name : str, keyword-only
+        Names the cache entry of the compiled kernels.
+    zero_tol : float, keyword-only
+        A Lie derivative counts as identically zero when its modulus at every random
+        state is at most ``zero_tol``; the default suits exact coefficients, raise it
+        (e.g. 1e-9) for floating-point coefficients that cancel only to rounding.
+
+    Raises
+    ------
+    TypeError
+        An entry is not a sympy expression (strings and callables are refused).
+    ValueError
+        Shapes disagree, the numbers of inputs and outputs differ, an output does not
+        depend on the state, a default value is not a finite number or names no
+        parameter.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> x1, x2, a = sp.symbols("x1 x2 a")
+    >>> sys = ControlAffineSystem([x2, -a * sp.sin(x1)], [[0], [1]], [x1], [x1, x2],
+    ...                           params={a: 2.0})
+    >>> sys.relative_degree([0.1, 0.0]).orders
+    (2,)
+    """
+
+    def __init__(self, f, G, h, states, *, inputs=None, outputs=None, params=None,
+                 name: str = "system", zero_tol: float = 1e-20):
+        states, renames = _plain_symbols(states, "states")
+        n = len(states)
+        if n == 0:
+            raise ValueError("states must hold at least one symbol")
+        f = _matrix(f, "f", column=True).xreplace(renames)
+        G = _matrix(G, "G", column=False).xreplace(renames)
+        h = _matrix(h, "h", column=True).xreplace(renames)
+        if f.rows != n:
+            raise ValueError(f"f has {f.rows} entries for {n} states")
+        if G.rows != n and G.rows == 1 and G.cols == n:
+            raise ValueError(f"G must have shape (n, m) = ({n}, m); got (1, {n}): a single "
+                             "input field is a column")
+        if G.rows != n:
+            raise ValueError(f"G has {G.rows} rows for {n} states")
+        m, p = G.cols, h.rows
+        if m == 0:
+            raise ValueError("G has no columns: the system has no input")
+        if m != p:
+            raise ValueError(f"the system has {m} input{'s' * (m > 1)} and {p} "
+                             f"output{'s' * (p > 1)}: relative degree and zero dynamics "
+                             "need as many outputs as inputs (add or remove outputs, or fix "
+                             "inputs to known signals)")
+        for i, hi in enumerate(h):
+            if not hi.free_symbols & set(states):
+                raise ValueError(f"output h[{i}] = {hi} does not depend on the state")
+        if not np.isfinite(zero_tol) or zero_tol <= 0:
+            raise ValueError(f"zero_tol must be a positive number, got {zero_tol!r}")
+        self.f, self.G, self.h, self.states = f, G, h, states
+        self.inputs = _names(inputs, "u", m, "inputs")
+        self.outputs = _names(outputs, "y", m, "outputs")
+        found = set().union(*(e.free_symbols for e in (*f, *G, *h))) - set(states)
+        self.parameters = tuple(sorted(found, key=str))
+        self.name = str(name)
+        self.zero_tol = float(zero_tol)
+        self.params = self._check_params(params, "params")
+
+    # ------------------------------------------------------------ properties
+    @property
+    def nstates(self) -> int:
+        return len(self.states)
+
+    @property
+    def ninputs(self) -> int:
+        return self.G.cols
+
+    def __repr__(self) -> str:
+        return (f"<{type(self).__name__} {self.name!r}: {self.nstates} states, "
+                f"{self.ninputs} inputs, parameters {[str(s) for s in self.parameters]}>")
+
+    @classmethod
+    def from_statespace(cls, sys, *, name: str = "linear", zero_tol: float = 1e-9):
+        """The linear system ẋ = A x + B u, y = C x as a control-affine system.
+
+        Parameters
+        ----------
+        sys : control.StateSpace
+            D must be zero (a nonzero D is relative degree 0, no zero dynamics here).
+        name : str, keyword-only
+        zero_tol : float, keyword-only
+            Floating-point entries cancel only to rounding, hence 1e-9.
+
+        Returns
+        -------
+        ControlAffineSystem
+            States ``x0 … x(n-1)``; signal names from ``sys``.
+        """
+        A, B, C, D = (np.asarray(getattr(sys, k), float) for k in "ABCD")
+        if np.any(D != 0):
+            raise ValueError("D is not zero: the output depends directly on the input "
+                             "(relative degree 0)")
+        x = sp.symbols(f"x0:{A.shape[0]}")
+        X = sp.Matrix(x)
+        return cls(sp.Matrix(A) * X, sp.Matrix(B), sp.Matrix(C) * X, x,
+                   inputs=sys.input_labels, outputs=sys.output_labels, name=name,
+                   zero_tol=zero_tol)
+
+    # ------------------------------------------------------------ parameters
+    def _check_params(self, params, where: str) -> dict:
+        if params is None:
+            return {}
+        if not isinstance(params, Mapping):
+            raise TypeError(f"{where} must be a mapping of parameter -> value, got "
+                            f"{type(params).__name__}")
+        by_name = {str(s): s for s in self.parameters}
+        out = {}
+        for key, value in params.items():
+            sym = by_name.get(str(key)) if isinstance(key, (str, sp.Symbol)) else None
+            if sym is None:
+                raise ValueError(f"{where}: {key!r} is not a parameter of this system "
+                                 f"(parameters: {', '.join(by_name) or 'none'})")
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or \
+                    not np.isfinite(float(value)):
+                raise ValueError(f"{where}[{key}] = {value!r} is not a finite real number")
+            out[sym] = float(value)
+        return out
+
+    def parameter_values(self, params=None) -> dict:
+        """Every parameter's value: the defaults updated by ``params``.
+
+        Raises
+        ------
+        ValueError
+            Naming the free symbols that have no value.
+        """
+        values = {**self.params, **self._check_params(params, "params")}
+        missing = [str(s) for s in self.parameters if s not in values]
+        if missing:
+            raise ValueError(f"free symbols without values: {', '.join(missing)} (give them "
+                             "in params=, or as defaults when building the system)")
+        return values
+
+    def _point(self, point) -> np.ndarray:
+        if isinstance(point, Mapping):
+            by_name = {str(s): i for i, s in enumerate(self.states)}
+            x = np.full(self.nstates, np.nan)
+            for key, value in point.items():
+                if str(key) not in by_name:
+                    raise ValueError(f"point: {key!r} is not a state")
+                x[by_name[str(key)]] = float(value)
+            if np.isnan(x).any():
+                missing = [str(s) for s, v in zip(self.states, x) if np.isnan(v)]
+                raise ValueError(f"point: no value for the states {', '.join(missing)}")
+            return x
+        x = np.asarray(point, dtype=float).reshape(-1)
+        if x.size != self.nstates:
+            raise ValueError(f"point must have {self.nstates} entries (one per state), got "
+                             f"{x.size}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"point has non-finite entries: {x}")
+        return x
+
+    # ------------------------------------------------------------ structure
+    @functools.cached_property
+    def _fields(self) -> sp.ImmutableMatrix:
+        return self.f.row_join(self.G)
+
+    @functools.lru_cache(maxsize=None)
+    def _chain(self, i: int, k: int):
+        """L_f^k h_i."""
+        if k == 0:
+            return self.h[i]
+        return nf._lie_row(self._chain(i, k - 1), self.f, self.states)[0]
+
+    @functools.lru_cache(maxsize=None)
+    def _lie_g(self, i: int, k: int) -> tuple:
+        """(L_f^(k+1) h_i, L_G L_f^k h_i as a tuple of m expressions)."""
+        row = nf._lie_row(self._chain(i, k), self._fields, self.states)
+        return row[0], tuple(row[1:])
+
+    def _sampler(self, values: dict) -> nf._Sampler:
+        """Random states (seeded) with the parameters at ``values`` (others random)."""
+        return self._samplers(tuple(values.get(s) for s in self.parameters))
+
+    @functools.lru_cache(maxsize=8)
+    def _samplers(self, key) -> nf._Sampler:
+        fixed = {s: v for s, v in zip(self.parameters, key) if v is not None}
+        return nf._Sampler(self.states, [*self.f, *self.G, *self.h], params=fixed,
+                           n_points=4, seed=0, dps=30, zero_tol=self.zero_tol)
+
+    def _at(self, exprs, x, values) -> np.ndarray:
+        """Values of ``exprs`` at state x with the parameters at ``values``."""
+        variables = tuple(self.states) + tuple(values)
+        out = nf._evaluate(list(exprs), variables, [[*x.tolist(), *values.values()]], 30)[0]
+        if not np.all(np.isfinite(out)):
+            raise ValueError(f"an expression is undefined at the point {x.tolist()}")
+        return nf._real_if_close(out)
+
+    def relative_degree(self, point=None, *, params=None, tol: float = 1e-9
+                        ) -> RelativeDegreeResult:
+        """The vector relative degree at a state, its margin, or why it is not defined.
+
+        Parameters
+        ----------
+        point : array_like, shape (n,), or Mapping state -> value, optional
+            The state x0. Without it the relative degree on an open dense set of
+            states (generic) is returned, decided at random states.
+        params : Mapping, optional, keyword-only
+            Parameter values (override the defaults). With a point all must be known;
+            without one, parameters left without a value are drawn at random.
+        tol : float, keyword-only
+            A row vanishes at the point when its norm is at most ``tol`` times its
+            largest norm at the random states; A(x0) is singular when
+            σ_min ≤ ``tol`` σ_max.
+
+        Returns
+        -------
+        RelativeDegreeResult
+            ``is_defined``, ``orders``, ``margin`` = σ_min(A(x0)), ``cause`` and a
+            plain ``message``.
+
+        References
+        ----------
+        Isidori (1995), Sec. 4.1 (SISO: a row that vanishes at x0 but not nearby leaves
+        the relative degree undefined at x0) and Sec. 5.1 (vector relative degree).
+        """
+        if point is None:
+            values = {**self.params, **self._check_params(params, "params")}
+            x0 = None
+        else:
+            values = self.parameter_values(params)
+            x0 = self._point(point)
+        sampler = self._sampler(values)
+        n, m = self.nstates, self.ninputs
+        orders, entries, first_rows = [], [], []
+        cause, detail = None, ""
+        for i in range(m):
+            for k in range(n):
+                _, row = self._lie_g(i, k)
+                zero = all(sampler.is_zero(row))
+                generic = 0.0 if zero else float(np.max(np.linalg.norm(
+                    sampler.values(list(row)), axis=1)))
+                at = None if x0 is None else float(np.linalg.norm(self._at(row, x0, values)))
+                entries.append(LieEntry(i, k, row, zero, at, generic))
+                if not zero:
+                    orders.append(k + 1)
+                    first_rows.append(row)
+                    if (cause is None and at is not None and at <= tol * generic):
+                        cause = "vanishing_lie_derivative"
+                        expr = "(" + ", ".join(map(str, row)) + ")"
+                        expr = expr if len(expr) <= 80 else "its row"
+                        detail = (f"L_G L_f^{k} h of output {self.outputs[i]} = {expr} is "
+                                  f"not identically zero (norm up to {generic:.3g} at other "
+                                  f"states) but vanishes at this point (norm {at:.3g}): it is "
+                                  "zero only on a set through the point, so the relative "
+                                  f"degree is not defined here; off that set it is {k + 1}")
+                    break
+            else:
+                orders.append(0)
+                cause = "no_input_path"
+                detail = (f"output {self.outputs[i]} is never reached by the input: "
+                          f"L_G L_f^k h vanishes identically for k = 0 … {n - 1}, so it has "
+                          "no relative degree (the input does not move it)")
+                break
+        orders = tuple(orders) + (0,) * (m - len(orders))
+        if cause == "no_input_path":
+            A_sym = None
+            rank = 0
+        else:
+            A_sym = sp.ImmutableMatrix([list(r) for r in first_rows])
+            rank = sampler.rank(A_sym)
+        if A_sym is None:
+            A0 = np.zeros((m, m))
+        elif x0 is None:
+            A0 = nf._real_if_close(sampler.values(list(A_sym))[0]).reshape(m, m)
+        else:
+            A0 = np.asarray(self._at(A_sym, x0, values)).reshape(m, m)
+        s = np.linalg.svd(A0, compute_uv=False)
+        if A_sym is not None and rank < m:
+            cause = "singular_decoupling_matrix"
+            detail = (f"the decoupling matrix A(x) (row i = L_G L_f^(r_i-1) h_i, orders "
+                      f"{orders}) has rank {rank} < {m} at every state: no vector relative "
+                      "degree exists. A dynamic extension (integrators in front of some "
+                      "inputs) or other outputs can give one")
+        elif cause is None and x0 is not None and not (s[-1] > tol * s[0]):
+            cause = "singular_at_point"
+            detail = (f"the decoupling matrix is singular at this point (σ_min = {s[-1]:.3g}, "
+                      f"σ_max = {s[0]:.3g}) though of rank {m} at other states: the "
+                      "relative degree is not defined here")
+        where = "at this point" if x0 is not None else "at generic states"
+        if cause is None:
+            message = (f"relative degree {orders} {where} (Σ r = {sum(orders)}, zero dynamics "
+                       f"of dimension {n - sum(orders)}); margin σ_min(A) = {s[-1]:.6g}")
+        else:
+            message = "relative degree not defined: " + detail
+        return RelativeDegreeResult(
+            orders=orders, is_defined=cause is None, cause=cause, message=message, point=x0,
+            margin=float(s[-1]), singular_values=s, decoupling_matrix=A0, generic_rank=rank,
+            lie_derivatives=tuple(entries))
+
+    def _generic_orders(self, params) -> tuple:
+        result = self.relative_degree(None, params=params)
+        if not result.is_defined:
+            raise RelativeDegreeError(result)
+        return result.orders
+
+    def normal_form(self, *, eta=None, params=None) -> NormalForm:
+        """Normal-form coordinates (ξ, η) with the equations in them.
+
+        Parameters
+        ----------
+        eta : sequence of k sympy expressions in the states, optional, keyword-only
+            The complement; default: k states chosen in order such that x ↦ (ξ, η)
+            has a nonsingular Jacobian at random states.
+        params : Mapping, optional, keyword-only
+            Values for the structural tests (missing ones are drawn at random).
+
+        Returns
+        -------
+        NormalForm
+
+        Raises
+        ------
+        RelativeDegreeError
+            When the relative degree is not defined at generic states.
+        """
+        orders = self._generic_orders(params)
+        m = self.ninputs
+        xi = [self._chain(i, k) for i in range(m) for k in range(orders[i])]
+        rows = [self._lie_g(i, orders[i] - 1) for i in range(m)]
+        k = self.nstates - len(xi)
+        if eta is None:
+            eta_m = self._choose_eta(xi, params)
+        else:
+            eta_m = _matrix(eta, "eta", column=True)
+            if eta_m.rows != k:
+                raise ValueError(f"eta must have n - Σ r_i = {k} entries, got {eta_m.rows}")
+        lie = [nf._lie_row(e, self._fields, self.states) for e in eta_m]
+        return NormalForm(
+            states=self.states, orders=orders, xi=sp.ImmutableMatrix(len(xi), 1, xi),
+            eta=eta_m, decoupling_matrix=sp.ImmutableMatrix([list(r[1]) for r in rows]),
+            drift=sp.ImmutableMatrix(m, 1, [r[0] for r in rows]),
+            eta_drift=sp.ImmutableMatrix(k, 1, [row[0] for row in lie]),
+            eta_input=sp.ImmutableMatrix(k, m, [e for row in lie for e in row[1:]]))
+
+    def _choose_eta(self, xi, params) -> sp.ImmutableMatrix:
+        values = {**self.params, **self._check_params(params, "params")}
+        sampler = nf._Sampler(self.states, [*self.f, *self.G, *self.h], params=values,
+                              n_points=1, seed=3, dps=30, zero_tol=self.zero_tol)
+        jac = sp.ImmutableMatrix(xi).jacobian(self.states) if xi else sp.zeros(0, 1)
+        rows = (nf._real_if_close(sampler.values(list(jac))[0]).reshape(len(xi), -1)
+                if xi else np.zeros((0, self.nstates)))
+        chosen = []
+        for j, s in enumerate(self.states):
+            trial = np.vstack([rows, np.eye(self.nstates)[chosen + [j]]])
+            if np.linalg.matrix_rank(trial, tol=1e-9 * max(1.0, np.abs(trial).max())) == \
+                    trial.shape[0]:
+                chosen.append(j)
+        return sp.ImmutableMatrix(len(chosen), 1, [self.states[j] for j in chosen])
+
+    def zero_dynamics(self, *, eta=None, params=None, symbolic: bool = True):
+        """The zero dynamics, compiled; symbolic in η where the inverse map is linear.
+
+        Parameters
+        ----------
+        eta : sequence of sympy expressions, optional, keyword-only
+            The complement η(x) (see :meth:`normal_form`).
+        params : Mapping, optional, keyword-only
+            Values for the structural tests; evaluation takes its own ``params``.
+        symbolic : bool, keyword-only
+            Also form u* and η' = q(η) in sympy (small systems); the compiled kernels
+            never need it.
+
+        Returns
+        -------
+        zerodyn.symbolic.compiled.CompiledZeroDynamics
+        """
+        from zerodyn.symbolic.compiled import CompiledZeroDynamics
+
+        return CompiledZeroDynamics(self, self.normal_form(eta=eta, params=params),
+                                    symbolic=symbolic)
+
+
+class MechanicalSystem(ControlAffineSystem):
+    r"""M(q) q̈ + c(q, q̇) = B(q) u with outputs y(q), as a control-affine system.
+
+    The state is x = (q, q̇); f = (q̇, −M⁻¹c), G = (0, M⁻¹B) with M⁻¹ applied by a
+    symbolic LU solve.
+
+    Parameters
+    ----------
+    mass_matrix : sympy Matrix, shape (N, N)
+        M(q), symmetric positive definite.
+    forces : sympy column, shape (N, 1)
+        c(q, q̇): Coriolis, centrifugal, gravity, springs, damping.
+    input_matrix : sympy Matrix, shape (N, m)
+        B(q).
+    coordinates : sequence of N sympy Symbols
+        q.
+    outputs : sequence of m sympy expressions in q
+    velocities : sequence of N sympy Symbols, optional, keyword-only
+        q̇ (default ``<q>_dot``).
+    inputs, output_names, params, name, zero_tol
+        As for :class:`ControlAffineSystem` (``output_names`` is its ``outputs``).
+    """
+
+    def __init__(self, mass_matrix, forces, input_matrix, coordinates, outputs, *,
+                 velocities=None, inputs=None, output_names=None, params=None,
+                 name: str = "mechanical", zero_tol: float = 1e-20):
+        q, renames = _plain_symbols(coordinates, "coordinates")
+        N = len(q)
+        if velocities is None:
+            qd = tuple(sp.Symbol(f"{s}_dot") for s in q)
+        else:
+            qd, more = _plain_symbols(velocities, "velocities")
+            renames.update(more)
+        if len(qd) != N:
+            raise ValueError(f"{len(qd)} velocities for {N} coordinates")
+        M = _matrix(mass_matrix, "mass_matrix", column=False).xreplace(renames)
+        c = _matrix(forces, "forces", column=True).xreplace(renames)
+        B = _matrix(input_matrix, "input_matrix", column=False).xreplace(renames)
+        y = _matrix(outputs, "outputs", column=True).xreplace(renames)
+        if M.shape != (N, N):
+            raise ValueError(f"mass_matrix must be ({N}, {N}), got {M.shape}")
+        if c.rows != N or B.rows != N:
+            raise ValueError(f"forces and input_matrix need {N} rows, got {c.rows} and "
+                             f"{B.rows}")
+        if M.free_symbols & set(qd) or B.free_symbols & set(qd):
+            raise ValueError("mass_matrix and input_matrix may depend on q only, not q̇")
+        for i, yi in enumerate(y):
+            if yi.free_symbols & set(qd):
+                raise ValueError(f"outputs[{i}] = {yi} depends on velocities; a mechanical "
+                                 "system's outputs are functions y(q)")
+        solved = M.LUsolve(sp.Matrix(c).row_join(sp.Matrix(B)))
+        f = sp.Matrix.vstack(sp.Matrix(qd), -solved[:, 0])
+        G = sp.Matrix.vstack(sp.zeros(N, B.cols), solved[:, 1:])
+        super().__init__(f, G, y, (*q, *qd), inputs=inputs, outputs=output_names,
+                         params=params, name=name, zero_tol=zero_tol)
+        self.mass_matrix, self.forces, self.input_matrix = M, c, B
+        self.coordinates, self.velocities = q, qd
+
+    @classmethod
+    def from_lagrange(cls, method, inputs, outputs, *, output_names=None, params=None,
+                      name: str = "lagrange"):
+        """From a ``sympy.physics.mechanics.LagrangesMethod`` (M q̈ = forcing).
+
+        Parameters
+        ----------
+        method : LagrangesMethod
+            With ``form_lagranges_equations()`` already called; no constraints.
+        inputs : sequence of m symbols or dynamicsymbols
+            The inputs, which must enter the forcing affinely.
+        outputs : sequence of m expressions in the coordinates q(t)
+        output_names, params, name
+            As for :class:`MechanicalSystem`.
+        """
+        if getattr(method, "coneqs", None):
+            raise ValueError("LagrangesMethod with constraints is not supported")
+        q = list(method.q)
+        t = sp.Symbol("t")
+        qd = [s.diff(t) for s in q]
+        return cls._from_method(method, q, qd, inputs, outputs, output_names, params, name)
+
+    @classmethod
+    def from_kane(cls, method, inputs, outputs, *, output_names=None, params=None,
+                  name: str = "kane"):
+        """From a ``sympy.physics.mechanics.KanesMethod`` whose speeds are u = q̇.
+
+        Parameters
+        ----------
+        method : KanesMethod
+            With ``kanes_equations()`` already called and kinematic equations q̇_i = u_i.
+        inputs, outputs, output_names, params, name
+            As for :meth:`from_lagrange`.
+        """
+        q, u = list(method.q), list(method.u)
+        kin = method.kindiffdict()
+        t = sp.Symbol("t")
+        for qi, ui in zip(q, u):
+            if sp.simplify(kin.get(qi.diff(t), sp.nan) - ui) != 0:
+                raise ValueError(f"the generalized speeds must be u = q̇; got "
+                                 f"{qi.diff(t)} = {kin.get(qi.diff(t))}")
+        return cls._from_method(method, q, u, inputs, outputs, output_names, params, name)
+
+    @classmethod
+    def _from_method(cls, method, q, qd, inputs, outputs, output_names, params, name):
+        inputs = [_expr(u, f"inputs[{i}]") for i, u in enumerate(inputs)]
+        t = sp.Symbol("t")
+        # the velocity symbols are replaced first, so that q(t) inside Derivative(q(t), t)
+        # is not renamed on its own
+        vel = {v: sp.Symbol(f"{v.func.__name__}_dot") if isinstance(v, AppliedUndef)
+               else sp.Symbol(f"{v.args[0].func.__name__}_dot") for v in qd}
+        pos = {s: sp.Symbol(s.func.__name__) for s in q}
+        ins = {u: sp.Dummy(f"u{i}") for i, u in enumerate(inputs)}
+        M = sp.Matrix(method.mass_matrix).xreplace(vel).xreplace(pos)
+        F = sp.Matrix(method.forcing).xreplace(vel).xreplace(ins).xreplace(pos)
+        dummies = list(ins.values())
+        B = F.jacobian(dummies)
+        if B.free_symbols & set(dummies):
+            raise ValueError("the inputs do not enter the equations affinely")
+        if any(a.has(t) for a in (*M, *F)):
+            raise ValueError("the equations contain functions of time other than q, q̇ "
+                             "and the inputs: list every input in inputs=")
+        c = -F.xreplace({d: 0 for d in dummies})
+        y = [_expr(e, f"outputs[{i}]") for i, e in enumerate(outputs)]
+        y = [sp.sympify(e).xreplace(pos) for e in y]
+        names = [str(u.func.__name__) if isinstance(u, AppliedUndef) else str(u)
+                 for u in inputs]
+        return cls(M, c, B, list(pos.values()), y, velocities=list(vel.values()),
+                   inputs=names, output_names=output_names, params=params, name=name)
