@@ -272,3 +272,17 @@ def test_bad_input_gets_one_clear_error():
     sys = ControlAffineSystem([0, x2], G, [x1], [x1, x2])
     rd = sys.relative_degree([0.0, 0.0])
     assert rd.cause == "no_input_path" and "never reached by the input" in rd.message
+
+
+def test_entry_points_are_exported_lazily():
+    import subprocess
+    import sys
+
+    code = ("import sys, zerodyn; light = 'sympy' not in sys.modules; "
+            "S = zerodyn.ControlAffineSystem; f = zerodyn.zero_dynamics_along; "
+            "print(light, 'sympy' in sys.modules, 'matplotlib' in sys.modules, "
+            "S.__module__, f.__module__)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["True", "True", "False", "zerodyn.symbolic.systems",
+                   "zerodyn.analysis.along"], out

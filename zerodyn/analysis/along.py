@@ -199,8 +199,8 @@ def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
     eta0 : array_like, shape (k,), optional, keyword-only
         η*(times[0]); default zeros.
     eta_reference : {"integrated", "fixed"} or array_like of shape (N, k), keyword-only
-        ``"integrated"``: η*(t) solves the tracking dynamics from ``eta0`` (RK45 on the
-        compiled vector field, rtol 1e-9); ``"fixed"``: η* = ``eta0`` at every time;
+        ``"integrated"``: η*(t) solves the tracking dynamics from ``eta0`` (on the
+        compiled vector field, DOP853 at rtol 1e-9); ``"fixed"``: η* = ``eta0`` at every time;
         an array: η*(t) given.
     eta : sequence of sympy expressions, optional, keyword-only
         The complement η(x) when ``system`` is a ControlAffineSystem.
@@ -255,8 +255,8 @@ def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
                 rate, last[0] = zd._rate(xi, e, v, p, last[0])
                 return rate
 
-            sol = solve_ivp(rhs, (times[0], times[-1]), e0, t_eval=times, rtol=1e-9,
-                            atol=1e-12)
+            sol = solve_ivp(rhs, (times[0], times[-1]), e0, t_eval=times, method="DOP853",
+                            rtol=1e-9, atol=1e-12)
             if not sol.success:
                 raise ValueError(f"integrating the tracking dynamics failed: {sol.message}; "
                                  "use eta_reference='fixed'")
