@@ -286,3 +286,18 @@ def test_entry_points_are_exported_lazily():
                          check=True).stdout.split()
     assert out == ["True", "True", "False", "zerodyn.symbolic.systems",
                    "zerodyn.analysis.along"], out
+
+
+def test_pvtol_without_coupling_after_dynamic_extension_has_no_zero_dynamics():
+    # docs/engine/relative_degree.rst: two integrators on the thrust give relative
+    # degree (4, 4) in x, y where the thrust is nonzero; det A = -u1 (Isidori 1995,
+    # Sec. 5.4): x'''' = -sin θ w - 2 cos θ θ' u1' + (sin θ θ'^2 - cos θ u2) u1
+    x, y, th, xd, yd, thd, u1, u1d = sp.symbols("x y theta x_dot y_dot theta_dot u1 u1_dot")
+    f = [xd, yd, thd, -sp.sin(th) * u1, sp.cos(th) * u1 - 1, 0, u1d, 0]
+    G = [[0, 0]] * 5 + [[0, 1], [0, 0], [1, 0]]
+    sys = ControlAffineSystem(f, G, [x, y], [x, y, th, xd, yd, thd, u1, u1d])
+    rd = sys.relative_degree([0, 0, 0.3, 0, 0, 0, 1.5, 0])
+    assert rd.is_defined and rd.orders == (4, 4)
+    assert abs(np.linalg.det(rd.decoupling_matrix)) == pytest.approx(1.5, rel=RTOL)
+    assert sys.relative_degree([0, 0, 0.3, 0, 0, 0, 0.0, 0]).cause == "singular_at_point"
+    assert sys.zero_dynamics().dimension == 0
