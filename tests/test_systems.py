@@ -301,3 +301,17 @@ def test_pvtol_without_coupling_after_dynamic_extension_has_no_zero_dynamics():
     assert abs(np.linalg.det(rd.decoupling_matrix)) == pytest.approx(1.5, rel=RTOL)
     assert sys.relative_degree([0, 0, 0.3, 0, 0, 0, 0.0, 0]).cause == "singular_at_point"
     assert sys.zero_dynamics().dimension == 0
+
+
+def test_zero_dynamics_poles_do_not_depend_on_the_choice_of_eta():
+    # a complement that is not a set of states: no symbolic q(η), Newton on Φ(x);
+    # the poles are invariant under the change of coordinates (Isidori 1995, Sec. 4.3)
+    sys = cart_pole()
+    x, th, xd, thd = sys.states
+    zd = sys.zero_dynamics(eta=[th + sp.Rational(1, 2) * x + thd / 10, thd - xd])
+    assert zd.rhs_eta is None and zd.rhs is not None
+    w = np.sqrt(CART["g"] / CART["l"])
+    assert np.allclose(np.sort(zd.poles().real), [-w, w], rtol=1e-10)
+    pt = zd.at([0.3, -0.2])
+    assert np.allclose(pt.state[[0, 2]], 0.0, atol=1e-14)            # on ξ = 0
+    assert pt.state[1] + pt.state[3] / 10 == pytest.approx(0.3, rel=1e-13)

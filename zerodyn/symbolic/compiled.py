@@ -357,33 +357,33 @@ class CompiledZeroDynamics:
         raise ZeroDynamicsError(f"no state with (ξ, η) = ({xi.tolist()}, {eta.tolist()}) "
                                 "found by Newton's method; give a guess near the manifold")
 
-    def _rate(self, xi, eta, v, p, guess=None) -> tuple[np.ndarray, np.ndarray]:
-        """(η', x) without the Jacobians: the integrator's right-hand side."""
-        m, k = self._m, self.dimension
-        x, _ = self.solve_state(xi, eta, p, guess)
-        t = self._terms(x, p)
-        A, b = t[:m * m].reshape(m, m), t[m * m:m * m + m]
-        i = m * m + m + m * m * self._n + m * self._n
-        Lf, LG = t[i:i + k], t[i + k:i + k + k * m].reshape(k, m)
-        try:
-            u = np.linalg.solve(A, v - b)
-        except np.linalg.LinAlgError:
-            raise ZeroDynamicsError(f"the decoupling matrix is singular at x = {x.tolist()}: "
-                                    "u* is not defined there") from None
-        return Lf + LG @ u, x
-
-    def _point(self, xi, eta, v, p, guess=None) -> ZeroDynamicsPoint:
+    def _unpack(self, flat) -> dict:
+        """The blocks of the ``terms`` kernel's output, by name (copies)."""
         n, m, k, s = self._n, self._m, self.dimension, self._s
-        x, dphi = self.solve_state(xi, eta, p, guess)
-        t = self._terms(x, p)
-        i = 0
-        parts = {}
+        parts, i = {}, 0
         for name, shape in (("A", (m, m)), ("b", (m,)), ("dA", (m, m, n)), ("db", (m, n)),
                             ("Lf", (k,)), ("LG", (k, m)), ("dLf", (k, n)), ("dLG", (k, m, n)),
                             ("dxi", (s, n))):
             size = int(np.prod(shape))
-            parts[name] = t[i:i + size].reshape(shape).copy()
+            parts[name] = flat[i:i + size].reshape(shape).copy()
             i += size
+        return parts
+
+    def _rate(self, xi, eta, v, p, guess=None) -> tuple[np.ndarray, np.ndarray]:
+        """(η', x) without the Jacobians: the integrator's right-hand side."""
+        x, _ = self.solve_state(xi, eta, p, guess)
+        t = self._unpack(self._terms(x, p))
+        try:
+            u = np.linalg.solve(t["A"], v - t["b"])
+        except np.linalg.LinAlgError:
+            raise ZeroDynamicsError(f"the decoupling matrix is singular at x = {x.tolist()}: "
+                                    "u* is not defined there") from None
+        return t["Lf"] + t["LG"] @ u, x
+
+    def _point(self, xi, eta, v, p, guess=None) -> ZeroDynamicsPoint:
+        n, s = self._n, self._s
+        x, dphi = self.solve_state(xi, eta, p, guess)
+        parts = self._unpack(self._terms(x, p))
         A = parts["A"]
         sv_A = np.linalg.svd(A, compute_uv=False)
         if not sv_A[-1] > 1e-12 * max(sv_A[0], 1e-300):
@@ -472,14 +472,8 @@ class CompiledZeroDynamics:
         G = t[n:n + n * m].reshape(n, m)
         df = t[n + n * m:n + n * m + n * n].reshape(n, n)
         dG = t[n + n * m + n * n:].reshape(n, m, n)
-        terms = self._terms(x, p)
-        s, k = self._s, self.dimension
-        sizes = [m * m, m, m * m * n, m * n, k, k * m, k * n, k * m * n, s * n]
-        offsets = np.cumsum([0] + sizes)
-        A = terms[offsets[0]:offsets[1]].reshape(m, m)
-        dA = terms[offsets[2]:offsets[3]].reshape(m, m, n)
-        db = terms[offsets[3]:offsets[4]].reshape(m, n)
-        dxi = terms[offsets[8]:offsets[9]].reshape(s, n)
+        terms = self._unpack(self._terms(x, p))
+        A, dA, db, dxi = terms["A"], terms["dA"], terms["db"], terms["dxi"]
         C = servo_coefficients(servo_poles, self.orders)
         K = -np.linalg.solve(A, np.einsum("ijn,j->in", dA, u) + db + C @ dxi)
         Ap = df + np.einsum("nmk,m->nk", dG, u)
