@@ -29,8 +29,8 @@ import sympy.physics.mechanics as me
 
 from zerodyn.analysis.along import zero_dynamics_along
 from zerodyn.symbolic.compiled import ZeroDynamicsError
-from zerodyn.symbolic.systems import (ControlAffineSystem, MechanicalSystem,
-                                      RelativeDegreeError)
+from zerodyn.symbolic.mechanical import MechanicalSystem
+from zerodyn.symbolic.systems import ControlAffineSystem, RelativeDegreeError
 
 RTOL = 1e-12
 

@@ -15,7 +15,7 @@ from zerodyn.params import Params, ParamsError, load_params  # noqa: E402
 #: Lazily imported names -> defining module.
 _LAZY = {
     "ControlAffineSystem": "zerodyn.symbolic.systems",
-    "MechanicalSystem": "zerodyn.symbolic.systems",
+    "MechanicalSystem": "zerodyn.symbolic.mechanical",
     "RelativeDegreeError": "zerodyn.symbolic.systems",
     "zero_dynamics_along": "zerodyn.analysis.along",
 }

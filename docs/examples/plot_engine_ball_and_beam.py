@@ -43,10 +43,11 @@ print(bb.relative_degree([0.5, 0, 0, 0.2]))
 # ----------------------------------
 # The margin σ_min = :math:`|2Bx_1x_4|` is zero on both axes: every state where the ball is
 # at the centre or the beam does not turn. Exact input–output linearisation needs u
-# of the order of 1/margin near them.
+# of the order of 1/margin near them. Dashed: the closed form :math:`|2Bx_1x_4|` = 0.2, 0.6,
+# 1.0.
 grid = np.linspace(-1, 1, 13)
 margin = np.array([[bb.relative_degree([a, 0, 0, b]).margin for a in grid] for b in grid])
-fig, ax = plt.subplots(figsize=(5.5, 4.5))
+fig, ax = plt.subplots(figsize=(6.5, 4.8), layout="constrained")
 cs = ax.contourf(grid, grid, margin, levels=12, cmap="viridis")
 ax.contour(grid, grid, np.abs(2 * 0.7143 * np.outer(grid, grid)), levels=[0.2, 0.6, 1.0],
            colors="w", linewidths=0.8, linestyles="--")

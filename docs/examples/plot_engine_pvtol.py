@@ -50,7 +50,8 @@ margin = [pvtol.relative_degree(np.zeros(6), params={"epsilon": e}).margin
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
 for sign, mask in ((1, values > 0), (-1, values < 0)):
     part = poles.real if sign > 0 else poles.imag
-    ax1.loglog(np.abs(values[mask]), np.abs(part[mask, -1]), "o", ms=3,
+    ax1.loglog(np.abs(values[mask]), np.abs(part[mask, -1]), "o" if sign > 0 else "s",
+               ms=3 if sign > 0 else 6, mfc=None if sign > 0 else "none",
                label="engine, ε > 0 (real)" if sign > 0 else "engine, ε < 0 (imaginary)")
 ax1.loglog(np.abs(values), 1 / np.sqrt(np.abs(values)), "k-", lw=0.8,
            label="1/√|ε| (HSM 1992)")

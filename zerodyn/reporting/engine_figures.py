@@ -32,12 +32,14 @@ def plot_zero_dynamics_along(result, axes=None):
                 fig.add_subplot(grid[1, 1]))
     ax_map, ax_re, ax_growth = axes
     plot_pole_map(result.frozen, ax_map, sampled=result if result.sampled else None)
+    ax_map.legend(loc="best", fontsize=7)
     for j in range(result.poles.shape[1]):
-        ax_re.plot(result.times, result.poles[:, j].real, color="C0", lw=1,
+        ax_re.plot(result.times, result.poles[:, j].real, color="C0", lw=1.2, zorder=3,
                    label="frozen-time poles" if j == 0 else None)
     for c, (T, P) in enumerate(sorted(result.sampled.items())):
-        ax_re.plot(result.times, P.real, ls="none", marker="o", ms=3, color=f"C{c + 1}")
-        ax_re.plot([], [], ls="none", marker="o", ms=3, color=f"C{c + 1}",
+        ax_re.plot(result.times, P.real, ls="none", marker="o", ms=4, mfc="none",
+                   color=f"C{c + 1}")
+        ax_re.plot([], [], ls="none", marker="o", ms=4, mfc="none", color=f"C{c + 1}",
                    label=f"sampled-data, T = {T * 1e3:g} ms")
     ax_re.axhline(0.0, color="k", lw=0.6)
     ax_re.set_ylabel("real part [1/s]")
