@@ -66,7 +66,7 @@ def baseline_loop_s(t_end: float) -> tuple[float, float]:
     fM = sp.lambdify(args, m.M, "numpy")
     fh = sp.lambdify(args, m.h, "numpy")
     fJ = sp.lambdify(args, m.J, "numpy")
-    fr = sp.lambdify(args, m.r2, "numpy")
+    fr = sp.lambdify(args, m.tip, "numpy")
     pv = list(arm.p)
     K = arm.K
     k, c, y0 = arm.params.env_stiffness, arm.params.env_damping, arm.params.surface_y

@@ -144,7 +144,7 @@ def random_state(rng, arm, *, F_normal=np.array([0.0, -1.0]), spread=1.0):
 def measurement(arm, x, xd, F, Fdot_sensor):
     """The plant's measurement layout [x, ẋ, r2, ṙ2, F, Ḟ] with the full kinematics."""
     d = arm.dynamics(x, xd)
-    return np.r_[x, xd, d.r2, d.J @ xd, F, Fdot_sensor]
+    return np.r_[x, xd, d.tip, d.J @ xd, F, Fdot_sensor]
 
 
 def relerr(a, b):
@@ -420,7 +420,7 @@ def augmented_state(rng, arm, normal):
     x, xd, F, Fdot = random_state(rng, arm, F_normal=normal)
     d = arm.dynamics(x, xd)
     # r2, ṙ2 are states of their own: perturb them off the kinematics on purpose
-    return np.r_[x, xd, d.r2 + rng.normal(0, 1e-4, 2), d.J @ xd + rng.normal(0, 1e-3, 2), F, Fdot]
+    return np.r_[x, xd, d.tip + rng.normal(0, 1e-4, 2), d.J @ xd + rng.normal(0, 1e-3, 2), F, Fdot]
 
 
 @pytest.mark.parametrize("seed", range(2))

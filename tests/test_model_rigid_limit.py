@@ -112,7 +112,7 @@ def test_rigid_limit_of_the_flexible_model(name, params):
         dyn = model.dynamics(q, qd)
         np.testing.assert_allclose(dyn.M[:2, :2], M_tb, rtol=0, atol=RIGID_RTOL * scale_M)
         np.testing.assert_allclose(dyn.h[:2], h_tb, rtol=0, atol=RIGID_RTOL * scale_h)
-        np.testing.assert_allclose(dyn.r2, r_tb, rtol=0, atol=RIGID_RTOL * scale_r)
+        np.testing.assert_allclose(dyn.tip, r_tb, rtol=0, atol=RIGID_RTOL * scale_r)
         np.testing.assert_allclose(dyn.J[:, :2], J_tb, rtol=0, atol=RIGID_RTOL * scale_r)
         np.testing.assert_allclose(dyn.Jdot_qd, Jdot_tb, rtol=0,
                                    atol=RIGID_RTOL * scale_r * (1 + thd @ thd))

@@ -5,13 +5,16 @@ on disk (:mod:`zerodyn.symbolic.codegen`); an :class:`ArmModel` binds the compil
 kernels to one :class:`~zerodyn.params.Params`. Loading from a warm cache imports no
 sympy.
 
-Coordinates ``x = [θ1 θ2 δ1 δ2 φ1 φ2]`` (rad, rad, m, m, rad, rad); the equation of
-motion is the one stated in :class:`zerodyn.symbolic.model.SymbolicModel`, with the
-optional structural damping ``C_d ẋ`` on its left-hand side.
+Coordinates ``x = [θ1 … θn, δ1 … δn, φ1 … φn]`` (rad, m, rad; for the paper's arm
+``[θ1 θ2 δ1 δ2 φ1 φ2]``); the equation of motion is the one stated in
+:class:`zerodyn.symbolic.model.SymbolicModel`, with the optional structural damping
+``C_d ẋ`` on its left-hand side. One compiled library serves every arm with the same
+number of links; it is cached per number of links.
 """
 
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 from dataclasses import dataclass
@@ -20,45 +23,73 @@ import numpy as np
 
 from zerodyn.params import Params, ParamsError
 
-__all__ = ["ArmModel", "load_kernels", "STATE_NAMES", "ModelError"]
+__all__ = ["ArmModel", "Dynamics", "load_kernels", "state_names", "STATE_NAMES",
+           "ModelError"]
 
-#: Names of the generalised coordinates, in order.
-STATE_NAMES = ("theta1", "theta2", "delta1", "delta2", "phi1", "phi2")
-_LIBRARY = None
+
+def state_names(n_links: int) -> tuple[str, ...]:
+    """Names of the generalised coordinates ``[θ1 … θn, δ1 … δn, φ1 … φn]``."""
+    return tuple(f"{k}{i}" for k in ("theta", "delta", "phi") for i in range(1, n_links + 1))
+
+
+#: Names of the generalised coordinates of the paper's 2-link arm, in order.
+STATE_NAMES = state_names(2)
+_LIBRARIES: dict = {}
 
 
 class ModelError(ValueError):
     """A state or configuration the model cannot handle (named in the message)."""
 
 
-def load_kernels(progress=None):
-    """The compiled kernel library, built on first use and cached on disk.
+def load_kernels(progress=None, *, n_links: int = 2):
+    """The compiled kernel library of an ``n_links``-link arm, built on first use and
+    cached on disk.
+
+    The cache key hashes the description of the kernels (the number of links and the
+    source of the modules that derive and generate them) with the versions of Python,
+    sympy, numpy and the compiler (see :func:`zerodyn.symbolic.codegen.build_or_load`).
 
     Parameters
     ----------
     progress : callable, optional
         ``progress(message)`` for the steps of a cold build (derivation, C code,
         compile, self-check).
+    n_links : int
     """
-    global _LIBRARY
-    if _LIBRARY is None:
-        from zerodyn.symbolic import codegen, kernels, model, native
+    lib = _LIBRARIES.get(n_links)
+    if lib is None:
+        from zerodyn.symbolic import codegen, kernels, model
 
-        definition = "\n".join(inspect.getsource(mod)
-                               for mod in (model, kernels, codegen, native))
-        _LIBRARY = codegen.build_or_load("arm", definition, kernels.kernel_specs,
-                                         progress=progress)
-    return _LIBRARY
+        description = f"planar flexible arm, n_links = {n_links}"
+        definition = "\n".join([description] + [inspect.getsource(mod)
+                                                for mod in (model, kernels, codegen)])
+        lib = codegen.build_or_load(f"arm{n_links}", definition,
+                                    functools.partial(kernels.kernel_specs,
+                                                      n_links=n_links),
+                                    progress=progress)
+        _LIBRARIES[n_links] = lib
+    return lib
 
 
 @dataclass(frozen=True)
 class Dynamics:
-    """Terms of eq (7) at one state (arrays are fresh copies)."""
+    """Terms of eq (7) at one state (arrays are fresh copies; N = 3n).
+
+    Attributes
+    ----------
+    M : ndarray, shape (N, N)
+    h : ndarray, shape (N,)
+    J : ndarray, shape (2, N)
+    tip : ndarray, shape (2,), m
+        Position of the end effector rₙ.
+    Jdot_qd : ndarray, shape (2,)
+        J̇ẋ, m/s².
+    """
 
     M: np.ndarray
     h: np.ndarray
     J: np.ndarray
-    r2: np.ndarray
+    tip: np.ndarray
     Jdot_qd: np.ndarray
 
 
@@ -74,20 +105,31 @@ class ArmModel:
     Attributes
     ----------
     params : Params
-    p : ndarray, shape (16,)
+    n_links : int
+        n; the model has N = 3n generalised coordinates.
+    state_names : tuple of str
+        Names of the N coordinates.
+    p : ndarray, shape (P,)
         Parameter vector of the compiled kernels.
-    K : ndarray, shape (6, 6)
+    K : ndarray, shape (N, N)
         Stiffness matrix of eq (6), N/m, N, N m per coordinate pair.
-    D : ndarray, shape (6, 2)
+    D : ndarray, shape (N, n)
         Input matrix of eq (7).
-    damping_matrix : ndarray, shape (6, 6)
+    damping_matrix : ndarray, shape (N, N)
         Structural damping C_d (zero when ``params.damping_ratio`` is 0); see
         :meth:`modal_damping_matrix`.
+    kernels : dict of str -> KernelSpec
+        Layout of each compiled kernel (named outputs, see
+        :meth:`zerodyn.symbolic.codegen.KernelSpec.offsets`).
     """
 
     def __init__(self, params: Params | None = None, *, progress=None):
         self.params = params if params is not None else Params()
-        lib = load_kernels(progress)
+        n = self.n_links = self.params.n_links
+        N = self.nq = 3 * n
+        self.state_names = state_names(n)
+        lib = load_kernels(progress, n_links=n)
+        self.kernels = lib.specs
         self._dyn = lib.kernel("dynamics")
         self._energy = lib.kernel("energy")
         self._hybrid = lib.kernel("hybrid")
@@ -95,54 +137,66 @@ class ArmModel:
         self._hybrid_full = lib.kernel("hybrid_full")
         self._plant_line = lib.kernel("plant_line")
         self.p = np.array(self.params.model_vector(), dtype=float)
-        K = np.zeros((6, 6))
-        for link, (i_d, i_p) in ((1, (2, 4)), (2, (3, 5))):
-            kb, ke, kd = self.params.link_stiffness(link)
+        K = np.zeros((N, N))
+        for i in range(n):
+            kb, ke, kd = self.params.link_stiffness(i + 1)
+            i_d, i_p = n + i, 2 * n + i
             K[i_d, i_d], K[i_d, i_p], K[i_p, i_d], K[i_p, i_p] = kb, ke, ke, kd
         self.K = K
         self.K_flat = np.ascontiguousarray(K.ravel())
-        self.D = np.zeros((6, 2))
-        self.D[0, 0] = self.D[1, 1] = 1.0
+        self.D = np.zeros((N, n))
+        self.D[:n, :n] = np.eye(n)
+        self._dyn_views = self.kernels["dynamics"].offsets()
         self.x0 = self.initial_state(self.params.elbow)
         self.damping_matrix = self.modal_damping_matrix(self.params.damping_ratio)
 
     # ------------------------------------------------------------- evaluation
-    @staticmethod
-    def _vec(v, name, n=6):
+    @property
+    def coordinates(self) -> dict:
+        """Index arrays of the coordinate groups: ``theta``, ``delta``, ``phi``,
+        ``elastic`` (δ and φ together)."""
+        n = self.n_links
+        return {"theta": np.arange(n), "delta": np.arange(n, 2 * n),
+                "phi": np.arange(2 * n, 3 * n), "elastic": np.arange(n, 3 * n)}
+
+    def _vec(self, v, name, n=None):
+        n = self.nq if n is None else n
         a = np.ascontiguousarray(v, dtype=float)
         if a.shape != (n,):
             raise ModelError(f"{name} must have shape ({n},), got {a.shape}")
         return a
 
     def dynamics(self, q, qd) -> Dynamics:
-        """M, h, J, r2 and J̇ẋ at (q, q̇)."""
+        """M, h, J, the tip position and J̇ẋ at (q, q̇)."""
         out = self._dyn(self._vec(q, "q"), self._vec(qd, "qd"), self.p)
-        return Dynamics(out[:36].reshape(6, 6).copy(), out[36:42].copy(),
-                        out[42:54].reshape(2, 6).copy(), out[54:56].copy(),
-                        out[56:58].copy())
+        return Dynamics(**self.kernels["dynamics"].unpack(out))
 
     def raw_dynamics(self, q, qd) -> np.ndarray:
-        """The flat kernel output [M (36), h (6), J (12), r2 (2), J̇ẋ (2)].
+        """The flat kernel output [M, h, J, tip, J̇ẋ]; :meth:`dynamics_views` names it.
 
         The buffer is reused by the next call; for hot loops only.
         """
         return self._dyn(q, qd, self.p)
 
+    def dynamics_views(self, flat) -> dict:
+        """Named views (no copies) into a flat ``dynamics`` output: M, h, J, tip, Jdot_qd."""
+        return {name: flat[sl].reshape(shape) for name, (sl, shape) in self._dyn_views.items()}
+
     def mass_matrix(self, q) -> np.ndarray:
-        """M(x), shape (6, 6)."""
-        return self.dynamics(q, np.zeros(6)).M
+        """M(x), shape (N, N)."""
+        return self.dynamics(q, np.zeros(self.nq)).M
 
     def bias(self, q, qd) -> np.ndarray:
-        """h(x, ẋ), shape (6,)."""
+        """h(x, ẋ), shape (N,)."""
         return self.dynamics(q, qd).h
 
     def jacobian(self, q) -> np.ndarray:
-        """J(x) = ∂r2/∂x, shape (2, 6)."""
-        return self.dynamics(q, np.zeros(6)).J
+        """J(x) = ∂rₙ/∂x, shape (2, N)."""
+        return self.dynamics(q, np.zeros(self.nq)).J
 
     def tip_position(self, q) -> np.ndarray:
-        """r2(x), eq (2), shape (2,), m."""
-        return self.dynamics(q, np.zeros(6)).r2
+        """rₙ(x), eq (2), shape (2,), m."""
+        return self.dynamics(q, np.zeros(self.nq)).tip
 
     def energy(self, q, qd) -> tuple[float, float]:
         """(kinetic eq 5, potential eq 6), J."""
@@ -154,8 +208,8 @@ class ArmModel:
 
         Parameters
         ----------
-        q, qd : array_like, shape (6,)
-        tau : array_like, shape (2,), N m
+        q, qd : array_like, shape (N,)
+        tau : array_like, shape (n,), N m
         F : array_like, shape (2,), N
             Force the end effector exerts on the environment.
         damping : bool
@@ -163,54 +217,56 @@ class ArmModel:
         """
         q = self._vec(q, "q")
         qd = self._vec(qd, "qd")
-        out = self._dyn(q, qd, self.p)
-        M = out[:36].reshape(6, 6)
-        J = out[42:54].reshape(2, 6)
-        rhs = -out[36:42] - self.K @ q - J.T @ np.asarray(F, float)
-        rhs[:2] += tau
+        d = self.dynamics_views(self._dyn(q, qd, self.p))
+        rhs = -d["h"] - self.K @ q - d["J"].T @ np.asarray(F, float)
+        rhs[:self.n_links] += tau
         if damping:
             rhs -= self.damping_matrix @ qd
-        return np.linalg.solve(M, rhs)
+        return np.linalg.solve(d["M"], rhs)
 
     def hybrid_terms(self, q):
         """The controller's model at zero deflection (approximation 5).
 
         Returns
         -------
-        M0 : ndarray, shape (6, 6)
-        dM0 : ndarray, shape (2, 6, 6)
+        M0 : ndarray, shape (N, N)
+        dM0 : ndarray, shape (n, N, N)
             ∂M0/∂θk.
-        ddM0 : ndarray, shape (2, 2, 6, 6)
+        ddM0 : ndarray, shape (n, n, N, N)
             ∂²M0/∂θk∂θl.
-        J0 : ndarray, shape (2, 6)
-        dJ0 : ndarray, shape (2, 2, 6)
+        J0 : ndarray, shape (2, N)
+        dJ0 : ndarray, shape (n, 2, N)
             ∂J0/∂θk (first index k).
-        ddJ0 : ndarray, shape (2, 2, 2, 6)
+        ddJ0 : ndarray, shape (n, n, 2, N)
         """
-        out = self._hybrid(self._vec(q, "q"), self.p)
-        sizes = (36, 72, 144, 12, 24, 48)
-        shapes = ((6, 6), (2, 6, 6), (2, 2, 6, 6), (2, 6), (2, 2, 6), (2, 2, 2, 6))
-        parts, i = [], 0
-        for n, shape in zip(sizes, shapes):
-            parts.append(out[i:i + n].reshape(shape).copy())
-            i += n
-        return tuple(parts)
+        out = self.kernels["hybrid"].unpack(self._hybrid(self._vec(q, "q"), self.p))
+        return tuple(out.values())
 
     def rigid_terms(self, q, qd):
-        """The rigid model (θ only): Mr (2, 2), hr (2,), Jr (2, 2), J̇r θ̇ (2,), r2 (2,)."""
-        out = self._rigid(self._vec(q, "q"), self._vec(qd, "qd"), self.p)
-        return (out[:4].reshape(2, 2).copy(), out[4:6].copy(), out[6:10].reshape(2, 2).copy(),
-                out[10:12].copy(), out[12:14].copy())
+        """The rigid model (θ only): Mr (n, n), hr (n,), Jr (2, n), J̇r θ̇ (2,), tip (2,)."""
+        out = self.kernels["rigid"].unpack(self._rigid(self._vec(q, "q"), self._vec(qd, "qd"),
+                                                       self.p))
+        return tuple(out.values())
 
     # -------------------------------------------------------------- analysis
-    def inverse_kinematics(self, tip, elbow: str = "negative") -> np.ndarray:
-        """Joint angles (θ1, θ2) that put the undeflected tip at ``tip``.
+    def inverse_kinematics(self, tip, elbow: str = "negative", *, joints=None) -> np.ndarray:
+        """Joint angles θ that put the undeflected tip at ``tip``.
+
+        Joints 3 … n are held at ``joints``; links 2 … n then form one rigid body seen
+        from joint 2, and (θ1, θ2) solve the two-link problem with link 1 and that
+        body (for n = 2, the paper's two links).
 
         Parameters
         ----------
         tip : array_like, shape (2,), m
         elbow : {'negative', 'positive'}
-            Sign of θ2.
+            Sign of the angle between link 1 and the line from joint 2 to the tip.
+        joints : array_like, shape (n − 2,), rad, optional
+            θ3 … θn (default zeros).
+
+        Returns
+        -------
+        ndarray, shape (n,), rad
 
         Raises
         ------
@@ -218,50 +274,76 @@ class ArmModel:
             If the point is out of reach.
         """
         x, y = (float(v) for v in tip)
-        l1, l2 = self.params.l1, self.params.l2
-        c2 = (x * x + y * y - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+        n = self.n_links
+        rest = np.zeros(n - 2) if joints is None else np.asarray(joints, float)
+        if rest.shape != (n - 2,):
+            raise ModelError(f"joints must give θ3 … θ{n} (shape ({n - 2},)), got "
+                             f"shape {rest.shape}")
+        links = self.params.links
+        l1 = links[0].l
+        angle, px, py = 0.0, 0.0, 0.0          # links 2..n in the frame of link 2
+        for i in range(1, n):
+            if i >= 2:
+                angle += rest[i - 2]
+            px += links[i].l * math.cos(angle)
+            py += links[i].l * math.sin(angle)
+        d, alpha = math.hypot(px, py), math.atan2(py, px)
+        c2 = (x * x + y * y - l1 * l1 - d * d) / (2 * l1 * d)
         if not -1.0 < c2 < 1.0:
+            lengths = ", ".join(f"l{i + 1} = {link.l} m" for i, link in enumerate(links))
             raise ModelError(f"tip position ({x}, {y}) m is out of reach of links "
-                             f"l1 = {l1} m, l2 = {l2} m")
+                             f"{lengths}")
         if elbow not in ("negative", "positive"):
             raise ParamsError(f"elbow = {elbow!r} is not one of negative, positive")
         th2 = math.acos(c2) * (1.0 if elbow == "positive" else -1.0)
-        th1 = math.atan2(y, x) - math.atan2(l2 * math.sin(th2), l1 + l2 * math.cos(th2))
-        return np.array([th1, th2])
+        th1 = math.atan2(y, x) - math.atan2(d * math.sin(th2), l1 + d * math.cos(th2))
+        return np.concatenate([[th1, th2 - alpha], rest])
 
-    def initial_state(self, elbow: str = "negative", tip=(1.2, None)) -> np.ndarray:
+    def initial_state(self, elbow: str = "negative", tip=(1.2, None), *,
+                      joints=None) -> np.ndarray:
         """x0: tip at rest on the surface at (1.2, surface_y), zero deflection.
 
         Returns
         -------
-        ndarray, shape (6,)
+        ndarray, shape (N,)
         """
         tip = (tip[0], self.params.surface_y if tip[1] is None else tip[1])
-        x0 = np.zeros(6)
-        x0[:2] = self.inverse_kinematics(tip, elbow)
+        x0 = np.zeros(self.nq)
+        x0[:self.n_links] = self.inverse_kinematics(tip, elbow, joints=joints)
         return x0
+
+    def link_tips(self, q) -> np.ndarray:
+        """Tip positions r1 … rn of the links (eqs 1–2), shape (n, 2), m."""
+        n = self.n_links
+        q = self._vec(q, "q")
+        out = np.zeros((n, 2))
+        r, gamma = np.zeros(2), 0.0
+        for i, link in enumerate(self.params.links):
+            gamma += q[i] + (q[2 * n + i - 1] if i else 0.0)
+            c, s = math.cos(gamma), math.sin(gamma)
+            r = r + link.l * np.array([c, s]) + q[n + i] * np.array([-s, c])
+            out[i] = r
+        return out
 
     def elbow_position(self, q) -> np.ndarray:
         """r1(x), eq (1), shape (2,), m."""
-        th1, d1 = q[0], q[2]
-        l1 = self.params.l1
-        return np.array([l1 * math.cos(th1) - d1 * math.sin(th1),
-                         l1 * math.sin(th1) + d1 * math.cos(th1)])
+        return self.link_tips(q)[0]
 
     def locked_modes(self, q=None):
         """Natural frequencies and mass-normalised mode shapes with θ held fixed.
 
         Returns
         -------
-        omega : ndarray, shape (4,), rad/s, ascending
-        shapes : ndarray, shape (4, 4)
-            Columns are modes of [δ1 δ2 φ1 φ2] with Φᵀ M_ee Φ = I.
+        omega : ndarray, shape (2n,), rad/s, ascending
+        shapes : ndarray, shape (2n, 2n)
+            Columns are modes of [δ1 … δn φ1 … φn] with Φᵀ M_ee Φ = I.
         """
         from scipy.linalg import eigh
 
+        n = self.n_links
         q = self.x0 if q is None else self._vec(q, "q")
-        Mee = self.mass_matrix(q)[2:, 2:]
-        Kee = self.K[2:, 2:]
+        Mee = self.mass_matrix(q)[n:, n:]
+        Kee = self.K[n:, n:]
         w2, shapes = eigh(Kee, Mee)
         return np.sqrt(w2), shapes
 
@@ -274,13 +356,14 @@ class ArmModel:
 
         Returns
         -------
-        ndarray, shape (6, 6), symmetric positive semidefinite
+        ndarray, shape (N, N), symmetric positive semidefinite
         """
-        C = np.zeros((6, 6))
+        n = self.n_links
+        C = np.zeros((self.nq, self.nq))
         if ratio == 0.0:
             return C
         q = self.x0 if q is None else q
         omega, shapes = self.locked_modes(q)
-        Mee = self.mass_matrix(q)[2:, 2:]
-        C[2:, 2:] = Mee @ shapes @ np.diag(2 * ratio * omega) @ shapes.T @ Mee
+        Mee = self.mass_matrix(q)[n:, n:]
+        C[n:, n:] = Mee @ shapes @ np.diag(2 * ratio * omega) @ shapes.T @ Mee
         return C

@@ -24,7 +24,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Params", "ParamsError", "load_params", "STIFFNESS_MODELS", "ELBOWS"]
+__all__ = ["Params", "ParamsError", "Link", "LINK_FIELDS", "load_params",
+           "STIFFNESS_MODELS", "ELBOWS"]
 
 #: Names of the link stiffness models of eq (4); see :func:`Params.link_stiffness`.
 STIFFNESS_MODELS = ("decoupled", "cantilever")
@@ -36,6 +37,57 @@ DAMPING_PLACES = ("plant", "both")
 
 class ParamsError(ValueError):
     """An invalid parameter value; the message names the field and the value."""
+
+
+#: Keys of one link of an ``[[arm.links]]`` table, with their units and meaning.
+LINK_FIELDS = {
+    "l": ("m", "length"),
+    "m": ("kg", "tip mass"),
+    "EI": ("N m^2", "bending rigidity"),
+    "I": ("kg m^2", "inertia of the tip body"),
+    "Im": ("kg m^2", "rotor inertia of the motor driving the link"),
+    "N": ("-", "reduction ratio of the joint driving the link"),
+}
+
+
+@dataclass(frozen=True)
+class Link:
+    """The data of one link (SI units): the keys of :data:`LINK_FIELDS`.
+
+    Attributes
+    ----------
+    l : float, m
+    m : float, kg
+        Tip mass.
+    EI : float, N m²
+    I : float, kg m²
+        Inertia of the tip body.
+    Im : float, kg m²
+        Rotor inertia of the motor that drives the link (it sits on the previous
+        link's tip body, eq 5).
+    N : float
+        Reduction ratio of that joint.
+    """
+
+    l: float  # noqa: E741 - the paper's symbol
+    m: float
+    EI: float
+    I: float  # noqa: E741 - the paper's symbol
+    Im: float
+    N: float
+
+    def __post_init__(self):
+        for key in LINK_FIELDS:
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParamsError(f"link key {key} = {value!r} must be a number")
+            if not (math.isfinite(value) and value > 0.0):
+                raise ParamsError(f"link key {key} = {value!r} must be positive and finite")
+            object.__setattr__(self, key, float(value))
+
+    def to_dict(self) -> dict:
+        """The keys of :data:`LINK_FIELDS` and their values."""
+        return {key: getattr(self, key) for key in LINK_FIELDS}
 
 
 def _f(default, section, doc, *, positive=True, assumed=False, unit="", minimum=None):
@@ -75,6 +127,8 @@ class Params:
     N2: float = _f(75.0, "arm", "reduction ratio of joint 2", assumed=True, unit="-")
     stiffness_model: str = _f("decoupled", "arm", "link stiffness model of eq (4)",
                               positive=False, assumed=True)
+    further_links: tuple = _f((), "arm", "links 3 … n beyond the paper's two (Link records)",
+                              positive=False)
     # [environment]
     env_stiffness: float = _f(15000.0, "environment", "environment spring", unit="N/m")
     env_damping: float = _f(2000.0, "environment", "environment damper", unit="N s/m",
@@ -102,6 +156,10 @@ class Params:
     def __post_init__(self):
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if f.name == "further_links":
+                if not isinstance(value, tuple) or not all(isinstance(v, Link) for v in value):
+                    raise ParamsError(f"further_links = {value!r} must be a tuple of Link")
+                continue
             if f.type == "str" or isinstance(f.default, str):
                 choices = {"stiffness_model": STIFFNESS_MODELS, "elbow": ELBOWS,
                            "damping_in": DAMPING_PLACES}[f.name]
@@ -129,8 +187,22 @@ class Params:
                               f"shorter than t_end = {self.t_end!r}")
 
     # ------------------------------------------------------------------ derived
+    @property
+    def n_links(self) -> int:
+        """Number of links n (the paper's arm: 2)."""
+        return 2 + len(self.further_links)
+
+    @property
+    def links(self) -> tuple[Link, ...]:
+        """All n links, link 1 first (links 1 and 2 from the flat keys l1 … N2)."""
+        first = tuple(Link(l=getattr(self, f"l{i}"), m=getattr(self, f"m{i}"),
+                           EI=getattr(self, f"EI{i}"), I=getattr(self, f"I{i}"),
+                           Im=getattr(self, f"Im{i}"), N=getattr(self, f"N{i}"))
+                      for i in (1, 2))
+        return first + self.further_links
+
     def link_stiffness(self, link: int) -> tuple[float, float, float]:
-        """Spring constants (K_b, K_e, K_d) of eq (4) for link 1 or 2.
+        """Spring constants (K_b, K_e, K_d) of eq (4) for link 1 … n.
 
         ``decoupled``: K_b = 3EI/l³, K_e = 0, K_d = EI/l (each tip compliance of a
         clamped-free beam taken on its own). ``cantilever``: the inverse of the
@@ -144,20 +216,23 @@ class Params:
         -------
         (K_b, K_e, K_d) : tuple of float, N/m, N, N m
         """
-        if link not in (1, 2):
-            raise ParamsError(f"link = {link!r} must be 1 or 2")
-        EI, length = (self.EI1, self.l1) if link == 1 else (self.EI2, self.l2)
+        if isinstance(link, bool) or link not in range(1, self.n_links + 1):
+            raise ParamsError(f"link = {link!r} must be one of 1 … {self.n_links}")
+        data = self.links[link - 1]
+        EI, length = data.EI, data.l
         if self.stiffness_model == "decoupled":
             return 3 * EI / length**3, 0.0, EI / length
         return 12 * EI / length**3, -6 * EI / length**2, 4 * EI / length
 
     def model_vector(self) -> tuple[float, ...]:
         """Numeric values of the symbolic model's parameters, in the order of
-        :data:`zerodyn.symbolic.model.PARAMETER_NAMES`."""
-        kb1, ke1, kd1 = self.link_stiffness(1)
-        kb2, ke2, kd2 = self.link_stiffness(2)
-        return (self.l1, self.l2, self.m1, self.m2, self.I1, self.I2, self.Im1,
-                self.Im2, self.N1, self.N2, kb1, ke1, kd1, kb2, ke2, kd2)
+        :func:`zerodyn.symbolic.model.parameter_names` (``l``, ``m``, ``I``, ``Im``,
+        ``N`` of every link, then ``Kb, Ke, Kd`` link by link)."""
+        links = self.links
+        values = [getattr(link, key) for key in ("l", "m", "I", "Im", "N") for link in links]
+        for i in range(1, self.n_links + 1):
+            values += self.link_stiffness(i)
+        return tuple(values)
 
     def replace(self, **changes) -> "Params":
         """A copy with ``changes`` applied and validated; unknown names are refused."""
@@ -168,14 +243,24 @@ class Params:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """All values by name (SI units)."""
-        return dataclasses.asdict(self)
+        """All values by name (SI units); links beyond the second under
+        ``further_links`` (absent for a 2-link arm)."""
+        out = dataclasses.asdict(self)
+        if not self.further_links:
+            del out["further_links"]
+        return out
 
     def to_toml_dict(self) -> dict:
         """All values grouped by TOML section."""
         out: dict = {}
         for f in dataclasses.fields(self):
+            if f.name == "further_links":
+                continue
             out.setdefault(f.metadata["section"], {})[f.name] = getattr(self, f.name)
+        if self.further_links:
+            out["arm"] = {k: v for k, v in out["arm"].items()
+                          if not any(k == f"{key}{i}" for key in LINK_FIELDS for i in (1, 2))}
+            out["arm"]["links"] = [link.to_dict() for link in self.links]
         return out
 
     def digest(self) -> str:
@@ -188,7 +273,8 @@ class Params:
         """One row per parameter: name, section, default, unit, doc, assumed."""
         return [dict(name=f.name, section=f.metadata["section"], default=f.default,
                      unit=f.metadata["unit"], doc=f.metadata["doc"],
-                     assumed=f.metadata["assumed"]) for f in dataclasses.fields(cls)]
+                     assumed=f.metadata["assumed"]) for f in dataclasses.fields(cls)
+                if f.name != "further_links"]
 
     @classmethod
     def from_toml_dict(cls, data: dict, *, source: str = "config") -> "Params":

@@ -13,22 +13,113 @@ itself: for a line (and any p that is a signed distance) p is the penetration de
 m and k is in N/m; for a curve given by a p that is not a distance, k and c multiply
 that p, so scale p to a distance (|∇p| = 1 on the surface) for k to keep its unit.
 
-State ``X = [x, ẋ]`` (12,), input τ (2,), N m.
+State ``X = [x, ẋ]`` (6n,), input τ (n,), N m, for an n-link arm (N = 3n coordinates).
 """
 
 from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
 
 import numpy as np
 
 from zerodyn.model import ArmModel
 from zerodyn.trajectories import Constraint
 
-__all__ = ["ArmPlant", "MEASUREMENT_NAMES"]
+__all__ = ["ArmPlant", "PlantState", "MeasurementLayout", "measurement_layout",
+           "MEASUREMENT_NAMES"]
 
-#: Layout of the sampled measurement vector handed to controllers.
-MEASUREMENT_NAMES = (tuple(f"x[{i}]" for i in range(6)) + tuple(f"xd[{i}]" for i in range(6))
-                     + ("r2_x", "r2_y", "r2dot_x", "r2dot_y", "F_x", "F_y", "Fdot_x",
-                        "Fdot_y"))
+
+@dataclass(frozen=True)
+class MeasurementLayout:
+    """Where each signal lives in the sampled measurement vector of an n-link arm.
+
+    ``y = [x (N), ẋ (N), tip (2), tip velocity (2), F (2), Ḟ (2)]`` with N = 3n; each
+    attribute but ``names`` and ``size`` is a slice into ``y``.
+
+    Attributes
+    ----------
+    n_links : int
+    x, xd : slice
+        Generalised coordinates and their rates.
+    theta, theta_dot : slice
+        The joint angles and rates (the first n of ``x`` and of ``xd``).
+    state : slice
+        [x, ẋ], the plant state.
+    tip, tip_velocity : slice
+        End-effector position rₙ (m) and velocity (m/s).
+    force, force_rate : slice
+        Contact force F of the end effector on the environment (N) and its true rate.
+    names : tuple of str
+        One label per entry.
+    size : int
+        6n + 8.
+    """
+
+    n_links: int
+    x: slice
+    xd: slice
+    theta: slice
+    theta_dot: slice
+    state: slice
+    tip: slice
+    tip_velocity: slice
+    force: slice
+    force_rate: slice
+    names: tuple
+    size: int
+
+
+@functools.lru_cache(maxsize=None)
+def measurement_layout(n_links: int) -> MeasurementLayout:
+    """The :class:`MeasurementLayout` of an ``n_links``-link arm."""
+    N = 3 * n_links
+    names = (tuple(f"x[{i}]" for i in range(N)) + tuple(f"xd[{i}]" for i in range(N))
+             + ("r2_x", "r2_y", "r2dot_x", "r2dot_y", "F_x", "F_y", "Fdot_x", "Fdot_y"))
+    b = 2 * N
+    return MeasurementLayout(
+        n_links=n_links, x=slice(0, N), xd=slice(N, 2 * N), theta=slice(0, n_links),
+        theta_dot=slice(N, N + n_links), state=slice(0, 2 * N), tip=slice(b, b + 2),
+        tip_velocity=slice(b + 2, b + 4), force=slice(b + 4, b + 6),
+        force_rate=slice(b + 6, b + 8), names=names, size=b + 8)
+
+
+#: Labels of the sampled measurement vector of the paper's 2-link arm.
+MEASUREMENT_NAMES = measurement_layout(2).names
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """The arm and its contact evaluated at one state under a held torque.
+
+    Attributes
+    ----------
+    qdd : ndarray, shape (N,)
+        ẍ of eq (7).
+    force : ndarray, shape (2,), N
+        Force of the end effector on the environment.
+    normal_force : float, N
+        f_n of the contact law.
+    normal : ndarray, shape (2,)
+        ∇p (a unit vector for a line).
+    penetration, penetration_rate : float
+        p and ṗ.
+    J : ndarray, shape (2, N) or None
+        Tip Jacobian (None when the line kernel evaluated the state).
+    Jdot_qd : ndarray, shape (2,)
+    tip, tip_velocity : ndarray, shape (2,)
+    """
+
+    qdd: np.ndarray
+    force: np.ndarray
+    normal_force: float
+    normal: np.ndarray
+    penetration: float
+    penetration_rate: float
+    J: np.ndarray | None
+    Jdot_qd: np.ndarray
+    tip: np.ndarray
+    tip_velocity: np.ndarray
 
 
 class ArmPlant:
@@ -45,17 +136,17 @@ class ArmPlant:
         Use ``arm.damping_matrix`` (zero unless the damping ratio is set).
     """
 
-    nstates = 12
-    ninputs = 2
-
     def __init__(self, arm: ArmModel, constraint: Constraint | None = None, *,
                  stiffness: float | None = None, damping: float | None = None,
                  structural_damping: bool = True):
         self.arm = arm
+        self.nstates = 2 * arm.nq
+        self.ninputs = arm.n_links
+        self.layout = measurement_layout(arm.n_links)
         self.constraint = constraint or Constraint.plane_y(arm.params.surface_y)
         self.k = float(arm.params.env_stiffness if stiffness is None else stiffness)
         self.c = float(arm.params.env_damping if damping is None else damping)
-        self._C = arm.damping_matrix if structural_damping else np.zeros((6, 6))
+        self._C = arm.damping_matrix if structural_damping else np.zeros((arm.nq, arm.nq))
         self._K = arm.K
         self._p = arm.p
         self._kernel = arm._dyn
@@ -67,10 +158,13 @@ class ArmPlant:
                                         [g[0], g[1], self.constraint.p(np.zeros(2)),
                                          self.k, self.c]])
             self._line = arm._plant_line
+            self._line_views = arm.kernels["plant_line"].offsets()
+            self._qdd = self._line_views["qdd"][0]
+            self._g = slice(2 * arm.nq ** 2, 2 * arm.nq ** 2 + 2)
 
     def initial_state(self) -> np.ndarray:
         """X0: the arm at rest at ``arm.x0``."""
-        return np.concatenate([self.arm.x0, np.zeros(6)])
+        return np.concatenate([self.arm.x0, np.zeros(self.arm.nq)])
 
     # ----------------------------------------------------------------- contact
     def _contact(self, r, v):
@@ -85,64 +179,68 @@ class ArmPlant:
 
     def contact_force(self, X) -> np.ndarray:
         """F (2,), N: force of the end effector on the environment at state X."""
-        return self._accel(X, np.zeros(2))[1]
+        return self.evaluate(X, np.zeros(self.ninputs)).force
 
     # ---------------------------------------------------------------- dynamics
-    def _accel(self, X, tau):
-        q = np.ascontiguousarray(X[:6])
-        qd = np.ascontiguousarray(X[6:])
+    def evaluate(self, X, tau) -> PlantState:
+        """The arm and its contact at state ``X`` (6n,) under the torque ``tau`` (n,)."""
+        N = self.arm.nq
+        q = np.ascontiguousarray(X[:N])
+        qd = np.ascontiguousarray(X[N:])
         if self._env is not None:
             o = self._line(q, qd, np.ascontiguousarray(tau, dtype=float), self._p, self._env)
-            g = self._env[72:74]
-            return (o[:6].copy(), o[6:8].copy(), float(o[14]), g, float(o[15]),
-                    float(g @ o[10:12]), None, o[12:14].copy(), o[8:10].copy(),
-                    o[10:12].copy())
-        out = self._kernel(q, qd, self._p)
-        M = out[:36].reshape(6, 6)
-        J = out[42:54].reshape(2, 6)
-        r2 = out[54:56].copy()
+            v = {name: o[sl].copy() for name, (sl, _) in self._line_views.items()}
+            g = self._env[self._g]
+            return PlantState(v["qdd"], v["F"], float(v["fn"][0]), g, float(v["pen"][0]),
+                              float(g @ v["tip_velocity"]), None, v["Jdot_qd"], v["tip"],
+                              v["tip_velocity"])
+        d = self.arm.dynamics_views(self._kernel(q, qd, self._p))
+        J = d["J"].copy()
+        tip = d["tip"].copy()
         v = J @ qd
-        fn, n, pen, rate = self._contact(r2, v)
+        fn, n, pen, rate = self._contact(tip, v)
         F = fn * n
-        rhs = -out[36:42] - self._K @ q - self._C @ qd - J.T @ F
-        rhs[0] += tau[0]
-        rhs[1] += tau[1]
-        qdd = np.linalg.solve(M, rhs)
-        return qdd, F, fn, n, pen, rate, J, out[56:58].copy(), r2, v
+        rhs = -d["h"] - self._K @ q - self._C @ qd - J.T @ F
+        rhs[:self.arm.n_links] += tau
+        qdd = np.linalg.solve(d["M"], rhs)
+        return PlantState(qdd, F, fn, n, pen, rate, J, d["Jdot_qd"].copy(), tip, v)
 
     def rhs(self, t, X, tau) -> np.ndarray:
-        """Ẋ = [ẋ, ẍ] (12,) for held torque τ."""
+        """Ẋ = [ẋ, ẍ] (6n,) for held torque τ."""
+        N = self.arm.nq
         if self._env is not None:
-            o = self._line(np.ascontiguousarray(X[:6]), np.ascontiguousarray(X[6:]),
+            o = self._line(np.ascontiguousarray(X[:N]), np.ascontiguousarray(X[N:]),
                            tau, self._p, self._env)
-            return np.concatenate([X[6:], o[:6]])
-        qdd = self._accel(X, tau)[0]
-        return np.concatenate([X[6:], qdd])
+            return np.concatenate([X[N:], o[self._qdd]])
+        return np.concatenate([X[N:], self.evaluate(X, tau).qdd])
 
     def measure(self, t, X, tau) -> np.ndarray:
-        """The sampled measurement [x, ẋ, r2, ṙ2, F, Ḟ] (20,), see
-        :data:`MEASUREMENT_NAMES`.
+        """The sampled measurement [x, ẋ, rₙ, ṙₙ, F, Ḟ] (6n + 8,), see
+        :class:`MeasurementLayout`.
 
         Ḟ is the exact rate of the contact force (the ``ideal`` sensor), computed from
         the acceleration under the torque ``tau`` held at that instant.
         """
-        qdd, F, fn, n, pen, rate, J, Jdqd, r2, v = self._accel(X, tau)
+        e = self.evaluate(X, tau)
         Fdot = np.zeros(2)
-        if fn > 0.0:
+        if e.normal_force > 0.0:
+            N = self.arm.nq
+            J = e.J
             if J is None:
-                J = self._kernel(np.ascontiguousarray(X[:6]), np.ascontiguousarray(X[6:]),
-                                 self._p)[42:54].reshape(2, 6).copy()
-            a = J @ qdd + Jdqd
+                J = self.arm.dynamics_views(self._kernel(
+                    np.ascontiguousarray(X[:N]), np.ascontiguousarray(X[N:]), self._p))["J"]
+            v, r2, n, fn = e.tip_velocity, e.tip, e.normal, e.normal_force
+            a = J @ e.qdd + e.Jdot_qd
             H = self.constraint.dE_dr(r2)[1]
             g = self.constraint.E(r2)[1]
             norm = float(np.hypot(g[0], g[1]))
             acc = float(g @ a + v @ H @ v)
-            fn_dot = self.k * rate + self.c * acc
+            fn_dot = self.k * e.penetration_rate + self.c * acc
             n_dot = (np.eye(2) - np.outer(n, n)) @ (H @ v) / norm
             Fdot = fn_dot * n + fn * n_dot
-        return np.concatenate([X, r2, v, F, Fdot])
+        return np.concatenate([X, e.tip, e.tip_velocity, e.force, Fdot])
 
     def outputs(self, X) -> np.ndarray:
         """[tip x, tip y, F_x, F_y] (4,): the outputs of the NonlinearIOSystem."""
-        _, F, _, _, _, _, _, _, r2, _ = self._accel(X, np.zeros(2))
-        return np.concatenate([r2, F])
+        e = self.evaluate(X, np.zeros(self.ninputs))
+        return np.concatenate([e.tip, e.force])

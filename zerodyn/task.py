@@ -222,7 +222,8 @@ def simulate_task(params: Params | None = None, *, controller: str = "flexible",
     run = simulate_sampled(plant, ctl, t_end=t_end, period=T, method=method,
                            guard=_arm_guard(arm), progress=progress)
     y = run.measurements
-    tip, tipv, F = y[:, 12:14], y[:, 14:16], y[:, 16:18]
+    L = plant.layout
+    tip, tipv, F = y[:, L.tip], y[:, L.tip_velocity], y[:, L.force]
     s = np.array([constraint.s(r) for r in tip])
     fF = np.empty(len(tip))
     for i, r in enumerate(tip):

@@ -100,8 +100,8 @@ def linearize_closed_loop(zdm, t: float, X) -> ClosedLoopLinearization:
 
     def law(Xv):
         q, qd = np.ascontiguousarray(Xv[:6]), np.ascontiguousarray(Xv[6:])
-        out = arm.raw_dynamics(q, qd)
-        y = np.concatenate([Xv, out[54:56], out[42:54].reshape(2, 6) @ qd, F, Fdot])
+        d = arm.dynamics_views(arm.raw_dynamics(q, qd))
+        y = np.concatenate([Xv, d["tip"], d["J"] @ qd, F, Fdot])
         return ctl.torque(t, y, Fdot)
 
     X = np.asarray(X, float)

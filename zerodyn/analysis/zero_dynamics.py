@@ -214,10 +214,10 @@ class ZeroDynamicsModel:
         scale = 1.0 + np.max(np.abs(rdd))
         for _ in range(30):
             q[:4] = u
-            out = arm.raw_dynamics(q, zero)
+            d = arm.dynamics_views(arm.raw_dynamics(q, zero))
             terms = hybrid_terms(arm, q, zero, F, zero[:2])
-            res = np.concatenate([out[54:56] - r2, terms.r2_ddot - rdd])
-            jac = np.vstack([out[42:54].reshape(2, 6)[:, :4], terms.J_tilde[:, :4]])
+            res = np.concatenate([d["tip"] - r2, terms.r2_ddot - rdd])
+            jac = np.vstack([d["J"][:, :4], terms.J_tilde[:, :4]])
             step = np.linalg.solve(jac, -res)
             u = u + step
             if np.max(np.abs(step)) < 1e-15 * (1.0 + np.max(np.abs(u))) or (
@@ -228,7 +228,7 @@ class ZeroDynamicsModel:
                                     "did not converge")
         q[:4] = u
         terms = hybrid_terms(arm, q, zero, F, Fdot)
-        J = arm.raw_dynamics(q, zero)[42:54].reshape(2, 6).copy()
+        J = arm.dynamics_views(arm.raw_dynamics(q, zero))["J"].copy()
         S = np.zeros((2, 6))
         S[0, 4] = S[1, 5] = 1.0
         N = np.vstack([J, terms.J_tilde, S])
@@ -240,11 +240,9 @@ class ZeroDynamicsModel:
     def accelerations(self, t, X, F, Fdot, u):
         """(ẍ (6,), τ* (2,)) at state X under eq (17) with servo inputs u."""
         q, qd = X[:6], X[6:]
-        y = np.concatenate([X, self.arm.raw_dynamics(np.ascontiguousarray(q),
-                                                     np.ascontiguousarray(qd))[54:56],
-                            np.zeros(2), F, Fdot])
-        out = self.arm.raw_dynamics(np.ascontiguousarray(q), np.ascontiguousarray(qd))
-        y[14:16] = out[42:54].reshape(2, 6) @ qd
+        d = self.arm.dynamics_views(self.arm.raw_dynamics(np.ascontiguousarray(q),
+                                                          np.ascontiguousarray(qd)))
+        y = np.concatenate([X, d["tip"], d["J"] @ qd, F, Fdot])
         tau = self.controller.torque(t, y, Fdot, servo_inputs=(u[0], u[1]))
         if self.model == "plant":
             return self.plant_arm.forward_dynamics(q, qd, tau, F), tau

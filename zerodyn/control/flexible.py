@@ -31,6 +31,7 @@ import numpy as np
 
 from zerodyn.control.force_rate import ForceRateEstimator
 from zerodyn.model import ArmModel
+from zerodyn.plant import measurement_layout
 from zerodyn.trajectories import (Constraint, EDerivatives, Trajectory, inv_T_derivatives,
                                   require_order)
 
@@ -54,18 +55,18 @@ class HybridTerms:
     Attributes
     ----------
     J_F : ndarray, shape (2, 2)
-    J_P : ndarray, shape (2, 6)
-    J_tilde : ndarray, shape (2, 6)
+    J_P : ndarray, shape (2, N)
+    J_tilde : ndarray, shape (2, N)
         J̃_P = ∂(J_P x + J_F F)/∂x at fixed F.
     v1 : ndarray, shape (2,)
-    decoupling : ndarray, shape (2, 2)
+    decoupling : ndarray, shape (2, n)
         J̃_P M0⁻¹ D, the coefficient of τ in eq (15).
-    w : ndarray, shape (6,)
+    w : ndarray, shape (N,)
         M0⁻¹ (J0ᵀ F + K x).
     r2_ddot, r2_dddot : ndarray, shape (2,)
         The model's r̈2 = g (eq 11) and r⃛2 (eq 12).
-    M0_inv : ndarray, shape (6, 6)
-    J0 : ndarray, shape (2, 6)
+    M0_inv : ndarray, shape (N, N)
+    J0 : ndarray, shape (2, N)
     """
 
     J_F: np.ndarray
@@ -91,13 +92,13 @@ def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
     * ẇ = M0⁻¹(J0'ᵀF + J0ᵀḞ + Kẋ − M0' w), r⃛2 = −J0' w − J0 ẇ;
     * ẅ = M0⁻¹(J0''ᵀF + 2J0'ᵀḞ − 2M0' ẇ − M0'' w), v1 = −J0'' w − 2J0' ẇ − J0 ẅ.
 
-    The arithmetic runs in the native kernel ``hybrid_full``
-    (:mod:`zerodyn.symbolic.native`).
+    The arithmetic runs in the generated kernel ``hybrid_full``
+    (:mod:`zerodyn.symbolic.kernels`).
 
     Parameters
     ----------
     arm : ArmModel
-    q, qd : ndarray, shape (6,)
+    q, qd : ndarray, shape (N,)
     F, Fdot : ndarray, shape (2,)
         Measured force of the end effector on the environment and its rate.
     """
@@ -105,18 +106,9 @@ def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
                            np.ascontiguousarray(qd, dtype=float),
                            np.ascontiguousarray(F, dtype=float),
                            np.ascontiguousarray(Fdot, dtype=float), arm.p, arm.K_flat)
-    out = out.copy()
-    J_F = out[0:4].reshape(2, 2)
-    J_P = out[4:16].reshape(2, 6)
-    J_tilde = out[16:28].reshape(2, 6)
-    v1 = out[28:30]
-    decoupling = out[30:34].reshape(2, 2)
-    w = out[34:40]
-    g = out[40:42]
-    r3 = out[42:44]
-    Minv = out[44:80].reshape(6, 6)
-    J0 = out[80:92].reshape(2, 6)
-    return HybridTerms(J_F, J_P, J_tilde, v1, decoupling, w, g, r3, Minv, J0)
+    v = arm.kernels["hybrid_full"].unpack(out)
+    return HybridTerms(v["J_F"], v["J_P"], v["J_tilde"], v["v1"], v["decoupling"], v["w"],
+                       v["g"], v["r3"], v["M0_inv"], v["J0"])
 
 
 def _condition_2x2(A) -> float:
@@ -158,7 +150,7 @@ class FlexibleHybridController:
     max_condition : float
         Largest condition number of J̃_P M0⁻¹ D accepted before
         :class:`SingularConfigurationError` is raised.
-    damping_matrix : ndarray, shape (6, 6), optional
+    damping_matrix : ndarray, shape (N, N), optional
         Structural damping C_d in the controller's model (the paper has none). It
         enters the substitution of eq (7) into eq (13), so eq (16) uses
         M0⁻¹(J0ᵀF + Kx + C_d ẋ). It is left out of eq (11) on the same footing as
@@ -183,7 +175,12 @@ class FlexibleHybridController:
                  max_condition: float = 1e8, damping_matrix=None):
         require_order(position, 4, "position", consumer="the flexible hybrid controller")
         require_order(force, 2, "force", consumer="the flexible hybrid controller")
+        if arm.n_links != 2:
+            raise ValueError(f"the flexible hybrid controller has n = 2 task outputs (tip "
+                             f"position and normal force); an arm of {arm.n_links} links "
+                             "needs extra outputs")
         self.arm = arm
+        self.layout = measurement_layout(arm.n_links)
         self.position = position
         self.force = force
         self.constraint = constraint or Constraint.plane_y(arm.params.surface_y)
@@ -207,11 +204,12 @@ class FlexibleHybridController:
 
     def initial_state(self, y0) -> np.ndarray:
         """Controller state before the first sample (the force-rate estimator's)."""
-        return self.force_rate.initial_state(y0[16:18])
+        return self.force_rate.initial_state(y0[self.layout.force])
 
     def step(self, t, xc, y):
         """One sample: (τ, next controller state)."""
-        Fdot, xc_next = self.force_rate.step(xc, y[16:18], y[18:20])
+        L = self.layout
+        Fdot, xc_next = self.force_rate.step(xc, y[L.force], y[L.force_rate])
         return self.torque(t, y, Fdot), xc_next
 
     def servo_signals(self, t, y, Fdot, terms: HybridTerms):
@@ -224,7 +222,8 @@ class FlexibleHybridController:
             [f_F, ḟ_F], ``f_Fd`` (3,), ``u_P``, ``u_F``, the E derivatives and the
             tip derivatives r2, ṙ2, r̈2, r⃛2.
         """
-        r, rd, F = y[12:14], y[14:16], y[16:18]
+        L = self.layout
+        r, rd, F = y[L.tip], y[L.tip_velocity], y[L.force]
         rdd, rddd = terms.r2_ddot, terms.r2_dddot
         if self._frame is None:
             Ed = self.constraint.E_derivatives(r, rd, rdd, rddd)
@@ -255,7 +254,7 @@ class FlexibleHybridController:
         Parameters
         ----------
         t : float, s
-        y : ndarray, shape (20,)
+        y : ndarray, shape (6n + 8,)
             Measurement (see class notes).
         Fdot : ndarray, shape (2,), N/s
             Force-rate estimate.
@@ -268,8 +267,9 @@ class FlexibleHybridController:
         SingularConfigurationError
             If J̃_P M0⁻¹ D is (near) singular.
         """
-        F = y[16:18]
-        terms = hybrid_terms(self.arm, y[:6], y[6:12], F, Fdot)
+        L = self.layout
+        F = y[L.force]
+        terms = hybrid_terms(self.arm, y[L.x], y[L.xd], F, Fdot)
         cond = _condition_2x2(terms.decoupling)
         if not cond <= self.max_condition:
             raise SingularConfigurationError(t, cond, self.max_condition)
@@ -286,7 +286,7 @@ class FlexibleHybridController:
             r4d = _solve2(E, np.array([u_P, 0.0]))
             Fdd_d = E[1] * u_F
         w = terms.w if self.damping_matrix is None else (
-            terms.w + terms.M0_inv @ (self.damping_matrix @ y[6:12]))
+            terms.w + terms.M0_inv @ (self.damping_matrix @ y[L.xd]))
         rhs = r4d - terms.J_F @ Fdd_d + terms.J_tilde @ w - terms.v1
         tau = _solve2(terms.decoupling, rhs)
         if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):

@@ -45,6 +45,7 @@ import numpy as np
 
 from zerodyn.control.flexible import SingularConfigurationError
 from zerodyn.model import ArmModel
+from zerodyn.plant import measurement_layout
 from zerodyn.params import Params
 from zerodyn.trajectories import REQUIRED_ORDERS, Constraint, Trajectory, require_order
 
@@ -240,10 +241,9 @@ class RigidHybridController:
 
     Notes
     -----
-    Measurement ``y`` (20,) as :data:`zerodyn.plant.MEASUREMENT_NAMES`: only θ = y[0:2]
-    and θ̇ = y[6:8] (the motor-side joint angles and rates), F = y[16:18] and, with
-    ``use_measured_tip``, r2 = y[12:14], ṙ2 = y[14:16] are read; the elastic entries
-    are ignored.
+    Measurement ``y`` (6n + 8,) as :class:`zerodyn.plant.MeasurementLayout`: only θ and
+    θ̇ (the motor-side joint angles and rates), F and, with ``use_measured_tip``, the
+    tip position and velocity are read; the elastic entries are ignored.
 
     Ė = (∂E/∂r) ṙ is evaluated with the controller's ṙ (the one y_P is built from),
     i.e. the rigid-kinematics velocity by default; it needs no r̈ (only Ë, which a
@@ -271,7 +271,12 @@ class RigidHybridController:
             raise TypeError(f"gains must be a RigidGains, not {type(gains).__name__}")
         if not isinstance(use_measured_tip, bool):
             raise TypeError(f"use_measured_tip = {use_measured_tip!r} must be a bool")
+        if arm.n_links != 2:
+            raise ValueError(f"the rigid hybrid controller has n = 2 task outputs (tip "
+                             f"position and normal force); an arm of {arm.n_links} links "
+                             "needs extra outputs")
         self.arm = arm
+        self.layout = measurement_layout(arm.n_links)
         self.position = position
         self.force = force
         self.constraint = constraint or Constraint.plane_y(arm.params.surface_y)
@@ -299,8 +304,8 @@ class RigidHybridController:
         t : float, s
         xc : ndarray, shape (1,)
             Force-error integral, N s.
-        y : ndarray, shape (20,)
-            Measurement, see :data:`zerodyn.plant.MEASUREMENT_NAMES`.
+        y : ndarray, shape (6n + 8,)
+            Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
 
         Returns
         -------
@@ -327,18 +332,19 @@ class RigidHybridController:
 
     # ---------------------------------------------------------------- internals
     def _rigid(self, y):
+        L = self.layout
         y = np.asarray(y, dtype=float)
-        if y.shape != (20,):
-            raise ValueError(f"measurement y must have shape (20,), got {y.shape}")
-        q = np.zeros(6)
-        qd = np.zeros(6)
-        q[:2] = y[0:2]
-        qd[:2] = y[6:8]
+        if y.shape != (L.size,):
+            raise ValueError(f"measurement y must have shape ({L.size},), got {y.shape}")
+        q = np.zeros(self.arm.nq)
+        qd = np.zeros(self.arm.nq)
+        q[L.theta] = y[L.theta]
+        qd[L.theta] = y[L.theta_dot]
         Mr, hr, Jr, Jr_dot_qd, r2r = self.arm.rigid_terms(q, qd)
         if self.use_measured_tip:
-            r, r_dot = y[12:14].copy(), y[14:16].copy()
+            r, r_dot = y[L.tip].copy(), y[L.tip_velocity].copy()
         else:
-            r, r_dot = r2r, Jr @ qd[:2]
+            r, r_dot = r2r, Jr @ qd[L.theta]
         return y, Mr, hr, Jr, Jr_dot_qd, r, r_dot
 
     def _signals(self, t, xc, y, Mr, hr, Jr, Jr_dot_qd, r, r_dot) -> RigidSignals:
@@ -355,7 +361,7 @@ class RigidHybridController:
         y_n_dot = float(E[1] @ r_dot)
         accel = np.array([yd[2] + g.K_v * (yd[1] - y_P[1]) + g.K_p * (yd[0] - y_P[0]),
                           -g.K_nv * y_n_dot])
-        f_F = float(np.linalg.solve(E.T, y[16:18])[1])
+        f_F = float(np.linalg.solve(E.T, y[self.layout.force])[1])
         f_Fd = float(self.force.derivatives(t, 0)[0])
         xi = float(np.asarray(xc, dtype=float).reshape(-1)[0])
         f_cmd = f_Fd + g.K_f * (f_Fd - f_F) + g.K_fi * xi

@@ -1,10 +1,13 @@
 """Compile symbolic expressions to C, with an on-disk cache that is checked before use.
 
 A *kernel* is a named C function ``void name(const double *a0, const double *a1, …,
-double *out)`` that writes a flat list of expressions into ``out``. Expressions are
-reduced by common-subexpression elimination (:func:`sympy.cse`) per kernel and
-compiled with the system C compiler into one shared library, loaded with
-:mod:`ctypes`.
+double *out)`` that writes a flat list of expressions into ``out``. A kernel may first
+evaluate *steps*: blocks of named intermediate values, each block an expression of the
+inputs and of the earlier blocks (this is how numerical linear algebra, such as a
+Cholesky factorisation or a triangular solve, is generated as straight-line code on
+top of the model's expressions). Every block, and the outputs, is reduced by
+common-subexpression elimination (:func:`sympy.cse`) and compiled with the system C
+compiler into one shared library, loaded with :mod:`ctypes`.
 
 The cache lives in ``$ZERODYN_CACHE_DIR`` (default ``~/.cache/zerodyn``), in a folder
 named by a key that hashes the model's source text, the versions of Python, sympy
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import ctypes
 import fcntl
+import functools
 import hashlib
 import json
 import os
@@ -59,9 +63,12 @@ class KernelSpec:
     exprs : tuple of sympy.Expr
         Flat expressions filling the outputs (empty for a layout-only spec).
     source : str
-        Hand-written C body of a *native* kernel (numerical linear algebra on top of
-        the generated kernels); such a kernel has no expressions and is checked by
-        the test suite against the Python reference, not by the cache self-test.
+        Hand-written C body of a *native* kernel; such a kernel has no expressions and
+        is not checked by the cache self-test.
+    steps : tuple of tuple of (sympy.Symbol, sympy.Expr)
+        Blocks of intermediate values evaluated in order before ``exprs``; an
+        expression may use the inputs and the symbols of earlier blocks, and ``exprs``
+        may use all of them.
     """
 
     name: str
@@ -71,10 +78,30 @@ class KernelSpec:
     exprs: tuple = ()
     source: str = ""
     native: bool = False
+    steps: tuple = ()
 
     @property
     def size(self) -> int:
         return int(sum(np.prod(shape, dtype=int) for _, shape in self.outputs))
+
+    @functools.cached_property
+    def _offsets(self) -> tuple:
+        out, start = [], 0
+        for name, shape in self.outputs:
+            size = int(np.prod(shape, dtype=int))
+            out.append((name, slice(start, start + size), tuple(shape)))
+            start += size
+        return tuple(out)
+
+    def offsets(self) -> dict:
+        """Where each named output lives in the flat output: name -> (slice, shape)."""
+        return {name: (sl, shape) for name, sl, shape in self._offsets}
+
+    def unpack(self, flat) -> dict:
+        """The named outputs of a flat kernel output (one fresh copy, viewed by name
+        in the shapes of :attr:`outputs`)."""
+        flat = np.array(flat)
+        return {name: flat[sl].reshape(shape) for name, sl, shape in self._offsets}
 
     def docstring(self) -> str:
         ins = ", ".join(f"{n}[{k}]" for n, k in self.args)
@@ -122,6 +149,13 @@ def _c_source(specs) -> str:
         for (name, _), syms in zip(spec.args, spec.symbols):
             for i, s in enumerate(syms):
                 subs[s] = sp.Symbol(f"{name}[{i}]")
+        for k, block in enumerate(spec.steps):
+            exprs = [sp.sympify(e).xreplace(subs) for _, e in block]
+            reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(f"s{k}_"))
+            for sym, expr in reps:
+                lines.append(f"  const double {sym} = {printer.doprint(expr)};")
+            for (sym, _), expr in zip(block, reduced):
+                lines.append(f"  const double {sym} = {printer.doprint(expr)};")
         exprs = [sp.sympify(e).xreplace(subs) for e in spec.exprs]
         reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t_"))
         for sym, expr in reps:
@@ -198,6 +232,8 @@ def _selftest_data(specs, rng):
         inputs = [rng.uniform(0.2, 1.3, k) for _, k in spec.args]
         subs = {s: sp.Float(float(v), 20) for syms, vals in zip(spec.symbols, inputs)
                 for s, v in zip(syms, vals)}
+        for block in spec.steps:
+            subs.update({sym: sp.sympify(e).xreplace(subs).evalf(20) for sym, e in block})
         values = [float(sp.sympify(e).xreplace(subs).evalf(17)) for e in spec.exprs]
         data[spec.name] = dict(inputs=[v.tolist() for v in inputs], outputs=values)
     return data

@@ -1,45 +1,74 @@
-"""The compiled kernels of the arm model: which expressions, in which layout.
+"""The compiled kernels of an n-link arm model: which expressions, in which layout.
 
 :func:`kernel_specs` with ``symbolic=False`` returns only the layout (cheap, no
 sympy); with ``symbolic=True`` it derives the model of :mod:`zerodyn.symbolic.model`
-and fills in the expressions. All kernels take ``q`` (x, shape (6,)) and ``p`` (the
-parameter vector of :data:`~zerodyn.symbolic.model.PARAMETER_NAMES`); some take
+and fills in the expressions. Every kernel is generated from the symbolic model: the
+numerical linear algebra on top of it (Cholesky factorisation, inverse, triangular
+solves, the implicit derivatives of M0⁻¹) is written out as straight-line code by
+:class:`Program`, so nothing is hand-counted and the layout follows from ``n``.
+
+With ``N = 3n`` coordinates, all kernels take ``q`` (x, shape (N,)) and ``p`` (the
+parameter vector of :func:`~zerodyn.symbolic.model.parameter_names`); some take
 ``qd`` (ẋ).
 
 Kernels
 -------
 dynamics(q, qd, p)
-    M (6, 6), h (6,), J (2, 6), r2 (2,), Jdot_qd (2,) = J̇ẋ — the terms of eq (7).
+    M (N, N), h (N,), J (2, N), tip (2,), Jdot_qd (2,) = J̇ẋ — the terms of eq (7).
 energy(q, qd, p)
     kinetic (1,) from eq (5) directly, potential (1,) from eq (6).
 hybrid(q, p)
-    The controller's model under approximation 5 (δ = φ = 0): M0 (6, 6) with its
-    derivatives dM0 (2, 6, 6) = ∂M0/∂θk and ddM0 (2, 2, 6, 6) = ∂²M0/∂θk∂θl, and
-    J0 (2, 6), dJ0 (2, 2, 6), ddJ0 (2, 2, 2, 6) likewise (eq 11).
+    The controller's model under approximation 5 (δ = φ = 0): M0 (N, N) with its
+    derivatives dM0 (n, N, N) = ∂M0/∂θk and ddM0 (n, n, N, N) = ∂²M0/∂θk∂θl, and
+    J0 (2, N), dJ0 (n, 2, N), ddJ0 (n, n, 2, N) likewise (eq 11).
 rigid(q, qd, p)
     The rigid-arm model (θ only, δ = φ = 0) used by the comparison controller:
-    Mr (2, 2), hr (2,), Jr (2, 2), Jr_dot_qd (2,), r2r (2,).
+    Mr (n, n), hr (n,), Jr (2, n), Jr_dot_qd (2,), tip_r (2,).
+hybrid_full(q, qd, F, Fdot, p, K)
+    The controller's model terms of eqs (11)–(15), as
+    :func:`zerodyn.control.flexible.hybrid_terms` defines them: J_F (2, 2),
+    J_P (2, N), J_tilde (2, N), v1 (2,), decoupling (2, n) = J̃_P M0⁻¹ D, w (N,),
+    g (2,), r3 (2,), M0_inv (N, N), J0 (2, N). ``K`` is the stiffness matrix (N²).
+plant_line(q, qd, tau, p, env)
+    ẍ of eq (7) with the push-only spring–damper contact behind a straight line
+    p(r) = g·r + p0 (|g| = 1): env = [K (N²), C_d (N²), gx, gy, p0, k, c];
+    outputs qdd (N,), F (2,), tip (2,), tip_velocity (2,), Jdot_qd (2,), fn (1,),
+    pen (1,).
+
+M and M0 are symmetric positive definite; both are factorised by Cholesky (a
+non-positive pivot gives NaN outputs).
 """
 
 from __future__ import annotations
 
 from zerodyn.symbolic.codegen import KernelSpec
-from zerodyn.symbolic.native import NATIVE_LAYOUT, NATIVE_SOURCE
 
-__all__ = ["kernel_specs", "LAYOUT"]
+__all__ = ["kernel_specs", "layout", "Program"]
 
-_Q, _QD, _P = ("q", 6), ("qd", 6), ("p", 16)
 
-#: name -> (args, outputs)
-LAYOUT = {
-    "dynamics": ((_Q, _QD, _P), (("M", (6, 6)), ("h", (6,)), ("J", (2, 6)), ("r2", (2,)),
-                                 ("Jdot_qd", (2,)))),
-    "energy": ((_Q, _QD, _P), (("kinetic", (1,)), ("potential", (1,)))),
-    "hybrid": ((_Q, _P), (("M0", (6, 6)), ("dM0", (2, 6, 6)), ("ddM0", (2, 2, 6, 6)),
-                          ("J0", (2, 6)), ("dJ0", (2, 2, 6)), ("ddJ0", (2, 2, 2, 6)))),
-    "rigid": ((_Q, _QD, _P), (("Mr", (2, 2)), ("hr", (2,)), ("Jr", (2, 2)),
-                              ("Jr_dot_qd", (2,)), ("r2r", (2,)))),
-}
+def layout(n_links: int) -> dict:
+    """name -> (args, outputs) of every kernel of an ``n_links``-link arm."""
+    from zerodyn.symbolic.model import parameter_names
+
+    n = n_links
+    N = 3 * n
+    Q, QD, P = ("q", N), ("qd", N), ("p", len(parameter_names(n)))
+    return {
+        "dynamics": ((Q, QD, P), (("M", (N, N)), ("h", (N,)), ("J", (2, N)),
+                                  ("tip", (2,)), ("Jdot_qd", (2,)))),
+        "energy": ((Q, QD, P), (("kinetic", (1,)), ("potential", (1,)))),
+        "hybrid": ((Q, P), (("M0", (N, N)), ("dM0", (n, N, N)), ("ddM0", (n, n, N, N)),
+                            ("J0", (2, N)), ("dJ0", (n, 2, N)), ("ddJ0", (n, n, 2, N)))),
+        "rigid": ((Q, QD, P), (("Mr", (n, n)), ("hr", (n,)), ("Jr", (2, n)),
+                               ("Jr_dot_qd", (2,)), ("tip_r", (2,)))),
+        "hybrid_full": ((Q, QD, ("F", 2), ("Fdot", 2), P, ("K", N * N)),
+                        (("J_F", (2, 2)), ("J_P", (2, N)), ("J_tilde", (2, N)),
+                         ("v1", (2,)), ("decoupling", (2, n)), ("w", (N,)), ("g", (2,)),
+                         ("r3", (2,)), ("M0_inv", (N, N)), ("J0", (2, N)))),
+        "plant_line": ((Q, QD, ("tau", n), P, ("env", 2 * N * N + 5)),
+                       (("qdd", (N,)), ("F", (2,)), ("tip", (2,)), ("tip_velocity", (2,)),
+                        ("Jdot_qd", (2,)), ("fn", (1,)), ("pen", (1,)))),
+    }
 
 
 def _flat(*blocks):
@@ -59,29 +88,111 @@ def _flat(*blocks):
     return tuple(out)
 
 
-def kernel_specs(symbolic: bool = True) -> list[KernelSpec]:
-    """The kernel specifications (layout only unless ``symbolic``), the native
-    kernels of :mod:`zerodyn.symbolic.native` last."""
-    native = [KernelSpec(name, args, outs, source="", native=True)
-              for name, (args, outs) in NATIVE_LAYOUT.items()]
-    if native:
-        native[0] = KernelSpec(native[0].name, native[0].args, native[0].outputs,
-                               source=NATIVE_SOURCE, native=True)
+class Program:
+    """Straight-line numerical code built from sympy expressions, block by block.
+
+    :meth:`let` names the entries of a matrix expression (a new block of the kernel's
+    ``steps``) and returns the matrix of their symbols, so that the next expression is
+    written in terms of them; the generated C evaluates the blocks in order.
+    """
+
+    def __init__(self):
+        import sympy as sp
+
+        self._sp = sp
+        self.blocks = []
+        self._names = set()
+
+    def let(self, name: str, value):
+        """Name the entries of ``value`` (sympy.Matrix) ``name_i_j``; returns their matrix."""
+        sp = self._sp
+        if name in self._names:
+            raise ValueError(f"{name!r} is already defined")
+        self._names.add(name)
+        value = sp.Matrix(value)
+        syms = sp.Matrix(value.rows, value.cols,
+                         lambda i, j: sp.Symbol(f"{name}_{i}_{j}", real=True))
+        self.blocks.append(tuple((syms[i, j], value[i, j]) for i in range(value.rows)
+                                 for j in range(value.cols) if syms[i, j] != value[i, j]))
+        return syms
+
+    def cholesky(self, name: str, A):
+        """Lower factor L of A = L Lᵀ and the reciprocals of its diagonal, as symbols."""
+        sp = self._sp
+        n = A.rows
+        L = sp.zeros(n, n)
+        inv_d = [None] * n
+        for j in range(n):
+            d = A[j, j] - sum(L[j, k] ** 2 for k in range(j))
+            L[j, j] = self.let(f"{name}d{j}", sp.Matrix([[sp.sqrt(d)]]))[0]
+            inv_d[j] = self.let(f"{name}i{j}", sp.Matrix([[1 / L[j, j]]]))[0]
+            if j + 1 < n:
+                col = sp.Matrix([(A[i, j] - sum(L[i, k] * L[j, k] for k in range(j)))
+                                 * inv_d[j] for i in range(j + 1, n)])
+                col = self.let(f"{name}c{j}", col)
+                for i in range(j + 1, n):
+                    L[i, j] = col[i - j - 1]
+        return L, inv_d
+
+    def cholesky_solve(self, name: str, L, inv_d, b):
+        """x = (L Lᵀ)⁻¹ b by forward and back substitution."""
+        sp = self._sp
+        n = L.rows
+        y = [None] * n
+        for i in range(n):
+            y[i] = self.let(f"{name}f{i}", sp.Matrix([[(b[i] - sum(L[i, k] * y[k]
+                                                                for k in range(i)))
+                                                        * inv_d[i]]]))[0]
+        x = [None] * n
+        for i in reversed(range(n)):
+            x[i] = self.let(f"{name}b{i}", sp.Matrix([[(y[i] - sum(L[k, i] * x[k]
+                                                                for k in range(i + 1, n)))
+                                                        * inv_d[i]]]))[0]
+        return sp.Matrix(x)
+
+    def spd_inverse(self, name: str, L, inv_d):
+        """(L Lᵀ)⁻¹ = L⁻ᵀ L⁻¹, with L⁻¹ by forward substitution."""
+        sp = self._sp
+        n = L.rows
+        Li = sp.zeros(n, n)
+        for i in range(n):
+            Li[i, i] = inv_d[i]
+            if i:
+                row = sp.Matrix([[-sum(L[i, k] * Li[k, j] for k in range(j, i)) * inv_d[i]
+                                  for j in range(i)]])
+                row = self.let(f"{name}r{i}", row)
+                for j in range(i):
+                    Li[i, j] = row[j]
+        return self.let(name, sp.Matrix(n, n, lambda i, j: sum(
+            Li[k, i] * Li[k, j] for k in range(max(i, j), n))))
+
+
+def _symbol_matrix(sp, name, rows, cols):
+    return sp.Matrix(rows, cols, lambda i, j: sp.Symbol(f"{name}_in_{i}_{j}", real=True))
+
+
+def kernel_specs(symbolic: bool = True, *, n_links: int = 2) -> list[KernelSpec]:
+    """The kernel specifications of an ``n_links``-link arm (layout only unless
+    ``symbolic``)."""
+    lay = layout(n_links)
     if not symbolic:
-        return [KernelSpec(name, args, outs) for name, (args, outs) in LAYOUT.items()] + native
+        return [KernelSpec(name, args, outs) for name, (args, outs) in lay.items()]
     import sympy as sp
 
     from zerodyn.symbolic.model import derive
 
-    m = derive()
+    n = n_links
+    N = 3 * n
+    m = derive(n)
     q, qd, p = list(m.q), list(m.qd), list(m.params)
-    th = q[:2]
-    zero_defl = {v: 0 for v in q[2:]}
+    th = q[:n]
+    thd = sp.Matrix(qd[:n])
+    zero_defl = {v: 0 for v in q[n:]}
 
     M = m.M
     Jdot_qd = (m.J * m.qd).jacobian(m.q) * m.qd
-    dynamics = _flat(M, m.h, m.J, m.r2, Jdot_qd)
-    energy = (m.kinetic, m.potential)
+    specs = {"dynamics": (_flat(M, m.h, m.J, m.tip, Jdot_qd), (q, qd, p), ()),
+             "energy": ((m.kinetic, m.potential), (q, qd, p), ())}
 
     M0 = M.xreplace(zero_defl)
     J0 = m.J.xreplace(zero_defl)
@@ -89,22 +200,107 @@ def kernel_specs(symbolic: bool = True) -> list[KernelSpec]:
     ddM0 = [[d.diff(t) for t in th] for d in dM0]
     dJ0 = [J0.diff(t) for t in th]
     ddJ0 = [[d.diff(t) for t in th] for d in dJ0]
-    hybrid = _flat(M0, dM0, ddM0, J0, dJ0, ddJ0)
+    specs["hybrid"] = (_flat(M0, dM0, ddM0, J0, dJ0, ddJ0), (q, p), ())
 
     # rigid model: eq (5) with every elastic coordinate and rate held at zero
     rigid_subs = dict(zero_defl)
-    rigid_subs.update({v: 0 for v in qd[2:]})
-    qth, qdth = sp.Matrix(th), sp.Matrix(qd[:2])
+    rigid_subs.update({v: 0 for v in qd[n:]})
+    qth = sp.Matrix(th)
     T_r = m.kinetic.xreplace(rigid_subs)
-    Mr = sp.hessian(T_r, qdth).applyfunc(sp.expand)
-    hr = ((Mr * qdth).jacobian(qth) * qdth
+    Mr = sp.hessian(T_r, thd).applyfunc(sp.expand)
+    hr = ((Mr * thd).jacobian(qth) * thd
           - sp.Matrix([T_r.diff(t) for t in th])).applyfunc(sp.expand)
-    r2r = m.r2.xreplace(zero_defl)
-    Jr = r2r.jacobian(qth)
-    Jr_dot_qd = (Jr * qdth).jacobian(qth) * qdth
-    rigid = _flat(Mr, hr, Jr, Jr_dot_qd, r2r)
+    tip_r = m.tip.xreplace(zero_defl)
+    Jr = tip_r.jacobian(qth)
+    Jr_dot_qd = (Jr * thd).jacobian(qth) * thd
+    specs["rigid"] = (_flat(Mr, hr, Jr, Jr_dot_qd, tip_r), (q, qd, p), ())
 
-    exprs = dict(dynamics=dynamics, energy=energy, hybrid=hybrid, rigid=rigid)
-    symbols = dict(dynamics=(q, qd, p), energy=(q, qd, p), hybrid=(q, p), rigid=(q, qd, p))
-    return [KernelSpec(name, args, outs, tuple(tuple(s) for s in symbols[name]),
-                       exprs[name]) for name, (args, outs) in LAYOUT.items()] + native
+    specs["hybrid_full"] = _hybrid_full(sp, n, q, qd, p, M0, dM0, J0, dJ0)
+    specs["plant_line"] = _plant_line(sp, n, q, qd, p, M, m.h, m.J, m.tip, Jdot_qd)
+    return [KernelSpec(name, args, outs, tuple(tuple(s) for s in specs[name][1]),
+                       specs[name][0], steps=specs[name][2])
+            for name, (args, outs) in lay.items()]
+
+
+def _hybrid_full(sp, n, q, qd, p, M0e, dM0e, J0e, dJ0e):
+    """Eqs (11)–(15) under approximations 5 and 6, by implicit differentiation of
+    M0 w = J0ᵀF + Kx (see :func:`zerodyn.control.flexible.hybrid_terms`)."""
+    N = 3 * n
+    F = sp.Matrix(sp.symbols("F_in_0 F_in_1", real=True))
+    Fd = sp.Matrix(sp.symbols("Fd_in_0 Fd_in_1", real=True))
+    K = _symbol_matrix(sp, "K", N, N)
+    qv, qdv = sp.Matrix(q), sp.Matrix(qd)
+    th, a = q[:n], qd[:n]
+    # directional derivatives along θ̇ of M0 and J0 (they depend on θ only)
+    dMe = sum((a[k] * dM0e[k] for k in range(n)), sp.zeros(N, N))
+    dJe = sum((a[k] * dJ0e[k] for k in range(n)), sp.zeros(2, N))
+    ddMe = sum((a[k] * dMe.diff(th[k]) for k in range(n)), sp.zeros(N, N))
+    ddJe = sum((a[k] * dJe.diff(th[k]) for k in range(n)), sp.zeros(2, N))
+
+    prog = Program()
+    model = prog.blocks
+    names = ("M0", "J0", "dM", "dJ", "ddM", "ddJ") + tuple(
+        f"dM0{k}" for k in range(n)) + tuple(f"dJ0{k}" for k in range(n))
+    values = (M0e, J0e, dMe, dJe, ddMe, ddJe) + tuple(dM0e) + tuple(dJ0e)
+    syms = {}
+    block = []
+    for name, value in zip(names, values):
+        S = sp.Matrix(value.rows, value.cols, lambda i, j: sp.Symbol(f"{name}_{i}_{j}"))
+        syms[name] = S
+        block += [(S[i, j], value[i, j]) for i in range(value.rows)
+                  for j in range(value.cols)]
+    model.append(tuple(block))          # one block: the model's expressions share CSE
+    M0, J0, dM, dJ, ddM, ddJ = (syms[k] for k in names[:6])
+
+    L, inv_d = prog.cholesky("L", M0)
+    Mi = prog.spd_inverse("Mi", L, inv_d)
+    J0M = prog.let("J0M", J0 * Mi)
+    w = prog.let("w", Mi * (J0.T * F + K * qv))
+    J_P = prog.let("JP", -J0M * K)
+    Jt = sp.Matrix(J_P)
+    for j in range(n):
+        u = syms[f"dJ0{j}"].T * F - syms[f"dM0{j}"] * w
+        Jt[:, j] = Jt[:, j] - syms[f"dJ0{j}"] * w - J0M * u
+    Jt = prog.let("Jt", Jt)
+    wd = prog.let("wd", Mi * (dJ.T * F + J0.T * Fd + K * qdv - dM * w))
+    wdd = prog.let("wdd", Mi * (ddJ.T * F + 2 * dJ.T * Fd - 2 * dM * wd - ddM * w))
+    outputs = dict(
+        J_F=-J0M * J0.T, J_P=J_P, J_tilde=Jt, v1=-ddJ * w - 2 * dJ * wd - J0 * wdd,
+        decoupling=Jt * Mi[:, :n], w=w, g=-J0 * w, r3=-dJ * w - J0 * wd, M0_inv=Mi, J0=J0)
+    exprs = _flat(*outputs.values())
+    return exprs, (q, qd, list(F), list(Fd), p, list(K)), tuple(prog.blocks)
+
+
+def _plant_line(sp, n, q, qd, p, Me, he, Je, tipe, Jdqde):
+    """ẍ of eq (7) with the line contact, solved by Cholesky."""
+    N = 3 * n
+    tau = sp.Matrix(sp.symbols(" ".join(f"tau_in_{i}" for i in range(n)), real=True))
+    K = _symbol_matrix(sp, "K", N, N)
+    C = _symbol_matrix(sp, "C", N, N)
+    gx, gy, p0, k, c = env_tail = sp.symbols("gx gy p0 kenv cenv", real=True)
+    qv, qdv = sp.Matrix(q), sp.Matrix(qd)
+
+    prog = Program()
+    block, syms = [], {}
+    for name, value in (("M", Me), ("h", he), ("J", Je), ("r", tipe), ("Jdqd", Jdqde)):
+        S = sp.Matrix(value.rows, value.cols, lambda i, j: sp.Symbol(f"{name}_{i}_{j}"))
+        syms[name] = S
+        block += [(S[i, j], value[i, j]) for i in range(value.rows)
+                  for j in range(value.cols)]
+    prog.blocks.append(tuple(block))
+    M, h, J, r, Jdqd = (syms[k] for k in ("M", "h", "J", "r", "Jdqd"))
+    v = prog.let("v", J * qdv)
+    pen, rate = prog.let("pen", sp.Matrix([[gx * r[0] + gy * r[1] + p0,
+                                            gx * v[0] + gy * v[1]]]))
+    fn = prog.let("fn", sp.Matrix([[sp.Piecewise((sp.Max(0, k * pen + c * rate), pen > 0),
+                                                  (0, True))]]))[0]
+    Fv = sp.Matrix([fn * gx, fn * gy])
+    rhs = -h - K * qv - C * qdv - J.T * Fv
+    for i in range(n):
+        rhs[i] += tau[i]
+    rhs = prog.let("rhs", rhs)
+    L, inv_d = prog.cholesky("L", M)
+    qdd = prog.cholesky_solve("x", L, inv_d, rhs)
+    exprs = _flat(qdd, Fv, r, v, Jdqd, sp.Matrix([fn]), sp.Matrix([pen]))
+    env = list(K) + list(C) + list(env_tail)
+    return exprs, (q, qd, list(tau), p, env), tuple(prog.blocks)

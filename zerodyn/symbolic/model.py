@@ -1,17 +1,26 @@
-"""Spring-mass model of the 2-link flexible arm (paper eqs 1–7), derived with sympy.
+"""Spring-mass model of a planar n-link flexible arm (paper eqs 1–7), derived with sympy.
 
 The equation of motion is written once, here (eq 7)::
 
     M(x) ẍ + h(x, ẋ) + K x = D τ − J(x)ᵀ F
 
-with generalised coordinates ``x = [θ1 θ2 δ1 δ2 φ1 φ2]`` (rad, rad, m, m, rad, rad),
-joint torques ``τ = [τ1 τ2]`` (N m), and ``F`` (N, shape (2,)) the force the end
-effector exerts on the environment, in the base frame. ``D = [I₂; 0₄ₓ₂]`` and
-``J = ∂r2/∂x`` is the 2×6 tip Jacobian. Structural damping, when modelled, adds
-``C_d ẋ`` to the left-hand side; it is a constant numeric matrix built in
-:mod:`zerodyn.model` and not part of the symbolic derivation.
+with generalised coordinates ``x = [θ1 … θn, δ1 … δn, φ1 … φn]`` (rad, m, rad; for
+n = 2 the paper's ``[θ1 θ2 δ1 δ2 φ1 φ2]``), joint torques ``τ = [τ1 … τn]`` (N m), and
+``F`` (N, shape (2,)) the force the end effector exerts on the environment, in the
+base frame. ``D = [Iₙ; 0₂ₙₓₙ]`` and ``J = ∂rₙ/∂x`` is the 2×3n tip Jacobian.
+Structural damping, when modelled, adds ``C_d ẋ`` to the left-hand side; it is a
+constant numeric matrix built in :mod:`zerodyn.model` and not part of the symbolic
+derivation.
 
-Every physical parameter stays a symbol (see :data:`PARAMETER_NAMES`), so one
+Kinematics (eqs 1–3 for n links): the base of link i turns by
+``γi = Σ_{j≤i} θj + Σ_{j<i} φj``, its tip is at ``ri = r(i−1) + li b(γi) + δi a(γi)``
+with ``b(γ) = [cos γ, sin γ]`` and ``a`` = ``b`` turned by +90°, and its tip body
+(mass mi at ri, inertia Ii) turns by ``γi + φi``. Motor i sits on the tip body of
+link i − 1 (on the base for i = 1); its rotor (inertia Imi) turns at the rate of
+that body plus ``Ni θ̇i`` (eq 5). The springs of eq (4) couple ``(δi, φi)`` with the
+constants ``(Kbi, Kei, Kdi)``; there is no gravity.
+
+Every physical parameter stays a symbol (see :func:`parameter_names`), so one
 derivation and one compiled library serve every parameter set and both stiffness
 models of eq (4).
 
@@ -27,47 +36,77 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-__all__ = ["PARAMETER_NAMES", "COORDINATE_NAMES", "SymbolicModel", "derive", "StateEquation",
+__all__ = ["PARAMETER_NAMES", "COORDINATE_NAMES", "LINK_KEYS", "parameter_names",
+           "coordinate_names", "SymbolicModel", "derive", "StateEquation",
            "state_equation"]
 
-#: Order of the parameter vector taken by every compiled function.
-PARAMETER_NAMES = ("l1", "l2", "m1", "m2", "I1", "I2", "Im1", "Im2", "N1", "N2",
-                   "Kb1", "Ke1", "Kd1", "Kb2", "Ke2", "Kd2")
-#: Order of the generalised coordinates.
-COORDINATE_NAMES = ("theta1", "theta2", "delta1", "delta2", "phi1", "phi2")
+#: Per-link symbols of the kinematics and eq (5), in the order of the parameter vector.
+LINK_KEYS = ("l", "m", "I", "Im", "N")
+#: Per-link spring constants of eq (4).
+SPRING_KEYS = ("Kb", "Ke", "Kd")
+
+
+def parameter_names(n_links: int) -> tuple[str, ...]:
+    """Order of the parameter vector taken by every compiled function of ``n_links`` links.
+
+    ``l1 … ln, m1 … mn, I1 … In, Im1 … Imn, N1 … Nn`` followed by ``Kb_i, Ke_i, Kd_i``
+    link by link (for n = 2 the order the model has always used).
+    """
+    _check_n(n_links)
+    names = [f"{k}{i}" for k in LINK_KEYS for i in range(1, n_links + 1)]
+    names += [f"{k}{i}" for i in range(1, n_links + 1) for k in SPRING_KEYS]
+    return tuple(names)
+
+
+def coordinate_names(n_links: int) -> tuple[str, ...]:
+    """Names of the generalised coordinates ``[θ1 … θn, δ1 … δn, φ1 … φn]``."""
+    _check_n(n_links)
+    return tuple(f"{k}{i}" for k in ("theta", "delta", "phi") for i in range(1, n_links + 1))
+
+
+def _check_n(n_links) -> None:
+    if isinstance(n_links, bool) or not isinstance(n_links, int) or n_links < 1:
+        raise ValueError(f"n_links = {n_links!r} must be a positive integer")
+
+
+#: Order of the parameter vector of the paper's 2-link arm.
+PARAMETER_NAMES = parameter_names(2)
+#: Order of the generalised coordinates of the paper's 2-link arm.
+COORDINATE_NAMES = coordinate_names(2)
 
 
 @dataclass(frozen=True)
 class SymbolicModel:
-    """The symbolic spring-mass model, eq (7).
+    """The symbolic spring-mass model, eq (7), of an n-link arm.
 
     Attributes
     ----------
-    q, qd : sympy.Matrix, shape (6, 1)
+    n_links : int
+    q, qd : sympy.Matrix, shape (3n, 1)
         Generalised coordinates x and velocities ẋ as plain symbols.
     params : tuple of sympy.Symbol
-        Parameters in the order of :data:`PARAMETER_NAMES`.
-    r1, r2 : sympy.Matrix, shape (2, 1)
-        Tip positions of link 1 and link 2, eqs (1)–(2), m.
-    M : sympy.Matrix, shape (6, 6)
+        Parameters in the order of :func:`parameter_names`.
+    tips : tuple of sympy.Matrix, shape (2, 1) each
+        Tip positions r1 … rn of the links, eqs (1)–(2), m.
+    M : sympy.Matrix, shape (3n, 3n)
         Inertia matrix, the Hessian of eq (5) in ẋ.
-    h : sympy.Matrix, shape (6, 1)
+    h : sympy.Matrix, shape (3n, 1)
         Centrifugal and Coriolis vector, h = Ṁẋ − ∂T/∂x.
-    K : sympy.Matrix, shape (6, 6)
+    K : sympy.Matrix, shape (3n, 3n)
         Stiffness matrix from eq (6).
-    D : sympy.Matrix, shape (6, 2)
-        Input matrix [I₂; 0].
-    J : sympy.Matrix, shape (2, 6)
-        Tip Jacobian ∂r2/∂x.
+    D : sympy.Matrix, shape (3n, n)
+        Input matrix [Iₙ; 0].
+    J : sympy.Matrix, shape (2, 3n)
+        Tip Jacobian ∂rₙ/∂x.
     kinetic, potential : sympy.Expr
         Energies of eqs (5) and (6).
     """
 
+    n_links: int
     q: sp.Matrix
     qd: sp.Matrix
     params: tuple
-    r1: sp.Matrix
-    r2: sp.Matrix
+    tips: tuple
     M: sp.Matrix
     h: sp.Matrix
     K: sp.Matrix
@@ -76,74 +115,88 @@ class SymbolicModel:
     kinetic: sp.Expr
     potential: sp.Expr
 
+    @property
+    def tip(self) -> sp.Matrix:
+        """Position of the end effector rₙ, shape (2, 1), m."""
+        return self.tips[-1]
+
     def parameter(self, name: str) -> sp.Symbol:
-        """The symbol of parameter ``name`` (one of :data:`PARAMETER_NAMES`)."""
-        return self.params[PARAMETER_NAMES.index(name)]
+        """The symbol of parameter ``name`` (one of :func:`parameter_names`)."""
+        return self.params[parameter_names(self.n_links).index(name)]
 
 
-def derive() -> SymbolicModel:
-    """Derive the model by Lagrange's method.
+def derive(n_links: int = 2) -> SymbolicModel:
+    """Derive the model of an ``n_links``-link arm by Lagrange's method.
 
     The derivation avoids ``simplify`` on the matrices; expressions are kept in
     expanded trigonometric form and shrink later by common-subexpression
     elimination in :mod:`zerodyn.symbolic.codegen`.
 
+    Parameters
+    ----------
+    n_links : int
+        Number of links (the paper's arm: 2).
+
     Returns
     -------
     SymbolicModel
     """
-    th1, th2, d1, d2, ph1, ph2 = q_syms = sp.symbols(
-        "theta1 theta2 delta1 delta2 phi1 phi2", real=True)
-    qd_syms = sp.symbols("theta1_d theta2_d delta1_d delta2_d phi1_d phi2_d", real=True)
-    params = sp.symbols(" ".join(PARAMETER_NAMES), real=True)
-    l1, l2, m1, m2, I1, I2, Im1, Im2, N1, N2, Kb1, Ke1, Kd1, Kb2, Ke2, Kd2 = params
-    q = sp.Matrix(q_syms)
-    qd = sp.Matrix(qd_syms)
+    n = n_links
+    names = coordinate_names(n)
+    q = sp.Matrix(sp.symbols(" ".join(names), real=True))
+    qd = sp.Matrix(sp.symbols(" ".join(f"{v}_d" for v in names), real=True))
+    params = sp.symbols(" ".join(parameter_names(n)), real=True)
+    per_link = {k: params[j * n:(j + 1) * n] for j, k in enumerate(LINK_KEYS)}
+    springs = [params[5 * n + 3 * i:5 * n + 3 * i + 3] for i in range(n)]
+    th, de, ph = q[:n], q[n:2 * n], q[2 * n:]
+    thd, phd = qd[:n], qd[2 * n:]
 
-    # eq (3): unit vectors; link 2 leaves the tip of link 1 rotated by phi1
-    a1 = sp.Matrix([-sp.sin(th1), sp.cos(th1)])
-    b1 = sp.Matrix([sp.cos(th1), sp.sin(th1)])
-    ang2 = th1 + th2 + ph1
-    a2 = sp.Matrix([-sp.sin(ang2), sp.cos(ang2)])
-    b2 = sp.Matrix([sp.cos(ang2), sp.sin(ang2)])
-    # eqs (1)-(2)
-    r1 = l1 * b1 + d1 * a1
-    r2 = r1 + l2 * b2 + d2 * a2
+    tips, r = [], sp.zeros(2, 1)
+    gamma = 0
+    for i in range(n):
+        gamma = gamma + th[i] + (ph[i - 1] if i > 0 else 0)      # base angle of link i
+        b = sp.Matrix([sp.cos(gamma), sp.sin(gamma)])
+        a = sp.Matrix([-sp.sin(gamma), sp.cos(gamma)])         # b turned by +90 degrees
+        r = r + per_link["l"][i] * b + de[i] * a               # eqs (1)-(2)
+        tips.append(r)
 
-    J1 = r1.jacobian(q)
-    J2 = r2.jacobian(q)
-    v1 = J1 * qd
-    v2 = J2 * qd
-    w1 = qd[0] + qd[4]
-    w2 = qd[0] + qd[1] + qd[4] + qd[5]
-    wm2 = qd[0] + qd[4] + N2 * qd[1]
-    # eq (5)
-    kinetic = (m1 * (v1.T * v1)[0] + m2 * (v2.T * v2)[0] + I1 * w1**2 + I2 * w2**2
-               + Im1 * (N1 * qd[0])**2 + Im2 * wm2**2) / 2
+    # eq (5): tip masses, tip-body rotations, rotors
+    kinetic = 0
+    body_rate = 0                                              # rate of the tip body i-1
+    for i in range(n):
+        v = tips[i].jacobian(q) * qd
+        rotor_rate = body_rate + per_link["N"][i] * thd[i]
+        body_rate = body_rate + thd[i] + phd[i]
+        kinetic += (per_link["m"][i] * (v.T * v)[0] + per_link["I"][i] * body_rate**2
+                    + per_link["Im"][i] * rotor_rate**2)
+    kinetic = kinetic / 2
     # eq (6)
-    K = sp.zeros(6, 6)
-    for (i_d, i_p), (kb, ke, kd) in (((2, 4), (Kb1, Ke1, Kd1)), ((3, 5), (Kb2, Ke2, Kd2))):
+    K = sp.zeros(3 * n, 3 * n)
+    for i, (kb, ke, kd) in enumerate(springs):
+        i_d, i_p = n + i, 2 * n + i
         K[i_d, i_d], K[i_d, i_p], K[i_p, i_d], K[i_p, i_p] = kb, ke, ke, kd
     potential = ((q.T * K * q)[0]) / 2
 
     # The kinetic energy is quadratic in qd: M is its Hessian, exactly.
     grad_qd = sp.Matrix([sp.diff(kinetic, v) for v in qd])
-    M = sp.Matrix(6, 6, lambda i, j: sp.expand(sp.diff(grad_qd[i], qd[j])))
+    M = sp.Matrix(3 * n, 3 * n, lambda i, j: sp.expand(sp.diff(grad_qd[i], qd[j])))
     # h = Mdot qd - dT/dq, with Mdot qd = (d(M qd)/dq) qd
     Mqd = M * qd
     dT_dq = sp.Matrix([sp.diff(kinetic, v) for v in q])
     h = (Mqd.jacobian(q) * qd - dT_dq).applyfunc(sp.expand)
-    D = sp.zeros(6, 2)
-    D[0, 0] = D[1, 1] = 1
-    return SymbolicModel(q=q, qd=qd, params=tuple(params), r1=r1, r2=r2, M=M, h=h,
-                         K=K, D=D, J=J2, kinetic=kinetic, potential=potential)
+    D = sp.zeros(3 * n, n)
+    for i in range(n):
+        D[i, i] = 1
+    return SymbolicModel(n_links=n, q=q, qd=qd, params=tuple(params), tips=tuple(tips),
+                         M=M, h=h, K=K, D=D, J=tips[-1].jacobian(q), kinetic=kinetic,
+                         potential=potential)
 
 
 @dataclass(frozen=True)
 class StateEquation:
     """Eq (25) in the state X = [x; ẋ], in descriptor form (no symbolic M⁻¹):
 
-        E(x) Ẋ = f(X, F) + B τ,   E = blkdiag(I₆, M(x)),
+        E(x) Ẋ = f(X, F) + B τ,   E = blkdiag(I₃ₙ, M(x)),
         f = [ẋ; −(Jᵀ F + K x) − h],  B = [0; D]
 
     so that Ẋ = E⁻¹ f + E⁻¹ B τ is the paper's eq (25) (which drops h, as
@@ -151,12 +204,12 @@ class StateEquation:
 
     Attributes
     ----------
-    X : sympy.Matrix, shape (12, 1)
+    X : sympy.Matrix, shape (6n, 1)
     F : sympy.Matrix, shape (2, 1)
         Symbols of the contact force.
-    E : sympy.Matrix, shape (12, 12)
-    f : sympy.Matrix, shape (12, 1)
-    B : sympy.Matrix, shape (12, 2)
+    E : sympy.Matrix, shape (6n, 6n)
+    f : sympy.Matrix, shape (6n, 1)
+    B : sympy.Matrix, shape (6n, n)
     """
 
     X: sp.Matrix
@@ -168,9 +221,10 @@ class StateEquation:
 
 def state_equation(model: SymbolicModel, *, coriolis: bool = True) -> StateEquation:
     """The state equation (25) of ``model`` (see :class:`StateEquation`)."""
+    nq = 3 * model.n_links
     F = sp.Matrix(sp.symbols("F_x F_y", real=True))
-    E = sp.diag(sp.eye(6), model.M)
-    h = model.h if coriolis else sp.zeros(6, 1)
+    E = sp.diag(sp.eye(nq), model.M)
+    h = model.h if coriolis else sp.zeros(nq, 1)
     f = sp.Matrix.vstack(model.qd, -(model.J.T * F + model.K * model.q) - h)
-    B = sp.Matrix.vstack(sp.zeros(6, 2), model.D)
+    B = sp.Matrix.vstack(sp.zeros(nq, model.n_links), model.D)
     return StateEquation(sp.Matrix.vstack(model.q, model.qd), F, E, f, B)
