@@ -25,7 +25,11 @@ THIRD = Link(l=0.35, m=0.6, EI=30.0, I=1.0e-3, Im=1.0e-4, N=50.0)
 
 @pytest.fixture(scope="module")
 def arm3():
-    return ArmModel(Params(l1=0.6, l2=0.5, m2=1.0, further_links=(THIRD,)))
+    links = Params().links
+    return ArmModel(Params.with_links(
+        (links[0].__class__(**{**links[0].to_dict(), "l": 0.6}),
+         links[1].__class__(**{**links[1].to_dict(), "l": 0.5, "m": 1.0}), THIRD),
+        extra_outputs=("theta3",)))
 
 
 def _state(arm, rng, defl=1e-2):

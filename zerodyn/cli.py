@@ -74,7 +74,8 @@ def _add_damping(p: argparse.ArgumentParser, *,
 
 
 def _add_config(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", metavar="FILE", help="TOML parameter file (default: the "
+    p.add_argument("--config", metavar="FILE|NAME", help="TOML parameter file, or the name "
+                   "of a shipped configuration (zerodyn configs lists them; default: the "
                    "paper's parameters and the documented assumptions)")
 
 
@@ -86,7 +87,28 @@ def _emit(data: dict, as_json: bool, table) -> None:
         table(data)
 
 
+def _cmd_configs(args) -> int:
+    from zerodyn.params import shipped_configs
+
+    rows = []
+    for name, path in shipped_configs().items():
+        params = load_params(path)
+        first = next((line.lstrip("# ").strip() for line in path.read_text().splitlines()
+                      if line.startswith("#")), "")
+        rows.append({"name": name, "path": str(path), "n_links": params.n_links,
+                     "extra_outputs": list(params.extra_outputs), "description": first})
+
+    def table(d):
+        for r in d["configs"]:
+            print(f"{r['name']:12s} {r['n_links']} links  {r['description']}")
+            print(f"{'':12s} {r['path']}")
+
+    _emit({"configs": rows}, args.json, table)
+    return 0
+
+
 def _cmd_model(args) -> int:
+    from zerodyn.control.outputs import extra_outputs, output_structure
     from zerodyn.model import ArmModel
 
     params = load_params(args.config)
@@ -98,7 +120,7 @@ def _cmd_model(args) -> int:
     data = {
         "parameters": params.to_dict(),
         "assumed_parameters": [r["name"] for r in params.describe() if r["assumed"]],
-        "state_names": ["theta1", "theta2", "delta1", "delta2", "phi1", "phi2"],
+        "state_names": list(arm.state_names),
         "x0": x0.tolist(),
         "elbow_position_m": arm.elbow_position(x0).tolist(),
         "tip_position_m": arm.tip_position(x0).tolist(),
@@ -106,12 +128,19 @@ def _cmd_model(args) -> int:
         "stiffness_matrix": arm.K.tolist(),
         "natural_frequencies_rad_s": sorted(omega.tolist()),
     }
+    data["parameters"]["links"] = [link.to_dict() for link in params.links]
+    structure = output_structure(arm, extra_outputs(params.extra_outputs, arm.n_links), x0)
+    data["outputs"] = list(structure.names)
+    data["relative_degrees"] = list(structure.relative_degrees)
 
     def table(d):
-        print("zerodyn model: 2-link flexible arm (spring-mass model, eq 7)")
+        print(f"zerodyn model: {arm.n_links}-link flexible arm (spring-mass model, eq 7)")
         print(f"  stiffness model : {params.stiffness_model}")
         print(f"  elbow           : {params.elbow}")
-        print("  x0 [θ1 θ2 δ1 δ2 φ1 φ2] = " + " ".join(f"{v:+.6f}" for v in d["x0"]))
+        print(f"  x0 [{' '.join(d['state_names'])}] = "
+              + " ".join(f"{v:+.6f}" for v in d["x0"]))
+        print("  outputs (relative degree): " + ", ".join(
+            f"{o} ({r})" for o, r in zip(d["outputs"], d["relative_degrees"])))
         print("  tip r2(x0)      = ({:.6f}, {:.6f}) m".format(*d["tip_position_m"]))
         print("  elbow r1(x0)    = ({:.6f}, {:.6f}) m".format(*d["elbow_position_m"]))
         print("  natural frequencies, joints locked (rad/s): "
@@ -269,6 +298,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Dynamics, hybrid position/force control and zero-dynamics stability "
                     "analysis of a 2-link flexible manipulator.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("configs", help="the configurations shipped with zerodyn",
+                       description="List the shipped configurations, selectable by name "
+                       "with --config NAME.")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_configs)
 
     p = sub.add_parser("model", help="the arm model at the initial state (M, K, "
                        "natural frequencies)",

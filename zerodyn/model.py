@@ -147,7 +147,8 @@ class ArmModel:
         self.D = np.zeros((N, n))
         self.D[:n, :n] = np.eye(n)
         self._dyn_views = self.kernels["dynamics"].offsets()
-        self.x0 = self.initial_state(self.params.elbow)
+        self.x0 = self.initial_state(self.params.elbow,
+                                     joints=self.params.initial_joints or None)
         self.damping_matrix = self.modal_damping_matrix(self.params.damping_ratio)
 
     # ------------------------------------------------------------- evaluation

@@ -2,9 +2,18 @@
 
 All values are SI. :class:`Params` is frozen; derive variants with
 :meth:`Params.replace`, which validates again. A TOML file lists the values in
-sections (``[arm]``, ``[environment]``, ``[gains]``, ``[simulation]``, ``[damping]``);
-every key is optional and defaults to the paper's value (Table 1 and section 5 of the
-paper) or, for the values the paper omits, to a documented assumption.
+sections (``[arm]``, ``[environment]``, ``[gains]``, ``[simulation]``, ``[damping]``,
+``[task]``); every key is optional and defaults to the paper's value (Table 1 and
+section 5 of the paper) or, for the values the paper omits, to a documented
+assumption.
+
+The arm is a list of links: ``[[arm.links]]`` tables with the keys ``l, m, EI, I,
+Im, N`` (all six in every table), link 1 first. The flat keys ``l1 … N2`` of
+``[arm]`` are the shorthand of the paper's 2-link arm; a file gives one form or the
+other. An arm of n ≥ 3 links needs n − 2 extra task outputs (``[task]
+extra_outputs``, joint angles ``theta<i>`` or absolute tip-body angles ``body<i>``).
+The configurations shipped with zerodyn (:func:`shipped_configs`) are selected by
+name (``paper``, ``three-link``) wherever a file is accepted.
 
 Examples
 --------
@@ -25,7 +34,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 __all__ = ["Params", "ParamsError", "Link", "LINK_FIELDS", "load_params",
-           "STIFFNESS_MODELS", "ELBOWS"]
+           "shipped_configs", "resolve_config", "STIFFNESS_MODELS", "ELBOWS",
+           "EXTRA_OUTPUT_KINDS"]
+
+#: Kinds of extra task outputs of an arm of n ≥ 3 links: ``theta<i>`` is the joint
+#: angle θi, ``body<i>`` the absolute angle Σ_{j≤i}(θj + φj) of the tip body of link i.
+EXTRA_OUTPUT_KINDS = ("theta", "body")
 
 #: Names of the link stiffness models of eq (4); see :func:`Params.link_stiffness`.
 STIFFNESS_MODELS = ("decoupled", "cantilever")
@@ -152,13 +166,18 @@ class Params:
                               positive=False, minimum=0.0, assumed=True)
     damping_in: str = _f("plant", "damping", "where damping is modelled: plant or both",
                          positive=False, assumed=True)
+    # [task]
+    extra_outputs: tuple = _f((), "task", "the n − 2 extra outputs of an n-link arm "
+                              "(theta<i>, body<i>)", positive=False)
+    extra_changes: tuple = _f((), "task", "change of each extra output over the task along "
+                              "the profile of eq (31) (0: held)", positive=False, unit="rad")
+    initial_joints: tuple = _f((), "task", "joint angles θ3 … θn of the initial pose",
+                               positive=False, unit="rad")
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if f.name == "further_links":
-                if not isinstance(value, tuple) or not all(isinstance(v, Link) for v in value):
-                    raise ParamsError(f"further_links = {value!r} must be a tuple of Link")
+            if f.name in _TUPLE_FIELDS:
                 continue
             if f.type == "str" or isinstance(f.default, str):
                 choices = {"stiffness_model": STIFFNESS_MODELS, "elbow": ELBOWS,
@@ -185,6 +204,48 @@ class Params:
         if self.sampling_period >= self.t_end:
             raise ParamsError(f"sampling_period = {self.sampling_period!r} must be "
                               f"shorter than t_end = {self.t_end!r}")
+        self._check_task()
+
+    def _check_task(self):
+        value = self.further_links
+        if not isinstance(value, tuple) or not all(isinstance(v, Link) for v in value):
+            raise ParamsError(f"further_links = {value!r} must be a tuple of Link")
+        n = self.n_links
+        extra = self.extra_outputs
+        if isinstance(extra, list):
+            extra = tuple(extra)
+            object.__setattr__(self, "extra_outputs", extra)
+        if not isinstance(extra, tuple) or not all(isinstance(v, str) for v in extra):
+            raise ParamsError(f"extra_outputs = {extra!r} must be a list of names")
+        choices = ", ".join(f"{k}{i}" for k in EXTRA_OUTPUT_KINDS for i in range(1, n + 1))
+        if len(extra) != n - 2:
+            if n == 2:
+                raise ParamsError(f"extra_outputs = {list(extra)!r}: a 2-link arm has no "
+                                  "extra outputs (the tip position and the normal force "
+                                  "are its two)")
+            raise ParamsError(f"[task] extra_outputs: an arm of {n} links needs {n - 2} "
+                              f"extra output{'s' if n > 3 else ''} beside the tip position "
+                              f"and the normal force, got {len(extra)} (choose from "
+                              f"{choices})")
+        for name in extra:
+            if name not in choices.split(", "):
+                raise ParamsError(f"extra_outputs: {name!r} is not one of {choices}")
+        if len(set(extra)) != len(extra):
+            raise ParamsError(f"extra_outputs = {list(extra)!r} names an output twice")
+        for name in ("extra_changes", "initial_joints"):
+            value = getattr(self, name)
+            if isinstance(value, list):
+                value = tuple(value)
+            if not isinstance(value, tuple) or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool)
+                    and math.isfinite(v) for v in value):
+                raise ParamsError(f"{name} = {value!r} must be a list of finite numbers")
+            value = tuple(float(v) for v in value)
+            object.__setattr__(self, name, value)
+            if value and len(value) != n - 2:
+                raise ParamsError(f"{name} = {list(value)!r} must give {n - 2} "
+                                  f"value{'s' if n != 3 else ''} "
+                                  f"(one per {'extra output' if name == 'extra_changes' else 'joint 3 … n'})")
 
     # ------------------------------------------------------------------ derived
     @property
@@ -235,26 +296,59 @@ class Params:
         return tuple(values)
 
     def replace(self, **changes) -> "Params":
-        """A copy with ``changes`` applied and validated; unknown names are refused."""
+        """A copy with ``changes`` applied and validated; unknown names are refused.
+
+        A per-link value is named ``links.<i>.<key>`` (``i`` from 1, ``key`` one of
+        :data:`LINK_FIELDS`), e.g. ``params.replace(**{"links.3.EI": 10.0})``; for
+        links 1 and 2 it is the flat key (``EI2``).
+        """
         known = {f.name for f in dataclasses.fields(self)}
-        for name in changes:
-            if name not in known:
+        further = list(self.further_links)
+        flat = {}
+        for name, value in changes.items():
+            if name.startswith("links."):
+                parts = name.split(".")
+                if (len(parts) != 3 or not parts[1].isdigit()
+                        or not 1 <= int(parts[1]) <= self.n_links
+                        or parts[2] not in LINK_FIELDS):
+                    raise ParamsError(f"unknown parameter {name!r} (per-link values are "
+                                      f"links.<1 … {self.n_links}>.<"
+                                      f"{'|'.join(LINK_FIELDS)}>)")
+                i, key = int(parts[1]), parts[2]
+                if i <= 2:
+                    flat[f"{key}{i}"] = value
+                else:
+                    try:
+                        further[i - 3] = dataclasses.replace(further[i - 3], **{key: value})
+                    except ParamsError as exc:
+                        raise ParamsError(f"{name}: {exc}") from None
+            elif name not in known:
                 raise ParamsError(f"unknown parameter {name!r}")
-        return dataclasses.replace(self, **changes)
+            else:
+                flat[name] = value
+        if further != list(self.further_links):
+            flat["further_links"] = tuple(further)
+        return dataclasses.replace(self, **flat)
 
     def to_dict(self) -> dict:
         """All values by name (SI units); links beyond the second under
         ``further_links`` (absent for a 2-link arm)."""
         out = dataclasses.asdict(self)
-        if not self.further_links:
-            del out["further_links"]
+        for name in _TUPLE_FIELDS:
+            if not getattr(self, name):
+                del out[name]
+            else:
+                out[name] = list(out[name])
         return out
 
     def to_toml_dict(self) -> dict:
         """All values grouped by TOML section."""
         out: dict = {}
         for f in dataclasses.fields(self):
-            if f.name == "further_links":
+            if f.name in _TUPLE_FIELDS:
+                if f.name != "further_links" and getattr(self, f.name):
+                    out.setdefault(f.metadata["section"], {})[f.name] = list(
+                        getattr(self, f.name))
                 continue
             out.setdefault(f.metadata["section"], {})[f.name] = getattr(self, f.name)
         if self.further_links:
@@ -274,7 +368,26 @@ class Params:
         return [dict(name=f.name, section=f.metadata["section"], default=f.default,
                      unit=f.metadata["unit"], doc=f.metadata["doc"],
                      assumed=f.metadata["assumed"]) for f in dataclasses.fields(cls)
-                if f.name != "further_links"]
+                if f.name not in _TUPLE_FIELDS]
+
+    @classmethod
+    def with_links(cls, links, **values) -> "Params":
+        """Parameters of the arm ``links`` (a sequence of :class:`Link`, link 1 first,
+        at least two) and the other values by name."""
+        links = tuple(links)
+        if not links:
+            raise ParamsError("the arm has no links: hybrid position/force control needs "
+                              "at least two")
+        if len(links) == 1:
+            raise ParamsError("the arm has 1 link: hybrid position/force control needs at "
+                              "least two (one for the tip position, one for the normal "
+                              "force)")
+        for i, link in enumerate(links[:2], start=1):
+            for key in LINK_FIELDS:
+                if f"{key}{i}" in values:
+                    raise ParamsError(f"{key}{i} is given twice: by the links and by name")
+                values[f"{key}{i}"] = getattr(link, key)
+        return cls(further_links=links[2:], **values)
 
     @classmethod
     def from_toml_dict(cls, data: dict, *, source: str = "config") -> "Params":
@@ -282,7 +395,9 @@ class Params:
         refused, naming them."""
         sections: dict[str, set[str]] = {}
         for f in dataclasses.fields(cls):
-            sections.setdefault(f.metadata["section"], set()).add(f.name)
+            if f.name != "further_links":
+                sections.setdefault(f.metadata["section"], set()).add(f.name)
+        sections["arm"].add("links")
         values = {}
         for section, entries in data.items():
             if section not in sections:
@@ -296,13 +411,69 @@ class Params:
                                       f"(known: {', '.join(sorted(sections[section]))})")
                 values[key] = value
         try:
-            return cls(**values)
+            if "links" not in values:
+                return cls(**values)
+            flat = sorted(k for k in values
+                          if any(k == f"{key}{i}" for key in LINK_FIELDS for i in (1, 2)))
+            if flat:
+                raise ParamsError(f"[[arm.links]] and the 2-link keys {', '.join(flat)} are "
+                                  "both given: describe the links one way")
+            return cls.with_links(_links_from_toml(values.pop("links")), **values)
         except ParamsError as exc:
             raise ParamsError(f"{source}: {exc}") from None
 
 
+_TUPLE_FIELDS = ("further_links", "extra_outputs", "extra_changes", "initial_joints")
+
+
+def _links_from_toml(tables) -> tuple[Link, ...]:
+    if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+        raise ParamsError("[arm] links must be a list of [[arm.links]] tables")
+    links = []
+    keys = ", ".join(LINK_FIELDS)
+    for i, table in enumerate(tables, start=1):
+        unknown = sorted(set(table) - set(LINK_FIELDS))
+        if unknown:
+            raise ParamsError(f"[[arm.links]] link {i}: unknown key {unknown[0]!r} "
+                              f"(known: {keys})")
+        missing = [k for k in LINK_FIELDS if k not in table]
+        if missing:
+            raise ParamsError(f"[[arm.links]] link {i}: missing key {missing[0]!r} "
+                              f"(every link gives {keys})")
+        try:
+            links.append(Link(**table))
+        except ParamsError as exc:
+            raise ParamsError(f"[[arm.links]] link {i}: {exc}") from None
+    return tuple(links)
+
+
+def shipped_configs() -> dict[str, Path]:
+    """The configurations shipped with zerodyn: name -> file (``zerodyn/configs``)."""
+    folder = Path(__file__).parent / "configs"
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+
+
+def resolve_config(config: str | Path) -> Path:
+    """The file of a configuration given by name (see :func:`shipped_configs`) or path.
+
+    Raises
+    ------
+    ParamsError
+        If ``config`` is neither an existing file nor a shipped name.
+    """
+    path = Path(config)
+    if path.is_file():
+        return path
+    shipped = shipped_configs()
+    if str(config) in shipped:
+        return shipped[str(config)]
+    raise ParamsError(f"config {str(config)!r} is neither a file nor a shipped "
+                      f"configuration (shipped: {', '.join(shipped)})")
+
+
 def load_params(path: str | Path | None = None) -> Params:
-    """Parameters from a TOML file, or the defaults when ``path`` is None.
+    """Parameters from a TOML file or a shipped configuration's name, or the defaults
+    when ``path`` is None.
 
     Raises
     ------
@@ -312,6 +483,8 @@ def load_params(path: str | Path | None = None) -> Params:
     if path is None:
         return Params()
     path = Path(path)
+    if not path.exists() and str(path) in shipped_configs():
+        path = shipped_configs()[str(path)]
     try:
         data = tomllib.loads(path.read_text())
     except OSError as exc:

@@ -116,7 +116,7 @@ __all__ = ["VaryAxis", "Case", "SweepSettings", "SweepResult", "SweepError",
 
 #: Parameters a sweep can vary (every numeric field of :class:`Params`).
 NUMERIC_PARAMETERS = tuple(f.name for f in dataclasses.fields(Params)
-                           if not isinstance(f.default, str))
+                           if not isinstance(f.default, (str, tuple)))
 #: Spacing of an axis: how its values were made and how plots draw it.
 SCALES = ("linear", "log")
 #: Record statuses of a finished case.

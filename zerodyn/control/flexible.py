@@ -67,6 +67,10 @@ class HybridTerms:
         The model's r̈2 = g (eq 11) and r⃛2 (eq 12).
     M0_inv : ndarray, shape (N, N)
     J0 : ndarray, shape (2, N)
+    w_dot, w_ddot : ndarray, shape (N,)
+        ẇ and ẅ at ẍ = 0, F̈ = 0 (the parts of the derivatives of w without the input).
+    dw_dx : ndarray, shape (N, N)
+        ∂w/∂x at fixed F.
     """
 
     J_F: np.ndarray
@@ -79,6 +83,9 @@ class HybridTerms:
     r2_dddot: np.ndarray
     M0_inv: np.ndarray
     J0: np.ndarray
+    w_dot: np.ndarray
+    w_ddot: np.ndarray
+    dw_dx: np.ndarray
 
 
 def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
@@ -108,7 +115,8 @@ def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
                            np.ascontiguousarray(Fdot, dtype=float), arm.p, arm.K_flat)
     v = arm.kernels["hybrid_full"].unpack(out)
     return HybridTerms(v["J_F"], v["J_P"], v["J_tilde"], v["v1"], v["decoupling"], v["w"],
-                       v["g"], v["r3"], v["M0_inv"], v["J0"])
+                       v["g"], v["r3"], v["M0_inv"], v["J0"], v["w_dot"], v["w_ddot"],
+                       v["dw_dx"])
 
 
 def _condition_2x2(A) -> float:

@@ -28,7 +28,9 @@ hybrid_full(q, qd, F, Fdot, p, K)
     The controller's model terms of eqs (11)–(15), as
     :func:`zerodyn.control.flexible.hybrid_terms` defines them: J_F (2, 2),
     J_P (2, N), J_tilde (2, N), v1 (2,), decoupling (2, n) = J̃_P M0⁻¹ D, w (N,),
-    g (2,), r3 (2,), M0_inv (N, N), J0 (2, N). ``K`` is the stiffness matrix (N²).
+    g (2,), r3 (2,), M0_inv (N, N), J0 (2, N), and for outputs of the coordinates
+    (:mod:`zerodyn.control.outputs`) ẇ (N,), ẅ|ẍ=0,F̈=0 (N,) and ∂w/∂x (N, N) at fixed
+    F. ``K`` is the stiffness matrix (N²).
 plant_line(q, qd, tau, p, env)
     ẍ of eq (7) with the push-only spring–damper contact behind a straight line
     p(r) = g·r + p0 (|g| = 1): env = [K (N²), C_d (N²), gx, gy, p0, k, c];
@@ -64,7 +66,8 @@ def layout(n_links: int) -> dict:
         "hybrid_full": ((Q, QD, ("F", 2), ("Fdot", 2), P, ("K", N * N)),
                         (("J_F", (2, 2)), ("J_P", (2, N)), ("J_tilde", (2, N)),
                          ("v1", (2,)), ("decoupling", (2, n)), ("w", (N,)), ("g", (2,)),
-                         ("r3", (2,)), ("M0_inv", (N, N)), ("J0", (2, N)))),
+                         ("r3", (2,)), ("M0_inv", (N, N)), ("J0", (2, N)),
+                         ("w_dot", (N,)), ("w_ddot", (N,)), ("dw_dx", (N, N)))),
         "plant_line": ((Q, QD, ("tau", n), P, ("env", 2 * N * N + 5)),
                        (("qdd", (N,)), ("F", (2,)), ("tip", (2,)), ("tip_velocity", (2,)),
                         ("Jdot_qd", (2,)), ("fn", (1,)), ("pen", (1,)))),
@@ -257,16 +260,21 @@ def _hybrid_full(sp, n, q, qd, p, M0e, dM0e, J0e, dJ0e):
     J0M = prog.let("J0M", J0 * Mi)
     w = prog.let("w", Mi * (J0.T * F + K * qv))
     J_P = prog.let("JP", -J0M * K)
+    # ∂w/∂x at fixed F: M0⁻¹K, with the θ columns adding M0⁻¹(∂J0ᵀ/∂θj F − ∂M0/∂θj w)
+    dw = Mi * K
     Jt = sp.Matrix(J_P)
     for j in range(n):
-        u = syms[f"dJ0{j}"].T * F - syms[f"dM0{j}"] * w
+        u = prog.let(f"u{j}", syms[f"dJ0{j}"].T * F - syms[f"dM0{j}"] * w)
+        dw[:, j] = dw[:, j] + Mi * u
         Jt[:, j] = Jt[:, j] - syms[f"dJ0{j}"] * w - J0M * u
+    dw = prog.let("dw", dw)
     Jt = prog.let("Jt", Jt)
     wd = prog.let("wd", Mi * (dJ.T * F + J0.T * Fd + K * qdv - dM * w))
     wdd = prog.let("wdd", Mi * (ddJ.T * F + 2 * dJ.T * Fd - 2 * dM * wd - ddM * w))
     outputs = dict(
         J_F=-J0M * J0.T, J_P=J_P, J_tilde=Jt, v1=-ddJ * w - 2 * dJ * wd - J0 * wdd,
-        decoupling=Jt * Mi[:, :n], w=w, g=-J0 * w, r3=-dJ * w - J0 * wd, M0_inv=Mi, J0=J0)
+        decoupling=Jt * Mi[:, :n], w=w, g=-J0 * w, r3=-dJ * w - J0 * wd, M0_inv=Mi, J0=J0,
+        w_dot=wd, w_ddot=wdd, dw_dx=dw)
     exprs = _flat(*outputs.values())
     return exprs, (q, qd, list(F), list(Fd), p, list(K)), tuple(prog.blocks)
 
