@@ -173,6 +173,10 @@ class Params:
                               "the profile of eq (31) (0: held)", positive=False, unit="rad")
     initial_joints: tuple = _f((), "task", "joint angles θ3 … θn of the initial pose",
                                positive=False, unit="rad")
+    extra_gains: tuple = _f((), "task", "servo gains (K_Ev, K_Ep) of the extra outputs of "
+                            "relative degree 2 (default 120, 3600: a double pole at "
+                            "−60 rad/s); those of degree 4 use K_Pt … K_Pp",
+                            positive=False)
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -232,7 +236,7 @@ class Params:
                 raise ParamsError(f"extra_outputs: {name!r} is not one of {choices}")
         if len(set(extra)) != len(extra):
             raise ParamsError(f"extra_outputs = {list(extra)!r} names an output twice")
-        for name in ("extra_changes", "initial_joints"):
+        for name in ("extra_changes", "initial_joints", "extra_gains"):
             value = getattr(self, name)
             if isinstance(value, list):
                 value = tuple(value)
@@ -242,12 +246,22 @@ class Params:
                 raise ParamsError(f"{name} = {value!r} must be a list of finite numbers")
             value = tuple(float(v) for v in value)
             object.__setattr__(self, name, value)
+            if name == "extra_gains":
+                if value and (len(value) != 2 or min(value) <= 0 or n == 2):
+                    raise ParamsError(f"extra_gains = {list(value)!r} must be two positive "
+                                      "gains (K_Ev, K_Ep) of an arm with extra outputs")
+                continue
             if value and len(value) != n - 2:
                 raise ParamsError(f"{name} = {list(value)!r} must give {n - 2} "
                                   f"value{'s' if n != 3 else ''} "
                                   f"(one per {'extra output' if name == 'extra_changes' else 'joint 3 … n'})")
 
     # ------------------------------------------------------------------ derived
+    @property
+    def extra_servo_gains(self) -> tuple[float, float]:
+        """(K_Ev, K_Ep) of the extra outputs of relative degree 2."""
+        return self.extra_gains or DEFAULT_EXTRA_GAINS
+
     @property
     def n_links(self) -> int:
         """Number of links n (the paper's arm: 2)."""
@@ -423,7 +437,10 @@ class Params:
             raise ParamsError(f"{source}: {exc}") from None
 
 
-_TUPLE_FIELDS = ("further_links", "extra_outputs", "extra_changes", "initial_joints")
+_TUPLE_FIELDS = ("further_links", "extra_outputs", "extra_changes", "initial_joints",
+                 "extra_gains")
+#: Servo gains (K_Ev, K_Ep) of the extra outputs of relative degree 2 by default.
+DEFAULT_EXTRA_GAINS = (120.0, 3600.0)
 
 
 def _links_from_toml(tables) -> tuple[Link, ...]:

@@ -20,6 +20,7 @@ import numpy as np
 
 from zerodyn.control.flexible import FlexibleHybridController
 from zerodyn.control.force_rate import FORCE_RATE_METHODS, ForceRateEstimator
+from zerodyn.control.outputs import check_task, extra_outputs, extra_trajectories
 from zerodyn.control.rigid import RigidHybridController
 from zerodyn.model import ArmModel
 from zerodyn.params import Params
@@ -42,9 +43,9 @@ class TaskResult:
     controller : str
     params : Params
     time : ndarray, shape (N,), s
-    states : ndarray, shape (N, 12)
+    states : ndarray, shape (N, 6n)
         [x, ẋ] of the arm.
-    torques : ndarray, shape (N, 2), N m
+    torques : ndarray, shape (N, n), N m
         τ computed at each sample and held to the next.
     tip : ndarray, shape (N, 2), m
     tip_velocity : ndarray, shape (N, 2), m/s
@@ -60,8 +61,8 @@ class TaskResult:
     wall_time : float, s
     force_rate : str
         How the controller obtained Ḟ.
-    measurements : ndarray, shape (N, 20)
-        The sampled measurement vectors (see :data:`zerodyn.plant.MEASUREMENT_NAMES`).
+    measurements : ndarray, shape (N, 6n + 8)
+        The sampled measurement vectors (see :class:`zerodyn.plant.MeasurementLayout`).
     """
 
     controller: str
@@ -107,7 +108,8 @@ class TaskResult:
             "max_force_error_n": fin(np.max(np.abs(eF))),
             "rms_position_error_m": fin(np.sqrt(np.mean(eP ** 2))),
             "rms_force_error_n": fin(np.sqrt(np.mean(eF ** 2))),
-            "max_deflection_m": fin(np.max(np.abs(self.states[:, 2:4]))),
+            "max_deflection_m": fin(np.max(np.abs(
+                self.states[:, self.params.n_links:2 * self.params.n_links]))),
             "max_torque_nm": fin(np.max(np.abs(self.torques))),
             "completed": self.completed,
             "t_end_s": self.t_end,
@@ -119,15 +121,17 @@ class TaskResult:
         """One row per sample, SI units, column names with units."""
         import pandas as pd
 
-        from zerodyn.model import STATE_NAMES
+        from zerodyn.model import state_names
 
+        names = state_names(self.params.n_links)
         data = {"t_s": self.time}
-        for i, n in enumerate(STATE_NAMES):
+        for i, n in enumerate(names):
             data[n] = self.states[:, i]
-        for i, n in enumerate(STATE_NAMES):
-            data[n + "_dot"] = self.states[:, 6 + i]
+        for i, n in enumerate(names):
+            data[n + "_dot"] = self.states[:, len(names) + i]
+        for i in range(self.torques.shape[1]):
+            data[f"tau{i + 1}_nm"] = self.torques[:, i]
         data.update({
-            "tau1_nm": self.torques[:, 0], "tau2_nm": self.torques[:, 1],
             "tip_x_m": self.tip[:, 0], "tip_y_m": self.tip[:, 1],
             "F_x_n": self.force[:, 0], "F_y_n": self.force[:, 1],
             "position_m": self.position, "position_desired_m": self.position_desired,
@@ -144,13 +148,14 @@ class TaskResult:
 
 
 def _arm_guard(arm: ArmModel):
-    limit = 0.5 * min(arm.params.l1, arm.params.l2)
+    limit = 0.5 * min(link.l for link in arm.params.links)
+    delta, phi = arm.coordinates["delta"], arm.coordinates["phi"]
 
     def guard(t, X):
-        big = np.max(np.abs(X[2:4]))
+        big = np.max(np.abs(X[delta]))
         if big > limit:
             return f"an elastic deflection reached {big:.3g} m (> half a link length)"
-        if np.max(np.abs(X[4:6])) > 1.0:
+        if np.max(np.abs(X[phi])) > 1.0:
             return "an elastic rotation exceeded 1 rad"
         return None
 
@@ -193,6 +198,12 @@ def simulate_task(params: Params | None = None, *, controller: str = "flexible",
     TaskResult
         Also when the run diverged: the data up to that point, ``completed=False``
         and the reason.
+
+    Raises
+    ------
+    zerodyn.control.outputs.SingularTaskError
+        Before anything runs, for an arm of n ≥ 3 links whose extra outputs make the
+        decoupling matrix singular along the task (:func:`~zerodyn.control.outputs.check_task`).
     """
     params = params or Params()
     if controller not in CONTROLLERS:
@@ -209,6 +220,10 @@ def simulate_task(params: Params | None = None, *, controller: str = "flexible",
     force = force or paper_force_trajectory()
     arm = ArmModel(params)
     constraint = constraint or Constraint.plane_y(params.surface_y)
+    if arm.n_links > 2:
+        extra = extra_outputs(params.extra_outputs, arm.n_links)
+        check_task(arm, extra, position, force,
+                   extra_trajectories(extra, arm.x0, params.extra_changes), constraint)
     plant = ArmPlant(arm, constraint)
     T = params.sampling_period
     if controller == "flexible":

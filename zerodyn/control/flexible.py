@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zerodyn.control import outputs
 from zerodyn.control.force_rate import ForceRateEstimator
 from zerodyn.model import ArmModel
 from zerodyn.plant import measurement_layout
@@ -166,6 +167,17 @@ class FlexibleHybridController:
         appear already in r2⁽³⁾ (relative degree 3; see
         :mod:`zerodyn.analysis.structure`), which the paper's 4th-order servo cannot
         use.
+    extra : sequence of ExtraOutput, optional
+        The n − 2 extra outputs of an arm of n ≥ 3 links (default: those named by
+        ``arm.params.extra_outputs``; see :mod:`zerodyn.control.outputs`).
+    extra_trajectories : sequence of Trajectory, optional
+        Their desired motions (default :func:`~zerodyn.control.outputs.extra_trajectories`
+        from ``arm.x0`` and ``arm.params.extra_changes``); 4 derivatives.
+
+    Each extra output gets a servo of its relative degree on the controller's model
+    (computed at ``arm.x0``): ë = ë_d + K_Ev(ė_d − ė) + K_Ep(e_d − e) for degree 2
+    (``arm.params.extra_servo_gains``), the position servo's form and gains for
+    degree 4. τ* solves the n×n system of eq (17) with the extra rows.
 
     Notes
     -----
@@ -180,13 +192,20 @@ class FlexibleHybridController:
     def __init__(self, arm: ArmModel, position: Trajectory, force: Trajectory,
                  constraint: Constraint | None = None, *,
                  force_rate: ForceRateEstimator | None = None,
-                 max_condition: float = 1e8, damping_matrix=None):
+                 max_condition: float = 1e8, damping_matrix=None, extra=None,
+                 extra_trajectories=None):
         require_order(position, 4, "position", consumer="the flexible hybrid controller")
         require_order(force, 2, "force", consumer="the flexible hybrid controller")
-        if arm.n_links != 2:
-            raise ValueError(f"the flexible hybrid controller has n = 2 task outputs (tip "
-                             f"position and normal force); an arm of {arm.n_links} links "
-                             "needs extra outputs")
+        self.extra = tuple(outputs.extra_outputs(arm.params.extra_outputs, arm.n_links)
+                           if extra is None else extra)
+        if len(self.extra) != arm.n_links - 2:
+            raise ValueError(f"an arm of {arm.n_links} links needs {arm.n_links - 2} extra "
+                             f"outputs, got {len(self.extra)}")
+        self.extra_trajectories = tuple(
+            outputs.extra_trajectories(self.extra, arm.x0, arm.params.extra_changes)
+            if extra_trajectories is None else extra_trajectories)
+        for e, tr in zip(self.extra, self.extra_trajectories):
+            require_order(tr, 4, e.name, consumer="the flexible hybrid controller")
         self.arm = arm
         self.layout = measurement_layout(arm.n_links)
         self.position = position
@@ -205,6 +224,12 @@ class FlexibleHybridController:
             self._s_offset = self.constraint.s(np.zeros(2))
         g = arm.params
         self.gains = (g.K_Pt, g.K_Pa, g.K_Pv, g.K_Pp, g.K_Fv, g.K_Fp)
+        self.extra_gains = g.extra_servo_gains
+        self.extra_degrees = outputs.output_structure(
+            arm, self.extra, arm.x0).relative_degrees[2:]
+        if self.damping_matrix is not None and 4 in self.extra_degrees:
+            raise ValueError("damping in the controller's model is not available with an "
+                             "extra output of relative degree 4")
 
     @property
     def nstates(self) -> int:
@@ -266,9 +291,10 @@ class FlexibleHybridController:
             Measurement (see class notes).
         Fdot : ndarray, shape (2,), N/s
             Force-rate estimate.
-        servo_inputs : (float, float), optional
-            (u_P, u_F) to use instead of the servo of eq (24): the input transformation
-            of eq (17) alone, as the zero-dynamics analysis needs it.
+        servo_inputs : sequence of float, length n, optional
+            (u_P, u_F, one per extra output) to use instead of the servos of eq (24):
+            the input transformation of eq (17) alone, as the zero-dynamics analysis
+            needs it.
 
         Raises
         ------
@@ -278,13 +304,18 @@ class FlexibleHybridController:
         L = self.layout
         F = y[L.force]
         terms = hybrid_terms(self.arm, y[L.x], y[L.xd], F, Fdot)
-        cond = _condition_2x2(terms.decoupling)
-        if not cond <= self.max_condition:
-            raise SingularConfigurationError(t, cond, self.max_condition)
+        if not self.extra:
+            cond = _condition_2x2(terms.decoupling)
+            if not cond <= self.max_condition:
+                raise SingularConfigurationError(t, cond, self.max_condition)
         sig = self.servo_signals(t, y, Fdot, terms)
         E, E1, E2, E3 = sig["E"]
         Ei = sig["E_inv_T"]
-        u_P, u_F = (sig["u_P"], sig["u_F"]) if servo_inputs is None else servo_inputs
+        if servo_inputs is not None and len(servo_inputs) != self.arm.n_links:
+            raise ValueError(f"servo_inputs must give {self.arm.n_links} values "
+                             "(u_P, u_F and one per extra output)")
+        u_P, u_F = ((sig["u_P"], sig["u_F"]) if servo_inputs is None
+                    else (servo_inputs[0], servo_inputs[1]))
         if self._frame is None:
             r4d = _solve2(E, np.array([u_P, 0.0]) - 3 * E1 @ sig["rddd"]
                           - 3 * E2 @ sig["rdd"] - E3 @ sig["rd"])
@@ -296,7 +327,58 @@ class FlexibleHybridController:
         w = terms.w if self.damping_matrix is None else (
             terms.w + terms.M0_inv @ (self.damping_matrix @ y[L.xd]))
         rhs = r4d - terms.J_F @ Fdd_d + terms.J_tilde @ w - terms.v1
-        tau = _solve2(terms.decoupling, rhs)
-        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
+        if not self.extra:
+            tau = _solve2(terms.decoupling, rhs)
+        else:
+            A, b = self._extra_rows(t, y, terms, w, Fdd_d, servo_inputs)
+            A, rhs = np.vstack([terms.decoupling, A]), np.concatenate([rhs, b])
+            cond = float(np.linalg.cond(A / np.linalg.norm(A, axis=1, keepdims=True)))
+            if not cond <= self.max_condition:
+                raise SingularConfigurationError(t, cond, self.max_condition)
+            tau = np.linalg.solve(A, rhs)
+        if not np.all(np.isfinite(tau)):
             raise SingularConfigurationError(t, float(cond), self.max_condition)
         return tau
+
+    def extra_signals(self, t, y, terms: HybridTerms):
+        """Measured and desired derivatives of each extra output and its servo input.
+
+        Returns
+        -------
+        list of dict
+            Per extra output: ``degree``, ``e`` (its measured value and derivatives up
+            to degree − 1, the higher ones from the controller's model), ``e_d``
+            (degree + 1 values) and ``u``.
+        """
+        L = self.layout
+        x, xd = y[L.x], y[L.xd]
+        out = []
+        K_Pt, K_Pa, K_Pv, K_Pp = self.gains[:4]
+        K_Ev, K_Ep = self.extra_gains
+        for e, tr, degree in zip(self.extra, self.extra_trajectories, self.extra_degrees):
+            ed = tr.derivatives(float(t), degree)
+            if degree == 2:
+                ev = np.array([e.c @ x, e.c @ xd])
+                u = ed[2] + K_Ev * (ed[1] - ev[1]) + K_Ep * (ed[0] - ev[0])
+            else:
+                ev = np.array([e.c @ x, e.c @ xd, -e.c @ terms.w, -e.c @ terms.w_dot])
+                u = (ed[4] + K_Pt * (ed[3] - ev[3]) + K_Pa * (ed[2] - ev[2])
+                     + K_Pv * (ed[1] - ev[1]) + K_Pp * (ed[0] - ev[0]))
+            out.append(dict(degree=degree, e=ev, e_d=ed, u=u))
+        return out
+
+    def _extra_rows(self, t, y, terms, w, Fdd_d, servo_inputs):
+        rows = outputs.extra_rows(self.extra, terms, self.arm.n_links)
+        if servo_inputs is None:
+            u = [s["u"] for s in self.extra_signals(t, y, terms)]
+        else:
+            u = list(servo_inputs[2:])
+        A, b = [], []
+        for (degree, row, drift, Frow), ui, expected in zip(rows, u, self.extra_degrees):
+            if degree != expected:
+                raise SingularConfigurationError(t, float("inf"), self.max_condition)
+            if degree == 2:
+                drift = -self.extra[len(A)].c @ w
+            A.append(row)
+            b.append(ui - drift - Frow @ Fdd_d)
+        return np.array(A), np.array(b)

@@ -38,9 +38,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.model import ArmModel
+from zerodyn.trajectories import PolynomialTrajectory
 
 __all__ = ["ExtraOutput", "extra_outputs", "OutputStructure", "output_structure",
-           "task_output_names", "ZERO_ROW_RTOL"]
+           "extra_rows", "task_output_names", "extra_trajectories", "task_poses",
+           "check_task", "TaskCheck", "SingularTaskError", "ZERO_ROW_RTOL", "PROFILE"]
 
 #: A τ-row whose norm is below this fraction of ‖c‖‖M0⁻¹D‖ counts as zero.
 ZERO_ROW_RTOL = 1e-9
@@ -174,3 +176,183 @@ def output_structure(arm: ArmModel, outputs, q, qd=None, F=None, Fdot=None
     sv = np.linalg.svd(A / np.where(norms > 0, norms, 1.0), compute_uv=False)
     return OutputStructure(task_output_names(e.name for e in outputs),
                            (tip_degree, tip_degree) + tuple(r[0] for r in rows), A, sv)
+
+
+# ------------------------------------------------------------------ the task
+#: Profile of eq (31), 0 → 1 with derivatives 1..4 zero at both ends (ascending powers of s).
+PROFILE = (0.0, 0.0, 0.0, 0.0, 0.0, 126.0, -420.0, 540.0, -315.0, 70.0)
+
+
+def extra_trajectories(outputs, x0, changes=(), *, t_end: float = 4.0):
+    """Desired motion of each extra output: its value at ``x0`` plus ``change`` along the
+    profile of eq (31) over [0, t_end] (held at its initial value when the change is 0).
+
+    Returns
+    -------
+    tuple of PolynomialTrajectory
+        Four derivatives, as the servos of relative degree 4 need.
+    """
+    changes = tuple(changes) or (0.0,) * len(outputs)
+    if len(changes) != len(outputs):
+        raise ValueError(f"{len(changes)} changes for {len(outputs)} extra outputs")
+    out = []
+    for e, change in zip(outputs, changes):
+        e0 = e.value(x0)
+        coeffs = (e0,) if change == 0.0 else tuple(
+            [e0] + [change * c for c in PROFILE[1:]])
+        out.append(PolynomialTrajectory(coeffs, t_end=t_end, name=f"{e.name} (desired)"))
+    return tuple(out)
+
+
+class SingularTaskError(ValueError):
+    """The task's decoupling matrix is singular (or its relative degrees change) along
+    the task; raised before anything runs.
+
+    Attributes
+    ----------
+    reason : str
+    t : float, s
+    sigma_min : float
+        Smallest singular value of the row-normalised decoupling matrix there.
+    """
+
+    def __init__(self, reason: str, t: float, sigma_min: float):
+        super().__init__(f"{reason} at t = {t:.4g} s (smallest singular value of the "
+                         f"row-normalised decoupling matrix: {sigma_min:.3e})")
+        self.reason = reason
+        self.t = t
+        self.sigma_min = sigma_min
+
+
+@dataclass(frozen=True)
+class TaskCheck:
+    """The task's structure along the desired motion (undeflected poses).
+
+    Attributes
+    ----------
+    times : ndarray, shape (K,), s
+    poses : ndarray, shape (K, n), rad
+        Joint angles that put the undeflected tip on the desired point and the extra
+        outputs on their desired values.
+    relative_degrees : tuple of int
+    singular_values : ndarray, shape (K, n)
+        Of the row-normalised decoupling matrix, descending.
+    """
+
+    times: np.ndarray
+    poses: np.ndarray
+    relative_degrees: tuple
+    singular_values: np.ndarray
+
+    @property
+    def smallest_singular_value(self) -> float:
+        return float(self.singular_values[:, -1].min())
+
+    def to_pandas(self):
+        import pandas as pd
+
+        data = {"t_s": self.times}
+        for i in range(self.poses.shape[1]):
+            data[f"theta{i + 1}_rad"] = self.poses[:, i]
+        data["sigma_min"] = self.singular_values[:, -1]
+        return pd.DataFrame(data)
+
+
+def task_poses(arm: ArmModel, outputs, position, extra, constraint, times, *, theta0=None):
+    """Undeflected joint angles along the task, by Newton from the previous time.
+
+    Solves s(r(θ)) = y_Pd(t), p(r(θ)) = 0 and cᵢ·θ = eᵢd(t) on the rigid kinematics
+    (δ = φ = 0, where ``body<i>`` = Σ_{j≤i} θj).
+
+    Returns
+    -------
+    ndarray, shape (len(times), n), rad
+    """
+    n, N = arm.n_links, arm.nq
+    C = np.array([e.c[:n] for e in outputs]).reshape(len(outputs), n)
+    theta = np.array(arm.x0[:n] if theta0 is None else theta0, float)
+    out = np.empty((len(times), n))
+    for k, t in enumerate(times):
+        t = float(t)
+        target = np.r_[position.derivatives(t, 0)[0], 0.0,
+                       [tr.derivatives(t, 0)[0] for tr in extra]]
+        for _ in range(50):
+            q = np.zeros(N)
+            q[:n] = theta
+            _, _, Jr, _, tip = arm.rigid_terms(q, np.zeros(N))
+            E = constraint.E(tip)
+            res = np.r_[constraint.s(tip), constraint.p(tip), C @ theta] - target
+            step = np.linalg.solve(np.vstack([E @ Jr, C]), -res)
+            theta = theta + step
+            if np.max(np.abs(step)) < 1e-13:
+                break
+        else:
+            raise SingularTaskError("the undeflected pose along the task cannot be found "
+                                    "(Newton did not converge)", t, float("nan"))
+        out[k] = theta
+    return out
+
+
+def check_task(arm: ArmModel, outputs, position, force, extra, constraint, *,
+               points: int = 201, t_end: float | None = None,
+               min_singular_value: float = 1e-3) -> TaskCheck:
+    """Relative degrees and conditioning of the decoupling matrix along the task.
+
+    At ``points`` times over [0, t_end] the undeflected pose of :func:`task_poses`
+    with the desired contact force is evaluated on the controller's model
+    (:func:`output_structure`). The task is refused (:class:`SingularTaskError`) when
+    a relative degree changes, when the smallest singular value of the row-normalised
+    decoupling matrix falls below ``min_singular_value``, or when its determinant
+    changes sign between two grid times (it is then singular in between; the time is
+    found by bisection).
+
+    Returns
+    -------
+    TaskCheck
+    """
+    t_end = float(position.t_end if t_end is None else t_end)
+    times = np.linspace(0.0, t_end, int(points))
+    poses = task_poses(arm, outputs, position, extra, constraint, times)
+    N, n = arm.nq, arm.n_links
+
+    def structure(t, theta):
+        q = np.zeros(N)
+        q[:n] = theta
+        _, _, _, _, tip = arm.rigid_terms(q, np.zeros(N))
+        F = constraint.E(tip).T @ np.array([0.0, force.derivatives(float(t), 0)[0]])
+        return output_structure(arm, outputs, q, F=F)
+
+    svs, dets, degrees = [], [], None
+    for t, theta in zip(times, poses):
+        s = structure(t, theta)
+        if degrees is None:
+            degrees = s.relative_degrees
+        elif s.relative_degrees != degrees:
+            raise SingularTaskError(f"the relative degrees change from {degrees} to "
+                                    f"{s.relative_degrees}", t, s.smallest_singular_value)
+        svs.append(s.singular_values)
+        dets.append(np.linalg.det(s.decoupling))
+        if s.smallest_singular_value < min_singular_value:
+            raise SingularTaskError(f"the extra outputs {list(e.name for e in outputs)} "
+                                    "make the decoupling matrix singular", t,
+                                    s.smallest_singular_value)
+    dets = np.array(dets)
+    flips = np.flatnonzero(np.sign(dets[1:]) != np.sign(dets[:-1]))
+    if flips.size:
+        k = int(flips[0])
+        lo, hi = times[k], times[k + 1]
+        d_lo = dets[k]
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            theta = task_poses(arm, outputs, position, extra, constraint, [mid],
+                               theta0=poses[k])[0]
+            d = np.linalg.det(structure(mid, theta).decoupling)
+            if np.sign(d) == np.sign(d_lo):
+                lo, d_lo = mid, d
+            else:
+                hi = mid
+        theta = task_poses(arm, outputs, position, extra, constraint, [lo], theta0=poses[k])[0]
+        raise SingularTaskError(f"the extra outputs {list(e.name for e in outputs)} make the "
+                                "decoupling matrix singular (its determinant changes sign)",
+                                lo, structure(lo, theta).smallest_singular_value)
+    return TaskCheck(times, poses, degrees, np.array(svs))

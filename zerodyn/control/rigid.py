@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zerodyn.control import outputs
 from zerodyn.control.flexible import SingularConfigurationError
 from zerodyn.model import ArmModel
 from zerodyn.plant import measurement_layout
@@ -230,6 +231,11 @@ class RigidHybridController:
     max_condition : float
         Largest condition number of E Jr accepted before
         :class:`~zerodyn.control.flexible.SingularConfigurationError` is raised.
+    extra, extra_trajectories : optional
+        The n − 2 extra outputs of an arm of n ≥ 3 links and their desired motions
+        (defaults as for :class:`~zerodyn.control.flexible.FlexibleHybridController`).
+        On the rigid model an extra output is c·θ (``body<i>`` = Σ_{j≤i} θj); it gets
+        the position servo's K_v and K_p, and E Jr gains its rows c.
 
     Attributes
     ----------
@@ -264,17 +270,26 @@ class RigidHybridController:
     def __init__(self, arm: ArmModel, position: Trajectory, force: Trajectory,
                  constraint: Constraint | None = None, *, gains: RigidGains | None = None,
                  use_measured_tip: bool = False, period: float | None = None,
-                 max_condition: float = 1e8):
+                 max_condition: float = 1e8, extra=None, extra_trajectories=None):
         require_order(position, self.requires[0], "position", consumer=_CONSUMER)
         require_order(force, self.requires[1], "force", consumer=_CONSUMER)
         if gains is not None and not isinstance(gains, RigidGains):
             raise TypeError(f"gains must be a RigidGains, not {type(gains).__name__}")
         if not isinstance(use_measured_tip, bool):
             raise TypeError(f"use_measured_tip = {use_measured_tip!r} must be a bool")
-        if arm.n_links != 2:
-            raise ValueError(f"the rigid hybrid controller has n = 2 task outputs (tip "
-                             f"position and normal force); an arm of {arm.n_links} links "
-                             "needs extra outputs")
+        self.extra = tuple(outputs.extra_outputs(arm.params.extra_outputs, arm.n_links)
+                           if extra is None else extra)
+        if len(self.extra) != arm.n_links - 2:
+            raise ValueError(f"an arm of {arm.n_links} links needs {arm.n_links - 2} extra "
+                             f"outputs, got {len(self.extra)}")
+        self.extra_trajectories = tuple(
+            outputs.extra_trajectories(self.extra, arm.x0, arm.params.extra_changes)
+            if extra_trajectories is None else extra_trajectories)
+        for e, tr in zip(self.extra, self.extra_trajectories):
+            require_order(tr, 2, e.name, consumer=_CONSUMER)
+        # on the rigid model δ = φ = 0: body<i> is the sum of the joint angles
+        self._extra_rows = np.array([e.c[:arm.n_links] for e in self.extra]).reshape(
+            len(self.extra), arm.n_links)
         self.arm = arm
         self.layout = measurement_layout(arm.n_links)
         self.position = position
@@ -374,10 +389,19 @@ class RigidHybridController:
         y, Mr, hr, Jr, Jr_dot_qd, r, r_dot = self._rigid(y)
         sig = self._signals(t, xc, y, Mr, hr, Jr, Jr_dot_qd, r, r_dot)
         A = sig.E @ Jr
+        rhs = sig.accel_command - sig.E @ Jr_dot_qd - sig.E_dot @ r_dot
+        if self.extra:
+            # extra outputs e = c·θ on the rigid model: ë = c·θ̈ = ë_d + K_v ė~ + K_p e~
+            L = self.layout
+            th, thd = y[L.theta], y[L.theta_dot]
+            g = self.gains
+            u = [tr.derivatives(float(t), 2) for tr in self.extra_trajectories]
+            u = np.array([ud[2] + g.K_v * (ud[1] - c @ thd) + g.K_p * (ud[0] - c @ th)
+                          for c, ud in zip(self._extra_rows, u)])
+            A, rhs = np.vstack([A, self._extra_rows]), np.concatenate([rhs, u])
         cond = float(np.linalg.cond(A))
         if not cond <= self.max_condition:
             raise _singular(t, cond, self.max_condition)
-        rhs = sig.accel_command - sig.E @ Jr_dot_qd - sig.E_dot @ r_dot
         theta_ddot = np.linalg.solve(A, rhs)
         tau = Mr @ theta_ddot + hr + Jr.T @ sig.F_cmd
         return tau, sig
