@@ -71,6 +71,9 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
     force_correction : bool
         Add the first-order effect of the force error (see module docstring).
     """
+    if controller.arm.n_links != 2:
+        raise ValueError("the internal-motion cross-check is implemented for the 2-link "
+                         f"arm, not for {controller.arm.n_links} links")
     if np.isnan(lin.Z1).any() or np.isnan(lin.Z3).any():
         raise ValueError("the linearisation lacks Z1 or Z3: compute it with "
                          "blocks=('Z1', 'Z2', 'Z3')")

@@ -39,7 +39,7 @@ class FrozenPoles:
     Attributes
     ----------
     times : ndarray, shape (N,), s
-    poles : ndarray, shape (N, 4), complex, rad/s
+    poles : ndarray, shape (N, nz), complex, rad/s
         Each row sorted by imaginary part.
     label : str
         Which case (e.g. ``"no damping"``).
@@ -91,6 +91,7 @@ def frozen_poles(lin, *, label: str = "") -> FrozenPoles:
 
     rows = []
     for Z2, Z3 in zip(lin.Z2, lin.Z3):
-        sys = control.ss(Z2, Z3, np.eye(4), np.zeros((4, 2)))
+        nz, nu = Z3.shape
+        sys = control.ss(Z2, Z3, np.eye(nz), np.zeros((nz, nu)))
         rows.append(sorted_by_imag(control.poles(sys)))
     return FrozenPoles(np.asarray(lin.times), np.array(rows), label)

@@ -55,9 +55,9 @@ class ClosedLoopLinearization:
     Attributes
     ----------
     t : float, s
-    A, B : ndarray, shape (12, 12), (12, 2)
+    A, B : ndarray, shape (6n, 6n), (6n, n)
         Plant Jacobians.
-    K : ndarray, shape (2, 12)
+    K : ndarray, shape (n, 6n)
         Control-law Jacobian ∂τ*/∂X.
     """
 
@@ -68,14 +68,15 @@ class ClosedLoopLinearization:
 
     @property
     def continuous_poles(self) -> np.ndarray:
-        """Eigenvalues of A + B K, shape (12,)."""
+        """Eigenvalues of A + B K, shape (6n,)."""
         return np.linalg.eigvals(self.A + self.B @ self.K)
 
     def sampled_poles(self, period: float) -> np.ndarray:
-        """s = ln(λ)/T for the eigenvalues λ of the ZOH one-sample map, shape (12,)."""
+        """s = ln(λ)/T for the eigenvalues λ of the ZOH one-sample map, shape (6n,)."""
         import control
 
-        sysd = control.c2d(control.ss(self.A, self.B, np.eye(12), np.zeros((12, 2))),
+        nx, nu = self.B.shape
+        sysd = control.c2d(control.ss(self.A, self.B, np.eye(nx), np.zeros((nx, nu))),
                            period, method="zoh")
         lam = np.linalg.eigvals(sysd.A + sysd.B @ self.K)
         with np.errstate(divide="ignore"):
@@ -91,32 +92,34 @@ def linearize_closed_loop(zdm, t: float, X) -> ClosedLoopLinearization:
     arm, plant_arm, ctl = zdm.arm, zdm.plant_arm, zdm.controller
     F, Fdot = ref.F, ref.Fdot
 
+    N, n = arm.nq, arm.n_links
+
     def f(Xv, tau):
         if zdm.model == "plant":
-            qdd = plant_arm.forward_dynamics(Xv[:6], Xv[6:], tau, F)
+            qdd = plant_arm.forward_dynamics(Xv[:N], Xv[N:], tau, F)
         else:
             qdd = zdm.accelerations_for_torque(Xv, tau, F)
-        return np.concatenate([Xv[6:], qdd])
+        return np.concatenate([Xv[N:], qdd])
 
     def law(Xv):
-        q, qd = np.ascontiguousarray(Xv[:6]), np.ascontiguousarray(Xv[6:])
+        q, qd = np.ascontiguousarray(Xv[:N]), np.ascontiguousarray(Xv[N:])
         d = arm.dynamics_views(arm.raw_dynamics(q, qd))
         y = np.concatenate([Xv, d["tip"], d["J"] @ qd, F, Fdot])
         return ctl.torque(t, y, Fdot)
 
     X = np.asarray(X, float)
     tau0 = law(X)
-    steps = np.r_[np.full(6, 1e-7), np.full(6, 1e-5)]
-    A = np.empty((12, 12))
-    K = np.empty((2, 12))
-    for j in range(12):
-        e = np.zeros(12)
+    steps = np.r_[np.full(N, 1e-7), np.full(N, 1e-5)]
+    A = np.empty((2 * N, 2 * N))
+    K = np.empty((n, 2 * N))
+    for j in range(2 * N):
+        e = np.zeros(2 * N)
         e[j] = steps[j]
         A[:, j] = (f(X + e, tau0) - f(X - e, tau0)) / (2 * steps[j])
         K[:, j] = (law(X + e) - law(X - e)) / (2 * steps[j])
-    B = np.empty((12, 2))
-    for j in range(2):
-        e = np.zeros(2)
+    B = np.empty((2 * N, n))
+    for j in range(n):
+        e = np.zeros(n)
         e[j] = 1e-6
         B[:, j] = (f(X, tau0 + e) - f(X, tau0 - e)) / 2e-6
     return ClosedLoopLinearization(t, A, B, K)

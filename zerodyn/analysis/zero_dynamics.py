@@ -28,6 +28,13 @@ Z2 = ∂ż/∂z (4×4), Z3 = ∂ż/∂u (4×2), and Z4 the remainder that makes 
 affine form exact at the reference. The derivatives are central finite differences
 of the nonlinear map (step chosen per column; see :func:`zero_dynamics_linearization`).
 
+For an arm of n ≥ 3 links the jet also holds each extra output e_k = c_k·x up to
+its relative degree r_k (:mod:`zerodyn.control.outputs`), the position level adds
+c_k·x = e_k (and −c_k·w = ë_k for r_k = 4), the velocity level the rows c_k (and
+−c_k ∂w/∂x), and z collects the remaining 3n − 2 − Σ r_k/2 coordinates and their
+rates (:attr:`ZeroDynamicsModel.coordinates`, chosen by the code): the zero dynamics
+has dimension 2·3n − Σ rᵢ with r = 4 for both tip components.
+
 Only straight-line constraints are supported here (the reference tip path is then
 r2d(t) = r_on + E⁻¹[y_Pd(t), 0]).
 
@@ -63,14 +70,15 @@ class ReferenceJet:
     Attributes
     ----------
     t : float, s
-    xi : ndarray, shape (8,)
-        (r2, ṙ2, r̈2, r⃛2), m, m/s, m/s², m/s³.
+    xi : ndarray, shape (8 + Σ r_k,)
+        (r2, ṙ2, r̈2, r⃛2), m, m/s, m/s², m/s³, then each extra output's value and
+        derivatives below its relative degree r_k (rad, rad/s, …).
     r4 : ndarray, shape (2,)
         r2⁽⁴⁾, m/s⁴.
     F, Fdot, Fddot : ndarray, shape (2,)
         Contact force of the end effector on the environment and its derivatives.
-    u : ndarray, shape (2,)
-        Servo inputs (u_P, u_F) = (y_Pd⁽⁴⁾, f̈_Fd) of exact tracking.
+    u : ndarray, shape (n,)
+        Servo inputs (u_P, u_F) = (y_Pd⁽⁴⁾, f̈_Fd) of exact tracking, then e_kd⁽ʳᵏ⁾.
     """
 
     t: float
@@ -89,15 +97,16 @@ class LinearizedZeroDynamics:
     Attributes
     ----------
     times : ndarray, shape (N,), s
-    Z1 : ndarray, shape (N, 4, 8)
-    Z2 : ndarray, shape (N, 4, 4)
-    Z3 : ndarray, shape (N, 4, 2)
-    Z4 : ndarray, shape (N, 4)
-    z : ndarray, shape (N, 4)
+    Z1 : ndarray, shape (N, nz, nξ)
+    Z2 : ndarray, shape (N, nz, nz)
+    Z3 : ndarray, shape (N, nz, n)
+    Z4 : ndarray, shape (N, nz)
+        For the paper's arm nz = 4, nξ = 8, n = 2.
+    z : ndarray, shape (N, nz)
         Reference zero-dynamics state z*(t) about which the linearisation is made.
-    states : ndarray, shape (N, 12)
+    states : ndarray, shape (N, 6n)
         Reconstructed arm state [x, ẋ] on the reference.
-    torques : ndarray, shape (N, 2), N m
+    torques : ndarray, shape (N, n), N m
         τ* on the reference.
     transform_min_singular_value : ndarray, shape (N,)
         Smallest singular value of N = [J; J̃_P; S] (eq 26 invertible iff > 0).
@@ -105,6 +114,9 @@ class LinearizedZeroDynamics:
         ``'integrated'`` or ``'zero'``: about which z the linearisation was made
         (``'zero'`` also when the zero dynamics runs away, |φ*| > 0.5 rad, or cannot be
         integrated — an unstable case with no tracked motion of z).
+    z_names : tuple of str
+        Names of the internal coordinates (:attr:`ZeroDynamicsModel.coordinates`) and
+        their rates.
     """
 
     times: np.ndarray
@@ -117,6 +129,7 @@ class LinearizedZeroDynamics:
     torques: np.ndarray
     transform_min_singular_value: np.ndarray
     z_reference: str = "integrated"
+    z_names: tuple = ("phi1", "phi2", "phi1_dot", "phi2_dot")
 
     def at(self, t: float):
         """(Z1, Z2, Z3, Z4) at time t, linear interpolation between grid points."""
@@ -131,9 +144,10 @@ class LinearizedZeroDynamics:
         import pandas as pd
 
         data = {"t": self.times}
-        for i, n in enumerate(("phi1", "phi2", "phi1_dot", "phi2_dot")):
+        for i, n in enumerate(self.z_names):
             data[n] = self.z[:, i]
-        data["tau1"], data["tau2"] = self.torques.T
+        for i, tau in enumerate(self.torques.T):
+            data[f"tau{i + 1}"] = tau
         data["transform_min_sv"] = self.transform_min_singular_value
         return pd.DataFrame(data)
 
@@ -144,7 +158,8 @@ class ZeroDynamicsModel:
     Parameters
     ----------
     controller : FlexibleHybridController
-        Supplies the arm, the trajectories, the constraint (a straight line) and τ*.
+        Supplies the arm, the trajectories, the constraint (a straight line), the
+        extra outputs of an arm of n ≥ 3 links and τ*.
     model : {'plant', 'controller'}
         Equation of motion for ẍ: ``'plant'`` is the real arm (full M(x), h, the
         structural damping of ``plant_arm``); ``'controller'`` is the controller's
@@ -156,6 +171,16 @@ class ZeroDynamicsModel:
     plant_arm : ArmModel, optional
         The arm whose dynamics drive z under ``model='plant'`` (default: the
         controller's arm, including its damping matrix).
+
+    Attributes
+    ----------
+    coordinates : tuple of int
+        Indices into x of the internal coordinates: z = [x_S, ẋ_S]. The tip-body
+        rotations φ come first (the paper's choice, eq 33), completed with the
+        deflections δ that make N = [J; J̃_P; extra rows; S] best conditioned at the
+        initial pose when the outputs leave more than n internal coordinates.
+    nz : int
+        Dimension of the zero dynamics, 2·3n − Σ rᵢ (4 for the paper's arm).
     """
 
     def __init__(self, controller: FlexibleHybridController, *, model: str = "plant",
@@ -175,7 +200,87 @@ class ZeroDynamicsModel:
         self._Einv = np.linalg.inv(E)
         r0 = np.zeros(2)
         self._r_on = r0 - self._Einv @ np.array([c.s(r0), c.p(r0)])
-        self._theta_guess = self.arm.x0[:2].copy()
+        n, N = self.arm.n_links, self.arm.nq
+        self._n, self._N = n, N
+        self.extra = controller.extra
+        self.extra_degrees = controller.extra_degrees
+        self._C = np.array([e.c for e in self.extra]).reshape(len(self.extra), N)
+        self._C4 = self._C[[k for k, d in enumerate(self.extra_degrees) if d == 4]]
+        n_pos = 4 + len(self.extra) + len(self._C4)
+        self.nz = 2 * (N - n_pos)
+        self._set_coordinates(self._choose_coordinates())
+        steps = [1e-6, 2e-4, 4e-2, 8.0]
+        self._xi_steps = np.concatenate([np.repeat(steps, 2)] + [
+            steps[:d] for d in self.extra_degrees])
+        self._z_steps = np.repeat([1e-6, 2e-4], self.nz // 2)
+
+    def _rows(self, q, qd, F, Fdot):
+        """Tip and extra-output rows of N at (q, q̇): [J; J̃_P; c; −c ∂w/∂x (degree 4)]."""
+        arm = self.arm
+        J = arm.dynamics_views(arm.raw_dynamics(np.ascontiguousarray(q), qd))["J"]
+        terms = hybrid_terms(arm, q, qd, F, Fdot)
+        rows = [J, terms.J_tilde, self._C]
+        if len(self._C4):
+            rows.append(-self._C4 @ terms.dw_dx)
+        return np.vstack(rows), terms
+
+    def _set_coordinates(self, idx) -> None:
+        N, m = self._N, self.nz // 2
+        self.coordinates = tuple(sorted(idx))
+        self._S = np.zeros((m, N))
+        self._S[np.arange(m), list(self.coordinates)] = 1.0
+        self._unknown = np.array([i for i in range(N) if i not in self.coordinates])
+        self._theta_guess = self.arm.x0[self._unknown].copy()
+
+    def _choose_coordinates(self) -> tuple:
+        """The internal coordinates: the φ first, completed by deflections δ.
+
+        Among the candidates whose N is invertible at the initial pose (smallest
+        singular value above 1e-9 of its largest entry), the one whose normal-form
+        inverse at z = 0 follows the task (probed at 9 times) with the smallest
+        elastic coordinates: z = 0 is then closest to the tracked motion.
+        """
+        from itertools import combinations
+
+        n, N, m = self._n, self._N, self.nz // 2
+        phi = list(range(2 * n, 3 * n))
+        delta = list(range(n, 2 * n))
+        ref = self.reference(0.0)
+        rows, _ = self._rows(self.arm.x0, np.zeros(N), ref.F, ref.Fdot)
+        limit = 1e-9 * np.abs(rows).max()
+
+        def sv(idx):
+            S = np.zeros((m, N))
+            S[np.arange(m), list(idx)] = 1.0
+            return np.linalg.svd(np.vstack([rows, S]), compute_uv=False)[-1]
+
+        if m <= n:
+            preferred = list(combinations(phi, m))
+        else:
+            preferred = [tuple(phi) + d for d in combinations(delta, m - n)]
+        preferred = [c for c in preferred if sv(c) > limit]
+        if not preferred:
+            preferred = [c for c in combinations(phi + delta, m) if sv(c) > limit]
+        if not preferred:
+            raise ZeroDynamicsError("no choice of internal coordinates makes eq (26) "
+                                    "invertible at the initial pose")
+        if len(preferred) == 1:
+            return preferred[0]
+        t_end = self.controller.position.t_end
+        scores = []
+        for c in preferred:
+            self._set_coordinates(c)
+            guess, size = None, 0.0
+            try:
+                for t in np.linspace(0.0, t_end, 9):
+                    ref = self.reference(float(t))
+                    guess, _ = self.reconstruct(float(t), ref.xi, np.zeros(self.nz), ref.F,
+                                                ref.Fdot, guess=guess)
+                    size = max(size, float(np.max(np.abs(guess[n:3 * n]))))
+            except (ZeroDynamicsError, np.linalg.LinAlgError):
+                size = np.inf
+            scores.append(size)
+        return preferred[int(np.argmin(scores))]
 
     # ------------------------------------------------------------- reference
     def reference(self, t: float) -> ReferenceJet:
@@ -186,74 +291,100 @@ class ZeroDynamicsModel:
         r = [self._r_on + Ei @ np.array([yd[0], 0.0])]
         r += [Ei @ np.array([yd[k], 0.0]) for k in range(1, 5)]
         F = [E.T @ np.array([0.0, fd[k]]) for k in range(3)]
-        return ReferenceJet(t, np.concatenate(r[:4]), r[4], F[0], F[1], F[2],
-                            np.array([yd[4], fd[2]]))
+        xi, u = [np.concatenate(r[:4])], [yd[4], fd[2]]
+        for tr, d in zip(self.controller.extra_trajectories, self.extra_degrees):
+            ed = tr.derivatives(float(t), d)
+            xi.append(ed[:d])
+            u.append(ed[d])
+        return ReferenceJet(t, np.concatenate(xi), r[4], F[0], F[1], F[2], np.array(u))
 
     # -------------------------------------------------------- normal form inverse
     def reconstruct(self, t, xi, z, F, Fdot, *, guess=None):
-        """State [x, ẋ] (12,) of eq (26)'s inverse for output jet ξ and internal z.
+        """State [x, ẋ] (6n,) of eq (26)'s inverse for output jet ξ and internal z.
 
         Returns
         -------
-        X : ndarray, shape (12,)
+        X : ndarray, shape (6n,)
         sv_min : float
-            Smallest singular value of N = [J; J̃_P; S].
+            Smallest singular value of N = [J; J̃_P; extra rows; S].
         """
         arm = self.arm
+        N, m, U = self._N, self.nz // 2, self._unknown
         r2, rd, rdd, rddd = xi[0:2], xi[2:4], xi[4:6], xi[6:8]
-        u = np.zeros(4)
-        u[:2] = self._theta_guess if guess is None else guess[:2]
-        if guess is not None:
-            u[2:] = guess[2:4]
-        q = np.zeros(6)
-        q[4:6] = z[:2]
-        zero = np.zeros(6)
+        ex_pos, ex_vel, k = [], [], 8
+        for d in self.extra_degrees:
+            jet = xi[k:k + d]
+            ex_pos.append(jet[0])
+            ex_vel.append(jet[1])
+            k += d
+        ex4_acc = [xi[8 + sum(self.extra_degrees[:j]) + 2]
+                   for j, d in enumerate(self.extra_degrees) if d == 4]
+        ex4_jerk = [xi[8 + sum(self.extra_degrees[:j]) + 3]
+                    for j, d in enumerate(self.extra_degrees) if d == 4]
+        u = self._theta_guess.copy() if guess is None else np.asarray(guess)[U].copy()
+        q = np.zeros(N)
+        q[list(self.coordinates)] = z[:m]
+        zero = np.zeros(N)
 
-        # Newton on (θ1, θ2, δ1, δ2); the Jacobian is analytic: ∂r2/∂x = J and
-        # ∂g/∂x = J̃_P (eq 12), both restricted to the unknown columns
+        # Newton on the coordinates not in z; the Jacobian is analytic: ∂r2/∂x = J,
+        # ∂g/∂x = J̃_P (eq 12), c, −c ∂w/∂x, restricted to the unknown columns
         scale = 1.0 + np.max(np.abs(rdd))
+        previous = np.inf
         for _ in range(30):
-            q[:4] = u
+            q[U] = u
             d = arm.dynamics_views(arm.raw_dynamics(q, zero))
             terms = hybrid_terms(arm, q, zero, F, zero[:2])
-            res = np.concatenate([d["tip"] - r2, terms.r2_ddot - rdd])
-            jac = np.vstack([d["J"][:, :4], terms.J_tilde[:, :4]])
-            step = np.linalg.solve(jac, -res)
+            res = [d["tip"] - r2, terms.r2_ddot - rdd]
+            jac = [d["J"][:, U], terms.J_tilde[:, U]]
+            if len(self.extra):
+                res.append(self._C @ q - np.array(ex_pos))
+                jac.append(self._C[:, U])
+            if len(self._C4):
+                res.append(-self._C4 @ terms.w - np.array(ex4_acc))
+                jac.append(-(self._C4 @ terms.dw_dx)[:, U])
+            res = np.concatenate(res)
+            size = np.max(np.abs(res))
+            if size < 1e-12 * scale and size > 0.5 * previous:
+                break               # at the round-off floor: Newton no longer gains
+            previous = size
+            step = np.linalg.solve(np.vstack(jac), -res)
             u = u + step
             if np.max(np.abs(step)) < 1e-15 * (1.0 + np.max(np.abs(u))) or (
-                    np.max(np.abs(res)) < 1e-15 * scale):
+                    size < 1e-15 * scale):
                 break
         else:
             raise ZeroDynamicsError(f"t = {t:.6g} s: the position-level inverse of eq (26) "
                                     "did not converge")
-        q[:4] = u
-        terms = hybrid_terms(arm, q, zero, F, Fdot)
-        J = arm.dynamics_views(arm.raw_dynamics(q, zero))["J"].copy()
-        S = np.zeros((2, 6))
-        S[0, 4] = S[1, 5] = 1.0
-        N = np.vstack([J, terms.J_tilde, S])
-        sv = np.linalg.svd(N, compute_uv=False)
-        qd = np.linalg.solve(N, np.concatenate([rd, rddd - terms.J_F @ Fdot, z[2:]]))
+        q[U] = u
+        rows, terms = self._rows(q, zero, F, Fdot)
+        Nmat = np.vstack([rows, self._S])
+        sv = np.linalg.svd(Nmat, compute_uv=False)
+        rhs = [rd, rddd - terms.J_F @ Fdot, np.array(ex_vel)]
+        if len(self._C4):
+            rhs.append(np.array(ex4_jerk) + self._C4 @ terms.M0_inv @ terms.J0.T @ Fdot)
+        qd = np.linalg.solve(Nmat, np.concatenate(rhs + [z[m:]]))
         return np.concatenate([q, qd]), float(sv[-1])
 
     # --------------------------------------------------------------- dynamics
     def accelerations(self, t, X, F, Fdot, u):
-        """(ẍ (6,), τ* (2,)) at state X under eq (17) with servo inputs u."""
-        q, qd = X[:6], X[6:]
+        """(ẍ (N,), τ* (n,)) at state X under eq (17) with servo inputs u (n,)."""
+        N = self._N
+        q, qd = X[:N], X[N:]
         d = self.arm.dynamics_views(self.arm.raw_dynamics(np.ascontiguousarray(q),
                                                           np.ascontiguousarray(qd)))
         y = np.concatenate([X, d["tip"], d["J"] @ qd, F, Fdot])
-        tau = self.controller.torque(t, y, Fdot, servo_inputs=(u[0], u[1]))
+        tau = self.controller.torque(t, y, Fdot, servo_inputs=tuple(u))
         if self.model == "plant":
             return self.plant_arm.forward_dynamics(q, qd, tau, F), tau
         return self.accelerations_for_torque(X, tau, F), tau
 
     def accelerations_for_torque(self, X, tau, F):
         """ẍ of the controller's own model (M0, J0, no h, its damping) under τ."""
-        q, qd = X[:6], X[6:]
+        N = self._N
+        q, qd = X[:N], X[N:]
         M0, _, _, J0, _, _ = self.arm.hybrid_terms(q)
         rhs = -self.arm.K @ q - J0.T @ F
-        rhs[:2] += tau
+        rhs[:self._n] += tau
         if self.controller.damping_matrix is not None:
             rhs -= self.controller.damping_matrix @ qd
         return np.linalg.solve(M0, rhs)
@@ -262,7 +393,8 @@ class ZeroDynamicsModel:
         """ż of eqs (28)–(30) at (t, ξ, z, u); returns (ż, X, τ*, sv_min)."""
         X, sv = self.reconstruct(t, xi, z, F, Fdot, guess=guess)
         qdd, tau = self.accelerations(t, X, F, Fdot, u)
-        return np.concatenate([X[10:12], qdd[4:6]]), X, tau, sv
+        S = list(self.coordinates)
+        return np.concatenate([X[self._N:][S], qdd[S]]), X, tau, sv
 
     def rhs_on_reference(self, t, z, *, guess=None):
         """ż along the precisely tracked task: ξ, u, F from :meth:`reference`."""
@@ -282,10 +414,11 @@ class ZeroDynamicsModel:
         ref = self.reference(t)
         z = np.asarray(z, float)
         f0, X, tau, sv = self.zdot(t, ref.xi, z, ref.u, ref.F, ref.Fdot, guess=guess)
-        g = X[:6]
+        g = X[:self._N]
+        nz = self.nz
 
         def jac(fun, base, steps):
-            out = np.empty((4, base.size))
+            out = np.empty((nz, base.size))
             for j in range(base.size):
                 bp, bm = base.copy(), base.copy()
                 bp[j] += steps[j]
@@ -295,23 +428,23 @@ class ZeroDynamicsModel:
 
         nan = np.full
         Z2 = (jac(lambda zz: self.zdot(t, ref.xi, zz, ref.u, ref.F, ref.Fdot, guess=g)[0],
-                  z, np.array([1e-6, 1e-6, 2e-4, 2e-4])) if "Z2" in blocks
-              else nan((4, 4), np.nan))
+                  z, self._z_steps) if "Z2" in blocks
+              else nan((nz, nz), np.nan))
         Z1 = (jac(lambda xx: self.zdot(t, xx, z, ref.u, ref.F, ref.Fdot, guess=g)[0],
-                  ref.xi, np.repeat([1e-6, 2e-4, 4e-2, 8.0], 2)) if "Z1" in blocks
-              else nan((4, 8), np.nan))
+                  ref.xi, self._xi_steps) if "Z1" in blocks
+              else nan((nz, ref.xi.size), np.nan))
         Z3 = (jac(lambda uu: self.zdot(t, ref.xi, z, uu, ref.F, ref.Fdot, guess=g)[0],
-                  ref.u, np.array([1e-2, 1e-2])) if "Z3" in blocks
-              else nan((4, 2), np.nan))
+                  ref.u, np.full(ref.u.size, 1e-2)) if "Z3" in blocks
+              else nan((nz, ref.u.size), np.nan))
         Z4 = f0 - Z1 @ ref.xi - Z2 @ z - Z3 @ ref.u
         return Z1, Z2, Z3, Z4, X, tau, sv
 
     def force_sensitivity(self, t, z, *, guess=None):
-        """ZF = ∂ż/∂(F, Ḟ), shape (4, 4), at time t about z (the force held exogenous
+        """ZF = ∂ż/∂(F, Ḟ), shape (nz, 4), at time t about z (the force held exogenous
         in eq 34; used to account for the force error of a real run)."""
         ref = self.reference(t)
         base = np.concatenate([ref.F, ref.Fdot])
-        out = np.empty((4, 4))
+        out = np.empty((self.nz, 4))
         for j, h in enumerate((1e-4, 1e-4, 1e-2, 1e-2)):
             bp, bm = base.copy(), base.copy()
             bp[j] += h
@@ -356,9 +489,10 @@ class ZeroDynamicsModel:
                 Z1, Z2, Z3, Z4, X, tau, sv = self.linearize(t, zs[i], guess=guess,
                                                             blocks=which)
                 guess = X
-                f0 = np.concatenate([X[10:12], self.accelerations(
+                S = list(self.coordinates)
+                f0 = np.concatenate([X[self._N:][S], self.accelerations(
                     t, X, self.reference(t).F, self.reference(t).Fdot,
-                    self.reference(t).u)[0][4:6]]) if passes == 2 and which == ("Z2",) else None
+                    self.reference(t).u)[0][S]]) if passes == 2 and which == ("Z2",) else None
                 for k, v in zip(out, (Z1, Z2, Z3, Z4, X, tau, sv, f0)):
                     out[k].append(v)
                 done[0] += 1
@@ -366,7 +500,7 @@ class ZeroDynamicsModel:
                     progress(done[0] / total)
             return out
 
-        zeros = np.zeros((times.size, 4))
+        zeros = np.zeros((times.size, self.nz))
         zs, used = zeros, "zero"
         if passes == 1:
             out = sweep(zeros, tuple(blocks))
@@ -376,7 +510,8 @@ class ZeroDynamicsModel:
                 zs = _integrate_affine(times, np.array(first["Z2"]), np.array(first["f0"]))
                 # a run-away z*(t) (an unstable case) is no tracked motion of z to
                 # linearise about: then the linearisation stays at z = 0
-                used = "integrated" if np.max(np.abs(zs[:, :2])) <= _Z_LIMIT else "zero"
+                used = ("integrated" if np.max(np.abs(zs[:, :self.nz // 2])) <= _Z_LIMIT
+                        else "zero")
             except ZeroDynamicsError:
                 pass
             if used == "integrated":
@@ -386,10 +521,12 @@ class ZeroDynamicsModel:
                 out = first if tuple(blocks) == ("Z2",) else sweep(zeros, tuple(blocks))
         if progress is not None:
             progress(1.0)
+        names = [self.arm.state_names[i] for i in self.coordinates]
         return LinearizedZeroDynamics(times, np.array(out["Z1"]), np.array(out["Z2"]),
                                       np.array(out["Z3"]), np.array(out["Z4"]), zs,
                                       np.array(out["X"]), np.array(out["tau"]),
-                                      np.array(out["sv"]), used)
+                                      np.array(out["sv"]), used,
+                                      tuple(names + [f"{v}_dot" for v in names]))
 
 
 #: Largest |φ| (rad) of an integrated z*(t) accepted as a tracked motion.
@@ -405,7 +542,7 @@ def _integrate_affine(times, A, b):
     bs = CubicSpline(times, b, axis=0)
     with np.errstate(over="ignore", invalid="ignore"):   # a run-away case is reported
         sol = solve_ivp(lambda t, z: As(t) @ z + bs(t), (times[0], times[-1]),
-                        np.zeros(4), method="DOP853", rtol=1e-9, atol=1e-13, t_eval=times)
+                        np.zeros(b.shape[1]), method="DOP853", rtol=1e-9, atol=1e-13, t_eval=times)
     if not sol.success:
         raise ZeroDynamicsError(f"integrating the zero dynamics failed: {sol.message}")
     return sol.y.T

@@ -1,0 +1,66 @@
+"""Zero dynamics of the 3-link arm (the shipped ``three-link`` configuration).
+
+* Its dimension follows from the relative degrees: 2·3n − Σ rᵢ = 18 − (4 + 4 + 2) = 8.
+* The coordinates are chosen by the code: the three φ and one deflection.
+* At t = 0 the arm is at rest with no contact force; there the frozen zero-dynamics
+  poles are the invariant zeros (python-control's ``zeros``: the Rosenbrock system
+  matrix) of the arm linearised at rest with the task's outputs (the tip position and
+  the held joint angle) — computed with no part of the normal-form code. The same
+  holds for the paper's arm (160.382 and 200.730 rad/s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+control = pytest.importorskip("control")
+
+from zerodyn.analysis.stability import zero_dynamics_study  # noqa: E402
+from zerodyn.control.outputs import extra_outputs  # noqa: E402
+from zerodyn.model import ArmModel  # noqa: E402
+from zerodyn.params import Params, load_params  # noqa: E402
+
+
+def invariant_zeros(params):
+    arm = ArmModel(params)
+    n, N = arm.n_links, arm.nq
+    M0, _, _, J0, _, _ = arm.hybrid_terms(arm.x0)
+    Mi = np.linalg.inv(M0)
+    A = np.block([[np.zeros((N, N)), np.eye(N)], [-Mi @ arm.K, np.zeros((N, N))]])
+    B = np.vstack([np.zeros((N, n)), Mi @ arm.D])
+    C = np.vstack([J0] + [e.c for e in extra_outputs(params.extra_outputs, n)])
+    C = np.hstack([C, np.zeros_like(C)])
+    return control.zeros(control.ss(A, B, C, np.zeros((n, n))))
+
+
+def _sorted(p):
+    p = np.asarray(p, complex)
+    return p[np.lexsort((p.real, p.imag))]
+
+
+@pytest.fixture(scope="module")
+def study3():
+    return zero_dynamics_study(load_params("three-link"), points=21, sampled_points=3)
+
+
+def test_dimension_and_coordinates(study3):
+    lin = study3.linearization
+    assert lin.Z2.shape[1:] == (8, 8) and lin.Z3.shape[1:] == (8, 3)
+    assert lin.Z1.shape[2] == 8 + 2
+    assert lin.z_names[:4] == ("delta2", "phi1", "phi2", "phi3")
+    assert lin.transform_min_singular_value.min() > 1e-3
+
+
+@pytest.mark.parametrize("name", ["paper", "three-link"])
+def test_invariant_zeros_at_rest_are_the_zero_dynamics_poles_at_t0(name, study3):
+    params = load_params(name)
+    poles0 = (study3.frozen.poles[0] if name == "three-link" else
+              zero_dynamics_study(Params(), points=3, sampled_points=1).frozen.poles[0])
+    zeros = invariant_zeros(params)
+    assert zeros.size == poles0.size
+    scale = np.abs(zeros).max()
+    np.testing.assert_allclose(_sorted(poles0), _sorted(zeros), rtol=0, atol=1e-6 * scale)
+    if name == "paper":
+        assert np.sort(np.abs(zeros.imag))[::2] == pytest.approx([160.382, 200.730],
+                                                                  abs=5e-4)
