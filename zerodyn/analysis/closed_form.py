@@ -30,6 +30,16 @@ carrying the rotor of motor 2, which is geared to the (still) link 2 and spins a
 singular configurations sin θ2 = 0), on m1, m2, Im1 or N1. See
 ``docs/theory_zero_dynamics_poles.md`` for the derivation.
 
+For n links the per-link law reads ω_i² = k_i / I_i* with I_i* = I_i − (N_{i+1} − 1)
+Im_{i+1} (the rotor of the next motor sits on tip body i) and I_n* = I_n
+(:func:`link_mode_omega_squared`). With n − 2 extra outputs the zero dynamics has
+n − 1 pairs, and whether the per-link pairs are among them depends on the choice.
+Computed for the three-link arm (tests/test_closed_form_nlink.py): with the
+decoupled stiffness model and the shoulder joint θ1 as the extra output, the n
+per-link pairs are zero-dynamics poles exactly, and the remaining pair depends on the
+pose; with the elbow θ2 held, or with the cantilever stiffness model, none of them is.
+:func:`zero_dynamics_poles` therefore gives the closed form for n = 2 only.
+
 References
 ----------
 Paper eqs (4)–(7) model, (11) model tip acceleration, (25)–(34) zero dynamics,
@@ -94,8 +104,8 @@ def effective_rotational_stiffness(params: Params) -> np.ndarray:
 
     Returns
     -------
-    k : ndarray, shape (2,), N m/rad
-        [k_1, k_2]. ``decoupled``: EI_i/l_i. ``cantilever``: 2 EI_i/l_i (a beam under a
+    k : ndarray, shape (n,), N m/rad
+        [k_1 … k_n]. ``decoupled``: EI_i/l_i. ``cantilever``: 2 EI_i/l_i (a beam under a
         uniform moment with its chord fixed turns each end by half the relative
         rotation M l/EI).
 
@@ -104,8 +114,9 @@ def effective_rotational_stiffness(params: Params) -> np.ndarray:
     Paper eq (4).
     """
     params = _check_params(params)
-    out = np.empty(2)
-    for i, length in enumerate((params.l1, params.l2)):
+    out = np.empty(params.n_links)
+    for i, link in enumerate(params.links):
+        length = link.l
         kb, ke, kd = params.link_stiffness(i + 1)
         out[i] = length * (kb * kd - ke * ke) / (kb * length + ke)
     return out
@@ -116,8 +127,8 @@ def effective_tip_inertia(params: Params) -> np.ndarray:
 
     Returns
     -------
-    inertia : ndarray, shape (2,), kg m²
-        [I1 − (N2 − 1) Im2, I2]. In the link-1 mode link 2 keeps its orientation, so
+    inertia : ndarray, shape (n,), kg m²
+        [I1 − (N2 − 1) Im2, …, I_{n−1} − (N_n − 1) Im_n, I_n]. In the link-1 mode link 2 keeps its orientation, so
         the rotor of motor 2 turns at (1 − N2) times the rate of tip body 1; its
         angular momentum Im2 (1 − N2) ψ̇1 adds to I1 ψ̇1 in the moment balance about
         the (fixed) joint-2 point, where the joint torque τ2 is internal. The value
@@ -128,7 +139,10 @@ def effective_tip_inertia(params: Params) -> np.ndarray:
     Paper eq (5) (the rotor term Im2 (θ̇1 + φ̇1 + N2 θ̇2)²).
     """
     params = _check_params(params)
-    return np.array([params.I1 - (params.N2 - 1.0) * params.Im2, params.I2])
+    links = params.links
+    return np.array([link.I - ((links[i + 1].N - 1.0) * links[i + 1].Im
+                               if i + 1 < len(links) else 0.0)
+                     for i, link in enumerate(links)])
 
 
 def link_mode_omega_squared(params: Params, theta=None) -> np.ndarray:
@@ -144,8 +158,8 @@ def link_mode_omega_squared(params: Params, theta=None) -> np.ndarray:
 
     Returns
     -------
-    omega_squared : ndarray, shape (2,), rad²/s²
-        [link-1 mode, link-2 mode], k_i / I_i*. Negative (or infinite) when
+    omega_squared : ndarray, shape (n,), rad²/s²
+        [link-1 mode, link-2 mode, …], k_i / I_i*. Negative (or infinite) when
         I_1* ≤ 0.
 
     Raises
@@ -190,6 +204,11 @@ def zero_dynamics_poles(params: Params, theta=None) -> np.ndarray:
     ----------
     Paper eq (34), Fig. 6.
     """
+    if _check_params(params).n_links != 2:
+        raise ValueError(f"the closed form of the zero-dynamics poles is that of the 2-link "
+                         f"arm; for {params.n_links} links the per-link pairs "
+                         "(link_mode_omega_squared) are zero-dynamics poles only for some "
+                         "choices of extra outputs (see the module notes)")
     w2 = link_mode_omega_squared(params, theta)
     if not np.all(np.isfinite(w2)):
         raise ValueError("I1 = (N2 - 1) Im2 exactly: the link-1 factor of p(λ) has no "
@@ -234,6 +253,9 @@ def zero_dynamics_frequencies(params: Params, theta=None) -> np.ndarray:
     >>> zero_dynamics_frequencies(Params()).round(3)
     array([160.382, 200.73 ])
     """
+    if _check_params(params).n_links != 2:
+        raise ValueError("the closed form of the zero-dynamics frequencies is that of the "
+                         f"2-link arm, not of {params.n_links} links (see the module notes)")
     w2 = link_mode_omega_squared(params, theta)
     if not np.all((w2 > 0.0) & np.isfinite(w2)):
         raise ValueError(f"the link-1 pair is not oscillatory: I1 - (N2 - 1) Im2 = "
@@ -270,10 +292,11 @@ def per_link_estimates(params: Params) -> dict:
     Paper eq (4), Table 1.
     """
     params = _check_params(params)
-    lengths = np.array([params.l1, params.l2])
-    rigidity = np.array([params.EI1, params.EI2])
-    inertia = np.array([params.I1, params.I2])
-    kd = np.array([params.link_stiffness(1)[2], params.link_stiffness(2)[2]])
+    links = params.links
+    lengths = np.array([link.l for link in links])
+    rigidity = np.array([link.EI for link in links])
+    inertia = np.array([link.I for link in links])
+    kd = np.array([params.link_stiffness(i + 1)[2] for i in range(len(links))])
     return {"bending": np.sqrt(rigidity / lengths / inertia),
             "rotational_spring": np.sqrt(kd / inertia)}
 

@@ -115,6 +115,7 @@ class ZeroDynamicsStudy:
             "continuous_closed_loop_max_real_part": float(self.sampled.continuous.real.max()),
             "transform_min_singular_value": float(
                 self.linearization.transform_min_singular_value.min()),
+            "internal_coordinates": list(self.linearization.z_names),
             "growth_threshold_per_s": self.threshold,
             "verdict": self.verdict,
             "frozen_verdict": self.frozen_verdict,

@@ -92,10 +92,11 @@ class StructureFacts:
 def random_states(arm: ArmModel, n: int, *, seed: int = 0, deflection: float = 1e-2):
     """States near the task: θ near x0, deflections ~``deflection``, rates O(1)."""
     rng = np.random.default_rng(seed)
-    X = np.zeros((n, 12))
-    X[:, :2] = arm.x0[:2] + rng.uniform(-0.3, 0.3, (n, 2))
-    X[:, 2:6] = rng.normal(0.0, deflection, (n, 4))
-    X[:, 6:] = rng.normal(0.0, 1.0, (n, 6))
+    k, N = arm.n_links, arm.nq
+    X = np.zeros((n, 2 * N))
+    X[:, :k] = arm.x0[:k] + rng.uniform(-0.3, 0.3, (n, k))
+    X[:, k:N] = rng.normal(0.0, deflection, (n, N - k))
+    X[:, N:] = rng.normal(0.0, 1.0, (n, N))
     return X
 
 
@@ -117,8 +118,9 @@ def input_output_structure(arm: ArmModel, states=None, *, damping_ratio: float =
     D = arm.D
     r_full, n_full, n_zero, dmin, r_dec, r_damp = [], [], [], [], [], []
     orders, orders_damped = [], []
+    N = arm.nq
     for Xi in X:
-        q, qd = Xi[:6], Xi[6:]
+        q, qd = Xi[:N], Xi[N:]
         d = arm.dynamics(q, qd)
         A = d.J @ np.linalg.solve(d.M, D)
         r_full.append(numeric_rank(A, rtol))
@@ -136,7 +138,7 @@ def input_output_structure(arm: ArmModel, states=None, *, damping_ratio: float =
         # J0 M0⁻¹ D; zero (g of eq 11 has no ẋ); J̃_P M0⁻¹ D. With C_d kept in eq 11 the
         # r⃛2 coefficient is −J0 M0⁻¹ C_d M0⁻¹ D.
         scale = np.linalg.norm(terms.decoupling, 2)
-        chain = [J0 @ M0iD, np.zeros((2, 2)), terms.decoupling]
+        chain = [J0 @ M0iD, np.zeros_like(terms.decoupling), terms.decoupling]
         chain_d = [J0 @ M0iD, damped3, terms.decoupling]
         orders.append(_row_orders(chain, rtol * scale))
         orders_damped.append(_row_orders(chain_d, rtol * scale))
@@ -160,13 +162,17 @@ def _row_orders(chain, atol):
 
 
 def _linear_model(arm, q, damping):
+    from zerodyn.control.outputs import extra_outputs
+
+    N, n = arm.nq, arm.n_links
     q = arm.x0 if q is None else np.asarray(q, float)
     M0, _, _, J0, _, _ = arm.hybrid_terms(q)
     Minv = np.linalg.inv(M0)
-    C = np.zeros((6, 6)) if damping is None else np.asarray(damping, float)
-    A = np.block([[np.zeros((6, 6)), np.eye(6)], [-Minv @ arm.K, -Minv @ C]])
-    B = np.vstack([np.zeros((6, 2)), Minv @ arm.D])
-    Cout = np.hstack([J0, np.zeros((2, 6))])
+    C = np.zeros((N, N)) if damping is None else np.asarray(damping, float)
+    A = np.block([[np.zeros((N, N)), np.eye(N)], [-Minv @ arm.K, -Minv @ C]])
+    B = np.vstack([np.zeros((N, n)), Minv @ arm.D])
+    rows = np.vstack([J0] + [e.c for e in extra_outputs(arm.params.extra_outputs, n)])
+    Cout = np.hstack([rows, np.zeros_like(rows)])
     return A, B, Cout
 
 
@@ -192,6 +198,10 @@ def linear_normal_form(arm: ArmModel, q=None, *, damping=None, zero_tol: float =
 
     from zerodyn.symbolic import normal_form as nf
 
+    if arm.n_links != 2:
+        raise ValueError("linear_normal_form names the paper's internal coordinates of "
+                         f"the 2-link arm; for {arm.n_links} links use "
+                         "linear_zero_dynamics_poles")
     A, B, Cout = _linear_model(arm, q, damping)
     X = sp.symbols("x0:12")
     Xm = sp.Matrix(X)
@@ -210,7 +220,8 @@ def linear_zero_dynamics_poles(arm: ArmModel, q=None, *, damping=None) -> np.nda
     """Invariant zeros of the approximate model linearised at rest, output r2.
 
     The model ẍ = M0⁻¹(Dτ − Kx − C ẋ) (approximations 5–6, F = 0) linearised at the
-    undeflected pose ``q`` (default x0) with output δr2 = J0 δx; its zeros
+    undeflected pose ``q`` (default x0) with output δr2 = J0 δx (and the extra outputs
+    c·δx of an arm of n ≥ 3 links); its zeros
     (``control.zeros``) are the zero-dynamics poles at that frozen pose.
 
     Parameters
@@ -231,6 +242,7 @@ def linear_zero_dynamics_poles(arm: ArmModel, q=None, *, damping=None) -> np.nda
     import control
 
     A, B, Cout = _linear_model(arm, q, damping)
-    z = np.asarray(control.zeros(control.ss(A, B, Cout, np.zeros((2, 2)))), complex)
+    n = arm.n_links
+    z = np.asarray(control.zeros(control.ss(A, B, Cout, np.zeros((n, n)))), complex)
     z = z[np.abs(z) < 1e8]          # drop the numerically infinite zeros of the pencil
     return z[np.lexsort((z.real, z.imag))]

@@ -188,8 +188,9 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
             progress=lambda f, k=k: step(0.05 + 0.15 * (k + f), f"zero dynamics ({key})"))
         summary[f"zero_dynamics_{key}"] = _study_summary(studies[key])
         checkpoint(f"zero dynamics ({key})")
-    closed = zero_dynamics_frequencies(undamped)
-    summary["closed_form_frequencies_rad_s"] = [float(w) for w in closed]
+    two_links = params.n_links == 2          # the closed form is the 2-link arm's
+    summary["closed_form_frequencies_rad_s"] = (
+        [float(w) for w in zero_dynamics_frequencies(undamped)] if two_links else None)
     summary["per_link_estimates_rad_s"] = {k: [float(x) for x in v] for k, v in
                                            per_link_estimates(undamped).items()}
     arm0 = ArmModel(undamped)
@@ -200,7 +201,7 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
     summary["other_stiffness_model"] = {
         "stiffness_model": other,
         "closed_form_frequencies_rad_s": [float(w) for w in zero_dynamics_frequencies(
-            undamped.replace(stiffness_model=other))]}
+            undamped.replace(stiffness_model=other))]} if two_links else None
     checkpoint("closed form and structure")
 
     # -------------------------------------------------------------- simulations
@@ -271,7 +272,7 @@ def _study_summary(study) -> dict:
             "ftle_per_s", "transition_max_norm", "sampled_max_real_part_by_period",
             "continuous_closed_loop_max_real_part", "transform_min_singular_value",
             "verdict", "frozen_verdict", "sampled_verdict", "damping_ratio", "damping_in",
-            "growth_threshold_per_s", "servo_poles", "wall_time_s")
+            "growth_threshold_per_s", "servo_poles", "wall_time_s", "internal_coordinates")
     return {k: d[k] for k in keep}
 
 
@@ -440,21 +441,29 @@ def _markdown(s, params, figs) -> str:
     L.append("")
     L.append("## Against the paper")
     L.append("")
-    L.append("| quantity | paper | zerodyn | agrees |")
-    L.append("|---|---|---|---|")
-    for row in s["comparison"]:
-        L.append(f"| {row['quantity']} | {row['paper']} | {row['zerodyn']} | "
-                 f"{'yes' if row['agrees'] else '**no**'} |")
-    L.append("")
-    other = s["other_stiffness_model"]
-    L.append("Where the numbers differ, the model is not bent to match. Where they agree, "
-             "note what the agreement rests on: the zero-dynamics frequencies follow from "
-             f"the {params.stiffness_model} reading of eq (4) (the "
-             f"{other['stiffness_model']} reading gives ±"
-             + "i, ±".join(f"{x:.1f}" for x in other["closed_form_frequencies_rad_s"])
-             + "i rad/s) and, for the higher pair, from the motor data the paper omits "
-             f"((N₂ − 1)·I_m2 = {(params.N2 - 1) * params.Im2:.3g} kg m² enters ω₁).")
-    L.append("")
+    if params.n_links != 2:
+        L.append(f"The paper studies a 2-link arm; this arm has {params.n_links} links "
+                 f"(extra outputs {', '.join(params.extra_outputs)}), so its numbers are not "
+                 "compared with the paper's. Internal coordinates of the zero dynamics, "
+                 "chosen by zerodyn where eq (26) is invertible: "
+                 + ", ".join(nd.get("internal_coordinates") or []) + ".")
+        L.append("")
+    else:
+        L.append("| quantity | paper | zerodyn | agrees |")
+        L.append("|---|---|---|---|")
+        for row in s["comparison"]:
+            L.append(f"| {row['quantity']} | {row['paper']} | {row['zerodyn']} | "
+                     f"{'yes' if row['agrees'] else '**no**'} |")
+        L.append("")
+        other = s["other_stiffness_model"]
+        L.append("Where the numbers differ, the model is not bent to match. Where they "
+                 "agree, note what the agreement rests on: the zero-dynamics frequencies "
+                 f"follow from the {params.stiffness_model} reading of eq (4) (the "
+                 f"{other['stiffness_model']} reading gives ±"
+                 + "i, ±".join(f"{x:.1f}" for x in other["closed_form_frequencies_rad_s"])
+                 + "i rad/s) and, for the higher pair, from the motor data the paper omits "
+                 f"((N₂ − 1)·I_m2 = {(params.N2 - 1) * params.Im2:.3g} kg m² enters ω₁).")
+        L.append("")
     L.append("For the paper's configuration the reproduction study "
              "(docs/reproduction_notes.md) found the quasi-static tracking errors "
              "(largest at the force peak, independent of the sampling period and of the "
@@ -474,15 +483,24 @@ def _markdown(s, params, figs) -> str:
     L.append("## Zero dynamics (Fig. 6)")
     L.append("")
     w = nd["frequencies_rad_s_at_t0"]
-    L.append(f"Undamped poles at t = 0: ±{w[0]:.3f}i and ±{w[1]:.3f}i rad/s; along the task "
-             + "; ".join(f"{lo:.3f}–{hi:.3f}" for lo, hi in nd["frequency_ranges_rad_s"])
-             + " rad/s. Closed form (ω₁² = (EI₁/l₁)/(I₁ − (N₂−1)I_m2), ω₂² = (EI₂/l₂)/I₂ for "
-             "the decoupled stiffness): "
-             + ", ".join(f"{x:.3f}" for x in s["closed_form_frequencies_rad_s"])
-             + f" rad/s. With the {s['other_stiffness_model']['stiffness_model']} stiffness "
-             "model: " + ", ".join(f"{x:.3f}" for x in
-                                     s["other_stiffness_model"]["closed_form_frequencies_rad_s"])
-             + " rad/s.")
+    if s["closed_form_frequencies_rad_s"] is None:
+        L.append("Undamped poles at t = 0: " + ", ".join(f"±{x:.3f}i" for x in w)
+                 + " rad/s; along the task "
+                 + "; ".join(f"{lo:.3f}–{hi:.3f}" for lo, hi in nd["frequency_ranges_rad_s"])
+                 + " rad/s. The 2-link closed form does not apply to this arm (see "
+                 "zerodyn.analysis.closed_form).")
+    else:
+        L.append(f"Undamped poles at t = 0: ±{w[0]:.3f}i and ±{w[1]:.3f}i rad/s; along the "
+                 "task "
+                 + "; ".join(f"{lo:.3f}–{hi:.3f}" for lo, hi in nd["frequency_ranges_rad_s"])
+                 + " rad/s. Closed form (ω₁² = (EI₁/l₁)/(I₁ − (N₂−1)I_m2), ω₂² = (EI₂/l₂)/I₂ "
+                 "for the decoupled stiffness): "
+                 + ", ".join(f"{x:.3f}" for x in s["closed_form_frequencies_rad_s"])
+                 + f" rad/s. With the {s['other_stiffness_model']['stiffness_model']} "
+                 "stiffness model: " + ", ".join(
+                     f"{x:.3f}" for x in
+                     s["other_stiffness_model"]["closed_form_frequencies_rad_s"])
+                 + " rad/s.")
     st = s["structure"]
     L.append("")
     L.append(f"Structure (computed at 50 task-like states): rank(J M⁻¹ D) = "
