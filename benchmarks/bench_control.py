@@ -9,9 +9,10 @@ Measured in one run, as ratios:
   ``sympy.lambdify`` (numpy backend, no CSE) and ``scipy.integrate.solve_ivp``
   (RK45, same tolerances) per sample, with the same controller (target: under 2 s).
 
-Run: ``python benchmarks/bench_control.py [--json] [--baseline-t-end S]``. The baseline
-is slow; by default it runs 1 s of the task and its time is scaled to 4 s (stated in
-the output).
+Run: ``python benchmarks/bench_control.py [--json] [--baseline-t-end S] [--config NAME]``.
+The baseline is slow; by default it runs 1 s of the task and its time is scaled to 4 s
+(stated in the output). ``--config three-link`` measures the 3-link arm (targets are
+the paper's arm's).
 """
 
 from __future__ import annotations
@@ -24,33 +25,34 @@ import timeit
 import numpy as np
 
 
-def controller_step_us(repeats: int = 5, number: int = 2000) -> float:
+def controller_step_us(params, repeats: int = 5, number: int = 2000) -> float:
     from zerodyn.control.flexible import FlexibleHybridController
     from zerodyn.model import ArmModel
     from zerodyn.plant import ArmPlant
     from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
-    arm = ArmModel()
+    arm = ArmModel(params)
     plant = ArmPlant(arm)
     ctl = FlexibleHybridController(arm, paper_position_trajectory(), paper_force_trajectory())
     X = plant.initial_state()
-    X[2:6] = [1e-3, 5e-3, 2e-3, 1e-4]
-    X[6:] = 0.05
-    y = plant.measure(1.0, X, np.zeros(2))
+    k, N = arm.n_links, arm.nq
+    X[k:N] = np.resize([1e-3, 5e-3, 2e-3, 1e-4], N - k)   # the paper's arm: as always
+    X[N:] = 0.05
+    y = plant.measure(1.0, X, np.zeros(k))
     xc = ctl.initial_state(y)
     times = timeit.repeat(lambda: ctl.step(1.0, xc, y), repeat=repeats, number=number)
     return min(times) / number * 1e6
 
 
-def zerodyn_loop_s() -> tuple[float, dict]:
+def zerodyn_loop_s(params) -> tuple[float, dict]:
     from zerodyn.task import simulate_task
 
     start = time.perf_counter()
-    res = simulate_task()
+    res = simulate_task(params)
     return time.perf_counter() - start, res.summary()
 
 
-def baseline_loop_s(t_end: float) -> tuple[float, float]:
+def baseline_loop_s(params, t_end: float) -> tuple[float, float]:
     """The same loop with lambdified M, h, J and solve_ivp (RK45) per sample."""
     import sympy as sp
     from scipy.integrate import solve_ivp
@@ -60,8 +62,8 @@ def baseline_loop_s(t_end: float) -> tuple[float, float]:
     from zerodyn.symbolic.model import derive
     from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
-    arm = ArmModel()
-    m = derive()
+    arm = ArmModel(params)
+    m = derive(arm.n_links)
     args = list(m.q) + list(m.qd) + list(m.params)
     fM = sp.lambdify(args, m.M, "numpy")
     fh = sp.lambdify(args, m.h, "numpy")
@@ -81,22 +83,22 @@ def baseline_loop_s(t_end: float) -> tuple[float, float]:
         return np.array([0.0, -fn]), r, v, J
 
     def rhs(t, X, tau):
-        q, qd = X[:6], X[6:]
+        q, qd = X[:arm.nq], X[arm.nq:]
         a = list(q) + list(qd) + pv
         M = np.asarray(fM(*a), float)
         h = np.asarray(fh(*a), float).ravel()
         F, _, _, J = contact(q, qd)
         f = -h - K @ q - J.T @ F
-        f[:2] += tau
+        f[:arm.n_links] += tau
         return np.concatenate([qd, np.linalg.solve(M, f)])
 
     ctl = FlexibleHybridController(arm, paper_position_trajectory(), paper_force_trajectory())
-    X = np.concatenate([arm.x0, np.zeros(6)])
+    X = np.concatenate([arm.x0, np.zeros(arm.nq)])
     T = arm.params.sampling_period
     start = time.perf_counter()
     for kstep in range(int(round(t_end / T))):
         t = kstep * T
-        F, r, v, _ = contact(X[:6], X[6:])
+        F, r, v, _ = contact(X[:arm.nq], X[arm.nq:])
         y = np.concatenate([X, r, v, F, np.zeros(2)])
         tau = ctl.torque(t, y, np.zeros(2))
         X = solve_ivp(rhs, (t, t + T), X, method="RK45", rtol=1e-8, atol=1e-10,
@@ -108,12 +110,19 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--baseline-t-end", type=float, default=1.0)
+    ap.add_argument("--config", metavar="NAME|FILE", default=None,
+                    help="the arm to measure (default: the paper's)")
     args = ap.parse_args()
-    step = controller_step_us()
-    ours, summary = zerodyn_loop_s()
-    base, base_t = baseline_loop_s(args.baseline_t_end)
+    from zerodyn.params import load_params
+
+    params = load_params(args.config)
+    step = controller_step_us(params)
+    ours, summary = zerodyn_loop_s(params)
+    base, base_t = baseline_loop_s(params, args.baseline_t_end)
     base4 = base * 4.0 / base_t
     out = {
+        "config": args.config or "paper",
+        "n_links": params.n_links,
         "controller_step_us": step,
         "controller_step_fraction_of_period": step * 1e-6 / 2e-3,
         "controller_target_us": 50.0,

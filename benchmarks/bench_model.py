@@ -13,11 +13,13 @@ Measures
   and J̇ẋ) at one state, against ``sympy.lambdify`` with the numpy backend of the same
   symbolic M, h, J (with and without ``cse=True``). Both are checked to agree first.
 
-Targets: warm load < 1 s, M + h + J < 20 µs per evaluation.
+Targets (the paper's arm): warm load < 1 s, M + h + J < 20 µs per evaluation.
+``--config NAME|FILE`` measures another arm (e.g. ``three-link``: its cold build
+derives and compiles the 3-link kernels).
 
 Usage::
 
-    python benchmarks/bench_model.py [--json] [--warm-runs N] [--check]
+    python benchmarks/bench_model.py [--json] [--warm-runs N] [--check] [--config NAME]
 """
 
 from __future__ import annotations
@@ -41,12 +43,14 @@ TARGET_WARM_LOAD_S = 1.0
 TARGET_EVAL_US = 20.0
 
 _CHILD = r"""
-import json, time
+import json, sys, time
 t0 = time.perf_counter()
 from zerodyn.model import ArmModel
+from zerodyn.params import load_params
 t1 = time.perf_counter()
 steps = []
-ArmModel(progress=steps.append)
+params = load_params(sys.argv[1] if len(sys.argv) > 1 else None)
+ArmModel(params, progress=steps.append)
 t2 = time.perf_counter()
 print(json.dumps(dict(import_s=t1 - t0, construct_s=t2 - t1, build_steps=steps)))
 """
@@ -59,9 +63,10 @@ def _child_env(cache: Path) -> dict:
     return env
 
 
-def _run_child(cache: Path) -> dict:
+def _run_child(cache: Path, config=None) -> dict:
     start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", _CHILD], env=_child_env(cache), cwd=REPO,
+    done = subprocess.run([sys.executable, "-c", _CHILD] + ([config] if config else []),
+                          env=_child_env(cache), cwd=REPO,
                           capture_output=True, text=True, check=False)
     wall = time.perf_counter() - start
     if done.returncode != 0:
@@ -77,13 +82,13 @@ def _per_call_us(fn, *, number: int, repeat: int) -> dict:
     return dict(best_us=float(times.min()), median_us=float(np.median(times)))
 
 
-def run(*, warm_runs: int = 5, number: int = 20000, repeat: int = 7) -> dict:
+def run(*, warm_runs: int = 5, number: int = 20000, repeat: int = 7, config=None) -> dict:
     cache = Path(tempfile.mkdtemp(prefix="zerodyn-bench-"))
     try:
-        cold = _run_child(cache)
+        cold = _run_child(cache, config)
         if not cold["build_steps"]:
             raise SystemExit("the cold run found a compiled model: the cache was not fresh")
-        warm = [_run_child(cache) for _ in range(warm_runs)]
+        warm = [_run_child(cache, config) for _ in range(warm_runs)]
         if any(w["build_steps"] for w in warm):
             raise SystemExit("a warm run rebuilt the model")
 
@@ -91,11 +96,13 @@ def run(*, warm_runs: int = 5, number: int = 20000, repeat: int = 7) -> dict:
         os.environ["ZERODYN_CACHE_DIR"] = str(cache)
         sys.path.insert(0, str(REPO))
         from zerodyn.model import ArmModel
+        from zerodyn.params import load_params
 
-        model = ArmModel()
+        model = ArmModel(load_params(config))
         rng = np.random.default_rng(0)
-        q = np.concatenate([rng.uniform(-np.pi, np.pi, 2), rng.normal(0.0, 1e-2, 4)])
-        qd = rng.normal(0.0, 1.0, 6)
+        k, N = model.n_links, model.nq
+        q = np.concatenate([rng.uniform(-np.pi, np.pi, k), rng.normal(0.0, 1e-2, N - k)])
+        qd = rng.normal(0.0, 1.0, N)
         p = model.p
 
         import sympy as sp
@@ -103,7 +110,7 @@ def run(*, warm_runs: int = 5, number: int = 20000, repeat: int = 7) -> dict:
         from zerodyn.symbolic.model import derive
 
         t0 = time.perf_counter()
-        sym = derive()
+        sym = derive(model.n_links)
         t_derive = time.perf_counter() - t0
         args = [list(sym.q), list(sym.qd), list(sym.params)]
         baselines = {}
@@ -129,6 +136,7 @@ def run(*, warm_runs: int = 5, number: int = 20000, repeat: int = 7) -> dict:
     warm_construct = [w["construct_s"] for w in warm]
     result = dict(
         python=sys.version.split()[0], sympy=sp.__version__, numpy=np.__version__,
+        config=config or "paper", n_links=model.n_links,
         cold_build_s=cold["construct_s"], cold_process_s=cold["process_s"],
         warm_load_s=statistics.median(warm_construct), warm_load_max_s=max(warm_construct),
         warm_import_s=statistics.median(w["import_s"] for w in warm),
@@ -159,8 +167,8 @@ def _table(r: dict) -> str:
         rows.append((f"M+h+J: {label}", f"{b['median_us']:.1f} µs",
                      f"{b['ratio']:.0f}x slower; setup {b['setup_s']:.2f} s"))
     width = max(len(a) for a, _, _ in rows)
-    lines = [f"zerodyn model benchmark (python {r['python']}, sympy {r['sympy']}, "
-             f"numpy {r['numpy']})", ""]
+    lines = [f"zerodyn model benchmark, {r['config']} ({r['n_links']} links; python "
+             f"{r['python']}, sympy {r['sympy']}, numpy {r['numpy']})", ""]
     lines += [f"{a:<{width}}  {b:>10}  {c}" for a, b, c in rows]
     lines += ["", "µs figures are medians of repeated timeit loops at one state; "
               "raw_dynamics also returns r2 and J̇ẋ."]
@@ -174,10 +182,12 @@ def main(argv=None) -> int:
                     help="warm-load subprocesses to time (default 5)")
     ap.add_argument("--check", action="store_true",
                     help="exit with status 1 if a target is missed")
+    ap.add_argument("--config", metavar="NAME|FILE", default=None,
+                    help="the arm to measure (default: the paper's)")
     args = ap.parse_args(argv)
     if args.warm_runs < 1:
         ap.error("--warm-runs must be at least 1")
-    r = run(warm_runs=args.warm_runs)
+    r = run(warm_runs=args.warm_runs, config=args.config)
     print(json.dumps(r, indent=1) if args.json else _table(r))
     return 1 if args.check and not all(r["met"].values()) else 0
 
