@@ -105,7 +105,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from zerodyn.params import Params, ParamsError
+from zerodyn.params import LINK_FIELDS, Params, ParamsError
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -140,6 +140,10 @@ class SweepError(ValueError):
 def _check_name(name: str, where: str) -> None:
     if name in NUMERIC_PARAMETERS:
         return
+    parts = name.split(".")
+    if (len(parts) == 3 and parts[0] == "links" and parts[1].isdigit()
+            and parts[2] in LINK_FIELDS):
+        return              # a per-link value; Params.replace checks the link exists
     fields = {f.name: f for f in dataclasses.fields(Params)}
     if name in fields:
         raise SweepError(f"{where}: {name} is not numeric (it takes a name: "
