@@ -18,13 +18,14 @@ import functools
 import inspect
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from zerodyn.params import Params, ParamsError
 
-__all__ = ["ArmModel", "Dynamics", "load_kernels", "state_names", "STATE_NAMES",
-           "ModelError"]
+__all__ = ["ArmModel", "Dynamics", "HybridModel", "RigidModel", "load_kernels",
+           "state_names", "STATE_NAMES", "ModelError"]
 
 
 def state_names(n_links: int) -> tuple[str, ...]:
@@ -91,6 +92,50 @@ class Dynamics:
     J: np.ndarray
     tip: np.ndarray
     Jdot_qd: np.ndarray
+
+
+class HybridModel(NamedTuple):
+    """The controller's model at zero deflection (approximation 5); N = 3n.
+
+    Attributes
+    ----------
+    M0 : ndarray, shape (N, N)
+    dM0 : ndarray, shape (n, N, N)
+        ∂M0/∂θk.
+    ddM0 : ndarray, shape (n, n, N, N)
+        ∂²M0/∂θk∂θl.
+    J0 : ndarray, shape (2, N)
+    dJ0 : ndarray, shape (n, 2, N)
+        ∂J0/∂θk (first index k).
+    ddJ0 : ndarray, shape (n, n, 2, N)
+    """
+
+    M0: np.ndarray
+    dM0: np.ndarray
+    ddM0: np.ndarray
+    J0: np.ndarray
+    dJ0: np.ndarray
+    ddJ0: np.ndarray
+
+
+class RigidModel(NamedTuple):
+    """The rigid model (θ only, δ = φ = 0).
+
+    Attributes
+    ----------
+    Mr : ndarray, shape (n, n)
+    hr : ndarray, shape (n,)
+    Jr : ndarray, shape (2, n)
+    Jr_dot_qd : ndarray, shape (2,)
+        J̇r θ̇.
+    tip : ndarray, shape (2,), m
+    """
+
+    Mr: np.ndarray
+    hr: np.ndarray
+    Jr: np.ndarray
+    Jr_dot_qd: np.ndarray
+    tip: np.ndarray
 
 
 class ArmModel:
@@ -225,29 +270,16 @@ class ArmModel:
             rhs -= self.damping_matrix @ qd
         return np.linalg.solve(d["M"], rhs)
 
-    def hybrid_terms(self, q):
-        """The controller's model at zero deflection (approximation 5).
+    def hybrid_terms(self, q) -> HybridModel:
+        """The controller's model at zero deflection (approximation 5), see
+        :class:`HybridModel`."""
+        return HybridModel(*self.kernels["hybrid"].unpack(
+            self._hybrid(self._vec(q, "q"), self.p)).values())
 
-        Returns
-        -------
-        M0 : ndarray, shape (N, N)
-        dM0 : ndarray, shape (n, N, N)
-            ∂M0/∂θk.
-        ddM0 : ndarray, shape (n, n, N, N)
-            ∂²M0/∂θk∂θl.
-        J0 : ndarray, shape (2, N)
-        dJ0 : ndarray, shape (n, 2, N)
-            ∂J0/∂θk (first index k).
-        ddJ0 : ndarray, shape (n, n, 2, N)
-        """
-        out = self.kernels["hybrid"].unpack(self._hybrid(self._vec(q, "q"), self.p))
-        return tuple(out.values())
-
-    def rigid_terms(self, q, qd):
-        """The rigid model (θ only): Mr (n, n), hr (n,), Jr (2, n), J̇r θ̇ (2,), tip (2,)."""
-        out = self.kernels["rigid"].unpack(self._rigid(self._vec(q, "q"), self._vec(qd, "qd"),
-                                                       self.p))
-        return tuple(out.values())
+    def rigid_terms(self, q, qd) -> RigidModel:
+        """The rigid model (θ only), see :class:`RigidModel`."""
+        return RigidModel(*self.kernels["rigid"].unpack(
+            self._rigid(self._vec(q, "q"), self._vec(qd, "qd"), self.p)).values())
 
     # -------------------------------------------------------------- analysis
     def inverse_kinematics(self, tip, elbow: str = "negative", *, joints=None) -> np.ndarray:

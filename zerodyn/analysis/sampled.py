@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zerodyn.analysis.jacobian import central_difference
+
 __all__ = ["ClosedLoopLinearization", "linearize_closed_loop", "SampledPoles",
            "sampled_zero_dynamics_poles", "servo_poles"]
 
@@ -110,18 +112,9 @@ def linearize_closed_loop(zdm, t: float, X) -> ClosedLoopLinearization:
     X = np.asarray(X, float)
     tau0 = law(X)
     steps = np.r_[np.full(N, 1e-7), np.full(N, 1e-5)]
-    A = np.empty((2 * N, 2 * N))
-    K = np.empty((n, 2 * N))
-    for j in range(2 * N):
-        e = np.zeros(2 * N)
-        e[j] = steps[j]
-        A[:, j] = (f(X + e, tau0) - f(X - e, tau0)) / (2 * steps[j])
-        K[:, j] = (law(X + e) - law(X - e)) / (2 * steps[j])
-    B = np.empty((2 * N, n))
-    for j in range(n):
-        e = np.zeros(n)
-        e[j] = 1e-6
-        B[:, j] = (f(X, tau0 + e) - f(X, tau0 - e)) / 2e-6
+    A = central_difference(lambda Xv: f(Xv, tau0), X, steps)
+    K = central_difference(law, X, steps)
+    B = central_difference(lambda tau: f(X, tau), tau0, np.full(n, 1e-6))
     return ClosedLoopLinearization(t, A, B, K)
 
 

@@ -46,17 +46,44 @@ Paper eqs (25)–(34), Fig. 6.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
+from zerodyn.analysis.jacobian import central_difference
 from zerodyn.control.flexible import FlexibleHybridController, hybrid_terms
 from zerodyn.model import ArmModel
 
 __all__ = ["ZeroDynamicsModel", "ReferenceJet", "LinearizedZeroDynamics",
+           "FrozenLinearization",
            "ZeroDynamicsError", "MODELS"]
 
 #: Which equation of motion drives the internal coordinates.
 MODELS = ("plant", "controller")
+
+
+class FrozenLinearization(NamedTuple):
+    """Eq (34) at one time, from :meth:`ZeroDynamicsModel.linearize`.
+
+    Attributes
+    ----------
+    Z1, Z2, Z3 : ndarray, shapes (nz, nξ), (nz, nz), (nz, n)
+    Z4 : ndarray, shape (nz,)
+    state : ndarray, shape (6n,)
+        The reconstructed arm state [x, ẋ].
+    torque : ndarray, shape (n,), N m
+        τ* there.
+    transform_min_singular_value : float
+        Of N = [J; J̃_P; extra rows; S].
+    """
+
+    Z1: np.ndarray
+    Z2: np.ndarray
+    Z3: np.ndarray
+    Z4: np.ndarray
+    state: np.ndarray
+    torque: np.ndarray
+    transform_min_singular_value: float
 
 
 class ZeroDynamicsError(RuntimeError):
@@ -402,8 +429,9 @@ class ZeroDynamicsModel:
         return self.zdot(t, ref.xi, z, ref.u, ref.F, ref.Fdot, guess=guess)[0]
 
     # ---------------------------------------------------------- linearisation
-    def linearize(self, t, z, *, guess=None, blocks=("Z1", "Z2", "Z3")):
-        """(Z1, Z2, Z3, Z4, X, τ*, sv_min) of eq (34) at time t about internal state z.
+    def linearize(self, t, z, *, guess=None, blocks=("Z1", "Z2", "Z3")
+                  ) -> FrozenLinearization:
+        """Eq (34) at time t about internal state z (:class:`FrozenLinearization`).
 
         Central differences with steps h = 1e-6 in φ (rad) and scaled by the
         natural ratio between successive derivatives (~200 /s) for the rates and the
@@ -416,16 +444,7 @@ class ZeroDynamicsModel:
         f0, X, tau, sv = self.zdot(t, ref.xi, z, ref.u, ref.F, ref.Fdot, guess=guess)
         g = X[:self._N]
         nz = self.nz
-
-        def jac(fun, base, steps):
-            out = np.empty((nz, base.size))
-            for j in range(base.size):
-                bp, bm = base.copy(), base.copy()
-                bp[j] += steps[j]
-                bm[j] -= steps[j]
-                out[:, j] = (fun(bp) - fun(bm)) / (2 * steps[j])
-            return out
-
+        jac = central_difference
         nan = np.full
         Z2 = (jac(lambda zz: self.zdot(t, ref.xi, zz, ref.u, ref.F, ref.Fdot, guess=g)[0],
                   z, self._z_steps) if "Z2" in blocks
@@ -437,22 +456,16 @@ class ZeroDynamicsModel:
                   ref.u, np.full(ref.u.size, 1e-2)) if "Z3" in blocks
               else nan((nz, ref.u.size), np.nan))
         Z4 = f0 - Z1 @ ref.xi - Z2 @ z - Z3 @ ref.u
-        return Z1, Z2, Z3, Z4, X, tau, sv
+        return FrozenLinearization(Z1, Z2, Z3, Z4, X, tau, sv)
 
     def force_sensitivity(self, t, z, *, guess=None):
         """ZF = ∂ż/∂(F, Ḟ), shape (nz, 4), at time t about z (the force held exogenous
         in eq 34; used to account for the force error of a real run)."""
         ref = self.reference(t)
         base = np.concatenate([ref.F, ref.Fdot])
-        out = np.empty((self.nz, 4))
-        for j, h in enumerate((1e-4, 1e-4, 1e-2, 1e-2)):
-            bp, bm = base.copy(), base.copy()
-            bp[j] += h
-            bm[j] -= h
-            fp = self.zdot(t, ref.xi, z, ref.u, bp[:2], bp[2:], guess=guess)[0]
-            fm = self.zdot(t, ref.xi, z, ref.u, bm[:2], bm[2:], guess=guess)[0]
-            out[:, j] = (fp - fm) / (2 * h)
-        return out
+        return central_difference(
+            lambda b: self.zdot(t, ref.xi, z, ref.u, b[:2], b[2:], guess=guess)[0], base,
+            np.array([1e-4, 1e-4, 1e-2, 1e-2]))
 
     def along_task(self, times, *, z_reference: str = "integrated", progress=None,
                    blocks=("Z1", "Z2", "Z3")) -> LinearizedZeroDynamics:
