@@ -134,3 +134,14 @@ def test_rigid_controller_has_n_rows(params):
     y = np.r_[arm.x0, np.zeros(9), d.tip, np.zeros(2), np.zeros(2), np.zeros(2)]
     tau, xc = ctl.step(0.0, ctl.initial_state(y), y)
     assert tau.shape == (3,) and np.all(np.isfinite(tau))
+
+
+def test_controller_registry_and_contract(params):
+    from zerodyn.control import CONTROLLERS, Controller, controller_class
+
+    arm = ArmModel(params)
+    for name in CONTROLLERS:
+        ctl = controller_class(name)(arm, paper_position_trajectory(), paper_force_trajectory())
+        assert isinstance(ctl, Controller) and ctl.period == params.sampling_period
+    with pytest.raises(ValueError, match="not one of flexible, rigid"):
+        controller_class("pid")

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.control.flexible import FlexibleHybridController
+from zerodyn.control import CONTROLLERS, controller_class
 from zerodyn.control.force_rate import FORCE_RATE_METHODS, ForceRateEstimator
 from zerodyn.control.outputs import check_task, extra_outputs, extra_trajectories
 from zerodyn.control.rigid import RigidHybridController
@@ -30,8 +31,6 @@ from zerodyn.trajectories import (Constraint, inv_T_derivatives, paper_force_tra
                                   paper_position_trajectory)
 
 __all__ = ["TaskResult", "simulate_task", "CONTROLLERS"]
-
-CONTROLLERS = ("flexible", "rigid")
 
 
 @dataclass(frozen=True)
@@ -206,8 +205,7 @@ def simulate_task(params: Params | None = None, *, controller: str = "flexible",
         decoupling matrix singular along the task (:func:`~zerodyn.control.outputs.check_task`).
     """
     params = params or Params()
-    if controller not in CONTROLLERS:
-        raise ValueError(f"controller = {controller!r} is not one of {', '.join(CONTROLLERS)}")
+    controller_class(controller)                 # refuses an unknown name
     if force_rate not in FORCE_RATE_METHODS:
         raise ValueError(f"force_rate = {force_rate!r} is not one of "
                          f"{', '.join(FORCE_RATE_METHODS)}")

@@ -1,0 +1,61 @@
+"""Controllers of the task: one contract and a registry.
+
+Every controller is a pure callable object sampled every ``period`` (the sampled-data
+loop of :mod:`zerodyn.simulation`, the python-control systems of :mod:`zerodyn.iosys`,
+the task and the studies use nothing else):
+
+``requires``
+    (position order, force order): the derivatives of the desired trajectories it
+    reads (:data:`zerodyn.trajectories.REQUIRED_ORDERS`).
+``nstates``, ``initial_state(y0)``
+    Its own state (force-rate filter, force-error integral) before the first sample.
+``step(t, xc, y) -> (τ, xc_next)``
+    One sample from the measurement ``y`` (:class:`zerodyn.plant.MeasurementLayout`).
+``period``
+    Its sampling period, s.
+
+:data:`CONTROLLERS` maps the names used by the task, the CLI and the reports to the
+classes; :func:`controller_class` refuses an unknown name with the known ones.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Controller", "CONTROLLERS", "controller_class"]
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """The contract every controller of :data:`CONTROLLERS` fulfils."""
+
+    requires: tuple
+    period: float
+
+    @property
+    def nstates(self) -> int: ...
+
+    def initial_state(self, y0) -> np.ndarray: ...
+
+    def step(self, t, xc, y): ...
+
+
+def _registry():
+    from zerodyn.control.flexible import FlexibleHybridController
+    from zerodyn.control.rigid import RigidHybridController
+
+    return {"flexible": FlexibleHybridController, "rigid": RigidHybridController}
+
+
+#: Names of the controllers, in the order the CLI and the reports list them.
+CONTROLLERS = ("flexible", "rigid")
+
+
+def controller_class(name: str):
+    """The controller class registered under ``name`` (one of :data:`CONTROLLERS`)."""
+    registry = _registry()
+    if name not in registry:
+        raise ValueError(f"controller = {name!r} is not one of {', '.join(CONTROLLERS)}")
+    return registry[name]
