@@ -57,39 +57,74 @@ Paper eqs (7) (plant) and (8)–(24) (controller).
 
 from __future__ import annotations
 
+import functools
 import math
 import re
+from dataclasses import dataclass
 
 import control
 import numpy as np
 
-from zerodyn.model import STATE_NAMES
-from zerodyn.plant import MEASUREMENT_NAMES, ArmPlant
+from zerodyn.model import state_names
+from zerodyn.plant import ArmPlant, measurement_layout
 
 __all__ = ["STATE_SIGNALS", "MEASUREMENT_SIGNALS", "TIP_SIGNALS", "INPUT_SIGNALS",
-           "PLANT_OUTPUTS", "plant_iosys", "controller_iosys", "closed_loop_iosys",
-           "closed_loop_initial_state"]
-
-#: Plant state names: the coordinates and their rates, (12,).
-STATE_SIGNALS = STATE_NAMES + tuple(f"{n}_dot" for n in STATE_NAMES)
-
-#: Plant input names, N m.
-INPUT_SIGNALS = ("tau1", "tau2")
+           "PLANT_OUTPUTS", "Signals", "signals", "plant_iosys", "controller_iosys",
+           "closed_loop_iosys", "closed_loop_initial_state"]
 
 
-def _signal_name(label: str) -> str:
-    """A valid python-control signal name for one entry of MEASUREMENT_NAMES."""
-    match = re.fullmatch(r"(x|xd)\[(\d)\]", label)
+@dataclass(frozen=True)
+class Signals:
+    """Signal names of the python-control systems of an n-link arm.
+
+    Attributes
+    ----------
+    states : tuple of str
+        The coordinates and their rates, (6n,).
+    inputs : tuple of str
+        ``tau1 … taun``, N m.
+    measurement : tuple of str
+        The 6n + 8 measurement signals, in the order of :meth:`ArmPlant.measure`.
+    fdot : int
+        Index of ``Fdot_x`` in ``measurement`` (Ḟ is the last two).
+    """
+
+    states: tuple
+    inputs: tuple
+    measurement: tuple
+    fdot: int
+
+
+def _signal_name(label: str, names) -> str:
+    """A valid python-control signal name for one measurement label."""
+    match = re.fullmatch(r"(x|xd)\[(\d+)\]", label)
     if match:
-        base = STATE_NAMES[int(match.group(2))]
+        base = names[int(match.group(2))]
         return base if match.group(1) == "x" else f"{base}_dot"
     if not label.isidentifier():
         raise ValueError(f"measurement label {label!r} has no signal-name translation")
     return label
 
 
-#: The 20 measurement signals, in the order of :meth:`ArmPlant.measure`.
-MEASUREMENT_SIGNALS = tuple(_signal_name(label) for label in MEASUREMENT_NAMES)
+@functools.lru_cache(maxsize=None)
+def signals(n_links: int) -> Signals:
+    """The :class:`Signals` of an ``n_links``-link arm."""
+    names = state_names(n_links)
+    measurement = tuple(_signal_name(label, names)
+                        for label in measurement_layout(n_links).names)
+    return Signals(names + tuple(f"{v}_dot" for v in names),
+                   tuple(f"tau{i + 1}" for i in range(n_links)), measurement,
+                   measurement.index("Fdot_x"))
+
+
+#: Plant state names of the paper's arm: the coordinates and their rates, (12,).
+STATE_SIGNALS = signals(2).states
+
+#: Plant input names of the paper's arm, N m.
+INPUT_SIGNALS = signals(2).inputs
+
+#: The 20 measurement signals of the paper's arm, in the order of :meth:`ArmPlant.measure`.
+MEASUREMENT_SIGNALS = signals(2).measurement
 
 #: The physically meaningful outputs: tip position (m) and contact force (N).
 TIP_SIGNALS = ("r2_x", "r2_y", "F_x", "F_y")
@@ -97,8 +132,6 @@ TIP_SIGNALS = ("r2_x", "r2_y", "F_x", "F_y")
 #: Output choices of :func:`plant_iosys`.
 PLANT_OUTPUTS = ("measurement", "tip")
 
-_FDOT = MEASUREMENT_SIGNALS.index("Fdot_x")
-_NO_FDOT_SIGNALS = MEASUREMENT_SIGNALS[:_FDOT]
 _FILTER_STATES = {"filtered": ("xi_x", "xi_y"), "difference": ("F_prev_x", "F_prev_y")}
 
 
@@ -143,16 +176,17 @@ def plant_iosys(plant: ArmPlant, *, outputs: str = "measurement",
     def updfcn(t, x, u, params):
         return plant.rhs(t, x, u)
 
+    sig = signals(plant.arm.n_links)
     if outputs == "measurement":
         def outfcn(t, x, u, params):
             return plant.measure(t, x, u)
-        names = MEASUREMENT_SIGNALS
+        names = sig.measurement
     else:
         def outfcn(t, x, u, params):
             return plant.outputs(x)
         names = TIP_SIGNALS
-    return control.nlsys(updfcn, outfcn, inputs=list(INPUT_SIGNALS), outputs=list(names),
-                         states=list(STATE_SIGNALS), dt=0, name=name)
+    return control.nlsys(updfcn, outfcn, inputs=list(sig.inputs), outputs=list(names),
+                         states=list(sig.states), dt=0, name=name)
 
 
 def _check_controller(controller):
@@ -163,10 +197,10 @@ def _check_controller(controller):
                         f"lacks {', '.join(missing)} (see FlexibleHybridController)")
 
 
-def _measurement_vector(u, Fdot):
-    y = np.empty(len(MEASUREMENT_SIGNALS))
-    y[:_FDOT] = u[:_FDOT]
-    y[_FDOT:] = Fdot
+def _measurement_vector(u, Fdot, sig: Signals):
+    y = np.empty(len(sig.measurement))
+    y[:sig.fdot] = u[:sig.fdot]
+    y[sig.fdot:] = Fdot
     return y
 
 
@@ -189,22 +223,24 @@ def _loop_solver(controller, plant: ArmPlant):
     measurements and three evaluations of the law give G and B exactly (up to
     rounding) and τ = (I − B G)⁻¹ τ0 solves the loop without iteration.
     """
-    eye = np.eye(2)
+    sig = signals(plant.arm.n_links)
+    n, nx = len(sig.inputs), len(sig.states)
+    eye_n, eye2 = np.eye(n), np.eye(2)
 
     def solve(t, u):
-        X = u[:12]
-        Fdot0 = plant.measure(t, X, np.zeros(2))[_FDOT:]
-        G = np.column_stack([plant.measure(t, X, eye[j])[_FDOT:] - Fdot0
-                             for j in range(2)])
-        tau0 = controller.torque(t, _measurement_vector(u, Fdot0), Fdot0)
+        X = u[:nx]
+        Fdot0 = plant.measure(t, X, np.zeros(n))[sig.fdot:]
+        G = np.column_stack([plant.measure(t, X, eye_n[j])[sig.fdot:] - Fdot0
+                             for j in range(n)])
+        tau0 = controller.torque(t, _measurement_vector(u, Fdot0, sig), Fdot0)
         if not np.any(G):
             # off the contact (or at zero force) Ḟ does not depend on τ
             return tau0
-        B = np.empty((2, 2))
+        B = np.empty((n, 2))
         for j in range(2):
-            Fd = Fdot0 + eye[j]
-            B[:, j] = controller.torque(t, _measurement_vector(u, Fd), Fd) - tau0
-        return np.linalg.solve(eye - B @ G, tau0)
+            Fd = Fdot0 + eye2[j]
+            B[:, j] = controller.torque(t, _measurement_vector(u, Fd, sig), Fd) - tau0
+        return np.linalg.solve(eye_n - B @ G, tau0)
 
     return solve
 
@@ -271,6 +307,7 @@ def controller_iosys(controller, *, dt: float | None = None,
     input of an interconnection's first sweep is answered with τ = 0.
     """
     _check_controller(controller)
+    sig = signals(controller.arm.n_links)
     method = controller.force_rate.method
     if dt is not None:
         if plant is not None:
@@ -291,40 +328,43 @@ def controller_iosys(controller, *, dt: float | None = None,
 
     if plant is None:
         def law(t, u):
-            return controller.torque(t, u, u[_FDOT:])
-        inputs = MEASUREMENT_SIGNALS
+            return controller.torque(t, u, u[sig.fdot:])
+        inputs = sig.measurement
     else:
         law = _loop_solver(controller, plant)
-        inputs = _NO_FDOT_SIGNALS
+        inputs = sig.measurement[:sig.fdot]
+    n = len(sig.inputs)
 
     def outfcn(t, x, u, params):
         if _provisional(u):
-            return np.zeros(2)
+            return np.zeros(n)
         # python-control evaluates the outputs repeatedly at one (t, u) per step
         key = (t, u.tobytes())
         if cache.get("key") != key:
             cache["key"], cache["tau"] = key, np.asarray(law(t, u), dtype=float)
         return cache["tau"].copy()
 
-    return control.nlsys(None, outfcn, inputs=list(inputs), outputs=list(INPUT_SIGNALS),
+    return control.nlsys(None, outfcn, inputs=list(inputs), outputs=list(sig.inputs),
                          dt=0, name=name)
 
 
 def _filtered_iosys(controller, name):
     wc = controller.force_rate.cutoff
-    F = slice(_FDOT - 2, _FDOT)
+    sig = signals(controller.arm.n_links)
+    F = slice(sig.fdot - 2, sig.fdot)
+    n = len(sig.inputs)
 
     def updfcn(t, x, u, params):
         return wc * (u[F] - x)
 
     def outfcn(t, x, u, params):
         if _provisional(u):
-            return np.zeros(2)
+            return np.zeros(n)
         Fdot = wc * (u[F] - x)
-        return controller.torque(t, _measurement_vector(u, Fdot), Fdot)
+        return controller.torque(t, _measurement_vector(u, Fdot, sig), Fdot)
 
-    return control.nlsys(updfcn, outfcn, inputs=list(_NO_FDOT_SIGNALS),
-                         outputs=list(INPUT_SIGNALS), states=list(_FILTER_STATES["filtered"]),
+    return control.nlsys(updfcn, outfcn, inputs=list(sig.measurement[:sig.fdot]),
+                         outputs=list(sig.inputs), states=list(_FILTER_STATES["filtered"]),
                          dt=0, name=name)
 
 
@@ -336,17 +376,19 @@ def _sampled_iosys(controller, dt, name):
                          f"{period!r} s (its force-rate estimator is discretised for it)")
     nstates = controller.nstates
     states = list(_FILTER_STATES[controller.force_rate.method]) if nstates else 0
+    sig = signals(controller.arm.n_links)
+    n = len(sig.inputs)
 
     def updfcn(t, x, u, params):
         return controller.step(t, x, u)[1]
 
     def outfcn(t, x, u, params):
         if _provisional(u):
-            return np.zeros(2)
+            return np.zeros(n)
         return controller.step(t, x, u)[0]
 
-    return control.nlsys(updfcn, outfcn, inputs=list(MEASUREMENT_SIGNALS),
-                         outputs=list(INPUT_SIGNALS), states=states, dt=period, name=name)
+    return control.nlsys(updfcn, outfcn, inputs=list(sig.measurement),
+                         outputs=list(sig.inputs), states=states, dt=period, name=name)
 
 
 def closed_loop_iosys(plant: ArmPlant, controller, *,
@@ -399,17 +441,18 @@ def closed_loop_initial_state(plant: ArmPlant, controller, X0=None) -> np.ndarra
     ----------
     plant : ArmPlant
     controller : FlexibleHybridController
-    X0 : array_like, shape (12,), optional
+    X0 : array_like, shape (6n,), optional
         Plant state (default ``plant.initial_state()``).
 
     Returns
     -------
-    ndarray, shape (12 + controller.nstates,)
+    ndarray, shape (6n + controller.nstates,)
         The controller part is ``controller.initial_state(y0)`` for the measurement
         y0 at X0 (for ``filtered``: ξ(0) = F(0)).
     """
     X0 = np.array(plant.initial_state() if X0 is None else X0, dtype=float)
-    if X0.shape != (12,):
-        raise ValueError(f"X0 must have shape (12,), got {X0.shape}")
-    y0 = plant.measure(0.0, X0, np.zeros(2))
+    nx = plant.nstates
+    if X0.shape != (nx,):
+        raise ValueError(f"X0 must have shape ({nx},), got {X0.shape}")
+    y0 = plant.measure(0.0, X0, np.zeros(plant.ninputs))
     return np.concatenate([X0, controller.initial_state(y0)])
