@@ -30,7 +30,87 @@ from zerodyn.simulation import simulate_sampled
 from zerodyn.trajectories import (Constraint, inv_T_derivatives, paper_force_trajectory,
                                   paper_position_trajectory)
 
-__all__ = ["TaskResult", "simulate_task", "CONTROLLERS"]
+__all__ = ["Task", "TaskResult", "simulate_task", "CONTROLLERS"]
+
+
+@dataclass(frozen=True)
+class Task:
+    """The task of one configuration, built once from its parameters.
+
+    The arm, the contact surface, the desired motion and force, the extra outputs of
+    an arm of n ≥ 3 links with their desired motion; checked on construction
+    (:func:`~zerodyn.control.outputs.check_task`: a singular choice of extra outputs is
+    refused before anything runs). :func:`simulate_task`,
+    :func:`zerodyn.analysis.stability.zero_dynamics_study` and the report take it or
+    build it.
+
+    Attributes
+    ----------
+    params : Params
+    arm : ArmModel
+    constraint : Constraint
+    position, force : Trajectory
+        y_Pd(t) (default eq 31) and f_Fd(t) (default eq 32).
+    extra : tuple of ExtraOutput
+    extra_trajectories : tuple of Trajectory
+    """
+
+    params: Params
+    arm: ArmModel
+    constraint: Constraint
+    position: object
+    force: object
+    extra: tuple
+    extra_trajectories: tuple
+
+    @classmethod
+    def from_params(cls, params: Params | None = None, *, position=None, force=None,
+                    constraint: Constraint | None = None) -> "Task":
+        """Build and check the task of ``params`` (default the paper's)."""
+        params = params or Params()
+        position = position or paper_position_trajectory()
+        force = force or paper_force_trajectory()
+        arm = ArmModel(params)
+        constraint = constraint or Constraint.plane_y(params.surface_y)
+        extra = extra_outputs(params.extra_outputs, arm.n_links)
+        trajectories = extra_trajectories(extra, arm.x0, params.extra_changes)
+        if extra:
+            check_task(arm, extra, position, force, trajectories, constraint)
+        return cls(params, arm, constraint, position, force, extra, trajectories)
+
+    def plant(self) -> ArmPlant:
+        """The real arm against the environment (:class:`~zerodyn.plant.ArmPlant`)."""
+        return ArmPlant(self.arm, self.constraint)
+
+    def controller(self, name: str = "flexible", *, force_rate: str = "ideal",
+                   force_rate_cutoff: float | None = None, rigid_gains=None,
+                   damping_in: str | None = None):
+        """A controller of :data:`~zerodyn.control.CONTROLLERS` for this task.
+
+        ``damping_in`` (default ``params.damping_in``): with ``'both'`` and a nonzero
+        damping ratio the flexible controller's model includes the structural
+        damping.
+        """
+        controller_class(name)
+        damping_in = self.params.damping_in if damping_in is None else damping_in
+        if damping_in not in ("plant", "both"):
+            raise ValueError(f"damping_in = {damping_in!r} is not one of plant, both")
+        if name == "rigid":
+            return RigidHybridController(self.arm, self.position, self.force,
+                                         self.constraint, gains=rigid_gains,
+                                         extra=self.extra,
+                                         extra_trajectories=self.extra_trajectories)
+        if force_rate not in FORCE_RATE_METHODS:
+            raise ValueError(f"force_rate = {force_rate!r} is not one of "
+                             f"{', '.join(FORCE_RATE_METHODS)}")
+        T = self.params.sampling_period
+        estimator = (ForceRateEstimator(force_rate, T) if force_rate_cutoff is None
+                     else ForceRateEstimator(force_rate, T, force_rate_cutoff))
+        damped = damping_in == "both" and self.params.damping_ratio > 0
+        return FlexibleHybridController(
+            self.arm, self.position, self.force, self.constraint, force_rate=estimator,
+            damping_matrix=self.arm.damping_matrix if damped else None, extra=self.extra,
+            extra_trajectories=self.extra_trajectories)
 
 
 @dataclass(frozen=True)
@@ -161,7 +241,7 @@ def _arm_guard(arm: ArmModel):
     return guard
 
 
-def simulate_task(params: Params | None = None, *, controller: str = "flexible",
+def simulate_task(params: "Params | Task | None" = None, *, controller: str = "flexible",
                   force_rate: str = "ideal", force_rate_cutoff: float | None = None,
                   t_end: float | None = None, position=None, force=None,
                   constraint: Constraint | None = None, rigid_gains=None,
@@ -171,7 +251,9 @@ def simulate_task(params: Params | None = None, *, controller: str = "flexible",
 
     Parameters
     ----------
-    params : Params, optional
+    params : Params or Task, optional
+        The configuration, or its :class:`Task` already built (then ``position``,
+        ``force`` and ``constraint`` come from it).
     controller : {'flexible', 'rigid'}
         The paper's controller (eqs 8–24) or the rigid comparison (ref [2]).
     force_rate : {'ideal', 'difference', 'filtered'}
@@ -204,34 +286,32 @@ def simulate_task(params: Params | None = None, *, controller: str = "flexible",
         Before anything runs, for an arm of n ≥ 3 links whose extra outputs make the
         decoupling matrix singular along the task (:func:`~zerodyn.control.outputs.check_task`).
     """
-    params = params or Params()
+    if isinstance(params, Task):
+        if position is not None or force is not None or constraint is not None:
+            raise ValueError("position, force and constraint belong to the Task; give "
+                             "them to Task.from_params")
+        task = params
+    else:
+        task = None
     controller_class(controller)                 # refuses an unknown name
     if force_rate not in FORCE_RATE_METHODS:
         raise ValueError(f"force_rate = {force_rate!r} is not one of "
                          f"{', '.join(FORCE_RATE_METHODS)}")
     if damping_in not in ("plant", "both"):
         raise ValueError(f"damping_in = {damping_in!r} is not one of plant, both")
+    if task is None:
+        task = Task.from_params(params, position=position, force=force,
+                                constraint=constraint)
+    params, arm, constraint = task.params, task.arm, task.constraint
+    position, force = task.position, task.force
     t_end = params.t_end if t_end is None else float(t_end)
     if not (t_end > 0 and math.isfinite(t_end)):
         raise ValueError(f"t_end = {t_end!r} must be positive")
-    position = position or paper_position_trajectory()
-    force = force or paper_force_trajectory()
-    arm = ArmModel(params)
-    constraint = constraint or Constraint.plane_y(params.surface_y)
-    if arm.n_links > 2:
-        extra = extra_outputs(params.extra_outputs, arm.n_links)
-        check_task(arm, extra, position, force,
-                   extra_trajectories(extra, arm.x0, params.extra_changes), constraint)
-    plant = ArmPlant(arm, constraint)
+    plant = task.plant()
     T = params.sampling_period
-    if controller == "flexible":
-        estimator = (ForceRateEstimator(force_rate, T) if force_rate_cutoff is None
-                     else ForceRateEstimator(force_rate, T, force_rate_cutoff))
-        ctl = FlexibleHybridController(
-            arm, position, force, constraint, force_rate=estimator,
-            damping_matrix=arm.damping_matrix if damping_in == "both" else None)
-    else:
-        ctl = RigidHybridController(arm, position, force, constraint, gains=rigid_gains)
+    ctl = task.controller(controller, force_rate=force_rate,
+                          force_rate_cutoff=force_rate_cutoff, rigid_gains=rigid_gains,
+                          damping_in=damping_in)
     run = simulate_sampled(plant, ctl, t_end=t_end, period=T, method=method,
                            guard=_arm_guard(arm), progress=progress)
     y = run.measurements

@@ -32,10 +32,8 @@ from zerodyn.analysis.ltv import TransitionGrowth, transition_growth
 from zerodyn.analysis.poles import FrozenPoles, frozen_poles
 from zerodyn.analysis.sampled import SampledPoles, sampled_zero_dynamics_poles, servo_poles
 from zerodyn.analysis.zero_dynamics import LinearizedZeroDynamics, ZeroDynamicsModel
-from zerodyn.control.flexible import FlexibleHybridController
-from zerodyn.model import ArmModel
 from zerodyn.params import DAMPING_PLACES, Params
-from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
+from zerodyn.task import Task
 
 __all__ = ["ZeroDynamicsStudy", "zero_dynamics_study", "verdict", "growth_threshold",
            "DAMPING_PLACES"]
@@ -173,12 +171,8 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
         raise ValueError(f"sampling_period = {sampling_period!r} must be positive")
     periods = sorted(set(float(p) for p in periods) | {T})
     say = progress or (lambda f: None)
-    arm = ArmModel(params)
-    ctl = FlexibleHybridController(
-        arm, position or paper_position_trajectory(), force or paper_force_trajectory(),
-        constraint,
-        damping_matrix=arm.damping_matrix if damping_in == "both" and params.damping_ratio > 0
-        else None)
+    task = Task.from_params(params, position=position, force=force, constraint=constraint)
+    ctl = task.controller("flexible", damping_in=damping_in)
     zdm = ZeroDynamicsModel(ctl)
     times = np.linspace(0.0, params.t_end, int(points))
     lin = zdm.along_task(times, blocks=tuple(sorted(set(blocks) | {"Z2"})),
