@@ -64,3 +64,26 @@ def test_invariant_zeros_at_rest_are_the_zero_dynamics_poles_at_t0(name, study3)
     if name == "paper":
         assert np.sort(np.abs(zeros.imag))[::2] == pytest.approx([160.382, 200.730],
                                                                   abs=5e-4)
+
+
+def test_linearised_zero_dynamics_predicts_the_three_link_run():
+    # as for the paper's arm (tests/test_zero_dynamics.py): eq (34) driven by the jet,
+    # servo inputs and force error of a nonlinear run over the first second, against
+    # the run's internal coordinates; second-order terms are neglected. The agreement
+    # is looser than the paper arm's 1 % (at the time of writing 2.5 % for δ2 and 1.3 %
+    # for φ1; why is not established), so the bound is 5 % of max |z|; the force
+    # correction must help
+    from zerodyn.analysis.crosscheck import predict_internal_motion
+    from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
+    from zerodyn.task import Task, simulate_task
+
+    task = Task.from_params(load_params("three-link").replace(t_end=1.0))
+    run = simulate_task(task)
+    ctl = task.controller()
+    zdm = ZeroDynamicsModel(ctl)
+    lin = zdm.along_task(np.linspace(0.0, 1.0, 51))
+    with_f = predict_internal_motion(lin, run, ctl, zdm=zdm)
+    without = predict_internal_motion(lin, run, ctl, force_correction=False)
+    assert with_f.names[:2] == ("delta2", "phi1")
+    assert np.all(with_f.relative_error < 5e-2), with_f.relative_error
+    assert with_f.relative_error[0] < without.relative_error[0]

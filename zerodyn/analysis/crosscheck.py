@@ -32,23 +32,26 @@ class InternalMotionCheck:
     Attributes
     ----------
     time : ndarray, shape (N,), s
-    simulated, predicted : ndarray, shape (N, 4)
-        z = [φ1 φ2 φ̇1 φ̇2] from the simulation and from eq (34).
+    simulated, predicted : ndarray, shape (N, nz)
+        z (the paper's arm: [φ1 φ2 φ̇1 φ̇2]) from the simulation and from eq (34).
     relative_error : ndarray, shape (2,)
-        max |φ_pred − φ_sim| / max |φ_sim| for φ1, φ2.
+        max |z_pred − z_sim| / max |z_sim| for the first two internal coordinates
+        (φ1, φ2 for the paper's arm).
+    names : tuple of str
+        The internal coordinates and their rates.
     """
 
     time: np.ndarray
     simulated: np.ndarray
     predicted: np.ndarray
     relative_error: np.ndarray
+    names: tuple = ("phi1", "phi2", "phi1_dot", "phi2_dot")
 
     def to_pandas(self):
         import pandas as pd
 
-        names = ("phi1", "phi2", "phi1_dot", "phi2_dot")
         data = {"t": self.time}
-        for i, n in enumerate(names):
+        for i, n in enumerate(self.names):
             data[n + "_sim"] = self.simulated[:, i]
             data[n + "_pred"] = self.predicted[:, i]
         return pd.DataFrame(data)
@@ -71,24 +74,27 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
     force_correction : bool
         Add the first-order effect of the force error (see module docstring).
     """
-    if controller.arm.n_links != 2:
-        raise ValueError("the internal-motion cross-check is implemented for the 2-link "
-                         f"arm, not for {controller.arm.n_links} links")
     if np.isnan(lin.Z1).any() or np.isnan(lin.Z3).any():
         raise ValueError("the linearisation lacks Z1 or Z3: compute it with "
                          "blocks=('Z1', 'Z2', 'Z3')")
     y = result.measurements
     n = len(result.time)
-    xi = np.empty((n, 8))
-    u = np.empty((n, 2))
+    xi, u = [], []
     L = controller.layout
     for k in range(n):
         Fdot = y[k, L.force_rate]
         terms = hybrid_terms(controller.arm, y[k, L.x], y[k, L.xd], y[k, L.force], Fdot)
         sig = controller.servo_signals(result.time[k], y[k], Fdot, terms)
-        xi[k] = np.concatenate([sig["r"], sig["rd"], sig["rdd"], sig["rddd"]])
-        u[k] = (sig["u_P"], sig["u_F"])
-    z_sim = result.states[:, [4, 5, 10, 11]]
+        extra = controller.extra_signals(result.time[k], y[k], terms)
+        xi.append(np.concatenate([sig["r"], sig["rd"], sig["rdd"], sig["rddd"]]
+                                 + [e["e"] for e in extra]))
+        u.append([sig["u_P"], sig["u_F"]] + [e["u"] for e in extra])
+    xi, u = np.array(xi), np.array(u)
+    names = controller.arm.state_names
+    coords = [names.index(v) for v in lin.z_names[:len(lin.z_names) // 2]]
+    N = controller.arm.nq
+    z_sim = result.states[:, coords + [N + i for i in coords]]
+    nz = z_sim.shape[1]
     z = z_sim[0].copy()
     pred = [z.copy()]
     # inputs are piecewise constant over a sample (they are what the sampled
@@ -99,7 +105,7 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
     if force_correction:
         if zdm is None:
             raise ValueError("force_correction needs the ZeroDynamicsModel (zdm=...)")
-        ZF = np.array([zdm.force_sensitivity(t, zz, guess=X[:6])
+        ZF = np.array([zdm.force_sensitivity(t, zz, guess=X[:N])
                        for t, zz, X in zip(lin.times, lin.z, lin.states)])
     for k in range(n - 1):
         t0, t1 = result.time[k], result.time[k + 1]
@@ -112,12 +118,12 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
             ref = zdm.reference(result.time[k])
             dF = np.concatenate([y[k, L.force] - ref.F, y[k, L.force_rate] - ref.Fdot])
             b = b + ((1 - a) * ZF[i] + a * ZF[i + 1]) @ dF
-        M = np.zeros((5, 5))
-        M[:4, :4] = Z2 * (t1 - t0)
-        M[:4, 4] = b * (t1 - t0)
-        z = (expm(M) @ np.r_[z, 1.0])[:4]
+        M = np.zeros((nz + 1, nz + 1))
+        M[:nz, :nz] = Z2 * (t1 - t0)
+        M[:nz, nz] = b * (t1 - t0)
+        z = (expm(M) @ np.r_[z, 1.0])[:nz]
         pred.append(z.copy())
     pred = np.array(pred)
     scale = np.max(np.abs(z_sim[:, :2]), axis=0)
     err = np.max(np.abs(pred[:, :2] - z_sim[:, :2]), axis=0) / np.where(scale > 0, scale, 1)
-    return InternalMotionCheck(result.time, z_sim, pred, err)
+    return InternalMotionCheck(result.time, z_sim, pred, err, tuple(lin.z_names))
