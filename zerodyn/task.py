@@ -19,7 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.control.flexible import FlexibleHybridController
+from zerodyn.control import CONTROLLERS, controller_class
 from zerodyn.control.force_rate import FORCE_RATE_METHODS, ForceRateEstimator
+from zerodyn.control.outputs import check_task, extra_outputs, extra_trajectories
 from zerodyn.control.rigid import RigidHybridController
 from zerodyn.model import ArmModel
 from zerodyn.params import Params
@@ -28,9 +30,87 @@ from zerodyn.simulation import simulate_sampled
 from zerodyn.trajectories import (Constraint, inv_T_derivatives, paper_force_trajectory,
                                   paper_position_trajectory)
 
-__all__ = ["TaskResult", "simulate_task", "CONTROLLERS"]
+__all__ = ["Task", "TaskResult", "simulate_task", "CONTROLLERS"]
 
-CONTROLLERS = ("flexible", "rigid")
+
+@dataclass(frozen=True)
+class Task:
+    """The task of one configuration, built once from its parameters.
+
+    The arm, the contact surface, the desired motion and force, the extra outputs of
+    an arm of n ≥ 3 links with their desired motion; checked on construction
+    (:func:`~zerodyn.control.outputs.check_task`: a singular choice of extra outputs is
+    refused before anything runs). :func:`simulate_task`,
+    :func:`zerodyn.analysis.stability.zero_dynamics_study` and the report take it or
+    build it.
+
+    Attributes
+    ----------
+    params : Params
+    arm : ArmModel
+    constraint : Constraint
+    position, force : Trajectory
+        y_Pd(t) (default eq 31) and f_Fd(t) (default eq 32).
+    extra : tuple of ExtraOutput
+    extra_trajectories : tuple of Trajectory
+    """
+
+    params: Params
+    arm: ArmModel
+    constraint: Constraint
+    position: object
+    force: object
+    extra: tuple
+    extra_trajectories: tuple
+
+    @classmethod
+    def from_params(cls, params: Params | None = None, *, position=None, force=None,
+                    constraint: Constraint | None = None) -> "Task":
+        """Build and check the task of ``params`` (default the paper's)."""
+        params = params or Params()
+        position = position or paper_position_trajectory()
+        force = force or paper_force_trajectory()
+        arm = ArmModel(params)
+        constraint = constraint or Constraint.plane_y(params.surface_y)
+        extra = extra_outputs(params.extra_outputs, arm.n_links)
+        trajectories = extra_trajectories(extra, arm.x0, params.extra_changes)
+        if extra:
+            check_task(arm, extra, position, force, trajectories, constraint)
+        return cls(params, arm, constraint, position, force, extra, trajectories)
+
+    def plant(self) -> ArmPlant:
+        """The real arm against the environment (:class:`~zerodyn.plant.ArmPlant`)."""
+        return ArmPlant(self.arm, self.constraint)
+
+    def controller(self, name: str = "flexible", *, force_rate: str = "ideal",
+                   force_rate_cutoff: float | None = None, rigid_gains=None,
+                   damping_in: str | None = None):
+        """A controller of :data:`~zerodyn.control.CONTROLLERS` for this task.
+
+        ``damping_in`` (default ``params.damping_in``): with ``'both'`` and a nonzero
+        damping ratio the flexible controller's model includes the structural
+        damping.
+        """
+        controller_class(name)
+        damping_in = self.params.damping_in if damping_in is None else damping_in
+        if damping_in not in ("plant", "both"):
+            raise ValueError(f"damping_in = {damping_in!r} is not one of plant, both")
+        if name == "rigid":
+            return RigidHybridController(self.arm, self.position, self.force,
+                                         self.constraint, gains=rigid_gains,
+                                         extra=self.extra,
+                                         extra_trajectories=self.extra_trajectories)
+        if force_rate not in FORCE_RATE_METHODS:
+            raise ValueError(f"force_rate = {force_rate!r} is not one of "
+                             f"{', '.join(FORCE_RATE_METHODS)}")
+        T = self.params.sampling_period
+        estimator = (ForceRateEstimator(force_rate, T) if force_rate_cutoff is None
+                     else ForceRateEstimator(force_rate, T, force_rate_cutoff))
+        damped = damping_in == "both" and self.params.damping_ratio > 0
+        return FlexibleHybridController(
+            self.arm, self.position, self.force, self.constraint, force_rate=estimator,
+            damping_matrix=self.arm.damping_matrix if damped else None, extra=self.extra,
+            extra_trajectories=self.extra_trajectories)
 
 
 @dataclass(frozen=True)
@@ -42,9 +122,9 @@ class TaskResult:
     controller : str
     params : Params
     time : ndarray, shape (N,), s
-    states : ndarray, shape (N, 12)
+    states : ndarray, shape (N, 6n)
         [x, ẋ] of the arm.
-    torques : ndarray, shape (N, 2), N m
+    torques : ndarray, shape (N, n), N m
         τ computed at each sample and held to the next.
     tip : ndarray, shape (N, 2), m
     tip_velocity : ndarray, shape (N, 2), m/s
@@ -60,8 +140,8 @@ class TaskResult:
     wall_time : float, s
     force_rate : str
         How the controller obtained Ḟ.
-    measurements : ndarray, shape (N, 20)
-        The sampled measurement vectors (see :data:`zerodyn.plant.MEASUREMENT_NAMES`).
+    measurements : ndarray, shape (N, 6n + 8)
+        The sampled measurement vectors (see :class:`zerodyn.plant.MeasurementLayout`).
     """
 
     controller: str
@@ -107,7 +187,8 @@ class TaskResult:
             "max_force_error_n": fin(np.max(np.abs(eF))),
             "rms_position_error_m": fin(np.sqrt(np.mean(eP ** 2))),
             "rms_force_error_n": fin(np.sqrt(np.mean(eF ** 2))),
-            "max_deflection_m": fin(np.max(np.abs(self.states[:, 2:4]))),
+            "max_deflection_m": fin(np.max(np.abs(
+                self.states[:, self.params.n_links:2 * self.params.n_links]))),
             "max_torque_nm": fin(np.max(np.abs(self.torques))),
             "completed": self.completed,
             "t_end_s": self.t_end,
@@ -119,15 +200,17 @@ class TaskResult:
         """One row per sample, SI units, column names with units."""
         import pandas as pd
 
-        from zerodyn.model import STATE_NAMES
+        from zerodyn.model import state_names
 
+        names = state_names(self.params.n_links)
         data = {"t_s": self.time}
-        for i, n in enumerate(STATE_NAMES):
+        for i, n in enumerate(names):
             data[n] = self.states[:, i]
-        for i, n in enumerate(STATE_NAMES):
-            data[n + "_dot"] = self.states[:, 6 + i]
+        for i, n in enumerate(names):
+            data[n + "_dot"] = self.states[:, len(names) + i]
+        for i in range(self.torques.shape[1]):
+            data[f"tau{i + 1}_nm"] = self.torques[:, i]
         data.update({
-            "tau1_nm": self.torques[:, 0], "tau2_nm": self.torques[:, 1],
             "tip_x_m": self.tip[:, 0], "tip_y_m": self.tip[:, 1],
             "F_x_n": self.force[:, 0], "F_y_n": self.force[:, 1],
             "position_m": self.position, "position_desired_m": self.position_desired,
@@ -144,20 +227,21 @@ class TaskResult:
 
 
 def _arm_guard(arm: ArmModel):
-    limit = 0.5 * min(arm.params.l1, arm.params.l2)
+    limit = 0.5 * min(link.l for link in arm.params.links)
+    delta, phi = arm.coordinates["delta"], arm.coordinates["phi"]
 
     def guard(t, X):
-        big = np.max(np.abs(X[2:4]))
+        big = np.max(np.abs(X[delta]))
         if big > limit:
             return f"an elastic deflection reached {big:.3g} m (> half a link length)"
-        if np.max(np.abs(X[4:6])) > 1.0:
+        if np.max(np.abs(X[phi])) > 1.0:
             return "an elastic rotation exceeded 1 rad"
         return None
 
     return guard
 
 
-def simulate_task(params: Params | None = None, *, controller: str = "flexible",
+def simulate_task(params: "Params | Task | None" = None, *, controller: str = "flexible",
                   force_rate: str = "ideal", force_rate_cutoff: float | None = None,
                   t_end: float | None = None, position=None, force=None,
                   constraint: Constraint | None = None, rigid_gains=None,
@@ -167,7 +251,9 @@ def simulate_task(params: Params | None = None, *, controller: str = "flexible",
 
     Parameters
     ----------
-    params : Params, optional
+    params : Params or Task, optional
+        The configuration, or its :class:`Task` already built (then ``position``,
+        ``force`` and ``constraint`` come from it).
     controller : {'flexible', 'rigid'}
         The paper's controller (eqs 8–24) or the rigid comparison (ref [2]).
     force_rate : {'ideal', 'difference', 'filtered'}
@@ -193,36 +279,44 @@ def simulate_task(params: Params | None = None, *, controller: str = "flexible",
     TaskResult
         Also when the run diverged: the data up to that point, ``completed=False``
         and the reason.
+
+    Raises
+    ------
+    zerodyn.control.outputs.SingularTaskError
+        Before anything runs, for an arm of n ≥ 3 links whose extra outputs make the
+        decoupling matrix singular along the task (:func:`~zerodyn.control.outputs.check_task`).
     """
-    params = params or Params()
-    if controller not in CONTROLLERS:
-        raise ValueError(f"controller = {controller!r} is not one of {', '.join(CONTROLLERS)}")
+    if isinstance(params, Task):
+        if position is not None or force is not None or constraint is not None:
+            raise ValueError("position, force and constraint belong to the Task; give "
+                             "them to Task.from_params")
+        task = params
+    else:
+        task = None
+    controller_class(controller)                 # refuses an unknown name
     if force_rate not in FORCE_RATE_METHODS:
         raise ValueError(f"force_rate = {force_rate!r} is not one of "
                          f"{', '.join(FORCE_RATE_METHODS)}")
     if damping_in not in ("plant", "both"):
         raise ValueError(f"damping_in = {damping_in!r} is not one of plant, both")
+    if task is None:
+        task = Task.from_params(params, position=position, force=force,
+                                constraint=constraint)
+    params, arm, constraint = task.params, task.arm, task.constraint
+    position, force = task.position, task.force
     t_end = params.t_end if t_end is None else float(t_end)
     if not (t_end > 0 and math.isfinite(t_end)):
         raise ValueError(f"t_end = {t_end!r} must be positive")
-    position = position or paper_position_trajectory()
-    force = force or paper_force_trajectory()
-    arm = ArmModel(params)
-    constraint = constraint or Constraint.plane_y(params.surface_y)
-    plant = ArmPlant(arm, constraint)
+    plant = task.plant()
     T = params.sampling_period
-    if controller == "flexible":
-        estimator = (ForceRateEstimator(force_rate, T) if force_rate_cutoff is None
-                     else ForceRateEstimator(force_rate, T, force_rate_cutoff))
-        ctl = FlexibleHybridController(
-            arm, position, force, constraint, force_rate=estimator,
-            damping_matrix=arm.damping_matrix if damping_in == "both" else None)
-    else:
-        ctl = RigidHybridController(arm, position, force, constraint, gains=rigid_gains)
+    ctl = task.controller(controller, force_rate=force_rate,
+                          force_rate_cutoff=force_rate_cutoff, rigid_gains=rigid_gains,
+                          damping_in=damping_in)
     run = simulate_sampled(plant, ctl, t_end=t_end, period=T, method=method,
                            guard=_arm_guard(arm), progress=progress)
     y = run.measurements
-    tip, tipv, F = y[:, 12:14], y[:, 14:16], y[:, 16:18]
+    L = plant.layout
+    tip, tipv, F = y[:, L.tip], y[:, L.tip_velocity], y[:, L.force]
     s = np.array([constraint.s(r) for r in tip])
     fF = np.empty(len(tip))
     for i, r in enumerate(tip):

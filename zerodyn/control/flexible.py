@@ -29,8 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zerodyn.control import outputs
 from zerodyn.control.force_rate import ForceRateEstimator
 from zerodyn.model import ArmModel
+from zerodyn.plant import measurement_layout
 from zerodyn.trajectories import (Constraint, EDerivatives, Trajectory, inv_T_derivatives,
                                   require_order)
 
@@ -54,18 +56,22 @@ class HybridTerms:
     Attributes
     ----------
     J_F : ndarray, shape (2, 2)
-    J_P : ndarray, shape (2, 6)
-    J_tilde : ndarray, shape (2, 6)
+    J_P : ndarray, shape (2, N)
+    J_tilde : ndarray, shape (2, N)
         J̃_P = ∂(J_P x + J_F F)/∂x at fixed F.
     v1 : ndarray, shape (2,)
-    decoupling : ndarray, shape (2, 2)
+    decoupling : ndarray, shape (2, n)
         J̃_P M0⁻¹ D, the coefficient of τ in eq (15).
-    w : ndarray, shape (6,)
+    w : ndarray, shape (N,)
         M0⁻¹ (J0ᵀ F + K x).
     r2_ddot, r2_dddot : ndarray, shape (2,)
         The model's r̈2 = g (eq 11) and r⃛2 (eq 12).
-    M0_inv : ndarray, shape (6, 6)
-    J0 : ndarray, shape (2, 6)
+    M0_inv : ndarray, shape (N, N)
+    J0 : ndarray, shape (2, N)
+    w_dot, w_ddot : ndarray, shape (N,)
+        ẇ and ẅ at ẍ = 0, F̈ = 0 (the parts of the derivatives of w without the input).
+    dw_dx : ndarray, shape (N, N)
+        ∂w/∂x at fixed F.
     """
 
     J_F: np.ndarray
@@ -78,6 +84,9 @@ class HybridTerms:
     r2_dddot: np.ndarray
     M0_inv: np.ndarray
     J0: np.ndarray
+    w_dot: np.ndarray
+    w_ddot: np.ndarray
+    dw_dx: np.ndarray
 
 
 def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
@@ -91,13 +100,13 @@ def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
     * ẇ = M0⁻¹(J0'ᵀF + J0ᵀḞ + Kẋ − M0' w), r⃛2 = −J0' w − J0 ẇ;
     * ẅ = M0⁻¹(J0''ᵀF + 2J0'ᵀḞ − 2M0' ẇ − M0'' w), v1 = −J0'' w − 2J0' ẇ − J0 ẅ.
 
-    The arithmetic runs in the native kernel ``hybrid_full``
-    (:mod:`zerodyn.symbolic.native`).
+    The arithmetic runs in the generated kernel ``hybrid_full``
+    (:mod:`zerodyn.symbolic.kernels`).
 
     Parameters
     ----------
     arm : ArmModel
-    q, qd : ndarray, shape (6,)
+    q, qd : ndarray, shape (N,)
     F, Fdot : ndarray, shape (2,)
         Measured force of the end effector on the environment and its rate.
     """
@@ -105,18 +114,10 @@ def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
                            np.ascontiguousarray(qd, dtype=float),
                            np.ascontiguousarray(F, dtype=float),
                            np.ascontiguousarray(Fdot, dtype=float), arm.p, arm.K_flat)
-    out = out.copy()
-    J_F = out[0:4].reshape(2, 2)
-    J_P = out[4:16].reshape(2, 6)
-    J_tilde = out[16:28].reshape(2, 6)
-    v1 = out[28:30]
-    decoupling = out[30:34].reshape(2, 2)
-    w = out[34:40]
-    g = out[40:42]
-    r3 = out[42:44]
-    Minv = out[44:80].reshape(6, 6)
-    J0 = out[80:92].reshape(2, 6)
-    return HybridTerms(J_F, J_P, J_tilde, v1, decoupling, w, g, r3, Minv, J0)
+    v = arm.kernels["hybrid_full"].unpack(out)
+    return HybridTerms(v["J_F"], v["J_P"], v["J_tilde"], v["v1"], v["decoupling"], v["w"],
+                       v["g"], v["r3"], v["M0_inv"], v["J0"], v["w_dot"], v["w_ddot"],
+                       v["dw_dx"])
 
 
 def _condition_2x2(A) -> float:
@@ -158,7 +159,7 @@ class FlexibleHybridController:
     max_condition : float
         Largest condition number of J̃_P M0⁻¹ D accepted before
         :class:`SingularConfigurationError` is raised.
-    damping_matrix : ndarray, shape (6, 6), optional
+    damping_matrix : ndarray, shape (N, N), optional
         Structural damping C_d in the controller's model (the paper has none). It
         enters the substitution of eq (7) into eq (13), so eq (16) uses
         M0⁻¹(J0ᵀF + Kx + C_d ẋ). It is left out of eq (11) on the same footing as
@@ -166,6 +167,17 @@ class FlexibleHybridController:
         appear already in r2⁽³⁾ (relative degree 3; see
         :mod:`zerodyn.analysis.structure`), which the paper's 4th-order servo cannot
         use.
+    extra : sequence of ExtraOutput, optional
+        The n − 2 extra outputs of an arm of n ≥ 3 links (default: those named by
+        ``arm.params.extra_outputs``; see :mod:`zerodyn.control.outputs`).
+    extra_trajectories : sequence of Trajectory, optional
+        Their desired motions (default :func:`~zerodyn.control.outputs.extra_trajectories`
+        from ``arm.x0`` and ``arm.params.extra_changes``); 4 derivatives.
+
+    Each extra output gets a servo of its relative degree on the controller's model
+    (computed at ``arm.x0``): ë = ë_d + K_Ev(ė_d − ė) + K_Ep(e_d − e) for degree 2
+    (``arm.params.extra_servo_gains``), the position servo's form and gains for
+    degree 4. τ* solves the n×n system of eq (17) with the extra rows.
 
     Notes
     -----
@@ -180,10 +192,22 @@ class FlexibleHybridController:
     def __init__(self, arm: ArmModel, position: Trajectory, force: Trajectory,
                  constraint: Constraint | None = None, *,
                  force_rate: ForceRateEstimator | None = None,
-                 max_condition: float = 1e8, damping_matrix=None):
+                 max_condition: float = 1e8, damping_matrix=None, extra=None,
+                 extra_trajectories=None):
         require_order(position, 4, "position", consumer="the flexible hybrid controller")
         require_order(force, 2, "force", consumer="the flexible hybrid controller")
+        self.extra = tuple(outputs.extra_outputs(arm.params.extra_outputs, arm.n_links)
+                           if extra is None else extra)
+        if len(self.extra) != arm.n_links - 2:
+            raise ValueError(f"an arm of {arm.n_links} links needs {arm.n_links - 2} extra "
+                             f"outputs, got {len(self.extra)}")
+        self.extra_trajectories = tuple(
+            outputs.extra_trajectories(self.extra, arm.x0, arm.params.extra_changes)
+            if extra_trajectories is None else extra_trajectories)
+        for e, tr in zip(self.extra, self.extra_trajectories):
+            require_order(tr, 4, e.name, consumer="the flexible hybrid controller")
         self.arm = arm
+        self.layout = measurement_layout(arm.n_links)
         self.position = position
         self.force = force
         self.constraint = constraint or Constraint.plane_y(arm.params.surface_y)
@@ -200,6 +224,12 @@ class FlexibleHybridController:
             self._s_offset = self.constraint.s(np.zeros(2))
         g = arm.params
         self.gains = (g.K_Pt, g.K_Pa, g.K_Pv, g.K_Pp, g.K_Fv, g.K_Fp)
+        self.extra_gains = g.extra_servo_gains
+        self.extra_degrees = outputs.output_structure(
+            arm, self.extra, arm.x0).relative_degrees[2:]
+        if self.damping_matrix is not None and 4 in self.extra_degrees:
+            raise ValueError("damping in the controller's model is not available with an "
+                             "extra output of relative degree 4")
 
     @property
     def nstates(self) -> int:
@@ -207,11 +237,12 @@ class FlexibleHybridController:
 
     def initial_state(self, y0) -> np.ndarray:
         """Controller state before the first sample (the force-rate estimator's)."""
-        return self.force_rate.initial_state(y0[16:18])
+        return self.force_rate.initial_state(y0[self.layout.force])
 
     def step(self, t, xc, y):
         """One sample: (τ, next controller state)."""
-        Fdot, xc_next = self.force_rate.step(xc, y[16:18], y[18:20])
+        L = self.layout
+        Fdot, xc_next = self.force_rate.step(xc, y[L.force], y[L.force_rate])
         return self.torque(t, y, Fdot), xc_next
 
     def servo_signals(self, t, y, Fdot, terms: HybridTerms):
@@ -224,7 +255,8 @@ class FlexibleHybridController:
             [f_F, ḟ_F], ``f_Fd`` (3,), ``u_P``, ``u_F``, the E derivatives and the
             tip derivatives r2, ṙ2, r̈2, r⃛2.
         """
-        r, rd, F = y[12:14], y[14:16], y[16:18]
+        L = self.layout
+        r, rd, F = y[L.tip], y[L.tip_velocity], y[L.force]
         rdd, rddd = terms.r2_ddot, terms.r2_dddot
         if self._frame is None:
             Ed = self.constraint.E_derivatives(r, rd, rdd, rddd)
@@ -255,28 +287,35 @@ class FlexibleHybridController:
         Parameters
         ----------
         t : float, s
-        y : ndarray, shape (20,)
+        y : ndarray, shape (6n + 8,)
             Measurement (see class notes).
         Fdot : ndarray, shape (2,), N/s
             Force-rate estimate.
-        servo_inputs : (float, float), optional
-            (u_P, u_F) to use instead of the servo of eq (24): the input transformation
-            of eq (17) alone, as the zero-dynamics analysis needs it.
+        servo_inputs : sequence of float, length n, optional
+            (u_P, u_F, one per extra output) to use instead of the servos of eq (24):
+            the input transformation of eq (17) alone, as the zero-dynamics analysis
+            needs it.
 
         Raises
         ------
         SingularConfigurationError
             If J̃_P M0⁻¹ D is (near) singular.
         """
-        F = y[16:18]
-        terms = hybrid_terms(self.arm, y[:6], y[6:12], F, Fdot)
-        cond = _condition_2x2(terms.decoupling)
-        if not cond <= self.max_condition:
-            raise SingularConfigurationError(t, cond, self.max_condition)
+        L = self.layout
+        F = y[L.force]
+        terms = hybrid_terms(self.arm, y[L.x], y[L.xd], F, Fdot)
+        if not self.extra:
+            cond = _condition_2x2(terms.decoupling)
+            if not cond <= self.max_condition:
+                raise SingularConfigurationError(t, cond, self.max_condition)
         sig = self.servo_signals(t, y, Fdot, terms)
         E, E1, E2, E3 = sig["E"]
         Ei = sig["E_inv_T"]
-        u_P, u_F = (sig["u_P"], sig["u_F"]) if servo_inputs is None else servo_inputs
+        if servo_inputs is not None and len(servo_inputs) != self.arm.n_links:
+            raise ValueError(f"servo_inputs must give {self.arm.n_links} values "
+                             "(u_P, u_F and one per extra output)")
+        u_P, u_F = ((sig["u_P"], sig["u_F"]) if servo_inputs is None
+                    else (servo_inputs[0], servo_inputs[1]))
         if self._frame is None:
             r4d = _solve2(E, np.array([u_P, 0.0]) - 3 * E1 @ sig["rddd"]
                           - 3 * E2 @ sig["rdd"] - E3 @ sig["rd"])
@@ -286,9 +325,60 @@ class FlexibleHybridController:
             r4d = _solve2(E, np.array([u_P, 0.0]))
             Fdd_d = E[1] * u_F
         w = terms.w if self.damping_matrix is None else (
-            terms.w + terms.M0_inv @ (self.damping_matrix @ y[6:12]))
+            terms.w + terms.M0_inv @ (self.damping_matrix @ y[L.xd]))
         rhs = r4d - terms.J_F @ Fdd_d + terms.J_tilde @ w - terms.v1
-        tau = _solve2(terms.decoupling, rhs)
-        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
+        if not self.extra:
+            tau = _solve2(terms.decoupling, rhs)
+        else:
+            A, b = self._extra_rows(t, y, terms, w, Fdd_d, servo_inputs)
+            A, rhs = np.vstack([terms.decoupling, A]), np.concatenate([rhs, b])
+            cond = float(np.linalg.cond(A / np.linalg.norm(A, axis=1, keepdims=True)))
+            if not cond <= self.max_condition:
+                raise SingularConfigurationError(t, cond, self.max_condition)
+            tau = np.linalg.solve(A, rhs)
+        if not np.all(np.isfinite(tau)):
             raise SingularConfigurationError(t, float(cond), self.max_condition)
         return tau
+
+    def extra_signals(self, t, y, terms: HybridTerms):
+        """Measured and desired derivatives of each extra output and its servo input.
+
+        Returns
+        -------
+        list of dict
+            Per extra output: ``degree``, ``e`` (its measured value and derivatives up
+            to degree − 1, the higher ones from the controller's model), ``e_d``
+            (degree + 1 values) and ``u``.
+        """
+        L = self.layout
+        x, xd = y[L.x], y[L.xd]
+        out = []
+        K_Pt, K_Pa, K_Pv, K_Pp = self.gains[:4]
+        K_Ev, K_Ep = self.extra_gains
+        for e, tr, degree in zip(self.extra, self.extra_trajectories, self.extra_degrees):
+            ed = tr.derivatives(float(t), degree)
+            if degree == 2:
+                ev = np.array([e.c @ x, e.c @ xd])
+                u = ed[2] + K_Ev * (ed[1] - ev[1]) + K_Ep * (ed[0] - ev[0])
+            else:
+                ev = np.array([e.c @ x, e.c @ xd, -e.c @ terms.w, -e.c @ terms.w_dot])
+                u = (ed[4] + K_Pt * (ed[3] - ev[3]) + K_Pa * (ed[2] - ev[2])
+                     + K_Pv * (ed[1] - ev[1]) + K_Pp * (ed[0] - ev[0]))
+            out.append(dict(degree=degree, e=ev, e_d=ed, u=u))
+        return out
+
+    def _extra_rows(self, t, y, terms, w, Fdd_d, servo_inputs):
+        rows = outputs.extra_rows(self.extra, terms, self.arm.n_links)
+        if servo_inputs is None:
+            u = [s["u"] for s in self.extra_signals(t, y, terms)]
+        else:
+            u = list(servo_inputs[2:])
+        A, b = [], []
+        for (degree, row, drift, Frow), ui, expected in zip(rows, u, self.extra_degrees):
+            if degree != expected:
+                raise SingularConfigurationError(t, float("inf"), self.max_condition)
+            if degree == 2:
+                drift = -self.extra[len(A)].c @ w
+            A.append(row)
+            b.append(ui - drift - Frow @ Fdd_d)
+        return np.array(A), np.array(b)

@@ -43,8 +43,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zerodyn.control import outputs
 from zerodyn.control.flexible import SingularConfigurationError
 from zerodyn.model import ArmModel
+from zerodyn.plant import measurement_layout
 from zerodyn.params import Params
 from zerodyn.trajectories import REQUIRED_ORDERS, Constraint, Trajectory, require_order
 
@@ -229,6 +231,11 @@ class RigidHybridController:
     max_condition : float
         Largest condition number of E Jr accepted before
         :class:`~zerodyn.control.flexible.SingularConfigurationError` is raised.
+    extra, extra_trajectories : optional
+        The n − 2 extra outputs of an arm of n ≥ 3 links and their desired motions
+        (defaults as for :class:`~zerodyn.control.flexible.FlexibleHybridController`).
+        On the rigid model an extra output is c·θ (``body<i>`` = Σ_{j≤i} θj); it gets
+        the position servo's K_v and K_p, and E Jr gains its rows c.
 
     Attributes
     ----------
@@ -240,10 +247,9 @@ class RigidHybridController:
 
     Notes
     -----
-    Measurement ``y`` (20,) as :data:`zerodyn.plant.MEASUREMENT_NAMES`: only θ = y[0:2]
-    and θ̇ = y[6:8] (the motor-side joint angles and rates), F = y[16:18] and, with
-    ``use_measured_tip``, r2 = y[12:14], ṙ2 = y[14:16] are read; the elastic entries
-    are ignored.
+    Measurement ``y`` (6n + 8,) as :class:`zerodyn.plant.MeasurementLayout`: only θ and
+    θ̇ (the motor-side joint angles and rates), F and, with ``use_measured_tip``, the
+    tip position and velocity are read; the elastic entries are ignored.
 
     Ė = (∂E/∂r) ṙ is evaluated with the controller's ṙ (the one y_P is built from),
     i.e. the rigid-kinematics velocity by default; it needs no r̈ (only Ë, which a
@@ -264,14 +270,28 @@ class RigidHybridController:
     def __init__(self, arm: ArmModel, position: Trajectory, force: Trajectory,
                  constraint: Constraint | None = None, *, gains: RigidGains | None = None,
                  use_measured_tip: bool = False, period: float | None = None,
-                 max_condition: float = 1e8):
+                 max_condition: float = 1e8, extra=None, extra_trajectories=None):
         require_order(position, self.requires[0], "position", consumer=_CONSUMER)
         require_order(force, self.requires[1], "force", consumer=_CONSUMER)
         if gains is not None and not isinstance(gains, RigidGains):
             raise TypeError(f"gains must be a RigidGains, not {type(gains).__name__}")
         if not isinstance(use_measured_tip, bool):
             raise TypeError(f"use_measured_tip = {use_measured_tip!r} must be a bool")
+        self.extra = tuple(outputs.extra_outputs(arm.params.extra_outputs, arm.n_links)
+                           if extra is None else extra)
+        if len(self.extra) != arm.n_links - 2:
+            raise ValueError(f"an arm of {arm.n_links} links needs {arm.n_links - 2} extra "
+                             f"outputs, got {len(self.extra)}")
+        self.extra_trajectories = tuple(
+            outputs.extra_trajectories(self.extra, arm.x0, arm.params.extra_changes)
+            if extra_trajectories is None else extra_trajectories)
+        for e, tr in zip(self.extra, self.extra_trajectories):
+            require_order(tr, 2, e.name, consumer=_CONSUMER)
+        # on the rigid model δ = φ = 0: body<i> is the sum of the joint angles
+        self._extra_rows = np.array([e.c[:arm.n_links] for e in self.extra]).reshape(
+            len(self.extra), arm.n_links)
         self.arm = arm
+        self.layout = measurement_layout(arm.n_links)
         self.position = position
         self.force = force
         self.constraint = constraint or Constraint.plane_y(arm.params.surface_y)
@@ -299,8 +319,8 @@ class RigidHybridController:
         t : float, s
         xc : ndarray, shape (1,)
             Force-error integral, N s.
-        y : ndarray, shape (20,)
-            Measurement, see :data:`zerodyn.plant.MEASUREMENT_NAMES`.
+        y : ndarray, shape (6n + 8,)
+            Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
 
         Returns
         -------
@@ -327,18 +347,19 @@ class RigidHybridController:
 
     # ---------------------------------------------------------------- internals
     def _rigid(self, y):
+        L = self.layout
         y = np.asarray(y, dtype=float)
-        if y.shape != (20,):
-            raise ValueError(f"measurement y must have shape (20,), got {y.shape}")
-        q = np.zeros(6)
-        qd = np.zeros(6)
-        q[:2] = y[0:2]
-        qd[:2] = y[6:8]
+        if y.shape != (L.size,):
+            raise ValueError(f"measurement y must have shape ({L.size},), got {y.shape}")
+        q = np.zeros(self.arm.nq)
+        qd = np.zeros(self.arm.nq)
+        q[L.theta] = y[L.theta]
+        qd[L.theta] = y[L.theta_dot]
         Mr, hr, Jr, Jr_dot_qd, r2r = self.arm.rigid_terms(q, qd)
         if self.use_measured_tip:
-            r, r_dot = y[12:14].copy(), y[14:16].copy()
+            r, r_dot = y[L.tip].copy(), y[L.tip_velocity].copy()
         else:
-            r, r_dot = r2r, Jr @ qd[:2]
+            r, r_dot = r2r, Jr @ qd[L.theta]
         return y, Mr, hr, Jr, Jr_dot_qd, r, r_dot
 
     def _signals(self, t, xc, y, Mr, hr, Jr, Jr_dot_qd, r, r_dot) -> RigidSignals:
@@ -355,7 +376,7 @@ class RigidHybridController:
         y_n_dot = float(E[1] @ r_dot)
         accel = np.array([yd[2] + g.K_v * (yd[1] - y_P[1]) + g.K_p * (yd[0] - y_P[0]),
                           -g.K_nv * y_n_dot])
-        f_F = float(np.linalg.solve(E.T, y[16:18])[1])
+        f_F = float(np.linalg.solve(E.T, y[self.layout.force])[1])
         f_Fd = float(self.force.derivatives(t, 0)[0])
         xi = float(np.asarray(xc, dtype=float).reshape(-1)[0])
         f_cmd = f_Fd + g.K_f * (f_Fd - f_F) + g.K_fi * xi
@@ -368,10 +389,19 @@ class RigidHybridController:
         y, Mr, hr, Jr, Jr_dot_qd, r, r_dot = self._rigid(y)
         sig = self._signals(t, xc, y, Mr, hr, Jr, Jr_dot_qd, r, r_dot)
         A = sig.E @ Jr
+        rhs = sig.accel_command - sig.E @ Jr_dot_qd - sig.E_dot @ r_dot
+        if self.extra:
+            # extra outputs e = c·θ on the rigid model: ë = c·θ̈ = ë_d + K_v ė~ + K_p e~
+            L = self.layout
+            th, thd = y[L.theta], y[L.theta_dot]
+            g = self.gains
+            u = [tr.derivatives(float(t), 2) for tr in self.extra_trajectories]
+            u = np.array([ud[2] + g.K_v * (ud[1] - c @ thd) + g.K_p * (ud[0] - c @ th)
+                          for c, ud in zip(self._extra_rows, u)])
+            A, rhs = np.vstack([A, self._extra_rows]), np.concatenate([rhs, u])
         cond = float(np.linalg.cond(A))
         if not cond <= self.max_condition:
             raise _singular(t, cond, self.max_condition)
-        rhs = sig.accel_command - sig.E @ Jr_dot_qd - sig.E_dot @ r_dot
         theta_ddot = np.linalg.solve(A, rhs)
         tau = Mr @ theta_ddot + hr + Jr.T @ sig.F_cmd
         return tau, sig
