@@ -1,11 +1,21 @@
-"""The ``zerodyn`` command: argument parsing only; the work is done by the library."""
+"""The ``zerodyn`` command: argument parsing only; the work is done by the library.
+
+Errors are mapped to exit codes by their class (:mod:`zerodyn.errors`): 0 completed,
+1 failure, 2 bad input, 3 diverged with ``--fail-on-divergence``, 130 interrupted.
+Every error and every :class:`~zerodyn.errors.ZerodynWarning` is one line on stderr
+(``ZERODYN_DEBUG=1`` shows the traceback of an unexpected error).
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import sys
+import warnings
 
+from zerodyn.errors import (EXIT_BAD_INPUT, EXIT_COMPLETED, EXIT_DIVERGED, EXIT_FAILURE,
+                            EXIT_INTERRUPTED, InputError, ZerodynError, ZerodynWarning)
+from zerodyn.outputs import check_output_file, dumps
 from zerodyn.params import DAMPING_PLACES, ELBOWS, ParamsError, load_params
 
 __all__ = ["main"]
@@ -78,12 +88,38 @@ def _add_config(p: argparse.ArgumentParser) -> None:
                    "paper's parameters and the documented assumptions)")
 
 
+def _add_run_options(p: argparse.ArgumentParser, *, divergence: str) -> None:
+    p.add_argument("--fail-on-divergence", action="store_true",
+                   help=f"exit with status 3 when {divergence} (default: 0, the result "
+                   "is written either way)")
+    p.add_argument("--allow-large", action="store_true",
+                   help="run even when the estimated time or memory is over the limits "
+                   "(30 min, 2 GB)")
+
+
+#: Image formats of ``--plot`` (matplotlib picks the format from the file name).
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+
+
 def _emit(data: dict, as_json: bool, table) -> None:
     if as_json:
-        json.dump(data, sys.stdout, indent=1, allow_nan=False)
-        sys.stdout.write("\n")
+        sys.stdout.write(dumps(data) + "\n")
     else:
         table(data)
+
+
+def _samples(params) -> int:
+    return int(params.t_end / params.sampling_period) + 1
+
+
+def _aliasing_line(modes: list[float], period: float, what: str) -> None:
+    if modes:
+        import math
+
+        warnings.warn(f"{what} above the Nyquist frequency pi/T = {math.pi / period:.4g} "
+                      f"rad/s of T = {period * 1e3:g} ms: "
+                      + ", ".join(f"{w:.4g}" for w in modes) + " rad/s; the sampled "
+                      "controller cannot resolve them (aliasing dominates)", ZerodynWarning)
 
 
 def _cmd_model(args) -> int:
@@ -132,9 +168,16 @@ def _cmd_model(args) -> int:
 def _cmd_poles(args) -> int:
     from zerodyn.analysis.stability import zero_dynamics_study
 
+    from zerodyn.model import ArmModel
+    from zerodyn.preflight import estimate_run, modes_above_nyquist
+
     params = load_params(args.config)
     if args.damping is not None:
         params = params.replace(damping_ratio=args.damping)
+    if args.plot:
+        check_output_file(args.plot, option="--plot", suffixes=PLOT_SUFFIXES)
+    estimate_run(f"poles --points {args.points}", points=args.points).check(
+        allowed=args.allow_large)
     bar = _Bar("zero dynamics")
     try:
         study = zero_dynamics_study(params, damping_in=args.damping_in or params.damping_in,
@@ -143,6 +186,12 @@ def _cmd_poles(args) -> int:
     finally:
         bar.close()
     data = study.to_dict()
+    T = study.sampling_period
+    data["nyquist_rad_s"] = 3.141592653589793 / T
+    data["zero_dynamics_modes_above_nyquist_rad_s"] = modes_above_nyquist(
+        abs(study.frozen.poles.imag).max(axis=0), T)
+    data["elastic_modes_above_nyquist_rad_s"] = modes_above_nyquist(
+        ArmModel(params).locked_modes()[0], T)
     if args.plot:
         from zerodyn.reporting.figures import save_pole_figure
 
@@ -167,11 +216,21 @@ def _cmd_poles(args) -> int:
               f"{d['sampling_period_s'] * 1e3:g} ms: {d['sampled_verdict']} "
               f"(threshold ±{d['growth_threshold_per_s']:g} 1/s)")
 
+    _aliasing_line(sorted(set(round(w, 6) for w in
+                              data["zero_dynamics_modes_above_nyquist_rad_s"])), T,
+                   "zero-dynamics poles")
+    _aliasing_line(data["elastic_modes_above_nyquist_rad_s"], T, "elastic modes")
     _emit(data, args.json, table)
-    return 0
+    return _divergence_status(args, data["verdict"] == "unstable")
+
+
+def _divergence_status(args, diverged: bool) -> int:
+    return EXIT_DIVERGED if diverged and args.fail_on_divergence else EXIT_COMPLETED
 
 
 def _cmd_simulate(args) -> int:
+    from zerodyn.model import ArmModel
+    from zerodyn.preflight import estimate_run, modes_above_nyquist
     from zerodyn.task import simulate_task
 
     params = load_params(args.config)
@@ -184,10 +243,15 @@ def _cmd_simulate(args) -> int:
         changes["t_end"] = args.t_end
     params = params.replace(**changes)
     if args.controller == "rigid" and (args.force_rate != "ideal" or args.damping_in == "both"):
-        print("zerodyn: --force-rate and --damping-in both apply to the flexible controller "
-              "only (the rigid controller uses no force rate and no elastic model)",
-              file=sys.stderr)
-        return 2
+        raise InputError("--force-rate and --damping-in both apply to the flexible "
+                         "controller only (the rigid controller uses no force rate and no "
+                         "elastic model)")
+    if args.csv:
+        check_output_file(args.csv, option="--csv")
+    if args.plot:
+        check_output_file(args.plot, option="--plot", suffixes=PLOT_SUFFIXES)
+    estimate_run(f"simulate with {_samples(params)} samples", samples=_samples(params)).check(
+        allowed=args.allow_large)
     bar = _Bar(f"simulate ({args.controller})")
     try:
         result = simulate_task(params, controller=args.controller,
@@ -197,6 +261,9 @@ def _cmd_simulate(args) -> int:
     finally:
         bar.close()
     data = result.summary()
+    data["nyquist_rad_s"] = 3.141592653589793 / params.sampling_period
+    data["elastic_modes_above_nyquist_rad_s"] = modes_above_nyquist(
+        ArmModel(params).locked_modes()[0], params.sampling_period)
     if args.csv:
         result.to_pandas().to_csv(args.csv, index=False)
         data["csv"] = args.csv
@@ -216,30 +283,36 @@ def _cmd_simulate(args) -> int:
               f"(rms {d['rms_position_error_m']:.4e})")
         print(f"  max |force error|   : {d['max_force_error_n']:.4e} N "
               f"(rms {d['rms_force_error_n']:.4e})")
+        if d["contact_lost_s"] is not None:
+            print(f"  contact lost        : at t = {d['contact_lost_s']:.4g} s")
         print(f"  wall time           : {d['wall_time_s']:.2f} s")
 
+    _aliasing_line(data["elastic_modes_above_nyquist_rad_s"], params.sampling_period,
+                   "elastic modes")
     _emit(data, args.json, table)
-    return 0
+    return _divergence_status(args, not data["completed"])
 
 
 def _cmd_sweep(args) -> int:
     from zerodyn.analysis.sweep import parse_vary, run_sweep_command
 
     params = load_params(args.config)
-    try:
-        grid = [parse_vary(text) for text in args.vary]
-    except ValueError as exc:
-        print(f"zerodyn: {exc}", file=sys.stderr)
-        return 2
+    grid = [parse_vary(text) for text in args.vary]
     return run_sweep_command(params, grid, out=args.out, workers=args.workers,
                              scheduler=args.scheduler, points=args.points,
-                             simulate=not args.no_simulation, as_json=args.json)
+                             simulate=not args.no_simulation, as_json=args.json,
+                             allow_large=args.allow_large,
+                             fail_on_divergence=args.fail_on_divergence)
 
 
 def _cmd_report(args) -> int:
     from zerodyn.reporting.report import build_report
 
+    from zerodyn.preflight import estimate_run
+
     params = load_params(args.config)
+    estimate_run(f"report --points {args.points}", points=args.points, studies=4,
+                 samples=_samples(params), simulations=2).check(allowed=args.allow_large)
     bar = _Bar("report")
     try:
         result = build_report(params, args.out, points=args.points,
@@ -258,13 +331,26 @@ def _cmd_report(args) -> int:
     print(f"  rigid controller: completed {s['rigid']['completed']}"
           + (f" (stopped at {s['rigid']['t_end_s']:.3f} s)" if not s['rigid']['completed']
              else ""))
+    for note in s.get("aliasing", {}).get("notes", []):
+        print(f"  aliasing: {note}")
     print(f"  also: {result.markdown}, {result.summary_path}")
-    return 1 if s["errors"] else 0
+    if s["errors"]:
+        return EXIT_FAILURE
+    return _divergence_status(args, (not s["flexible"]["completed"])
+                              or nd["verdict"] == "unstable")
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (and exit 2, bad input)."""
+
+    def error(self, message):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {_one_line(message)} (see "
+                  f"{self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``zerodyn`` command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="zerodyn",
         description="Dynamics, hybrid position/force control and zero-dynamics stability "
                     "analysis of a 2-link flexible manipulator.")
@@ -290,8 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--points", type=_count, default=201, metavar="N",
                    help="time grid points over the task (default 201)")
     p.add_argument("--plot", metavar="FILE.png", help="write the pole map and poles "
-                   "against time")
+                   "against time (.png, .pdf or .svg)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_run_options(p, divergence="the verdict is unstable")
     p.set_defaults(func=_cmd_poles)
 
     p = sub.add_parser("simulate", help="run the task with the nonlinear arm and a "
@@ -308,9 +395,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "(default: ideal sensor)")
     p.add_argument("--t-end", type=_positive, default=None, metavar="S",
                    help="duration (default: the task's 4 s)")
-    p.add_argument("--plot", metavar="FILE.png", help="write the error plot")
+    p.add_argument("--plot", metavar="FILE.png", help="write the error plot (.png, .pdf "
+                   "or .svg)")
     p.add_argument("--csv", metavar="FILE", help="write the time series")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_run_options(p, divergence="the run diverged")
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("sweep", help="parameter study over a grid (poles, verdict, "
@@ -335,6 +424,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-simulation", action="store_true",
                    help="skip the closed-loop simulation of each case")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
+    _add_run_options(p, divergence="a case's verdict is unstable or its simulation "
+                     "diverged")
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("report", help="the full stability report of one configuration "
@@ -347,28 +438,56 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (default reports/paper)")
     p.add_argument("--points", type=_count, default=201, metavar="N",
                    help="time grid points of the zero-dynamics studies (default 201)")
+    _add_run_options(p, divergence="the paper's controller diverged or the zero dynamics "
+                     "(no damping) is unstable")
     p.set_defaults(func=_cmd_report)
     return parser
 
 
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    if issubclass(category, ZerodynWarning):
+        print(f"zerodyn: warning: {_one_line(message)}", file=sys.stderr, flush=True)
+    else:
+        _default_showwarning(message, category, filename, lineno, file, line)
+
+
+_default_showwarning = warnings.showwarning
+
+
 def main(argv=None) -> int:
-    """Entry point of the ``zerodyn`` command."""
+    """Entry point of the ``zerodyn`` command; returns the exit status (see
+    :mod:`zerodyn.errors` for the contract)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    from zerodyn.model import ModelError
     from zerodyn.symbolic.codegen import CodegenError
 
-    try:
-        return args.func(args)
-    except ParamsError as exc:
-        print(f"zerodyn: invalid parameters: {exc}", file=sys.stderr)
-        return 2
-    except (ModelError, CodegenError, ValueError) as exc:
-        print(f"zerodyn: {exc}", file=sys.stderr)
-        return 2
-    except RuntimeError as exc:   # singular configuration, failed zero-dynamics inverse
-        print(f"zerodyn: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("default", ZerodynWarning)
+        warnings.showwarning = _show_warning
+        try:
+            return args.func(args)
+        except ParamsError as exc:
+            print(f"zerodyn: invalid parameters: {_one_line(exc)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except ZerodynError as exc:
+            print(f"zerodyn: {_one_line(exc)}", file=sys.stderr)
+            return exc.exit_code
+        except CodegenError as exc:      # the compiled model cannot be built or loaded
+            print(f"zerodyn: compiled model: {_one_line(exc)}", file=sys.stderr)
+            return EXIT_FAILURE
+        except KeyboardInterrupt:
+            print("zerodyn: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except Exception as exc:
+            if os.environ.get("ZERODYN_DEBUG") == "1":
+                raise
+            print(f"zerodyn: internal error: {type(exc).__name__}: {_one_line(exc)} "
+                  "(ZERODYN_DEBUG=1 shows the traceback)", file=sys.stderr)
+            return EXIT_FAILURE
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zerodyn.errors import InputError
 from zerodyn.params import Params, ParamsError
 
 __all__ = ["ArmModel", "load_kernels", "STATE_NAMES", "ModelError"]
@@ -27,7 +28,7 @@ STATE_NAMES = ("theta1", "theta2", "delta1", "delta2", "phi1", "phi2")
 _LIBRARY = None
 
 
-class ModelError(ValueError):
+class ModelError(InputError):
     """A state or configuration the model cannot handle (named in the message)."""
 
 

@@ -24,6 +24,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from zerodyn.errors import InputError
+
 __all__ = ["Params", "ParamsError", "load_params", "STIFFNESS_MODELS", "ELBOWS"]
 
 #: Names of the link stiffness models of eq (4); see :func:`Params.link_stiffness`.
@@ -34,7 +36,7 @@ ELBOWS = ("negative", "positive")
 DAMPING_PLACES = ("plant", "both")
 
 
-class ParamsError(ValueError):
+class ParamsError(InputError):
     """An invalid parameter value; the message names the field and the value."""
 
 

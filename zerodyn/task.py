@@ -24,6 +24,7 @@ from zerodyn.control.rigid import RigidHybridController
 from zerodyn.model import ArmModel
 from zerodyn.params import Params
 from zerodyn.plant import ArmPlant
+from zerodyn.preflight import check_task, contact_loss_time
 from zerodyn.simulation import simulate_sampled
 from zerodyn.trajectories import (Constraint, inv_T_derivatives, paper_force_trajectory,
                                   paper_position_trajectory)
@@ -56,12 +57,16 @@ class TaskResult:
         f_F, f_Fd and e_F.
     completed : bool
     message : str or None
-        Why the run stopped early.
+        Why the run stopped early (it names the contact loss first when the contact
+        was lost before).
     wall_time : float, s
     force_rate : str
         How the controller obtained Ḟ.
     measurements : ndarray, shape (N, 20)
         The sampled measurement vectors (see :data:`zerodyn.plant.MEASUREMENT_NAMES`).
+    contact_lost : float or None, s
+        First time the contact, once made, was lost (see
+        :func:`zerodyn.preflight.contact_loss_time`); None if it never was.
     """
 
     controller: str
@@ -83,6 +88,7 @@ class TaskResult:
     wall_time: float
     force_rate: str = "ideal"
     measurements: np.ndarray | None = None
+    contact_lost: float | None = None
 
     @property
     def t_end(self) -> float:
@@ -112,6 +118,7 @@ class TaskResult:
             "completed": self.completed,
             "t_end_s": self.t_end,
             "diverged_reason": self.message,
+            "contact_lost_s": self.contact_lost,
             "wall_time_s": self.wall_time,
         }
 
@@ -209,6 +216,7 @@ def simulate_task(params: Params | None = None, *, controller: str = "flexible",
     force = force or paper_force_trajectory()
     arm = ArmModel(params)
     constraint = constraint or Constraint.plane_y(params.surface_y)
+    check_task(arm, position=position, force=force, constraint=constraint, t_end=t_end)
     plant = ArmPlant(arm, constraint)
     T = params.sampling_period
     if controller == "flexible":
@@ -230,11 +238,15 @@ def simulate_task(params: Params | None = None, *, controller: str = "flexible",
         fF[i] = (inv_T_derivatives(E, np.zeros((2, 2)), np.zeros((2, 2))).E_inv_T @ F[i])[1]
     yd = position.evaluate(run.time, 0)[0]
     fd = force.evaluate(run.time, 0)[0]
+    lost = contact_loss_time(run.time, fF, fd)
+    message = run.message
+    if message is not None and lost is not None:
+        message = f"contact lost at t = {lost:.4g} s, then {message}"
     return TaskResult(controller=controller, params=params, time=run.time,
                       states=run.states, torques=run.inputs, tip=tip, tip_velocity=tipv,
                       force=F, position=s, position_desired=yd, position_error=yd - s,
                       normal_force=fF, force_desired=fd, force_error=fd - fF,
-                      completed=run.completed, message=run.message,
+                      completed=run.completed, message=message,
                       wall_time=run.wall_time,
                       force_rate=force_rate if controller == "flexible" else "none",
-                      measurements=y)
+                      measurements=y, contact_lost=lost)

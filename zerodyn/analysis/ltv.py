@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from zerodyn.errors import ZerodynWarning
+
 __all__ = ["TransitionGrowth", "transition_growth", "modal_basis"]
 
 
@@ -32,7 +34,8 @@ def modal_basis(A) -> np.ndarray:
 
     For each complex pair σ ± iω with eigenvector a + ib the columns (a, b) are used,
     so that the block is [[σ, ω], [−ω, σ]]; real eigenvalues keep their eigenvectors.
-    Falls back to the identity if A is defective.
+    Falls back to the identity, with a :class:`~zerodyn.errors.ZerodynWarning`, if A
+    is defective (its eigenvectors are nearly dependent).
     """
     w, v = np.linalg.eig(A)
     cols, used = [], np.zeros(len(w), bool)
@@ -52,6 +55,11 @@ def modal_basis(A) -> np.ndarray:
             cols.append(v[:, i].real)
     V = np.array(cols).T
     if np.linalg.cond(V) > 1e10:
+        import warnings
+
+        warnings.warn("the modal basis of A(t0) is ill-conditioned (A is nearly defective); "
+                      "transition-matrix norms are taken in the original coordinates",
+                      ZerodynWarning, stacklevel=2)
         return np.eye(A.shape[0])
     return V
 

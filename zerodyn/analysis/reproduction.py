@@ -708,13 +708,10 @@ def contact_loss_time(result) -> float:
     NaN if the contact is never lost. "Made" means f_F above 1 % of the largest
     desired force.
     """
-    fF = np.asarray(result.normal_force, float)
-    level = 0.01 * float(np.max(np.abs(result.force_desired)))
-    made = np.flatnonzero(fF > level)
-    if len(made) == 0:
-        return math.nan
-    lost = np.flatnonzero(fF[made[0]:] <= 0.0)
-    return float(result.time[made[0] + lost[0]]) if len(lost) else math.nan
+    from zerodyn.preflight import contact_loss_time as first_loss
+
+    t = first_loss(result.time, result.normal_force, result.force_desired)
+    return math.nan if t is None else t
 
 
 #: Frozen times of the full-loop poles reported by :func:`reproduction_study`, s.

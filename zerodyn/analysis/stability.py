@@ -35,6 +35,7 @@ from zerodyn.analysis.zero_dynamics import LinearizedZeroDynamics, ZeroDynamicsM
 from zerodyn.control.flexible import FlexibleHybridController
 from zerodyn.model import ArmModel
 from zerodyn.params import DAMPING_PLACES, Params
+from zerodyn.preflight import check_task
 from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
 __all__ = ["ZeroDynamicsStudy", "zero_dynamics_study", "verdict", "growth_threshold",
@@ -178,6 +179,8 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
         constraint,
         damping_matrix=arm.damping_matrix if damping_in == "both" and params.damping_ratio > 0
         else None)
+    check_task(arm, position=ctl.position, force=ctl.force, constraint=ctl.constraint,
+               t_end=params.t_end)
     zdm = ZeroDynamicsModel(ctl)
     times = np.linspace(0.0, params.t_end, int(points))
     lin = zdm.along_task(times, blocks=tuple(sorted(set(blocks) | {"Z2"})),

@@ -88,6 +88,7 @@ Examples
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import dataclasses
 import datetime
 import itertools
@@ -105,6 +106,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from zerodyn.errors import (EXIT_COMPLETED, EXIT_DIVERGED, EXIT_FAILURE, ClusterError,
+                            InputError, ZerodynError, ZerodynWarning)
+from zerodyn.outputs import OutputFolder, dumps, json_safe, write_text_atomic
 from zerodyn.params import Params, ParamsError
 
 if TYPE_CHECKING:
@@ -132,7 +136,7 @@ _RESULT_KEYS = ("pole_frequencies_rad_s", "max_real_part", "ftle_per_s", "verdic
                 "diverged_reason", "sim_wall_time_s")
 
 
-class SweepError(ValueError):
+class SweepError(InputError):
     """An invalid sweep specification (malformed axis, bad option); nothing ran."""
 
 
@@ -416,14 +420,9 @@ def _finite(v):
 
 
 def _json_safe(value):
-    """``value`` with non-finite floats replaced by None (records are strict JSON)."""
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+    """``value`` with non-finite floats replaced by None (the policy of
+    :mod:`zerodyn.outputs`; records are strict JSON)."""
+    return json_safe(value)[0]
 
 
 def _describe(exc: BaseException) -> str:
@@ -592,7 +591,13 @@ class _Store:
         path = self.cases / f"{case.digest}.json"
         try:
             rec = json.loads(path.read_text())
-        except (OSError, ValueError):
+        except OSError:
+            return None
+        except ValueError:
+            import warnings
+
+            warnings.warn(f"case record {str(path)!r} is not valid JSON; computing the case "
+                          "again", ZerodynWarning, stacklevel=2)
             return None
         if not isinstance(rec, dict) or rec.get("digest") != case.digest:
             return None
@@ -608,12 +613,10 @@ class _Store:
 
     def prepare(self, manifest: dict) -> None:
         self.cases.mkdir(parents=True, exist_ok=True)
-        _atomic_write(self.out / "sweep.json",
-                      lambda p: p.write_text(json.dumps(manifest, indent=1)))
+        write_text_atomic(self.out / "sweep.json", dumps(manifest) + "\n")
 
     def write_case(self, rec: dict) -> None:
-        text = json.dumps(rec, indent=1, allow_nan=False)
-        _atomic_write(self.cases / f"{rec['digest']}.json", lambda p: p.write_text(text))
+        write_text_atomic(self.cases / f"{rec['digest']}.json", dumps(rec) + "\n")
 
     def write_table(self, df: pd.DataFrame) -> Path:
         if self.format == "parquet":
@@ -653,6 +656,9 @@ class SweepResult:
     backend : str
         ``'serial'``, ``'loky (N workers)'`` or ``'dask <address>'``.
     wall_time : float, s
+    stopped : str or None
+        Why the run stopped before every case was tried (a Dask cluster that lost
+        its scheduler or its workers).
     """
 
     table: pd.DataFrame
@@ -666,6 +672,7 @@ class SweepResult:
     table_path: Path | None
     backend: str
     wall_time: float
+    stopped: str | None = None
 
     @property
     def n_ok(self) -> int:
@@ -766,48 +773,142 @@ def _run_loky(todo, settings, n_workers, done, lost, flush):
         raise
 
 
-def _run_dask(todo, settings, address, done, lost, flush):
-    from distributed import Client, as_completed
+#: Seconds between checks that a Dask cluster still has workers and a scheduler.
+HEARTBEAT_S = 2.0
+#: A Dask cluster without workers for this long is given up, s.
+WORKER_TIMEOUT_S = 30.0
+#: Seconds to wait for the first worker of a Dask cluster.
+FIRST_WORKER_TIMEOUT_S = 60.0
 
+
+class _quiet_dask:
+    """Silence the distributed, tornado and asyncio loggers while a sweep talks to a
+    cluster: a scheduler that dies makes them print tracebacks; the sweep reports it
+    in one line instead."""
+
+    names = ("distributed", "tornado", "asyncio")
+
+    def __enter__(self):
+        import logging
+
+        self._levels = {n: logging.getLogger(n).level for n in self.names}
+        for n in self.names:
+            logging.getLogger(n).setLevel(logging.CRITICAL + 1)
+        return self
+
+    def __exit__(self, *exc):
+        import logging
+
+        for n, level in self._levels.items():
+            logging.getLogger(n).setLevel(level)
+
+
+def _connect(address: str):
+    """A ``distributed.Client`` on a scheduler that answers and has a worker; raises
+    :class:`ClusterError` fast (before any file is written) otherwise."""
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
     try:
-        client = Client(address, timeout="20s", set_as_default=False)
-    except (OSError, TimeoutError) as exc:
-        raise ConnectionError(f"cannot connect to the Dask scheduler at {address}: "
-                              f"{_describe(exc)}") from None
-    futures = {}
-    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host = port = None
+    if parts.scheme not in ("tcp", "tls") or not host or not port:
+        raise SweepError(f"scheduler = {address!r} must be an address like "
+                         "tcp://host:port")
+    try:   # a dead address fails here in well under a second instead of 20 s
+        socket.create_connection((host, port), timeout=3.0).close()
+    except OSError as exc:
+        raise ClusterError(f"cannot connect to the Dask scheduler at {address}: "
+                           f"{exc.strerror or _describe(exc)}") from None
+    from distributed import Client
+
+    with _quiet_dask():
         try:
-            client.wait_for_workers(1, timeout=60)
-        except TimeoutError:
-            raise ConnectionError(f"the Dask scheduler at {address} has no workers "
-                                  "(waited 60 s)") from None
-        warm = [client.submit(_warm_worker, workers=[w], allow_other_workers=False,
-                              pure=False, key=f"zerodyn-warm-{os.urandom(4).hex()}")
-                for w in client.scheduler_info()["workers"]]
-        client.gather(warm, errors="skip")
-        del warm
-        for c in todo:
-            fut = client.submit(run_case, c.params, settings, pure=False,
-                                key=f"zerodyn-case-{c.digest}-{os.urandom(4).hex()}")
-            futures[fut.key] = (fut, c)
-        for batch in as_completed([f for f, _ in futures.values()],
-                                  loop=client.loop).batches():
-            for fut in batch:
-                case = futures.pop(fut.key)[1]
+            client = Client(address, timeout="10s", set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise ClusterError(f"cannot connect to the Dask scheduler at {address}: "
+                               f"{_describe(exc)}") from None
+        try:
+            client.wait_for_workers(1, timeout=FIRST_WORKER_TIMEOUT_S)
+        except (TimeoutError, OSError):
+            client.close(timeout=5)
+            raise ClusterError(f"the Dask scheduler at {address} has no workers "
+                               f"(waited {FIRST_WORKER_TIMEOUT_S:g} s)") from None
+    return client
+
+
+def _run_dask(todo, settings, client, done, lost, flush):
+    from distributed import as_completed
+
+    address = client.scheduler.address
+    futures = {}
+    with _quiet_dask():
+        try:
+            warm = [client.submit(_warm_worker, workers=[w], allow_other_workers=False,
+                                  pure=False, key=f"zerodyn-warm-{os.urandom(4).hex()}")
+                    for w in client.scheduler_info()["workers"]]
+            client.gather(warm, errors="skip")
+            del warm
+            for c in todo:
+                fut = client.submit(run_case, c.params, settings, pure=False,
+                                    key=f"zerodyn-case-{c.digest}-{os.urandom(4).hex()}")
+                futures[fut.key] = (fut, c)
+            no_workers_since = None
+            ready = as_completed([f for f, _ in futures.values()], loop=client.loop)
+            last_beat = time.monotonic()
+            while futures:
+                finished = ready.next_batch(block=False) if ready.has_ready() else []
+                for fut in finished:
+                    case = futures.pop(fut.key)[1]
+                    try:
+                        rec = fut.result()
+                    except Exception as exc:
+                        lost(case, _describe(exc))
+                    else:
+                        done(case, rec)
+                    fut.release()
+                if finished:
+                    flush()
+                    continue
+                time.sleep(0.05)
+                if time.monotonic() - last_beat < HEARTBEAT_S:
+                    continue
+                last_beat = time.monotonic()
+                # heartbeat: is the scheduler alive, does it still have workers?
+                if client.status != "running":
+                    raise ClusterError(f"the Dask scheduler at {address} went away")
                 try:
-                    rec = fut.result()
-                except Exception as exc:
-                    lost(case, _describe(exc))
-                else:
-                    done(case, rec)
-                fut.release()
-            flush()
-    except BaseException:
-        if futures:
-            client.cancel([f for f, _ in futures.values()])
-        raise
-    finally:
-        client.close()
+                    n_workers = len(client.nthreads())
+                except (OSError, TimeoutError):
+                    raise ClusterError(f"the Dask scheduler at {address} went "
+                                       "away") from None
+                if n_workers:
+                    no_workers_since = None
+                elif no_workers_since is None:
+                    no_workers_since = time.monotonic()
+                elif time.monotonic() - no_workers_since > WORKER_TIMEOUT_S:
+                    raise ClusterError(f"the Dask cluster at {address} has had no workers "
+                                       f"for {WORKER_TIMEOUT_S:g} s")
+        except ClusterError as exc:
+            for _, case in futures.values():
+                lost(case, str(exc))
+            futures_left = [f for f, _ in futures.values()]
+            futures.clear()
+            try:
+                client.cancel(futures_left)
+            except Exception:
+                pass
+            raise
+        except BaseException:
+            if futures:
+                client.cancel([f for f, _ in futures.values()])
+            raise
+        finally:
+            try:
+                client.close(timeout=5)
+            except Exception:
+                pass
 
 
 class _Bar:
@@ -840,7 +941,7 @@ class _Bar:
 def run_sweep(base_params: Params, grid, *, workers: int | None = None,
               scheduler: str | None = None, out=None, points: int = 81,
               simulate: bool = True, retry_failed: bool = False,
-              progress: bool | Callable = True) -> SweepResult:
+              progress: bool | Callable = True, allow_large: bool = False) -> SweepResult:
     """Run a sweep and say what was done (see the module docstring for the rules).
 
     Parameters
@@ -866,30 +967,57 @@ def run_sweep(base_params: Params, grid, *, workers: int | None = None,
     progress : bool or callable
         ``True``: a tqdm bar of cases on stderr; a callable is called as
         ``progress(done, total)`` after each case (and once at the start).
+    allow_large : bool
+        Run a grid estimated above the limits of :mod:`zerodyn.preflight` (30 min,
+        2 GB).
 
     Returns
     -------
     SweepResult
+        With ``stopped`` set when a Dask cluster lost its scheduler or all its
+        workers (the cases not finished are then ``unfinished``; a re-run resumes).
 
     Raises
     ------
-    SweepError, ParamsError
+    SweepError, ParamsError, SizeLimitError, OutputPathError, OutputBusyError
         Invalid input, before anything runs or is written.
-    ConnectionError
-        The scheduler cannot be reached or has no workers.
+    ClusterError
+        The scheduler cannot be reached or has no workers; nothing is written.
     zerodyn.symbolic.codegen.CodegenError
         The compiled model is not cached and cannot be built.
     """
+    with contextlib.ExitStack() as stack:
+        return _run_sweep(stack, base_params, grid, workers=workers, scheduler=scheduler,
+                          out=out, points=points, simulate=simulate,
+                          retry_failed=retry_failed, progress=progress,
+                          allow_large=allow_large)
+
+
+def _run_sweep(stack, base_params, grid, *, workers, scheduler, out, points, simulate,
+               retry_failed, progress, allow_large) -> SweepResult:
+    from zerodyn.preflight import estimate_run
+
     start = time.perf_counter()
     settings = SweepSettings(points=points, simulate=simulate)
     axes = _axes(grid)
-    cases = expand_grid(base_params, axes)
     n_workers = _resolve_workers(workers, scheduler)
+    if not isinstance(base_params, Params):
+        raise SweepError(f"base_params must be Params, got {type(base_params).__name__}")
+    n_cases = math.prod(len(a) for a in axes)
+    base_samples = int(base_params.t_end / base_params.sampling_period) + 1
+    # a first estimate before the grid's Params are built (a huge grid takes long)
+    estimate_run(f"sweep of {n_cases} cases", points=settings.points,
+                 samples=base_samples if simulate else 0, cases=n_cases,
+                 workers=n_workers or 1).check(allowed=allow_large)
+    cases = expand_grid(base_params, axes)
+    samples = max(int(c.params.t_end / c.params.sampling_period) + 1 for c in cases)
+    estimate_run(f"sweep of {len(cases)} cases", points=settings.points,
+                 samples=samples if simulate else 0, cases=len(cases),
+                 workers=n_workers or 1).check(allowed=allow_large)
     store = None
     if out is not None:
         out = Path(out)
-        if out.exists() and not out.is_dir():
-            raise SweepError(f"out = {str(out)!r} exists and is not a folder")
+        stack.enter_context(OutputFolder(out, option="out"))
         store = _Store(out)
     records = {}
     if store is not None:
@@ -905,12 +1033,15 @@ def run_sweep(base_params: Params, grid, *, workers: int | None = None,
         backend = "serial"
     else:
         backend = f"loky ({min(n_workers, len(todo))} workers)"
+    client = None
     if todo:
         from zerodyn.model import load_kernels
 
         say = ((lambda m: print(f"zerodyn: {m}", file=sys.stderr, flush=True))
                if progress else None)
         load_kernels(progress=say)
+        if scheduler is not None:      # before any file is written
+            client = _connect(scheduler)
     if store is not None:
         store.prepare({"base_params": base_params.to_dict(),
                        "axes": [a.to_dict() for a in axes],
@@ -936,10 +1067,14 @@ def run_sweep(base_params: Params, grid, *, workers: int | None = None,
             store.write_table(_table(cases, records, axes))
             last_write[0] = now
 
+    stopped = None
     try:
         if todo:
             if backend.startswith("dask"):
-                _run_dask(todo, settings, scheduler, done, lost, flush)
+                try:
+                    _run_dask(todo, settings, client, done, lost, flush)
+                except ClusterError as exc:
+                    stopped = str(exc)
             elif backend == "serial":
                 _run_serial(todo, settings, done, lost, flush)
             else:
@@ -951,13 +1086,14 @@ def run_sweep(base_params: Params, grid, *, workers: int | None = None,
                        n_cases=len(cases), n_computed=len(records) - n_skipped,
                        n_skipped=n_skipped, unfinished=tuple(unfinished), out=out,
                        table_path=None if store is None else store.table_path,
-                       backend=backend, wall_time=time.perf_counter() - start)
+                       backend=backend, wall_time=time.perf_counter() - start,
+                       stopped=stopped)
 
 
 def sweep(base_params: Params, grid, *, workers: int | None = None,
           scheduler: str | None = None, out=None, points: int = 81,
           simulate: bool = True, retry_failed: bool = False,
-          progress: bool | Callable = True) -> pd.DataFrame:
+          progress: bool | Callable = True, allow_large: bool = False) -> pd.DataFrame:
     """Run a sweep and return its table: ``run_sweep(...).table``.
 
     Parameters are those of :func:`run_sweep`.
@@ -977,7 +1113,7 @@ def sweep(base_params: Params, grid, *, workers: int | None = None,
     """
     return run_sweep(base_params, grid, workers=workers, scheduler=scheduler, out=out,
                      points=points, simulate=simulate, retry_failed=retry_failed,
-                     progress=progress).table
+                     progress=progress, allow_large=allow_large).table
 
 
 # ---------------------------------------------------------------------- the command
@@ -1029,8 +1165,18 @@ def _summary(result: SweepResult, plots: list, plot_error: str | None) -> dict:
         "unfinished": [{"case": label, "reason": why} for label, why in result.unfinished],
         "plots": plots,
         "plot_error": plot_error,
+        "stopped": result.stopped,
+        "n_diverged": _n_diverged(t),
         "wall_time_s": result.wall_time,
     }
+
+
+def _n_diverged(t: pd.DataFrame) -> int:
+    """Cases with an unstable verdict or a simulation that did not complete."""
+    bad = t["verdict"] == "unstable"
+    if "completed" in t:
+        bad |= t["completed"].eq(False)
+    return int(bad.sum())
 
 
 def _print_summary(d: dict) -> None:
@@ -1051,8 +1197,12 @@ def _print_summary(d: dict) -> None:
         print(f"  failed  {label}: {f['error']}")
     if len(d["failed"]) > 10:
         print(f"  ... and {len(d['failed']) - 10} more failed cases (see the table)")
+    if d["stopped"]:
+        print(f"  stopped: {d['stopped']}")
     for u in d["unfinished"][:10]:
         print(f"  unfinished {u['case']}: {u['reason']}")
+    if len(d["unfinished"]) > 10:
+        print(f"  ... and {len(d['unfinished']) - 10} more unfinished cases")
     if d["n_unfinished"]:
         print("  re-run the same command to compute the unfinished cases")
     if d["table"]:
@@ -1066,7 +1216,8 @@ def _print_summary(d: dict) -> None:
 
 def run_sweep_command(params: Params, grid, *, out, workers: int | None,
                       scheduler: str | None, points: int, simulate: bool,
-                      as_json: bool) -> int:
+                      as_json: bool, allow_large: bool = False,
+                      fail_on_divergence: bool = False) -> int:
     """The ``zerodyn sweep`` command: run, write the table and the plots, report.
 
     Prints a summary (or, with ``as_json``, one JSON object: ``out_dir``, ``table``,
@@ -1077,23 +1228,30 @@ def run_sweep_command(params: Params, grid, *, out, workers: int | None,
     Returns
     -------
     int
-        Exit status: 0 when every case of the grid finished ok; 1 when a case failed
-        or is unfinished (the table holds the others; failed cases keep their message),
-        or the scheduler cannot be reached, or the compiled model cannot be built, or
-        another I/O error stopped the sweep, or the plots failed; 2 for invalid input
-        (nothing ran, nothing was written); 130 when interrupted (finished cases are
-        kept; re-run to resume).
+        Exit status (the contract of :mod:`zerodyn.errors`): 0 when every case of the
+        grid finished ok; 1 when a case failed or is unfinished (the table holds the
+        others; failed cases keep their message; a cluster that lost its scheduler or
+        workers leaves the rest unfinished), or the scheduler cannot be reached, or the
+        compiled model cannot be built, or another I/O error stopped the sweep, or the
+        plots failed; 2 for invalid input (nothing ran, nothing was written); 3 with
+        ``fail_on_divergence`` when every case finished and one has an unstable verdict
+        or a diverged simulation; 130 when interrupted (finished cases are kept; re-run
+        to resume).
     """
     tell, close = _cli_progress()
     try:
         result = run_sweep(params, grid, out=out, workers=workers, scheduler=scheduler,
-                           points=points, simulate=simulate, progress=tell)
+                           points=points, simulate=simulate, progress=tell,
+                           allow_large=allow_large)
     except (SweepError, ParamsError) as exc:
         print(f"zerodyn: invalid sweep: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_code
+    except ZerodynError as exc:
+        print(f"zerodyn: {exc}", file=sys.stderr)
+        return exc.exit_code
     except (OSError, RuntimeError) as exc:
         print(f"zerodyn: sweep stopped: {_describe(exc)}", file=sys.stderr)
-        return 1
+        return EXIT_FAILURE
     except KeyboardInterrupt:
         print(f"zerodyn: interrupted; finished cases are kept in {out}; re-run the same "
               "command to resume", file=sys.stderr)
@@ -1111,9 +1269,12 @@ def run_sweep_command(params: Params, grid, *, out, workers: int | None,
             plot_error = _describe(exc)
     data = _summary(result, plots, plot_error)
     if as_json:
-        json.dump(data, sys.stdout, indent=1, allow_nan=False)
-        sys.stdout.write("\n")
+        sys.stdout.write(dumps(data) + "\n")
     else:
         _print_summary(data)
-    ok = (data["n_ok"] == data["n_cases"] and not plot_error)
-    return 0 if ok else 1
+    if data["stopped"]:
+        print(f"zerodyn: sweep stopped: {data['stopped']}; {data['n_unfinished']} cases "
+              "unfinished, re-run the same command to resume", file=sys.stderr)
+    if data["n_ok"] != data["n_cases"] or plot_error:
+        return EXIT_FAILURE
+    return EXIT_DIVERGED if fail_on_divergence and data["n_diverged"] else EXIT_COMPLETED

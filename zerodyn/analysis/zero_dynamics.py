@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.control.flexible import FlexibleHybridController, hybrid_terms
+from zerodyn.errors import ComputationError, ZerodynWarning
 from zerodyn.model import ArmModel
 
 __all__ = ["ZeroDynamicsModel", "ReferenceJet", "LinearizedZeroDynamics",
@@ -52,7 +53,7 @@ __all__ = ["ZeroDynamicsModel", "ReferenceJet", "LinearizedZeroDynamics",
 MODELS = ("plant", "controller")
 
 
-class ZeroDynamicsError(RuntimeError):
+class ZeroDynamicsError(ComputationError):
     """The normal-form inversion failed (message names time and cause)."""
 
 
@@ -374,13 +375,21 @@ class ZeroDynamicsModel:
             out = sweep(zeros, tuple(blocks))
         else:
             first = sweep(zeros, ("Z2",))
+            why = None
             try:
                 zs = _integrate_affine(times, np.array(first["Z2"]), np.array(first["f0"]))
                 # a run-away z*(t) (an unstable case) is no tracked motion of z to
                 # linearise about: then the linearisation stays at z = 0
                 used = "integrated" if np.max(np.abs(zs[:, :2])) <= _Z_LIMIT else "zero"
-            except ZeroDynamicsError:
-                pass
+                why = f"|φ*| exceeds {_Z_LIMIT} rad"
+            except ZeroDynamicsError as exc:
+                why = str(exc)
+            if used == "zero":
+                import warnings
+
+                warnings.warn(f"the zero dynamics runs away from the task ({why}); "
+                              "linearised about z = 0 instead of z*(t)", ZerodynWarning,
+                              stacklevel=2)
             if used == "integrated":
                 out = sweep(zs, tuple(blocks))
             else:

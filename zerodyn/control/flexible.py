@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.control.force_rate import ForceRateEstimator
+from zerodyn.errors import ComputationError
 from zerodyn.model import ArmModel
 from zerodyn.trajectories import (Constraint, EDerivatives, Trajectory, inv_T_derivatives,
                                   require_order)
@@ -37,7 +38,7 @@ from zerodyn.trajectories import (Constraint, EDerivatives, Trajectory, inv_T_de
 __all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationError", "hybrid_terms"]
 
 
-class SingularConfigurationError(RuntimeError):
+class SingularConfigurationError(ComputationError):
     """The decoupling matrix of eq (15) lost rank; names the time and condition number."""
 
     def __init__(self, t: float, condition: float, threshold: float):

@@ -126,13 +126,15 @@ def plot_poles_vs_time(frozen, axes=None, *, sampled=None):
 
 
 def plot_transition_growth(growths, ax=None, *, labels=None):
-    """‖Φ(t, 0)‖ in modal coordinates against time for one or several cases."""
+    """‖Φ(t, 0)‖ in modal coordinates against time for one or several cases (values
+    that overflow a float are left out of the curve)."""
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 3))
     growths = growths if isinstance(growths, (list, tuple)) else [growths]
     for k, g in enumerate(growths):
         lab = labels[k] if labels else None
-        ax.semilogy(g.times, g.norms, label=lab)
+        finite = np.isfinite(g.norms) & (g.norms < 1e300)
+        ax.semilogy(g.times[finite], g.norms[finite], label=lab)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("‖Φ(t, 0)‖ (modal norm)")
     ax.grid(True, which="both", alpha=0.3)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import math
 import platform
 import time
@@ -28,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from zerodyn import __version__
+from zerodyn.outputs import OutputFolder, write_json
 from zerodyn.params import Params
 
 __all__ = ["build_report", "ReportResult", "PAPER_VALUES", "versions"]
@@ -94,13 +94,22 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
         Time-grid points of the zero-dynamics studies.
     progress : callable, optional
         ``progress(fraction, message)``.
+
+    Raises
+    ------
+    OutputPathError, OutputBusyError
+        ``out_dir`` cannot be written, or another run is writing it (checked before
+        anything runs; the folder is held for the length of the run).
     """
+    with OutputFolder(out_dir, option="out_dir"):
+        return _build_report(params, Path(out_dir), points=points, progress=progress)
+
+
+def _build_report(params, out, *, points, progress) -> ReportResult:
     from zerodyn.reporting import figures
 
     start = time.perf_counter()
     params = params or Params()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda f, m: None)
     zeta = params.damping_ratio or DEFAULT_STUDY_DAMPING
     undamped = params.replace(damping_ratio=0.0)
@@ -120,8 +129,7 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
     def checkpoint(name):
         done.append(name)
         summary["completed_steps"] = list(done)
-        (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False,
-                                                     default=_json_default))
+        write_json(out / "summary.json", summary)
 
     try:
         studies, flex, rigid = _run_studies(params, undamped, damped, points, summary, figs,
@@ -129,8 +137,7 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
     except Exception as exc:
         summary["errors"].append(f"{type(exc).__name__}: {exc}")
         summary["wall_time_s"] = time.perf_counter() - start
-        (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False,
-                                                     default=_json_default))
+        write_json(out / "summary.json", summary)
         text = ("# zerodyn stability report (incomplete)\n\n"
                 f"A step failed: {summary['errors'][-1]}\n\n"
                 f"Finished steps, kept in summary.json: {', '.join(done) or 'none'}.\n")
@@ -153,8 +160,7 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
     # -------------------------------------------------------------- comparison
     summary["comparison"] = _comparison(summary, nd)
     summary["wall_time_s"] = time.perf_counter() - start
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False,
-                                                 default=_json_default))
+    write_json(out / "summary.json", summary)
     md = _markdown(summary, params, figs)
     (out / "report.md").write_text(md)
     (out / "report.html").write_text(_html(md, out))
@@ -167,7 +173,7 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
     """The computing steps of :func:`build_report`: numbers go into ``summary``
     (checkpointed to summary.json after each step); returns the study objects and
     the two runs for the figures."""
-    from zerodyn.analysis.closed_form import per_link_estimates, zero_dynamics_frequencies
+    from zerodyn.analysis.closed_form import per_link_estimates
     from zerodyn.analysis.crosscheck import predict_internal_motion
     from zerodyn.analysis.stability import zero_dynamics_study
     from zerodyn.analysis.structure import input_output_structure, linear_zero_dynamics_poles
@@ -188,8 +194,7 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
             progress=lambda f, k=k: step(0.05 + 0.15 * (k + f), f"zero dynamics ({key})"))
         summary[f"zero_dynamics_{key}"] = _study_summary(studies[key])
         checkpoint(f"zero dynamics ({key})")
-    closed = zero_dynamics_frequencies(undamped)
-    summary["closed_form_frequencies_rad_s"] = [float(w) for w in closed]
+    summary.update(_closed_form(undamped))
     summary["per_link_estimates_rad_s"] = {k: [float(x) for x in v] for k, v in
                                            per_link_estimates(undamped).items()}
     arm0 = ArmModel(undamped)
@@ -198,9 +203,8 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
         {round(abs(z.imag), 6) for z in linear_zero_dynamics_poles(arm0)})
     other = "cantilever" if params.stiffness_model == "decoupled" else "decoupled"
     summary["other_stiffness_model"] = {
-        "stiffness_model": other,
-        "closed_form_frequencies_rad_s": [float(w) for w in zero_dynamics_frequencies(
-            undamped.replace(stiffness_model=other))]}
+        "stiffness_model": other, **_closed_form(undamped.replace(stiffness_model=other))}
+    summary["aliasing"] = _aliasing(params, arm0, studies["no_damping"])
     checkpoint("closed form and structure")
 
     # -------------------------------------------------------------- simulations
@@ -257,12 +261,42 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
 
 
 # ----------------------------------------------------------------- helpers
-def _json_default(v):
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    raise TypeError(type(v).__name__)
+def _closed_form(params) -> dict:
+    """The closed-form zero-dynamics poles at rest: the frequencies of the oscillatory
+    pairs ±iω and the rates of the real pairs ±σ (an unstable zero dynamics)."""
+    from zerodyn.analysis.closed_form import zero_dynamics_poles
+
+    poles = zero_dynamics_poles(params)[::2]
+    return {"closed_form_frequencies_rad_s": sorted(float(abs(p.imag)) for p in poles
+                                                    if p.imag != 0),
+            "closed_form_real_poles_per_s": sorted(float(abs(p.real)) for p in poles
+                                                   if p.imag == 0)}
+
+
+def _pairs(d) -> str:
+    """'±160.4i, ±285.0' from a dict of :func:`_closed_form`."""
+    return ", ".join([f"±{x:.1f}i" for x in d["closed_form_frequencies_rad_s"]]
+                     + [f"±{x:.1f}" for x in d["closed_form_real_poles_per_s"]])
+
+
+def _aliasing(params, arm, study) -> dict:
+    """Modes above the Nyquist frequency π/T of the controller's sampling period."""
+    from zerodyn.preflight import modes_above_nyquist
+
+    T = params.sampling_period
+    elastic = modes_above_nyquist(arm.locked_modes()[0], T)
+    zd = modes_above_nyquist(np.abs(study.frozen.poles.imag).max(axis=0), T)
+    notes = []
+    if elastic:
+        notes.append("elastic modes (joints locked) above π/T = "
+                     f"{math.pi / T:.4g} rad/s: " + ", ".join(f"{w:.4g}" for w in elastic)
+                     + " rad/s; the simulation's controller cannot resolve them")
+    if zd:
+        notes.append(f"zero-dynamics poles above π/T = {math.pi / T:.4g} rad/s: "
+                     + ", ".join(f"{w:.4g}" for w in sorted(set(zd))) + " rad/s; the "
+                     "sampled-data analysis is dominated by aliasing")
+    return {"nyquist_rad_s": math.pi / T, "elastic_modes_above_nyquist_rad_s": elastic,
+            "zero_dynamics_modes_above_nyquist_rad_s": zd, "notes": notes}
 
 
 def _study_summary(study) -> dict:
@@ -375,8 +409,11 @@ def _comparison(summary, nd) -> list[dict]:
              agrees=f["max_force_error_n"] is not None
              and 0.5 <= f["max_force_error_n"] / 0.03 <= 2.0),
         dict(quantity="undamped zero-dynamics poles [rad/s]", paper="≈ ±160i, ±200i",
-             zerodyn=", ".join(f"±{x:.1f}i" for x in w),
-             agrees=len(w) == 2 and abs(w[0] - 160) < 8 and abs(w[1] - 200) < 10),
+             zerodyn=(", ".join(f"±{x:.1f}i" for x in w)
+                      if not summary["closed_form_real_poles_per_s"]
+                      else _pairs(summary) + " (closed form; a real pair: unstable)"),
+             agrees=not summary["closed_form_real_poles_per_s"] and len(w) == 2
+             and abs(w[0] - 160) < 8 and abs(w[1] - 200) < 10),
         dict(quantity="undamped zero dynamics on the stability boundary", paper="yes",
              zerodyn=summary["zero_dynamics_no_damping"]["verdict"],
              agrees=summary["zero_dynamics_no_damping"]["verdict"] == "marginal"),
@@ -415,6 +452,17 @@ def _markdown(s, params, figs) -> str:
     L.append("")
     L.append("## Verdict")
     L.append("")
+    if s["closed_form_real_poles_per_s"]:
+        L.append(f"**The zero dynamics is unstable**: at rest it has the real pole pair "
+                 + ", ".join(f"±{x:.4g} 1/s" for x in s["closed_form_real_poles_per_s"])
+                 + f" ((N₂ − 1)·I_m2 = {(params.N2 - 1) * params.Im2:.3g} kg m² exceeds "
+                 f"I₁ = {params.I1:.3g} kg m², so the link-1 pair leaves the imaginary "
+                 "axis); a motion of the internal coordinates grows by a factor e every "
+                 f"{1e3 / max(s['closed_form_real_poles_per_s']):.3g} ms.")
+        L.append("")
+    for note in s.get("aliasing", {}).get("notes", []):
+        L.append(f"**Aliasing**: {note}.")
+        L.append("")
     L.append(f"* **Zero dynamics of eq (34), no damping: {nd['verdict']}** — finite-time "
              f"Lyapunov exponent of the transition matrix {_fmt(nd['ftle_per_s'])} 1/s; "
              f"beside it the largest frozen-time real part {_fmt(nd['max_real_part'])} 1/s "
@@ -450,9 +498,7 @@ def _markdown(s, params, figs) -> str:
     L.append("Where the numbers differ, the model is not bent to match. Where they agree, "
              "note what the agreement rests on: the zero-dynamics frequencies follow from "
              f"the {params.stiffness_model} reading of eq (4) (the "
-             f"{other['stiffness_model']} reading gives ±"
-             + "i, ±".join(f"{x:.1f}" for x in other["closed_form_frequencies_rad_s"])
-             + "i rad/s) and, for the higher pair, from the motor data the paper omits "
+             f"{other['stiffness_model']} reading gives {_pairs(other)} rad/s) and, for the higher pair, from the motor data the paper omits "
              f"((N₂ − 1)·I_m2 = {(params.N2 - 1) * params.Im2:.3g} kg m² enters ω₁).")
     L.append("")
     L.append("For the paper's configuration the reproduction study "
@@ -474,15 +520,13 @@ def _markdown(s, params, figs) -> str:
     L.append("## Zero dynamics (Fig. 6)")
     L.append("")
     w = nd["frequencies_rad_s_at_t0"]
-    L.append(f"Undamped poles at t = 0: ±{w[0]:.3f}i and ±{w[1]:.3f}i rad/s; along the task "
+    L.append("Undamped pole frequencies at t = 0: "
+             + " and ".join(f"±{x:.3f}i" for x in w) + " rad/s; along the task "
              + "; ".join(f"{lo:.3f}–{hi:.3f}" for lo, hi in nd["frequency_ranges_rad_s"])
              + " rad/s. Closed form (ω₁² = (EI₁/l₁)/(I₁ − (N₂−1)I_m2), ω₂² = (EI₂/l₂)/I₂ for "
-             "the decoupled stiffness): "
-             + ", ".join(f"{x:.3f}" for x in s["closed_form_frequencies_rad_s"])
-             + f" rad/s. With the {s['other_stiffness_model']['stiffness_model']} stiffness "
-             "model: " + ", ".join(f"{x:.3f}" for x in
-                                     s["other_stiffness_model"]["closed_form_frequencies_rad_s"])
-             + " rad/s.")
+             f"the decoupled stiffness): {_pairs(s)} rad/s. With the "
+             f"{s['other_stiffness_model']['stiffness_model']} stiffness model: "
+             f"{_pairs(s['other_stiffness_model'])} rad/s.")
     st = s["structure"]
     L.append("")
     L.append(f"Structure (computed at 50 task-like states): rank(J M⁻¹ D) = "
