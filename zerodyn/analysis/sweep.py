@@ -864,6 +864,10 @@ def _run_dask(todo, settings, client, done, lost, flush):
                     try:
                         rec = fut.result()
                     except Exception as exc:
+                        if client.status != "running":     # lost with the scheduler
+                            futures[fut.key] = (fut, case)
+                            raise ClusterError(f"the Dask scheduler at {address} went "
+                                               "away") from None
                         lost(case, _describe(exc))
                     else:
                         done(case, rec)

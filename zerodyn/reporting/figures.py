@@ -126,17 +126,24 @@ def plot_poles_vs_time(frozen, axes=None, *, sampled=None):
 
 
 def plot_transition_growth(growths, ax=None, *, labels=None):
-    """‖Φ(t, 0)‖ in modal coordinates against time for one or several cases (values
-    that overflow a float are left out of the curve)."""
+    """‖Φ(t, 0)‖ in modal coordinates against time for one or several cases.
+
+    On a log axis; when a norm exceeds 1e100 (an unstable case, possibly beyond the
+    range of a float) log10 ‖Φ‖ is drawn on a linear axis instead.
+    """
     if ax is None:
         _, ax = plt.subplots(figsize=(7, 3))
     growths = growths if isinstance(growths, (list, tuple)) else [growths]
+    huge = any(not np.all(np.asarray(g.norms) < 1e100) for g in growths)
     for k, g in enumerate(growths):
         lab = labels[k] if labels else None
-        finite = np.isfinite(g.norms) & (g.norms < 1e300)
-        ax.semilogy(g.times[finite], g.norms[finite], label=lab)
+        if huge:
+            logs = g.log_norms if g.log_norms is not None else np.log(g.norms)
+            ax.plot(g.times, np.asarray(logs) / np.log(10.0), label=lab)
+        else:
+            ax.semilogy(g.times, g.norms, label=lab)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("‖Φ(t, 0)‖ (modal norm)")
+    ax.set_ylabel("log10 ‖Φ(t, 0)‖ (modal norm)" if huge else "‖Φ(t, 0)‖ (modal norm)")
     ax.grid(True, which="both", alpha=0.3)
     if labels:
         ax.legend(fontsize=7)

@@ -1,0 +1,517 @@
+"""What zerodyn refuses and why: the fault and bad-input suite.
+
+Every row of :data:`CASES` is one bad input or fault. For each, the test asserts the
+exit code (the contract of :mod:`zerodyn.errors`), the one-line message (it names the
+field or the cause) and that no partial or corrupt output is left behind: the
+working folder holds exactly the files the case set up (plus those it is documented
+to keep). The docs page ``docs/refusals.md`` is generated from this table by
+``docs/generate_refusals.py``; :func:`test_docs_page_is_generated_from_this_table`
+keeps them in step.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from zerodyn.cli import main
+from zerodyn.errors import exit_code
+
+ROOT = Path(__file__).resolve().parents[1]
+UNSTABLE = "[arm]\nIm2 = 3e-4\n"          # (N2 - 1) Im2 > I1: a real zero-dynamics pair
+STIFF = "[arm]\nEI1 = 40000.0\nEI2 = 6000.0\n"   # elastic modes above pi/T at 2 ms
+
+
+@dataclass(frozen=True)
+class Case:
+    """One row of the table.
+
+    ``argv`` runs the command (``{tmp}`` is the case's working folder); ``api`` is
+    instead a function of the working folder that calls the library. ``files`` are
+    created before the run (name -> text; a name ending in ``/`` is a folder, ``ro/``
+    a read-only folder). ``keeps`` are the outputs the case is documented to leave.
+    ``stream`` is where the message is looked for (the last non-empty line of it).
+    """
+
+    id: str
+    topic: str
+    given: str
+    code: int
+    message: str
+    why: str
+    argv: tuple = ()
+    api: object = None
+    files: dict = field(default_factory=dict)
+    keeps: tuple = ()
+    stream: str = "err"
+
+
+def _traj(a, b, name):
+    from zerodyn.trajectories import PolynomialTrajectory
+
+    shape = np.array([0, 0, 0, 0, 0, 126, -420, 540, -315, 70], dtype=float)
+    c = (b - a) * shape
+    c[0] += a
+    return PolynomialTrajectory(tuple(c), t_end=4.0, t_start=0.0, name=name)
+
+
+def _negative_force():
+    from zerodyn.trajectories import PolynomialTrajectory, paper_force_trajectory
+
+    return PolynomialTrajectory(tuple(-np.array(paper_force_trajectory().coeffs)),
+                                t_end=4.0, t_start=0.0, name="pull")
+
+
+def _simulate(**kw):
+    from zerodyn.task import simulate_task
+
+    return lambda tmp: simulate_task(**kw)
+
+
+def _study(**kw):
+    from zerodyn.analysis.stability import zero_dynamics_study
+
+    return lambda tmp: zero_dynamics_study(points=5, **kw)
+
+
+def _line(point, angle):
+    from zerodyn.trajectories import Constraint
+
+    return Constraint.line(point, angle)
+
+
+TOWARD_BASE = float(np.arctan2(0.3, -1.2))     # from the start tip (1.2, -0.3) m to the base
+
+CASES = [
+    # ------------------------------------------------------------- parameters
+    Case("negative-stiffness", "parameters", "`[arm] EI2 = -3`", 2,
+         "EI2 = -3 must be positive", "a bending rigidity is positive",
+         argv=("model", "--config", "{tmp}/c.toml"), files={"c.toml": "[arm]\nEI2 = -3\n"}),
+    Case("unknown-key", "parameters", "`[arm] EI3 = 1` (a typo)", 2,
+         "unknown key 'EI3' in [arm]", "a misspelt key would silently keep the default",
+         argv=("model", "--config", "{tmp}/c.toml"), files={"c.toml": "[arm]\nEI3 = 1\n"}),
+    Case("unknown-section", "parameters", "a `[motor]` section", 2,
+         "unknown section [motor]", "sections are arm, environment, gains, simulation, "
+         "damping", argv=("model", "--config", "{tmp}/c.toml"),
+         files={"c.toml": "[motor]\nIm2 = 1\n"}),
+    Case("text-number", "parameters", "`[arm] m2 = \"heavy\"`", 2,
+         "m2 = 'heavy' must be a number", "parameters are numbers in SI units",
+         argv=("model", "--config", "{tmp}/c.toml"), files={"c.toml": "[arm]\nm2 = \"heavy\"\n"}),
+    Case("infinite-length", "parameters", "`[arm] l1 = inf`", 2, "l1 = inf must be finite",
+         "TOML allows inf and nan; no physical length is", argv=("model", "--config",
+                                                                "{tmp}/c.toml"),
+         files={"c.toml": "[arm]\nl1 = inf\n"}),
+    Case("overdamped", "parameters", "`[damping] damping_ratio = 1.5`", 2,
+         "damping_ratio = 1.5 must be below 1", "the modal damping model is for lightly "
+         "damped links", argv=("model", "--config", "{tmp}/c.toml"),
+         files={"c.toml": "[damping]\ndamping_ratio = 1.5\n"}),
+    Case("period-longer-than-task", "parameters", "`sampling_period = 5` with `t_end = 4`",
+         2, "sampling_period = 5.0 must be shorter than t_end", "a run needs at least one "
+         "sample", argv=("model", "--config", "{tmp}/c.toml"),
+         files={"c.toml": "[simulation]\nsampling_period = 5.0\n"}),
+    Case("unknown-stiffness-model", "parameters", "`stiffness_model = \"stiff\"`", 2,
+         "stiffness_model = 'stiff' is not one of decoupled, cantilever",
+         "the two readings of eq (4) are named choices", argv=("model", "--config",
+                                                              "{tmp}/c.toml"),
+         files={"c.toml": "[arm]\nstiffness_model = \"stiff\"\n"}),
+    Case("missing-config", "parameters", "`--config nowhere.toml`", 2,
+         "cannot read config", "the file does not exist",
+         argv=("model", "--config", "{tmp}/nowhere.toml")),
+    Case("broken-toml", "parameters", "a config that is not TOML", 2, "is not valid TOML",
+         "the parser's position is given", argv=("model", "--config", "{tmp}/c.toml"),
+         files={"c.toml": "[arm\nl1 = \n"}),
+    Case("start-out-of-reach", "parameters", "`l1 = l2 = 0.3` m", 2, "is out of reach",
+         "the start pose puts the tip at (1.2, surface_y), beyond 0.6 m of arm",
+         argv=("model", "--config", "{tmp}/c.toml"),
+         files={"c.toml": "[arm]\nl1 = 0.3\nl2 = 0.3\n"}),
+    # ---------------------------------------------------------------- options
+    Case("negative-period", "options", "`simulate --sampling-period -1`", 2,
+         "'-1' must be a positive number", "checked by the argument parser",
+         argv=("simulate", "--sampling-period", "-1")),
+    Case("nan-duration", "options", "`simulate --t-end nan`", 2,
+         "'nan' must be a positive number", "non-finite numbers are refused everywhere",
+         argv=("simulate", "--t-end", "nan")),
+    Case("one-point", "options", "`poles --points 1`", 2, "'1' must be at least 2",
+         "a time grid needs two points", argv=("poles", "--points", "1")),
+    Case("damping-one", "options", "`poles --damping 1`", 2,
+         "'1' must be a damping ratio in [0, 1)", "as for the config's damping_ratio",
+         argv=("poles", "--damping", "1")),
+    Case("rigid-force-rate", "options", "`simulate --controller rigid --force-rate "
+         "difference`", 2, "apply to the flexible controller only",
+         "an option that would do nothing is refused", argv=("simulate", "--controller",
+                                                             "rigid", "--force-rate",
+                                                             "difference")),
+    # ----------------------------------------------------------- output paths
+    Case("csv-missing-folder", "outputs", "`simulate --csv missing/s.csv`", 2,
+         "folder '{tmp}/missing' does not exist", "checked before the run, so that no "
+         "result is lost at its end", argv=("simulate", "--csv", "{tmp}/missing/s.csv")),
+    Case("csv-read-only", "outputs", "`simulate --csv ro/s.csv` into a read-only folder",
+         2, "folder '{tmp}/ro' is not writable", "refused even for the superuser",
+         argv=("simulate", "--csv", "{tmp}/ro/s.csv"), files={"ro/": None}),
+    Case("csv-is-folder", "outputs", "`simulate --csv` naming a folder", 2,
+         "is a folder, not a file", "", argv=("simulate", "--csv", "{tmp}/d"),
+         files={"d/": None}),
+    Case("plot-suffix", "outputs", "`simulate --plot errors.txt`", 2,
+         "must end in .png or .pdf or .svg", "the image format follows the file name",
+         argv=("simulate", "--plot", "{tmp}/errors.txt")),
+    Case("poles-plot-missing-folder", "outputs", "`poles --plot missing/p.png`", 2,
+         "does not exist", "checked before the study runs",
+         argv=("poles", "--plot", "{tmp}/missing/p.png")),
+    Case("report-out-is-file", "outputs", "`report --out` naming an existing file", 2,
+         "exists and is not a folder", "", argv=("report", "--out", "{tmp}/f"),
+         files={"f": "x"}),
+    Case("report-out-read-only", "outputs", "`report --out ro/r` under a read-only "
+         "folder", 2, "folder '{tmp}/ro' is not writable", "",
+         argv=("report", "--out", "{tmp}/ro/r"), files={"ro/": None}),
+    Case("sweep-out-is-file", "outputs", "`sweep --out` naming an existing file", 2,
+         "exists and is not a folder", "", argv=("sweep", "--vary", "EI2=30:50:2",
+                                                 "--out", "{tmp}/f"), files={"f": "x"}),
+    Case("proc-file", "outputs", "`simulate --csv /proc/zerodyn.csv`", 2, "/proc",
+         "a read-only file system is found by writing a probe",
+         argv=("simulate", "--csv", "/proc/zerodyn.csv")),
+    # ------------------------------------------------------------------ sizes
+    Case("poles-huge", "sizes", "`poles --points 100000000`", 2,
+         "more than this machine's memory", "the estimate (days, hundreds of GB) is "
+         "refused even with --allow-large", argv=("poles", "--points", "100000000")),
+    Case("poles-large", "sizes", "`poles --points 300000`", 2, "pass --allow-large",
+         "estimated about 50 min: needs the explicit go-ahead",
+         argv=("poles", "--points", "300000")),
+    Case("simulate-long", "sizes", "`simulate --t-end 2000` (a million samples)", 2,
+         "simulate with 1000001 samples: would take about 42 min", "",
+         argv=("simulate", "--t-end", "2000")),
+    Case("sweep-million", "sizes", "a sweep grid of a million cases", 2,
+         "sweep of 1000000 cases", "refused before the grid is even built",
+         argv=("sweep", "--vary", "EI2=10:100:1000", "--vary", "m2=0.5:2:1000",
+               "--out", "{tmp}/s")),
+    Case("report-large", "sizes", "`report --points 100000`", 2, "pass --allow-large", "",
+         argv=("report", "--points", "100000", "--out", "{tmp}/r")),
+    # --------------------------------------------------- tasks (through the API)
+    Case("pulling-force", "trajectories", "a negative desired force on the push-only "
+         "wall (`simulate_task(force=...)`)", 2,
+         "the desired normal force is negative from t = 0.002 s (f_Fd = -10 N at t = 2 s)",
+         "the environment can only push; refused before the run",
+         api=_simulate(force=_negative_force())),
+    Case("pulling-force-study", "trajectories", "the same force in "
+         "`zero_dynamics_study`", 2, "the environment can only push",
+         "a verdict on an impossible task would be meaningless",
+         api=_study(force=_negative_force())),
+    Case("path-out-of-reach", "paths", "a desired path from x = 1.2 m to 1.5 m on "
+         "y = -0.3 m", 2, "leaves the workspace from t = 2.", "|r| > l1 + l2: "
+         "dense sampling with the analytic reach bound", api=_simulate(
+             position=_traj(1.2, 1.5, "out"))),
+    Case("path-near-straight", "paths", "a path ending at x = 1.41 m (0.995 of the reach)",
+         2, "comes within the singular margin", "the arm stretched straight is singular",
+         api=_study(position=_traj(1.2, 1.41, "far"))),
+    Case("path-through-base", "paths", "a path along a line through the base", 2,
+         "it passes 0.0000 m from the base near t = 2.", "below the inner reach "
+         "max(0, 2 max l_i - sum l_i); a grid alone could step over it",
+         api=_study(constraint=_line((1.2, -0.3), TOWARD_BASE),
+                    position=_traj(0.0, 2.0, "through the base"))),
+    Case("constraint-origin", "constraints", "`Constraint.line((0.5, -0.3), 0)` with the "
+         "paper's y_Pd(0) = 1.2 m", 2, "the constraint's along-surface origin does not "
+         "match the start pose", "s(start tip) = 0.7 m, not 1.2 m",
+         api=_simulate(controller="rigid", constraint=_line((0.5, -0.3), 0.0))),
+    Case("constraint-off-start", "constraints", "a surface at y = -0.2 m with the start "
+         "pose on y = -0.3 m", 2, "does not pass through the start pose's tip",
+         "the start pose is on y = surface_y", api=_study(constraint=_line((0.0, -0.2),
+                                                                          0.0))),
+    # ---------------------------------------------------------------- results
+    Case("unstable-json", "results", "`poles --json` with `[arm] Im2 = 3e-4`", 0,
+         "linearised about z = 0 instead of z*(t)", "strict JSON; the overflowing "
+         "norm is null and listed under non_finite; the fallback is a warning",
+         argv=("poles", "--points", "11", "--json", "--config", "{tmp}/c.toml"),
+         files={"c.toml": UNSTABLE}),
+    Case("unstable-fail", "results", "the same with `--fail-on-divergence`", 3,
+         "linearised about z = 0", "an unstable verdict fails on request",
+         argv=("poles", "--points", "11", "--fail-on-divergence", "--config",
+               "{tmp}/c.toml"), files={"c.toml": UNSTABLE}),
+    Case("diverged-run", "results", "`simulate --t-end 0.2` of the unstable arm", 0,
+         "reason              : contact lost at t = 0.026 s, then diverged",
+         "a diverged run is a result: exit 0, the reason names the contact loss",
+         argv=("simulate", "--t-end", "0.2", "--csv", "{tmp}/s.csv", "--config",
+               "{tmp}/c.toml"), files={"c.toml": UNSTABLE}, keeps=("s.csv",),
+         stream="out"),
+    Case("diverged-fail", "results", "the same with `--fail-on-divergence`", 3,
+         "contact lost at t = 0.026 s", "the results are written, the status says so",
+         argv=("simulate", "--t-end", "0.2", "--fail-on-divergence", "--csv",
+               "{tmp}/s.csv", "--config", "{tmp}/c.toml"), files={"c.toml": UNSTABLE},
+         keeps=("s.csv",), stream="out"),
+    Case("stiff-aliasing", "results", "`simulate --t-end 0.1` with stiff links "
+         "(EI1 = 40000, EI2 = 6000)", 0, "elastic modes above the Nyquist frequency pi/T",
+         "the sampled controller cannot resolve them",
+         argv=("simulate", "--t-end", "0.1", "--config", "{tmp}/c.toml"),
+         files={"c.toml": STIFF}),
+    # ----------------------------------------------------------------- sweeps
+    Case("sweep-bad-axis", "sweeps", "`sweep --vary EI2=30:50`", 2,
+         "must be NAME=START:STOP:COUNT", "", argv=("sweep", "--vary", "EI2=30:50",
+                                                    "--out", "{tmp}/s")),
+    Case("sweep-unknown-name", "sweeps", "`sweep --vary EI9=1:2:2`", 2,
+         "unknown parameter 'EI9'", "", argv=("sweep", "--vary", "EI9=1:2:2", "--out",
+                                               "{tmp}/s")),
+    Case("sweep-bad-case", "sweeps", "`sweep --vary EI2=-10:10:3`", 2,
+         "case 1 of 3 (EI2=-10): EI2 = -10.0 must be positive",
+         "every case is validated before any runs", argv=("sweep", "--vary",
+                                                          "EI2=-10:10:3", "--out",
+                                                          "{tmp}/s")),
+    Case("sweep-workers-and-scheduler", "sweeps", "`--workers 2 --scheduler ...`", 2,
+         "workers does not apply with a scheduler", "",
+         argv=("sweep", "--vary", "EI2=30:50:2", "--workers", "2", "--scheduler",
+               "tcp://127.0.0.1:1", "--out", "{tmp}/s")),
+    Case("sweep-bad-address", "clusters", "`--scheduler localhost`", 2,
+         "must be an address like tcp://host:port", "",
+         argv=("sweep", "--vary", "EI2=30:50:2", "--scheduler", "localhost", "--out",
+               "{tmp}/s")),
+    Case("dead-scheduler", "clusters", "`--scheduler tcp://127.0.0.1:<closed port>`", 1,
+         "cannot connect to the Dask scheduler at tcp://127.0.0.1:", "fails in well under "
+         "a second; no sweep.json or empty table is left",
+         argv=("sweep", "--vary", "EI2=30:50:2", "--scheduler", "tcp://127.0.0.1:{port}",
+               "--out", "{tmp}/s")),
+]
+
+
+def _closed_port() -> int:
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _snapshot(folder: Path) -> set:
+    return {str(p.relative_to(folder)) for p in folder.rglob("*")}
+
+
+def _setup(tmp: Path, files: dict) -> None:
+    for name, text in files.items():
+        path = tmp / name.rstrip("/")
+        if name.endswith("/"):
+            path.mkdir()
+            if name.startswith("ro"):
+                path.chmod(0o555)
+        else:
+            path.write_text(text)
+
+
+def _run(case: Case, tmp: Path, capsys):
+    fill = {"tmp": str(tmp), "port": _closed_port()}
+    if case.api is not None:
+        try:
+            case.api(tmp)
+        except Exception as exc:
+            return exit_code(exc), "", f"zerodyn: {exc}"
+        return 0, "", ""
+    argv = [a.format(**fill) for a in case.argv]
+    try:
+        code = main(argv)
+    except SystemExit as exc:          # argparse
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_fault(case, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("ZERODYN_PROGRESS", "0")
+    _setup(tmp_path, case.files)
+    before = _snapshot(tmp_path)
+    start = time.monotonic()
+    try:
+        code, out, err = _run(case, tmp_path, capsys)
+    finally:
+        for p in tmp_path.rglob("*"):
+            if p.is_dir():
+                p.chmod(0o755)
+    assert code == case.code, (out, err)
+    assert "Traceback" not in err
+    expected = case.message.format(tmp=str(tmp_path))
+    text = out if case.stream == "out" else err
+    if case.code == 2 or case.api is not None:
+        lines = [line for line in err.splitlines() if line.strip()]
+        assert len(lines) == 1, err                      # one line, nothing else
+        assert expected in lines[0]
+    else:
+        assert expected in text, text
+    if "--json" in case.argv:
+        def refuse(name):
+            raise AssertionError(f"non-standard JSON constant {name}")
+
+        data = json.loads(out, parse_constant=refuse)
+        assert data["non_finite"]["/transition_max_norm"] == "inf"
+        assert data["transition_max_norm"] is None and data["verdict"] == "unstable"
+    assert _snapshot(tmp_path) == before | set(case.keeps)
+    if case.id == "dead-scheduler":
+        assert time.monotonic() - start < 5.0
+
+
+def test_there_are_at_least_forty_cases():
+    assert len(CASES) >= 40
+    assert len({c.id for c in CASES}) == len(CASES)
+
+
+def test_docs_page_is_generated_from_this_table():
+    gen = subprocess.run([sys.executable, str(ROOT / "docs" / "generate_refusals.py"),
+                          "--check"], capture_output=True, text=True, timeout=60)
+    assert gen.returncode == 0, gen.stdout + gen.stderr
+
+
+# ----------------------------------------------------------- folders in use
+def test_second_run_into_a_busy_folder_is_refused(tmp_path, capsys):
+    from zerodyn.outputs import OutputFolder
+
+    out = tmp_path / "r"
+    with OutputFolder(out):
+        code = main(["report", "--out", str(out), "--points", "5"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert "is being written by another zerodyn run" in err[0]
+    assert not out.exists()            # created by the first holder, empty, removed
+
+
+def test_busy_folder_across_processes(tmp_path):
+    out = tmp_path / "s"
+    code = ("import sys, time; from zerodyn.outputs import OutputFolder\n"
+            f"with OutputFolder({str(out)!r}):\n"
+            "    print('held', flush=True); time.sleep(30)\n")
+    holder = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, text=True,
+                              stdout=subprocess.PIPE)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        from zerodyn.outputs import OutputFolder
+        from zerodyn.errors import OutputBusyError
+
+        with pytest.raises(OutputBusyError, match="another zerodyn run"):
+            with OutputFolder(out):
+                pass
+    finally:
+        holder.kill()
+        holder.wait(timeout=10)
+    with OutputFolder(out):            # released when its holder died
+        pass
+
+
+# ------------------------------------------------------------ strict JSON
+def test_json_policy_is_strict_and_lossless():
+    from zerodyn.outputs import dumps
+
+    text = dumps({"a": float("inf"), "b": [1.0, float("nan"), np.float64(-np.inf)],
+                  "c": np.arange(3), "d/e": {"f": np.float32(2.5)}})
+
+    def refuse(name):
+        raise AssertionError(name)
+
+    d = json.loads(text, parse_constant=refuse)
+    assert d["a"] is None and d["b"] == [1.0, None, None] and d["c"] == [0, 1, 2]
+    assert d["non_finite"] == {"/a": "inf", "/b/1": "nan", "/b/2": "-inf"}
+    assert d["non_finite_count"] == 3 and d["d/e"] == {"f": 2.5}
+
+
+def test_summary_json_of_an_unstable_report_is_strict(tmp_path, capsys):
+    (tmp_path / "c.toml").write_text(UNSTABLE)
+    code = main(["report", "--config", str(tmp_path / "c.toml"), "--out",
+                 str(tmp_path / "r"), "--points", "11"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    text = (tmp_path / "r" / "summary.json").read_text()
+    assert "Infinity" not in text and "NaN" not in text
+    s = json.loads(text)
+    assert s["zero_dynamics_no_damping"]["verdict"] == "unstable"
+    assert s["closed_form_real_poles_per_s"] and s["closed_form_real_poles_per_s"][0] > 200
+    assert "**The zero dynamics is unstable**" in (tmp_path / "r" / "report.md").read_text()
+    assert s["flexible"]["contact_lost_s"] is not None
+
+
+# ---------------------------------------------------------- Dask clusters
+def _start(cmd, env, log):
+    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True, cwd=ROOT)
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    """A scheduler and one worker (no nanny) on 127.0.0.1; yields (address, procs)."""
+    pytest.importorskip("distributed")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    sched_file = tmp_path / "scheduler.json"
+    log = open(tmp_path / "cluster.log", "w")
+    procs = [_start([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
+                     "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+                     str(sched_file)], env, log)]
+    try:
+        deadline = time.monotonic() + 60
+        while not sched_file.exists():
+            assert time.monotonic() < deadline and procs[0].poll() is None
+            time.sleep(0.1)
+        time.sleep(0.2)
+        address = json.loads(sched_file.read_text())["address"]
+        procs.append(_start([sys.executable, "-m", "distributed.cli.dask_worker", address,
+                             "--host", "127.0.0.1", "--nthreads", "1", "--no-nanny",
+                             "--no-dashboard", "--local-directory", str(tmp_path / "w")],
+                            env, log))
+        yield address, procs
+    finally:
+        for p in procs[::-1]:
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=15)
+        log.close()
+        shutil.rmtree(tmp_path / "w", ignore_errors=True)
+
+
+def _sweep_with_fault(tmp_path, capsys, monkeypatch, address, victim, after_s):
+    import zerodyn.analysis.sweep as sw
+    from zerodyn.params import Params
+
+    monkeypatch.setattr(sw, "WORKER_TIMEOUT_S", 3.0)
+    monkeypatch.setattr(sw, "HEARTBEAT_S", 0.5)
+    out = tmp_path / "s"
+    killer = threading.Timer(after_s, victim.kill)
+    killer.start()
+    try:
+        start = time.monotonic()
+        code = sw.run_sweep_command(Params(t_end=0.2), [sw.parse_vary("EI2=20:60:40")],
+                                    out=str(out), workers=None, scheduler=address,
+                                    points=11, simulate=True, as_json=True)
+        elapsed = time.monotonic() - start
+    finally:
+        killer.cancel()
+    captured = capsys.readouterr()
+    return code, json.loads(captured.out), captured.err, out, elapsed
+
+
+def test_all_workers_dead_marks_the_rest_unfinished(tmp_path, capsys, monkeypatch,
+                                                     cluster):
+    address, procs = cluster
+    code, d, err, out, elapsed = _sweep_with_fault(tmp_path, capsys, monkeypatch, address,
+                                                   procs[1], after_s=6.0)
+    assert code == 1 and elapsed < 90
+    assert d["stopped"].startswith(f"the Dask cluster at {address} has had no workers")
+    assert d["n_unfinished"] >= 1 and d["n_ok"] + d["n_unfinished"] == 40
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert lines == [f"zerodyn: sweep stopped: {d['stopped']}; {d['n_unfinished']} cases "
+                     "unfinished, re-run the same command to resume"]
+    # resumable: the finished cases have records, the unfinished ones have none
+    assert len(list((out / "cases").glob("*.json"))) == d["n_ok"]
+
+
+def test_dead_scheduler_is_one_line(tmp_path, capsys, monkeypatch, cluster):
+    address, procs = cluster
+    code, d, err, out, elapsed = _sweep_with_fault(tmp_path, capsys, monkeypatch, address,
+                                                   procs[0], after_s=4.0)
+    assert code == 1 and elapsed < 90
+    assert "went away" in d["stopped"] or "no workers" in d["stopped"]
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("zerodyn: sweep stopped:"), err
+    assert "Traceback" not in err
+    assert len(list((out / "cases").glob("*.json"))) == d["n_ok"]
