@@ -83,3 +83,87 @@ def test_parser_lists_all_subcommands():
     text = build_parser().format_help()
     for cmd in SUBCOMMANDS:
         assert cmd in text
+
+
+# ------------------------------------------- unstable, diverging and stiff arms
+CONFIGS = {
+    "unstable": "[arm]\nIm2 = 3e-4\n",                    # (N2 - 1) Im2 > I1
+    "diverging": "[simulation]\nsampling_period = 0.008\n",   # the sampled loop diverges
+    "stiff": "[arm]\nEI1 = 40000.0\nEI2 = 6000.0\n",        # modes above pi/T
+}
+
+
+def _strict(text):
+    def refuse(name):
+        raise AssertionError(f"non-standard JSON constant {name}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.fixture
+def config(tmp_path):
+    def make(name):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(CONFIGS[name])
+        return str(path)
+
+    return make
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+def test_model_and_poles_on_hard_configurations(name, config, capsys):
+    assert main(["model", "--json", "--config", config(name)]) == 0
+    _strict(capsys.readouterr().out)
+    assert main(["poles", "--points", "11", "--json", "--config", config(name)]) == 0
+    captured = capsys.readouterr()
+    d = _strict(captured.out)
+    assert d["verdict"] == ("unstable" if name == "unstable" else d["verdict"])
+    above = d["zero_dynamics_modes_above_nyquist_rad_s"] + d[
+        "elastic_modes_above_nyquist_rad_s"]
+    assert bool(above) == (name == "stiff")
+    if name == "stiff":
+        assert all(w > d["nyquist_rad_s"] for w in above)
+        assert "above the Nyquist frequency" in captured.err
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+def test_simulate_on_hard_configurations(name, config, capsys, tmp_path):
+    t_end = {"unstable": "0.2", "diverging": "4", "stiff": "0.1"}[name]
+    code = main(["simulate", "--t-end", t_end, "--json", "--fail-on-divergence",
+                 "--plot", str(tmp_path / "e.png"), "--config", config(name)])
+    d = _strict(capsys.readouterr().out)
+    assert code == (0 if d["completed"] else 3)
+    assert (tmp_path / "e.png").stat().st_size > 1000
+    if name in ("unstable", "diverging"):
+        assert not d["completed"]
+        assert d["contact_lost_s"] is not None
+        assert d["diverged_reason"].startswith(
+            f"contact lost at t = {d['contact_lost_s']:.4g} s, then diverged")
+    else:
+        assert d["elastic_modes_above_nyquist_rad_s"]
+
+
+def test_sweep_over_an_unstable_boundary(tmp_path, capsys):
+    from zerodyn.analysis.sweep import parse_vary, run_sweep_command
+    from zerodyn.params import Params
+
+    kw = dict(out=str(tmp_path / "s"), workers=1, scheduler=None, points=11, simulate=True,
+              as_json=True)
+    grid = [parse_vary("Im2=1e-4:3e-4:2")]
+    assert run_sweep_command(Params(t_end=0.2), grid, **kw) == 0
+    d = _strict(capsys.readouterr().out)
+    assert d["verdicts"] == {"marginal": 1, "unstable": 1} and d["n_diverged"] == 1
+    assert d["n_warned"] == 1
+    for f in (tmp_path / "s").rglob("*.json"):
+        _strict(f.read_text())
+    assert run_sweep_command(Params(t_end=0.2), grid, fail_on_divergence=True, **kw) == 3
+    capsys.readouterr()
+
+
+def test_report_on_a_stiff_arm_names_the_aliasing(tmp_path, config, capsys):
+    assert main(["report", "--points", "11", "--out", str(tmp_path / "r"), "--config",
+                 config("stiff")]) == 0
+    assert "aliasing: elastic modes" in capsys.readouterr().out
+    s = _strict((tmp_path / "r" / "summary.json").read_text())
+    assert s["aliasing"]["elastic_modes_above_nyquist_rad_s"]
+    assert "**Aliasing**" in (tmp_path / "r" / "report.md").read_text()

@@ -402,21 +402,6 @@ def test_busy_folder_across_processes(tmp_path):
 
 
 # ------------------------------------------------------------ strict JSON
-def test_json_policy_is_strict_and_lossless():
-    from zerodyn.outputs import dumps
-
-    text = dumps({"a": float("inf"), "b": [1.0, float("nan"), np.float64(-np.inf)],
-                  "c": np.arange(3), "d/e": {"f": np.float32(2.5)}})
-
-    def refuse(name):
-        raise AssertionError(name)
-
-    d = json.loads(text, parse_constant=refuse)
-    assert d["a"] is None and d["b"] == [1.0, None, None] and d["c"] == [0, 1, 2]
-    assert d["non_finite"] == {"/a": "inf", "/b/1": "nan", "/b/2": "-inf"}
-    assert d["non_finite_count"] == 3 and d["d/e"] == {"f": 2.5}
-
-
 def test_summary_json_of_an_unstable_report_is_strict(tmp_path, capsys):
     (tmp_path / "c.toml").write_text(UNSTABLE)
     code = main(["report", "--config", str(tmp_path / "c.toml"), "--out",

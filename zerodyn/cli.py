@@ -15,7 +15,7 @@ import warnings
 
 from zerodyn.errors import (EXIT_BAD_INPUT, EXIT_COMPLETED, EXIT_DIVERGED, EXIT_FAILURE,
                             EXIT_INTERRUPTED, InputError, ZerodynError, ZerodynWarning)
-from zerodyn.outputs import check_output_file, dumps
+from zerodyn.outputs import check_output_file, check_output_folder, dumps
 from zerodyn.params import DAMPING_PLACES, ELBOWS, ParamsError, load_params
 
 __all__ = ["main"]
@@ -216,9 +216,7 @@ def _cmd_poles(args) -> int:
               f"{d['sampling_period_s'] * 1e3:g} ms: {d['sampled_verdict']} "
               f"(threshold ±{d['growth_threshold_per_s']:g} 1/s)")
 
-    _aliasing_line(sorted(set(round(w, 6) for w in
-                              data["zero_dynamics_modes_above_nyquist_rad_s"])), T,
-                   "zero-dynamics poles")
+    _aliasing_line(data["zero_dynamics_modes_above_nyquist_rad_s"], T, "zero-dynamics poles")
     _aliasing_line(data["elastic_modes_above_nyquist_rad_s"], T, "elastic modes")
     _emit(data, args.json, table)
     return _divergence_status(args, data["verdict"] == "unstable")
@@ -298,6 +296,7 @@ def _cmd_sweep(args) -> int:
 
     params = load_params(args.config)
     grid = [parse_vary(text) for text in args.vary]
+    check_output_folder(args.out, option="--out")
     return run_sweep_command(params, grid, out=args.out, workers=args.workers,
                              scheduler=args.scheduler, points=args.points,
                              simulate=not args.no_simulation, as_json=args.json,
@@ -311,6 +310,7 @@ def _cmd_report(args) -> int:
     from zerodyn.preflight import estimate_run
 
     params = load_params(args.config)
+    check_output_folder(args.out, option="--out")
     estimate_run(f"report --points {args.points}", points=args.points, studies=4,
                  samples=_samples(params), simulations=2).check(allowed=args.allow_large)
     bar = _Bar("report")

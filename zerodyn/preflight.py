@@ -91,6 +91,9 @@ def reach_bounds(lengths) -> tuple[float, float]:
 
 
 def _link_lengths(params) -> list[float]:
+    """The link lengths of ``params``: its ``lengths`` if it has them, else l1, l2, …"""
+    if hasattr(params, "lengths"):
+        return [float(v) for v in params.lengths]
     names = sorted((n for n in params.to_dict() if n[0] == "l" and n[1:].isdigit()),
                    key=lambda n: int(n[1:]))
     return [getattr(params, n) for n in names]
@@ -227,10 +230,15 @@ def contact_loss_time(time, normal_force, force_desired) -> float | None:
 
 
 def modes_above_nyquist(frequencies, period: float) -> list[float]:
-    """The frequencies (rad/s) above the Nyquist frequency π/T of sampling period T."""
+    """The distinct frequencies (rad/s, ascending; equal within 1e-6 relative counted
+    once) above the Nyquist frequency π/T of sampling period T."""
     limit = math.pi / float(period)
-    return sorted(float(w) for w in np.ravel(frequencies)
-                  if math.isfinite(w) and w > limit)
+    out: list[float] = []
+    for w in sorted(float(w) for w in np.ravel(frequencies)
+                    if math.isfinite(w) and w > limit):
+        if not out or w - out[-1] > 1e-6 * w:
+            out.append(w)
+    return out
 
 
 # ------------------------------------------------------------------------ sizes

@@ -447,8 +447,21 @@ def run_case(params: Params, settings: SweepSettings) -> dict:
         ``'failed'``), ``error`` (``None`` or ``"<stage>: <Type>: <message>"``, stages
         joined by ``'; '``), ``traceback``, ``settings``, ``params``, ``results``
         (the keys of the table; ``None`` where not computed), ``wall_time_s``,
-        ``worker`` (``host/pid``), ``finished`` (UTC, ISO 8601).
+        ``worker`` (``host/pid``), ``finished`` (UTC, ISO 8601), ``warnings`` (the
+        messages of the :class:`~zerodyn.errors.ZerodynWarning` of the case, kept in
+        the record instead of printed by the worker).
     """
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ZerodynWarning)
+        rec = _run_case(params, settings)
+    rec["warnings"] = list(dict.fromkeys(str(w.message) for w in caught
+                                         if issubclass(w.category, ZerodynWarning)))
+    return rec
+
+
+def _run_case(params: Params, settings: SweepSettings) -> dict:
     from zerodyn.analysis.stability import zero_dynamics_study
     from zerodyn.task import simulate_task
 
@@ -1143,7 +1156,8 @@ def _cli_progress():
     return tell, close
 
 
-def _summary(result: SweepResult, plots: list, plot_error: str | None) -> dict:
+def _summary(result: SweepResult, plots: list, plot_error: str | None,
+             n_warned: int = 0) -> dict:
     t = result.table
     failed = [{"case": int(r.case), "values": {a.name: float(getattr(r, a.name))
                                                for a in result.axes},
@@ -1171,8 +1185,23 @@ def _summary(result: SweepResult, plots: list, plot_error: str | None) -> dict:
         "plot_error": plot_error,
         "stopped": result.stopped,
         "n_diverged": _n_diverged(t),
+        "n_warned": n_warned,
         "wall_time_s": result.wall_time,
     }
+
+
+def _n_warned(result: SweepResult) -> int:
+    """Cases of the grid whose record holds warnings."""
+    if result.out is None:
+        return 0
+    n = 0
+    for digest in result.table["digest"]:
+        try:
+            n += bool(json.loads((result.out / "cases" / f"{digest}.json").read_text())
+                      .get("warnings"))
+        except (OSError, ValueError):
+            pass
+    return n
 
 
 def _n_diverged(t: pd.DataFrame) -> int:
@@ -1201,6 +1230,9 @@ def _print_summary(d: dict) -> None:
         print(f"  failed  {label}: {f['error']}")
     if len(d["failed"]) > 10:
         print(f"  ... and {len(d['failed']) - 10} more failed cases (see the table)")
+    if d["n_warned"]:
+        print(f"  {d['n_warned']} cases computed with warnings (see \"warnings\" in their "
+              "records under cases/)")
     if d["stopped"]:
         print(f"  stopped: {d['stopped']}")
     for u in d["unfinished"][:10]:
@@ -1271,7 +1303,7 @@ def run_sweep_command(params: Params, grid, *, out, workers: int | None,
                                           simulate=result.settings.simulate).values())
         except Exception as exc:
             plot_error = _describe(exc)
-    data = _summary(result, plots, plot_error)
+    data = _summary(result, plots, plot_error, n_warned=_n_warned(result))
     if as_json:
         sys.stdout.write(dumps(data) + "\n")
     else:

@@ -97,12 +97,29 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
 
     Raises
     ------
+    ModelError, InfeasibleTaskError
+        The start pose is out of reach, or the task cannot be carried out (checked
+        before anything is written).
     OutputPathError, OutputBusyError
         ``out_dir`` cannot be written, or another run is writing it (checked before
         anything runs; the folder is held for the length of the run).
     """
+    _check_inputs(params or Params())
     with OutputFolder(out_dir, option="out_dir"):
         return _build_report(params, Path(out_dir), points=points, progress=progress)
+
+
+def _check_inputs(params) -> None:
+    """Refuse a configuration whose task cannot be carried out, before the output
+    folder is touched (a bad input leaves nothing behind)."""
+    from zerodyn.model import ArmModel
+    from zerodyn.preflight import check_task
+    from zerodyn.trajectories import (Constraint, paper_force_trajectory,
+                                      paper_position_trajectory)
+
+    check_task(ArmModel(params), position=paper_position_trajectory(),
+               force=paper_force_trajectory(), constraint=Constraint.plane_y(params.surface_y),
+               t_end=params.t_end)
 
 
 def _build_report(params, out, *, points, progress) -> ReportResult:
@@ -293,7 +310,7 @@ def _aliasing(params, arm, study) -> dict:
                      + " rad/s; the simulation's controller cannot resolve them")
     if zd:
         notes.append(f"zero-dynamics poles above π/T = {math.pi / T:.4g} rad/s: "
-                     + ", ".join(f"{w:.4g}" for w in sorted(set(zd))) + " rad/s; the "
+                     + ", ".join(f"{w:.4g}" for w in zd) + " rad/s; the "
                      "sampled-data analysis is dominated by aliasing")
     return {"nyquist_rad_s": math.pi / T, "elastic_modes_above_nyquist_rad_s": elastic,
             "zero_dynamics_modes_above_nyquist_rad_s": zd, "notes": notes}

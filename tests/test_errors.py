@@ -1,0 +1,47 @@
+"""The error classes, their exit codes, and fallbacks made visible as warnings."""
+
+import numpy as np
+import pytest
+
+from zerodyn import errors
+from zerodyn.errors import ZerodynWarning, exit_code
+
+
+def test_every_error_has_its_code_by_class():
+    from zerodyn.analysis.sweep import SweepError
+    from zerodyn.analysis.zero_dynamics import ZeroDynamicsError
+    from zerodyn.control.flexible import SingularConfigurationError
+    from zerodyn.model import ModelError
+    from zerodyn.params import ParamsError
+
+    assert exit_code(ParamsError("x")) == exit_code(ModelError("x")) == 2
+    assert exit_code(SweepError("x")) == exit_code(errors.InfeasibleTaskError("x")) == 2
+    assert exit_code(errors.SizeLimitError("x")) == exit_code(errors.OutputPathError("x")) == 2
+    assert exit_code(errors.OutputBusyError("x")) == 2
+    assert exit_code(ZeroDynamicsError("x")) == exit_code(errors.ClusterError("x")) == 1
+    assert exit_code(SingularConfigurationError(0.1, 1e9, 1e8)) == 1
+    assert exit_code(ValueError("a stray one")) == 1         # by class, not by ValueError
+    assert exit_code(KeyboardInterrupt()) == 130
+    # the built-in bases are kept for code written against them
+    assert issubclass(ParamsError, ValueError) and issubclass(ZeroDynamicsError, RuntimeError)
+    assert issubclass(errors.ClusterError, ConnectionError)
+    assert set(errors.EXIT_CODES) == {0, 1, 2, 3, 130}
+
+
+def test_defective_matrix_modal_basis_warns():
+    from zerodyn.analysis.ltv import modal_basis
+
+    with pytest.warns(ZerodynWarning, match="modal basis"):
+        V = modal_basis(np.array([[0.0, 1.0], [0.0, 0.0]]))
+    np.testing.assert_array_equal(V, np.eye(2))
+
+
+def test_warnings_are_one_line_on_the_command(tmp_path, capsys):
+    from zerodyn.cli import main
+
+    (tmp_path / "c.toml").write_text("[arm]\nIm2 = 3e-4\n")
+    assert main(["poles", "--points", "5", "--config", str(tmp_path / "c.toml")]) == 0
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert err == ["zerodyn: warning: the zero dynamics runs away from the task (integrating "
+                   "the zero dynamics failed: Required step size is less than spacing "
+                   "between numbers.); linearised about z = 0 instead of z*(t)"]
