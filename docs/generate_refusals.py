@@ -25,6 +25,7 @@ TOPICS = {
     "trajectories": "Desired force",
     "paths": "Desired path",
     "constraints": "Constraints",
+    "caches": "Caches and records",
     "results": "Results that are not refusals",
     "sweeps": "Sweeps",
     "clusters": "Dask clusters",

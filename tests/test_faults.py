@@ -41,7 +41,11 @@ class Case:
     instead a function of the working folder that calls the library. ``files`` are
     created before the run (name -> text; a name ending in ``/`` is a folder, ``ro/``
     a read-only folder). ``keeps`` are the outputs the case is documented to leave.
-    ``stream`` is where the message is looked for (the last non-empty line of it).
+    ``stream`` is where the message is looked for. ``env`` is set for the run;
+    ``prepare(tmp)`` sets up more than files; ``subprocess`` runs the command in a
+    fresh interpreter (for the compiled-model cache, loaded once per process). A
+    folder named ``cache`` in the working folder is the compiled-model cache, not an
+    output, and is left out of the comparison.
     """
 
     id: str
@@ -55,6 +59,9 @@ class Case:
     files: dict = field(default_factory=dict)
     keeps: tuple = ()
     stream: str = "err"
+    env: dict = field(default_factory=dict)
+    prepare: object = None
+    subprocess: bool = False
 
 
 def _traj(a, b, name):
@@ -71,6 +78,12 @@ def _negative_force():
 
     return PolynomialTrajectory(tuple(-np.array(paper_force_trajectory().coeffs)),
                                 t_end=4.0, t_start=0.0, name="pull")
+
+
+def _cubic():
+    from zerodyn.trajectories import PolynomialTrajectory
+
+    return PolynomialTrajectory((1.2, 0.0, -0.45, 0.3), t_end=4.0, t_start=0.0, name="cubic")
 
 
 def _simulate(**kw):
@@ -92,6 +105,24 @@ def _line(point, angle):
 
 
 TOWARD_BASE = float(np.arctan2(0.3, -1.2))     # from the start tip (1.2, -0.3) m to the base
+SHORT = "[simulation]\nt_end = 0.2\n"
+
+
+def _corrupt_model_cache(tmp: Path) -> None:
+    from zerodyn.symbolic.codegen import cache_dir
+
+    shutil.copytree(cache_dir(), tmp / "cache", ignore=shutil.ignore_patterns("*.lock"))
+    for so in (tmp / "cache").glob("*/kernels.so"):
+        with open(so, "ab") as fh:
+            fh.write(b"not a shared object")
+
+
+def _corrupt_sweep_record(tmp: Path) -> None:
+    from zerodyn.params import Params
+
+    cases = tmp / "s" / "cases"
+    cases.mkdir(parents=True)
+    (cases / f"{Params(t_end=0.2, EI2=30.0).digest()}.json").write_text('{"digest": ')
 
 CASES = [
     # ------------------------------------------------------------- parameters
@@ -202,6 +233,11 @@ CASES = [
          "the desired normal force is negative from t = 0.002 s (f_Fd = -10 N at t = 2 s)",
          "the environment can only push; refused before the run",
          api=_simulate(force=_negative_force())),
+    Case("position-not-smooth", "trajectories", "a cubic desired position (one "
+         "derivative held at the ends)", 2, "position trajectory 'cubic' supplies 1 "
+         "derivatives but the flexible hybrid controller needs 4", "the controller "
+         "differentiates y_Pd four times (eq 24)",
+         api=_simulate(position=_cubic())),
     Case("pulling-force-study", "trajectories", "the same force in "
          "`zero_dynamics_study`", 2, "the environment can only push",
          "a verdict on an impossible task would be meaningless",
@@ -252,6 +288,22 @@ CASES = [
          "the sampled controller cannot resolve them",
          argv=("simulate", "--t-end", "0.1", "--config", "{tmp}/c.toml"),
          files={"c.toml": STIFF}),
+    # ----------------------------------------------------------------- caches
+    Case("corrupt-model-cache", "caches", "a compiled-model cache whose kernels.so was "
+         "damaged", 0, "zerodyn: deriving the symbolic model", "the cache is checked (hash "
+         "and a self-test) before every use and rebuilt", argv=("model",),
+         env={"ZERODYN_CACHE_DIR": "{tmp}/cache"}, prepare=_corrupt_model_cache,
+         subprocess=True),
+    Case("cache-is-file", "caches", "`ZERODYN_CACHE_DIR` naming a file", 2,
+         "ZERODYN_CACHE_DIR '{tmp}/c' is a file, not a folder", "",
+         argv=("model",), env={"ZERODYN_CACHE_DIR": "{tmp}/c"}, files={"c": "x"}),
+    Case("corrupt-sweep-record", "caches", "a sweep case record that is not JSON (a "
+         "disk filled while writing)", 0, "is not valid JSON; computing the case again",
+         "the case is computed again and its record replaced",
+         argv=("sweep", "--vary", "EI2=30:30:1", "--points", "5", "--no-simulation",
+               "--workers", "1", "--config", "{tmp}/c.toml", "--out", "{tmp}/s"),
+         files={"c.toml": SHORT}, prepare=_corrupt_sweep_record,
+         keeps=("s/sweep.json", "s/results.parquet", "s/poles.png", "s/verdict.png")),
     # ----------------------------------------------------------------- sweeps
     Case("sweep-bad-axis", "sweeps", "`sweep --vary EI2=30:50`", 2,
          "must be NAME=START:STOP:COUNT", "", argv=("sweep", "--vary", "EI2=30:50",
@@ -289,7 +341,8 @@ def _closed_port() -> int:
 
 
 def _snapshot(folder: Path) -> set:
-    return {str(p.relative_to(folder)) for p in folder.rglob("*")}
+    return {str(p.relative_to(folder)) for p in folder.rglob("*")
+            if p.relative_to(folder).parts[0] != "cache"}
 
 
 def _setup(tmp: Path, files: dict) -> None:
@@ -312,6 +365,12 @@ def _run(case: Case, tmp: Path, capsys):
             return exit_code(exc), "", f"zerodyn: {exc}"
         return 0, "", ""
     argv = [a.format(**fill) for a in case.argv]
+    if case.subprocess:
+        env = {**os.environ, "PYTHONPATH": str(ROOT),
+               **{k: v.format(**fill) for k, v in case.env.items()}}
+        r = subprocess.run([sys.executable, "-m", "zerodyn.cli", *argv], cwd=tmp, env=env,
+                           capture_output=True, text=True, timeout=300)
+        return r.returncode, r.stdout, r.stderr
     try:
         code = main(argv)
     except SystemExit as exc:          # argparse
@@ -325,6 +384,10 @@ def test_fault(case, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("ZERODYN_PROGRESS", "0")
     _setup(tmp_path, case.files)
+    if case.prepare is not None:
+        case.prepare(tmp_path)
+    for k, v in case.env.items():
+        monkeypatch.setenv(k, v.format(tmp=str(tmp_path)))
     before = _snapshot(tmp_path)
     start = time.monotonic()
     try:
@@ -425,7 +488,8 @@ def _start(cmd, env, log):
 
 @pytest.fixture
 def cluster(tmp_path):
-    """A scheduler and one worker (no nanny) on 127.0.0.1; yields (address, procs)."""
+    """A scheduler and one worker (no nanny) on 127.0.0.1; yields (address, procs,
+    add_worker)."""
     pytest.importorskip("distributed")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     sched_file = tmp_path / "scheduler.json"
@@ -440,11 +504,16 @@ def cluster(tmp_path):
             time.sleep(0.1)
         time.sleep(0.2)
         address = json.loads(sched_file.read_text())["address"]
-        procs.append(_start([sys.executable, "-m", "distributed.cli.dask_worker", address,
-                             "--host", "127.0.0.1", "--nthreads", "1", "--no-nanny",
-                             "--no-dashboard", "--local-directory", str(tmp_path / "w")],
-                            env, log))
-        yield address, procs
+
+        def add_worker():
+            procs.append(_start([sys.executable, "-m", "distributed.cli.dask_worker",
+                                 address, "--host", "127.0.0.1", "--nthreads", "1",
+                                 "--no-nanny", "--no-dashboard", "--local-directory",
+                                 str(tmp_path / "w")], env, log))
+            return procs[-1]
+
+        add_worker()
+        yield address, procs, add_worker
     finally:
         for p in procs[::-1]:
             if p.poll() is None:
@@ -477,7 +546,7 @@ def _sweep_with_fault(tmp_path, capsys, monkeypatch, address, victim, after_s):
 
 def test_all_workers_dead_marks_the_rest_unfinished(tmp_path, capsys, monkeypatch,
                                                      cluster):
-    address, procs = cluster
+    address, procs, add_worker = cluster
     code, d, err, out, elapsed = _sweep_with_fault(tmp_path, capsys, monkeypatch, address,
                                                    procs[1], after_s=6.0)
     assert code == 1 and elapsed < 90
@@ -486,17 +555,42 @@ def test_all_workers_dead_marks_the_rest_unfinished(tmp_path, capsys, monkeypatc
     lines = [line for line in err.splitlines() if line.strip()]
     assert lines == [f"zerodyn: sweep stopped: {d['stopped']}; {d['n_unfinished']} cases "
                      "unfinished, re-run the same command to resume"]
-    # resumable: the finished cases have records, the unfinished ones have none
+    # resumable: the finished cases have records, the unfinished ones have none ...
     assert len(list((out / "cases").glob("*.json"))) == d["n_ok"]
+    # ... and with a worker back the same command computes only those
+    import zerodyn.analysis.sweep as sw
+    from zerodyn.params import Params
+
+    add_worker()
+    first_ok = d["n_ok"]
+    code = sw.run_sweep_command(Params(t_end=0.2), [sw.parse_vary("EI2=20:60:40")],
+                                out=str(out), workers=None, scheduler=address, points=11,
+                                simulate=True, as_json=True)
+    d = json.loads(capsys.readouterr().out)
+    assert code == 0 and d["n_ok"] == 40
+    assert d["n_skipped"] == first_ok and d["n_computed"] == 40 - first_ok
 
 
-def test_dead_scheduler_is_one_line(tmp_path, capsys, monkeypatch, cluster):
-    address, procs = cluster
-    code, d, err, out, elapsed = _sweep_with_fault(tmp_path, capsys, monkeypatch, address,
-                                                   procs[0], after_s=4.0)
-    assert code == 1 and elapsed < 90
-    assert "went away" in d["stopped"] or "no workers" in d["stopped"]
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("zerodyn: sweep stopped:"), err
-    assert "Traceback" not in err
-    assert len(list((out / "cases").glob("*.json"))) == d["n_ok"]
+def test_dead_scheduler_is_one_line(tmp_path, cluster):
+    """Through the command in its own process, so that whatever the Dask client
+    prints while the process ends is seen too."""
+    address, procs, _ = cluster
+    (tmp_path / "c.toml").write_text(SHORT)
+    killer = threading.Timer(4.0, procs[0].kill)
+    killer.start()
+    try:
+        r = subprocess.run([sys.executable, "-m", "zerodyn.cli", "sweep", "--vary",
+                            "EI2=20:60:40", "--points", "11", "--config",
+                            str(tmp_path / "c.toml"), "--scheduler", address, "--out",
+                            str(tmp_path / "s"), "--json"], cwd=ROOT, capture_output=True,
+                           text=True, timeout=120,
+                           env={**os.environ, "ZERODYN_PROGRESS": "0"})
+    finally:
+        killer.cancel()
+    d = json.loads(r.stdout)
+    assert r.returncode == 1 and d["n_unfinished"] >= 1
+    assert d["stopped"] == f"the Dask scheduler at {address} went away"
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert lines == [f"zerodyn: sweep stopped: {d['stopped']}; {d['n_unfinished']} cases "
+                     "unfinished, re-run the same command to resume"], r.stderr
+    assert len(list((tmp_path / "s" / "cases").glob("*.json"))) == d["n_ok"]

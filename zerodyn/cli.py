@@ -463,12 +463,16 @@ def main(argv=None) -> int:
     :mod:`zerodyn.errors` for the contract)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    from zerodyn.symbolic.codegen import CodegenError
+    from zerodyn.symbolic.codegen import CodegenError, cache_dir
 
     with warnings.catch_warnings():
         warnings.simplefilter("default", ZerodynWarning)
         warnings.showwarning = _show_warning
         try:
+            cache = cache_dir()
+            if cache.exists() and not cache.is_dir():
+                raise InputError(f"ZERODYN_CACHE_DIR {str(cache)!r} is a file, not a folder "
+                                 "(the compiled-model cache)")
             return args.func(args)
         except ParamsError as exc:
             print(f"zerodyn: invalid parameters: {_one_line(exc)}", file=sys.stderr)

@@ -30,6 +30,8 @@ from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
+from zerodyn.errors import InfeasibleTaskError
+
 __all__ = [
     "REQUIRED_ORDERS",
     "CallableTrajectory",
@@ -185,9 +187,9 @@ def require_order(
 
     Raises
     ------
-    ValueError
-        ``"position trajectory 'foo' supplies 2 derivatives but the flexible
-        controller needs 4"``.
+    InfeasibleTaskError
+        (a ``ValueError``) ``"position trajectory 'foo' supplies 2 derivatives but
+        the flexible controller needs 4"``.
 
     References
     ----------
@@ -196,7 +198,7 @@ def require_order(
     """
     needed = _check_n(needed)
     if trajectory.order < needed:
-        raise ValueError(
+        raise InfeasibleTaskError(
             f"{role} trajectory {trajectory.name!r} supplies {trajectory.order} "
             f"derivatives but {consumer} needs {needed}"
         )

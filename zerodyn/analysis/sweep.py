@@ -804,16 +804,17 @@ class _quiet_dask:
     def __enter__(self):
         import logging
 
-        self._levels = {n: logging.getLogger(n).level for n in self.names}
-        for n in self.names:
-            logging.getLogger(n).setLevel(logging.CRITICAL + 1)
+        loggers = [logging.getLogger(n) for n in self.names] + [
+            logging.getLogger(n) for n in list(logging.root.manager.loggerDict)
+            if n.split(".")[0] in self.names]
+        self._disabled = {lg: lg.disabled for lg in loggers}
+        for lg in loggers:
+            lg.disabled = True
         return self
 
     def __exit__(self, *exc):
-        import logging
-
-        for n, level in self._levels.items():
-            logging.getLogger(n).setLevel(level)
+        for lg, disabled in self._disabled.items():
+            lg.disabled = disabled
 
 
 def _connect(address: str):
