@@ -22,7 +22,7 @@ TOPICS = {
     "options": "Command-line options",
     "outputs": "Output paths",
     "sizes": "Sizes",
-    "trajectories": "Desired force",
+    "trajectories": "Desired trajectories",
     "paths": "Desired path",
     "constraints": "Constraints",
     "caches": "Caches and records",

@@ -108,6 +108,17 @@ TOWARD_BASE = float(np.arctan2(0.3, -1.2))     # from the start tip (1.2, -0.3) 
 SHORT = "[simulation]\nt_end = 0.2\n"
 
 
+def _while_held(argv):
+    """Run the command while another run holds its ``--out`` folder ``{tmp}/o``."""
+    from zerodyn.outputs import OutputFolder
+
+    def run(tmp):
+        with OutputFolder(tmp / "o"):
+            return main([a.format(tmp=tmp) for a in argv])
+
+    return run
+
+
 def _corrupt_model_cache(tmp: Path) -> None:
     from zerodyn.symbolic.codegen import cache_dir
 
@@ -208,8 +219,16 @@ CASES = [
     Case("sweep-out-is-file", "outputs", "`sweep --out` naming an existing file", 2,
          "exists and is not a folder", "", argv=("sweep", "--vary", "EI2=30:50:2",
                                                  "--out", "{tmp}/f"), files={"f": "x"}),
-    Case("proc-file", "outputs", "`simulate --csv /proc/zerodyn.csv`", 2, "/proc",
-         "a read-only file system is found by writing a probe",
+    Case("report-busy", "outputs", "two `report --out o` at once", 2,
+         "is being written by another zerodyn run", "the folder is locked for the length "
+         "of a run: the first run's summary keeps matching its files",
+         api=_while_held(("report", "--out", "{tmp}/o", "--points", "5"))),
+    Case("sweep-busy", "outputs", "two `sweep --out o` at once", 2,
+         "is being written by another zerodyn run", "",
+         api=_while_held(("sweep", "--vary", "EI2=30:50:2", "--out", "{tmp}/o"))),
+    Case("proc-file", "outputs", "`simulate --csv /proc/zerodyn.csv`", 2,
+         "folder '/proc' is not writable", "a folder that refuses the write of a probe "
+         "file (a read-only file system) is refused the same way",
          argv=("simulate", "--csv", "/proc/zerodyn.csv")),
     # ------------------------------------------------------------------ sizes
     Case("poles-huge", "sizes", "`poles --points 100000000`", 2,
@@ -360,10 +379,11 @@ def _run(case: Case, tmp: Path, capsys):
     fill = {"tmp": str(tmp), "port": _closed_port()}
     if case.api is not None:
         try:
-            case.api(tmp)
+            code = case.api(tmp)
         except Exception as exc:
             return exit_code(exc), "", f"zerodyn: {exc}"
-        return 0, "", ""
+        out = capsys.readouterr()            # an api that runs the command gives its code
+        return (0 if code is None else code), out.out, out.err
     argv = [a.format(**fill) for a in case.argv]
     if case.subprocess:
         env = {**os.environ, "PYTHONPATH": str(ROOT),
@@ -430,18 +450,6 @@ def test_docs_page_is_generated_from_this_table():
 
 
 # ----------------------------------------------------------- folders in use
-def test_second_run_into_a_busy_folder_is_refused(tmp_path, capsys):
-    from zerodyn.outputs import OutputFolder
-
-    out = tmp_path / "r"
-    with OutputFolder(out):
-        code = main(["report", "--out", str(out), "--points", "5"])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1
-    assert "is being written by another zerodyn run" in err[0]
-    assert not out.exists()            # created by the first holder, empty, removed
-
-
 def test_busy_folder_across_processes(tmp_path):
     out = tmp_path / "s"
     code = ("import sys, time; from zerodyn.outputs import OutputFolder\n"

@@ -322,8 +322,10 @@ def _cmd_report(args) -> int:
     s = result.summary
     nd = s["zero_dynamics_no_damping"]
     print(f"zerodyn report written to {result.html}")
-    print(f"  zero dynamics (no damping): {nd['verdict']}, poles ±"
-          + "i, ±".join(f"{w:.1f}" for w in nd["frequencies_rad_s_at_t0"]) + "i rad/s; "
+    from zerodyn.reporting.report import closed_form_pairs
+
+    print(f"  zero dynamics (no damping): {nd['verdict']}, poles at rest "
+          f"{closed_form_pairs(s)} rad/s (closed form); "
           f"sampled at {params.sampling_period * 1e3:g} ms: {nd['sampled_verdict']}")
     print(f"  flexible controller: completed {s['flexible']['completed']}, max |e_P| "
           f"{s['flexible']['max_position_error_m']:.3e} m, max |e_F| "

@@ -1260,7 +1260,9 @@ def run_sweep_command(params: Params, grid, *, out, workers: int | None,
     Prints a summary (or, with ``as_json``, one JSON object: ``out_dir``, ``table``,
     ``n_cases``, ``n_ok``, ``n_failed``, ``n_skipped`` (resumed), ``n_computed``,
     ``n_unfinished``, ``verdicts``, ``failed``, ``unfinished``, ``plots``,
-    ``wall_time_s``, ...).
+    ``stopped`` (why a cluster run stopped, or null), ``n_diverged`` (cases with an
+    unstable verdict or a diverged simulation), ``n_warned`` (cases whose record
+    holds warnings), ``wall_time_s``, ...).
 
     Returns
     -------

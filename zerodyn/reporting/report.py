@@ -30,7 +30,7 @@ from zerodyn import __version__
 from zerodyn.outputs import OutputFolder, write_json
 from zerodyn.params import Params
 
-__all__ = ["build_report", "ReportResult", "PAPER_VALUES", "versions"]
+__all__ = ["build_report", "ReportResult", "PAPER_VALUES", "versions", "closed_form_pairs"]
 
 #: What the paper reports (section 5, Fig. 6–10).
 PAPER_VALUES = {
@@ -290,8 +290,9 @@ def _closed_form(params) -> dict:
                                                    if p.imag == 0)}
 
 
-def _pairs(d) -> str:
-    """'±160.4i, ±285.0' from a dict of :func:`_closed_form`."""
+def closed_form_pairs(d) -> str:
+    """'±160.4i, ±285.0': the closed-form poles of a report summary (or of its
+    ``other_stiffness_model``)."""
     return ", ".join([f"±{x:.1f}i" for x in d["closed_form_frequencies_rad_s"]]
                      + [f"±{x:.1f}" for x in d["closed_form_real_poles_per_s"]])
 
@@ -428,7 +429,8 @@ def _comparison(summary, nd) -> list[dict]:
         dict(quantity="undamped zero-dynamics poles [rad/s]", paper="≈ ±160i, ±200i",
              zerodyn=(", ".join(f"±{x:.1f}i" for x in w)
                       if not summary["closed_form_real_poles_per_s"]
-                      else _pairs(summary) + " (closed form; a real pair: unstable)"),
+                      else closed_form_pairs(summary)
+                      + " (closed form; a real pair: unstable)"),
              agrees=not summary["closed_form_real_poles_per_s"] and len(w) == 2
              and abs(w[0] - 160) < 8 and abs(w[1] - 200) < 10),
         dict(quantity="undamped zero dynamics on the stability boundary", paper="yes",
@@ -515,7 +517,8 @@ def _markdown(s, params, figs) -> str:
     L.append("Where the numbers differ, the model is not bent to match. Where they agree, "
              "note what the agreement rests on: the zero-dynamics frequencies follow from "
              f"the {params.stiffness_model} reading of eq (4) (the "
-             f"{other['stiffness_model']} reading gives {_pairs(other)} rad/s) and, for the higher pair, from the motor data the paper omits "
+             f"{other['stiffness_model']} reading gives {closed_form_pairs(other)} rad/s) "
+             "and, for the higher pair, from the motor data the paper omits "
              f"((N₂ − 1)·I_m2 = {(params.N2 - 1) * params.Im2:.3g} kg m² enters ω₁).")
     L.append("")
     L.append("For the paper's configuration the reproduction study "
@@ -541,9 +544,9 @@ def _markdown(s, params, figs) -> str:
              + " and ".join(f"±{x:.3f}i" for x in w) + " rad/s; along the task "
              + "; ".join(f"{lo:.3f}–{hi:.3f}" for lo, hi in nd["frequency_ranges_rad_s"])
              + " rad/s. Closed form (ω₁² = (EI₁/l₁)/(I₁ − (N₂−1)I_m2), ω₂² = (EI₂/l₂)/I₂ for "
-             f"the decoupled stiffness): {_pairs(s)} rad/s. With the "
+             f"the decoupled stiffness): {closed_form_pairs(s)} rad/s. With the "
              f"{s['other_stiffness_model']['stiffness_model']} stiffness model: "
-             f"{_pairs(s['other_stiffness_model'])} rad/s.")
+             f"{closed_form_pairs(s['other_stiffness_model'])} rad/s.")
     st = s["structure"]
     L.append("")
     L.append(f"Structure (computed at 50 task-like states): rank(J M⁻¹ D) = "
