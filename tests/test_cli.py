@@ -154,6 +154,11 @@ def test_sweep_over_an_unstable_boundary(tmp_path, capsys):
     d = _strict(capsys.readouterr().out)
     assert d["verdicts"] == {"marginal": 1, "unstable": 1} and d["n_diverged"] == 1
     assert d["n_warned"] == 1
+    from zerodyn.analysis.sweep import read_table
+
+    t = read_table(d["table"]).set_index("verdict")
+    assert t.loc["unstable", "contact_lost_s"] > 0 and not t.loc["unstable", "completed"]
+    assert t.loc["unstable", "diverged_reason"].startswith("contact lost at t = ")
     for f in (tmp_path / "s").rglob("*.json"):
         _strict(f.read_text())
     assert run_sweep_command(Params(t_end=0.2), grid, fail_on_divergence=True, **kw) == 3

@@ -133,7 +133,7 @@ _RESULT_KEYS = ("pole_frequencies_rad_s", "max_real_part", "ftle_per_s", "verdic
                 "frozen_verdict", "sampled_max_real_part", "sampled_verdict",
                 "poles_wall_time_s",
                 "max_position_error_m", "max_force_error_n", "completed", "sim_t_end_s",
-                "diverged_reason", "sim_wall_time_s")
+                "diverged_reason", "contact_lost_s", "sim_wall_time_s")
 
 
 class SweepError(InputError):
@@ -493,6 +493,7 @@ def _run_case(params: Params, settings: SweepSettings) -> dict:
                 max_force_error_n=_finite(s["max_force_error_n"]),
                 completed=bool(s["completed"]), sim_t_end_s=_finite(s["t_end_s"]),
                 diverged_reason=s["diverged_reason"],
+                contact_lost_s=_finite(s["contact_lost_s"]),
                 sim_wall_time_s=_finite(s["wall_time_s"]))
         except Exception as exc:
             errors.append(f"simulation: {_describe(exc)}")
@@ -514,7 +515,7 @@ def _run_case(params: Params, settings: SweepSettings) -> dict:
 
 # ---------------------------------------------------------------------- the table
 _SIM_COLUMNS = ("max_position_error_m", "max_force_error_n", "completed", "sim_t_end_s",
-                "diverged_reason")
+                "diverged_reason", "contact_lost_s")
 
 
 def _columns(axes, n_freq: int) -> list[str]:
@@ -652,8 +653,8 @@ class SweepResult:
         ``pole_frequency_<i>_rad_s`` (distinct frequencies at t = 0, ascending),
         ``max_real_part`` and ``sampled_max_real_part`` (1/s), ``ftle_per_s``,
         ``max_position_error_m``, ``max_force_error_n``, ``completed``,
-        ``sim_t_end_s``, ``diverged_reason``, ``wall_time_s``, ``digest``, ``error``,
-        ``worker``.
+        ``sim_t_end_s``, ``diverged_reason``, ``contact_lost_s`` (s, or NaN),
+        ``wall_time_s``, ``digest``, ``error``, ``worker``.
     axes : tuple of VaryAxis
     settings : SweepSettings
     n_cases : int
