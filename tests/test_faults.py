@@ -98,6 +98,13 @@ def _study(**kw):
     return lambda tmp: zero_dynamics_study(points=5, **kw)
 
 
+def _curve():
+    from zerodyn.trajectories import Constraint
+
+    return Constraint.from_expressions("-0.3 - y - 0.1*(x - 1.2)**2", "x",
+                                       reference_point=(1.2, -0.3))
+
+
 def _line(point, angle):
     from zerodyn.trajectories import Constraint
 
@@ -277,6 +284,10 @@ CASES = [
          "paper's y_Pd(0) = 1.2 m", 2, "the constraint's along-surface origin does not "
          "match the start pose", "s(start tip) = 0.7 m, not 1.2 m",
          api=_simulate(controller="rigid", constraint=_line((0.5, -0.3), 0.0))),
+    Case("curve-zero-dynamics", "constraints", "a curved constraint in "
+         "`zero_dynamics_study`", 2, "the zero-dynamics analysis supports straight-line "
+         "constraints only", "the reference path of eq (34) is built for a line; "
+         "simulate_task takes curves", api=_study(constraint=_curve())),
     Case("constraint-off-start", "constraints", "a surface at y = -0.2 m with the start "
          "pose on y = -0.3 m", 2, "does not pass through the start pose's tip",
          "the start pose is on y = surface_y", api=_study(constraint=_line((0.0, -0.2),
@@ -552,8 +563,19 @@ def _sweep_with_fault(tmp_path, capsys, monkeypatch, address, victim, after_s):
     return code, json.loads(captured.out), captured.err, out, elapsed
 
 
+@pytest.fixture
+def watchdog():
+    """Bound a cluster test in time: a hang ends the test run with the stacks printed
+    instead of waiting forever."""
+    import faulthandler
+
+    faulthandler.dump_traceback_later(240, exit=True)
+    yield
+    faulthandler.cancel_dump_traceback_later()
+
+
 def test_all_workers_dead_marks_the_rest_unfinished(tmp_path, capsys, monkeypatch,
-                                                     cluster):
+                                                     cluster, watchdog):
     address, procs, add_worker = cluster
     code, d, err, out, elapsed = _sweep_with_fault(tmp_path, capsys, monkeypatch, address,
                                                    procs[1], after_s=6.0)

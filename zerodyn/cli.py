@@ -9,6 +9,7 @@ Every error and every :class:`~zerodyn.errors.ZerodynWarning` is one line on std
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import warnings
@@ -51,7 +52,6 @@ class _Bar:
 
 def _checked(kind, accept, requirement):
     """An argparse type: parse with ``kind`` and refuse values failing ``accept``."""
-    import math
 
     def parse(text: str):
         try:
@@ -108,14 +108,17 @@ def _emit(data: dict, as_json: bool, table) -> None:
         table(data)
 
 
+def _num(value, spec: str = ".4e") -> str:
+    """A number of a summary for a table; None (a non-finite value) as 'n/a'."""
+    return "n/a" if value is None else format(value, spec)
+
+
 def _samples(params) -> int:
     return int(params.t_end / params.sampling_period) + 1
 
 
 def _aliasing_line(modes: list[float], period: float, what: str) -> None:
     if modes:
-        import math
-
         warnings.warn(f"{what} above the Nyquist frequency pi/T = {math.pi / period:.4g} "
                       f"rad/s of T = {period * 1e3:g} ms: "
                       + ", ".join(f"{w:.4g}" for w in modes) + " rad/s; the sampled "
@@ -167,7 +170,6 @@ def _cmd_model(args) -> int:
 
 def _cmd_poles(args) -> int:
     from zerodyn.analysis.stability import zero_dynamics_study
-
     from zerodyn.model import ArmModel
     from zerodyn.preflight import estimate_run, modes_above_nyquist
 
@@ -187,7 +189,7 @@ def _cmd_poles(args) -> int:
         bar.close()
     data = study.to_dict()
     T = study.sampling_period
-    data["nyquist_rad_s"] = 3.141592653589793 / T
+    data["nyquist_rad_s"] = math.pi / T
     data["zero_dynamics_modes_above_nyquist_rad_s"] = modes_above_nyquist(
         abs(study.frozen.poles.imag).max(axis=0), T)
     data["elastic_modes_above_nyquist_rad_s"] = modes_above_nyquist(
@@ -259,7 +261,7 @@ def _cmd_simulate(args) -> int:
     finally:
         bar.close()
     data = result.summary()
-    data["nyquist_rad_s"] = 3.141592653589793 / params.sampling_period
+    data["nyquist_rad_s"] = math.pi / params.sampling_period
     data["elastic_modes_above_nyquist_rad_s"] = modes_above_nyquist(
         ArmModel(params).locked_modes()[0], params.sampling_period)
     if args.csv:
@@ -277,10 +279,10 @@ def _cmd_simulate(args) -> int:
         print(f"  completed           : {d['completed']} (stopped at {d['t_end_s']:.4f} s)")
         if d["diverged_reason"]:
             print(f"  reason              : {d['diverged_reason']}")
-        print(f"  max |position error|: {d['max_position_error_m']:.4e} m "
-              f"(rms {d['rms_position_error_m']:.4e})")
-        print(f"  max |force error|   : {d['max_force_error_n']:.4e} N "
-              f"(rms {d['rms_force_error_n']:.4e})")
+        print(f"  max |position error|: {_num(d['max_position_error_m'])} m "
+              f"(rms {_num(d['rms_position_error_m'])})")
+        print(f"  max |force error|   : {_num(d['max_force_error_n'])} N "
+              f"(rms {_num(d['rms_force_error_n'])})")
         if d["contact_lost_s"] is not None:
             print(f"  contact lost        : at t = {d['contact_lost_s']:.4g} s")
         print(f"  wall time           : {d['wall_time_s']:.2f} s")
@@ -305,9 +307,8 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from zerodyn.reporting.report import build_report
-
     from zerodyn.preflight import estimate_run
+    from zerodyn.reporting.report import build_report, closed_form_pairs
 
     params = load_params(args.config)
     check_output_folder(args.out, option="--out")
@@ -322,14 +323,12 @@ def _cmd_report(args) -> int:
     s = result.summary
     nd = s["zero_dynamics_no_damping"]
     print(f"zerodyn report written to {result.html}")
-    from zerodyn.reporting.report import closed_form_pairs
-
     print(f"  zero dynamics (no damping): {nd['verdict']}, poles at rest "
           f"{closed_form_pairs(s)} rad/s (closed form); "
           f"sampled at {params.sampling_period * 1e3:g} ms: {nd['sampled_verdict']}")
     print(f"  flexible controller: completed {s['flexible']['completed']}, max |e_P| "
-          f"{s['flexible']['max_position_error_m']:.3e} m, max |e_F| "
-          f"{s['flexible']['max_force_error_n']:.3e} N")
+          f"{_num(s['flexible']['max_position_error_m'], '.3e')} m, max |e_F| "
+          f"{_num(s['flexible']['max_force_error_n'], '.3e')} N")
     print(f"  rigid controller: completed {s['rigid']['completed']}"
           + (f" (stopped at {s['rigid']['t_end_s']:.3f} s)" if not s['rigid']['completed']
              else ""))

@@ -877,7 +877,14 @@ def _run_dask(todo, settings, client, done, lost, flush):
                 for fut in finished:
                     case = futures.pop(fut.key)[1]
                     try:
-                        rec = fut.result()
+                        # bounded: a result whose worker died before it was fetched is
+                        # recomputed by the scheduler, and would be waited for forever
+                        rec = fut.result(timeout=WORKER_TIMEOUT_S)
+                    except TimeoutError:
+                        lost(case, "its result could not be fetched within "
+                             f"{WORKER_TIMEOUT_S:g} s (the worker holding it died)")
+                        fut.cancel()
+                        continue
                     except Exception as exc:
                         if client.status != "running":     # lost with the scheduler
                             futures[fut.key] = (fut, case)

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.control.flexible import FlexibleHybridController, hybrid_terms
-from zerodyn.errors import ComputationError, ZerodynWarning
+from zerodyn.errors import ComputationError, InputError, ZerodynWarning
 from zerodyn.model import ArmModel
 
 __all__ = ["ZeroDynamicsModel", "ReferenceJet", "LinearizedZeroDynamics",
@@ -164,7 +164,7 @@ class ZeroDynamicsModel:
         if model not in MODELS:
             raise ValueError(f"model = {model!r} is not one of {', '.join(MODELS)}")
         if not controller.constraint.is_line:
-            raise ValueError("the zero-dynamics analysis supports straight-line "
+            raise InputError("the zero-dynamics analysis supports straight-line "
                              f"constraints only, not {controller.constraint.description!r}")
         self.controller = controller
         self.arm = controller.arm
