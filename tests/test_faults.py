@@ -569,7 +569,7 @@ def watchdog():
     instead of waiting forever."""
     import faulthandler
 
-    faulthandler.dump_traceback_later(240, exit=True)
+    faulthandler.dump_traceback_later(240, exit=True, file=sys.__stderr__)
     yield
     faulthandler.cancel_dump_traceback_later()
 
