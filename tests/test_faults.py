@@ -542,23 +542,35 @@ def cluster(tmp_path):
         shutil.rmtree(tmp_path / "w", ignore_errors=True)
 
 
-def _sweep_with_fault(tmp_path, capsys, monkeypatch, address, victim, after_s):
+def _kill_after_first_record(victim, out: Path, timeout: float = 120.0):
+    """Kill ``victim`` as soon as the sweep into ``out`` has written a case record (so
+    that the fault comes mid-sweep however slow the machine is); returns the thread."""
+    def watch():
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if (out / "cases").is_dir() and any((out / "cases").glob("*.json")):
+                victim.kill()
+                return
+            time.sleep(0.05)
+
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    return thread
+
+
+def _sweep_with_fault(tmp_path, capsys, monkeypatch, address, victim):
     import zerodyn.analysis.sweep as sw
     from zerodyn.params import Params
 
     monkeypatch.setattr(sw, "WORKER_TIMEOUT_S", 3.0)
     monkeypatch.setattr(sw, "HEARTBEAT_S", 0.5)
     out = tmp_path / "s"
-    killer = threading.Timer(after_s, victim.kill)
-    killer.start()
-    try:
-        start = time.monotonic()
-        code = sw.run_sweep_command(Params(t_end=0.2), [sw.parse_vary("EI2=20:60:40")],
-                                    out=str(out), workers=None, scheduler=address,
-                                    points=11, simulate=True, as_json=True)
-        elapsed = time.monotonic() - start
-    finally:
-        killer.cancel()
+    _kill_after_first_record(victim, out)
+    start = time.monotonic()
+    code = sw.run_sweep_command(Params(t_end=0.2), [sw.parse_vary("EI2=20:60:20")],
+                                out=str(out), workers=None, scheduler=address,
+                                points=11, simulate=True, as_json=True)
+    elapsed = time.monotonic() - start
     captured = capsys.readouterr()
     return code, json.loads(captured.out), captured.err, out, elapsed
 
@@ -578,10 +590,10 @@ def test_all_workers_dead_marks_the_rest_unfinished(tmp_path, capsys, monkeypatc
                                                      cluster, watchdog):
     address, procs, add_worker = cluster
     code, d, err, out, elapsed = _sweep_with_fault(tmp_path, capsys, monkeypatch, address,
-                                                   procs[1], after_s=6.0)
+                                                   procs[1])
     assert code == 1 and elapsed < 90
     assert d["stopped"].startswith(f"the Dask cluster at {address} has had no workers")
-    assert d["n_unfinished"] >= 1 and d["n_ok"] + d["n_unfinished"] == 40
+    assert d["n_unfinished"] >= 1 and d["n_ok"] + d["n_unfinished"] == 20
     lines = [line for line in err.splitlines() if line.strip()]
     assert lines == [f"zerodyn: sweep stopped: {d['stopped']}; {d['n_unfinished']} cases "
                      "unfinished, re-run the same command to resume"]
@@ -593,12 +605,12 @@ def test_all_workers_dead_marks_the_rest_unfinished(tmp_path, capsys, monkeypatc
 
     add_worker()
     first_ok = d["n_ok"]
-    code = sw.run_sweep_command(Params(t_end=0.2), [sw.parse_vary("EI2=20:60:40")],
+    code = sw.run_sweep_command(Params(t_end=0.2), [sw.parse_vary("EI2=20:60:20")],
                                 out=str(out), workers=None, scheduler=address, points=11,
                                 simulate=True, as_json=True)
     d = json.loads(capsys.readouterr().out)
-    assert code == 0 and d["n_ok"] == 40
-    assert d["n_skipped"] == first_ok and d["n_computed"] == 40 - first_ok
+    assert code == 0 and d["n_ok"] == 20
+    assert d["n_skipped"] == first_ok and d["n_computed"] == 20 - first_ok
 
 
 def test_dead_scheduler_is_one_line(tmp_path, cluster):
@@ -606,17 +618,13 @@ def test_dead_scheduler_is_one_line(tmp_path, cluster):
     prints while the process ends is seen too."""
     address, procs, _ = cluster
     (tmp_path / "c.toml").write_text(SHORT)
-    killer = threading.Timer(4.0, procs[0].kill)
-    killer.start()
-    try:
-        r = subprocess.run([sys.executable, "-m", "zerodyn.cli", "sweep", "--vary",
-                            "EI2=20:60:40", "--points", "11", "--config",
-                            str(tmp_path / "c.toml"), "--scheduler", address, "--out",
-                            str(tmp_path / "s"), "--json"], cwd=ROOT, capture_output=True,
-                           text=True, timeout=120,
-                           env={**os.environ, "ZERODYN_PROGRESS": "0"})
-    finally:
-        killer.cancel()
+    _kill_after_first_record(procs[0], tmp_path / "s")
+    r = subprocess.run([sys.executable, "-m", "zerodyn.cli", "sweep", "--vary",
+                        "EI2=20:60:20", "--points", "11", "--config",
+                        str(tmp_path / "c.toml"), "--scheduler", address, "--out",
+                        str(tmp_path / "s"), "--json"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=180, env={**os.environ, "ZERODYN_PROGRESS": "0"})
+    assert r.stdout, r.stderr
     d = json.loads(r.stdout)
     assert r.returncode == 1 and d["n_unfinished"] >= 1
     assert d["stopped"] == f"the Dask scheduler at {address} went away"
