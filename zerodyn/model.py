@@ -22,6 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from zerodyn.errors import InputError
 from zerodyn.params import Params, ParamsError
 
 __all__ = ["ArmModel", "Dynamics", "HybridModel", "RigidModel", "load_kernels",
@@ -38,7 +39,7 @@ STATE_NAMES = state_names(2)
 _LIBRARIES: dict = {}
 
 
-class ModelError(ValueError):
+class ModelError(InputError):
     """A state or configuration the model cannot handle (named in the message)."""
 
 

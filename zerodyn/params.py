@@ -33,6 +33,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from zerodyn.errors import InputError
+
 __all__ = ["Params", "ParamsError", "Link", "LINK_FIELDS", "load_params",
            "shipped_configs", "resolve_config", "STIFFNESS_MODELS", "ELBOWS",
            "EXTRA_OUTPUT_KINDS"]
@@ -49,7 +51,7 @@ ELBOWS = ("negative", "positive")
 DAMPING_PLACES = ("plant", "both")
 
 
-class ParamsError(ValueError):
+class ParamsError(InputError):
     """An invalid parameter value; the message names the field and the value."""
 
 

@@ -26,6 +26,8 @@ from zerodyn.control.rigid import RigidHybridController
 from zerodyn.model import ArmModel
 from zerodyn.params import Params
 from zerodyn.plant import ArmPlant
+from zerodyn import preflight
+from zerodyn.preflight import contact_loss_time
 from zerodyn.simulation import simulate_sampled
 from zerodyn.trajectories import (Constraint, inv_T_derivatives, paper_force_trajectory,
                                   paper_position_trajectory)
@@ -72,6 +74,8 @@ class Task:
         force = force or paper_force_trajectory()
         arm = ArmModel(params)
         constraint = constraint or Constraint.plane_y(params.surface_y)
+        preflight.check_task(arm, position=position, force=force, constraint=constraint,
+                             t_end=params.t_end)
         extra = extra_outputs(params.extra_outputs, arm.n_links)
         trajectories = extra_trajectories(extra, arm.x0, params.extra_changes)
         if extra:
@@ -136,12 +140,16 @@ class TaskResult:
         f_F, f_Fd and e_F.
     completed : bool
     message : str or None
-        Why the run stopped early.
+        Why the run stopped early (it names the contact loss first when the contact
+        was lost before).
     wall_time : float, s
     force_rate : str
         How the controller obtained Ḟ.
     measurements : ndarray, shape (N, 6n + 8)
         The sampled measurement vectors (see :class:`zerodyn.plant.MeasurementLayout`).
+    contact_lost : float or None, s
+        First time the contact, once made, was lost (see
+        :func:`zerodyn.preflight.contact_loss_time`); None if it never was.
     """
 
     controller: str
@@ -163,6 +171,7 @@ class TaskResult:
     wall_time: float
     force_rate: str = "ideal"
     measurements: np.ndarray | None = None
+    contact_lost: float | None = None
 
     @property
     def t_end(self) -> float:
@@ -193,6 +202,7 @@ class TaskResult:
             "completed": self.completed,
             "t_end_s": self.t_end,
             "diverged_reason": self.message,
+            "contact_lost_s": self.contact_lost,
             "wall_time_s": self.wall_time,
         }
 
@@ -307,6 +317,9 @@ def simulate_task(params: "Params | Task | None" = None, *, controller: str = "f
     t_end = params.t_end if t_end is None else float(t_end)
     if not (t_end > 0 and math.isfinite(t_end)):
         raise ValueError(f"t_end = {t_end!r} must be positive")
+    if t_end > params.t_end:                     # Task.from_params checked up to t_end
+        preflight.check_task(arm, position=position, force=force, constraint=constraint,
+                             t_end=t_end)
     plant = task.plant()
     T = params.sampling_period
     ctl = task.controller(controller, force_rate=force_rate,
@@ -324,11 +337,15 @@ def simulate_task(params: "Params | Task | None" = None, *, controller: str = "f
         fF[i] = (inv_T_derivatives(E, np.zeros((2, 2)), np.zeros((2, 2))).E_inv_T @ F[i])[1]
     yd = position.evaluate(run.time, 0)[0]
     fd = force.evaluate(run.time, 0)[0]
+    lost = contact_loss_time(run.time, fF, fd)
+    message = run.message
+    if message is not None and lost is not None:
+        message = f"contact lost at t = {lost:.4g} s, then {message}"
     return TaskResult(controller=controller, params=params, time=run.time,
                       states=run.states, torques=run.inputs, tip=tip, tip_velocity=tipv,
                       force=F, position=s, position_desired=yd, position_error=yd - s,
                       normal_force=fF, force_desired=fd, force_error=fd - fF,
-                      completed=run.completed, message=run.message,
+                      completed=run.completed, message=message,
                       wall_time=run.wall_time,
                       force_rate=force_rate if controller == "flexible" else "none",
-                      measurements=y)
+                      measurements=y, contact_lost=lost)

@@ -52,6 +52,7 @@ import numpy as np
 
 from zerodyn.analysis.jacobian import central_difference
 from zerodyn.control.flexible import FlexibleHybridController, hybrid_terms
+from zerodyn.errors import ComputationError, InputError, ZerodynWarning
 from zerodyn.model import ArmModel
 
 __all__ = ["ZeroDynamicsModel", "ReferenceJet", "LinearizedZeroDynamics",
@@ -86,7 +87,7 @@ class FrozenLinearization(NamedTuple):
     transform_min_singular_value: float
 
 
-class ZeroDynamicsError(RuntimeError):
+class ZeroDynamicsError(ComputationError):
     """The normal-form inversion failed (message names time and cause)."""
 
 
@@ -215,7 +216,7 @@ class ZeroDynamicsModel:
         if model not in MODELS:
             raise ValueError(f"model = {model!r} is not one of {', '.join(MODELS)}")
         if not controller.constraint.is_line:
-            raise ValueError("the zero-dynamics analysis supports straight-line "
+            raise InputError("the zero-dynamics analysis supports straight-line "
                              f"constraints only, not {controller.constraint.description!r}")
         self.controller = controller
         self.arm = controller.arm
@@ -519,14 +520,22 @@ class ZeroDynamicsModel:
             out = sweep(zeros, tuple(blocks))
         else:
             first = sweep(zeros, ("Z2",))
+            why = None
             try:
                 zs = _integrate_affine(times, np.array(first["Z2"]), np.array(first["f0"]))
                 # a run-away z*(t) (an unstable case) is no tracked motion of z to
                 # linearise about: then the linearisation stays at z = 0
                 used = ("integrated" if np.max(np.abs(zs[:, :self.nz // 2])) <= _Z_LIMIT
                         else "zero")
-            except ZeroDynamicsError:
-                pass
+                why = f"an internal coordinate of z* exceeds {_Z_LIMIT} in magnitude"
+            except ZeroDynamicsError as exc:
+                why = str(exc)
+            if used == "zero":
+                import warnings
+
+                warnings.warn(f"the zero dynamics runs away from the task ({why}); "
+                              "linearised about z = 0 instead of z*(t)", ZerodynWarning,
+                              stacklevel=2)
             if used == "integrated":
                 out = sweep(zs, tuple(blocks))
             else:
