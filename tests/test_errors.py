@@ -36,12 +36,15 @@ def test_defective_matrix_modal_basis_warns():
     np.testing.assert_array_equal(V, np.eye(2))
 
 
-def test_warnings_are_one_line_on_the_command(tmp_path, capsys):
+@pytest.mark.parametrize("progress", ["0", "1"])
+def test_warnings_are_one_line_on_the_command(tmp_path, capsys, monkeypatch, progress):
     from zerodyn.cli import main
 
+    monkeypatch.setenv("ZERODYN_PROGRESS", progress)    # a warning never lands inside a bar
     (tmp_path / "c.toml").write_text("[arm]\nIm2 = 3e-4\n")
     assert main(["poles", "--points", "5", "--config", str(tmp_path / "c.toml")]) == 0
-    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    err = [line for line in capsys.readouterr().err.splitlines()
+           if line.strip() and not line.startswith("zero dynamics:")]
     assert err == ["zerodyn: warning: the zero dynamics runs away from the task (integrating "
                    "the zero dynamics failed: Required step size is less than spacing "
                    "between numbers.); linearised about z = 0 instead of z*(t)"]

@@ -484,7 +484,11 @@ def _one_line(text: str) -> str:
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     if issubclass(category, ZerodynWarning):
-        print(f"zerodyn: warning: {_one_line(message)}", file=sys.stderr, flush=True)
+        text = f"zerodyn: warning: {_one_line(message)}"
+        if "tqdm" in sys.modules:            # a line of its own, above any progress bar
+            sys.modules["tqdm"].tqdm.write(text, file=sys.stderr)
+        else:
+            print(text, file=sys.stderr, flush=True)
     else:
         _default_showwarning(message, category, filename, lineno, file, line)
 
@@ -511,12 +515,12 @@ def main(argv=None) -> int:
         except ParamsError as exc:
             print(f"zerodyn: invalid parameters: {_one_line(exc)}", file=sys.stderr)
             return EXIT_BAD_INPUT
-        except ZerodynError as exc:
-            print(f"zerodyn: {_one_line(exc)}", file=sys.stderr)
-            return exc.exit_code
         except CodegenError as exc:      # the compiled model cannot be built or loaded
             print(f"zerodyn: compiled model: {_one_line(exc)}", file=sys.stderr)
             return EXIT_FAILURE
+        except ZerodynError as exc:
+            print(f"zerodyn: {_one_line(exc)}", file=sys.stderr)
+            return exc.exit_code
         except KeyboardInterrupt:
             print("zerodyn: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED

@@ -91,12 +91,8 @@ def reach_bounds(lengths) -> tuple[float, float]:
 
 
 def _link_lengths(params) -> list[float]:
-    """The link lengths of ``params``: its ``lengths`` if it has them, else l1, l2, …"""
-    if hasattr(params, "lengths"):
-        return [float(v) for v in params.lengths]
-    names = sorted((n for n in params.to_dict() if n[0] == "l" and n[1:].isdigit()),
-                   key=lambda n: int(n[1:]))
-    return [getattr(params, n) for n in names]
+    """The link lengths of ``params`` (:attr:`zerodyn.params.Params.links`), m."""
+    return [float(link.l) for link in params.links]
 
 
 def _fmt_t(t: float) -> str:

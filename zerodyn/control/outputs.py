@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zerodyn.errors import InfeasibleTaskError
 from zerodyn.model import ArmModel
 from zerodyn.trajectories import PolynomialTrajectory
 
@@ -204,7 +205,7 @@ def extra_trajectories(outputs, x0, changes=(), *, t_end: float = 4.0):
     return tuple(out)
 
 
-class SingularTaskError(ValueError):
+class SingularTaskError(InfeasibleTaskError):
     """The task's decoupling matrix is singular (or its relative degrees change) along
     the task; raised before anything runs.
 

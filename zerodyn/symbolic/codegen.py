@@ -39,10 +39,12 @@ from pathlib import Path
 
 import numpy as np
 
+from zerodyn.errors import ComputationError
+
 __all__ = ["KernelSpec", "CompiledLibrary", "cache_dir", "build_or_load", "CodegenError"]
 
 
-class CodegenError(RuntimeError):
+class CodegenError(ComputationError):
     """The C compiler is missing or failed."""
 
 
