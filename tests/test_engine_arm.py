@@ -1,8 +1,8 @@
-"""The paper's arm through the general engine equals the arm-specific analysis at rest.
+"""The paper's arm through the general engine equals the arm-specific analysis.
 
-The arm enters through its public functions only: the controller's model at zero
-deflection (approximations 5–6, ``ArmModel.hybrid_terms``), the stiffness K and the
-input map D, linearised at rest with the tip as output, δr2 = J0 δx — the model of
+At rest the arm enters through its public functions only: the controller's model at
+zero deflection (approximations 5–6, ``ArmModel.hybrid_terms``), the stiffness K and
+the input map D, linearised at rest with the tip as output, δr2 = J0 δx — the model of
 :func:`zerodyn.analysis.structure.linear_zero_dynamics_poles`. The engine gets it as a
 ``control.ss`` with η = [φ1 φ2 φ̇1 φ̇2] (eq 33) and is compared with
 
@@ -14,20 +14,40 @@ input map D, linearised at rest with the tip as output, δr2 = J0 δx — the mo
   normal-form tools) and the invariant zeros (``control.zeros``), also with modal
   damping in the model, where the relative degree drops to (3, 3) (six zeros).
 
-Tolerance 1e-9 relative, as the issue asks; the observed differences are ~1e-14.
-Under load (t > 0, F ≠ 0) eq (34) uses the controller's approximate output chain
-r̈2 = J_F F + J_P x (eq 11), which is not the Lie-derivative chain of one vector
-field, so no control-affine system reproduces it; the comparison is made at rest.
+Along the task (under load) the controller's output chain is approximate: r̈2 is the
+model's g = J_F F + J_P x (eq 11), r⃛2 = J̃_P ẋ + J_F Ḟ (eq 12) and r2⁽⁴⁾ = a + b τ
+with ẍ from the controller's model (eqs 13–17), the force held at its desired value
+(eq 25). No Lie-derivative chain reproduces it; a user-given
+:class:`~zerodyn.symbolic.chain.OutputChain` does. ``arm_output_chain`` (in
+docs/engine/arm_chain.py, the docs page's script) builds it from the arm's public functions (``ArmModel.dynamics``, ``forward_dynamics``,
+``hybrid_terms``), with exogenous signals w = (F, Ḟ, F̈). Compared with eq (34) of
+``ZeroDynamicsModel`` on the paper's task (t = 0 … 3 s):
+
+* the nonlinear zero dynamics ż and the reconstructed state agree to rounding (1e-12);
+* Z2, Z3 and the frozen-time poles agree with ``ZeroDynamicsModel.linearize`` to 1e-9
+  relative at every grid time (observed ~1e-11 for Z2 and the poles, ~2e-10 for Z3);
+* Z1, Z3 and Z4 agree to 1e-9 with twice-extrapolated differences of
+  ``ZeroDynamicsModel.zdot`` (the arm's own map), but Z1 — and Z4, which holds Z1 ξ —
+  only to ~1e-7 with ``ZeroDynamicsModel.linearize``: its single central differences
+  in ξ (steps 1e-6 m for r2, 2e-4 m/s for ṙ2) carry an error of that size, which the
+  test measures against the same extrapolated reference.
+
+Tolerance 1e-9 relative, as the issue asks.
 """
+
+import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from zerodyn.analysis.along import _assign, zero_dynamics_along
 from zerodyn.analysis.structure import linear_normal_form, linear_zero_dynamics_poles
 from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
 from zerodyn.control.flexible import FlexibleHybridController
 from zerodyn.model import ArmModel
 from zerodyn.params import Params
+from zerodyn.symbolic.chain import _richardson
 from zerodyn.symbolic.systems import ControlAffineSystem
 from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
@@ -84,3 +104,97 @@ def test_arm_with_model_damping_has_relative_degree_three():
     assert np.max(np.abs(sort(zd.poles()) - sort(poles))) <= RTOL * scale
     # the right-half-plane pair of the damped model (structure.py: +3.6 ± 156.5i)
     assert np.max(zd.poles().real) > 3.0
+
+
+# ------------------------------------------------------------------ along the task
+
+# the chain is written once, in the docs page's script (docs/engine/arm_chain.py)
+_spec = importlib.util.spec_from_file_location(
+    "arm_chain", Path(__file__).resolve().parents[1] / "docs" / "engine" / "arm_chain.py")
+arm_chain = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(arm_chain)
+arm_output_chain, per_output = arm_chain.arm_output_chain, arm_chain.per_output
+
+
+def by_level(Z1):
+    """Engine Z1 columns (per output) in the arm's order (per derivative level)."""
+    return Z1[:, [4 * i + lv for lv in range(4) for i in range(2)]]
+
+
+def rel(a, b, scale=None):
+    return float(np.max(np.abs(a - b)) / (np.max(np.abs(b)) if scale is None else scale))
+
+
+@pytest.fixture(scope="module")
+def controller():
+    return FlexibleHybridController(ArmModel(Params()), paper_position_trajectory(),
+                                    paper_force_trajectory())
+
+
+@pytest.mark.parametrize("model", ["plant", "controller"])
+def test_arm_along_the_task_through_a_user_given_chain_equals_eq34(controller, model):
+    zm = ZeroDynamicsModel(controller, model=model)
+    times = np.linspace(0.0, 3.0, 31)
+    arm = zm.along_task(times)
+    assert arm.z_reference == "integrated"
+
+    def w(t):
+        ref = zm.reference(t)
+        return np.concatenate([ref.F, ref.Fdot, ref.Fddot])
+
+    chain = arm_output_chain(controller, model=model)
+    res = zero_dynamics_along(chain, lambda t: per_output(zm.reference(t)), times,
+                              eta_reference=arm.z, exogenous=w)
+    assert rel(res.states, arm.states) <= 1e-12
+    assert rel(res.inputs, arm.torques) <= 1e-10
+    worst = dict.fromkeys(("Z2", "poles", "Z1", "Z3", "Z4", "arm Z1", "arm Z3",
+                           "Z1 vs eq34", "Z4 vs eq34"), 0.0)
+
+    def note(key, value):
+        worst[key] = max(worst[key], value)
+        return value
+
+    for i in range(times.size):
+        assert note("Z2", rel(res.Z2[i], arm.Z2[i])) <= RTOL, times[i]
+        p_arm = np.linalg.eigvals(arm.Z2[i])
+        err = np.max(np.abs(_assign(p_arm, res.poles[i]) - p_arm) / np.abs(p_arm))
+        assert note("poles", err) <= RTOL, times[i]
+    # Z1, Z3, Z4 at t = 0, 1, 2, 3 s against extrapolated differences of eq (34)'s map
+    E, Ei = zm._E, zm._Einv
+    for t in (0.0, 1.0, 2.0, 3.0):
+        i = int(np.argmin(np.abs(times - t)))
+        ref, z, X = zm.reference(t), arm.z[i], arm.states[i]
+
+        def zdot(xi=ref.xi, zz=z, u=ref.u):
+            return zm.zdot(t, xi, zz, u, ref.F, ref.Fdot, guess=X)[0]
+
+        f0 = zdot()
+        R1 = _richardson(lambda xi: zdot(xi=xi), ref.xi, np.ones(8))
+        # ż is affine in u (τ* is, ẍ is affine in τ): a wide central difference is exact
+        H = 1e3
+        R3 = np.column_stack([(zdot(u=ref.u + H * e) - zdot(u=ref.u - H * e)) / (2 * H)
+                              for e in np.eye(2)])
+        Z1 = by_level(res.Z1[i])
+        Z3 = np.column_stack([res.Z3[i] @ Ei[:, 0], res.Zw[i][:, 4:6] @ E[1]])
+        Z4 = res.Z4[i] - res.Zw[i][:, 4:6] @ ref.Fddot
+        R4 = f0 - R1 @ ref.xi - arm.Z2[i] @ z - R3 @ ref.u
+        assert note("Z1", rel(Z1, R1)) <= RTOL, t
+        assert note("Z3", rel(Z3, R3)) <= RTOL, t
+        scale = max(np.abs(R1 @ ref.xi).max(), np.abs(R3 @ ref.u).max(), np.abs(f0).max())
+        assert note("Z4", np.max(np.abs(Z4 - R4)) / max(scale, 1e-300)) <= RTOL or (
+            scale == 0 and np.all(Z4 == R4)), t                       # all zero at rest
+        # eq (34)'s own differences are the coarser side (measured ~1e-8 … 1e-7)
+        assert note("arm Z1", rel(arm.Z1[i], R1)) <= 1e-6
+        assert note("arm Z3", rel(arm.Z3[i], R3)) <= 1e-6
+        # directly against eq (34): Z3 to 1e-9; Z1 and Z4 (which holds Z1 ξ) only to
+        # the accuracy of its differences in ξ
+        assert rel(Z3, arm.Z3[i]) <= RTOL, t
+        assert note("Z1 vs eq34", rel(Z1, arm.Z1[i])) <= 1e-6
+        scale = max(scale, np.abs(arm.Z1[i] @ ref.xi).max())
+        assert note("Z4 vs eq34", np.max(np.abs(Z4 - arm.Z4[i])) / max(scale, 1e-300)) <= 1e-6
+    print(f"\n{model}: max over t of |Δ|/max| | — Z2 {worst['Z2']:.1e}, poles "
+          f"{worst['poles']:.1e}, states {rel(res.states, arm.states):.1e}; at t = 0, 1, 2, 3 s "
+          f"vs extrapolated differences of ż: Z1 {worst['Z1']:.1e}, Z3 {worst['Z3']:.1e}, "
+          f"Z4 {worst['Z4']:.1e}; eq (34)'s own Z1 {worst['arm Z1']:.1e}, "
+          f"Z3 {worst['arm Z3']:.1e}; engine vs eq (34): Z1 {worst['Z1 vs eq34']:.1e}, "
+          f"Z4 {worst['Z4 vs eq34']:.1e}")

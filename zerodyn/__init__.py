@@ -4,7 +4,7 @@ flexible manipulators, and a zero-dynamics engine for any control-affine system.
 Importing :mod:`zerodyn` is cheap: sympy and matplotlib are imported only by the
 rooms that need them (``zerodyn.symbolic`` and ``zerodyn.reporting``). The engine's
 entry points are re-exported lazily: ``zerodyn.ControlAffineSystem``,
-``zerodyn.MechanicalSystem``, ``zerodyn.zero_dynamics_along`` and
+``zerodyn.MechanicalSystem``, ``zerodyn.OutputChain``, ``zerodyn.zero_dynamics_along`` and
 ``zerodyn.RelativeDegreeError`` import their modules on first use.
 """
 
@@ -16,6 +16,7 @@ from zerodyn.params import Params, ParamsError, load_params  # noqa: E402
 _LAZY = {
     "ControlAffineSystem": "zerodyn.symbolic.systems",
     "MechanicalSystem": "zerodyn.symbolic.mechanical",
+    "OutputChain": "zerodyn.symbolic.chain",
     "RelativeDegreeError": "zerodyn.symbolic.systems",
     "zero_dynamics_along": "zerodyn.analysis.along",
 }

@@ -72,6 +72,10 @@ class ZeroDynamicsAlong:
         Every pole of the sampled loop.
     servo_poles : ndarray of complex or None
     label : str
+    exogenous : ndarray, shape (N, n_w)
+        w(t), the exogenous signals held (n_w = 0 without them).
+    Zw : ndarray, shape (N, k, n_w)
+        ∂q/∂w along the trajectory (Z4 contains Zw w).
     """
 
     times: np.ndarray
@@ -92,6 +96,8 @@ class ZeroDynamicsAlong:
     all_sampled: dict = field(default_factory=dict)
     servo_poles: np.ndarray | None = None
     label: str = ""
+    exogenous: np.ndarray | None = None
+    Zw: np.ndarray | None = None
 
     @property
     def poles(self) -> np.ndarray:
@@ -177,14 +183,15 @@ def _periods(sampling_period) -> list:
 
 def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
                         servo_poles=None, eta0=None, eta_reference="integrated", eta=None,
-                        params=None, substeps: int = 4, label: str = "",
+                        params=None, exogenous=None, substeps: int = 4, label: str = "",
                         progress=None) -> ZeroDynamicsAlong:
     """The zero dynamics linearised along a desired output trajectory.
 
     Parameters
     ----------
-    system : ControlAffineSystem or CompiledZeroDynamics
-        A system is turned into its zero dynamics with ``eta`` (compiled once, cached).
+    system : ControlAffineSystem, CompiledZeroDynamics, OutputChain or ChainZeroDynamics
+        A system is turned into its zero dynamics with ``eta`` (compiled once, cached);
+        a user-given :class:`~zerodyn.symbolic.chain.OutputChain` into its own.
     trajectory : callable
         ``trajectory(t)`` returns, per output i, (y_d,i(t), y_d,i'(t), …) with at least
         r_i + 1 values (a zerodyn ``Trajectory``'s ``derivatives(t, r)`` gives one).
@@ -206,6 +213,10 @@ def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
         The complement η(x) when ``system`` is a ControlAffineSystem.
     params : Mapping, optional, keyword-only
         Parameter values.
+    exogenous : callable, optional, keyword-only
+        ``exogenous(t)`` returns the n_w exogenous signals w(t) of an
+        :class:`~zerodyn.symbolic.chain.OutputChain` (e.g. a desired contact force and
+        its derivatives), held at their given values along the trajectory.
     substeps : int, keyword-only
         Exponential-midpoint steps per grid interval of the transition matrix.
     label : str, keyword-only
@@ -222,10 +233,15 @@ def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
         A trajectory without the derivatives the relative degree needs, a bad grid,
         an unknown ``eta_reference``, a singular decoupling matrix on the way.
     """
+    from zerodyn.symbolic.chain import ChainZeroDynamics, OutputChain
     from zerodyn.symbolic.compiled import CompiledZeroDynamics
 
-    zd = system if isinstance(system, CompiledZeroDynamics) else system.zero_dynamics(
-        eta=eta, params=params)
+    if isinstance(system, (CompiledZeroDynamics, ChainZeroDynamics)):
+        zd = system
+    elif isinstance(system, OutputChain):
+        zd = system.zero_dynamics()
+    else:
+        zd = system.zero_dynamics(eta=eta, params=params)
     times = _times(times)
     periods = _periods(sampling_period)
     if not callable(trajectory):
@@ -237,7 +253,19 @@ def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
     def jet(t):
         return zd.jet(trajectory(float(t)), where=f"trajectory({float(t):.6g})")
 
+    if exogenous is not None and not callable(exogenous):
+        raise TypeError("exogenous must be a callable t -> w(t), got "
+                        f"{type(exogenous).__name__}")
+    if exogenous is None and zd.nexogenous:
+        raise ValueError(f"the chain has {zd.nexogenous} exogenous signals: give "
+                         "exogenous=callable t -> w(t)")
+
+    def signals(t):
+        return zd._exogenous(None if exogenous is None else exogenous(float(t)),
+                             where=f"exogenous({float(t):.6g})")
+
     jets = [jet(t) for t in times]
+    ws = [signals(t) for t in times]
     e0 = zd._eta(eta0)
     last = [None]
 
@@ -252,7 +280,7 @@ def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
 
             def rhs(t, e):
                 xi, v = jet(t)
-                rate, last[0] = zd._rate(xi, e, v, p, last[0])
+                rate, last[0] = zd._rate(xi, e, v, p, last[0], signals(t))
                 return rate
 
             sol = solve_ivp(rhs, (times[0], times[-1]), e0, t_eval=times, method="DOP853",
@@ -266,17 +294,20 @@ def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
         etas = np.asarray(eta_reference, float).reshape(N, k)
 
     C_servo = None if servo_poles is None else np.asarray(servo_poles, complex)
-    fields = {key: [] for key in ("xi", "v", "x", "u", "Z1", "Z2", "Z3", "Z4", "sv")}
+    fields = {key: [] for key in ("xi", "v", "x", "u", "Z1", "Z2", "Z3", "Z4", "sv",
+                                   "Zw")}
     cl_poles, sampled, all_sampled = [], {T: [] for T in periods}, {T: [] for T in periods}
     for i, t in enumerate(times):
         xi, v = jets[i]
-        pt = zd._point(xi, etas[i], v, p, last[0])
+        pt = zd._point(xi, etas[i], v, p, last[0], ws[i])
         last[0] = pt.state
         for key, value in zip(fields, (xi, v, pt.state, pt.input, pt.Z1, pt.Z2, pt.Z3,
                                        pt.Z4, pt.decoupling_margin)):
             fields[key].append(value)
+        fields["Zw"].append(pt.Zw)
         if periods:
-            loop = zd.closed_loop(pt, params, servo_poles=servo_poles)
+            loop = zd.closed_loop(pt, None if isinstance(zd, ChainZeroDynamics) else params,
+                                  servo_poles=servo_poles)
             cl_poles.append(loop.poles)
             for T in periods:
                 s = loop.sampled_poles(T)
@@ -298,4 +329,5 @@ def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
         sampled={T: np.array(v).reshape(N, k) for T, v in sampled.items()},
         closed_loop_poles=np.array(cl_poles) if periods else None,
         all_sampled={T: np.array(v) for T, v in all_sampled.items()},
-        servo_poles=C_servo, label=label)
+        servo_poles=C_servo, label=label, exogenous=np.array(ws).reshape(N, zd.nexogenous),
+        Zw=np.array(fields["Zw"]).reshape(N, k, zd.nexogenous))

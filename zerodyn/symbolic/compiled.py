@@ -73,6 +73,10 @@ class ZeroDynamicsPoint:
         σ_min(A(x)).
     coordinate_margin : float
         σ_min(∂Φ/∂x): how far x ↦ (ξ, η) is from singular.
+    exogenous : ndarray, shape (n_w,)
+        The exogenous signals w held at the point (empty without them).
+    Zw : ndarray, shape (k, n_w)
+        ∂q/∂w (empty without exogenous signals); Z4 then contains Zw w.
     """
 
     eta: np.ndarray
@@ -87,6 +91,8 @@ class ZeroDynamicsPoint:
     Z4: np.ndarray
     decoupling_margin: float
     coordinate_margin: float
+    exogenous: np.ndarray | None = None
+    Zw: np.ndarray | None = None
 
     @property
     def poles(self) -> np.ndarray:
@@ -168,7 +174,71 @@ def _tag(name: str) -> str:
     return "zd-" + (re.sub(r"[^A-Za-z0-9_-]+", "_", name)[:40] or "system")
 
 
-class CompiledZeroDynamics:
+class _JetMixin:
+    """Reading output jets, η and exogenous signals for a zero-dynamics object.
+
+    The class using it has ``orders``, ``dimension``, ``nexogenous``, ``_s``, ``_m`` and
+    ``system.outputs``.
+    """
+
+    def jet(self, reference, *, where: str = "reference") -> tuple[np.ndarray, np.ndarray]:
+        """(ξ_d (Σr,), v (m,)) from per-output jets (y_d,i, y_d,i', …, y_d,i^(r_i)).
+
+        Parameters
+        ----------
+        reference : sequence of m sequences, or None
+            Entry i holds at least r_i + 1 values (extra derivatives are ignored);
+            None is the zero dynamics (all zero).
+        where : str, keyword-only
+            Names the argument in error messages.
+        """
+        if reference is None:
+            return np.zeros(self._s), np.zeros(self._m)
+        try:
+            rows = [np.asarray(r, float).reshape(-1) for r in reference]
+        except (TypeError, ValueError):
+            raise ValueError(f"{where} must give, per output, the values y, y', …, "
+                             "y^(r) as numbers") from None
+        if len(rows) != self._m:
+            raise ValueError(f"{where} gives {len(rows)} outputs, the system has {self._m}")
+        xi, v = [], []
+        for i, (row, r) in enumerate(zip(rows, self.orders)):
+            if row.size < r + 1:
+                raise ValueError(
+                    f"{where}: output {self.system.outputs[i]} gives {row.size} value"
+                    f"{'s' * (row.size != 1)}, but its relative degree {r} needs y and its "
+                    f"first {r} derivatives ({r + 1} values)")
+            if not np.all(np.isfinite(row[:r + 1])):
+                raise ValueError(f"{where}: output {self.system.outputs[i]} has non-finite "
+                                 f"values {row[:r + 1]}")
+            xi.extend(row[:r])
+            v.append(row[r])
+        return np.array(xi), np.array(v)
+
+    def _eta(self, eta) -> np.ndarray:
+        e = np.zeros(self.dimension) if eta is None else np.asarray(eta, float).reshape(-1)
+        if e.size != self.dimension:
+            raise ValueError(f"eta must have k = {self.dimension} entries, got {e.size}")
+        return e
+
+    def _exogenous(self, w, *, where: str = "exogenous") -> np.ndarray:
+        """w as an array of n_w values (None: no exogenous signals, or all zero)."""
+        nw = self.nexogenous
+        if w is None:
+            return np.zeros(nw)
+        try:
+            w = np.asarray(w, float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where} must be {nw} numbers") from None
+        if w.size != nw:
+            raise ValueError(f"{where} gives {w.size} values, the system has {nw} exogenous "
+                             "signals" + (" (none)" if nw == 0 else ""))
+        if not np.all(np.isfinite(w)):
+            raise ValueError(f"{where} has non-finite values {w}")
+        return w
+
+
+class CompiledZeroDynamics(_JetMixin):
     """Zero dynamics of a square control-affine system, compiled to C.
 
     Built by :meth:`zerodyn.symbolic.systems.ControlAffineSystem.zero_dynamics`.
@@ -195,6 +265,7 @@ class CompiledZeroDynamics:
         self.normal_form = normal_form
         self.orders = tuple(normal_form.orders)
         self.dimension = normal_form.eta.rows
+        self.nexogenous = 0
         self._n, self._m = system.nstates, system.ninputs
         self._s = sum(self.orders)
         self.input_law = self.rhs = self.eta_symbols = self.rhs_eta = None
@@ -284,46 +355,6 @@ class CompiledZeroDynamics:
         values = self.system.parameter_values(params)
         return np.array([values[s] for s in self.system.parameters] or [0.0])
 
-    def jet(self, reference, *, where: str = "reference") -> tuple[np.ndarray, np.ndarray]:
-        """(ξ_d (Σr,), v (m,)) from per-output jets (y_d,i, y_d,i', …, y_d,i^(r_i)).
-
-        Parameters
-        ----------
-        reference : sequence of m sequences, or None
-            Entry i holds at least r_i + 1 values (extra derivatives are ignored);
-            None is the zero dynamics (all zero).
-        where : str, keyword-only
-            Names the argument in error messages.
-        """
-        if reference is None:
-            return np.zeros(self._s), np.zeros(self._m)
-        try:
-            rows = [np.asarray(r, float).reshape(-1) for r in reference]
-        except (TypeError, ValueError):
-            raise ValueError(f"{where} must give, per output, the values y, y', …, "
-                             "y^(r) as numbers") from None
-        if len(rows) != self._m:
-            raise ValueError(f"{where} gives {len(rows)} outputs, the system has {self._m}")
-        xi, v = [], []
-        for i, (row, r) in enumerate(zip(rows, self.orders)):
-            if row.size < r + 1:
-                raise ValueError(
-                    f"{where}: output {self.system.outputs[i]} gives {row.size} value"
-                    f"{'s' * (row.size != 1)}, but its relative degree {r} needs y and its "
-                    f"first {r} derivatives ({r + 1} values)")
-            if not np.all(np.isfinite(row[:r + 1])):
-                raise ValueError(f"{where}: output {self.system.outputs[i]} has non-finite "
-                                 f"values {row[:r + 1]}")
-            xi.extend(row[:r])
-            v.append(row[r])
-        return np.array(xi), np.array(v)
-
-    def _eta(self, eta) -> np.ndarray:
-        e = np.zeros(self.dimension) if eta is None else np.asarray(eta, float).reshape(-1)
-        if e.size != self.dimension:
-            raise ValueError(f"eta must have k = {self.dimension} entries, got {e.size}")
-        return e
-
     def solve_state(self, xi, eta, p, guess=None) -> tuple[np.ndarray, np.ndarray]:
         """x with Φ(x) = (ξ, η) by Newton's method, and ∂Φ/∂x there.
 
@@ -369,8 +400,12 @@ class CompiledZeroDynamics:
             i += size
         return parts
 
-    def _rate(self, xi, eta, v, p, guess=None) -> tuple[np.ndarray, np.ndarray]:
-        """(η', x) without the Jacobians: the integrator's right-hand side."""
+    def _rate(self, xi, eta, v, p, guess=None, w=None) -> tuple[np.ndarray, np.ndarray]:
+        """(η', x) without the Jacobians: the integrator's right-hand side.
+
+        ``w`` must be empty: a control-affine system has no exogenous signals.
+        """
+        self._exogenous(w)
         x, _ = self.solve_state(xi, eta, p, guess)
         t = self._unpack(self._terms(x, p))
         try:
@@ -380,8 +415,9 @@ class CompiledZeroDynamics:
                                     "u* is not defined there") from None
         return t["Lf"] + t["LG"] @ u, x
 
-    def _point(self, xi, eta, v, p, guess=None) -> ZeroDynamicsPoint:
+    def _point(self, xi, eta, v, p, guess=None, w=None) -> ZeroDynamicsPoint:
         n, s = self._n, self._s
+        w = self._exogenous(w)
         x, dphi = self.solve_state(xi, eta, p, guess)
         parts = self._unpack(self._terms(x, p))
         A = parts["A"]
@@ -399,7 +435,7 @@ class CompiledZeroDynamics:
         Z4 = rate - Z1 @ xi - Z2 @ eta - Z3 @ v
         sv_phi = np.linalg.svd(dphi, compute_uv=False)
         return ZeroDynamicsPoint(eta, xi, v, x, u, rate, Z1, Z2, Z3, Z4, float(sv_A[-1]),
-                                 float(sv_phi[-1]))
+                                 float(sv_phi[-1]), w, np.zeros((self.dimension, 0)))
 
     def at(self, eta=None, *, reference=None, params=None, guess=None) -> ZeroDynamicsPoint:
         """The zero (or tracking) dynamics and its linearisation at η.
