@@ -16,6 +16,13 @@ compiled cold, under 2 s; the zero dynamics along a 200-point trajectory, warm, 
   closed-form Z2 and the same transition-matrix routine); the ratio engine/hand says
   what the generality costs.
 
+* arm chain: the paper's arm through its controller's user-given output chain
+  (docs/engine/arm_chain.py) along 31 points of the task, about the z*(t) of
+  ``ZeroDynamicsModel.along_task`` (Z1 … Z4, Zw, frozen poles, transition matrix),
+  median of ``--runs``. Baseline: ``ZeroDynamicsModel.linearize`` (eq 34, single
+  central differences) at the same 31 points; the ratio says what the engine's
+  twice-extrapolated differences (1e-12 instead of ~1e-8 … 1e-7) cost.
+
 Run: ``python benchmarks/bench_engine.py [--json] [--runs N]``. OpenBLAS threads
 compete on a loaded machine (a 2×2 ``scipy.linalg.expm`` then takes ~0.4 ms instead of
 ~10 µs); ``OPENBLAS_NUM_THREADS=1`` gives stable numbers.
@@ -104,6 +111,49 @@ def hand_along(times):
     return time.perf_counter() - start, growth
 
 
+def arm_chain_along(runs: int) -> tuple[float, float]:
+    """(engine, eq 34) median seconds for 31 points of the arm's task."""
+    import importlib.util
+
+    from zerodyn import zero_dynamics_along
+    from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
+    from zerodyn.control.flexible import FlexibleHybridController
+    from zerodyn.model import ArmModel
+    from zerodyn.params import Params
+    from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
+
+    spec = importlib.util.spec_from_file_location("arm_chain",
+                                                  ROOT / "docs" / "engine" / "arm_chain.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    ctl = FlexibleHybridController(ArmModel(Params()), paper_position_trajectory(),
+                                   paper_force_trajectory())
+    zm = ZeroDynamicsModel(ctl)
+    times = np.linspace(0.0, 3.0, 31)
+    zs = zm.along_task(times).z
+    chain = mod.arm_output_chain(ctl)
+
+    def w(t):
+        ref = zm.reference(t)
+        return np.concatenate([ref.F, ref.Fdot, ref.Fddot])
+
+    def engine():
+        start = time.perf_counter()
+        zero_dynamics_along(chain, lambda t: mod.per_output(zm.reference(t)), times,
+                            eta_reference=zs, exogenous=w)
+        return time.perf_counter() - start
+
+    def eq34():
+        start = time.perf_counter()
+        guess = None
+        for t, z in zip(times, zs):
+            guess = zm.linearize(t, z, guess=guess)[4]
+        return time.perf_counter() - start
+
+    return (float(np.median([engine() for _ in range(runs)])),
+            float(np.median([eq34() for _ in range(runs)])))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
@@ -122,11 +172,13 @@ def main() -> int:
     t_ours = float(np.median([r[0] for r in ours]))
     t_hand = float(np.median([r[0] for r in hand]))
     agree = float(np.max(np.abs(ours[0][1].growth.log_norms - hand[0][1].log_norms)))
+    t_chain, t_eq34 = arm_chain_along(args.runs)
     out = {"cold_build_s": cold, "cold_target_s": 2.0, "cold_target_met": cold < 2.0,
            "warm_build_s": warm_build, "cold_over_warm_build": cold / warm_build,
            "along_200_s": t_ours, "along_target_s": 0.2, "along_target_met": t_ours < 0.2,
            "hand_written_s": t_hand, "engine_over_hand": t_ours / t_hand,
-           "max_log_norm_difference": agree}
+           "max_log_norm_difference": agree, "arm_chain_31_s": t_chain,
+           "arm_eq34_31_s": t_eq34, "arm_chain_over_eq34": t_chain / t_eq34}
     if args.json:
         print(json.dumps(out, indent=1))
     else:
@@ -137,6 +189,8 @@ def main() -> int:
               f"(target < 0.2 s: {'met' if out['along_target_met'] else 'missed'}); "
               f"hand-written {t_hand:.3f} s, ratio {t_ours / t_hand:.2f}")
         print(f"transition growth, engine vs hand-written      : max |Δ ln‖Φ‖| = {agree:.2e}")
+        print(f"arm through its output chain, 31 points      : {t_chain:6.3f} s; eq (34) "
+              f"linearize {t_eq34:.3f} s, ratio {t_chain / t_eq34:.2f}")
     return 0
 
 

@@ -130,3 +130,15 @@ def test_bad_input_is_named():
         OutputChain.from_sympy([x, y], [x], [k * y], [[1]], [y, 0], [[0], [1]],
                                orders=[1], eta=[1])
     assert isinstance(cart_pole_chain(m).zero_dynamics(), ChainZeroDynamics)
+
+
+def test_integrated_tracking_dynamics_of_the_exact_chain_equal_the_lie_engine():
+    traj = lambda t: [[0.05 * np.sin(2 * t), 0.1 * np.cos(2 * t), -0.2 * np.sin(2 * t)]]  # noqa
+    times = np.linspace(0.0, 1.0, 21)
+    a = zero_dynamics_along(cart_pole_chain(m), traj, times, eta0=[0.01, 0.0],
+                            exogenous=lambda t: [0.0])
+    b = zero_dynamics_along(cart_pole(), traj, times, eta0=[0.01, 0.0])
+    # both integrate with DOP853 at rtol 1e-9 from the same start
+    assert np.allclose(a.eta, b.eta, rtol=0, atol=1e-9)
+    assert np.max(np.abs(a.Z2 - b.Z2)) <= 1e-8 * np.max(np.abs(b.Z2))
+    assert np.allclose(a.ftle, b.ftle, rtol=1e-6)

@@ -19,8 +19,9 @@ model's g = J_F F + J_P x (eq 11), r⃛2 = J̃_P ẋ + J_F Ḟ (eq 12) and r2⁽
 with ẍ from the controller's model (eqs 13–17), the force held at its desired value
 (eq 25). No Lie-derivative chain reproduces it; a user-given
 :class:`~zerodyn.symbolic.chain.OutputChain` does. ``arm_output_chain`` (in
-docs/engine/arm_chain.py, the docs page's script) builds it from the arm's public functions (``ArmModel.dynamics``, ``forward_dynamics``,
-``hybrid_terms``), with exogenous signals w = (F, Ḟ, F̈). Compared with eq (34) of
+docs/engine/arm_chain.py, the docs page's script) builds it from the arm's public
+functions (``ArmModel.dynamics``, ``forward_dynamics``, ``hybrid_terms``), with
+exogenous signals w = (F, Ḟ, F̈). Compared with eq (34) of
 ``ZeroDynamicsModel`` on the paper's task (t = 0 … 3 s):
 
 * the nonlinear zero dynamics ż and the reconstructed state agree to rounding (1e-12);

@@ -4,8 +4,8 @@ flexible manipulators, and a zero-dynamics engine for any control-affine system.
 Importing :mod:`zerodyn` is cheap: sympy and matplotlib are imported only by the
 rooms that need them (``zerodyn.symbolic`` and ``zerodyn.reporting``). The engine's
 entry points are re-exported lazily: ``zerodyn.ControlAffineSystem``,
-``zerodyn.MechanicalSystem``, ``zerodyn.OutputChain``, ``zerodyn.zero_dynamics_along`` and
-``zerodyn.RelativeDegreeError`` import their modules on first use.
+``zerodyn.MechanicalSystem``, ``zerodyn.OutputChain``, ``zerodyn.zero_dynamics_along``
+and ``zerodyn.RelativeDegreeError`` import their modules on first use.
 """
 
 __version__ = "0.1.0"

@@ -28,9 +28,11 @@ What follows from it, exactly as for a Lie chain:
 The chain is given as numeric functions — which may call compiled models such as the
 arm's native kernels — or as sympy expressions (:meth:`OutputChain.from_sympy`). The
 Jacobians in ξ_d, η and w are central differences extrapolated twice (Richardson,
-error O(h⁶)) of the nonlinear map (Z3 = [G b⁻¹]_η is exact: x does not depend on v), with x recovered by Newton's method at every evaluation (its Jacobian
-∂Φ/∂x by central differences, refreshed at each base point), so they are accurate to
-about 1e-11 relative for smooth chains; a test checks them against closed forms.
+error O(h⁶)) of the nonlinear map (Z3 = [G b⁻¹]_η is exact: x does not depend on v),
+with x recovered by Newton's method at every evaluation (its Jacobian ∂Φ/∂x by
+central differences, refreshed at each base point and whenever convergence slows).
+They are accurate to about 1e-12 relative for smooth chains: the tests find 1e-14 on
+the cart-pole's closed forms and 1e-12 on the arm.
 
 References
 ----------
@@ -389,6 +391,7 @@ class ChainZeroDynamics(_JetMixin):
         self.nexogenous = chain.nexogenous
         self._n, self._m, self._s = chain.nstates, chain.ninputs, sum(chain.orders)
         self._eta_idx = np.array(chain.eta, int)
+        self._last_dphi = None
 
     def __repr__(self) -> str:
         return (f"<ChainZeroDynamics of {self.system.name!r}: orders {self.orders}, "
@@ -416,7 +419,7 @@ class ChainZeroDynamics(_JetMixin):
         return out
 
     def solve_state(self, xi, eta, w, guess=None, dphi=None):
-        """x with Φ(x, w) = (ξ, η) by Newton's method; returns (x, ∂Φ/∂x used).
+        """x with Φ(x, w) = (ξ, η) by Newton's method; returns (x, ∂Φ/∂x last used).
 
         Parameters
         ----------
@@ -426,7 +429,8 @@ class ChainZeroDynamics(_JetMixin):
         guess : ndarray, shape (n,), optional
             Start (default: the chain's ``guess``, with η in place).
         dphi : ndarray, shape (n, n), optional
-            A Jacobian to iterate with (chord method) instead of refreshing it.
+            A Jacobian to start iterating with (chord steps); it is refreshed by
+            differences whenever the residual falls by less than half in a step.
         """
         n = self._n
         target = np.concatenate([xi, eta])
@@ -436,11 +440,15 @@ class ChainZeroDynamics(_JetMixin):
         J = self._dphi(x, w) if dphi is None else dphi
         # rounding floor of the residual: the chain's terms may cancel (size ‖J‖ ‖x‖)
         floor = 1e-9 * (scale + np.max(np.abs(J)) * (1.0 + np.max(np.abs(x))))
-        for it in range(60):
+        previous = np.inf
+        for _ in range(60):
             res = self._phi(x, w) - target
             size = np.max(np.abs(res), initial=0.0)
             if size <= 1e-14 * scale:
                 return x, J
+            if size > 0.5 * previous and size > floor:
+                J = self._dphi(x, w)
+            previous = size
             try:
                 step = np.linalg.solve(J, res)
             except np.linalg.LinAlgError:
@@ -452,8 +460,6 @@ class ChainZeroDynamics(_JetMixin):
             # converged to rounding: the step is below the resolution of x
             if np.max(np.abs(step)) <= 1e-12 * (1.0 + np.max(np.abs(x))) and size <= floor:
                 return x, J
-            if dphi is None and it < 3:
-                J = self._dphi(x, w)
         raise ZeroDynamicsError(f"no state with (ξ, η) = ({xi.tolist()}, {eta.tolist()}) "
                                 "found by Newton's method; give a guess near the manifold")
 
@@ -469,17 +475,24 @@ class ChainZeroDynamics(_JetMixin):
         return (f + G @ u)[self._eta_idx], u, b
 
     def _rate(self, xi, eta, v, p, guess=None, w=None):
-        """(η', x): the integrator's right-hand side."""
+        """(η', x): the integrator's right-hand side.
+
+        From a guess (the previous state of an integration) the previous Jacobian
+        ∂Φ/∂x is reused; Newton refreshes it when it no longer converges fast.
+        """
         w = self._exogenous(w)
-        x, _ = self.solve_state(xi, eta, w, guess)
+        x, self._last_dphi = self.solve_state(
+            xi, eta, w, guess, None if guess is None else self._last_dphi)
         return self._evaluate(x, w, v)[0], x
 
     def _point(self, xi, eta, v, p, guess=None, w=None) -> ZeroDynamicsPoint:
         w = self._exogenous(w)
         s, k, m, nw = self._s, self.dimension, self._m, self.nexogenous
-        x, _ = self.solve_state(xi, eta, w, guess)
+        x, _ = self.solve_state(xi, eta, w, guess,
+                                None if guess is None else self._last_dphi)
         dphi = self._dphi(x, w)
         x, _ = self.solve_state(xi, eta, w, x, dphi)
+        self._last_dphi = dphi
         rate, u, b = self._evaluate(x, w, v)
         sv_b = np.linalg.svd(b, compute_uv=False)
         if not sv_b[-1] > 1e-12 * max(sv_b[0], 1e-300):
