@@ -31,7 +31,9 @@ exogenous signals w = (F, Ḟ, F̈). Compared with eq (34) of
   ``ZeroDynamicsModel.zdot`` (the arm's own map), but Z1 — and Z4, which holds Z1 ξ —
   only to ~1e-7 with ``ZeroDynamicsModel.linearize``: its single central differences
   in ξ (steps 1e-6 m for r2, 2e-4 m/s for ṙ2) carry an error of that size, which the
-  test measures against the same extrapolated reference.
+  test measures against the same extrapolated reference;
+* Zw over (F, Ḟ) equals eq (34)'s force sensitivity ``ZeroDynamicsModel.force_sensitivity``
+  and the extrapolated differences to 1e-9.
 
 Tolerance 1e-9 relative, as the issue asks.
 """
@@ -126,14 +128,13 @@ def rel(a, b, scale=None):
     return float(np.max(np.abs(a - b)) / (np.max(np.abs(b)) if scale is None else scale))
 
 
-@pytest.fixture(scope="module")
-def controller():
-    return FlexibleHybridController(ArmModel(Params()), paper_position_trajectory(),
-                                    paper_force_trajectory())
-
-
-@pytest.mark.parametrize("model", ["plant", "controller"])
-def test_arm_along_the_task_through_a_user_given_chain_equals_eq34(controller, model):
+@pytest.mark.parametrize("model, stiffness", [("plant", "decoupled"),
+                                              ("controller", "decoupled"),
+                                              ("plant", "cantilever")])
+def test_arm_along_the_task_through_a_user_given_chain_equals_eq34(model, stiffness):
+    controller = FlexibleHybridController(ArmModel(Params(stiffness_model=stiffness)),
+                                          paper_position_trajectory(),
+                                          paper_force_trajectory())
     zm = ZeroDynamicsModel(controller, model=model)
     times = np.linspace(0.0, 3.0, 31)
     arm = zm.along_task(times)
@@ -149,7 +150,7 @@ def test_arm_along_the_task_through_a_user_given_chain_equals_eq34(controller, m
     assert rel(res.states, arm.states) <= 1e-12
     assert rel(res.inputs, arm.torques) <= 1e-10
     worst = dict.fromkeys(("Z2", "poles", "Z1", "Z3", "Z4", "arm Z1", "arm Z3",
-                           "Z1 vs eq34", "Z4 vs eq34"), 0.0)
+                           "Z1 vs eq34", "Z4 vs eq34", "Zw", "Zw vs eq34"), 0.0)
 
     def note(key, value):
         worst[key] = max(worst[key], value)
@@ -193,9 +194,16 @@ def test_arm_along_the_task_through_a_user_given_chain_equals_eq34(controller, m
         assert note("Z1 vs eq34", rel(Z1, arm.Z1[i])) <= 1e-6
         scale = max(scale, np.abs(arm.Z1[i] @ ref.xi).max())
         assert note("Z4 vs eq34", np.max(np.abs(Z4 - arm.Z4[i])) / max(scale, 1e-300)) <= 1e-6
-    print(f"\n{model}: max over t of |Δ|/max| | — Z2 {worst['Z2']:.1e}, poles "
+        # Zw over (F, Ḟ) is eq (34)'s force sensitivity ZF
+        RF = _richardson(lambda b: zm.zdot(t, ref.xi, z, ref.u, b[:2], b[2:], guess=X)[0],
+                         np.concatenate([ref.F, ref.Fdot]), np.array([10, 10, 100, 100.0]))
+        assert note("Zw", rel(res.Zw[i][:, :4], RF)) <= RTOL, t
+        ZF = zm.force_sensitivity(t, z, guess=X[:6])
+        assert note("Zw vs eq34", rel(res.Zw[i][:, :4], ZF)) <= RTOL, t
+    print(f"\n{model}, {stiffness}: max over t of |Δ|/max| | — Z2 {worst['Z2']:.1e}, poles "
           f"{worst['poles']:.1e}, states {rel(res.states, arm.states):.1e}; at t = 0, 1, 2, 3 s "
           f"vs extrapolated differences of ż: Z1 {worst['Z1']:.1e}, Z3 {worst['Z3']:.1e}, "
           f"Z4 {worst['Z4']:.1e}; eq (34)'s own Z1 {worst['arm Z1']:.1e}, "
           f"Z3 {worst['arm Z3']:.1e}; engine vs eq (34): Z1 {worst['Z1 vs eq34']:.1e}, "
-          f"Z4 {worst['Z4 vs eq34']:.1e}")
+          f"Z4 {worst['Z4 vs eq34']:.1e}; Zw(F, Ḟ) {worst['Zw']:.1e} vs extrapolated, "
+          f"{worst['Zw vs eq34']:.1e} vs ZF")
