@@ -111,7 +111,7 @@ class OutputChain:
         n_w, the length of w (0: none).
     scales : Mapping, optional, keyword-only
         Typical sizes for the difference steps: keys ``"xi"`` (Σr,), ``"eta"`` (k,),
-        ``"v"`` (m,), ``"w"`` (n_w,), ``"x"`` (n,); default 1 for each entry.
+        ``"w"`` (n_w,), ``"x"`` (n,); default 1 for each entry.
     guess : array_like, shape (n,), optional, keyword-only
         Where Newton's search for x = Φ⁻¹(ξ_d, η; w) starts when no nearby state is
         known (default zeros); picks the branch (an arm's elbow) and avoids a
@@ -167,7 +167,7 @@ class OutputChain:
         self.outputs = self._names(outputs, "y", m, "outputs")
         self.exogenous = self._names(exogenous, "w", self.nexogenous, "exogenous")
         self.name = str(name)
-        sizes = {"xi": s, "eta": n - s, "v": m, "w": self.nexogenous, "x": n}
+        sizes = {"xi": s, "eta": n - s, "w": self.nexogenous, "x": n}
         scales = {} if scales is None else scales
         if not isinstance(scales, Mapping):
             raise TypeError("scales must be a mapping such as {'xi': [...], 'eta': [...]}")
@@ -432,6 +432,14 @@ class ChainZeroDynamics(_JetMixin):
             A Jacobian to start iterating with (chord steps); it is refreshed by
             differences whenever the residual falls by less than half in a step.
         """
+        try:
+            return self._newton(xi, eta, w, guess, dphi)
+        except ZeroDynamicsError:
+            if dphi is None:
+                raise
+            return self._newton(xi, eta, w, guess, None)   # the given Jacobian misled it
+
+    def _newton(self, xi, eta, w, guess, dphi):
         n = self._n
         target = np.concatenate([xi, eta])
         x = np.array(self.system.guess if guess is None else guess, float)
