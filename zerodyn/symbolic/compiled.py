@@ -40,13 +40,14 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
+from zerodyn.errors import ComputationError
 from zerodyn.symbolic import normal_form as nf
 from zerodyn.symbolic.codegen import KernelSpec, build_or_load
 
 __all__ = ["CompiledZeroDynamics", "ZeroDynamicsPoint", "ClosedLoop", "ZeroDynamicsError"]
 
 
-class ZeroDynamicsError(ValueError):
+class ZeroDynamicsError(ComputationError, ValueError):
     """The zero dynamics cannot be evaluated at the requested point (message says why)."""
 
 

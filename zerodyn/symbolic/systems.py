@@ -46,6 +46,7 @@ import sympy as sp
 from sympy.core.function import AppliedUndef
 from sympy.matrices import MatrixBase
 
+from zerodyn.errors import InputError
 from zerodyn.symbolic import normal_form as nf
 
 __all__ = ["CAUSES", "ControlAffineSystem", "NormalForm", "LieEntry",
@@ -60,7 +61,7 @@ CAUSES = {
 }
 
 
-class RelativeDegreeError(ValueError):
+class RelativeDegreeError(InputError):
     """No relative degree where one is needed; ``result`` says why."""
 
     def __init__(self, result: RelativeDegreeResult):
