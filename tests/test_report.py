@@ -69,3 +69,26 @@ def test_a_failing_step_keeps_what_finished(tmp_path, monkeypatch):
     assert "zero dynamics (no_damping)" in s["completed_steps"]
     assert "zero_dynamics_no_damping" in s and s["errors"][-1].endswith("simulated failure")
     assert "incomplete" in (tmp_path / "report.md").read_text()
+
+
+def test_three_link_report_through_the_command(tmp_path, capsys):
+    """An arm of three links: the report is written, its summary is strict JSON, the
+    command's summary gives the frozen poles at rest (the 2-link closed form does not
+    apply) and exits 0."""
+    from zerodyn.cli import main
+    from zerodyn.params import shipped_configs
+
+    text = shipped_configs()["three-link"].read_text()
+    assert 'elbow = "negative"' in text
+    config = tmp_path / "short.toml"
+    config.write_text(text.replace('elbow = "negative"', 'elbow = "negative"\nt_end = 0.6'))
+    out = tmp_path / "three"
+    assert main(["report", "--config", str(config), "--out", str(out), "--points", "11"]) == 0
+    printed = capsys.readouterr().out
+    assert "(frozen, t = 0)" in printed and "closed form" not in printed
+    s = json.loads((out / "summary.json").read_text(),
+                   parse_constant=lambda c: pytest.fail(f"summary.json holds {c}"))
+    assert s["errors"] == [] and s["closed_form_frequencies_rad_s"] is None
+    nd = s["zero_dynamics_no_damping"]
+    assert len(nd["frequencies_rad_s_at_t0"]) == 4          # 8-dim zero dynamics: 4 pairs
+    assert "3 links" in (out / "report.md").read_text()

@@ -350,8 +350,11 @@ def _cmd_report(args) -> int:
     s = result.summary
     nd = s["zero_dynamics_no_damping"]
     print(f"zerodyn report written to {result.html}")
-    print(f"  zero dynamics (no damping): {nd['verdict']}, poles at rest "
-          f"{closed_form_pairs(s)} rad/s (closed form); "
+    at_rest = (f"{closed_form_pairs(s)} rad/s (closed form)"
+               if s["closed_form_frequencies_rad_s"] is not None else      # n ≠ 2 links
+               ", ".join(f"±{w:.1f}i" for w in nd["frequencies_rad_s_at_t0"])
+               + " rad/s (frozen, t = 0)")
+    print(f"  zero dynamics (no damping): {nd['verdict']}, poles at rest {at_rest}; "
           f"sampled at {params.sampling_period * 1e3:g} ms: {nd['sampled_verdict']}")
     print(f"  flexible controller: completed {s['flexible']['completed']}, max |e_P| "
           f"{_num(s['flexible']['max_position_error_m'], '.3e')} m, max |e_F| "
