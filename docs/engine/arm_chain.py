@@ -34,7 +34,7 @@ def arm_output_chain(controller, *, model="plant"):
         q, qd, F, Fd, _ = split(x, w)
         d = arm.dynamics(q, qd)
         t = hybrid_terms(arm, q, qd, F, Fd)
-        levels = (d.r2, d.J @ qd, t.r2_ddot, t.r2_dddot)
+        levels = (d.tip, d.J @ qd, t.r2_ddot, t.r2_dddot)
         return np.array([lv[i] for i in range(2) for lv in levels])
 
     def top(x, w):                           # r2⁽⁴⁾ = a + b τ in the controller's model
