@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from zerodyn.reporting.figures import plot_pole_map, plot_transition_growth, plt
+from zerodyn.reporting.figures import plot_pole_map, plot_transition_growth
 
 __all__ = ["plot_zero_dynamics_along"]
 
@@ -26,6 +26,8 @@ def plot_zero_dynamics_along(result, axes=None):
     sequence of three Axes
     """
     if axes is None:
+        import matplotlib.pyplot as plt
+
         fig = plt.figure(figsize=(11, 6.5))
         grid = fig.add_gridspec(2, 2)
         axes = (fig.add_subplot(grid[:, 0]), fig.add_subplot(grid[0, 1]),

@@ -1,26 +1,67 @@
-"""Figures: the only module of zerodyn that imports matplotlib.
+"""Figures of a task run and of its zero dynamics.
+
+The figure modules of :mod:`zerodyn.reporting` (this one, :mod:`.sweep_report`,
+:mod:`.engine_figures` and the report's own figures in :mod:`.report`) import
+matplotlib; no room to their left does.
 
 Every ``plot_*`` function takes an optional ``ax`` (or ``axes``) and returns what it
-drew on; ``save_*`` functions build a whole figure and write it to a file.
+drew on; only when no axes are given does it ask :mod:`matplotlib.pyplot` for a new
+figure (so that a notebook shows it). ``save_*`` functions draw on a
+:class:`matplotlib.figure.Figure` of their own, outside pyplot, and write it to a
+file. No module selects a backend: the user's backend is left as it is.
 """
 
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+from matplotlib.figure import Figure
 
 __all__ = ["plot_tracking_errors", "plot_pole_map", "plot_poles_vs_time",
            "plot_transition_growth", "save_pole_figure", "save_tracking_figure",
-           "save_figure", "plot_sweep"]
+           "save_figure", "new_figure", "new_subplots", "plot_sweep"]
+
+
+def new_figure(*, figsize, layout=None) -> Figure:
+    """A figure outside pyplot (no backend involved until it is saved).
+
+    Parameters
+    ----------
+    figsize : (float, float)
+        Width and height [inch].
+    layout : {None, 'constrained', 'tight'}
+        Layout engine, as for :class:`matplotlib.figure.Figure`.
+    """
+    return Figure(figsize=figsize, layout=layout)
+
+
+def new_subplots(nrows=1, ncols=1, *, figsize, layout=None, sharex=False, squeeze=True):
+    """A figure outside pyplot and its grid of axes, as ``pyplot.subplots`` returns them.
+
+    Returns
+    -------
+    (Figure, Axes or ndarray of Axes)
+    """
+    fig = new_figure(figsize=figsize, layout=layout)
+    return fig, fig.subplots(nrows, ncols, sharex=sharex, squeeze=squeeze)
+
+
+def _pyplot_subplots(nrows=1, ncols=1, *, figsize, sharex=False):
+    """New figure and axes from pyplot: for a ``plot_*`` call given no axes."""
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(nrows, ncols, figsize=figsize, sharex=sharex)
 
 
 def save_figure(fig, path) -> str:
-    """Write ``fig`` to ``path`` (PNG, 120 dpi) and close it; returns the path."""
+    """Write ``fig`` to ``path`` (PNG, 120 dpi) and release it; returns the path.
+
+    A figure that pyplot manages is closed; one of :func:`new_figure` needs no closing.
+    """
     fig.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(fig)
+    if getattr(fig.canvas, "manager", None) is not None:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
     return str(path)
 
 
@@ -33,7 +74,7 @@ def plot_tracking_errors(result, axes=None):
     axes : sequence of two Axes, optional
     """
     if axes is None:
-        _, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        _, axes = _pyplot_subplots(2, 1, figsize=(7, 5), sharex=True)
     name = {"flexible": "proposed (flexible) controller",
             "rigid": "rigid-manipulator controller"}.get(result.controller, result.controller)
     axes[0].plot(result.time, result.position_error * 1e3, lw=0.9)
@@ -50,7 +91,7 @@ def plot_tracking_errors(result, axes=None):
 
 def save_tracking_figure(result, path) -> str:
     """Figure of :func:`plot_tracking_errors` written to ``path``."""
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    fig, axes = new_subplots(2, 1, figsize=(7, 5), sharex=True)
     plot_tracking_errors(result, axes=axes)
     return save_figure(fig, path)
 
@@ -66,7 +107,7 @@ def plot_pole_map(frozen, ax=None, *, sampled=None, marker_size=6, colorbar=True
         closed-loop poles.
     """
     if ax is None:
-        _, ax = plt.subplots(figsize=(6, 5))
+        _, ax = _pyplot_subplots(figsize=(6, 5))
     cases = frozen if isinstance(frozen, (list, tuple)) else [frozen]
     markers = ["o", "s", "^", "D"]
     sc = None
@@ -99,7 +140,7 @@ def plot_poles_vs_time(frozen, axes=None, *, sampled=None):
     sampled : SampledPoles, optional
     """
     if axes is None:
-        _, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        _, axes = _pyplot_subplots(2, 1, figsize=(7, 5), sharex=True)
     cases = frozen if isinstance(frozen, (list, tuple)) else [frozen]
     for k, fp in enumerate(cases):
         upper = fp.poles[:, fp.poles.shape[1] // 2:]
@@ -132,7 +173,7 @@ def plot_transition_growth(growths, ax=None, *, labels=None):
     range of a float) log10 ‖Φ‖ is drawn on a linear axis instead.
     """
     if ax is None:
-        _, ax = plt.subplots(figsize=(7, 3))
+        _, ax = _pyplot_subplots(figsize=(7, 3))
     growths = growths if isinstance(growths, (list, tuple)) else [growths]
     huge = any(not np.all(np.asarray(g.norms) < 1e100) for g in growths)
     for k, g in enumerate(growths):
@@ -161,7 +202,7 @@ def save_pole_figure(study, path, *, tracking=None) -> str:
         Adds the tracking error of the same run beneath (as Fig. 6 next to Fig. 7).
     """
     rows = 4 if tracking is not None else 3
-    fig = plt.figure(figsize=(12, 3.2 * rows))
+    fig = new_figure(figsize=(12, 3.2 * rows))
     grid = fig.add_gridspec(rows, 2)
     plot_pole_map(study.frozen, fig.add_subplot(grid[:2, 0]), sampled=study.sampled)
     ax1 = fig.add_subplot(grid[0, 1])
@@ -183,7 +224,7 @@ def save_pole_figure(study, path, *, tracking=None) -> str:
 def plot_sweep(table, x, y, ax=None, *, hue=None, logx=False, label=None):
     """Line plot of column ``y`` against parameter ``x`` of a sweep table."""
     if ax is None:
-        _, ax = plt.subplots(figsize=(6, 4))
+        _, ax = _pyplot_subplots(figsize=(6, 4))
     groups = [(None, table)] if hue is None else list(table.groupby(hue))
     for key, g in groups:
         g = g.sort_values(x)

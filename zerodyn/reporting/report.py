@@ -343,11 +343,9 @@ def _save(out, name, fn, *args, direct=False):
 
 
 def _pole_map_figure(studies):
-    import matplotlib.pyplot as plt
+    from zerodyn.reporting.figures import new_subplots, plot_pole_map
 
-    from zerodyn.reporting.figures import plot_pole_map
-
-    fig, axes = plt.subplots(1, 3, figsize=(16, 5), layout="constrained")
+    fig, axes = new_subplots(1, 3, figsize=(16, 5), layout="constrained")
     nd = studies["no_damping"]
     plot_pole_map(nd.frozen, axes[0], sampled=nd.sampled)
     axes[0].set_title("no damping: frozen-time (dots) and sampled-data (rings)")
@@ -370,11 +368,9 @@ def _pole_map_figure(studies):
 
 
 def _poles_time_figure(studies, flex):
-    import matplotlib.pyplot as plt
+    from zerodyn.reporting.figures import new_subplots, plot_poles_vs_time
 
-    from zerodyn.reporting.figures import plot_poles_vs_time
-
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True, layout="constrained")
+    fig, axes = new_subplots(3, 1, figsize=(9, 8), sharex=True, layout="constrained")
     plot_poles_vs_time([s.frozen for s in studies.values()], axes=axes[:2],
                        sampled=studies["no_damping"].sampled)
     axes[2].plot(flex.time, flex.position_error * 1e3, lw=0.8)
@@ -386,11 +382,9 @@ def _poles_time_figure(studies, flex):
 
 
 def _growth_figure(studies):
-    import matplotlib.pyplot as plt
+    from zerodyn.reporting.figures import new_subplots, plot_transition_growth
 
-    from zerodyn.reporting.figures import plot_transition_growth
-
-    fig, ax = plt.subplots(figsize=(8, 3.2))
+    fig, ax = new_subplots(figsize=(8, 3.2))
     plot_transition_growth([s.growth for s in studies.values()], ax,
                            labels=[f"{s.frozen.label}: FTLE {s.growth.ftle:+.3g} 1/s"
                                    for s in studies.values()])
@@ -398,9 +392,9 @@ def _growth_figure(studies):
 
 
 def _crosscheck_figure(check):
-    import matplotlib.pyplot as plt
+    from zerodyn.reporting.figures import new_subplots
 
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    fig, axes = new_subplots(2, 1, figsize=(9, 5), sharex=True)
     for i, ax in enumerate(axes):
         ax.plot(check.time, check.simulated[:, i] * 1e3, lw=1.0, label="nonlinear simulation")
         ax.plot(check.time, check.predicted[:, i] * 1e3, lw=0.8, ls="--",

@@ -19,14 +19,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm
+from matplotlib.patches import Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm  # noqa: E402
-
-from zerodyn.reporting.figures import save_figure  # noqa: E402
+from zerodyn.reporting.figures import _pyplot_subplots, new_subplots, save_figure
 
 __all__ = ["plot_sweep_lines", "plot_sweep_heatmap", "plot_verdict_map",
            "save_sweep_plots", "VERDICT_COLORS", "sweep_slice"]
@@ -105,7 +102,7 @@ def plot_sweep_lines(table, axis, columns, ax=None, *, labels=None, logy=False,
         Mark with × the cases whose simulation stopped early.
     """
     if ax is None:
-        _, ax = plt.subplots(figsize=(6, 4))
+        _, ax = _pyplot_subplots(figsize=(6, 4))
     t = table.sort_values(axis.name)
     x = t[axis.name].to_numpy(float)
     for i, col in enumerate(columns):
@@ -149,7 +146,7 @@ def plot_sweep_heatmap(table, x_axis, y_axis, column, ax=None, *, log_color=Fals
         Mark with × the cells whose simulation stopped early.
     """
     if ax is None:
-        _, ax = plt.subplots(figsize=(6, 4.5))
+        _, ax = _pyplot_subplots(figsize=(6, 4.5))
     z = _grid(table, x_axis, y_axis, column).astype(float)
     norm = None
     if log_color:
@@ -170,7 +167,7 @@ def plot_sweep_heatmap(table, x_axis, y_axis, column, ax=None, *, log_color=Fals
 
 
 def _verdict_handles():
-    return [plt.Rectangle((0, 0), 1, 1, color=VERDICT_COLORS[v]) for v in _VERDICTS]
+    return [Rectangle((0, 0), 1, 1, color=VERDICT_COLORS[v]) for v in _VERDICTS]
 
 
 def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdict"),
@@ -190,7 +187,7 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
         Draw the colour key beside the axes.
     """
     if ax is None:
-        _, ax = plt.subplots(figsize=(6, 4))
+        _, ax = _pyplot_subplots(figsize=(6, 4))
     cmap = ListedColormap([VERDICT_COLORS[v] for v in _VERDICTS])
     norm = BoundaryNorm(np.arange(len(_VERDICTS) + 1) - 0.5, cmap.N)
     code = {v: i for i, v in enumerate(_VERDICTS)}
@@ -229,7 +226,7 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
 def _save_poles(t, axes, note, path):
     freqs = _freq_columns(t)
     if len(axes) == 1:
-        fig, (a0, a1) = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
+        fig, (a0, a1) = new_subplots(2, 1, figsize=(7, 6), sharex=True,
                                      layout="constrained")
         if freqs:
             plot_sweep_lines(t, axes[0], freqs, ax=a0,
@@ -244,7 +241,7 @@ def _save_poles(t, axes, note, path):
         a0.set_xlabel("")
     else:
         n = max(1, len(freqs))
-        fig, axs = plt.subplots(1, n, figsize=(5.5 * n, 4.5), squeeze=False,
+        fig, axs = new_subplots(1, n, figsize=(5.5 * n, 4.5), squeeze=False,
                                 layout="constrained")
         for a, col in zip(axs[0], freqs):
             plot_sweep_heatmap(t, axes[0], axes[1], col, ax=a,
@@ -260,14 +257,14 @@ def _save_errors(t, axes, note, path):
     cols = [("max_position_error_m", "max |e_P| [m]"), ("max_force_error_n",
                                                         "max |e_F| [N]")]
     if len(axes) == 1:
-        fig, axs = plt.subplots(2, 1, figsize=(7, 6), sharex=True,
+        fig, axs = new_subplots(2, 1, figsize=(7, 6), sharex=True,
                                 layout="constrained")
         for a, (col, label) in zip(axs, cols):
             plot_sweep_lines(t, axes[0], [col], ax=a, logy=True, ylabel=label,
                              mark_incomplete=True)
         axs[0].set_xlabel("")
     else:
-        fig, axs = plt.subplots(1, 2, figsize=(11, 4.5), layout="constrained")
+        fig, axs = new_subplots(1, 2, figsize=(11, 4.5), layout="constrained")
         for a, (col, label) in zip(axs, cols):
             plot_sweep_heatmap(t, axes[0], axes[1], col, ax=a, log_color=True,
                                label=label, mark_incomplete=True)
@@ -277,10 +274,10 @@ def _save_errors(t, axes, note, path):
 
 def _save_verdicts(t, axes, note, path):
     if len(axes) == 1:
-        fig, ax = plt.subplots(figsize=(7, 2.6), layout="constrained")
+        fig, ax = new_subplots(figsize=(7, 2.6), layout="constrained")
         plot_verdict_map(t, axes, ax=ax, legend=False)
     else:
-        fig, axs = plt.subplots(1, 2, figsize=(11, 4.5), layout="constrained")
+        fig, axs = new_subplots(1, 2, figsize=(11, 4.5), layout="constrained")
         for a, col in zip(axs, ("verdict", "sampled_verdict")):
             plot_verdict_map(t, axes[:2], ax=a, columns=(col,), legend=False)
     fig.legend(_verdict_handles(), _VERDICTS, loc="outside right upper", fontsize=8)
