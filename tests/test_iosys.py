@@ -28,7 +28,7 @@ from scipy.linalg import eig
 from zerodyn import iosys
 from zerodyn.control.flexible import FlexibleHybridController
 from zerodyn.control.force_rate import ForceRateEstimator
-from zerodyn.model import STATE_NAMES, ArmModel
+from zerodyn.model import ArmModel, state_names
 from zerodyn.plant import MEASUREMENT_NAMES, ArmPlant
 from zerodyn.trajectories import (Constraint, paper_force_trajectory,
                                   paper_position_trajectory)
@@ -99,7 +99,8 @@ def _assert_rows_close(A, ref, rel):
 # ------------------------------------------------------------------ signals
 def test_signal_names_follow_the_model_and_the_measurement_layout(plant):
     sys = iosys.plant_iosys(plant)
-    assert sys.state_labels == [*STATE_NAMES, *(f"{n}_dot" for n in STATE_NAMES)]
+    names = state_names(2)
+    assert sys.state_labels == [*names, *(f"{n}_dot" for n in names)]
     assert sys.input_labels == ["tau1", "tau2"]
     assert len(sys.output_labels) == len(MEASUREMENT_NAMES) == 20
     assert sys.output_labels[:2] == ["theta1", "theta2"]

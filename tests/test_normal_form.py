@@ -24,7 +24,7 @@ from zerodyn.symbolic.normal_form import (
     lie_derivative,
     linearize_zero_dynamics,
     normal_form_coordinates,
-    numeric_rank,
+    rank_at_points,
     numeric_singular_values,
     relative_degree,
     zero_dynamics,
@@ -444,24 +444,24 @@ def test_mimo_singular_decoupling_matrix():
         zero_dynamics(f, G, h, x, [], rd)
 
 
-def test_numeric_rank_of_rank_one_matrices():
+def test_rank_at_points_of_rank_one_matrices():
     a, b = sp.symbols("a b")
     # Row 2 = b * row 1 once sin^2 = 1 - cos^2 is used; never simplified here.
     M = sp.Matrix([[sp.sin(a) ** 2, sp.cos(a)], [(1 - sp.cos(a) ** 2) * b, b * sp.cos(a)]])
     points = np.random.default_rng(0).uniform(-1, 1, (6, 2))
-    np.testing.assert_array_equal(numeric_rank(M, [a, b], points), np.ones(6, dtype=int))
-    np.testing.assert_array_equal(numeric_rank(sp.Matrix([[a, 0], [0, b]]), [a, b], points),
+    np.testing.assert_array_equal(rank_at_points(M, [a, b], points), np.ones(6, dtype=int))
+    np.testing.assert_array_equal(rank_at_points(sp.Matrix([[a, 0], [0, b]]), [a, b], points),
                                   np.full(6, 2))
     s = numeric_singular_values(M, [a, b], points)
     assert s.shape == (6, 2) and np.all(s[:, 1] <= 1e-15 * s[:, 0])
-    assert numeric_rank(M, [a, b], points[0]).shape == (1,)
+    assert rank_at_points(M, [a, b], points[0]).shape == (1,)
     # Entries that cancel exactly leave ~1e-31 residues: rank 0, not 1.
     hidden = sp.Matrix([[sp.sin(a) ** 2 + sp.cos(a) ** 2 - 1, 0], [0, (a + b) ** 3
                          - sp.expand((a + b) ** 3)]])
-    np.testing.assert_array_equal(numeric_rank(hidden, [a, b], points), np.zeros(6, dtype=int))
+    np.testing.assert_array_equal(rank_at_points(hidden, [a, b], points), np.zeros(6, dtype=int))
 
 
-def test_numeric_rank_of_a_constrained_mass_matrix_product():
+def test_rank_at_points_of_a_constrained_mass_matrix_product():
     # rank(J M^-1 D) = 1 when D = d w^T has rank one, whatever M and J.
     q, m1, m2, l = sp.symbols("q m1 m2 l")
     M = sp.Matrix([[m1 + m2, m2 * l * sp.cos(q)], [m2 * l * sp.cos(q), m2 * l**2]])
@@ -469,9 +469,9 @@ def test_numeric_rank_of_a_constrained_mass_matrix_product():
     D = sp.Matrix([1, sp.cos(q)]) * sp.Matrix([[1, 2]])
     states = np.random.default_rng(1).uniform(-np.pi, np.pi, (5, 1))
     params = {m1: 2.0, m2: 0.5, l: 0.7}
-    ranks = numeric_rank(J * M.inv() * D, [q], states, params=params)
+    ranks = rank_at_points(J * M.inv() * D, [q], states, params=params)
     np.testing.assert_array_equal(ranks, np.ones(5, dtype=int))
-    ranks = numeric_rank(J * M.inv(), [q], states, params=params)
+    ranks = rank_at_points(J * M.inv(), [q], states, params=params)
     np.testing.assert_array_equal(ranks, np.full(5, 2))
 
 

@@ -8,7 +8,7 @@ python-control's tools (``input_output_response``, ``linearize``, ``interconnect
 Signals
 -------
 Plant states are :data:`STATE_SIGNALS`, the coordinates of
-:data:`zerodyn.model.STATE_NAMES` and their rates::
+:func:`zerodyn.model.state_names` and their rates::
 
     theta1 theta2 delta1 delta2 phi1 phi2 theta1_dot ... phi2_dot
 

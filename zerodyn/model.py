@@ -26,7 +26,7 @@ from zerodyn.errors import InputError
 from zerodyn.params import Params, ParamsError
 
 __all__ = ["ArmModel", "Dynamics", "HybridModel", "RigidModel", "load_kernels",
-           "state_names", "STATE_NAMES", "ModelError"]
+           "state_names", "ModelError"]
 
 
 def state_names(n_links: int) -> tuple[str, ...]:
@@ -34,8 +34,6 @@ def state_names(n_links: int) -> tuple[str, ...]:
     return tuple(f"{k}{i}" for k in ("theta", "delta", "phi") for i in range(1, n_links + 1))
 
 
-#: Names of the generalised coordinates of the paper's 2-link arm, in order.
-STATE_NAMES = state_names(2)
 _LIBRARIES: dict = {}
 
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -67,7 +67,6 @@ class SampledRun:
     message: str | None
     wall_time: float
     n_rhs: int = 0
-    info: dict = field(default_factory=dict)
 
 
 def _check_divergence(X, limit):

@@ -108,8 +108,7 @@ class Task:
             raise ValueError(f"force_rate = {force_rate!r} is not one of "
                              f"{', '.join(FORCE_RATE_METHODS)}")
         T = self.params.sampling_period
-        estimator = (ForceRateEstimator(force_rate, T) if force_rate_cutoff is None
-                     else ForceRateEstimator(force_rate, T, force_rate_cutoff))
+        estimator = ForceRateEstimator(force_rate, T, force_rate_cutoff)
         damped = damping_in == "both" and self.params.damping_ratio > 0
         return FlexibleHybridController(
             self.arm, self.position, self.force, self.constraint, force_rate=estimator,

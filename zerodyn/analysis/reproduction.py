@@ -470,9 +470,7 @@ def _task_controller(params, controller, force_rate, force_rate_cutoff=None, rig
     plant = ArmPlant(arm, constraint)
     pos, frc = paper_position_trajectory(), paper_force_trajectory()
     if controller == "flexible":
-        est = (ForceRateEstimator(force_rate, params.sampling_period) if force_rate_cutoff
-               is None else ForceRateEstimator(force_rate, params.sampling_period,
-                                               force_rate_cutoff))
+        est = ForceRateEstimator(force_rate, params.sampling_period, force_rate_cutoff)
         ctl = FlexibleHybridController(arm, pos, frc, constraint, force_rate=est)
     else:
         ctl = RigidHybridController(arm, pos, frc, constraint, gains=rigid_gains)

@@ -759,7 +759,7 @@ def _warm_worker() -> None:
         pass
 
 
-def _run_serial(todo, settings, done, lost, flush):
+def _run_serial(todo, settings, done, flush):
     for case in todo:
         done(case, run_case(case.params, settings))
         flush()
@@ -1106,7 +1106,7 @@ def _run_sweep(stack, base_params, grid, *, workers, scheduler, out, points, sim
                 except ClusterError as exc:
                     stopped = str(exc)
             elif backend == "serial":
-                _run_serial(todo, settings, done, lost, flush)
+                _run_serial(todo, settings, done, flush)
             else:
                 _run_loky(todo, settings, n_workers, done, lost, flush)
     finally:

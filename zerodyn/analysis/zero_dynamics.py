@@ -446,16 +446,15 @@ class ZeroDynamicsModel:
         g = X[:self._N]
         nz = self.nz
         jac = central_difference
-        nan = np.full
         Z2 = (jac(lambda zz: self.zdot(t, ref.xi, zz, ref.u, ref.F, ref.Fdot, guess=g)[0],
                   z, self._z_steps) if "Z2" in blocks
-              else nan((nz, nz), np.nan))
+              else np.full((nz, nz), np.nan))
         Z1 = (jac(lambda xx: self.zdot(t, xx, z, ref.u, ref.F, ref.Fdot, guess=g)[0],
                   ref.xi, self._xi_steps) if "Z1" in blocks
-              else nan((nz, ref.xi.size), np.nan))
+              else np.full((nz, ref.xi.size), np.nan))
         Z3 = (jac(lambda uu: self.zdot(t, ref.xi, z, uu, ref.F, ref.Fdot, guess=g)[0],
                   ref.u, np.full(ref.u.size, 1e-2)) if "Z3" in blocks
-              else nan((nz, ref.u.size), np.nan))
+              else np.full((nz, ref.u.size), np.nan))
         Z4 = f0 - Z1 @ ref.xi - Z2 @ z - Z3 @ ref.u
         return FrozenLinearization(Z1, Z2, Z3, Z4, X, tau, sv)
 

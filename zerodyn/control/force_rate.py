@@ -26,9 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FORCE_RATE_METHODS", "ForceRateEstimator", "force_rate_estimator"]
+__all__ = ["FORCE_RATE_METHODS", "DEFAULT_CUTOFF", "ForceRateEstimator"]
 
 FORCE_RATE_METHODS = ("ideal", "difference", "filtered")
+
+#: Cutoff ω_c of the ``filtered`` method when none is given, rad/s (2π·50 Hz).
+DEFAULT_CUTOFF = 2 * math.pi * 50.0
 
 
 @dataclass(frozen=True)
@@ -40,15 +43,18 @@ class ForceRateEstimator:
     method : {'ideal', 'difference', 'filtered'}
     period : float, s
         Sampling period T.
-    cutoff : float, rad/s
-        Cutoff ω_c of the ``filtered`` method.
+    cutoff : float or None, rad/s
+        Cutoff ω_c of the ``filtered`` method; None (the default) stands for
+        :data:`DEFAULT_CUTOFF` and is replaced by it.
     """
 
     method: str
     period: float
-    cutoff: float = 2 * math.pi * 50.0
+    cutoff: float | None = None
 
     def __post_init__(self):
+        if self.cutoff is None:
+            object.__setattr__(self, "cutoff", DEFAULT_CUTOFF)
         if self.method not in FORCE_RATE_METHODS:
             raise ValueError(f"force_rate = {self.method!r} is not one of "
                              f"{', '.join(FORCE_RATE_METHODS)}")
@@ -81,10 +87,3 @@ class ForceRateEstimator:
             return (F - xe) / self.period, np.array(F, float)
         alpha = 1.0 - math.exp(-self.cutoff * self.period)
         return self.cutoff * (F - xe), xe + alpha * (F - xe)
-
-
-def force_rate_estimator(method: str, period: float, cutoff: float | None = None):
-    """Build a :class:`ForceRateEstimator` by checked name."""
-    if cutoff is None:
-        return ForceRateEstimator(method, period)
-    return ForceRateEstimator(method, period, cutoff)

@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 __all__ = ["plot_tracking_errors", "plot_pole_map", "plot_poles_vs_time",
            "plot_transition_growth", "save_pole_figure", "save_tracking_figure",
-           "save_figure", "new_figure", "new_subplots", "plot_sweep"]
+           "save_figure", "new_figure", "new_subplots"]
 
 
 def new_figure(*, figsize, layout=None) -> Figure:
@@ -219,22 +219,3 @@ def save_pole_figure(study, path, *, tracking=None) -> str:
     fig.suptitle(f"Zero dynamics: {study.frozen.label}; verdict {study.verdict} "
                  f"(sampled at {study.sampling_period * 1e3:g} ms: {study.sampled_verdict})")
     return save_figure(fig, path)
-
-
-def plot_sweep(table, x, y, ax=None, *, hue=None, logx=False, label=None):
-    """Line plot of column ``y`` against parameter ``x`` of a sweep table."""
-    if ax is None:
-        _, ax = _pyplot_subplots(figsize=(6, 4))
-    groups = [(None, table)] if hue is None else list(table.groupby(hue))
-    for key, g in groups:
-        g = g.sort_values(x)
-        ax.plot(g[x], g[y], marker="o", ms=3,
-                label=label if key is None else f"{hue} = {key:g}")
-    if logx:
-        ax.set_xscale("log")
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
-    ax.grid(True, alpha=0.3)
-    if hue is not None or label:
-        ax.legend(fontsize=7)
-    return ax

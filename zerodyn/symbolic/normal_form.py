@@ -72,8 +72,8 @@ __all__ = [
     "lie_derivative",
     "linearize_zero_dynamics",
     "normal_form_coordinates",
-    "numeric_rank",
     "numeric_singular_values",
+    "rank_at_points",
     "relative_degree",
     "zero_dynamics",
     "zero_dynamics_jacobian",
@@ -673,7 +673,7 @@ def numeric_singular_values(matrix, symbols, points, *, params=None, dps=30) -> 
         len(rows), min(matrix.shape))
 
 
-def numeric_rank(
+def rank_at_points(
     matrix, symbols, points, *, params=None, tol=1e-9, atol=1e-20, dps=30,
 ) -> np.ndarray:
     """Numerical rank of a symbolic matrix at given points, via the SVD.
@@ -699,7 +699,7 @@ def numeric_rank(
     >>> import sympy as sp
     >>> a, b = sp.symbols("a b")
     >>> M = sp.Matrix([[sp.sin(a) ** 2, b], [1 - sp.cos(a) ** 2, b]])
-    >>> numeric_rank(M, [a, b], [[0.3, -0.7], [1.0, 2.0]])
+    >>> rank_at_points(M, [a, b], [[0.3, -0.7], [1.0, 2.0]])
     array([1, 1])
     """
     singular_values = numeric_singular_values(matrix, symbols, points, params=params, dps=dps)
