@@ -49,7 +49,8 @@ def _fake_run_case(params, settings):
         "digest": params.digest(), "status": "ok", "error": None, "traceback": None,
         "settings": settings.to_dict(), "params": params.to_dict(),
         "results": {**dict.fromkeys(sw._RESULT_KEYS),
-                    "pole_frequencies_rad_s": [params.EI2, 2 * params.EI2 + params.m2],
+                    "mode_frequencies_rad_s": {"phi1": 2 * params.EI2 + params.m2,
+                                               "phi2": params.EI2},
                     "max_real_part": params.EI2 - 30, "ftle_per_s": 0.0,
                     "verdict": verdict, "sampled_max_real_part": 1.0,
                     "sampled_verdict": "marginal",
@@ -171,8 +172,8 @@ def test_table_schema_csv_fallback_and_three_axis_plots(tmp_path, monkeypatch):
     assert len(t) == 18 and list(t["case"]) == list(range(18))
     assert list(t.columns[:4]) == ["case", "EI2", "m2", "Im2"]
     assert t["completed"].dtype == "boolean"
-    pd.testing.assert_frame_equal(t[["EI2", "m2", "pole_frequency_2_rad_s"]],
-                                  res.table[["EI2", "m2", "pole_frequency_2_rad_s"]])
+    pd.testing.assert_frame_equal(t[["EI2", "m2", "pole_frequency_phi2_rad_s"]],
+                                  res.table[["EI2", "m2", "pole_frequency_phi2_rad_s"]])
     from zerodyn.reporting.sweep_report import save_sweep_plots
 
     paths = save_sweep_plots(res.table, res.axes, tmp_path)
@@ -249,12 +250,12 @@ def test_tiny_sweep_on_the_command_line(tmp_path, cache_env):
     assert list(t["EI2"]) == [30.0, 50.0]
     assert (t["status"] == "ok").all() and t["completed"].all()
     assert t["verdict"].isin(["stable", "marginal", "unstable"]).all()
-    assert (t["pole_frequency_1_rad_s"] > 0).all() and t["ftle_per_s"].notna().all()
+    assert (t["pole_frequency_phi1_rad_s"] > 0).all() and t["ftle_per_s"].notna().all()
     assert (t["max_position_error_m"] >= 0).all() and (t["max_force_error_n"] >= 0).all()
     assert t["sampled_max_real_part"].notna().all()
     assert str(proc.pid) not in {w.split("/")[1] for w in t["worker"]}
-    # a stiffer second link raises the lower zero-dynamics frequency
-    assert t["pole_frequency_1_rad_s"].iloc[1] > t["pole_frequency_1_rad_s"].iloc[0]
+    # a stiffer second link raises the frequency of the link-2 mode
+    assert t["pole_frequency_phi2_rad_s"].iloc[1] > t["pole_frequency_phi2_rad_s"].iloc[0]
     assert sorted(Path(p).name for p in d["plots"]) == ["errors.png", "poles.png",
                                                         "verdict.png"]
     for p in d["plots"]:
@@ -277,7 +278,7 @@ def test_resume_computes_only_what_is_missing(tmp_path, capsys):
     assert (second["n_computed"], second["n_skipped"], second["n_ok"]) == (1, 1, 2)
     again = pd.read_parquet(second["table"])
     assert list(again["digest"]) == list(table["digest"])
-    cols = ["pole_frequency_1_rad_s", "pole_frequency_2_rad_s", "verdict"]
+    cols = ["pole_frequency_phi1_rad_s", "pole_frequency_phi2_rad_s", "verdict"]
     pd.testing.assert_frame_equal(again[cols], table[cols])
     # other settings do not reuse the records
     code, third = _json_run(capsys, SHORT, grid, **{**kw, "simulate": False})
@@ -327,7 +328,7 @@ def test_a_failing_stage_keeps_the_other_stage(tmp_path, monkeypatch):
     assert ok["status"] == "ok" and ok["max_force_error_n"] > 0
     assert bad["status"] == "failed" and bad["error"] == "simulation: RuntimeError: boom"
     assert bad["verdict"] in ("stable", "marginal", "unstable")
-    assert np.isnan(bad["max_force_error_n"]) and bad["pole_frequency_1_rad_s"] > 0
+    assert np.isnan(bad["max_force_error_n"]) and bad["pole_frequency_phi1_rad_s"] > 0
 
 
 @pytest.mark.slow
@@ -395,8 +396,8 @@ def test_sweep_on_a_dask_cluster(tmp_path, cache_env, capsys):
         pids = {w.split("/")[1] for w in t["worker"]}
         assert str(os.getpid()) not in pids and pids <= {str(p.pid) for p in procs[1:]}
         local = sw.run_sweep(SHORT, grid, workers=1, progress=False, **FAST).table
-        np.testing.assert_allclose(t["pole_frequency_1_rad_s"],
-                                   local["pole_frequency_1_rad_s"], rtol=1e-9)
+        np.testing.assert_allclose(t["pole_frequency_phi1_rad_s"],
+                                   local["pole_frequency_phi1_rad_s"], rtol=1e-9)
         assert list(t["verdict"]) == list(local["verdict"])
     finally:
         # workers first: a worker whose scheduler is gone can hang while closing
@@ -413,3 +414,58 @@ def test_sweep_on_a_dask_cluster(tmp_path, cache_env, capsys):
             f.close()
         shutil.rmtree(tmp_path / "w1", ignore_errors=True)
         shutil.rmtree(tmp_path / "w2", ignore_errors=True)
+
+
+# ---------------------------------------------------------------------- modes by identity
+def _second_order(K):
+    """First-order form [q, q̇] of q̈ = −K q."""
+    m = K.shape[0]
+    return np.block([[np.zeros((m, m)), np.eye(m)], [-K, np.zeros((m, m))]])
+
+
+def test_modes_by_coordinate_follow_each_coordinate_through_a_crossing():
+    # q1 feels q2 but not the other way round (as link 1 carries motor 2's rotor):
+    # the q1 mode has ω² = a, the q2 mode ω² = c, and the q2 mode's eigenvector has a
+    # q1 part that outweighs its q2 part near the crossing.
+    a, b = 4.0e4, -3.0e4
+    for c in (1.0e4, 3.9e4, 4.1e4, 9.0e4):
+        A = _second_order(np.array([[a, b], [0.0, c]]))
+        modes = sw.modes_by_coordinate(A, ("q1", "q2"))
+        assert abs(modes["q1"][0].imag) == pytest.approx(np.sqrt(a), rel=1e-12)
+        assert abs(modes["q2"][0].imag) == pytest.approx(np.sqrt(c), rel=1e-12)
+        assert modes["q1"][1] == pytest.approx(1.0) and modes["q2"][1] == pytest.approx(1.0)
+        # the right eigenvector alone would call the q2 mode a q1 mode here
+        s, v = np.linalg.eig(A)
+        k = np.argmin(np.abs(s.imag - np.sqrt(c)))
+        if abs(c - a) < 0.1 * a:
+            assert abs(v[0, k]) > abs(v[1, k])
+    swapped = sw.modes_by_coordinate(_second_order(np.array([[9.0e4, 0.0], [b, a]])),
+                                     ("q2", "q1"))
+    assert abs(swapped["q1"][0].imag) == pytest.approx(np.sqrt(a), rel=1e-12)
+
+
+def test_modes_by_coordinate_refuses_a_bad_matrix():
+    with pytest.raises(ValueError, match="3 coordinates need"):
+        sw.modes_by_coordinate(np.eye(4), ("a", "b", "c"))
+    with pytest.raises(ValueError, match="not finite"):
+        sw.modes_by_coordinate(np.full((4, 4), np.nan), ("a", "b"))
+
+
+def test_sweep_labels_each_mode_by_its_link_across_the_crossing():
+    """EI2 = 20…80 takes the link-2 mode through the link-1 mode; each labelled column
+    equals the closed form of its own link (ω_i² = k_i / I_i*, closed_form.py; the
+    study's Z2 at t = 0 is at rest under zero force, where the closed form is exact to
+    the 1e-8 of the finite differences, test_closed_form.py)."""
+    from zerodyn.analysis.closed_form import link_mode_omega_squared
+
+    grid = {"EI2": [20.0, 35.0, 50.0, 60.0, 70.0, 80.0]}
+    t = sw.run_sweep(SHORT, grid, workers=1, progress=False, simulate=False,
+                     **FAST).table
+    w1, w2 = t[sw.mode_column("phi1")].to_numpy(), t[sw.mode_column("phi2")].to_numpy()
+    closed = np.sqrt([link_mode_omega_squared(SHORT.replace(EI2=e)) for e in t["EI2"]])
+    np.testing.assert_allclose(w1, closed[:, 0], rtol=1e-6)
+    np.testing.assert_allclose(w2, closed[:, 1], rtol=1e-6)
+    assert w2[0] < w1[0] and w2[-1] > w1[-1]        # the grid does cross
+    assert np.all(np.diff(w2) > 0)                  # one mode, stiffening with EI2
+    assert not any(c in t.columns for c in ("pole_frequency_1_rad_s",
+                                            "pole_frequency_2_rad_s"))

@@ -22,7 +22,7 @@ result = run_sweep(Params(), {"m2": [0.5, 1.3, 2.5]}, workers=2, points=21,
                    simulate=True, progress=False)
 table = result.table
 print(result.backend, f"{result.n_ok} ok, {result.wall_time:.1f} s")
-print(table[["m2", "pole_frequency_1_rad_s", "pole_frequency_2_rad_s", "verdict",
+print(table[["m2", "pole_frequency_phi1_rad_s", "pole_frequency_phi2_rad_s", "verdict",
              "completed", "max_position_error_m", "max_force_error_n"]].to_string(index=False))
 
 # %%
@@ -30,8 +30,8 @@ print(table[["m2", "pole_frequency_1_rad_s", "pole_frequency_2_rad_s", "verdict"
 # ------------------------------------
 axis = result.axes[0]
 fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
-plot_sweep_lines(table, axis, ["pole_frequency_1_rad_s", "pole_frequency_2_rad_s"],
-                 ax=axes[0], labels=["lower pair", "upper pair"],
+plot_sweep_lines(table, axis, ["pole_frequency_phi1_rad_s", "pole_frequency_phi2_rad_s"],
+                 ax=axes[0], labels=["link-1 mode (φ1)", "link-2 mode (φ2)"],
                  ylabel="pole frequency at t = 0 [rad/s]")
 plot_sweep_lines(table, axis, ["max_position_error_m"], ax=axes[1],
                  labels=["max |e_P| [m]"], logy=True, ylabel="max |e_P| [m]",

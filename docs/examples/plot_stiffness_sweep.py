@@ -19,7 +19,7 @@ one from the command line, in parallel and resumable.
 import matplotlib.pyplot as plt
 import numpy as np
 
-from zerodyn.analysis.closed_form import zero_dynamics_frequencies
+from zerodyn.analysis.closed_form import link_mode_omega_squared, zero_dynamics_frequencies
 from zerodyn.analysis.stability import growth_threshold
 from zerodyn.analysis.sweep import run_sweep
 from zerodyn.params import Params
@@ -31,17 +31,21 @@ result = run_sweep(base, {"EI2": [20.0, 30.0, 41.4, 60.0, 80.0]}, workers=1,
 table = result.table
 print(result.backend, f"{result.n_ok} ok, {result.n_failed} failed, "
       f"{result.wall_time:.1f} s")
-print(table[["EI2", "pole_frequency_1_rad_s", "pole_frequency_2_rad_s",
+print(table[["EI2", "pole_frequency_phi1_rad_s", "pole_frequency_phi2_rad_s",
              "max_real_part", "ftle_per_s", "verdict", "sampled_verdict"]]
       .to_string(index=False))
 
 # %%
 # Against the closed form
 # -----------------------
-closed = np.array([zero_dynamics_frequencies(base.replace(EI2=v)) for v in table["EI2"]])
+# Each frequency column follows one mode, told apart by the internal coordinate it
+# lives on (φ1 or φ2, :func:`zerodyn.analysis.sweep.modes_by_coordinate`), and the
+# closed form gives each link's frequency:
+closed = np.sqrt([link_mode_omega_squared(base.replace(EI2=v)) for v in table["EI2"]])
 fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
-plot_sweep_lines(table, result.axes[0], ["pole_frequency_1_rad_s", "pole_frequency_2_rad_s"],
-                 ax=ax, labels=["sweep, lower pair", "sweep, upper pair"],
+plot_sweep_lines(table, result.axes[0],
+                 ["pole_frequency_phi1_rad_s", "pole_frequency_phi2_rad_s"], ax=ax,
+                 labels=["sweep, link-1 mode (φ1)", "sweep, link-2 mode (φ2)"],
                  ylabel="pole frequency at t = 0 [rad/s]")
 for j in range(2):
     ax.plot(table["EI2"], closed[:, j], "k+", ms=10, label="closed form" if j == 0 else None)
@@ -50,9 +54,8 @@ ax.legend(fontsize=8)
 plt.show()
 
 # %%
-# The table lists the frequencies ascending, the closed form by link: the two pairs
-# cross where the link-2 frequency reaches that of link 1,
-w1 = zero_dynamics_frequencies(base)[1]
+# The link-2 mode passes the link-1 mode where its frequency reaches that of link 1,
+w1 = np.sqrt(link_mode_omega_squared(base))[0]
 print(f"EI2 = w1^2 l2 I2 = {w1**2 * base.l2 * base.I2:.1f} N m^2")
 
 # %%

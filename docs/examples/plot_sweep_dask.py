@@ -49,7 +49,7 @@ if __name__ == "__main__":
 # ``DIR/cases/`` as it arrives, so an interrupted sweep resumes where it stopped.
 if __name__ == "__main__":
     print(result.backend, f"| {result.n_ok} ok in {result.wall_time:.1f} s")
-    print(result.table[["Im2", "N2", "pole_frequency_1_rad_s", "pole_frequency_2_rad_s",
+    print(result.table[["Im2", "N2", "pole_frequency_phi1_rad_s", "pole_frequency_phi2_rad_s",
                         "verdict", "worker"]].to_string(index=False))
 
 # %%
@@ -57,7 +57,7 @@ if __name__ == "__main__":
 # ------------------
 # The motor data enter the zero dynamics only through :math:`(N_2 - 1) I_{m2}`,
 # which lowers the inertia of the link-1 mode (:doc:`/theory/closed_form`): the
-# upper pair follows the closed form, the lower (link-2) pair does not move.
+# link-1 mode (φ1) follows the closed form, the link-2 mode (φ2) does not move.
 if __name__ == "__main__":
     import matplotlib.pyplot as plt
     import numpy as np
@@ -73,8 +73,10 @@ if __name__ == "__main__":
     fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
     ax.plot(curve * 1e3, closed, "k-", lw=0.8)
     ax.plot([], [], "k-", lw=0.8, label="closed form at rest")
-    ax.plot(rotor * 1e3, table["pole_frequency_1_rad_s"], "o", label="cases, lower pair")
-    ax.plot(rotor * 1e3, table["pole_frequency_2_rad_s"], "s", label="cases, upper pair")
+    ax.plot(rotor * 1e3, table["pole_frequency_phi1_rad_s"], "o",
+            label="cases, link-1 mode (φ1)")
+    ax.plot(rotor * 1e3, table["pole_frequency_phi2_rad_s"], "s",
+            label="cases, link-2 mode (φ2)")
     ax.set_xlabel("(N2 − 1) Im2 [10⁻³ kg m²]")
     ax.set_ylabel("pole frequency at t = 0 [rad/s]")
     ax.grid(True, alpha=0.3)

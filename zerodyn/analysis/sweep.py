@@ -116,7 +116,8 @@ if TYPE_CHECKING:
 
 __all__ = ["VaryAxis", "Case", "SweepSettings", "SweepResult", "SweepError",
            "NUMERIC_PARAMETERS", "SCALES", "parse_vary", "expand_grid", "run_case",
-           "run_sweep", "sweep", "run_sweep_command", "read_table"]
+           "run_sweep", "sweep", "run_sweep_command", "read_table", "modes_by_coordinate",
+           "mode_column"]
 
 #: Parameters a sweep can vary (every numeric field of :class:`Params`).
 NUMERIC_PARAMETERS = tuple(f.name for f in dataclasses.fields(Params)
@@ -129,7 +130,7 @@ STATUSES = ("ok", "failed")
 TABLE_INTERVAL_S = 1.0
 
 _VARY_FORM = "NAME=START:STOP:COUNT (or NAME=log:START:STOP:COUNT)"
-_RESULT_KEYS = ("pole_frequencies_rad_s", "max_real_part", "ftle_per_s", "verdict",
+_RESULT_KEYS = ("mode_frequencies_rad_s", "max_real_part", "ftle_per_s", "verdict",
                 "frozen_verdict", "sampled_max_real_part", "sampled_verdict",
                 "poles_wall_time_s",
                 "max_position_error_m", "max_force_error_n", "completed", "sim_t_end_s",
@@ -465,6 +466,76 @@ def run_case(params: Params, settings: SweepSettings) -> dict:
     return rec
 
 
+def modes_by_coordinate(A, coordinates) -> dict:
+    """The pole pair of each internal coordinate, told apart by participation factors.
+
+    ``A`` is the first-order form of a second-order system with state ``[q, q̇]``
+    (the frozen-time Z2 of eq 34, ``q`` the internal coordinates). The participation
+    of coordinate j in mode i is ``|w_ij v_ij| + |w_(m+j)i v_(m+j)i|``, right (v) and
+    left (w) eigenvectors normalised to ``wᵢᴴ vᵢ = 1`` (the modal participation
+    factors of power-system analysis; they sum to 1 over the states and do not depend
+    on how the eigenvectors are scaled). Each coordinate is given the two
+    eigenvalues of largest total participation (an assignment, so no mode is given
+    twice). Unlike the ascending order, this label follows a mode through a crossing
+    of frequencies: the link-2 pair of the paper's arm stays ``phi2`` where it
+    passes the link-1 pair.
+
+    Parameters
+    ----------
+    A : array_like, shape (2m, 2m)
+    coordinates : sequence of m str
+        Names of ``q`` (e.g. ``('phi1', 'phi2')``).
+
+    Returns
+    -------
+    dict
+        ``{name: (pole, participation)}``: the pole of the pair with the larger
+        imaginary part (complex, rad/s) and the coordinate's participation in it
+        (between 0 and 1; near 0.5 or below the mode is shared and the label is
+        weak). Eigenvalues that coincide (an exact crossing) have no unique
+        eigenvectors; the split between them is then arbitrary.
+
+    Raises
+    ------
+    ValueError
+        If ``A`` is not square of size twice the number of coordinates, or not
+        finite.
+    """
+    import scipy.linalg
+    from scipy.optimize import linear_sum_assignment
+
+    A = np.asarray(A, float)
+    m = len(coordinates)
+    if A.shape != (2 * m, 2 * m):
+        raise ValueError(f"A has shape {A.shape}; {m} coordinates need ({2 * m}, {2 * m})")
+    if not np.all(np.isfinite(A)):
+        raise ValueError("A is not finite")
+    s, left, right = scipy.linalg.eig(A, left=True, right=True)
+    scale = np.einsum("ki,ki->i", left.conj(), right)
+    p = np.abs(left.conj() * right / scale)                      # (2m states, 2m modes)
+    per_coordinate = p[:m] + p[m:]                               # (m, 2m)
+    per_coordinate /= per_coordinate.sum(axis=0, keepdims=True)
+    slots, modes = linear_sum_assignment(-np.repeat(per_coordinate, 2, axis=0))
+    out = {}
+    for j, name in enumerate(coordinates):
+        mine = modes[slots // 2 == j]
+        k = mine[np.argmax(s[mine].imag)]
+        out[name] = (complex(s[k]), float(per_coordinate[j, mine].mean()))
+    return out
+
+
+def mode_column(coordinate: str) -> str:
+    """Table column of the zero-dynamics frequency of the mode of ``coordinate``."""
+    return f"pole_frequency_{coordinate}_rad_s"
+
+
+def _mode_frequencies(lin) -> dict:
+    """{internal coordinate: |Im p| at t = 0 of its mode, rad/s} of a linearisation."""
+    names = lin.z_names[:len(lin.z_names) // 2]
+    modes = modes_by_coordinate(lin.Z2[0], names)
+    return {name: _finite(abs(pole.imag)) for name, (pole, _) in modes.items()}
+
+
 def _run_case(params: Params, settings: SweepSettings) -> dict:
     from zerodyn.analysis.stability import zero_dynamics_study
     from zerodyn.task import simulate_task
@@ -477,7 +548,7 @@ def _run_case(params: Params, settings: SweepSettings) -> dict:
                                     points=settings.points,
                                     sampled_points=settings.sampled_points)
         results.update(
-            pole_frequencies_rad_s=[_finite(w) for w in study.frozen.frequencies_at_t0],
+            mode_frequencies_rad_s=_mode_frequencies(study.linearization),
             max_real_part=_finite(study.frozen.max_real_part),
             ftle_per_s=_finite(study.growth.ftle),
             verdict=study.verdict,
@@ -522,10 +593,9 @@ _SIM_COLUMNS = ("max_position_error_m", "max_force_error_n", "completed", "sim_t
                 "diverged_reason", "contact_lost_s")
 
 
-def _columns(axes, n_freq: int) -> list[str]:
+def _columns(axes, coordinates) -> list[str]:
     return (["case", *(a.name for a in axes), "status", "verdict", "frozen_verdict",
-             "sampled_verdict",
-             *(f"pole_frequency_{i + 1}_rad_s" for i in range(n_freq)),
+             "sampled_verdict", *(mode_column(c) for c in coordinates),
              "max_real_part", "ftle_per_s", "sampled_max_real_part", *_SIM_COLUMNS,
              "wall_time_s", "digest", "error", "worker"])
 
@@ -534,23 +604,23 @@ def _table(cases, records: dict, axes) -> pd.DataFrame:
     import pandas as pd
 
     done = [(c, records[c.digest]) for c in cases if c.digest in records]
-    n_freq = max([2] + [len(r["results"].get("pole_frequencies_rad_s") or [])
-                        for _, r in done])
+    coordinates = list(dict.fromkeys(
+        name for _, r in done for name in (r["results"].get("mode_frequencies_rad_s") or {})))
     rows = []
     for case, rec in done:
         res = rec["results"]
-        freqs = res.get("pole_frequencies_rad_s") or []
+        freqs = res.get("mode_frequencies_rad_s") or {}
         row = {"case": case.index, **case.values, "status": rec["status"],
                "verdict": res.get("verdict"), "frozen_verdict": res.get("frozen_verdict"),
                "sampled_verdict": res.get("sampled_verdict")}
-        for i in range(n_freq):
-            row[f"pole_frequency_{i + 1}_rad_s"] = freqs[i] if i < len(freqs) else None
+        for name in coordinates:
+            row[mode_column(name)] = freqs.get(name)
         for key in ("max_real_part", "ftle_per_s", "sampled_max_real_part", *_SIM_COLUMNS):
             row[key] = res.get(key)
         row.update(wall_time_s=rec.get("wall_time_s"), digest=rec["digest"],
                    error=rec.get("error"), worker=rec.get("worker"))
         rows.append(row)
-    columns = _columns(axes, n_freq)
+    columns = _columns(axes, coordinates)
     df = pd.DataFrame(rows, columns=columns)
     floats = [a.name for a in axes] + [c for c in columns if c.endswith(
         ("_rad_s", "_per_s", "_m", "_n", "_s")) or c in ("max_real_part",
@@ -625,6 +695,8 @@ class _Store:
             return None
         if rec.get("status") not in STATUSES or not isinstance(rec.get("results"), dict):
             return None
+        if set(rec["results"]) != set(_RESULT_KEYS):     # written by another version
+            return None
         if rec["status"] == "failed" and retry_failed:
             return None
         return rec
@@ -654,7 +726,10 @@ class SweepResult:
     table : pandas.DataFrame
         One row per finished case of the grid, in grid order: ``case``, the swept
         parameters, ``status``, ``verdict``, ``sampled_verdict``,
-        ``pole_frequency_<i>_rad_s`` (distinct frequencies at t = 0, ascending),
+        ``pole_frequency_<q>_rad_s`` (the frequency |Im p| at t = 0 of the mode of
+        each internal coordinate q, e.g. ``pole_frequency_phi2_rad_s`` for the
+        link-2 mode of the paper's arm: told apart by :func:`modes_by_coordinate`,
+        so that a column follows one mode across a crossing of frequencies),
         ``max_real_part`` and ``sampled_max_real_part`` (1/s), ``ftle_per_s``,
         ``max_position_error_m``, ``max_force_error_n``, ``completed``,
         ``sim_t_end_s``, ``diverged_reason``, ``contact_lost_s`` (s, or NaN),

@@ -39,6 +39,18 @@ def _freq_columns(table):
             and table[c].notna().any()]
 
 
+_GREEK = (("theta", "θ"), ("delta", "δ"), ("phi", "φ"))
+
+
+def _mode_label(column):
+    """``pole_frequency_phi2_rad_s`` -> ``ω of the φ2 mode``."""
+    name = column.removeprefix("pole_frequency_").removesuffix("_rad_s")
+    for word, letter in _GREEK:
+        if name.startswith(word) and name[len(word):].isdigit():
+            name = letter + name[len(word):]
+    return f"ω of the {name} mode"
+
+
 def sweep_slice(table, axes):
     """The rows to draw and a note: all rows for one or two axes; for more, the
     rows with the third and later axes at their first value.
@@ -230,7 +242,7 @@ def _save_poles(t, axes, note, path):
                                      layout="constrained")
         if freqs:
             plot_sweep_lines(t, axes[0], freqs, ax=a0,
-                             labels=[f"ω{c.split('_')[2]}" for c in freqs],
+                             labels=[_mode_label(c) for c in freqs],
                              ylabel="pole frequency at t = 0 [rad/s]")
         plot_sweep_lines(t, axes[0], ["max_real_part", "ftle_per_s",
                                       "sampled_max_real_part"], ax=a1,
@@ -245,7 +257,7 @@ def _save_poles(t, axes, note, path):
                                 layout="constrained")
         for a, col in zip(axs[0], freqs):
             plot_sweep_heatmap(t, axes[0], axes[1], col, ax=a,
-                               label=f"ω{col.split('_')[2]} at t = 0 [rad/s]")
+                               label=f"{_mode_label(col)} at t = 0 [rad/s]")
         if not freqs:
             axs[0][0].text(0.5, 0.5, "no pole frequencies (all cases failed)",
                            ha="center", va="center", transform=axs[0][0].transAxes)
