@@ -6,8 +6,9 @@ Measured in one run, as ratios:
   2 ms sampling period (target: under 50 µs, i.e. 40× inside the period);
 * the 4 s closed loop (``zerodyn.task.simulate_task``, warm cache) against a
   straightforward implementation of the same loop: the plant's M, h, J from
-  ``sympy.lambdify`` (numpy backend, no CSE) and ``scipy.integrate.solve_ivp``
-  (RK45, same tolerances) per sample, with the same controller (target: under 2 s).
+  ``sympy.lambdify`` (numpy backend, with CSE), the same contact law and measurement
+  (exact force rate) and ``scipy.integrate.solve_ivp`` (DOP853, the library's method and
+  tolerances) restarted every sample, with the same controller (target: under 2 s). ``benchmarks/bench_speed.py`` uses the same baseline.
 
 Run: ``python benchmarks/bench_control.py [--json] [--baseline-t-end S] [--config NAME]``.
 The baseline is slow; by default it runs 1 s of the task and its time is scaled to 4 s
@@ -52,8 +53,28 @@ def zerodyn_loop_s(params) -> tuple[float, dict]:
     return time.perf_counter() - start, res.summary()
 
 
-def baseline_loop_s(params, t_end: float) -> tuple[float, float]:
-    """The same loop with lambdified M, h, J and solve_ivp (RK45) per sample."""
+def baseline_loop_s(params, t_end: float, *, cse: bool = True,
+                    method: str = "DOP853") -> tuple[float, float, np.ndarray]:
+    """The same loop with lambdified M, h, J and ``solve_ivp`` restarted every sample.
+
+    Parameters
+    ----------
+    params : Params
+        The arm.
+    t_end : float
+        Simulated time (s) of the loop; the derivation and ``lambdify`` are not timed.
+    cse : bool
+        ``lambdify(..., cse=True)``: common subexpressions computed once per call.
+    method : str
+        ``solve_ivp`` method; rtol 1e-8 and atol 1e-10 as in
+        :func:`zerodyn.simulation.simulate`.
+
+    Returns
+    -------
+    (float, float, ndarray)
+        Wall time (s) of the loop, ``t_end``, and the state (6n,) at ``t_end`` (to
+        check that the loop is the same as :func:`zerodyn.task.simulate_task`).
+    """
     import sympy as sp
     from scipy.integrate import solve_ivp
 
@@ -63,47 +84,64 @@ def baseline_loop_s(params, t_end: float) -> tuple[float, float]:
     from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
     arm = ArmModel(params)
+    if params.damping_ratio:
+        raise ValueError("the straightforward loop models the undamped arm only")
     m = derive(arm.n_links)
     args = list(m.q) + list(m.qd) + list(m.params)
-    fM = sp.lambdify(args, m.M, "numpy")
-    fh = sp.lambdify(args, m.h, "numpy")
-    fJ = sp.lambdify(args, m.J, "numpy")
-    fr = sp.lambdify(args, m.tip, "numpy")
+    Jdot_qd = (m.J * m.qd).jacobian(m.q) * m.qd
+    fM = sp.lambdify(args, m.M, "numpy", cse=cse)
+    fh = sp.lambdify(args, m.h, "numpy", cse=cse)
+    fJ = sp.lambdify(args, m.J, "numpy", cse=cse)
+    fr = sp.lambdify(args, m.tip, "numpy", cse=cse)
+    fJd = sp.lambdify(args, Jdot_qd, "numpy", cse=cse)
     pv = list(arm.p)
     K = arm.K
+    N, n = arm.nq, arm.n_links
     k, c, y0 = arm.params.env_stiffness, arm.params.env_damping, arm.params.surface_y
 
-    def contact(q, qd):
-        a = list(q) + list(qd) + pv
-        r = np.asarray(fr(*a), float).ravel()
-        J = np.asarray(fJ(*a), float)
-        v = J @ qd
-        pen, rate = y0 - r[1], -v[1]
-        fn = max(0.0, k * pen + c * rate) if pen > 0 else 0.0
-        return np.array([0.0, -fn]), r, v, J
-
-    def rhs(t, X, tau):
-        q, qd = X[:arm.nq], X[arm.nq:]
+    def evaluate(X, tau):
+        """qdd, and the contact with the line y = y0 (normal (0, -1)) under torque tau."""
+        q, qd = X[:N], X[N:]
         a = list(q) + list(qd) + pv
         M = np.asarray(fM(*a), float)
         h = np.asarray(fh(*a), float).ravel()
-        F, _, _, J = contact(q, qd)
+        J = np.asarray(fJ(*a), float)
+        r = np.asarray(fr(*a), float).ravel()
+        v = J @ qd
+        pen, rate = y0 - r[1], -v[1]
+        fn = max(0.0, k * pen + c * rate) if pen > 0 else 0.0
+        F = np.array([0.0, -fn])
         f = -h - K @ q - J.T @ F
-        f[:arm.n_links] += tau
-        return np.concatenate([qd, np.linalg.solve(M, f)])
+        f[:n] += tau
+        return np.linalg.solve(M, f), F, fn, r, v, J, a
+
+    def rhs(t, X, tau):
+        return np.concatenate([X[N:], evaluate(X, tau)[0]])
+
+    def measure(X, tau):
+        """[x, xd, r, v, F, Fdot] with the exact force rate under the held torque."""
+        qdd, F, fn, r, v, J, a = evaluate(X, tau)
+        Fdot = np.zeros(2)
+        if fn > 0.0:
+            acc = J @ qdd + np.asarray(fJd(*a), float).ravel()
+            Fdot[1] = -(k * -v[1] + c * -acc[1])
+        return np.concatenate([X, r, v, F, Fdot])
 
     ctl = FlexibleHybridController(arm, paper_position_trajectory(), paper_force_trajectory())
-    X = np.concatenate([arm.x0, np.zeros(arm.nq)])
+    X = np.concatenate([arm.x0, np.zeros(N)])
     T = arm.params.sampling_period
+    tau = np.zeros(n)
+    xc = None
     start = time.perf_counter()
     for kstep in range(int(round(t_end / T))):
         t = kstep * T
-        F, r, v, _ = contact(X[:arm.nq], X[arm.nq:])
-        y = np.concatenate([X, r, v, F, np.zeros(2)])
-        tau = ctl.torque(t, y, np.zeros(2))
-        X = solve_ivp(rhs, (t, t + T), X, method="RK45", rtol=1e-8, atol=1e-10,
+        y = measure(X, tau)
+        if xc is None:
+            xc = ctl.initial_state(y)
+        tau, xc = ctl.step(t, xc, y)
+        X = solve_ivp(rhs, (t, t + T), X, method=method, rtol=1e-8, atol=1e-10,
                       args=(tau,)).y[:, -1]
-    return time.perf_counter() - start, t_end
+    return time.perf_counter() - start, t_end, X
 
 
 def main() -> int:
@@ -118,7 +156,7 @@ def main() -> int:
     params = load_params(args.config)
     step = controller_step_us(params)
     ours, summary = zerodyn_loop_s(params)
-    base, base_t = baseline_loop_s(params, args.baseline_t_end)
+    base, base_t, _ = baseline_loop_s(params, args.baseline_t_end)
     base4 = base * 4.0 / base_t
     out = {
         "config": args.config or "paper",

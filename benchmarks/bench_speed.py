@@ -1,0 +1,307 @@
+"""The speed targets of the project, each against the straightforward loop of the same run.
+
+For each arm (``--config paper`` and ``--config three-link`` by default) it measures,
+with a warm cache:
+
+* whole processes: ``zerodyn simulate``, ``zerodyn poles`` and ``zerodyn report``
+  (median of ``--runs``; ``report`` once, with ``--report-points`` grid points);
+* in-process: τ* per controller step, the 4 s closed loop
+  (:func:`zerodyn.task.simulate_task`) and one sweep case
+  (:func:`zerodyn.analysis.sweep.run_case` with the default
+  :class:`~zerodyn.analysis.sweep.SweepSettings`: task, zero dynamics, sampled poles and
+  the simulation; the second of two calls, the first is shown too);
+
+and, in the same run, the straightforward loop of ``bench_control.baseline_loop_s``: the
+same model's M, h, J, tip and J̇ẋ from ``sympy.lambdify`` (numpy backend, ``cse=True``),
+the same contact law and measurement (the exact force rate under the held torque), the
+same controller, ``solve_ivp`` (DOP853, rtol 1e-8, atol 1e-10) restarted every sample,
+over the whole 4 s task (``--baseline-t-end`` shortens it; the loop time is then scaled
+to 4 s and the output says so). It runs in a fresh subprocess, so that its whole-process
+time (imports, derivation, ``lambdify``, loop) is measured as well; its final state is
+compared with zerodyn's (the largest difference is printed: it is the same loop).
+
+Each row prints its ratio ``baseline / this`` against the baseline quantity named in the
+row: the baseline's whole process for ``simulate``, its 4 s loop for the closed loop and
+for the rows that have no straightforward counterpart (``poles``, ``report``, one sweep
+case: the ratio then reads "this costs 1/ratio straightforward loops"), and its cost per
+sample for τ* (the share of one straightforward sample that τ* costs). The targets are
+those of the paper's arm (issue 12); for the three-link arm they are shown for reference.
+
+The machine is printed with the results: cores usable by the process, the load average
+before and after, numpy and scipy versions with their BLAS builds, and the thread
+variables of the environment. Other load on the machine inflates the times; the ratios
+of one run are comparable.
+
+Run: ``python benchmarks/bench_speed.py [--config NAME ...] [--runs N] [--report-points N]
+[--baseline-t-end S] [--json] [--check]``. With the defaults it takes about 4 minutes on
+a 2-core machine. ``--check`` exits with status 1 when a target of the paper's arm is
+missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(REPO))
+
+import numpy as np  # noqa: E402
+
+from bench_control import controller_step_us  # noqa: E402
+
+TASK_S = 4.0
+
+#: issue 12: (row, target, "ratio" (at least) or "s" (at most))
+TARGETS = {
+    "simulate_process": (20.0, "ratio"),
+    "tau_step": (5e-6, "s"),
+    "closed_loop": (0.1, "s"),
+    "poles_process": (0.6, "s"),
+    "report_process": (3.0, "s"),
+    "sweep_case": (0.15, "s"),
+}
+
+_BASELINE = """
+import json, sys, time
+sys.path[:0] = {paths!r}
+from bench_control import baseline_loop_s
+from zerodyn.params import load_params
+start = time.perf_counter()
+loop, t_end, X = baseline_loop_s(load_params({config!r}), {t_end!r})
+print(json.dumps({{"loop_s": loop, "t_end_s": t_end, "state": X.tolist(),
+                   "setup_s": time.perf_counter() - start - loop}}))
+"""
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    return env
+
+
+def _blas(mod) -> str:
+    try:
+        b = mod.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        return f"{b.get('name')} {b.get('version')} ({b.get('openblas configuration', '')})"
+    except Exception as exc:    # a build without the dict form
+        return f"unknown ({type(exc).__name__})"
+
+
+def machine() -> dict:
+    """The machine the numbers come from."""
+    import numpy
+    import scipy
+
+    return {
+        "cpu_count": os.cpu_count(),
+        "usable_cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+        else os.cpu_count(),
+        "load_average": list(os.getloadavg()),
+        "processor": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "numpy": f"{numpy.__version__}, BLAS {_blas(numpy)}",
+        "scipy": f"{scipy.__version__}, BLAS {_blas(scipy)}",
+        "thread_env": {k: os.environ[k] for k in
+                       ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+                       if k in os.environ},
+    }
+
+
+def _run(cmd: list[str], failures: list | None = None) -> float:
+    """Wall time (s) of ``cmd``; a non-zero exit status is appended to ``failures`` as
+    ``"<command>: exit N: <last line of stderr>"`` (raised when ``failures`` is None)."""
+    start = time.perf_counter()
+    p = subprocess.run(cmd, cwd=REPO, env=_env(), stdout=subprocess.DEVNULL,
+                       stderr=subprocess.PIPE, text=True)
+    wall = time.perf_counter() - start
+    if p.returncode:
+        last = (p.stderr.strip().splitlines() or [""])[-1]
+        what = f"zerodyn {' '.join(cmd[3:5])}: exit {p.returncode}: {last}"
+        if failures is None:
+            raise RuntimeError(what)
+        failures.append(what)
+    return wall
+
+
+def process_s(argv: list[str], runs: int, failures: list) -> float:
+    """Median wall time (s) of ``python -m zerodyn.cli ARGV`` (warm cache)."""
+    return statistics.median(_run([sys.executable, "-m", "zerodyn.cli", *argv], failures)
+                             for _ in range(runs))
+
+
+def baseline(config: str | None, t_end: float) -> dict:
+    """The straightforward loop in a fresh subprocess: its whole-process time and its
+    loop time, both for the 4 s task (the loop scaled when ``t_end`` < 4 s)."""
+    code = _BASELINE.format(paths=[str(HERE), str(REPO)], config=config, t_end=t_end)
+    start = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=_env(), check=True,
+                         capture_output=True, text=True).stdout
+    wall = time.perf_counter() - start
+    d = json.loads(out.strip().splitlines()[-1])
+    loop4 = d["loop_s"] * TASK_S / d["t_end_s"]
+    return {"measured_t_end_s": d["t_end_s"], "loop_measured_s": d["loop_s"],
+            "setup_s": d["setup_s"], "loop_4s_s": loop4,
+            "process_s": wall - d["loop_s"] + loop4, "final_state": d["state"]}
+
+
+def sweep_case_s(params) -> tuple[float, float]:
+    """Wall time (s) of the first and of the second ``run_case`` in this process."""
+    from zerodyn.analysis.sweep import SweepSettings, run_case
+
+    times = []
+    for _ in range(2):
+        start = time.perf_counter()
+        rec = run_case(params, SweepSettings())
+        times.append(time.perf_counter() - start)
+        if rec["status"] != "ok":
+            raise RuntimeError(f"the sweep case failed: {rec['error']}")
+    return times[0], times[1]
+
+
+def measure(config: str, *, runs: int, report_points: int, baseline_t_end: float,
+            say) -> dict:
+    from zerodyn.params import load_params
+
+    name = None if config == "paper" else config
+    cfg = ["--config", config]
+    params = load_params(name)
+    say(f"[{config}] warming the cache")
+    _run([sys.executable, "-m", "zerodyn.cli", "simulate", *cfg, "--json"])
+    _run([sys.executable, "-m", "zerodyn.cli", "poles", *cfg, "--json"])
+    say(f"[{config}] the straightforward loop (t_end {baseline_t_end:g} s)")
+    base = baseline(name, baseline_t_end)
+    say(f"[{config}] zerodyn simulate / poles ({runs} runs each)")
+    failures = []
+    sim = process_s(["simulate", *cfg, "--json"], runs, failures)
+    poles = process_s(["poles", *cfg, "--json"], runs, failures)
+    say(f"[{config}] zerodyn report --points {report_points}")
+    with tempfile.TemporaryDirectory() as out:
+        report = process_s(["report", *cfg, "--points", str(report_points), "--out", out],
+                           1, failures)
+    say(f"[{config}] in-process: tau*, the 4 s loop, one sweep case")
+    tau = controller_step_us(params) * 1e-6
+    from zerodyn.task import simulate_task
+
+    start = time.perf_counter()
+    res = simulate_task(params)
+    loop = time.perf_counter() - start
+    k = int(round(base["measured_t_end_s"] / params.sampling_period))
+    base["max_state_difference"] = float(np.max(np.abs(
+        np.asarray(base.pop("final_state")) - res.states[k])))
+    case_first, case = sweep_case_s(params)
+    per_sample = base["loop_4s_s"] / round(TASK_S / params.sampling_period)
+    rows = {
+        "simulate_process": (sim, base["process_s"]),
+        "poles_process": (poles, base["loop_4s_s"]),
+        "report_process": (report, base["loop_4s_s"]),
+        "tau_step": (tau, per_sample),
+        "closed_loop": (loop, base["loop_4s_s"]),
+        "sweep_case": (case, base["loop_4s_s"]),
+    }
+    result = {"config": config, "n_links": params.n_links, "baseline": base,
+              "report_points": report_points, "closed_loop_completed": bool(res.completed),
+              "sweep_case_first_s": case_first, "failed_commands": failures, "rows": {}}
+    for key, (value, ref) in rows.items():
+        target, kind = TARGETS[key]
+        ratio = ref / value
+        met = ratio >= target if kind == "ratio" else value <= target
+        result["rows"][key] = {"s": value, "baseline_s": ref, "ratio": ratio,
+                               "target": target, "target_kind": kind, "target_met": met}
+    return result
+
+
+LABELS = {
+    "simulate_process": ("zerodyn simulate, process", "baseline process"),
+    "poles_process": ("zerodyn poles, process", "baseline 4 s loop"),
+    "report_process": ("zerodyn report, process", "baseline 4 s loop"),
+    "tau_step": ("tau* per step", "baseline per sample"),
+    "closed_loop": ("4 s closed loop, in-process", "baseline 4 s loop"),
+    "sweep_case": ("one sweep case, in-process", "baseline 4 s loop"),
+}
+
+
+def _fmt_s(v: float) -> str:
+    return f"{v * 1e6:8.1f} us" if v < 1e-3 else f"{v:8.3f} s "
+
+
+def print_table(m: dict, results: list[dict]) -> None:
+    print(f"machine: {m['usable_cores']} usable cores of {m['cpu_count']} ({m['processor']}), "
+          f"load average {m['load_average'][0]:.2f} before, "
+          f"{m['load_average_after'][0]:.2f} after; Python {m['python']}")
+    print(f"  numpy {m['numpy']}")
+    print(f"  scipy {m['scipy']}")
+    print(f"  thread variables: {m['thread_env'] or 'none set'}")
+    for r in results:
+        b = r["baseline"]
+        scaled = "" if b["measured_t_end_s"] >= TASK_S else \
+            f" (measured over {b['measured_t_end_s']:g} s, scaled to 4 s)"
+        print(f"\n{r['config']} ({r['n_links']} links): straightforward loop "
+              f"{b['loop_4s_s']:.2f} s for the 4 s task{scaled}, its process "
+              f"{b['process_s']:.2f} s (derivation + lambdify {b['setup_s']:.2f} s); its "
+              f"state at {b['measured_t_end_s']:g} s differs from zerodyn's by "
+              f"{b['max_state_difference']:.1e} at most")
+        print(f"  {'what':30s} {'time':>11s}  {'ratio':>8s}  {'against':20s} target")
+        for key, row in r["rows"].items():
+            what, against = LABELS[key]
+            if row["target_kind"] == "ratio":
+                tgt = f">= {row['target']:g}x"
+            else:
+                tgt = f"<= {_fmt_s(row['target']).strip()}"
+            note = "" if r["config"] == "paper" else " (paper's target)"
+            print(f"  {what:30s} {_fmt_s(row['s'])}  {row['ratio']:7.2f}x  {against:20s} "
+                  f"{tgt}: {'met' if row['target_met'] else 'missed'}{note}")
+        print(f"  (report with --points {r['report_points']}; first sweep case of the process "
+              f"{r['sweep_case_first_s']:.2f} s; closed loop completed: "
+              f"{r['closed_loop_completed']})")
+        for what in r["failed_commands"]:
+            print(f"  command failed (timed all the same): {what}")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", action="append", metavar="NAME|FILE",
+                    help="arm to measure, repeatable (default: paper and three-link)")
+    ap.add_argument("--runs", type=int, default=3,
+                    help="runs of each whole-process simulate and poles (median)")
+    ap.add_argument("--report-points", type=int, default=201,
+                    help="--points of zerodyn report (default 201, the command's own)")
+    ap.add_argument("--baseline-t-end", type=float, default=TASK_S,
+                    help="simulated time of the straightforward loop (s; default the "
+                         "whole 4 s task)")
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--check", action="store_true",
+                    help="exit status 1 when a target of the paper's arm is missed")
+    args = ap.parse_args()
+    if args.runs < 1 or args.report_points < 2 or not 0 < args.baseline_t_end <= TASK_S:
+        ap.error("--runs >= 1, --report-points >= 2 and 0 < --baseline-t-end <= 4")
+
+    def say(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    m = machine()
+    results = [measure(c, runs=args.runs, report_points=args.report_points,
+                       baseline_t_end=args.baseline_t_end, say=say)
+               for c in (args.config or ["paper", "three-link"])]
+    m["load_average_after"] = list(os.getloadavg())
+    if args.json:
+        print(json.dumps({"machine": m, "results": results}, indent=1))
+    else:
+        print_table(m, results)
+    missed = [k for r in results if r["config"] == "paper"
+              for k, row in r["rows"].items() if not row["target_met"]]
+    return 1 if args.check and missed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
