@@ -15,9 +15,10 @@ number of links; it is cached per number of links.
 from __future__ import annotations
 
 import functools
-import inspect
+import importlib.util
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -43,6 +44,13 @@ class ModelError(InputError):
     """A state or configuration the model cannot handle (named in the message)."""
 
 
+def _source(module: str) -> str:
+    """The source text of ``module``, read without importing it (the derivation's
+    modules import sympy, which a warm load does not need)."""
+    spec = importlib.util.find_spec(module)
+    return Path(spec.origin).read_text(encoding="utf-8")
+
+
 def load_kernels(progress=None, *, n_links: int = 2):
     """The compiled kernel library of an ``n_links``-link arm, built on first use and
     cached on disk.
@@ -60,11 +68,11 @@ def load_kernels(progress=None, *, n_links: int = 2):
     """
     lib = _LIBRARIES.get(n_links)
     if lib is None:
-        from zerodyn.symbolic import codegen, kernels, model
+        from zerodyn.symbolic import codegen, kernels
 
         description = f"planar flexible arm, n_links = {n_links}"
-        definition = "\n".join([description] + [inspect.getsource(mod)
-                                                for mod in (model, kernels, codegen)])
+        definition = "\n".join([description] + [_source(f"zerodyn.symbolic.{name}")
+                                                for name in ("model", "kernels", "codegen")])
         lib = codegen.build_or_load(f"arm{n_links}", definition,
                                     functools.partial(kernels.kernel_specs,
                                                       n_links=n_links),

@@ -87,11 +87,5 @@ def frozen_poles(lin, *, label: str = "") -> FrozenPoles:
     -------
     FrozenPoles
     """
-    import control
-
-    rows = []
-    for Z2, Z3 in zip(lin.Z2, lin.Z3):
-        nz, nu = Z3.shape
-        sys = control.ss(Z2, Z3, np.eye(nz), np.zeros((nz, nu)))
-        rows.append(sorted_by_imag(control.poles(sys)))
+    rows = [sorted_by_imag(np.linalg.eigvals(Z2).astype(complex)) for Z2 in lin.Z2]
     return FrozenPoles(np.asarray(lin.times), np.array(rows), label)

@@ -33,7 +33,7 @@ import numpy as np
 
 from zerodyn.analysis.jacobian import central_difference
 
-__all__ = ["ClosedLoopLinearization", "linearize_closed_loop", "SampledPoles",
+__all__ = ["ClosedLoopLinearization", "linearize_closed_loop", "SampledPoles", "zoh",
            "sampled_zero_dynamics_poles", "servo_poles"]
 
 
@@ -48,6 +48,34 @@ def servo_poles(params) -> dict:
     """
     return {"position": np.roots([1.0, params.K_Pt, params.K_Pa, params.K_Pv, params.K_Pp]),
             "force": np.roots([1.0, params.K_Fv, params.K_Fp])}
+
+
+def zoh(A, B, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretisation of ẋ = A x + B u over one sample.
+
+    ``expm(T [[A, B], [0, 0]]) = [[Ad, Bd], [0, I]]`` (the construction of
+    ``scipy.signal.cont2discrete(..., method='zoh')``, which python-control's ``c2d``
+    calls).
+
+    Parameters
+    ----------
+    A : ndarray, shape (nx, nx)
+    B : ndarray, shape (nx, nu)
+    period : float, s
+
+    Returns
+    -------
+    Ad : ndarray, shape (nx, nx)
+    Bd : ndarray, shape (nx, nu)
+    """
+    from scipy.linalg import expm
+
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    nx, nu = B.shape
+    em = np.zeros((nx + nu, nx + nu))
+    em[:nx, :nx], em[:nx, nx:] = A, B
+    ms = expm(period * em)
+    return ms[:nx, :nx], ms[:nx, nx:]
 
 
 @dataclass(frozen=True)
@@ -75,12 +103,8 @@ class ClosedLoopLinearization:
 
     def sampled_poles(self, period: float) -> np.ndarray:
         """s = ln(λ)/T for the eigenvalues λ of the ZOH one-sample map, shape (6n,)."""
-        import control
-
-        nx, nu = self.B.shape
-        sysd = control.c2d(control.ss(self.A, self.B, np.eye(nx), np.zeros((nx, nu))),
-                           period, method="zoh")
-        lam = np.linalg.eigvals(sysd.A + sysd.B @ self.K)
+        Ad, Bd = zoh(self.A, self.B, period)
+        lam = np.linalg.eigvals(Ad + Bd @ self.K)
         with np.errstate(divide="ignore"):
             return np.log(lam.astype(complex)) / period
 

@@ -241,6 +241,28 @@ def _selftest_data(specs, rng):
     return data
 
 
+def _layout_record(spec: KernelSpec) -> dict:
+    return dict(name=spec.name, args=[list(a) for a in spec.args],
+                outputs=[[name, list(shape)] for name, shape in spec.outputs],
+                native=spec.native)
+
+
+def _stored_layout(entry: Path, key: str) -> list[KernelSpec] | None:
+    """The layout-only specs recorded in the manifest of ``entry`` (None if it has no
+    manifest, another key or no layout), so that a warm load needs neither the
+    derivation's modules nor sympy; :func:`_valid` still checks the library."""
+    try:
+        manifest = json.loads((entry / "manifest.json").read_text())
+        if manifest.get("key") != key:
+            return None
+        return [KernelSpec(r["name"], tuple((str(a), int(k)) for a, k in r["args"]),
+                           tuple((str(n), tuple(int(d) for d in shape))
+                                 for n, shape in r["outputs"]), native=bool(r["native"]))
+                for r in manifest["layout"]]
+    except (OSError, ValueError, KeyError, TypeError, json.JSONDecodeError):
+        return None
+
+
 def _valid(entry: Path, key: str, specs) -> CompiledLibrary | None:
     try:
         manifest = json.loads((entry / "manifest.json").read_text())
@@ -276,7 +298,9 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
     make_specs : callable
         ``make_specs(symbolic) -> list[KernelSpec]``. With ``symbolic=False`` it must be
         cheap and return the layout only (names, argument lengths, output shapes);
-        with ``symbolic=True`` (only on a cache miss) it derives the expressions.
+        with ``symbolic=True`` (only on a cache miss) it derives the expressions. A
+        cache entry records its layout in its manifest: a warm load does not call
+        ``make_specs`` at all.
     progress : callable, optional
         ``progress(message)`` for the slow steps of a cold build.
 
@@ -293,10 +317,11 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
     root = cache_dir()
     root.mkdir(parents=True, exist_ok=True)
     entry = root / f"{tag}-{key}"
-    layout = make_specs(symbolic=False)
-    lib = _valid(entry, key, layout) if entry.exists() else None
+    layout = _stored_layout(entry, key)
+    lib = _valid(entry, key, layout) if layout is not None else None
     if lib is not None:
         return lib
+    layout = make_specs(symbolic=False)
     with open(root / f"{tag}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         lib = _valid(entry, key, layout) if entry.exists() else None
@@ -320,7 +345,8 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
         selftest = _selftest_data(specs, np.random.default_rng(20260))
         manifest = dict(key=key, tag=tag,
                         so_sha256=hashlib.sha256((tmp / "kernels.so").read_bytes()).hexdigest(),
-                        kernels={s.name: s.docstring() for s in specs}, selftest=selftest)
+                        kernels={s.name: s.docstring() for s in specs},
+                        layout=[_layout_record(s) for s in specs], selftest=selftest)
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1))
         if _valid(tmp, key, layout) is None:
             shutil.rmtree(tmp, ignore_errors=True)
