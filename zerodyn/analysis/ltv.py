@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
+from threadpoolctl import threadpool_limits
 
 from zerodyn.errors import ZerodynWarning
 
@@ -124,18 +125,21 @@ def transition_growth(times, A, *, substeps: int = 4) -> TransitionGrowth:
     P = np.eye(n)
     log_scale = 0.0
     log_norms = [0.0]
-    for i in range(times.size - 1):
-        h = (times[i + 1] - times[i]) / substeps
-        for k in range(substeps):
-            a = (k + 0.5) / substeps
-            Am = (1 - a) * A[i] + a * A[i + 1]
-            P = expm(Am * h) @ P
-            s = np.linalg.norm(P, 2)
-            if not np.isfinite(s) or s == 0.0:
-                raise ValueError(f"the transition matrix is not finite at t = {times[i]:.6g} s")
-            P /= s
-            log_scale += np.log(s)
-        log_norms.append(log_scale + np.log(np.linalg.norm(Vinv @ P @ V, 2)))
+    # n is small: one BLAS thread (see zerodyn.analysis.stability.zero_dynamics_study)
+    with threadpool_limits(limits=1, user_api="blas"):
+        for i in range(times.size - 1):
+            h = (times[i + 1] - times[i]) / substeps
+            for k in range(substeps):
+                a = (k + 0.5) / substeps
+                Am = (1 - a) * A[i] + a * A[i + 1]
+                P = expm(Am * h) @ P
+                s = np.linalg.norm(P, 2)
+                if not np.isfinite(s) or s == 0.0:
+                    raise ValueError("the transition matrix is not finite at "
+                                     f"t = {times[i]:.6g} s")
+                P /= s
+                log_scale += np.log(s)
+            log_norms.append(log_scale + np.log(np.linalg.norm(Vinv @ P @ V, 2)))
     log_norms = np.array(log_norms)
     span = times[-1] - times[0]
     with np.errstate(over="ignore"):

@@ -27,6 +27,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from zerodyn.analysis.ltv import TransitionGrowth, transition_growth
 from zerodyn.analysis.poles import FrozenPoles, frozen_poles
@@ -156,6 +157,13 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
         only to drive the linearised zero dynamics with tracking errors).
     progress : callable, optional
         ``progress(fraction)``.
+
+    Notes
+    -----
+    The study runs with BLAS limited to one thread (``threadpoolctl``): its matrices are
+    at most (6n + n) square, where threads cost more than they bring (a 14 × 14
+    ``expm`` took 0.46 ms with the two threads of a loaded 2-core machine and 16 µs with
+    one). The results are the same.
     """
     start = time.perf_counter()
     params = params or Params()
@@ -171,19 +179,23 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
         raise ValueError(f"sampling_period = {sampling_period!r} must be positive")
     periods = sorted(set(float(p) for p in periods) | {T})
     say = progress or (lambda f: None)
-    task = Task.from_params(params, position=position, force=force, constraint=constraint)
-    ctl = task.controller("flexible", damping_in=damping_in)
-    zdm = ZeroDynamicsModel(ctl)
-    times = np.linspace(0.0, params.t_end, int(points))
-    lin = zdm.along_task(times, blocks=tuple(sorted(set(blocks) | {"Z2"})),
-                         progress=lambda f: say(0.8 * f))
-    fp = frozen_poles(lin, label=_label(params, damping_in))
-    growth = transition_growth(lin.times, lin.Z2)
-    idx = np.unique(np.linspace(0, len(times) - 1, int(sampled_points)).round().astype(int))
-    sp = sampled_zero_dynamics_poles(zdm, lin, fp, periods, indices=idx,
-                                     progress=lambda f: say(0.8 + 0.2 * f))
-    return ZeroDynamicsStudy(params, damping_in, lin, fp, growth, sp, T,
-                             time.perf_counter() - start, servo_poles(params))
+    # every matrix of the study is small (at most 6n + n square): BLAS threads only
+    # add wake-up latency, which on a loaded machine makes each call up to 30× slower
+    with threadpool_limits(limits=1, user_api="blas"):
+        task = Task.from_params(params, position=position, force=force, constraint=constraint)
+        ctl = task.controller("flexible", damping_in=damping_in)
+        zdm = ZeroDynamicsModel(ctl)
+        times = np.linspace(0.0, params.t_end, int(points))
+        lin = zdm.along_task(times, blocks=tuple(sorted(set(blocks) | {"Z2"})),
+                             progress=lambda f: say(0.8 * f))
+        fp = frozen_poles(lin, label=_label(params, damping_in))
+        growth = transition_growth(lin.times, lin.Z2)
+        idx = np.unique(np.linspace(0, len(times) - 1,
+                                    int(sampled_points)).round().astype(int))
+        sp = sampled_zero_dynamics_poles(zdm, lin, fp, periods, indices=idx,
+                                         progress=lambda f: say(0.8 + 0.2 * f))
+        return ZeroDynamicsStudy(params, damping_in, lin, fp, growth, sp, T,
+                                 time.perf_counter() - start, servo_poles(params))
 
 
 def _label(params, damping_in):
