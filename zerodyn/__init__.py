@@ -2,10 +2,24 @@
 flexible manipulators, and a zero-dynamics engine for any control-affine system.
 
 Importing :mod:`zerodyn` is cheap: sympy and matplotlib are imported only by the
-rooms that need them (``zerodyn.symbolic`` and ``zerodyn.reporting``). The engine's
-entry points are re-exported lazily: ``zerodyn.ControlAffineSystem``,
-``zerodyn.MechanicalSystem``, ``zerodyn.OutputChain``, ``zerodyn.zero_dynamics_along``
-and ``zerodyn.RelativeDegreeError`` import their modules on first use.
+rooms that need them (``zerodyn.symbolic`` and ``zerodyn.reporting``). The main entry
+points are re-exported lazily and import their modules on first use:
+
+* an arm and its task: ``load_params``, ``shipped_configs``, ``Params``, ``ArmModel``,
+  ``Task``, ``simulate_task``;
+* its zero dynamics and studies: ``zero_dynamics_study``, ``run_sweep``,
+  ``build_report``;
+* the engine for any system: ``ControlAffineSystem``, ``MechanicalSystem``,
+  ``OutputChain``, ``zero_dynamics_along``;
+* errors and warnings: ``ZerodynError``, ``InputError``, ``ParamsError``,
+  ``RelativeDegreeError``, ``ZerodynWarning``.
+
+Examples
+--------
+>>> import zerodyn
+>>> params = zerodyn.load_params("paper")
+>>> params.n_links
+2
 """
 
 __version__ = "0.1.0"
@@ -14,11 +28,21 @@ from zerodyn.params import Params, ParamsError, load_params  # noqa: E402
 
 #: Lazily imported names -> defining module.
 _LAZY = {
+    "shipped_configs": "zerodyn.params",
+    "ArmModel": "zerodyn.model",
+    "Task": "zerodyn.task",
+    "simulate_task": "zerodyn.task",
+    "zero_dynamics_study": "zerodyn.analysis.stability",
+    "run_sweep": "zerodyn.analysis.sweep",
+    "build_report": "zerodyn.reporting.report",
     "ControlAffineSystem": "zerodyn.symbolic.systems",
     "MechanicalSystem": "zerodyn.symbolic.mechanical",
     "OutputChain": "zerodyn.symbolic.chain",
     "RelativeDegreeError": "zerodyn.symbolic.systems",
     "zero_dynamics_along": "zerodyn.analysis.along",
+    "ZerodynError": "zerodyn.errors",
+    "InputError": "zerodyn.errors",
+    "ZerodynWarning": "zerodyn.errors",
 }
 
 __all__ = ["Params", "ParamsError", "load_params", "__version__", *_LAZY]
