@@ -31,3 +31,21 @@ def test_ci_runs_the_readme_test_command_after_the_system_packages():
                               if not s.strip().startswith("apt-get"))
     ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
     assert python_part in ci, f"{python_part!r} is not a line of .ci/run"
+
+
+def test_own_system_example_runs(tmp_path):
+    """The README's 'Your own system' code runs as written (plot drawn off screen)."""
+    import os
+    import subprocess
+    import sys
+
+    text = (ROOT / "README.md").read_text()
+    code = re.search(r"## Your own system\n\n```python\n(.*?)```", text, re.DOTALL).group(1)
+    script = tmp_path / "own.py"
+    script.write_text(code + "print(f'FTLE {res.ftle:+.3f}')\n")
+    env = dict(os.environ, MPLBACKEND="Agg",
+               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         env=env, cwd=tmp_path, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "relative degree (2,)" in out.stdout and "FTLE" in out.stdout
