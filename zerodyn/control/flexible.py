@@ -197,16 +197,8 @@ class FlexibleHybridController:
                  extra_trajectories=None):
         require_order(position, 4, "position", consumer="the flexible hybrid controller")
         require_order(force, 2, "force", consumer="the flexible hybrid controller")
-        self.extra = tuple(outputs.extra_outputs(arm.params.extra_outputs, arm.n_links)
-                           if extra is None else extra)
-        if len(self.extra) != arm.n_links - 2:
-            raise ValueError(f"an arm of {arm.n_links} links needs {arm.n_links - 2} extra "
-                             f"outputs, got {len(self.extra)}")
-        self.extra_trajectories = tuple(
-            outputs.extra_trajectories(self.extra, arm.x0, arm.params.extra_changes)
-            if extra_trajectories is None else extra_trajectories)
-        for e, tr in zip(self.extra, self.extra_trajectories):
-            require_order(tr, 4, e.name, consumer="the flexible hybrid controller")
+        self.extra, self.extra_trajectories = outputs.controller_extras(
+            arm, extra, extra_trajectories, order=4, consumer="the flexible hybrid controller")
         self.arm = arm
         self.layout = measurement_layout(arm.n_links)
         self.position = position

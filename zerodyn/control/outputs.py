@@ -39,11 +39,12 @@ import numpy as np
 
 from zerodyn.errors import InfeasibleTaskError
 from zerodyn.model import ArmModel
-from zerodyn.trajectories import PolynomialTrajectory
+from zerodyn.trajectories import PolynomialTrajectory, require_order
 
 __all__ = ["ExtraOutput", "extra_outputs", "OutputStructure", "output_structure",
            "extra_rows", "task_output_names", "extra_trajectories", "task_poses",
-           "check_task", "TaskCheck", "SingularTaskError", "ZERO_ROW_RTOL", "PROFILE"]
+           "check_task", "TaskCheck", "SingularTaskError", "ZERO_ROW_RTOL", "PROFILE",
+           "controller_extras"]
 
 #: A τ-row whose norm is below this fraction of ‖c‖‖M0⁻¹D‖ counts as zero.
 ZERO_ROW_RTOL = 1e-9
@@ -203,6 +204,43 @@ def extra_trajectories(outputs, x0, changes=(), *, t_end: float = 4.0):
             [e0] + [change * c for c in PROFILE[1:]])
         out.append(PolynomialTrajectory(coeffs, t_end=t_end, name=f"{e.name} (desired)"))
     return tuple(out)
+
+
+def controller_extras(arm, extra, trajectories, *, order: int, consumer: str):
+    """The extra outputs of a controller and their desired motions, checked.
+
+    Parameters
+    ----------
+    arm : ArmModel
+    extra : sequence of ExtraOutput or None
+        Default: the outputs named by ``arm.params.extra_outputs``.
+    trajectories : sequence of Trajectory or None
+        Default: each output's value at ``arm.x0`` plus ``arm.params.extra_changes``
+        (:func:`extra_trajectories`).
+    order : int
+        Derivatives of each desired motion the controller's servos need.
+    consumer : str
+        Named in the error when a trajectory has too few derivatives.
+
+    Returns
+    -------
+    (tuple of ExtraOutput, tuple of Trajectory)
+
+    Raises
+    ------
+    ValueError
+        When the number of extra outputs is not n − 2.
+    """
+    extra = tuple(extra_outputs(arm.params.extra_outputs, arm.n_links)
+                  if extra is None else extra)
+    if len(extra) != arm.n_links - 2:
+        raise ValueError(f"an arm of {arm.n_links} links needs {arm.n_links - 2} extra "
+                         f"outputs, got {len(extra)}")
+    trajectories = tuple(extra_trajectories(extra, arm.x0, arm.params.extra_changes)
+                         if trajectories is None else trajectories)
+    for e, tr in zip(extra, trajectories):
+        require_order(tr, order, e.name, consumer=consumer)
+    return extra, trajectories
 
 
 class SingularTaskError(InfeasibleTaskError):

@@ -277,16 +277,8 @@ class RigidHybridController:
             raise TypeError(f"gains must be a RigidGains, not {type(gains).__name__}")
         if not isinstance(use_measured_tip, bool):
             raise TypeError(f"use_measured_tip = {use_measured_tip!r} must be a bool")
-        self.extra = tuple(outputs.extra_outputs(arm.params.extra_outputs, arm.n_links)
-                           if extra is None else extra)
-        if len(self.extra) != arm.n_links - 2:
-            raise ValueError(f"an arm of {arm.n_links} links needs {arm.n_links - 2} extra "
-                             f"outputs, got {len(self.extra)}")
-        self.extra_trajectories = tuple(
-            outputs.extra_trajectories(self.extra, arm.x0, arm.params.extra_changes)
-            if extra_trajectories is None else extra_trajectories)
-        for e, tr in zip(self.extra, self.extra_trajectories):
-            require_order(tr, 2, e.name, consumer=_CONSUMER)
+        self.extra, self.extra_trajectories = outputs.controller_extras(
+            arm, extra, extra_trajectories, order=2, consumer=_CONSUMER)
         # on the rigid model δ = φ = 0: body<i> is the sum of the joint angles
         self._extra_rows = np.array([e.c[:arm.n_links] for e in self.extra]).reshape(
             len(self.extra), arm.n_links)
