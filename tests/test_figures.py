@@ -76,3 +76,18 @@ def test_no_module_selects_a_backend():
                     and node.func.value.id in {"matplotlib", "plt", "mpl"}):
                 calls.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert calls == []
+
+
+def test_upper_half_poles_of_any_dimension():
+    """Rows sorted by imaginary part: the upper half is one pole of each pair."""
+    import numpy as np
+
+    from zerodyn.analysis.poles import sorted_by_imag
+    from zerodyn.reporting.figures import upper_half_poles
+
+    for n_pairs in (2, 3, 4):
+        w = np.arange(1, n_pairs + 1) * 10.0
+        row = sorted_by_imag(np.r_[-1 + 1j * w, -1 - 1j * w])
+        up = upper_half_poles(np.vstack([row, row]))
+        assert up.shape == (2, n_pairs)
+        assert np.all(up.imag > 0) and list(up[0].imag) == list(w)

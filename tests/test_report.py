@@ -92,3 +92,84 @@ def test_three_link_report_through_the_command(tmp_path, capsys):
     nd = s["zero_dynamics_no_damping"]
     assert len(nd["frequencies_rad_s_at_t0"]) == 4          # 8-dim zero dynamics: 4 pairs
     assert "3 links" in (out / "report.md").read_text()
+
+
+@pytest.fixture(scope="module")
+def three_link(tmp_path_factory):
+    """The short three-link report (t_end = 0.6 s, 11 points) and its summary."""
+    from zerodyn.params import load_params, shipped_configs
+
+    root = tmp_path_factory.mktemp("three")
+    text = shipped_configs()["three-link"].read_text()
+    config = root / "short.toml"
+    config.write_text(text.replace('elbow = "negative"', 'elbow = "negative"\nt_end = 0.6'))
+    r = build_report(load_params(config), root / "out", points=11)
+    return r, json.loads(r.summary_path.read_text()), r.markdown.read_text()
+
+
+def test_structure_line_prints_ranks_plainly(report, three_link):
+    import re
+
+    for md in (report.markdown.read_text(), three_link[2]):
+        assert "rank(J M⁻¹ D) = [" not in md and "rank [" not in md
+        assert re.search(r"rank\(J M⁻¹ D\) = \d(–\d)? when deflected", md)
+        assert re.search(r"J̃_P M0⁻¹ D has rank \d(–\d)? \(smallest", md)
+
+
+def test_three_link_structure_names_the_tip_outputs_and_all_task_degrees(three_link,
+                                                                         capsys):
+    from zerodyn.cli import main
+
+    r, s, md = three_link
+    st = s["structure"]
+    assert "relative degree of the tip outputs (4, 4)" in md
+    assert main(["model", "--config", str(r.out_dir.parent / "short.toml"), "--json"]) == 0
+    model = json.loads(capsys.readouterr().out)
+    assert st["outputs"] == model["outputs"] and "theta2" in st["outputs"]
+    assert st["relative_degrees"] == model["relative_degrees"]
+    assert "relative degrees of all task outputs at rest: " + ", ".join(
+        f"{o} {d}" for o, d in zip(model["outputs"], model["relative_degrees"])) in md
+
+
+def test_crosscheck_names_the_coordinates_the_study_used(report, three_link):
+    _, s, md = three_link
+    names = s["zero_dynamics_no_damping"]["internal_coordinates"][:2]
+    assert names == ["delta2", "phi1"]
+    assert s["crosscheck"]["coordinates"] == names
+    assert "Relative error of δ2, φ1 predicted" in md and "φ1, φ2" not in md
+    # the paper's arm keeps its keys, and its first coordinates are φ1, φ2
+    p = json.loads(report.summary_path.read_text())["crosscheck"]
+    assert p["coordinates"] == ["phi1", "phi2"]
+    assert {"relative_error_phi", "relative_error_phi_first_75_percent",
+            "max_phi_simulated_rad"} <= set(p)
+    assert "Relative error of φ1, φ2 predicted" in report.markdown.read_text()
+
+
+def test_paper_prose_only_in_the_paper_arms_report(report, three_link):
+    md = three_link[2]
+    assert "For the paper's configuration" not in md
+    assert "paper's continuous analysis" not in md
+    assert "For the paper's configuration" in report.markdown.read_text()
+
+
+def test_pole_map_right_panel_holds_the_upper_poles_for_any_dimension():
+    """Eight-dimensional zero dynamics: the right panel shows 4 poles per time, all in
+    the upper half-plane (the upper half of each row sorted by imaginary part)."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from zerodyn.analysis.poles import FrozenPoles, sorted_by_imag
+    from zerodyn.reporting.report import _pole_map_figure
+
+    t = np.linspace(0.0, 1.0, 5)
+    w = np.array([160.0, 170.0, 180.0, 200.0])
+    rows = [sorted_by_imag(np.r_[-0.1 + 1j * w * (1 + 0.01 * k), -0.1 - 1j * w * (1 + 0.01 * k)])
+            for k in range(len(t))]
+    studies = {key: SimpleNamespace(frozen=FrozenPoles(t, np.array(rows), key), sampled=None)
+               for key in ("no_damping", "damping_plant", "damping_both")}
+    fig = _pole_map_figure(studies)
+    for line in fig.axes[2].get_lines()[:3]:
+        y = np.asarray(line.get_ydata())
+        assert y.size == 4 * len(t) and np.all(y > 0)
+        assert sorted(y[:4]) == pytest.approx(w)

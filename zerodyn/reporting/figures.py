@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 __all__ = ["plot_tracking_errors", "plot_pole_map", "plot_poles_vs_time",
            "plot_transition_growth", "save_pole_figure", "save_tracking_figure",
-           "save_figure", "new_figure", "new_subplots"]
+           "save_figure", "new_figure", "new_subplots", "upper_half_poles"]
 
 
 def new_figure(*, figsize, layout=None) -> Figure:
@@ -130,6 +130,24 @@ def plot_pole_map(frozen, ax=None, *, sampled=None, marker_size=6, colorbar=True
     return ax
 
 
+def upper_half_poles(poles) -> np.ndarray:
+    """The upper half of each row of poles sorted by imaginary part.
+
+    Parameters
+    ----------
+    poles : array_like, shape (N, nz), complex
+        Rows sorted by imaginary part, as in ``FrozenPoles.poles`` (and the matched
+        ``SampledPoles.sampled``, ordered like them).
+
+    Returns
+    -------
+    ndarray, shape (N, nz // 2), complex
+        One pole of each conjugate (or ±σ real) pair, for any zero-dynamics dimension nz.
+    """
+    poles = np.asarray(poles)
+    return poles[:, poles.shape[1] // 2:]
+
+
 def plot_poles_vs_time(frozen, axes=None, *, sampled=None):
     """Pole frequencies |Im p| and real parts against time.
 
@@ -143,14 +161,14 @@ def plot_poles_vs_time(frozen, axes=None, *, sampled=None):
         _, axes = _pyplot_subplots(2, 1, figsize=(7, 5), sharex=True)
     cases = frozen if isinstance(frozen, (list, tuple)) else [frozen]
     for k, fp in enumerate(cases):
-        upper = fp.poles[:, fp.poles.shape[1] // 2:]
+        upper = upper_half_poles(fp.poles)
         for j in range(upper.shape[1]):
             lab = fp.label if j == 0 else None
             axes[0].plot(fp.times, np.abs(upper[:, j].imag), color=f"C{k}", lw=1, label=lab)
             axes[1].plot(fp.times, upper[:, j].real, color=f"C{k}", lw=1, label=lab)
     if sampled is not None:
         for j, (T, P) in enumerate(sorted(sampled.sampled.items())):
-            up = P[:, 2:]
+            up = upper_half_poles(P)
             axes[1].plot(sampled.times, up.real, ls="none", marker="o", ms=3,
                          color=f"C{len(cases) + j}")
             axes[1].plot([], [], ls="none", marker="o", ms=3, color=f"C{len(cases) + j}",

@@ -68,6 +68,23 @@ class ReportResult:
     summary: dict
 
 
+_GREEK = {"phi": "φ", "delta": "δ", "theta": "θ"}
+
+
+def _symbol(name: str) -> str:
+    """'phi1' -> 'φ1', 'delta2_dot' -> 'δ2_dot': a coordinate name as the report prints it."""
+    for word, letter in _GREEK.items():
+        if name.startswith(word):
+            return letter + name[len(word):]
+    return name
+
+
+def _values(values) -> str:
+    """The distinct values of a rank over the states, plainly: '1', or '1–2'."""
+    values = sorted(int(v) for v in values)
+    return (str(values[0]) if values[0] == values[-1] else f"{values[0]}–{values[-1]}")
+
+
 def _fmt(v, digits=3):
     if v is None:
         return "—"
@@ -192,6 +209,7 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
     from zerodyn.analysis.structure import input_output_structure, linear_zero_dynamics_poles
     from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
     from zerodyn.control.flexible import FlexibleHybridController
+    from zerodyn.control.outputs import extra_outputs, output_structure
     from zerodyn.model import ArmModel
     from zerodyn.task import simulate_task
     from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
@@ -215,6 +233,10 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
                                            per_link_estimates(undamped).items()}
     arm0 = ArmModel(undamped)
     summary["structure"] = input_output_structure(arm0).to_dict()
+    task = output_structure(arm0, extra_outputs(undamped.extra_outputs, arm0.n_links),
+                            arm0.x0)
+    summary["structure"]["outputs"] = list(task.names)
+    summary["structure"]["relative_degrees"] = list(task.relative_degrees)
     summary["structure"]["invariant_zeros_at_rest_rad_s"] = sorted(
         {round(abs(z.imag), 6) for z in linear_zero_dynamics_poles(arm0)})
     other = "cantilever" if params.stiffness_model == "decoupled" else "decoupled"
@@ -265,7 +287,10 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
         window = check.time <= 0.75 * params.t_end
         err = np.abs(check.predicted[:, :2] - check.simulated[:, :2])
         scale = np.max(np.abs(check.simulated[:, :2]), axis=0)
+        # the keys say phi after the 2-link arm, whose first two internal coordinates
+        # are φ1, φ2; for any arm they hold the first two of "coordinates"
         summary["crosscheck"] = {
+            "coordinates": list(check.names[:2]),
             "relative_error_phi": check.relative_error.tolist(),
             "relative_error_phi_first_75_percent": (
                 np.max(err[window], axis=0) / np.where(scale > 0, scale, 1)).tolist(),
@@ -343,7 +368,7 @@ def _save(out, name, fn, *args, direct=False):
 
 
 def _pole_map_figure(studies):
-    from zerodyn.reporting.figures import new_subplots, plot_pole_map
+    from zerodyn.reporting.figures import new_subplots, plot_pole_map, upper_half_poles
 
     fig, axes = new_subplots(1, 3, figsize=(16, 5), layout="constrained")
     nd = studies["no_damping"]
@@ -354,8 +379,8 @@ def _pole_map_figure(studies):
     axes[1].set_title("with damping (frozen-time)")
     for ax, (lo, hi) in zip(axes[2:], [(150.0, 210.0)]):
         for j, (key, s) in enumerate(studies.items()):
-            P = s.frozen.poles
-            ax.plot(P.real[:, 2:].ravel(), P.imag[:, 2:].ravel(), ".", ms=2, color=f"C{j}",
+            P = upper_half_poles(s.frozen.poles)
+            ax.plot(P.real.ravel(), P.imag.ravel(), ".", ms=2, color=f"C{j}",
                     label=s.frozen.label)
         ax.set_ylim(lo, hi)
         ax.axvline(0, color="k", lw=0.6)
@@ -399,7 +424,7 @@ def _crosscheck_figure(check):
         ax.plot(check.time, check.simulated[:, i] * 1e3, lw=1.0, label="nonlinear simulation")
         ax.plot(check.time, check.predicted[:, i] * 1e3, lw=0.8, ls="--",
                 label="linearised zero dynamics (eq 34) driven by the run")
-        ax.set_ylabel(f"φ{i + 1} [mrad]")
+        ax.set_ylabel(f"{_symbol(check.names[i])} [mrad]")
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=7)
     axes[1].set_xlabel("time [s]")
@@ -523,18 +548,22 @@ def _markdown(s, params, figs) -> str:
                  "rad/s) and, for the higher pair, from the motor data the paper omits "
                  f"((N₂ − 1)·I_m2 = {(params.N2 - 1) * params.Im2:.3g} kg m² enters ω₁).")
         L.append("")
-    L.append("For the paper's configuration the reproduction study "
-             "(docs/reproduction_notes.md) found the quasi-static tracking errors "
-             "(largest at the force peak, independent of the sampling period and of the "
-             "Ḟ estimate) to come from approximation 5: the controller evaluates M and J "
-             "at zero deflection, so at the pose deflected by the load its prediction of "
-             "r2⁽⁴⁾ (eq 15) is off — mostly in how the contact force maps to elastic "
-             "accelerations, −J̃_P(M⁻¹Jᵀ − M0⁻¹J0ᵀ)F — and by the term J M⁻¹ D τ dropped "
-             "from eq (10).")
+    if params.n_links == 2:
+        L.append("For the paper's configuration the reproduction study "
+                 "(docs/reproduction_notes.md) found the quasi-static tracking errors "
+                 "(largest at the force peak, independent of the sampling period and of the "
+                 "Ḟ estimate) to come from approximation 5: the controller evaluates M and J "
+                 "at zero deflection, so at the pose deflected by the load its prediction of "
+                 "r2⁽⁴⁾ (eq 15) is off — mostly in how the contact force maps to elastic "
+                 "accelerations, −J̃_P(M⁻¹Jᵀ − M0⁻¹J0ᵀ)F — and by the term J M⁻¹ D τ dropped "
+                 "from eq (10).")
     if nd["sampled_verdict"] == "unstable":
+        seen_by = ("the paper's continuous analysis" if params.n_links == 2 else
+                   "the continuous frozen-time analysis")
         L.append("")
         L.append(f"Sampled every {T * 1e3:g} ms the zero dynamics has a pole in the right "
-                 "half-plane that the paper's continuous analysis does not see: it comes "
+                 "half-plane that "
+                 f"{seen_by} does not see: it comes "
                  "from the zero-order hold. In this run the force error oscillates at "
                  f"{_fmt(f.get('late_oscillation_rad_s'))} rad/s in the last second, "
                  f"growing at {_fmt(f.get('late_oscillation_growth_per_s'))} 1/s.")
@@ -557,14 +586,20 @@ def _markdown(s, params, figs) -> str:
                  f"{s['other_stiffness_model']['stiffness_model']} stiffness model: "
                  f"{closed_form_pairs(s['other_stiffness_model'])} rad/s.")
     st = s["structure"]
+    tip, task = "", ""
+    if params.n_links != 2:
+        tip = " of the tip outputs"
+        task = ("; relative degrees of all task outputs at rest: " + ", ".join(
+            f"{o} {r}" for o, r in zip(st["outputs"], st["relative_degrees"])))
     L.append("")
     L.append(f"Structure (computed at 50 task-like states): rank(J M⁻¹ D) = "
-             f"{st['rank_JMinvD']} when deflected (largest singular value "
+             f"{_values(st['rank_JMinvD'])} when deflected (largest singular value "
              f"{_fmt(st['max_norm_JMinvD'])}), {_fmt(st['max_norm_J0M0invD'])} at zero "
-             f"deflection; the decoupling matrix J̃_P M0⁻¹ D has rank {st['rank_decoupling']}"
-             f" (smallest singular value {_fmt(st['min_decoupling_singular_value'])}): "
-             f"relative degree {tuple(st['relative_degree'])}; with damping in eq (11) it "
-             f"would be {tuple(st['relative_degree_with_model_damping'])}. Invariant zeros "
+             "deflection; the decoupling matrix J̃_P M0⁻¹ D has rank "
+             f"{_values(st['rank_decoupling'])} (smallest singular value {_fmt(st['min_decoupling_singular_value'])}): "
+             f"relative degree{tip} {tuple(st['relative_degree'])}; with damping in eq (11) "
+             f"it would be {tuple(st['relative_degree_with_model_damping'])}{task}. "
+             "Invariant zeros "
              "of the linearised model at rest (independent check): ±"
              + "i, ±".join(f"{w:.3f}" for w in st["invariant_zeros_at_rest_rad_s"]) + "i rad/s.")
     est = s["per_link_estimates_rad_s"]
@@ -608,7 +643,8 @@ def _markdown(s, params, figs) -> str:
         c = s["crosscheck"]
         L.append("## Cross-check: linearised zero dynamics against the simulation")
         L.append("")
-        L.append("Relative error of φ1, φ2 predicted by eq (34) driven by the run's output "
+        names = c.get("coordinates") or ["phi1", "phi2"]
+        L.append(f"Relative error of {', '.join(_symbol(n) for n in names)} predicted by eq (34) driven by the run's output "
                  "jet, servo inputs and force error: "
                  + ", ".join(_fmt(x) for x in c["relative_error_phi_first_75_percent"])
                  + " over the first 75 % of the task, "
