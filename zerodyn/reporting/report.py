@@ -10,6 +10,12 @@ linearised zero dynamics against the simulation, and writes
 * the figures as PNG,
 * ``summary.json`` — every number the report states.
 
+In ``summary.json`` the cross-check's ``"coordinates"`` names the two internal
+coordinates compared (the first two of the study's ``internal_coordinates``: φ1, φ2
+for the 2-link arm, e.g. δ2, φ1 for three links); ``"relative_error_phi"``,
+``"relative_error_phi_first_75_percent"`` and ``"max_phi_simulated_rad"`` keep their
+2-link names and hold the values of those two coordinates, in that order.
+
 Work already written to the folder is not deleted when a later step fails; the
 error is recorded in ``summary.json`` under ``"errors"``.
 """
