@@ -163,7 +163,7 @@ def test_pole_map_right_panel_holds_the_upper_poles_for_any_dimension():
     from zerodyn.reporting.report import _pole_map_figure
 
     t = np.linspace(0.0, 1.0, 5)
-    w = np.array([160.0, 170.0, 180.0, 200.0])
+    w = np.array([20.0, 150.0, 235.0, 300.0])        # as the three-link arm at rest
     rows = [sorted_by_imag(np.r_[-0.1 + 1j * w * (1 + 0.01 * k), -0.1 - 1j * w * (1 + 0.01 * k)])
             for k in range(len(t))]
     studies = {key: SimpleNamespace(frozen=FrozenPoles(t, np.array(rows), key), sampled=None)
@@ -173,3 +173,5 @@ def test_pole_map_right_panel_holds_the_upper_poles_for_any_dimension():
         y = np.asarray(line.get_ydata())
         assert y.size == 4 * len(t) and np.all(y > 0)
         assert sorted(y[:4]) == pytest.approx(w)
+        lo, hi = fig.axes[2].get_ylim()
+        assert lo <= y.min() and y.max() <= hi        # no pole cropped by the view

@@ -383,7 +383,8 @@ def _pole_map_figure(studies):
     plot_pole_map([studies["damping_plant"].frozen, studies["damping_both"].frozen],
                   axes[1], colorbar=False)
     axes[1].set_title("with damping (frozen-time)")
-    for ax, (lo, hi) in zip(axes[2:], [(150.0, 210.0)]):
+    two_link = nd.frozen.poles.shape[1] == 4      # the paper's arm: zoom on its lower pair
+    for ax, (lo, hi) in zip(axes[2:], [(150.0, 210.0) if two_link else (0.0, None)]):
         for j, (key, s) in enumerate(studies.items()):
             P = upper_half_poles(s.frozen.poles)
             ax.plot(P.real.ravel(), P.imag.ravel(), ".", ms=2, color=f"C{j}",
