@@ -129,6 +129,12 @@ def test_bad_input_is_named():
     with pytest.raises(ValueError, match="free symbols without values: k"):
         OutputChain.from_sympy([x, y], [x], [k * y], [[1]], [y, 0], [[0], [1]],
                                orders=[1], eta=[1])
+    wrong_top = OutputChain([1], xi, lambda x, w: (np.zeros(2), np.eye(1)), plant, **ok)
+    with pytest.raises(ValueError, match=r"top\(x, w\) returned a of shape \(2,\)"):
+        wrong_top.zero_dynamics().at([0.0])
+    no_pair = OutputChain([1], xi, top, lambda x, w: None, **ok)
+    with pytest.raises(ValueError, match=r"plant\(x, w\) must return the pair \(f, G\)"):
+        no_pair.zero_dynamics().at([0.0])
     assert isinstance(cart_pole_chain(m).zero_dynamics(), ChainZeroDynamics)
 
 

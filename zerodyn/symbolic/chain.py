@@ -87,6 +87,22 @@ def _richardson(fun, base, scales):
     return np.array(cols).T
 
 
+def _pair(out, what: str, names: tuple[str, str], shapes: tuple[tuple, tuple]):
+    """A user function's pair of arrays (a vector and a matrix), checked against their
+    expected shapes; the error names the function and both shapes."""
+    try:
+        first, second = out
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must return the pair ({names[0]}, {names[1]})") from None
+    first = np.asarray(first, float).reshape(-1)
+    second = np.asarray(second, float)
+    if first.shape != shapes[0] or second.shape != shapes[1]:
+        raise ValueError(f"{what} returned {names[0]} of shape {first.shape} and "
+                         f"{names[1]} of shape {second.shape}; expected "
+                         f"{shapes[0]} and {shapes[1]}")
+    return first, second
+
+
 class OutputChain:
     r"""A user-given output chain ξ(x, w), its top derivative a + b u, and the plant.
 
@@ -215,31 +231,11 @@ class OutputChain:
 
     def _ab(self, x, w):
         m = self.ninputs
-        out = self._top(x, w)
-        try:
-            a, b = out
-        except (TypeError, ValueError):
-            raise ValueError("top(x, w) must return the pair (a, b)") from None
-        a = np.asarray(a, float).reshape(-1)
-        b = np.asarray(b, float)
-        if a.shape != (m,) or b.shape != (m, m):
-            raise ValueError(f"top(x, w) returned a of shape {a.shape} and b of shape "
-                             f"{b.shape}; expected ({m},) and ({m}, {m})")
-        return a, b
+        return _pair(self._top(x, w), "top(x, w)", ("a", "b"), ((m,), (m, m)))
 
     def _fG(self, x, w):
         n, m = self.nstates, self.ninputs
-        out = self._plant_fn(x, w)
-        try:
-            f, G = out
-        except (TypeError, ValueError):
-            raise ValueError("plant(x, w) must return the pair (f, G)") from None
-        f = np.asarray(f, float).reshape(-1)
-        G = np.asarray(G, float)
-        if f.shape != (n,) or G.shape != (n, m):
-            raise ValueError(f"plant(x, w) returned f of shape {f.shape} and G of shape "
-                             f"{G.shape}; expected ({n},) and ({n}, {m})")
-        return f, G
+        return _pair(self._plant_fn(x, w), "plant(x, w)", ("f", "G"), ((n,), (n, m)))
 
     def _w(self, w) -> np.ndarray:
         if w is None:
