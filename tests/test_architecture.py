@@ -1,6 +1,6 @@
 """The rooms of zerodyn import only rooms to their left (module-level imports).
 
-errors → outputs → params → symbolic → model → trajectories → plant → preflight →
+errors → progress → outputs → params → symbolic → model → trajectories → plant → preflight →
 control → simulation → task → analysis → reporting → cli. Imports inside functions are allowed to the right only
 for the documented convenience methods (``TaskResult.plot`` draws through
 ``zerodyn.reporting``), so that analysis code never pulls in matplotlib at import.
@@ -9,7 +9,7 @@ for the documented convenience methods (``TaskResult.plot`` draws through
 import ast
 from pathlib import Path
 
-ORDER = ["errors", "outputs", "params", "symbolic", "model", "trajectories", "plant", "preflight", "control", "simulation",
+ORDER = ["errors", "progress", "outputs", "params", "symbolic", "model", "trajectories", "plant", "preflight", "control", "simulation",
          "task", "iosys", "analysis", "reporting", "cli"]
 ROOT = Path(__file__).resolve().parents[1] / "zerodyn"
 
