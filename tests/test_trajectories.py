@@ -439,3 +439,15 @@ def test_sympy_expressions_accepted(circle):
     np.testing.assert_allclose(c.E([0.3, 0.4]), Constraint.plane_y().E([0.3, 0.4]))
     assert c.p([1.2, -0.31]) == pytest.approx(0.01)
     assert c.dE_dr([0.3, 0.4]).shape == (2, 2, 2) and not np.any(c.d3E_dr3([0.3, 0.4]))
+
+
+@pytest.mark.parametrize("which", ["circle", "incline", "plane"])
+def test_surface_coordinates_at_many_points_are_s_and_p(which, circle, incline):
+    surface = {"circle": circle, "incline": incline,
+               "plane": Constraint.plane_y(-0.3)}[which]
+    got = surface.surface_coordinates(np.array(POINTS))
+    want = np.array([[surface.s(r), surface.p(r)] for r in POINTS])
+    assert got.shape == (len(POINTS), 2)
+    assert np.allclose(got, want, rtol=1e-15, atol=1e-15)
+    with pytest.raises(ValueError, match="shape \\(m, 2\\)"):
+        surface.surface_coordinates(np.zeros(3))

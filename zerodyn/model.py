@@ -70,7 +70,8 @@ def load_kernels(progress=None, *, n_links: int = 2):
 
         description = f"planar flexible arm, n_links = {n_links}"
         definition = "\n".join([description] + [_source(f"zerodyn.symbolic.{name}")
-                                                for name in ("model", "kernels", "codegen")])
+                                                for name in ("model", "kernels", "codegen",
+                                                             "loop", "dop853")])
         lib = codegen.build_or_load(f"arm{n_links}", definition,
                                     functools.partial(kernels.kernel_specs,
                                                       n_links=n_links),

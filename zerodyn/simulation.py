@@ -13,12 +13,30 @@ are the first users.
 
 Integrator
 ----------
-The default is scipy's ``DOP853`` (explicit Runge–Kutta 8(5,3)) with rtol 1e-8 and
-atol 1e-10: over one 2 ms sample the fastest closed-loop eigenvalues of the arm in
-contact (environment damper ≈ −c/m, elastic modes of a few hundred rad/s) keep hλ
-well inside the explicit stability region at the step sizes the accuracy demands, so
-an implicit method (Radau, BDF) would only add Jacobian cost; the high order keeps
-the step count low at tight tolerance. Any ``solve_ivp`` method can be chosen by name.
+The integrator is DOP853 (explicit Runge–Kutta 8(5,3)) with rtol 1e-8 and atol
+1e-10: over one 2 ms sample the fastest closed-loop eigenvalues of the arm in contact
+(environment damper ≈ −c/m, elastic modes of a few hundred rad/s) keep hλ well inside
+the explicit stability region at the step sizes the accuracy demands, so an implicit
+method (Radau, BDF) would only add Jacobian cost; the high order keeps the step count
+low at tight tolerance.
+
+``method`` chooses how the loop runs (:data:`INTEGRATORS`):
+
+``"compiled"``
+    The whole loop in the generated C of :mod:`zerodyn.symbolic.loop`: measurement,
+    the flexible hybrid controller, zero-order hold and an embedded DOP853 restarted
+    every sample exactly as ``solve_ivp`` restarts it (the same initial step, error
+    norm and step-size control), in chunks of :data:`CHUNK` samples between which
+    Python checks progress. It serves the :class:`~zerodyn.plant.ArmPlant` against a
+    straight line with the :class:`~zerodyn.control.FlexibleHybridController` on
+    polynomial desired motions (:func:`compiled_loop_unavailable` says why another
+    pair is not served).
+``"DOP853"``, ``"RK45"``, ``"Radau"``, ``"BDF"``, ``"LSODA"``
+    The Python loop: ``controller.step`` in Python and ``scipy.integrate.solve_ivp``
+    with that method on ``plant.rhs`` — any plant and controller; the reference the
+    compiled loop is tested against.
+``"auto"`` (default)
+    ``"compiled"`` where it serves the pair, else ``"DOP853"``.
 """
 
 from __future__ import annotations
@@ -28,11 +46,14 @@ import time as _time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
-__all__ = ["simulate_sampled", "SampledRun", "INTEGRATORS"]
+__all__ = ["simulate_sampled", "SampledRun", "INTEGRATORS", "compiled_loop_unavailable",
+           "compiled_loop_data", "CompiledLoop"]
 
-INTEGRATORS = ("DOP853", "RK45", "Radau", "BDF", "LSODA")
+#: The ways to run the loop (see the module docstring).
+INTEGRATORS = ("auto", "compiled", "DOP853", "RK45", "Radau", "BDF", "LSODA")
+#: Samples per call of the compiled loop (progress and checks run between calls).
+CHUNK = 25
 #: Largest number of samples of one run (a guard against a mistyped period).
 MAX_SAMPLES = 10_000_000
 
@@ -57,6 +78,8 @@ class SampledRun:
     wall_time : float, s
     n_rhs : int
         Number of plant right-hand-side evaluations.
+    method : str
+        How the loop ran: ``"compiled"`` or the ``solve_ivp`` method.
     """
 
     time: np.ndarray
@@ -67,6 +90,7 @@ class SampledRun:
     message: str | None
     wall_time: float
     n_rhs: int = 0
+    method: str = "DOP853"
 
 
 def _check_divergence(X, limit):
@@ -78,8 +102,213 @@ def _check_divergence(X, limit):
     return None
 
 
+class CompiledLoop:
+    """The compiled closed loop of one plant and controller, ready to run.
+
+    Parameters
+    ----------
+    plant : ArmPlant
+    controller : FlexibleHybridController
+    period : float, s
+    rtol, atol : float
+        Integrator tolerances.
+    bounds : ndarray, shape (nstates,)
+        The run stops after a sample that ends with some ``abs(X[i]) > bounds[i]`` (or NaN).
+    fixed_steps : int
+        0: adaptive DOP853 (as ``solve_ivp``); m > 0: m equal steps per sample without
+        error control (for convergence studies).
+
+    Raises
+    ------
+    ValueError
+        If the pair is not served (:func:`compiled_loop_unavailable`).
+    """
+
+    def __init__(self, plant, controller, *, period: float, rtol: float = 1e-8,
+                 atol: float = 1e-10, bounds=None, fixed_steps: int = 0):
+        why = compiled_loop_unavailable(plant, controller)
+        if why:
+            raise ValueError(f"method = 'compiled' is not available: {why}")
+        from zerodyn.model import load_kernels
+
+        self.plant, self.controller = plant, controller
+        self.n_links = plant.arm.n_links
+        self.nstates = plant.nstates
+        self.library = load_kernels(n_links=self.n_links)
+        bounds = np.full(self.nstates, np.inf) if bounds is None else np.asarray(
+            bounds, float)
+        if bounds.shape != (self.nstates,):
+            raise ValueError(f"bounds must have shape ({self.nstates},), got {bounds.shape}")
+        self.data = compiled_loop_data(plant, controller, period=period, rtol=rtol,
+                                       atol=atol, bounds=bounds, fixed_steps=fixed_steps)
+        self.period = float(period)
+        self.row = 1 + self.nstates + self.n_links + plant.layout.size
+        self._run = self.library.function("run_samples")
+        self._integrate = self.library.function("loop_integrate")
+        self._controller = self.library.function("loop_controller")
+
+    def run(self, state, k0: int, count: int, last: int):
+        """Advance samples ``k0 … k0 + count − 1`` (``last``: the run's final sample).
+
+        Parameters
+        ----------
+        state : ndarray, shape (nstates + 2 + n,)
+            [X, controller state, held torque], updated in place.
+
+        Returns
+        -------
+        records : ndarray, shape (rows, 1 + nstates + n + ny)
+            ``[t, X, τ, y]`` per sample written.
+        status : str
+            ``chunk``, ``controller``, ``integrator``, ``bounds`` or ``last`` (see
+            :mod:`zerodyn.symbolic.loop`).
+        t, condition : float
+            Time of the failing sample and the controller's condition number there.
+        n_rhs : int
+        """
+        from zerodyn.symbolic.loop import STATUS
+
+        if state.dtype != np.float64 or state.shape != (self.nstates + 2 + self.n_links,) \
+                or not state.flags.c_contiguous:
+            raise ValueError("state must be a contiguous float64 array [X, xc (2), u (n)]")
+        records = np.empty((count, self.row))
+        span = np.array([k0, count, last], dtype=float)
+        info = np.zeros(5)
+        self._run(self.data.ctypes.data, state.ctypes.data, span.ctypes.data,
+                  records.ctypes.data, info.ctypes.data)
+        return (records[:int(info[0])], STATUS[int(info[1])], float(info[2]),
+                float(info[3]), int(info[4]))
+
+    def integrate(self, X, tau, t0: float, t1: float, *, fixed_steps: int = 0):
+        """The plant state at ``t1`` from ``X`` at ``t0`` under the held torque ``tau``.
+
+        Parameters
+        ----------
+        X : ndarray, shape (nstates,)
+        tau : ndarray, shape (n,), N m
+        t0, t1 : float, s
+        fixed_steps : int
+            0: adaptive DOP853 at the loop's tolerances; m > 0: m equal steps.
+
+        Returns
+        -------
+        (ndarray, shape (nstates,), int)
+            The state and the number of right-hand-side calls.
+        """
+        out = np.array(X, dtype=float)
+        u = np.ascontiguousarray(tau, dtype=float)
+        if out.shape != (self.nstates,) or u.shape != (self.n_links,):
+            raise ValueError(f"X must have shape ({self.nstates},) and tau ({self.n_links},)")
+        span = np.array([t0, t1, fixed_steps, 0.0])
+        self._integrate(self.data.ctypes.data, u.ctypes.data, span.ctypes.data,
+                        out.ctypes.data)
+        if span[3] < 0:
+            raise RuntimeError(f"the step size fell below the spacing of the numbers in "
+                               f"[{t0:g}, {t1:g}] s")
+        return out, int(span[3])
+
+    def controller_step(self, t: float, xc, y, *, repeat: int = 1):
+        """One controller step in C: (τ, next controller state, condition number).
+
+        Parameters
+        ----------
+        t : float, s
+        xc : ndarray, shape (0,) or (2,)
+            Controller state (the force-rate estimator's).
+        y : ndarray, shape (6n + 8,)
+            Measurement.
+        repeat : int
+            Evaluate it this many times (for timing).
+
+        Raises
+        ------
+        SingularConfigurationError
+            As :meth:`FlexibleHybridController.step`.
+        """
+        from zerodyn.control.flexible import SingularConfigurationError
+
+        y = np.ascontiguousarray(y, dtype=float)
+        if y.shape != (self.plant.layout.size,):
+            raise ValueError(f"y must have shape ({self.plant.layout.size},)")
+        state = np.zeros(4)
+        state[:len(xc)] = xc
+        state[2], state[3] = repeat, t
+        out = np.zeros(self.n_links + 4)
+        self._controller(self.data.ctypes.data, y.ctypes.data, state.ctypes.data,
+                         out.ctypes.data)
+        n = self.n_links
+        if out[n + 2]:
+            raise SingularConfigurationError(t, out[n + 3], self.controller.max_condition)
+        return out[:n].copy(), out[n:n + 2].copy()[:len(xc)], float(out[n + 3])
+
+
+def compiled_loop_unavailable(plant, controller) -> str | None:
+    """Why the compiled loop cannot run this plant and controller (None if it can)."""
+    from zerodyn.control.flexible import FlexibleHybridController
+    from zerodyn.plant import ArmPlant
+    from zerodyn.trajectories import PolynomialTrajectory
+
+    if type(plant) is not ArmPlant:
+        return f"the plant is a {type(plant).__name__}, not an ArmPlant"
+    if plant._env is None:
+        return "the contact surface is not a straight line"
+    if type(controller) is not FlexibleHybridController:
+        return (f"the controller is a {type(controller).__name__}, not the "
+                "FlexibleHybridController")
+    if controller._frame is None:
+        return "the controller's constraint is not a straight line"
+    if controller.arm.n_links != plant.arm.n_links:
+        return "the controller's arm and the plant's arm differ in the number of links"
+    for name, tr in ([("position", controller.position), ("force", controller.force)]
+                     + [(e.name, tr) for e, tr in zip(controller.extra,
+                                                       controller.extra_trajectories)]):
+        if type(tr) is not PolynomialTrajectory:
+            return f"the {name} trajectory is a {type(tr).__name__}, not a polynomial"
+    return None
+
+
+def _trajectory_record(tr, nder: int) -> list:
+    coeffs = tr._derivative_coeffs(nder)
+    width = len(coeffs[0])
+    offset, scale = tr._affine()
+    out = [float(tr.hold), tr.t_start, tr.t_end, offset, scale, nder, width]
+    out += [len(c) for c in coeffs]
+    for c in coeffs:
+        out += list(c) + [0.0] * (width - len(c))
+    return out
+
+
+def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: float,
+                       bounds, fixed_steps: int = 0) -> np.ndarray:
+    """The data vector of the compiled loop, in the order :mod:`zerodyn.symbolic.loop`
+    reads it (plant, controller, gains, desired motions, extra outputs)."""
+    from zerodyn.control.force_rate import FORCE_RATE_METHODS
+    from zerodyn.control.outputs import ZERO_ROW_RTOL
+
+    c, arm = controller, controller.arm
+    fr = c.force_rate
+    N = plant.arm.nq
+    alpha = 1.0 - math.exp(-fr.cutoff * fr.period)
+    damped = c.damping_matrix is not None
+    E = c._frame[0].E
+    Eit = c._frame[1].E_inv_T
+    data = [period, rtol, atol, c.max_condition, ZERO_ROW_RTOL,
+            FORCE_RATE_METHODS.index(fr.method), fr.cutoff, alpha, fixed_steps,
+            float(damped), fr.period]
+    data += list(bounds) + list(plant._p) + list(arm.p) + list(plant._env)
+    data += list(arm.K_flat)
+    data += list(c.damping_matrix.ravel()) if damped else [0.0] * (N * N)
+    data += list(np.ravel(E)) + list(np.ravel(Eit)) + [c._s_offset]
+    data += list(c.gains) + list(c.extra_gains)
+    data += _trajectory_record(c.position, 4) + _trajectory_record(c.force, 2)
+    data += [len(c.extra)]
+    for e, tr, degree in zip(c.extra, c.extra_trajectories, c.extra_degrees):
+        data += [degree] + list(np.asarray(e.c, float)) + _trajectory_record(tr, degree)
+    return np.ascontiguousarray(data, dtype=float)
+
+
 def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,
-                     method: str = "DOP853", rtol: float = 1e-8, atol: float = 1e-10,
+                     method: str = "auto", rtol: float = 1e-8, atol: float = 1e-10,
                      state_limit: float = 1e3, guard=None, progress=None) -> SampledRun:
     """Run the sampled-data loop from ``X0`` to ``t_end``.
 
@@ -95,14 +324,16 @@ def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,
     X0 : ndarray, optional
         Initial plant state (default ``plant.initial_state()``).
     method : str
-        ``solve_ivp`` method, one of :data:`INTEGRATORS`.
+        One of :data:`INTEGRATORS` (see the module docstring).
     rtol, atol : float
         Integrator tolerances.
     state_limit : float
         The run is declared divergent when any |state| exceeds it.
     guard : callable, optional
         ``guard(t, X) -> str | None``: a plant-specific divergence test (message or
-        None).
+        None). The compiled loop needs its test as elementwise bounds too: a guard
+        with an attribute ``bounds`` (ndarray (nstates,)) that fails exactly when some
+        ``abs(X[i]) > bounds[i]``; ``"auto"`` runs the Python loop for a guard without one.
     progress : callable, optional
         ``progress(fraction)`` called about every 1 % of the run.
 
@@ -123,6 +354,79 @@ def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,
         raise ValueError(f"t_end / period = {n_steps} samples exceeds the limit of "
                          f"{MAX_SAMPLES}; use a longer period or a shorter run")
     X = np.array(plant.initial_state() if X0 is None else X0, dtype=float)
+    if method in ("auto", "compiled"):
+        why = compiled_loop_unavailable(plant, controller)
+        if why is None and guard is not None and getattr(guard, "bounds", None) is None:
+            why = "the guard gives no elementwise bounds"
+        if why is None:
+            return _simulate_compiled(plant, controller, X, n_steps=n_steps, period=period,
+                                      rtol=rtol, atol=atol, state_limit=state_limit,
+                                      guard=guard, progress=progress)
+        if method == "compiled":
+            raise ValueError(f"method = 'compiled' is not available: {why}")
+        method = "DOP853"
+    return _simulate_python(plant, controller, X, n_steps=n_steps, period=period,
+                            method=method, rtol=rtol, atol=atol, state_limit=state_limit,
+                            guard=guard, progress=progress)
+
+
+def _simulate_compiled(plant, controller, X, *, n_steps, period, rtol, atol, state_limit,
+                       guard, progress) -> SampledRun:
+    bounds = np.full(plant.nstates, float(state_limit))
+    if guard is not None:
+        bounds = np.minimum(bounds, guard.bounds)
+    start = _time.perf_counter()
+    loop = CompiledLoop(plant, controller, period=period, rtol=rtol, atol=atol,
+                        bounds=bounds)
+    n, ns = loop.n_links, plant.nstates
+    state = np.zeros(ns + 2 + n)
+    state[:ns] = X
+    chunks, message, n_rhs, k = [], None, 0, 0
+    report_every = max(1, n_steps // 100)
+    while k <= n_steps:
+        count = min(CHUNK, n_steps + 1 - k)
+        rec, status, t, cond, calls = loop.run(state, k, count, n_steps)
+        chunks.append(rec)
+        n_rhs += calls
+        k += len(rec)
+        if status == "controller":
+            from zerodyn.control.flexible import SingularConfigurationError
+
+            exc = SingularConfigurationError(t, cond, controller.max_condition)
+            message = f"controller failed at t = {t:.6g} s: {exc}"
+            break
+        if status == "integrator":
+            message = (f"integrator failed in [{t:.6g}, {t + period:.6g}] s: Required step "
+                       "size is less than spacing between numbers.")
+            break
+        if status == "bounds":
+            Xn = state[:ns]
+            why = _check_divergence(Xn, state_limit) or (guard(t + period, Xn)
+                                                         if guard else None)
+            if why is None:
+                raise RuntimeError("the compiled loop's state bounds disagree with the "
+                                   f"divergence checks at t = {t + period:g} s")
+            message = (f"diverged in the sample [{t:.6g}, {t + period:.6g}] s (data kept up "
+                       f"to {t:.6g} s): {why}")
+            break
+        if status == "last":
+            break
+        if progress is not None and (k // report_every) != ((k - len(rec)) // report_every):
+            progress(min(k, n_steps) / n_steps)
+    if progress is not None:
+        progress(1.0)
+    rec = np.concatenate(chunks)
+    return SampledRun(time=rec[:, 0].copy(), states=rec[:, 1:1 + ns].copy(),
+                      inputs=rec[:, 1 + ns:1 + ns + n].copy(),
+                      measurements=rec[:, 1 + ns + n:].copy(), completed=message is None,
+                      message=message, wall_time=_time.perf_counter() - start,
+                      n_rhs=n_rhs, method="compiled")
+
+
+def _simulate_python(plant, controller, X, *, n_steps, period, method, rtol, atol,
+                     state_limit, guard, progress) -> SampledRun:
+    from scipy.integrate import solve_ivp
+
     u_held = np.zeros(plant.ninputs)
     times, states, inputs, meas = [], [], [], []
     message = None
@@ -175,4 +479,5 @@ def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,
     return SampledRun(time=np.array(times), states=np.array(states),
                       inputs=np.array(inputs), measurements=np.array(meas),
                       completed=message is None, message=message,
-                      wall_time=_time.perf_counter() - start, n_rhs=counter[0])
+                      wall_time=_time.perf_counter() - start, n_rhs=counter[0],
+                      method=method)

@@ -235,26 +235,36 @@ class TaskResult:
         return plot_tracking_errors(self, axes=axes)
 
 
-def _arm_guard(arm: ArmModel):
-    limit = 0.5 * min(link.l for link in arm.params.links)
-    delta, phi = arm.coordinates["delta"], arm.coordinates["phi"]
+class _ArmGuard:
+    """Divergence test of the arm: an elastic deflection beyond half the shortest link
+    or an elastic rotation beyond 1 rad; ``bounds`` states it elementwise for the
+    compiled loop (:func:`zerodyn.simulation.simulate_sampled`)."""
 
-    def guard(t, X):
-        big = np.max(np.abs(X[delta]))
-        if big > limit:
+    def __init__(self, arm: ArmModel):
+        self.limit = 0.5 * min(link.l for link in arm.params.links)
+        self.delta, self.phi = arm.coordinates["delta"], arm.coordinates["phi"]
+        self.bounds = np.full(2 * arm.nq, np.inf)
+        self.bounds[self.delta] = self.limit
+        self.bounds[self.phi] = 1.0
+
+    def __call__(self, t, X):
+        big = np.max(np.abs(X[self.delta]))
+        if big > self.limit:
             return f"an elastic deflection reached {big:.3g} m (> half a link length)"
-        if np.max(np.abs(X[phi])) > 1.0:
+        if np.max(np.abs(X[self.phi])) > 1.0:
             return "an elastic rotation exceeded 1 rad"
         return None
 
-    return guard
+
+def _arm_guard(arm: ArmModel) -> _ArmGuard:
+    return _ArmGuard(arm)
 
 
 def simulate_task(params: "Params | Task | None" = None, *, controller: str = "flexible",
                   force_rate: str = "ideal", force_rate_cutoff: float | None = None,
                   t_end: float | None = None, position=None, force=None,
                   constraint: Constraint | None = None, rigid_gains=None,
-                  damping_in: str = "plant", method: str = "DOP853",
+                  damping_in: str = "plant", method: str = "auto",
                   progress=None) -> TaskResult:
     """Run the task with the full nonlinear plant and a sampled controller.
 
@@ -279,7 +289,9 @@ def simulate_task(params: "Params | Task | None" = None, *, controller: str = "f
     damping_in : {'plant', 'both'}
         Whether the flexible controller's model includes the structural damping.
     method : str
-        Integrator (see :mod:`zerodyn.simulation`).
+        How the loop runs, one of :data:`zerodyn.simulation.INTEGRATORS`: by default
+        the compiled loop where it serves the controller (the flexible one against
+        a line), else ``solve_ivp`` DOP853 (see :mod:`zerodyn.simulation`).
     progress : callable, optional
         ``progress(fraction)``.
 
@@ -329,11 +341,13 @@ def simulate_task(params: "Params | Task | None" = None, *, controller: str = "f
     y = run.measurements
     L = plant.layout
     tip, tipv, F = y[:, L.tip], y[:, L.tip_velocity], y[:, L.force]
-    s = np.array([constraint.s(r) for r in tip])
-    fF = np.empty(len(tip))
-    for i, r in enumerate(tip):
-        E = constraint.E(r)
-        fF[i] = (inv_T_derivatives(E, np.zeros((2, 2)), np.zeros((2, 2))).E_inv_T @ F[i])[1]
+    s = constraint.surface_coordinates(tip)[:, 0]
+    zero = np.zeros((2, 2))
+    if constraint.is_line:                       # E is the same everywhere
+        fF = F @ inv_T_derivatives(constraint.E(tip[0]), zero, zero).E_inv_T[1]
+    else:
+        fF = np.array([(inv_T_derivatives(constraint.E(r), zero, zero).E_inv_T @ f)[1]
+                       for r, f in zip(tip, F)])
     yd = position.evaluate(run.time, 0)[0]
     fd = force.evaluate(run.time, 0)[0]
     lost = contact_loss_time(run.time, fF, fd)

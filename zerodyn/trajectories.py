@@ -798,6 +798,29 @@ class Constraint:
         """
         return float(self._values(r)[0])
 
+    def surface_coordinates(self, points: Sequence[Sequence[float]] | np.ndarray
+                            ) -> np.ndarray:
+        """``(s, p)`` at many tip positions at once.
+
+        Parameters
+        ----------
+        points : array_like, shape (m, 2)
+            Tip positions (x, y), m.
+
+        Returns
+        -------
+        ndarray, shape (m, 2)
+            Columns s and p, as :meth:`s` and :meth:`p` give them one point at a time.
+        """
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2 or not np.all(np.isfinite(pts)):
+            raise ValueError(f"constraint {self.description!r}: points must be finite, shape "
+                             f"(m, 2), got shape {pts.shape}")
+        if self.is_line:
+            g = self._geometry
+            return (pts - g.point) @ g.rows.T
+        return np.array([self._values(r) for r in pts]).reshape(len(pts), 2)
+
     def E(self, r: Sequence[float] | np.ndarray) -> np.ndarray:
         """``E = [∂s/∂r; ∂p/∂r]``, ndarray shape (2, 2) (eqs (20), (22), rows swapped).
 

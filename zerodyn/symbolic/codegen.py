@@ -218,6 +218,13 @@ class CompiledLibrary:
         call.__name__ = name
         return call
 
+    def function(self, name: str):
+        """The raw ctypes function ``name`` (every argument a pointer: pass
+        ``array.ctypes.data`` of C-contiguous float64 arrays, as its spec documents)."""
+        if name not in self.specs:
+            raise KeyError(f"no kernel {name!r} in {self.path}")
+        return getattr(self._lib, name)
+
     def call(self, name: str, *arrays) -> np.ndarray:
         """Evaluate kernel ``name`` once; returns a new flat array."""
         arrays = [np.ascontiguousarray(a, dtype=float) for a in arrays]

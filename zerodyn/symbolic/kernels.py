@@ -37,6 +37,10 @@ plant_line(q, qd, tau, p, env)
     outputs qdd (N,), F (2,), tip (2,), tip_velocity (2,), Jdot_qd (2,), fn (1,),
     pen (1,).
 
+The library also holds the sampled-data closed loop of :mod:`zerodyn.symbolic.loop`
+(``run_samples``, ``loop_integrate``, ``loop_controller``), written on top of
+``plant_line``, ``dynamics`` and ``hybrid_full``.
+
 M and M0 are symmetric positive definite; both are factorised by Cholesky (a
 non-positive pivot gives NaN outputs).
 """
@@ -177,9 +181,12 @@ def _symbol_matrix(sp, name, rows, cols):
 def kernel_specs(symbolic: bool = True, *, n_links: int = 2) -> list[KernelSpec]:
     """The kernel specifications of an ``n_links``-link arm (layout only unless
     ``symbolic``)."""
+    from zerodyn.symbolic.loop import native_specs
+
     lay = layout(n_links)
+    loop = native_specs(lay, n_links, symbolic=symbolic)
     if not symbolic:
-        return [KernelSpec(name, args, outs) for name, (args, outs) in lay.items()]
+        return [KernelSpec(name, args, outs) for name, (args, outs) in lay.items()] + loop
     import sympy as sp
 
     from zerodyn.symbolic.model import derive
@@ -222,7 +229,7 @@ def kernel_specs(symbolic: bool = True, *, n_links: int = 2) -> list[KernelSpec]
     specs["plant_line"] = _plant_line(sp, n, q, qd, p, M, m.h, m.J, m.tip, Jdot_qd)
     return [KernelSpec(name, args, outs, tuple(tuple(s) for s in specs[name][1]),
                        specs[name][0], steps=specs[name][2])
-            for name, (args, outs) in lay.items()]
+            for name, (args, outs) in lay.items()] + loop
 
 
 def _hybrid_full(sp, n, q, qd, p, M0e, dM0e, J0e, dJ0e):

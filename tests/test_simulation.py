@@ -1,0 +1,256 @@
+"""The compiled closed loop against the Python loop and scipy's DOP853.
+
+The compiled loop (:mod:`zerodyn.symbolic.loop`) reimplements three things: the
+measurement and the flexible hybrid controller, and DOP853 with solve_ivp's step-size
+control. Each is checked against the independent Python implementation: the tableau
+against scipy's, one integration sample against ``solve_ivp`` (same steps, same
+right-hand-side count), the integrator's order by step halving, the controller at
+measured states, whole runs sample by sample, and the 4 s task errors against
+``solve_ivp`` DOP853 at rtol 1e-10.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.integrate._ivp import dop853_coefficients as scipy_dop853
+
+from zerodyn.params import load_params
+from zerodyn.simulation import (CompiledLoop, compiled_loop_unavailable, simulate_sampled)
+from zerodyn.symbolic import dop853
+from zerodyn.task import Task, _arm_guard, simulate_task
+from zerodyn.trajectories import inv_T_derivatives
+
+CONFIGS = [None, "three-link"]
+
+
+@pytest.fixture(scope="module", params=CONFIGS, ids=["paper", "three-link"])
+def task(request):
+    return Task.from_params(load_params(request.param))
+
+
+def _loop(task, **kw):
+    plant, ctl = task.plant(), task.controller("flexible", **kw)
+    return plant, ctl, CompiledLoop(plant, ctl, period=task.params.sampling_period)
+
+
+def test_tableau_is_scipys_to_the_last_bit():
+    assert np.array_equal(np.array(dop853.A), scipy_dop853.A[:12, :12])
+    assert np.array_equal(np.array(dop853.B), scipy_dop853.B)
+    assert np.array_equal(np.array(dop853.C), scipy_dop853.C[:12])
+    assert np.array_equal(np.array(dop853.E3), scipy_dop853.E3)
+    assert np.array_equal(np.array(dop853.E5), scipy_dop853.E5)
+
+
+@pytest.fixture(scope="module")
+def python_runs(task):
+    """The 4 s task on the Python loop (solve_ivp DOP853) and the compiled loop."""
+    return (simulate_task(task, method="DOP853"), simulate_task(task, method="compiled"))
+
+
+def _mid_state(run, k):
+    return run.states[k], run.torques[k]
+
+
+def test_one_sample_takes_solve_ivps_steps(task, python_runs):
+    """Adaptive DOP853 over one sample in contact: the same number of right-hand-side
+    calls as solve_ivp (so the same accepted and rejected steps) and the same end
+    state to rounding."""
+    ref, _ = python_runs
+    plant, _, loop = _loop(task)
+    T = task.params.sampling_period
+    for k in (1, 400, 1000, 1700):
+        X, tau = _mid_state(ref, k)
+        t0 = k * T
+        calls = [0]
+
+        def fun(t, x):
+            calls[0] += 1
+            return plant.rhs(t, x, tau)
+
+        sol = solve_ivp(fun, (t0, t0 + T), X, method="DOP853", rtol=1e-8, atol=1e-10)
+        got, n_rhs = loop.integrate(X, tau, t0, t0 + T)
+        assert n_rhs == calls[0]
+        assert np.allclose(got, sol.y[:, -1], rtol=1e-12, atol=1e-14)
+
+
+#: Fixed steps per 40 ms in the asymptotic range of each arm (h = 4 … 2 ms for the
+#: paper's arm, 2.5 … 1.25 ms for the stiffer three-link arm).
+STEPS = {2: (10, 14, 20), 3: (16, 20, 25, 32)}
+
+
+def test_fixed_step_dop853_converges_with_order_8(task, python_runs):
+    """Fixed-step DOP853 over 40 ms in contact: the error against adaptive DOP853 at
+    rtol 1e-14 falls as h^8 (log-log slope between 7.5 and 9)."""
+    ref, _ = python_runs
+    plant, ctl = task.plant(), task.controller("flexible")
+    T = task.params.sampling_period
+    fine = CompiledLoop(plant, ctl, period=T, rtol=1e-14, atol=1e-16)
+    X, tau = _mid_state(ref, 1000)
+    t0, t1 = 1000 * T, 1000 * T + 0.04
+    exact, _ = fine.integrate(X, tau, t0, t1)
+    steps = STEPS[task.arm.n_links]
+    errors = [np.max(np.abs(fine.integrate(X, tau, t0, t1, fixed_steps=m)[0] - exact))
+              for m in steps]
+    slope = np.polyfit(np.log([(t1 - t0) / m for m in steps]), np.log(errors), 1)[0]
+    assert 7.5 < slope < 9.0, (errors, slope)
+
+
+def test_controller_in_c_equals_the_python_controller(task, python_runs):
+    ref, _ = python_runs
+    plant, ctl, loop = _loop(task)
+    for k in (0, 1, 300, 1000, 1999):
+        y, t = ref.measurements[k], ref.time[k]
+        xc = ctl.initial_state(y)
+        want, _ = ctl.step(t, xc, y)
+        got, _, _ = loop.controller_step(t, xc, y)
+        assert np.allclose(got, want, rtol=1e-10, atol=1e-12 * np.max(np.abs(want)))
+
+
+@pytest.mark.parametrize("force_rate", ["difference", "filtered"])
+def test_force_rate_estimators_in_c(force_rate):
+    task = Task.from_params(load_params(None))
+    plant, ctl, loop = _loop(task, force_rate=force_rate)
+    ref = simulate_task(task, force_rate=force_rate, method="DOP853", t_end=0.4)
+    for k in (1, 50, 199):
+        y, t, y_prev = ref.measurements[k], ref.time[k], ref.measurements[k - 1]
+        xc = np.array(y_prev[plant.layout.force])       # the state after sample k - 1
+        if force_rate == "filtered":
+            xc = ctl.force_rate.initial_state(y_prev[plant.layout.force])
+        want, want_next = ctl.step(t, xc, y)
+        got, got_next, _ = loop.controller_step(t, xc, y)
+        assert np.allclose(got, want, rtol=1e-10, atol=1e-12 * np.max(np.abs(want)))
+        assert np.allclose(got_next, want_next, rtol=1e-14, atol=0)
+
+
+@pytest.fixture(scope="module")
+def reference(task):
+    """The 4 s task on solve_ivp DOP853 at rtol 1e-10, atol 1e-12."""
+    ref = simulate_sampled(task.plant(), task.controller("flexible"), t_end=task.params.t_end,
+                           period=task.params.sampling_period, method="DOP853",
+                           rtol=1e-10, atol=1e-12, guard=_arm_guard(task.arm))
+    assert ref.completed
+    return ref
+
+
+def test_compiled_run_follows_the_python_run_sample_by_sample(task, python_runs, reference):
+    """Both loops run at rtol 1e-8, atol 1e-10. Sample by sample, the compiled states
+    and torques differ from the Python loop's by less than the Python loop differs
+    from the rtol 1e-10 reference (each coordinate scaled by its largest value): the
+    two implementations agree within what the tolerance itself delivers."""
+    ref, run = python_runs
+    assert run.completed and ref.completed
+    assert np.array_equal(run.time, ref.time) and np.array_equal(run.time, reference.time)
+
+    def gap(a, b):
+        scale = np.abs(reference.states).max(axis=0)
+        return np.max(np.abs(a - b) / np.where(scale > 0, scale, 1.0))
+
+    assert gap(run.states, ref.states) <= gap(ref.states, reference.states)
+    assert (np.max(np.abs(run.torques - ref.torques))
+            <= np.max(np.abs(ref.torques - reference.inputs)))
+
+
+def _significant(a, b, digits):
+    return abs(a - b) <= 0.5 * 10.0 ** (1 - digits) * 10.0 ** math.floor(math.log10(abs(b)))
+
+
+def test_task_errors_agree_with_dop853_at_rtol_1e_10(task, python_runs, reference):
+    """The 4 s errors of the compiled loop (rtol 1e-8) agree with solve_ivp DOP853 at
+    rtol 1e-10, atol 1e-12 to 4 significant digits."""
+    _, run = python_runs
+    L = task.plant().layout
+    y = reference.measurements
+    eP = task.position.evaluate(reference.time, 0)[0] - np.array(
+        [task.constraint.s(r) for r in y[:, L.tip]])
+    zero = np.zeros((2, 2))
+    fF = np.array([(inv_T_derivatives(task.constraint.E(r), zero, zero).E_inv_T @ F)[1]
+                   for r, F in zip(y[:, L.tip], y[:, L.force])])
+    eF = task.force.evaluate(reference.time, 0)[0] - fF
+    got = run.summary()
+    assert _significant(got["max_position_error_m"], np.max(np.abs(eP)), 4)
+    assert _significant(got["max_force_error_n"], np.max(np.abs(eF)), 4)
+
+
+def test_paper_numbers_on_the_compiled_loop():
+    """The paper arm's errors (tests/test_reproduction guards them on the default
+    path); here the compiled loop explicitly."""
+    run = simulate_task(load_params(None), method="compiled")
+    assert run.summary()["max_position_error_m"] == pytest.approx(2.99829e-4, rel=1e-5)
+    assert run.summary()["max_force_error_n"] == pytest.approx(0.257435, rel=1e-5)
+
+
+def test_auto_uses_the_compiled_loop_where_it_serves():
+    params = load_params(None)
+    assert simulate_task(params, t_end=0.02).wall_time >= 0
+    task = Task.from_params(params)
+    run = simulate_sampled(task.plant(), task.controller("flexible"), t_end=0.02,
+                           period=params.sampling_period, guard=_arm_guard(task.arm))
+    assert run.method == "compiled"
+    rigid = simulate_sampled(task.plant(), task.controller("rigid"), t_end=0.02,
+                             period=params.sampling_period)
+    assert rigid.method == "DOP853" and rigid.completed
+    assert "RigidHybridController" in compiled_loop_unavailable(task.plant(),
+                                                           task.controller("rigid"))
+    with pytest.raises(ValueError, match="'compiled' is not available.*RigidHybridController"):
+        simulate_sampled(task.plant(), task.controller("rigid"), t_end=0.02,
+                         period=params.sampling_period, method="compiled")
+
+
+def test_a_guard_without_bounds_runs_the_python_loop():
+    task = Task.from_params(load_params(None))
+    run = simulate_sampled(task.plant(), task.controller("flexible"), t_end=0.02,
+                           period=task.params.sampling_period, guard=lambda t, X: None)
+    assert run.method == "DOP853"
+
+
+def test_controller_failure_keeps_the_samples_before_it_with_the_same_message():
+    task = Task.from_params(load_params(None))
+    runs = []
+    for method in ("compiled", "DOP853"):
+        ctl = task.controller("flexible")
+        ctl.max_condition = 1.0             # every decoupling matrix counts as singular
+        runs.append(simulate_sampled(task.plant(), ctl, t_end=0.2,
+                                     period=task.params.sampling_period, method=method))
+    a, b = runs
+    assert not a.completed and a.message == b.message
+    assert a.message.startswith("controller failed at t = 0 s: singular configuration")
+    assert a.time.shape == b.time.shape == (1,)
+    assert np.array_equal(a.inputs, b.inputs)      # the held (zero) torque
+
+
+def test_divergence_stops_both_loops_at_the_same_sample_with_the_same_message():
+    task = Task.from_params(load_params(None))
+    T = task.params.sampling_period
+    free = simulate_task(task, t_end=0.4, method="DOP853")
+    size = np.abs(free.states).max(axis=1)          # grows slowly over the first 0.4 s
+    limit = 0.5 * (size[100] + size[200])
+    first = int(np.argmax(size > limit))
+    runs = [simulate_sampled(task.plant(), task.controller("flexible"), t_end=0.4,
+                             period=T, method=method, state_limit=limit)
+            for method in ("compiled", "DOP853")]
+    a, b = runs
+    assert not a.completed and not b.completed
+    assert a.message == b.message and f"left the bound |X| < {limit:g}" in a.message
+    assert a.time.shape == b.time.shape == (first,)
+    assert np.allclose(a.states, b.states, rtol=1e-6, atol=1e-9)
+
+
+def test_progress_reaches_the_end_in_steps():
+    task = Task.from_params(load_params(None))
+    seen = []
+    simulate_task(task, t_end=0.4, progress=seen.append)
+    assert seen[-1] == 1.0 and len(seen) > 3 and seen == sorted(seen)
+
+
+def test_wrong_shapes_are_refused():
+    task = Task.from_params(load_params(None))
+    _, _, loop = _loop(task)
+    with pytest.raises(ValueError, match="X must have shape"):
+        loop.integrate(np.zeros(3), np.zeros(2), 0.0, 0.002)
+    with pytest.raises(ValueError, match="y must have shape"):
+        loop.controller_step(0.0, np.zeros(0), np.zeros(5))
+    with pytest.raises(ValueError, match="bounds must have shape"):
+        CompiledLoop(task.plant(), task.controller("flexible"), period=0.002,
+                     bounds=np.ones(3))

@@ -1,0 +1,599 @@
+"""The whole sampled-data closed loop as generated C: controller, plant and integrator.
+
+:func:`native_specs` adds three functions to the compiled library of an n-link arm
+(:mod:`zerodyn.symbolic.kernels`). They are written once for any ``n``: every
+model-specific number is computed by the generated kernels ``plant_line`` (eq 7 with
+the line contact), ``dynamics`` (the tip Jacobian for the force rate) and
+``hybrid_full`` (eqs 11–15 under approximations 5 and 6) of the same library, and
+the sizes and output offsets come from :func:`zerodyn.symbolic.kernels.layout`.
+
+``run_samples(data, state, span, records, info)``
+    Advances the loop of :func:`zerodyn.simulation.simulate_sampled` over the samples
+    ``k = span[0] … span[0] + span[1] − 1`` (``span[2]`` is the last sample of the
+    run, recorded but not integrated past). Per sample tₖ = kT: measure the plant
+    under the held torque, run the flexible hybrid controller (force-rate estimate,
+    the 4th-order position servo and 2nd-order force servo of eq 24 on polynomial
+    desired motions, eqs 17–19 for a line, the servos and rows of the extra outputs
+    of an arm of n ≥ 3 links), record, hold the torque and integrate the plant over
+    [tₖ, tₖ + T] by DOP853 (:mod:`zerodyn.symbolic.dop853`) restarted at tₖ exactly
+    as ``scipy.integrate.solve_ivp`` restarts it: the same initial step selection,
+    error norm, step-size control and smallest step; then compare ``abs(X)`` with the
+    state bounds. ``state = [X (2N), controller state (2), held torque (n)]`` is
+    updated in place; ``records`` receives one row ``[t, X, τ, y]`` per sample;
+    ``info = [rows written, status, t, condition number, right-hand-side calls]``.
+    Status 0: the chunk completed; 1: the controller found J̃_P M0⁻¹ D (or the
+    n×n matrix with the extra rows) singular, its row holds the previous torque;
+    2: the integrator's step fell below 10 ulp of t; 3: the state left its bounds
+    after the sample (the state returned is that one); 4: the run's last sample
+    was recorded.
+``loop_integrate(data, u, span, X)``
+    The plant under the held torque ``u`` from ``span[0]`` to ``span[1]``, in place;
+    ``span[2]`` = 0 for the adaptive DOP853 above, m > 0 for m fixed steps (the
+    convergence test of the integrator's order); ``span[3]`` receives the number of
+    right-hand-side calls.
+``loop_controller(data, y, xc, out)``
+    One controller step ``xc[2]`` times (for timing) at ``t = xc[3]`` from the
+    measurement ``y`` and controller state ``xc[0:2]``: ``out = [τ (n), next state
+    (2), status, condition number]``.
+
+The layout of ``data`` is written by :func:`zerodyn.simulation.compiled_loop_data`
+and read here in the same order.
+"""
+
+from __future__ import annotations
+
+from zerodyn.symbolic.codegen import KernelSpec
+
+__all__ = ["native_specs", "loop_source"]
+
+STATUS = {0: "chunk", 1: "controller", 2: "integrator", 3: "bounds", 4: "last"}
+
+
+def native_specs(lay: dict, n_links: int, *, symbolic: bool) -> list[KernelSpec]:
+    """The native loop functions of an ``n_links`` arm (C source only if ``symbolic``)."""
+    source = loop_source(lay, n_links) if symbolic else ""
+    return [KernelSpec("run_samples", (("data", 0), ("state", 0), ("span", 3),
+                                       ("records", 0)), (("info", (5,)),),
+                       source=source, native=True),
+            KernelSpec("loop_integrate", (("data", 0), ("u", n_links), ("span", 4)),
+                       (("X", (6 * n_links,)),), native=True),
+            KernelSpec("loop_controller", (("data", 0), ("y", 6 * n_links + 8),
+                                           ("xc", 4)), (("out", (n_links + 4,)),),
+                       native=True)]
+
+
+def _offsets(outputs) -> dict:
+    out, start = {}, 0
+    for name, shape in outputs:
+        size = 1
+        for d in shape:
+            size *= d
+        out[name] = start
+        start += size
+    out["_size"] = start
+    return out
+
+
+def loop_source(lay: dict, n_links: int) -> str:
+    """The C source of the loop functions for an ``n_links``-link arm."""
+    from zerodyn.symbolic import dop853
+
+    n, N = n_links, 3 * n_links
+    pl, hf, dy = (_offsets(lay[k][1]) for k in ("plant_line", "hybrid_full", "dynamics"))
+    args = {name: length for name, length in lay["plant_line"][0]}
+    defs = [f"#define NL {n}", f"#define NQ {N}", f"#define NX {2 * N}",
+            f"#define NY {2 * N + 8}", f"#define NP {args['p']}",
+            f"#define NENV {args['env']}"]
+    defs += [f"#define PL_{k.upper()} {v}" for k, v in pl.items() if k != "_size"]
+    defs += [f"#define HF_{k.upper()} {v}" for k, v in hf.items() if k != "_size"]
+    defs += [f"#define PL_SIZE {pl['_size']}", f"#define HF_SIZE {hf['_size']}",
+             f"#define DY_SIZE {dy['_size']}", f"#define DY_J {dy['J']}"]
+
+    def table(name, rows):
+        if isinstance(rows[0], tuple):
+            body = ",\n".join("  {" + ", ".join(repr(x) for x in r) + "}" for r in rows)
+            return f"static const double {name}[{len(rows)}][{len(rows[0])}] = {{\n{body}}};"
+        return f"static const double {name}[{len(rows)}] = {{{', '.join(map(repr, rows))}}};"
+
+    tables = [table("RK_A", dop853.A), table("RK_B", dop853.B), table("RK_C", dop853.C),
+              table("RK_E3", dop853.E3), table("RK_E5", dop853.E5)]
+    return "\n".join(["/* ---- the sampled-data closed loop (zerodyn.symbolic.loop) ---- */",
+                      "#include <string.h>"] + defs + tables + [_BODY])
+
+
+_BODY = r"""
+void plant_line(const double *restrict q, const double *restrict qd,
+                const double *restrict tau, const double *restrict p,
+                const double *restrict env, double *restrict out);
+void dynamics(const double *restrict q, const double *restrict qd,
+              const double *restrict p, double *restrict out);
+void hybrid_full(const double *restrict q, const double *restrict qd,
+                 const double *restrict F, const double *restrict Fdot,
+                 const double *restrict p, const double *restrict K,
+                 double *restrict out);
+
+#define MAXCOEF 64
+typedef struct {
+  int hold, nder, ncoef;
+  double t0, t1, off, scale;
+  int len[8];
+  const double *c;          /* (nder + 1) rows of ncoef */
+} traj_t;
+
+typedef struct {
+  double T, rtol, atol, maxcond, zero_rtol, cutoff, alpha;
+  int fr_method, fixed, damped, nextra;
+  const double *bounds, *p, *pc, *env, *K, *Cd, *E, *Eit, *gains, *egains;
+  double s_off, fr_period;
+  traj_t pos, frc;
+  int edeg[NL];
+  const double *ec[NL];
+  traj_t ext[NL];
+} loop_t;
+
+static const double *read_traj(const double *d, traj_t *tr) {
+  tr->hold = (int)d[0]; tr->t0 = d[1]; tr->t1 = d[2]; tr->off = d[3]; tr->scale = d[4];
+  tr->nder = (int)d[5]; tr->ncoef = (int)d[6];
+  d += 7;
+  for (int k = 0; k <= tr->nder; k++) tr->len[k] = (int)d[k];
+  d += tr->nder + 1;
+  tr->c = d;
+  return d + (tr->nder + 1) * tr->ncoef;
+}
+
+static void parse(const double *d, loop_t *L) {
+  L->T = d[0]; L->rtol = d[1]; L->atol = d[2]; L->maxcond = d[3]; L->zero_rtol = d[4];
+  L->fr_method = (int)d[5]; L->cutoff = d[6]; L->alpha = d[7]; L->fixed = (int)d[8];
+  L->damped = (int)d[9]; L->fr_period = d[10];
+  d += 11;
+  L->bounds = d; d += NX;
+  L->p = d; d += NP;
+  L->pc = d; d += NP;
+  L->env = d; d += NENV;
+  L->K = d; d += NQ * NQ;
+  L->Cd = d; d += NQ * NQ;
+  L->E = d; d += 4;
+  L->Eit = d; d += 4;
+  L->s_off = d[0]; d += 1;
+  L->gains = d; d += 6;
+  L->egains = d; d += 2;
+  d = read_traj(d, &L->pos);
+  d = read_traj(d, &L->frc);
+  L->nextra = (int)d[0]; d += 1;
+  for (int j = 0; j < L->nextra; j++) {
+    L->edeg[j] = (int)d[0]; d += 1;
+    L->ec[j] = d; d += NQ;
+    d = read_traj(d, &L->ext[j]);
+  }
+}
+
+/* value and n derivatives, as PolynomialTrajectory._derivatives computes them */
+static void traj_eval(const traj_t *tr, double t, int n, double *out) {
+  if (tr->hold && (t < tr->t0 || t > tr->t1)) {
+    double tc = t > tr->t0 ? t : tr->t0;
+    tc = tc < tr->t1 ? tc : tr->t1;
+    double v;
+    traj_eval(tr, tc, 0, &v);
+    for (int k = 0; k <= n; k++) out[k] = 0.0;
+    out[0] = v;
+    return;
+  }
+  double u = (t - tr->off) / tr->scale;
+  for (int k = 0; k <= n; k++) {
+    const double *c = tr->c + k * tr->ncoef;
+    double acc = 0.0;
+    for (int i = tr->len[k] - 1; i >= 0; i--) acc = acc * u + c[i];
+    out[k] = acc / pow(tr->scale, (double)k);
+  }
+}
+
+/* ------------------------------------------------------------------ plant */
+static void rhs(const loop_t *L, const double *X, const double *u, double *dX) {
+  double o[PL_SIZE];
+  plant_line(X, X + NQ, u, L->p, L->env, o);
+  for (int i = 0; i < NQ; i++) { dX[i] = X[NQ + i]; dX[NQ + i] = o[PL_QDD + i]; }
+}
+
+/* y = [X, tip, tip velocity, F, Fdot] under the held torque (ArmPlant.measure) */
+static void measure(const loop_t *L, const double *X, const double *u, double *y) {
+  double o[PL_SIZE];
+  plant_line(X, X + NQ, u, L->p, L->env, o);
+  for (int i = 0; i < NX; i++) y[i] = X[i];
+  const double *g = L->env + 2 * NQ * NQ;
+  double kenv = L->env[2 * NQ * NQ + 3], cenv = L->env[2 * NQ * NQ + 4];
+  for (int i = 0; i < 2; i++) {
+    y[NX + i] = o[PL_TIP + i]; y[NX + 2 + i] = o[PL_TIP_VELOCITY + i];
+    y[NX + 4 + i] = o[PL_F + i]; y[NX + 6 + i] = 0.0;
+  }
+  double fn = o[PL_FN];
+  if (fn > 0.0) {
+    double d[DY_SIZE];
+    dynamics(X, X + NQ, L->p, d);
+    const double *J = d + DY_J, *qdd = o + PL_QDD, *v = o + PL_TIP_VELOCITY;
+    double a[2];
+    for (int r = 0; r < 2; r++) {
+      double s = 0.0;
+      for (int i = 0; i < NQ; i++) s += J[r * NQ + i] * qdd[i];
+      a[r] = s + o[PL_JDOT_QD + r];
+    }
+    double acc = g[0] * a[0] + g[1] * a[1];
+    double rate = g[0] * v[0] + g[1] * v[1];
+    double fn_dot = kenv * rate + cenv * acc;
+    y[NX + 6] = fn_dot * g[0];
+    y[NX + 7] = fn_dot * g[1];
+  }
+}
+
+/* ------------------------------------------------------------- DOP853 */
+static double rms(const double *x, int n) {
+  double s = 0.0;
+  for (int i = 0; i < n; i++) s += x[i] * x[i];
+  return sqrt(s) / sqrt((double)n);
+}
+
+static void rk_step(const loop_t *L, const double *y, const double *f, double h,
+                    const double *u, double K[13][NX], double *ynew, long *nrhs) {
+  double ys[NX];
+  for (int i = 0; i < NX; i++) K[0][i] = f[i];
+  for (int s = 1; s < 12; s++) {
+    for (int i = 0; i < NX; i++) {
+      double dy = 0.0;
+      for (int j = 0; j < s; j++) dy += K[j][i] * RK_A[s][j];
+      ys[i] = y[i] + dy * h;
+    }
+    rhs(L, ys, u, K[s]);
+  }
+  for (int i = 0; i < NX; i++) {
+    double b = 0.0;
+    for (int j = 0; j < 12; j++) b += K[j][i] * RK_B[j];
+    ynew[i] = y[i] + h * b;
+  }
+  rhs(L, ynew, u, K[12]);
+  *nrhs += 12;
+}
+
+static double error_norm(double K[13][NX], double h, const double *scale) {
+  double e5 = 0.0, e3 = 0.0;
+  for (int i = 0; i < NX; i++) {
+    double a = 0.0, b = 0.0;
+    for (int j = 0; j < 13; j++) { a += K[j][i] * RK_E5[j]; b += K[j][i] * RK_E3[j]; }
+    a /= scale[i]; b /= scale[i];
+    e5 += a * a; e3 += b * b;
+  }
+  if (e5 == 0.0 && e3 == 0.0) return 0.0;
+  return fabs(h) * e5 / sqrt((e5 + 0.01 * e3) * NX);
+}
+
+/* y(t1) from y(t0) under held u; fixed > 0: that many equal steps without control.
+   Returns 0, or 2 when the step size fell below the spacing of the numbers. */
+static int integrate(const loop_t *L, double t0, double t1, double *y, const double *u,
+                     int fixed, long *nrhs) {
+  double f[NX], K[13][NX], ynew[NX], scale[NX];
+  rhs(L, y, u, f);
+  *nrhs += 1;
+  if (fixed > 0) {
+    double h = (t1 - t0) / fixed;
+    for (int m = 0; m < fixed; m++) {
+      rk_step(L, y, f, h, u, K, ynew, nrhs);
+      memcpy(y, ynew, sizeof ynew);
+      memcpy(f, K[12], sizeof f);
+    }
+    return 0;
+  }
+  /* select_initial_step (error estimator order 7) */
+  double interval = fabs(t1 - t0), h_abs;
+  {
+    double a[NX], b[NX], y1[NX], f1[NX];
+    for (int i = 0; i < NX; i++) {
+      scale[i] = L->atol + fabs(y[i]) * L->rtol;
+      a[i] = y[i] / scale[i]; b[i] = f[i] / scale[i];
+    }
+    double d0 = rms(a, NX), d1 = rms(b, NX), h0;
+    h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    if (interval < h0) h0 = interval;
+    for (int i = 0; i < NX; i++) y1[i] = y[i] + h0 * f[i];
+    rhs(L, y1, u, f1);
+    *nrhs += 1;
+    for (int i = 0; i < NX; i++) a[i] = (f1[i] - f[i]) / scale[i];
+    double d2 = rms(a, NX) / h0, h1;
+    if (d1 <= 1e-15 && d2 <= 1e-15) h1 = fmax(1e-6, h0 * 1e-3);
+    else h1 = pow(0.01 / (d1 > d2 ? d1 : d2), 1.0 / 8.0);
+    h_abs = 100 * h0;
+    if (h1 < h_abs) h_abs = h1;
+    if (interval < h_abs) h_abs = interval;
+  }
+  double t = t0;
+  if (t == t1) return 0;
+  for (;;) {
+    double min_step = 10 * fabs(nextafter(t, INFINITY) - t);
+    if (h_abs < min_step) h_abs = min_step;
+    int accepted = 0, rejected = 0;
+    double t_new = t;
+    while (!accepted) {
+      if (h_abs < min_step) return 2;
+      double h = h_abs;
+      t_new = t + h;
+      if (t_new - t1 > 0) t_new = t1;
+      h = t_new - t;
+      h_abs = fabs(h);
+      rk_step(L, y, f, h, u, K, ynew, nrhs);
+      for (int i = 0; i < NX; i++)
+        scale[i] = L->atol + fmax(fabs(y[i]), fabs(ynew[i])) * L->rtol;
+      double err = error_norm(K, h, scale);
+      if (err < 1) {
+        double factor = err == 0 ? 10.0 : fmin(10.0, 0.9 * pow(err, -1.0 / 8.0));
+        if (rejected) factor = fmin(1.0, factor);
+        h_abs *= factor;
+        accepted = 1;
+      } else {
+        double factor = 0.9 * pow(err, -1.0 / 8.0);
+        h_abs *= (factor > 0.2 ? factor : 0.2);
+        rejected = 1;
+      }
+    }
+    t = t_new;
+    memcpy(y, ynew, sizeof ynew);
+    memcpy(f, K[12], sizeof f);
+    if (t - t1 >= 0) return 0;
+  }
+}
+
+/* ------------------------------------------------------------- controller */
+static double cond_2x2(const double *A) {
+  double fro2 = A[0] * A[0] + A[1] * A[1] + A[2] * A[2] + A[3] * A[3];
+  double det = fabs(A[0] * A[3] - A[1] * A[2]);
+  if (det == 0.0 || !isfinite(fro2)) return INFINITY;
+  double x = fro2 * fro2 - 4.0 * det * det;
+  double root = sqrt(x > 0.0 ? x : 0.0);
+  return (fro2 + root) / (2.0 * det);
+}
+
+static void solve_2x2(const double *A, const double *b, double *x) {
+  double det = A[0] * A[3] - A[1] * A[2];
+  x[0] = (A[3] * b[0] - A[1] * b[1]) / det;
+  x[1] = (A[0] * b[1] - A[2] * b[0]) / det;
+}
+
+/* 2-norm condition number of an n x n matrix (one-sided Jacobi SVD; A destroyed) */
+static double cond_nxn(double *A) {
+  for (int i = 0; i < NL * NL; i++) if (!isfinite(A[i])) return NAN;
+  for (int sweep = 0; sweep < 60; sweep++) {
+    int rotated = 0;
+    for (int p = 0; p < NL - 1; p++)
+      for (int q = p + 1; q < NL; q++) {
+        double al = 0, be = 0, ga = 0;
+        for (int i = 0; i < NL; i++) {
+          al += A[i * NL + p] * A[i * NL + p]; be += A[i * NL + q] * A[i * NL + q];
+          ga += A[i * NL + p] * A[i * NL + q];
+        }
+        if (ga == 0.0 || fabs(ga) <= 1e-17 * sqrt(al * be)) continue;
+        rotated = 1;
+        double zeta = (be - al) / (2 * ga);
+        double tt = (zeta >= 0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1 + zeta * zeta));
+        double c = 1 / sqrt(1 + tt * tt), s = c * tt;
+        for (int i = 0; i < NL; i++) {
+          double ap = A[i * NL + p], aq = A[i * NL + q];
+          A[i * NL + p] = c * ap - s * aq; A[i * NL + q] = s * ap + c * aq;
+        }
+      }
+    if (!rotated) break;
+  }
+  double smax = 0, smin = INFINITY;
+  for (int j = 0; j < NL; j++) {
+    double s = 0;
+    for (int i = 0; i < NL; i++) s += A[i * NL + j] * A[i * NL + j];
+    s = sqrt(s);
+    if (s > smax) smax = s;
+    if (s < smin) smin = s;
+  }
+  return smin == 0.0 ? INFINITY : smax / smin;
+}
+
+/* x = A^-1 b by LU with partial pivoting (A, b destroyed) */
+static void solve_nxn(double *A, double *b, double *x) {
+  for (int k = 0; k < NL; k++) {
+    int piv = k;
+    for (int i = k + 1; i < NL; i++) if (fabs(A[i * NL + k]) > fabs(A[piv * NL + k])) piv = i;
+    if (piv != k) {
+      for (int j = 0; j < NL; j++) {
+        double tmp = A[k * NL + j]; A[k * NL + j] = A[piv * NL + j]; A[piv * NL + j] = tmp;
+      }
+      double tmp = b[k]; b[k] = b[piv]; b[piv] = tmp;
+    }
+    for (int i = k + 1; i < NL; i++) {
+      double m = A[i * NL + k] / A[k * NL + k];
+      for (int j = k; j < NL; j++) A[i * NL + j] -= m * A[k * NL + j];
+      b[i] -= m * b[k];
+    }
+  }
+  for (int i = NL - 1; i >= 0; i--) {
+    double s = b[i];
+    for (int j = i + 1; j < NL; j++) s -= A[i * NL + j] * x[j];
+    x[i] = s / A[i * NL + i];
+  }
+}
+
+static double dot(const double *a, const double *b, int n) {
+  double s = 0.0;
+  for (int i = 0; i < n; i++) s += a[i] * b[i];
+  return s;
+}
+
+/* FlexibleHybridController.step for a line: returns 0, or 1 (singular; *cond set) */
+static int controller(const loop_t *L, double t, const double *y, const double *xc,
+                      double *xc_next, double *tau, double *cond) {
+  const double *x = y, *xd = y + NQ, *r = y + NX, *rd = y + NX + 2, *F = y + NX + 4;
+  double Fdot[2];
+  xc_next[0] = xc[0]; xc_next[1] = xc[1];
+  if (L->fr_method == 0) { Fdot[0] = y[NX + 6]; Fdot[1] = y[NX + 7]; }
+  else if (L->fr_method == 1) {
+    for (int i = 0; i < 2; i++) { Fdot[i] = (F[i] - xc[i]) / L->fr_period; xc_next[i] = F[i]; }
+  } else {
+    for (int i = 0; i < 2; i++) {
+      Fdot[i] = L->cutoff * (F[i] - xc[i]); xc_next[i] = xc[i] + L->alpha * (F[i] - xc[i]);
+    }
+  }
+  double o[HF_SIZE];
+  hybrid_full(x, xd, F, Fdot, L->pc, L->K, o);
+  const double *JF = o + HF_J_F, *Jt = o + HF_J_TILDE, *v1 = o + HF_V1,
+               *dec = o + HF_DECOUPLING, *w0 = o + HF_W, *g = o + HF_G, *r3 = o + HF_R3,
+               *Mi = o + HF_M0_INV, *J0 = o + HF_J0, *wd = o + HF_W_DOT,
+               *wdd = o + HF_W_DDOT, *dw = o + HF_DW_DX;
+  *cond = 0.0;
+  if (L->nextra == 0) {
+    *cond = cond_2x2(dec);
+    if (!(*cond <= L->maxcond)) return 1;
+  }
+  const double *E = L->E, *Ei = L->Eit, *G = L->gains;
+  double yv[4] = {E[0] * r[0] + E[1] * r[1] + L->s_off, E[0] * rd[0] + E[1] * rd[1],
+                  E[0] * g[0] + E[1] * g[1], E[0] * r3[0] + E[1] * r3[1]};
+  double yd[5], fd[3];
+  traj_eval(&L->pos, t, 4, yd);
+  double u_P = (yd[4] + G[0] * (yd[3] - yv[3]) + G[1] * (yd[2] - yv[2])
+                + G[2] * (yd[1] - yv[1]) + G[3] * (yd[0] - yv[0]));
+  double f1 = Ei[2] * F[0] + Ei[3] * F[1];
+  double fdot1 = Ei[2] * Fdot[0] + Ei[3] * Fdot[1];
+  traj_eval(&L->frc, t, 2, fd);
+  double u_F = fd[2] + G[4] * (fd[1] - fdot1) + G[5] * (fd[0] - f1);
+  double r4d[2], bP[2] = {u_P, 0.0};
+  solve_2x2(E, bP, r4d);
+  double Fdd[2] = {E[2] * u_F, E[3] * u_F};
+  double w[NQ];
+  for (int i = 0; i < NQ; i++) w[i] = w0[i];
+  if (L->damped) {
+    double cx[NQ];
+    for (int i = 0; i < NQ; i++) cx[i] = dot(L->Cd + i * NQ, xd, NQ);
+    for (int i = 0; i < NQ; i++) w[i] = w0[i] + dot(Mi + i * NQ, cx, NQ);
+  }
+  double b[NL];
+  for (int rr = 0; rr < 2; rr++)
+    b[rr] = r4d[rr] - (JF[2 * rr] * Fdd[0] + JF[2 * rr + 1] * Fdd[1])
+            + dot(Jt + rr * NQ, w, NQ) - v1[rr];
+  if (L->nextra == 0) {
+    solve_2x2(dec, b, tau);
+  } else {
+    double A[NL * NL], An[NL * NL];
+    for (int j = 0; j < 2 * NL; j++) A[j] = dec[j];
+    double scale = 0.0;
+    for (int i = 0; i < NQ; i++)
+      for (int j = 0; j < NL; j++) scale += Mi[i * NQ + j] * Mi[i * NQ + j];
+    scale = sqrt(scale);
+    const double *Ge = L->egains;
+    for (int e = 0; e < L->nextra; e++) {
+      const double *c = L->ec[e];
+      int deg = L->edeg[e];
+      double ed[5], u;
+      traj_eval(&L->ext[e], t, deg, ed);
+      if (deg == 2) {
+        double ev0 = dot(c, x, NQ), ev1 = dot(c, xd, NQ);
+        u = ed[2] + Ge[0] * (ed[1] - ev1) + Ge[1] * (ed[0] - ev0);
+      } else {
+        double ev[4] = {dot(c, x, NQ), dot(c, xd, NQ), -dot(c, w0, NQ), -dot(c, wd, NQ)};
+        u = (ed[4] + G[0] * (ed[3] - ev[3]) + G[1] * (ed[2] - ev[2])
+             + G[2] * (ed[1] - ev[1]) + G[3] * (ed[0] - ev[0]));
+      }
+      double row2[NL], n2 = 0.0, nc = sqrt(dot(c, c, NQ));
+      for (int j = 0; j < NL; j++) {
+        double s = 0.0;
+        for (int i = 0; i < NQ; i++) s += c[i] * Mi[i * NQ + j];
+        row2[j] = s; n2 += s * s;
+      }
+      double *row = A + (2 + e) * NL, drift, Fr[2] = {0.0, 0.0};
+      int degree;
+      if (sqrt(n2) > L->zero_rtol * nc * scale) {
+        degree = 2;
+        for (int j = 0; j < NL; j++) row[j] = row2[j];
+      } else {
+        degree = 4;
+        double dG[NQ], cMi[NQ];
+        for (int j = 0; j < NQ; j++) {
+          double s = 0.0, s2 = 0.0;
+          for (int i = 0; i < NQ; i++) { s += c[i] * dw[i * NQ + j]; s2 += c[i] * Mi[i * NQ + j]; }
+          dG[j] = -s; cMi[j] = s2;
+        }
+        for (int j = 0; j < NL; j++) {
+          double s = 0.0;
+          for (int i = 0; i < NQ; i++) s += dG[i] * Mi[i * NQ + j];
+          row[j] = s;
+        }
+        drift = -dot(dG, w0, NQ) - dot(c, wdd, NQ);
+        for (int k = 0; k < 2; k++) Fr[k] = -dot(cMi, J0 + k * NQ, NQ);
+      }
+      if (degree != deg) { *cond = INFINITY; return 1; }
+      if (degree == 2) drift = -dot(c, w, NQ);
+      b[2 + e] = u - drift - (Fr[0] * Fdd[0] + Fr[1] * Fdd[1]);
+    }
+    for (int i = 0; i < NL; i++) {
+      double s = 0.0;
+      for (int j = 0; j < NL; j++) s += A[i * NL + j] * A[i * NL + j];
+      s = sqrt(s);
+      for (int j = 0; j < NL; j++) An[i * NL + j] = A[i * NL + j] / s;
+    }
+    *cond = cond_nxn(An);
+    if (!(*cond <= L->maxcond)) return 1;
+    solve_nxn(A, b, tau);
+  }
+  for (int i = 0; i < NL; i++) if (!isfinite(tau[i])) return 1;
+  return 0;
+}
+
+/* ------------------------------------------------------------- entry points */
+void run_samples(const double *data, double *state, const double *span, double *rec,
+                 double *info) {
+  loop_t L;
+  parse(data, &L);
+  double *X = state, *xc = state + NX, *u_held = state + NX + 2;
+  long k0 = (long)span[0], count = (long)span[1], last = (long)span[2], nrhs = 0;
+  const int row = 1 + NX + NL + NY;
+  int status = 0;
+  long written = 0;
+  double t_fail = 0.0, cond = 0.0;
+  for (long k = k0; k < k0 + count; k++) {
+    double t = k * L.T, y[NY], tau[NL], xc_next[2];
+    double *out = rec + written * row;
+    measure(&L, X, u_held, y);
+    if (k == 0) { xc[0] = y[NX + 4]; xc[1] = y[NX + 5]; }
+    int bad = controller(&L, t, y, xc, xc_next, tau, &cond);
+    out[0] = t;
+    memcpy(out + 1, X, NX * sizeof(double));
+    memcpy(out + 1 + NX, bad ? u_held : tau, NL * sizeof(double));
+    memcpy(out + 1 + NX + NL, y, NY * sizeof(double));
+    written++;
+    if (bad) { status = 1; t_fail = t; break; }
+    if (k == last) { status = 4; break; }
+    xc[0] = xc_next[0]; xc[1] = xc_next[1];
+    memcpy(u_held, tau, NL * sizeof(double));
+    double Xn[NX];
+    memcpy(Xn, X, sizeof Xn);
+    if (integrate(&L, t, t + L.T, Xn, u_held, L.fixed, &nrhs)) {
+      status = 2; t_fail = t; break;
+    }
+    memcpy(X, Xn, sizeof Xn);
+    int out_of_bounds = 0;
+    for (int i = 0; i < NX; i++) if (!(fabs(X[i]) <= L.bounds[i])) out_of_bounds = 1;
+    if (out_of_bounds) { status = 3; t_fail = t; break; }
+  }
+  info[0] = (double)written; info[1] = status; info[2] = t_fail; info[3] = cond;
+  info[4] = (double)nrhs;
+}
+
+void loop_integrate(const double *data, const double *u, double *span, double *X) {
+  loop_t L;
+  long nrhs = 0;
+  parse(data, &L);
+  int status = integrate(&L, span[0], span[1], X, u, (int)span[2], &nrhs);
+  span[3] = status ? -1.0 : (double)nrhs;
+}
+
+void loop_controller(const double *data, const double *y, const double *xc, double *out) {
+  loop_t L;
+  parse(data, &L);
+  long reps = (long)xc[2];
+  double cond = 0.0;
+  int bad = 0;
+  for (long i = 0; i < reps; i++)
+    bad = controller(&L, xc[3], y, xc, out + NL, out, &cond);
+  out[NL + 2] = bad;
+  out[NL + 3] = cond;
+}
+"""
