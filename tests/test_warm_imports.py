@@ -47,3 +47,32 @@ def test_warm_task_and_study_import_no_symbolic_or_plotting_modules(config):
     warm = _modules(config)
     assert "scipy" in warm
     assert sorted(warm.intersection(NOT_NEEDED)) == []
+
+
+_SIMULATE = """
+import atexit, json, runpy, sys
+atexit.register(lambda: print(json.dumps(sorted(m for m in sys.modules
+                                                 if m.split(".")[0] in ("scipy", "sympy",
+                                                 "mpmath", "control", "matplotlib",
+                                                 "pandas")))))
+sys.argv = ["zerodyn", "simulate", "--json"] + {config!r}
+runpy.run_module("zerodyn.cli", run_name="__main__")
+"""
+
+
+@pytest.mark.parametrize("config", [[], ["--config", "three-link"]])
+def test_warm_simulate_command_runs_without_scipy_integrate(config):
+    """``zerodyn simulate`` on a warm cache: the compiled loop needs neither
+    scipy.integrate (its DOP853 is generated C) nor the symbolic or plotting stacks."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    env["ZERODYN_PROGRESS"] = "0"
+    code = _SIMULATE.format(config=config)
+    runs = [subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env,
+                           capture_output=True, text=True, check=True).stdout
+            for _ in range(2)]                    # the first fills the cache if cold
+    summary = json.loads(runs[1][:runs[1].rindex("}") + 1])
+    assert summary["completed"] is True           # the probe saw a real run
+    loaded = json.loads(runs[1].strip().splitlines()[-1])
+    assert [m for m in loaded if m.startswith("scipy.integrate")] == []
+    assert sorted({m.split(".")[0] for m in loaded}.intersection(NOT_NEEDED)) == []

@@ -379,14 +379,15 @@ class ArmModel:
         shapes : ndarray, shape (2n, 2n)
             Columns are modes of [δ1 … δn φ1 … φn] with Φᵀ M_ee Φ = I.
         """
-        from scipy.linalg import eigh
-
         n = self.n_links
         q = self.x0 if q is None else self._vec(q, "q")
         Mee = self.mass_matrix(q)[n:, n:]
         Kee = self.K[n:, n:]
-        w2, shapes = eigh(Kee, Mee)
-        return np.sqrt(w2), shapes
+        # K Φ = M Φ Ω² as a standard symmetric problem: M = L Lᵀ, A = L⁻¹ K L⁻ᵀ
+        Li = np.linalg.inv(np.linalg.cholesky(Mee))
+        A = Li @ Kee @ Li.T
+        w2, V = np.linalg.eigh(0.5 * (A + A.T))
+        return np.sqrt(w2), Li.T @ V
 
     def modal_damping_matrix(self, ratio: float, q=None) -> np.ndarray:
         """Structural damping giving every locked-joint elastic mode the ratio ``ratio``.
