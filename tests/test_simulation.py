@@ -19,8 +19,9 @@ from scipy.integrate._ivp import dop853_coefficients as scipy_dop853
 from zerodyn.params import load_params
 from zerodyn.simulation import (CompiledLoop, compiled_loop_unavailable, simulate_sampled)
 from zerodyn.symbolic import dop853
+from zerodyn.control.flexible import FlexibleHybridController
 from zerodyn.task import Task, _arm_guard, simulate_task
-from zerodyn.trajectories import inv_T_derivatives
+from zerodyn.trajectories import CallableTrajectory, inv_T_derivatives
 
 CONFIGS = [None, "three-link"]
 
@@ -183,19 +184,51 @@ def test_paper_numbers_on_the_compiled_loop():
 
 def test_auto_uses_the_compiled_loop_where_it_serves():
     params = load_params(None)
-    assert simulate_task(params, t_end=0.02).wall_time >= 0
     task = Task.from_params(params)
+    T = params.sampling_period
     run = simulate_sampled(task.plant(), task.controller("flexible"), t_end=0.02,
-                           period=params.sampling_period, guard=_arm_guard(task.arm))
+                           period=T, guard=_arm_guard(task.arm))
     assert run.method == "compiled"
-    rigid = simulate_sampled(task.plant(), task.controller("rigid"), t_end=0.02,
-                             period=params.sampling_period)
-    assert rigid.method == "DOP853" and rigid.completed
-    assert "RigidHybridController" in compiled_loop_unavailable(task.plant(),
-                                                           task.controller("rigid"))
-    with pytest.raises(ValueError, match="'compiled' is not available.*RigidHybridController"):
-        simulate_sampled(task.plant(), task.controller("rigid"), t_end=0.02,
-                         period=params.sampling_period, method="compiled")
+    # a desired motion given by a function: the Python loop runs it
+    ramp = CallableTrajectory(lambda t, n: [1.2 - 0.01 * t, -0.01, 0, 0, 0][:n + 1],
+                              order=4, name="ramp")
+    ctl = FlexibleHybridController(task.arm, ramp, task.force)
+    assert "CallableTrajectory, not a polynomial" in compiled_loop_unavailable(
+        task.plant(), ctl)
+    other = simulate_sampled(task.plant(), ctl, t_end=0.02, period=T)
+    assert other.method == "DOP853" and other.completed
+    with pytest.raises(ValueError, match="'compiled' is not available.*not a polynomial"):
+        simulate_sampled(task.plant(), ctl, t_end=0.02, period=T, method="compiled")
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=["paper", "three-link"])
+def test_rigid_controller_in_c_equals_the_python_controller(config):
+    task = Task.from_params(load_params(config))
+    plant, ctl = task.plant(), task.controller("rigid")
+    loop = CompiledLoop(plant, ctl, period=task.params.sampling_period)
+    ref = simulate_task(task, controller="rigid", method="DOP853", t_end=0.3)
+    for k in range(0, len(ref.time), 7):
+        y, t = ref.measurements[k], ref.time[k]
+        xi = np.array([0.01 * k])                  # any force integral
+        want, want_next = ctl.step(t, xi, y)
+        got, got_next, _ = loop.controller_step(t, xi, y)
+        scale = max(np.max(np.abs(want)), 1e-3)
+        assert np.allclose(got, want, rtol=1e-10, atol=1e-12 * scale)
+        assert np.allclose(got_next, want_next, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=["paper", "three-link"])
+def test_rigid_runs_stop_where_the_python_loop_stops(config):
+    """The rigid comparison controller lets both arms diverge (the paper's Figs 9-10
+    for the 2-link arm): both loops stop at the same sample with the same message."""
+    task = Task.from_params(load_params(config))
+    a = simulate_task(task, controller="rigid", method="compiled")
+    b = simulate_task(task, controller="rigid", method="DOP853")
+    assert a.message == b.message and a.time.shape == b.time.shape
+    assert not a.completed
+    # before the run leaves the task the two agree within the tolerance
+    k = a.time.size // 2
+    assert np.allclose(a.states[:k], b.states[:k], rtol=1e-5, atol=1e-7)
 
 
 def test_a_guard_without_bounds_runs_the_python_loop():

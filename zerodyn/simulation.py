@@ -28,9 +28,9 @@ low at tight tolerance.
     every sample exactly as ``solve_ivp`` restarts it (the same initial step, error
     norm and step-size control), in chunks of :data:`CHUNK` samples between which
     Python checks progress. It serves the :class:`~zerodyn.plant.ArmPlant` against a
-    straight line with the :class:`~zerodyn.control.FlexibleHybridController` on
-    polynomial desired motions (:func:`compiled_loop_unavailable` says why another
-    pair is not served).
+    straight line with the :class:`~zerodyn.control.FlexibleHybridController` or the
+    :class:`~zerodyn.control.RigidHybridController` on polynomial desired motions
+    (:func:`compiled_loop_unavailable` says why another pair is not served).
 ``"DOP853"``, ``"RK45"``, ``"Radau"``, ``"BDF"``, ``"LSODA"``
     The Python loop: ``controller.step`` in Python and ``scipy.integrate.solve_ivp``
     with that method on ``plant.rhs`` — any plant and controller; the reference the
@@ -108,7 +108,7 @@ class CompiledLoop:
     Parameters
     ----------
     plant : ArmPlant
-    controller : FlexibleHybridController
+    controller : FlexibleHybridController or RigidHybridController
     period : float, s
     rtol, atol : float
         Integrator tolerances.
@@ -225,8 +225,6 @@ class CompiledLoop:
         SingularConfigurationError
             As :meth:`FlexibleHybridController.step`.
         """
-        from zerodyn.control.flexible import SingularConfigurationError
-
         y = np.ascontiguousarray(y, dtype=float)
         if y.shape != (self.plant.layout.size,):
             raise ValueError(f"y must have shape ({self.plant.layout.size},)")
@@ -237,14 +235,26 @@ class CompiledLoop:
         self._controller(self.data.ctypes.data, y.ctypes.data, state.ctypes.data,
                          out.ctypes.data)
         n = self.n_links
-        if out[n + 2]:
-            raise SingularConfigurationError(t, out[n + 3], self.controller.max_condition)
+        if out[n + 2] == 1:
+            raise self.singular(t, float(out[n + 3]))
         return out[:n].copy(), out[n:n + 2].copy()[:len(xc)], float(out[n + 3])
+
+    def singular(self, t: float, condition: float):
+        """The controller's :class:`SingularConfigurationError` at ``t`` (its message
+        names the controller's matrix, as the Python controller's does)."""
+        from zerodyn.control.rigid import RigidHybridController, _singular
+
+        if type(self.controller) is RigidHybridController:
+            return _singular(t, condition, self.controller.max_condition)
+        from zerodyn.control.flexible import SingularConfigurationError
+
+        return SingularConfigurationError(t, condition, self.controller.max_condition)
 
 
 def compiled_loop_unavailable(plant, controller) -> str | None:
     """Why the compiled loop cannot run this plant and controller (None if it can)."""
     from zerodyn.control.flexible import FlexibleHybridController
+    from zerodyn.control.rigid import RigidHybridController
     from zerodyn.plant import ArmPlant
     from zerodyn.trajectories import PolynomialTrajectory
 
@@ -252,10 +262,10 @@ def compiled_loop_unavailable(plant, controller) -> str | None:
         return f"the plant is a {type(plant).__name__}, not an ArmPlant"
     if plant._env is None:
         return "the contact surface is not a straight line"
-    if type(controller) is not FlexibleHybridController:
+    if type(controller) not in (FlexibleHybridController, RigidHybridController):
         return (f"the controller is a {type(controller).__name__}, not the "
-                "FlexibleHybridController")
-    if controller._frame is None:
+                "FlexibleHybridController or the RigidHybridController")
+    if not controller.constraint.is_line:
         return "the controller's constraint is not a straight line"
     if controller.arm.n_links != plant.arm.n_links:
         return "the controller's arm and the plant's arm differ in the number of links"
@@ -285,20 +295,35 @@ def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: f
     from zerodyn.control.force_rate import FORCE_RATE_METHODS
     from zerodyn.control.outputs import ZERO_ROW_RTOL
 
+    from zerodyn.control.rigid import RigidHybridController
+
     c, arm = controller, controller.arm
-    fr = c.force_rate
     N = plant.arm.nq
-    alpha = 1.0 - math.exp(-fr.cutoff * fr.period)
-    damped = c.damping_matrix is not None
-    E = c._frame[0].E
-    Eit = c._frame[1].E_inv_T
-    data = [period, rtol, atol, c.max_condition, ZERO_ROW_RTOL,
-            FORCE_RATE_METHODS.index(fr.method), fr.cutoff, alpha, fixed_steps,
-            float(damped), fr.period]
+    zero = np.zeros(2)
+    E = c.constraint.E(zero)
+    Eit = np.linalg.inv(E).T
+    rigid = type(c) is RigidHybridController
+    damped = not rigid and c.damping_matrix is not None
+    if rigid:
+        fr = (0, 0.0, 0.0, 1.0)
+    else:
+        f = c.force_rate
+        fr = (FORCE_RATE_METHODS.index(f.method), f.cutoff,
+              1.0 - math.exp(-f.cutoff * f.period), f.period)
+    data = [period, rtol, atol, c.max_condition, ZERO_ROW_RTOL, fr[0], fr[1], fr[2],
+            fixed_steps, float(damped), fr[3], float(rigid)]
     data += list(bounds) + list(plant._p) + list(arm.p) + list(plant._env)
     data += list(arm.K_flat)
     data += list(c.damping_matrix.ravel()) if damped else [0.0] * (N * N)
-    data += list(np.ravel(E)) + list(np.ravel(Eit)) + [c._s_offset]
+    data += list(np.ravel(E)) + list(np.ravel(Eit)) + [c.constraint.s(zero)]
+    if rigid:
+        g = c.gains
+        data += [g.K_v, g.K_p, g.K_nv, g.K_f, g.K_fi, float(c.use_measured_tip), c.period]
+        data += _trajectory_record(c.position, 2) + _trajectory_record(c.force, 0)
+        data += [len(c.extra)]
+        for row, tr in zip(c._extra_rows, c.extra_trajectories):
+            data += list(row) + _trajectory_record(tr, 2)
+        return np.ascontiguousarray(data, dtype=float)
     data += list(c.gains) + list(c.extra_gains)
     data += _trajectory_record(c.position, 4) + _trajectory_record(c.force, 2)
     data += [len(c.extra)]
@@ -390,10 +415,10 @@ def _simulate_compiled(plant, controller, X, *, n_steps, period, rtol, atol, sta
         n_rhs += calls
         k += len(rec)
         if status == "controller":
-            from zerodyn.control.flexible import SingularConfigurationError
-
-            exc = SingularConfigurationError(t, cond, controller.max_condition)
-            message = f"controller failed at t = {t:.6g} s: {exc}"
+            message = f"controller failed at t = {t:.6g} s: {loop.singular(t, cond)}"
+            break
+        if status == "nonfinite":
+            message = f"controller returned a non-finite input at t = {t:.6g} s"
             break
         if status == "integrator":
             message = (f"integrator failed in [{t:.6g}, {t + period:.6g}] s: Required step "

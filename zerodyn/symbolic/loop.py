@@ -3,18 +3,21 @@
 :func:`native_specs` adds three functions to the compiled library of an n-link arm
 (:mod:`zerodyn.symbolic.kernels`). They are written once for any ``n``: every
 model-specific number is computed by the generated kernels ``plant_line`` (eq 7 with
-the line contact), ``dynamics`` (the tip Jacobian for the force rate) and
-``hybrid_full`` (eqs 11–15 under approximations 5 and 6) of the same library, and
+the line contact), ``dynamics`` (the tip Jacobian for the force rate),
+``hybrid_full`` (eqs 11–15 under approximations 5 and 6) and ``rigid`` (the rigid
+model of the comparison controller) of the same library, and
 the sizes and output offsets come from :func:`zerodyn.symbolic.kernels.layout`.
 
 ``run_samples(data, state, span, records, info)``
     Advances the loop of :func:`zerodyn.simulation.simulate_sampled` over the samples
     ``k = span[0] … span[0] + span[1] − 1`` (``span[2]`` is the last sample of the
     run, recorded but not integrated past). Per sample tₖ = kT: measure the plant
-    under the held torque, run the flexible hybrid controller (force-rate estimate,
-    the 4th-order position servo and 2nd-order force servo of eq 24 on polynomial
-    desired motions, eqs 17–19 for a line, the servos and rows of the extra outputs
-    of an arm of n ≥ 3 links), record, hold the torque and integrate the plant over
+    under the held torque, run the controller — the flexible hybrid controller
+    (force-rate estimate, the 4th-order position servo and 2nd-order force servo of
+    eq 24 on polynomial desired motions, eqs 17–19 for a line, the servos and rows of
+    the extra outputs of an arm of n ≥ 3 links; ``hybrid_full``) or the rigid
+    comparison controller (Yoshikawa's law on the ``rigid`` kernel, with its force
+    integral) — record, hold the torque and integrate the plant over
     [tₖ, tₖ + T] by DOP853 (:mod:`zerodyn.symbolic.dop853`) restarted at tₖ exactly
     as ``scipy.integrate.solve_ivp`` restarts it: the same initial step selection,
     error norm, step-size control and smallest step; then compare ``abs(X)`` with the
@@ -25,7 +28,8 @@ the sizes and output offsets come from :func:`zerodyn.symbolic.kernels.layout`.
     n×n matrix with the extra rows) singular, its row holds the previous torque;
     2: the integrator's step fell below 10 ulp of t; 3: the state left its bounds
     after the sample (the state returned is that one); 4: the run's last sample
-    was recorded.
+    was recorded; 5: the controller returned a non-finite torque (its row holds the
+    previous torque).
 ``loop_integrate(data, u, span, X)``
     The plant under the held torque ``u`` from ``span[0]`` to ``span[1]``, in place;
     ``span[2]`` = 0 for the adaptive DOP853 above, m > 0 for m fixed steps (the
@@ -46,7 +50,8 @@ from zerodyn.symbolic.codegen import KernelSpec
 
 __all__ = ["native_specs", "loop_source"]
 
-STATUS = {0: "chunk", 1: "controller", 2: "integrator", 3: "bounds", 4: "last"}
+STATUS = {0: "chunk", 1: "controller", 2: "integrator", 3: "bounds", 4: "last",
+          5: "nonfinite"}
 
 
 def native_specs(lay: dict, n_links: int, *, symbolic: bool) -> list[KernelSpec]:
@@ -79,13 +84,16 @@ def loop_source(lay: dict, n_links: int) -> str:
     from zerodyn.symbolic import dop853
 
     n, N = n_links, 3 * n_links
-    pl, hf, dy = (_offsets(lay[k][1]) for k in ("plant_line", "hybrid_full", "dynamics"))
+    pl, hf, dy, rg = (_offsets(lay[k][1])
+                      for k in ("plant_line", "hybrid_full", "dynamics", "rigid"))
     args = {name: length for name, length in lay["plant_line"][0]}
     defs = [f"#define NL {n}", f"#define NQ {N}", f"#define NX {2 * N}",
             f"#define NY {2 * N + 8}", f"#define NP {args['p']}",
             f"#define NENV {args['env']}"]
     defs += [f"#define PL_{k.upper()} {v}" for k, v in pl.items() if k != "_size"]
     defs += [f"#define HF_{k.upper()} {v}" for k, v in hf.items() if k != "_size"]
+    defs += [f"#define RG_{k.upper()} {v}" for k, v in rg.items() if k != "_size"]
+    defs += [f"#define RG_SIZE {rg['_size']}"]
     defs += [f"#define PL_SIZE {pl['_size']}", f"#define HF_SIZE {hf['_size']}",
              f"#define DY_SIZE {dy['_size']}", f"#define DY_J {dy['J']}"]
 
@@ -107,6 +115,8 @@ void plant_line(const double *restrict q, const double *restrict qd,
                 const double *restrict env, double *restrict out);
 void dynamics(const double *restrict q, const double *restrict qd,
               const double *restrict p, double *restrict out);
+void rigid(const double *restrict q, const double *restrict qd,
+           const double *restrict p, double *restrict out);
 void hybrid_full(const double *restrict q, const double *restrict qd,
                  const double *restrict F, const double *restrict Fdot,
                  const double *restrict p, const double *restrict K,
@@ -122,7 +132,8 @@ typedef struct {
 
 typedef struct {
   double T, rtol, atol, maxcond, zero_rtol, cutoff, alpha;
-  int fr_method, fixed, damped, nextra;
+  int fr_method, fixed, damped, nextra, rigid, use_tip;
+  double rg[5], rg_period;          /* K_v, K_p, K_nv, K_f, K_fi; the integral's T */
   const double *bounds, *p, *pc, *env, *K, *Cd, *E, *Eit, *gains, *egains;
   double s_off, fr_period;
   traj_t pos, frc;
@@ -144,8 +155,8 @@ static const double *read_traj(const double *d, traj_t *tr) {
 static void parse(const double *d, loop_t *L) {
   L->T = d[0]; L->rtol = d[1]; L->atol = d[2]; L->maxcond = d[3]; L->zero_rtol = d[4];
   L->fr_method = (int)d[5]; L->cutoff = d[6]; L->alpha = d[7]; L->fixed = (int)d[8];
-  L->damped = (int)d[9]; L->fr_period = d[10];
-  d += 11;
+  L->damped = (int)d[9]; L->fr_period = d[10]; L->rigid = (int)d[11];
+  d += 12;
   L->bounds = d; d += NX;
   L->p = d; d += NP;
   L->pc = d; d += NP;
@@ -155,6 +166,20 @@ static void parse(const double *d, loop_t *L) {
   L->E = d; d += 4;
   L->Eit = d; d += 4;
   L->s_off = d[0]; d += 1;
+  if (L->rigid) {
+    for (int i = 0; i < 5; i++) L->rg[i] = d[i];
+    L->use_tip = (int)d[5]; L->rg_period = d[6];
+    d += 7;
+    d = read_traj(d, &L->pos);
+    d = read_traj(d, &L->frc);
+    L->nextra = (int)d[0]; d += 1;
+    for (int j = 0; j < L->nextra; j++) {
+      L->edeg[j] = 2;
+      L->ec[j] = d; d += NL;
+      d = read_traj(d, &L->ext[j]);
+    }
+    return;
+  }
   L->gains = d; d += 6;
   L->egains = d; d += 2;
   d = read_traj(d, &L->pos);
@@ -420,7 +445,7 @@ static double dot(const double *a, const double *b, int n) {
 }
 
 /* FlexibleHybridController.step for a line: returns 0, or 1 (singular; *cond set) */
-static int controller(const loop_t *L, double t, const double *y, const double *xc,
+static int flexible_controller(const loop_t *L, double t, const double *y, const double *xc,
                       double *xc_next, double *tau, double *cond) {
   const double *x = y, *xd = y + NQ, *r = y + NX, *rd = y + NX + 2, *F = y + NX + 4;
   double Fdot[2];
@@ -537,6 +562,63 @@ static int controller(const loop_t *L, double t, const double *y, const double *
   return 0;
 }
 
+/* RigidHybridController.step for a line: 0, 1 (singular; *cond set) or 2 (a
+   non-finite torque) */
+static int rigid_controller(const loop_t *L, double t, const double *y, const double *xc,
+                            double *xc_next, double *tau, double *cond) {
+  double q[NQ], qd[NQ], o[RG_SIZE];
+  for (int i = 0; i < NQ; i++) { q[i] = 0.0; qd[i] = 0.0; }
+  for (int i = 0; i < NL; i++) { q[i] = y[i]; qd[i] = y[NQ + i]; }
+  rigid(q, qd, L->pc, o);
+  const double *Mr = o + RG_MR, *hr = o + RG_HR, *Jr = o + RG_JR, *Jdq = o + RG_JR_DOT_QD;
+  const double *E = L->E, *F = y + NX + 4;
+  double r[2], rd[2];
+  for (int k = 0; k < 2; k++) {
+    if (L->use_tip) { r[k] = y[NX + k]; rd[k] = y[NX + 2 + k]; }
+    else { r[k] = o[RG_TIP_R + k]; rd[k] = dot(Jr + k * NL, qd, NL); }
+  }
+  double Kv = L->rg[0], Kp = L->rg[1], Knv = L->rg[2], Kf = L->rg[3], Kfi = L->rg[4];
+  double yP0 = E[0] * r[0] + E[1] * r[1] + L->s_off, yP1 = E[0] * rd[0] + E[1] * rd[1];
+  double yd[3], fd;
+  traj_eval(&L->pos, t, 2, yd);
+  double yn_dot = E[2] * rd[0] + E[3] * rd[1];
+  double acc[2] = {yd[2] + Kv * (yd[1] - yP1) + Kp * (yd[0] - yP0), -Knv * yn_dot};
+  double ET[4] = {E[0], E[2], E[1], E[3]}, f[2];
+  solve_2x2(ET, F, f);
+  traj_eval(&L->frc, t, 0, &fd);
+  double xi = xc[0];
+  double f_cmd = fd + Kf * (fd - f[1]) + Kfi * xi;
+  double Fc[2] = {E[2] * f_cmd, E[3] * f_cmd};
+  double A[NL * NL], An[NL * NL], b[NL], thdd[NL];
+  for (int rr = 0; rr < 2; rr++) {
+    for (int j = 0; j < NL; j++) A[rr * NL + j] = E[2 * rr] * Jr[j] + E[2 * rr + 1] * Jr[NL + j];
+    b[rr] = acc[rr] - (E[2 * rr] * Jdq[0] + E[2 * rr + 1] * Jdq[1]);
+  }
+  for (int e = 0; e < L->nextra; e++) {
+    const double *c = L->ec[e];
+    double ud[3];
+    traj_eval(&L->ext[e], t, 2, ud);
+    for (int j = 0; j < NL; j++) A[(2 + e) * NL + j] = c[j];
+    b[2 + e] = ud[2] + Kv * (ud[1] - dot(c, qd, NL)) + Kp * (ud[0] - dot(c, q, NL));
+  }
+  memcpy(An, A, sizeof A);
+  *cond = cond_nxn(An);
+  if (!(*cond <= L->maxcond)) return 1;
+  solve_nxn(A, b, thdd);
+  for (int i = 0; i < NL; i++)
+    tau[i] = dot(Mr + i * NL, thdd, NL) + hr[i] + (Jr[i] * Fc[0] + Jr[NL + i] * Fc[1]);
+  xc_next[0] = xi + L->rg_period * (fd - f[1]);
+  xc_next[1] = 0.0;
+  for (int i = 0; i < NL; i++) if (!isfinite(tau[i])) return 2;
+  return 0;
+}
+
+static int controller(const loop_t *L, double t, const double *y, const double *xc,
+                      double *xc_next, double *tau, double *cond) {
+  return L->rigid ? rigid_controller(L, t, y, xc, xc_next, tau, cond)
+                  : flexible_controller(L, t, y, xc, xc_next, tau, cond);
+}
+
 /* ------------------------------------------------------------- entry points */
 void run_samples(const double *data, double *state, const double *span, double *rec,
                  double *info) {
@@ -552,14 +634,16 @@ void run_samples(const double *data, double *state, const double *span, double *
     double t = k * L.T, y[NY], tau[NL], xc_next[2];
     double *out = rec + written * row;
     measure(&L, X, u_held, y);
-    if (k == 0) { xc[0] = y[NX + 4]; xc[1] = y[NX + 5]; }
+    if (k == 0) {               /* initial_state: the force (flexible), 0 N s (rigid) */
+      xc[0] = L.rigid ? 0.0 : y[NX + 4]; xc[1] = L.rigid ? 0.0 : y[NX + 5];
+    }
     int bad = controller(&L, t, y, xc, xc_next, tau, &cond);
     out[0] = t;
     memcpy(out + 1, X, NX * sizeof(double));
     memcpy(out + 1 + NX, bad ? u_held : tau, NL * sizeof(double));
     memcpy(out + 1 + NX + NL, y, NY * sizeof(double));
     written++;
-    if (bad) { status = 1; t_fail = t; break; }
+    if (bad) { status = bad == 1 ? 1 : 5; t_fail = t; break; }
     if (k == last) { status = 4; break; }
     xc[0] = xc_next[0]; xc[1] = xc_next[1];
     memcpy(u_held, tau, NL * sizeof(double));
