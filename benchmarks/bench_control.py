@@ -2,13 +2,16 @@
 
 Measured in one run, as ratios:
 
-* τ*: µs per ``FlexibleHybridController.step`` at a state of the task, against the
-  2 ms sampling period (target: under 50 µs, i.e. 40× inside the period);
-* the 4 s closed loop (``zerodyn.task.simulate_task``, warm cache) against a
+* τ*: µs per controller step inside the compiled loop (many steps in one call of the
+  generated C; target ≤ 5 µs, issue 12) and, for reference, per
+  ``FlexibleHybridController.step`` called from Python;
+* the 4 s closed loop (``zerodyn.task.simulate_task``, warm cache: the compiled loop,
+  target ≤ 0.1 s; and the Python loop with ``solve_ivp`` for reference) against a
   straightforward implementation of the same loop: the plant's M, h, J from
   ``sympy.lambdify`` (numpy backend, with CSE), the same contact law and measurement
   (exact force rate) and ``scipy.integrate.solve_ivp`` (DOP853, the library's method and
-  tolerances) restarted every sample, with the same controller (target: under 2 s). ``benchmarks/bench_speed.py`` uses the same baseline.
+  tolerances) restarted every sample, with the same controller.
+  ``benchmarks/bench_speed.py`` uses the same baseline.
 
 Run: ``python benchmarks/bench_control.py [--json] [--baseline-t-end S] [--config NAME]``.
 The baseline is slow; by default it runs 1 s of the task and its time is scaled to 4 s
@@ -30,30 +33,54 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # run from anywhere
 
 
-def controller_step_us(params, repeats: int = 5, number: int = 2000) -> float:
-    from zerodyn.control.flexible import FlexibleHybridController
-    from zerodyn.model import ArmModel
-    from zerodyn.plant import ArmPlant
-    from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
+def _controller_at_a_task_state(params):
+    """The flexible controller of the task and a measurement at t = 1 s in contact."""
+    from zerodyn.task import Task
 
-    arm = ArmModel(params)
-    plant = ArmPlant(arm)
-    ctl = FlexibleHybridController(arm, paper_position_trajectory(), paper_force_trajectory())
+    task = Task.from_params(params)
+    plant, ctl = task.plant(), task.controller("flexible")
     X = plant.initial_state()
-    k, N = arm.n_links, arm.nq
+    k, N = task.arm.n_links, task.arm.nq
     X[k:N] = np.resize([1e-3, 5e-3, 2e-3, 1e-4], N - k)   # the paper's arm: as always
     X[N:] = 0.05
     y = plant.measure(1.0, X, np.zeros(k))
+    return plant, ctl, y
+
+
+def controller_step_us(params, repeats: int = 5, number: int = 2000) -> float:
+    """µs per ``FlexibleHybridController.step`` called from Python (the Python loop's
+    controller: numpy on top of the generated ``hybrid_full`` kernel)."""
+    _, ctl, y = _controller_at_a_task_state(params)
     xc = ctl.initial_state(y)
     times = timeit.repeat(lambda: ctl.step(1.0, xc, y), repeat=repeats, number=number)
     return min(times) / number * 1e6
 
 
-def zerodyn_loop_s(params) -> tuple[float, dict]:
+def compiled_controller_step_us(params, repeats: int = 5, number: int = 20000) -> float:
+    """µs per controller step inside the compiled loop: ``number`` steps in one call
+    of the generated C (``loop_controller``), so the Python call is spread over them."""
+    from zerodyn.simulation import CompiledLoop
+
+    plant, ctl, y = _controller_at_a_task_state(params)
+    loop = CompiledLoop(plant, ctl, period=params.sampling_period)
+    xc = ctl.initial_state(y)
+    want, _ = ctl.step(1.0, xc, y)
+    got, _, _ = loop.controller_step(1.0, xc, y)
+    if not np.allclose(got, want, rtol=1e-10, atol=0):
+        raise RuntimeError(f"the compiled controller gives {got}, the Python one {want}")
+    times = timeit.repeat(lambda: loop.controller_step(1.0, xc, y, repeat=number),
+                          repeat=repeats, number=1)
+    return min(times) / number * 1e6
+
+
+def zerodyn_loop_s(params, method: str = "auto") -> tuple[float, dict]:
+    """Wall time (s) of the 4 s task in this process (the second of two runs, so the
+    compiled library is loaded) and its summary."""
     from zerodyn.task import simulate_task
 
+    simulate_task(params, t_end=0.02, method=method)
     start = time.perf_counter()
-    res = simulate_task(params)
+    res = simulate_task(params, method=method)
     return time.perf_counter() - start, res.summary()
 
 
@@ -158,36 +185,45 @@ def main() -> int:
     from zerodyn.params import load_params
 
     params = load_params(args.config)
-    step = controller_step_us(params)
+    step = compiled_controller_step_us(params)
+    step_py = controller_step_us(params)
     ours, summary = zerodyn_loop_s(params)
+    python_loop, _ = zerodyn_loop_s(params, method="DOP853")
     base, base_t, _ = baseline_loop_s(params, args.baseline_t_end)
     base4 = base * 4.0 / base_t
     out = {
         "config": args.config or "paper",
         "n_links": params.n_links,
         "controller_step_us": step,
-        "controller_step_fraction_of_period": step * 1e-6 / 2e-3,
-        "controller_target_us": 50.0,
-        "controller_target_met": step < 50.0,
+        "controller_step_python_us": step_py,
+        "controller_step_fraction_of_period": step * 1e-6 / params.sampling_period,
+        "controller_target_us": 5.0,
+        "controller_target_met": step <= 5.0,
         "closed_loop_4s_wall_s": ours,
-        "closed_loop_target_s": 2.0,
-        "closed_loop_target_met": ours < 2.0,
+        "closed_loop_python_4s_wall_s": python_loop,
+        "closed_loop_target_s": 0.1,
+        "closed_loop_target_met": ours <= 0.1,
         "closed_loop_completed": summary["completed"],
         "baseline_measured_s": base,
         "baseline_measured_t_end_s": base_t,
         "baseline_scaled_to_4s_s": base4,
         "speedup_vs_baseline": base4 / ours,
+        "python_loop_speedup_vs_baseline": base4 / python_loop,
     }
     if args.json:
         print(json.dumps(out, indent=1))
     else:
-        print(f"controller step (tau*)      : {step:8.1f} us  ({step / 20:.2f} % of the 2 ms "
-              f"period; target < 50 us: {'met' if out['controller_target_met'] else 'missed'})")
-        print(f"4 s closed loop (zerodyn)   : {ours:8.2f} s   (target < 2 s: "
+        print(f"controller step (tau*), C   : {step:8.2f} us  "
+              f"({100 * out['controller_step_fraction_of_period']:.3f} % of the sampling "
+              f"period; target <= 5 us: {'met' if out['controller_target_met'] else 'missed'})")
+        print(f"controller.step from Python : {step_py:8.2f} us")
+        print(f"4 s closed loop, compiled   : {ours:8.3f} s   (target <= 0.1 s: "
               f"{'met' if out['closed_loop_target_met'] else 'missed'})")
+        print(f"4 s closed loop, Python loop: {python_loop:8.3f} s   (solve_ivp DOP853)")
         print(f"baseline lambdify+solve_ivp : {base:8.2f} s for {base_t:g} s of the task "
               f"-> {base4:.2f} s for 4 s")
-        print(f"speed-up                    : {base4 / ours:8.1f} x")
+        print(f"speed-up                    : {base4 / ours:8.1f} x compiled, "
+              f"{base4 / python_loop:.1f} x Python loop")
     return 0
 
 

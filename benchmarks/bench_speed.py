@@ -5,8 +5,9 @@ with a warm cache:
 
 * whole processes: ``zerodyn simulate``, ``zerodyn poles`` and ``zerodyn report``
   (median of ``--runs``; ``report`` once, with ``--report-points`` grid points);
-* in-process: τ* per controller step, the 4 s closed loop
-  (:func:`zerodyn.task.simulate_task`) and one sweep case
+* in-process: τ* per controller step inside the compiled loop (``controller.step``
+  from Python for reference), the 4 s closed loop (:func:`zerodyn.task.simulate_task`,
+  the compiled loop; the Python loop with ``solve_ivp`` for reference) and one sweep case
   (:func:`zerodyn.analysis.sweep.run_case` with the default
   :class:`~zerodyn.analysis.sweep.SweepSettings`: task, zero dynamics, sampled poles and
   the simulation; the second of two calls, the first is shown too);
@@ -58,7 +59,8 @@ sys.path.insert(0, str(REPO))
 
 import numpy as np  # noqa: E402
 
-from bench_control import controller_step_us  # noqa: E402
+from bench_control import (compiled_controller_step_us, controller_step_us,  # noqa: E402
+                           zerodyn_loop_s)
 
 TASK_S = 4.0
 
@@ -70,6 +72,8 @@ TARGETS = {
     "poles_process": (0.6, "s"),
     "report_process": (3.0, "s"),
     "sweep_case": (0.15, "s"),
+    "tau_step_python": (None, "s"),
+    "closed_loop_python": (None, "s"),
 }
 
 _BASELINE = """
@@ -190,12 +194,13 @@ def measure(config: str, *, runs: int, report_points: int, baseline_t_end: float
         report = process_s(["report", *cfg, "--points", str(report_points), "--out", out],
                            1, failures)
     say(f"[{config}] in-process: tau*, the 4 s loop, one sweep case")
-    tau = controller_step_us(params) * 1e-6
+    tau = compiled_controller_step_us(params) * 1e-6
+    tau_python = controller_step_us(params) * 1e-6
     from zerodyn.task import simulate_task
 
-    start = time.perf_counter()
+    loop, _ = zerodyn_loop_s(params)
+    loop_python, _ = zerodyn_loop_s(params, method="DOP853")
     res = simulate_task(params)
-    loop = time.perf_counter() - start
     k = int(round(base["measured_t_end_s"] / params.sampling_period))
     base["max_state_difference"] = float(np.max(np.abs(
         np.asarray(base.pop("final_state")) - res.states[k])))
@@ -208,6 +213,8 @@ def measure(config: str, *, runs: int, report_points: int, baseline_t_end: float
         "tau_step": (tau, per_sample),
         "closed_loop": (loop, base["loop_4s_s"]),
         "sweep_case": (case, base["loop_4s_s"]),
+        "tau_step_python": (tau_python, per_sample),
+        "closed_loop_python": (loop_python, base["loop_4s_s"]),
     }
     result = {"config": config, "n_links": params.n_links, "baseline": base,
               "report_points": report_points, "closed_loop_completed": bool(res.completed),
@@ -215,7 +222,8 @@ def measure(config: str, *, runs: int, report_points: int, baseline_t_end: float
     for key, (value, ref) in rows.items():
         target, kind = TARGETS[key]
         ratio = ref / value
-        met = ratio >= target if kind == "ratio" else value <= target
+        met = None if target is None else ratio >= target if kind == "ratio" \
+            else value <= target
         result["rows"][key] = {"s": value, "baseline_s": ref, "ratio": ratio,
                                "target": target, "target_kind": kind, "target_met": met}
     return result
@@ -228,6 +236,8 @@ LABELS = {
     "tau_step": ("tau* per step", "baseline per sample"),
     "closed_loop": ("4 s closed loop, in-process", "baseline 4 s loop"),
     "sweep_case": ("one sweep case, in-process", "baseline 4 s loop"),
+    "tau_step_python": ("tau*, controller.step (Python)", "baseline per sample"),
+    "closed_loop_python": ("4 s loop, Python + solve_ivp", "baseline 4 s loop"),
 }
 
 
@@ -254,6 +264,10 @@ def print_table(m: dict, results: list[dict]) -> None:
         print(f"  {'what':30s} {'time':>11s}  {'ratio':>8s}  {'against':20s} target")
         for key, row in r["rows"].items():
             what, against = LABELS[key]
+            if row["target"] is None:
+                print(f"  {what:30s} {_fmt_s(row['s'])}  {row['ratio']:7.2f}x  "
+                      f"{against:20s} (for reference)")
+                continue
             if row["target_kind"] == "ratio":
                 tgt = f">= {row['target']:g}x"
             else:
@@ -299,7 +313,7 @@ def main() -> int:
     else:
         print_table(m, results)
     missed = [k for r in results if r["config"] == "paper"
-              for k, row in r["rows"].items() if not row["target_met"]]
+              for k, row in r["rows"].items() if row["target_met"] is False]
     return 1 if args.check and missed else 0
 
 
