@@ -50,7 +50,7 @@ from zerodyn.params import load_params
 t1 = time.perf_counter()
 steps = []
 params = load_params(sys.argv[1] if len(sys.argv) > 1 else None)
-ArmModel(params, progress=steps.append)
+ArmModel(params, progress=lambda done, total, message=None: steps.append(message))
 t2 = time.perf_counter()
 print(json.dumps(dict(import_s=t1 - t0, construct_s=t2 - t1, build_steps=steps)))
 """

@@ -46,7 +46,7 @@ cfg = json.loads(sys.argv[1])
 grid = {"EI2": [20.0, 35.0, 50.0, 65.0], "m2": [0.8, 1.3, 1.8, 2.3]}
 with tempfile.TemporaryDirectory() as out:
     r = run_sweep(Params(t_end=cfg["t_end"]), grid, workers=cfg["workers"], out=out,
-                  points=cfg["points"], simulate=True, progress=False)
+                  points=cfg["points"], simulate=True)
     work = float(r.table["wall_time_s"].sum())
     print(json.dumps(dict(wall_s=r.wall_time, work_s=work, n_ok=r.n_ok,
                           n_cases=r.n_cases, backend=r.backend,

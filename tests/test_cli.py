@@ -172,3 +172,26 @@ def test_report_on_a_stiff_arm_names_the_aliasing(tmp_path, config, capsys):
     s = _strict((tmp_path / "r" / "summary.json").read_text())
     assert s["aliasing"]["elastic_modes_above_nyquist_rad_s"]
     assert "**Aliasing**" in (tmp_path / "r" / "report.md").read_text()
+
+
+@pytest.mark.parametrize("setting", ["1", "0"])
+def test_the_one_bar_takes_the_progress_protocol(setting, capsys, monkeypatch):
+    """``bar(done, total, message)`` with the running stage's message after the times;
+    ZERODYN_PROGRESS=0 silences it."""
+    from zerodyn.cli import _Bar
+    from zerodyn.progress import stage
+
+    monkeypatch.setenv("ZERODYN_PROGRESS", setting)
+    bar = _Bar("study", unit="case")
+    first = stage(bar, 0, 3, 4, "undamped")
+    for k in range(4):
+        first(k, 3)
+    stage(bar, 3, 4, 4, "damped")(1, 1)
+    bar.close()
+    err = capsys.readouterr().err
+    if setting == "0":
+        assert err == ""
+    else:
+        last = err.replace("\r", "\n").strip().splitlines()[-1]
+        assert last.startswith("study: 100%") and "4/4 cases" in last
+        assert last.endswith(", damped")

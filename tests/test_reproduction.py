@@ -123,10 +123,11 @@ def test_study_checkpoint_resume_and_errors(tmp_path, monkeypatch):
     kw = dict(stiffness_models=("decoupled",), elbows=("negative",), periods=(2e-3, 1e-3),
               force_rates=("ideal", "difference"), checkpoint=ck)
     seen = []
-    df = rep.reproduction_study(progress=seen.append, **kw)
+    df = rep.reproduction_study(progress=lambda done, total, message=None:
+                                seen.append((done, total)), **kw)
     assert len(df) == 6 and len(calls) == 6
     assert list(df.columns[:len(rep.STUDY_COLUMNS)]) == list(rep.STUDY_COLUMNS)
-    assert seen[-1] == pytest.approx(1.0)
+    assert seen[0] == (0, 6) and seen[-1] == (6, 6)
     assert df.error.notna().sum() == 1
     assert (df[df.controller == "rigid"].force_rate == "none").all()
     assert df[df.controller == "rigid"].paper_force_error_n.isna().all()

@@ -15,6 +15,6 @@ def test_the_study_runs_its_small_linear_algebra_on_one_blas_thread_and_restores
     before = _blas_threads()
     seen = []
     zero_dynamics_study(points=5, periods=(2e-3,), sampled_points=1,
-                        progress=lambda f: seen.append(_blas_threads()))
+                        progress=lambda done, total, message=None: seen.append(_blas_threads()))
     assert seen and all(threads and set(threads) == {1} for threads in seen)
     assert _blas_threads() == before

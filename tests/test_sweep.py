@@ -138,7 +138,7 @@ def test_invalid_grid_is_refused_before_anything_runs(tmp_path, monkeypatch, gri
     monkeypatch.setattr(sw, "run_case", never)
     out = tmp_path / "out"
     with pytest.raises(error) as err:
-        sw.sweep(SHORT, grid, out=out, workers=1, progress=False, **FAST)
+        sw.sweep(SHORT, grid, out=out, workers=1, **FAST)
     for w in words:
         assert w in str(err.value)
     assert not out.exists()
@@ -165,7 +165,7 @@ def test_table_schema_csv_fallback_and_three_axis_plots(tmp_path, monkeypatch):
     monkeypatch.setattr(sw, "run_case", _fake_run_case)
     monkeypatch.setattr(sw, "_table_format", lambda: "csv")
     grid = {"EI2": [20.0, 40.0, 60.0], "m2": [1.0, 2.0], "Im2": [1e-5, 1e-4, 1e-3]}
-    res = sw.run_sweep(SHORT, grid, out=tmp_path, workers=1, progress=False, **FAST)
+    res = sw.run_sweep(SHORT, grid, out=tmp_path, workers=1, **FAST)
     assert res.table_path == tmp_path / "results.csv"
     assert res.axes[2].scale == "log" and res.axes[0].scale == "linear"
     t = sw.read_table(res.table_path)
@@ -187,7 +187,7 @@ def test_progress_callable_and_no_output_folder(monkeypatch):
     monkeypatch.setattr(sw, "run_case", _fake_run_case)
     seen = []
     df = sw.sweep(SHORT, {"EI2": [20.0, 40.0]}, workers=1, out=None,
-                  progress=lambda n, total: seen.append((n, total)), **FAST)
+                  progress=lambda n, total, message=None: seen.append((n, total)), **FAST)
     assert seen == [(0, 2), (1, 2), (2, 2)]
     assert list(df["verdict"]) == ["unstable", "stable"]
 
@@ -290,7 +290,7 @@ def test_failing_case_records_its_message_and_others_finish(tmp_path, capsys):
     # surface_y = -2 m puts the initial tip out of reach: Params accepts it, the
     # model refuses it at run time.
     grid = {"surface_y": [-0.3, -2.0]}
-    res = sw.run_sweep(SHORT, grid, out=tmp_path, workers=1, progress=False, **FAST)
+    res = sw.run_sweep(SHORT, grid, out=tmp_path, workers=1, **FAST)
     t = res.table.set_index("surface_y")
     assert (res.n_ok, res.n_failed) == (1, 1)
     assert t.loc[-0.3, "status"] == "ok" and t.loc[-0.3, "error"] is None
@@ -306,7 +306,7 @@ def test_failing_case_records_its_message_and_others_finish(tmp_path, capsys):
                         simulate=True)
     assert code == 1 and (d["n_skipped"], d["n_failed"]) == (2, 1)
     assert "out of reach" in d["failed"][0]["error"]
-    again = sw.run_sweep(SHORT, grid, out=tmp_path, workers=1, progress=False,
+    again = sw.run_sweep(SHORT, grid, out=tmp_path, workers=1,
                          retry_failed=True, **FAST)
     assert (again.n_skipped, again.n_computed) == (1, 1)
 
@@ -322,8 +322,7 @@ def test_a_failing_stage_keeps_the_other_stage(tmp_path, monkeypatch):
         return real(params, **kw)
 
     monkeypatch.setattr(zerodyn.task, "simulate_task", flaky)
-    res = sw.run_sweep(SHORT, {"EI2": [30.0, 50.0]}, out=tmp_path, workers=1,
-                       progress=False, **FAST)
+    res = sw.run_sweep(SHORT, {"EI2": [30.0, 50.0]}, out=tmp_path, workers=1, **FAST)
     ok, bad = res.table.iloc[0], res.table.iloc[1]
     assert ok["status"] == "ok" and ok["max_force_error_n"] > 0
     assert bad["status"] == "failed" and bad["error"] == "simulation: RuntimeError: boom"
@@ -395,7 +394,7 @@ def test_sweep_on_a_dask_cluster(tmp_path, cache_env, capsys):
         t = pd.read_parquet(d["table"])
         pids = {w.split("/")[1] for w in t["worker"]}
         assert str(os.getpid()) not in pids and pids <= {str(p.pid) for p in procs[1:]}
-        local = sw.run_sweep(SHORT, grid, workers=1, progress=False, **FAST).table
+        local = sw.run_sweep(SHORT, grid, workers=1, **FAST).table
         np.testing.assert_allclose(t["pole_frequency_phi1_rad_s"],
                                    local["pole_frequency_phi1_rad_s"], rtol=1e-9)
         assert list(t["verdict"]) == list(local["verdict"])
@@ -459,7 +458,7 @@ def test_sweep_labels_each_mode_by_its_link_across_the_crossing():
     from zerodyn.analysis.closed_form import link_mode_omega_squared
 
     grid = {"EI2": [20.0, 35.0, 50.0, 60.0, 70.0, 80.0]}
-    t = sw.run_sweep(SHORT, grid, workers=1, progress=False, simulate=False,
+    t = sw.run_sweep(SHORT, grid, workers=1, simulate=False,
                      **FAST).table
     w1, w2 = t[sw.mode_column("phi1")].to_numpy(), t[sw.mode_column("phi2")].to_numpy()
     closed = np.sqrt([link_mode_omega_squared(SHORT.replace(EI2=e)) for e in t["EI2"]])

@@ -22,32 +22,65 @@ from zerodyn.params import DAMPING_PLACES, ELBOWS, ParamsError, load_params
 __all__ = ["main"]
 
 
-def _progress(message: str) -> None:
-    print(f"zerodyn: {message}", file=sys.stderr, flush=True)
-
-
 class _Bar:
-    """A tqdm progress bar on stderr fed with fractions (``ZERODYN_PROGRESS=0``
-    silences it; away from a terminal it updates at most every 5 s)."""
+    """The command's progress bar: a callback ``bar(done, total, message=None)`` of the
+    protocol of :mod:`zerodyn.progress` that draws one tqdm bar on stderr, with the
+    message of the running stage after the times.
 
-    def __init__(self, desc: str):
-        import os
+    The bar appears at the first call; ``ZERODYN_PROGRESS=0`` silences it, and away from
+    a terminal it updates at most every 5 s.
 
-        from tqdm import tqdm
+    Parameters
+    ----------
+    desc : str
+        What the bar counts ("zero dynamics", "sweep").
+    unit : str, optional
+        Name of the callee's unit ("case"): the bar then also shows ``done/total unit``.
+    """
 
-        tty = sys.stderr.isatty()
-        self._bar = tqdm(total=1000, desc=desc, file=sys.stderr,
-                         disable=os.environ.get("ZERODYN_PROGRESS") == "0",
-                         mininterval=0.1 if tty else 5.0,
-                         bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
+    def __init__(self, desc: str, *, unit: str | None = None):
+        self._desc, self._unit = desc, unit
+        self._bar = None
+        self._message = None
 
-    def __call__(self, fraction: float) -> None:
-        n = int(round(1000 * min(max(fraction, 0.0), 1.0)))
-        if n > self._bar.n:
-            self._bar.update(n - self._bar.n)
+    def __call__(self, done: int, total: int, message: str | None = None) -> None:
+        if self._bar is None:
+            from tqdm import tqdm
 
-    def close(self):
-        self._bar.close()
+            counts = f"{{n_fmt}}/{{total_fmt}} {self._unit}s " if self._unit else ""
+            self._bar = tqdm(total=total, desc=self._desc, file=sys.stderr,
+                             disable=os.environ.get("ZERODYN_PROGRESS") == "0",
+                             mininterval=0.1 if sys.stderr.isatty() else 5.0,
+                             bar_format="{desc}: {percentage:3.0f}%|{bar}| " + counts
+                             + "{elapsed}<{remaining}{postfix}")
+        bar = self._bar
+        if total != bar.total:
+            bar.total = total
+        if message is not None and message != self._message:
+            self._message = message
+            bar.set_postfix_str(message, refresh=False)
+        if done != bar.n:
+            bar.update(done - bar.n)
+
+    def close(self) -> None:
+        """End the bar (its last state stays on the terminal)."""
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _log(done: int, total: int, message: str | None = None) -> None:
+    """A progress callback that writes each message as one line on stderr: for the
+    steps of a cold build of the compiled model, which happens once and takes a
+    while (a warm load reports nothing)."""
+    if message is not None:
+        print(f"zerodyn: {message}", file=sys.stderr, flush=True)
+
+
+def _compiled_model(params) -> None:
+    """Load (or build, saying so) the compiled kernels of ``params``' arm."""
+    from zerodyn.model import load_kernels
+
+    load_kernels(progress=_log, n_links=params.n_links)
 
 
 def _checked(kind, accept, requirement):
@@ -151,7 +184,7 @@ def _cmd_model(args) -> int:
     params = load_params(args.config)
     if args.elbow is not None:
         params = params.replace(elbow=args.elbow)
-    arm = ArmModel(params, progress=_progress)
+    arm = ArmModel(params, progress=_log)
     x0 = arm.x0
     omega, _ = arm.locked_modes()
     data = {
@@ -207,6 +240,7 @@ def _cmd_poles(args) -> int:
         check_output_file(args.plot, option="--plot", suffixes=PLOT_SUFFIXES)
     estimate_run(f"poles --points {args.points}", points=args.points).check(
         allowed=args.allow_large)
+    _compiled_model(params)
     bar = _Bar("zero dynamics")
     try:
         study = zero_dynamics_study(params, damping_in=args.damping_in or params.damping_in,
@@ -279,6 +313,7 @@ def _cmd_simulate(args) -> int:
         check_output_file(args.plot, option="--plot", suffixes=PLOT_SUFFIXES)
     estimate_run(f"simulate with {_samples(params)} samples", samples=_samples(params)).check(
         allowed=args.allow_large)
+    _compiled_model(params)
     bar = _Bar(f"simulate ({args.controller})")
     try:
         result = simulate_task(params, controller=args.controller,
@@ -326,11 +361,15 @@ def _cmd_sweep(args) -> int:
     params = load_params(args.config)
     grid = [parse_vary(text) for text in args.vary]
     check_output_folder(args.out, option="--out")
-    return run_sweep_command(params, grid, out=args.out, workers=args.workers,
-                             scheduler=args.scheduler, points=args.points,
-                             simulate=not args.no_simulation, as_json=args.json,
-                             allow_large=args.allow_large,
-                             fail_on_divergence=args.fail_on_divergence)
+    bar = _Bar("sweep", unit="case")
+    try:
+        return run_sweep_command(params, grid, out=args.out, workers=args.workers,
+                                 scheduler=args.scheduler, points=args.points,
+                                 simulate=not args.no_simulation, as_json=args.json,
+                                 allow_large=args.allow_large,
+                                 fail_on_divergence=args.fail_on_divergence, progress=bar)
+    finally:
+        bar.close()
 
 
 def _cmd_report(args) -> int:
@@ -341,10 +380,10 @@ def _cmd_report(args) -> int:
     check_output_folder(args.out, option="--out")
     estimate_run(f"report --points {args.points}", points=args.points, studies=4,
                  samples=_samples(params), simulations=2).check(allowed=args.allow_large)
+    _compiled_model(params)
     bar = _Bar("report")
     try:
-        result = build_report(params, args.out, points=args.points,
-                              progress=lambda f, message: bar(f))
+        result = build_report(params, args.out, points=args.points, progress=bar)
     finally:
         bar.close()
     s = result.summary

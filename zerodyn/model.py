@@ -60,8 +60,8 @@ def load_kernels(progress=None, *, n_links: int = 2):
     Parameters
     ----------
     progress : callable, optional
-        ``progress(message)`` for the steps of a cold build (derivation, C code,
-        compile, self-check).
+        ``progress(done, total, message=None)`` (:mod:`zerodyn.progress`) over the
+        steps of a cold build (derivation, C code, compile, self-check).
     n_links : int
     """
     lib = _LIBRARIES.get(n_links)
@@ -152,7 +152,8 @@ class ArmModel:
     ----------
     params : Params
     progress : callable, optional
-        Passed to :func:`load_kernels` for a cold build.
+        ``progress(done, total, message=None)``, passed to :func:`load_kernels` for a
+        cold build.
 
     Attributes
     ----------

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from zerodyn.progress import notify
+
 __all__ = ["simulate_sampled", "SampledRun", "INTEGRATORS"]
 
 INTEGRATORS = ("DOP853", "RK45", "Radau", "BDF", "LSODA")
@@ -104,7 +106,8 @@ def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,
         ``guard(t, X) -> str | None``: a plant-specific divergence test (message or
         None).
     progress : callable, optional
-        ``progress(fraction)`` called about every 1 % of the run.
+        ``progress(done, total, message=None)`` in samples (:mod:`zerodyn.progress`),
+        about every 1 % of the run.
 
     Returns
     -------
@@ -168,10 +171,9 @@ def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,
             message = (f"diverged in the sample [{t:.6g}, {t + period:.6g}] s (data kept up "
                        f"to {t:.6g} s): {why}")
             break
-        if progress is not None and k % report_every == 0:
-            progress((k + 1) / n_steps)
-    if progress is not None:
-        progress(1.0)
+        if k % report_every == 0:
+            notify(progress, k + 1, n_steps)
+    notify(progress, n_steps, n_steps)
     return SampledRun(time=np.array(times), states=np.array(states),
                       inputs=np.array(inputs), measurements=np.array(meas),
                       completed=message is None, message=message,

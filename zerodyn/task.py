@@ -281,7 +281,7 @@ def simulate_task(params: "Params | Task | None" = None, *, controller: str = "f
     method : str
         Integrator (see :mod:`zerodyn.simulation`).
     progress : callable, optional
-        ``progress(fraction)``.
+        ``progress(done, total, message=None)`` in samples (:mod:`zerodyn.progress`).
 
     Returns
     -------

@@ -19,7 +19,7 @@ from zerodyn.params import Params
 from zerodyn.reporting.sweep_report import plot_sweep_lines
 
 result = run_sweep(Params(), {"m2": [0.5, 1.3, 2.5]}, workers=2, points=21,
-                   simulate=True, progress=False)
+                   simulate=True)
 table = result.table
 print(result.backend, f"{result.n_ok} ok, {result.wall_time:.1f} s")
 print(table[["m2", "pole_frequency_phi1_rad_s", "pole_frequency_phi2_rad_s", "verdict",

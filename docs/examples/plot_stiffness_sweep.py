@@ -27,7 +27,7 @@ from zerodyn.reporting.sweep_report import plot_sweep_lines, plot_verdict_map
 
 base = Params()
 result = run_sweep(base, {"EI2": [20.0, 30.0, 41.4, 60.0, 80.0]}, workers=1,
-                   points=21, simulate=False, progress=False)
+                   points=21, simulate=False)
 table = result.table
 print(result.backend, f"{result.n_ok} ok, {result.n_failed} failed, "
       f"{result.wall_time:.1f} s")

@@ -39,7 +39,7 @@ if __name__ == "__main__":
               len(client.scheduler_info()["workers"]))
         result = run_sweep(Params(), {"Im2": [5e-5, 1e-4], "N2": [50.0, 75.0]},
                            scheduler=cluster.scheduler_address, points=21,
-                           simulate=False, progress=False)
+                           simulate=False)
 
 # %%
 # The result

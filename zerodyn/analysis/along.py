@@ -32,6 +32,7 @@ import numpy as np
 
 from zerodyn.analysis.ltv import TransitionGrowth, transition_growth
 from zerodyn.analysis.poles import FrozenPoles, sorted_by_imag
+from zerodyn.progress import notify
 
 __all__ = ["ZeroDynamicsAlong", "zero_dynamics_along", "ETA_REFERENCES"]
 
@@ -221,7 +222,7 @@ def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
         Exponential-midpoint steps per grid interval of the transition matrix.
     label : str, keyword-only
     progress : callable, optional, keyword-only
-        ``progress(fraction)``.
+        ``progress(done, total, message=None)`` in grid points (:mod:`zerodyn.progress`).
 
     Returns
     -------
@@ -313,8 +314,7 @@ def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
                 s = loop.sampled_poles(T)
                 all_sampled[T].append(s)
                 sampled[T].append(_assign(pt.poles, s))
-        if progress is not None:
-            progress((i + 1) / N)
+        notify(progress, i + 1, N)
     s, m = zd.jet(None)[0].size, zd.system.ninputs
     Z2 = np.array(fields["Z2"]).reshape(N, k, k)
     frozen = FrozenPoles(times, np.array([sorted_by_imag(np.linalg.eigvals(Z))

@@ -42,6 +42,7 @@ import numpy as np
 
 from zerodyn.analysis.sampled import servo_poles
 from zerodyn.params import Params
+from zerodyn.progress import notify
 
 __all__ = ["PAPER_POSITION_ERROR_M", "PAPER_FORCE_ERROR_N", "STUDY_COLUMNS", "Oscillation",
            "QuasiStaticPrediction", "contact_loss_time", "dominant_oscillation",
@@ -624,6 +625,20 @@ def sampled_zero_dynamics_table(base: Params | None = None, *,
     model and elbow and reports, per sampling period, the pole pair with the largest
     real part over the task (frozen times).
 
+    Parameters
+    ----------
+    base : Params, optional
+        Everything not varied (default: the paper's values).
+    stiffness_models, elbows : sequences of str
+        The configurations.
+    periods : sequence of float, s
+        Sampling periods.
+    sampled_points : int
+        Frozen times of each study's sampled-data poles.
+    progress : callable, optional
+        ``progress(done, total, message=None)`` in configurations
+        (:mod:`zerodyn.progress`).
+
     Returns
     -------
     pandas.DataFrame
@@ -665,8 +680,7 @@ def sampled_zero_dynamics_table(base: Params | None = None, *,
                              frequency_rad_s=float(abs(P[i, j].imag)),
                              pair_max_real=pairs, continuous_max_real_part_per_s=cont,
                              error=None))
-        if progress is not None:
-            progress((n + 1) / len(combos))
+        notify(progress, n + 1, len(combos))
     return pd.DataFrame(rows)
 
 
@@ -855,7 +869,8 @@ def reproduction_study(base: Params | None = None, *,
     n_jobs : int
         Worker processes (1: run in this process).
     progress : callable, optional
-        ``progress(fraction)`` after each run.
+        ``progress(done, total, message=None)`` in runs, after each run
+        (:mod:`zerodyn.progress`).
 
     Returns
     -------
@@ -902,9 +917,9 @@ def reproduction_study(base: Params | None = None, *,
             if row.get("params_digest") == digest:
                 done[_key(reading, digest)] = _from_json(row)
     todo = [r for r in readings if _key(r, digest) not in done]
-    say = progress or (lambda f: None)
     total = len(readings)
     count = [total - len(todo)]
+    notify(progress, count[0], total)
 
     def record(row, reading):
         done[_key(reading, digest)] = row
@@ -912,7 +927,7 @@ def reproduction_study(base: Params | None = None, *,
             with path.open("a") as fh:
                 fh.write(json.dumps(_json_safe(row)) + "\n")
         count[0] += 1
-        say(count[0] / total)
+        notify(progress, count[0], total)
 
     if int(n_jobs) <= 1:
         for r in todo:

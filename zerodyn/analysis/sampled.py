@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.analysis.jacobian import central_difference
+from zerodyn.progress import notify
 
 __all__ = ["ClosedLoopLinearization", "linearize_closed_loop", "SampledPoles", "zoh",
            "sampled_zero_dynamics_poles", "servo_poles"]
@@ -206,6 +207,9 @@ def sampled_zero_dynamics_poles(zdm, lin, frozen, periods, *, indices=None,
     periods : sequence of float, s
     indices : sequence of int, optional
         Grid indices to evaluate (default all).
+    progress : callable, optional
+        ``progress(done, total, message=None)`` in frozen times
+        (:mod:`zerodyn.progress`).
     """
     idx = np.arange(len(lin.times)) if indices is None else np.asarray(indices)
     periods = [float(T) for T in periods]
@@ -221,7 +225,6 @@ def sampled_zero_dynamics_poles(zdm, lin, frozen, periods, *, indices=None,
             ps = cl.sampled_poles(T)
             alls[T].append(ps)
             samp[T].append(_match(frozen.poles[i], ps))
-        if progress is not None:
-            progress((n + 1) / len(idx))
+        notify(progress, n + 1, len(idx))
     return SampledPoles(lin.times[idx], np.array(cont), {T: np.array(v) for T, v in samp.items()},
                         np.array(allc), {T: np.array(v) for T, v in alls.items()})

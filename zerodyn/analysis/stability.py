@@ -34,6 +34,7 @@ from zerodyn.analysis.poles import FrozenPoles, frozen_poles
 from zerodyn.analysis.sampled import SampledPoles, sampled_zero_dynamics_poles, servo_poles
 from zerodyn.analysis.zero_dynamics import LinearizedZeroDynamics, ZeroDynamicsModel
 from zerodyn.params import DAMPING_PLACES, Params
+from zerodyn.progress import stage
 from zerodyn.task import Task
 
 __all__ = ["ZeroDynamicsStudy", "zero_dynamics_study", "verdict", "growth_threshold",
@@ -156,7 +157,9 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
         Which of Z1, Z2, Z3 of eq (34) to compute (Z2 always; Z1 and Z3 are needed
         only to drive the linearised zero dynamics with tracking errors).
     progress : callable, optional
-        ``progress(fraction)``.
+        ``progress(done, total, message=None)`` (:mod:`zerodyn.progress`): the
+        linearisation along the task fills the first 80 % of ``total``, the
+        sampled-data poles the rest.
 
     Notes
     -----
@@ -178,7 +181,6 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
     if not T > 0:
         raise ValueError(f"sampling_period = {sampling_period!r} must be positive")
     periods = sorted(set(float(p) for p in periods) | {T})
-    say = progress or (lambda f: None)
     # every matrix of the study is small (at most 6n + n square): BLAS threads only
     # add wake-up latency, which on a loaded machine makes each call up to 30× slower
     with threadpool_limits(limits=1, user_api="blas"):
@@ -186,14 +188,17 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
         ctl = task.controller("flexible", damping_in=damping_in)
         zdm = ZeroDynamicsModel(ctl)
         times = np.linspace(0.0, params.t_end, int(points))
+        total = 5 * len(times)
         lin = zdm.along_task(times, blocks=tuple(sorted(set(blocks) | {"Z2"})),
-                             progress=lambda f: say(0.8 * f))
+                             progress=stage(progress, 0, 4 * len(times), total,
+                                            "zero dynamics along the task"))
         fp = frozen_poles(lin, label=_label(params, damping_in))
         growth = transition_growth(lin.times, lin.Z2)
         idx = np.unique(np.linspace(0, len(times) - 1,
                                     int(sampled_points)).round().astype(int))
         sp = sampled_zero_dynamics_poles(zdm, lin, fp, periods, indices=idx,
-                                         progress=lambda f: say(0.8 + 0.2 * f))
+                                         progress=stage(progress, 4 * len(times), total,
+                                                        total, "sampled-data poles"))
         return ZeroDynamicsStudy(params, damping_in, lin, fp, growth, sp, T,
                                  time.perf_counter() - start, servo_poles(params))
 

@@ -81,7 +81,7 @@ Examples
 >>> axis.values
 (1e-05, 0.0001, 0.001)
 >>> table = sweep(Params(t_end=0.2), {"EI2": [30.0, 41.4]}, workers=1,
-...               points=11, progress=False)  # doctest: +SKIP
+...               points=11)  # doctest: +SKIP
 >>> list(table[["EI2", "verdict"]].itertuples(index=False))  # doctest: +SKIP
 """
 
@@ -99,7 +99,7 @@ import socket
 import sys
 import time
 import traceback
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -110,6 +110,7 @@ from zerodyn.errors import (EXIT_COMPLETED, EXIT_DIVERGED, EXIT_FAILURE, Cluster
                             InputError, ZerodynError, ZerodynWarning)
 from zerodyn.outputs import OutputFolder, dumps, json_safe, write_text_atomic
 from zerodyn.params import LINK_FIELDS, Params, ParamsError
+from zerodyn.progress import Progress, notify
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -1016,37 +1017,10 @@ def _run_dask(todo, settings, client, done, lost, flush):
                 pass
 
 
-class _Bar:
-    def __init__(self, progress, total, initial):
-        self._call = progress if callable(progress) else None
-        self._bar = None
-        self.total, self.n = total, initial
-        if progress is True:
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=total, initial=initial, desc="sweep", unit="case",
-                             file=sys.stderr, dynamic_ncols=True)
-        self._tell()
-
-    def _tell(self):
-        if self._call is not None:
-            self._call(self.n, self.total)
-
-    def step(self):
-        self.n += 1
-        if self._bar is not None:
-            self._bar.update(1)
-        self._tell()
-
-    def close(self):
-        if self._bar is not None:
-            self._bar.close()
-
-
 def run_sweep(base_params: Params, grid, *, workers: int | None = None,
               scheduler: str | None = None, out=None, points: int = 81,
               simulate: bool = True, retry_failed: bool = False,
-              progress: bool | Callable = True, allow_large: bool = False) -> SweepResult:
+              progress: Progress | None = None, allow_large: bool = False) -> SweepResult:
     """Run a sweep and say what was done (see the module docstring for the rules).
 
     Parameters
@@ -1069,9 +1043,10 @@ def run_sweep(base_params: Params, grid, *, workers: int | None = None,
         Also run the task with the flexible controller.
     retry_failed : bool
         Run again the cases whose records say ``failed`` (default: keep them).
-    progress : bool or callable
-        ``True``: a tqdm bar of cases on stderr; a callable is called as
-        ``progress(done, total)`` after each case (and once at the start).
+    progress : callable, optional
+        ``progress(done, total, message=None)`` in cases (:mod:`zerodyn.progress`):
+        once at the start (resumed cases count as done) and after each case; the
+        steps of a cold build of the compiled model come as messages.
     allow_large : bool
         Run a grid estimated above the limits of :mod:`zerodyn.preflight` (30 min,
         2 GB).
@@ -1142,9 +1117,9 @@ def _run_sweep(stack, base_params, grid, *, workers, scheduler, out, points, sim
     if todo:
         from zerodyn.model import load_kernels
 
-        say = ((lambda m: print(f"zerodyn: {m}", file=sys.stderr, flush=True))
-               if progress else None)
-        load_kernels(progress=say)
+        load_kernels(progress=None if progress is None else (
+            lambda done, total, message=None: notify(progress, n_skipped, len(cases),
+                                                     message)))
         if scheduler is not None:      # before any file is written
             client = _connect(scheduler)
     if store is not None:
@@ -1154,14 +1129,16 @@ def _run_sweep(stack, base_params, grid, *, workers, scheduler, out, points, sim
                        "table": store.table_path.name})
     unfinished = []
     last_write = [-math.inf]
-    bar = _Bar(progress, len(cases), n_skipped)
+    count = [n_skipped]
+    notify(progress, count[0], len(cases))
 
     def done(case, rec):
         rec = _json_safe(rec)
         records[case.digest] = rec
         if store is not None:
             store.write_case(rec)
-        bar.step()
+        count[0] += 1
+        notify(progress, count[0], len(cases))
 
     def lost(case, reason):
         unfinished.append((case.label, reason.splitlines()[0]))
@@ -1185,7 +1162,6 @@ def _run_sweep(stack, base_params, grid, *, workers, scheduler, out, points, sim
             else:
                 _run_loky(todo, settings, n_workers, done, lost, flush)
     finally:
-        bar.close()
         flush(force=True)
     return SweepResult(table=_table(cases, records, axes), axes=axes, settings=settings,
                        n_cases=len(cases), n_computed=len(records) - n_skipped,
@@ -1198,7 +1174,7 @@ def _run_sweep(stack, base_params, grid, *, workers, scheduler, out, points, sim
 def sweep(base_params: Params, grid, *, workers: int | None = None,
           scheduler: str | None = None, out=None, points: int = 81,
           simulate: bool = True, retry_failed: bool = False,
-          progress: bool | Callable = True, allow_large: bool = False) -> pd.DataFrame:
+          progress: Progress | None = None, allow_large: bool = False) -> pd.DataFrame:
     """Run a sweep and return its table: ``run_sweep(...).table``.
 
     Parameters are those of :func:`run_sweep`.
@@ -1222,28 +1198,6 @@ def sweep(base_params: Params, grid, *, workers: int | None = None,
 
 
 # ---------------------------------------------------------------------- the command
-def _cli_progress():
-    """A tqdm bar of cases on stderr, shown on a terminal or with ZERODYN_PROGRESS=1."""
-    from tqdm import tqdm
-
-    state = {}
-    disable = not (sys.stderr.isatty() or os.environ.get("ZERODYN_PROGRESS") == "1")
-
-    def tell(n, total):
-        bar = state.get("bar")
-        if bar is None:
-            bar = state["bar"] = tqdm(total=total, initial=n, desc="sweep", unit="case",
-                                      file=sys.stderr, disable=disable)
-        elif n > bar.n:
-            bar.update(n - bar.n)
-
-    def close():
-        if "bar" in state:
-            state["bar"].close()
-
-    return tell, close
-
-
 def _summary(result: SweepResult, plots: list, plot_error: str | None,
              n_warned: int = 0) -> dict:
     t = result.table
@@ -1341,7 +1295,8 @@ def _print_summary(d: dict) -> None:
 def run_sweep_command(params: Params, grid, *, out, workers: int | None,
                       scheduler: str | None, points: int, simulate: bool,
                       as_json: bool, allow_large: bool = False,
-                      fail_on_divergence: bool = False) -> int:
+                      fail_on_divergence: bool = False,
+                      progress: Progress | None = None) -> int:
     """The ``zerodyn sweep`` command: run, write the table and the plots, report.
 
     Prints a summary (or, with ``as_json``, one JSON object: ``out_dir``, ``table``,
@@ -1349,7 +1304,7 @@ def run_sweep_command(params: Params, grid, *, out, workers: int | None,
     ``n_unfinished``, ``verdicts``, ``failed``, ``unfinished``, ``plots``,
     ``stopped`` (why a cluster run stopped, or null), ``n_diverged`` (cases with an
     unstable verdict or a diverged simulation), ``n_warned`` (cases whose record
-    holds warnings), ``wall_time_s``, ...).
+    holds warnings), ``wall_time_s``, ...). ``progress`` is handed to :func:`run_sweep`.
 
     Returns
     -------
@@ -1364,10 +1319,9 @@ def run_sweep_command(params: Params, grid, *, out, workers: int | None,
         or a diverged simulation; 130 when interrupted (finished cases are kept; re-run
         to resume).
     """
-    tell, close = _cli_progress()
     try:
         result = run_sweep(params, grid, out=out, workers=workers, scheduler=scheduler,
-                           points=points, simulate=simulate, progress=tell,
+                           points=points, simulate=simulate, progress=progress,
                            allow_large=allow_large)
     except (SweepError, ParamsError) as exc:
         print(f"zerodyn: invalid sweep: {exc}", file=sys.stderr)
@@ -1382,8 +1336,6 @@ def run_sweep_command(params: Params, grid, *, out, workers: int | None,
         print(f"zerodyn: interrupted; finished cases are kept in {out}; re-run the same "
               "command to resume", file=sys.stderr)
         return 130
-    finally:
-        close()
     plots, plot_error = [], None
     if result.out is not None:
         try:

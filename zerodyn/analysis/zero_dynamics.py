@@ -54,6 +54,7 @@ from zerodyn.analysis.jacobian import central_difference
 from zerodyn.control.flexible import FlexibleHybridController, hybrid_terms
 from zerodyn.errors import ComputationError, InputError, ZerodynWarning
 from zerodyn.model import ArmModel
+from zerodyn.progress import notify
 
 __all__ = ["ZeroDynamicsModel", "ReferenceJet", "LinearizedZeroDynamics",
            "FrozenLinearization",
@@ -482,7 +483,8 @@ class ZeroDynamicsModel:
             linearises about z*(t) — the error against the nonlinear zero dynamics
             is second order in |z*| (a test compares them). ``'zero'`` freezes z = 0.
         progress : callable, optional
-            ``progress(fraction)``.
+            ``progress(done, total, message=None)`` in grid points, over both passes
+            (:mod:`zerodyn.progress`).
         blocks : tuple of str
             Which of Z1, Z2, Z3 to compute (Z2 is always needed for 'integrated').
         """
@@ -509,8 +511,7 @@ class ZeroDynamicsModel:
                 for k, v in zip(out, (Z1, Z2, Z3, Z4, X, tau, sv, f0)):
                     out[k].append(v)
                 done[0] += 1
-                if progress is not None:
-                    progress(done[0] / total)
+                notify(progress, done[0], total)
             return out
 
         zeros = np.zeros((times.size, self.nz))
@@ -540,8 +541,7 @@ class ZeroDynamicsModel:
             else:
                 zs = zeros
                 out = first if tuple(blocks) == ("Z2",) else sweep(zeros, tuple(blocks))
-        if progress is not None:
-            progress(1.0)
+        notify(progress, total, total)
         names = [self.arm.state_names[i] for i in self.coordinates]
         return LinearizedZeroDynamics(times, np.array(out["Z1"]), np.array(out["Z2"]),
                                       np.array(out["Z3"]), np.array(out["Z4"]), zs,

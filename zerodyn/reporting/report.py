@@ -35,6 +35,7 @@ import numpy as np
 from zerodyn import __version__
 from zerodyn.outputs import OutputFolder, write_json
 from zerodyn.params import Params
+from zerodyn.progress import notify, stage
 
 __all__ = ["build_report", "ReportResult", "PAPER_VALUES", "versions", "closed_form_pairs"]
 
@@ -48,6 +49,9 @@ PAPER_VALUES = {
 }
 #: Damping ratio of the damped cases when the configuration has none.
 DEFAULT_STUDY_DAMPING = 0.02
+
+#: Units of the report's progress (its stages share them).
+_UNITS = 1000
 
 
 def versions() -> dict:
@@ -116,7 +120,8 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
     points : int
         Time-grid points of the zero-dynamics studies.
     progress : callable, optional
-        ``progress(fraction, message)``.
+        ``progress(done, total, message=None)`` (:mod:`zerodyn.progress`): the
+        studies, simulations and cross-check are stages of one total of 1000 units.
 
     Raises
     ------
@@ -146,7 +151,6 @@ def _build_report(params, out, *, points, progress) -> ReportResult:
 
     start = time.perf_counter()
     params = params or Params()
-    say = progress or (lambda f, m: None)
     zeta = params.damping_ratio or DEFAULT_STUDY_DAMPING
     undamped = params.replace(damping_ratio=0.0)
     damped = params.replace(damping_ratio=zeta)
@@ -160,7 +164,7 @@ def _build_report(params, out, *, points, progress) -> ReportResult:
     done: list[str] = []
 
     def step(fraction, message):
-        say(fraction, message)
+        notify(progress, round(_UNITS * fraction), _UNITS, message)
 
     def checkpoint(name):
         done.append(name)
@@ -169,7 +173,7 @@ def _build_report(params, out, *, points, progress) -> ReportResult:
 
     try:
         studies, flex, rigid = _run_studies(params, undamped, damped, points, summary, figs,
-                                            out, step, checkpoint)
+                                            out, step, checkpoint, progress=progress)
     except Exception as exc:
         summary["errors"].append(f"{type(exc).__name__}: {exc}")
         summary["wall_time_s"] = time.perf_counter() - start
@@ -205,7 +209,8 @@ def _build_report(params, out, *, points, progress) -> ReportResult:
                         summary)
 
 
-def _run_studies(params, undamped, damped, points, summary, figs, out, step, checkpoint):
+def _run_studies(params, undamped, damped, points, summary, figs, out, step, checkpoint, *,
+                 progress):
     """The computing steps of :func:`build_report`: numbers go into ``summary``
     (checkpointed to summary.json after each step); returns the study objects and
     the two runs for the figures."""
@@ -228,7 +233,8 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
     for k, (key, p, where) in enumerate(cases):
         studies[key] = zero_dynamics_study(
             p, damping_in=where, points=points, sampled_points=21,
-            progress=lambda f, k=k: step(0.05 + 0.15 * (k + f), f"zero dynamics ({key})"))
+            progress=stage(progress, 50 + 150 * k, 200 + 150 * k, _UNITS,
+                           f"zero dynamics ({key})"))
         summary[f"zero_dynamics_{key}"] = _study_summary(studies[key])
         checkpoint(f"zero dynamics ({key})")
     two_links = params.n_links == 2          # the closed form is the 2-link arm's
@@ -255,10 +261,10 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
     # -------------------------------------------------------------- simulations
     step(0.5, "simulating the flexible controller")
     flex = simulate_task(params, controller="flexible",
-                         progress=lambda f: step(0.5 + 0.15 * f, "flexible controller"))
+                         progress=stage(progress, 500, 650, _UNITS, "flexible controller"))
     step(0.65, "simulating the rigid controller")
     rigid = simulate_task(params, controller="rigid",
-                          progress=lambda f: step(0.65 + 0.05 * f, "rigid controller"))
+                          progress=stage(progress, 650, 700, _UNITS, "rigid controller"))
     summary["flexible"] = flex.summary()
     summary["rigid"] = rigid.summary()
     from zerodyn.analysis.reproduction import (contact_loss_time, dominant_oscillation,
@@ -288,7 +294,7 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
                                        paper_force_trajectory())
         zdm = ZeroDynamicsModel(ctl)
         lin = zdm.along_task(np.linspace(0.0, params.t_end, 101),
-                             progress=lambda f: step(0.7 + 0.15 * f, "cross-check"))
+                             progress=stage(progress, 700, 850, _UNITS, "cross-check"))
         check = predict_internal_motion(lin, flex, ctl, zdm=zdm)
         window = check.time <= 0.75 * params.t_end
         err = np.abs(check.predicted[:, :2] - check.simulated[:, :2])

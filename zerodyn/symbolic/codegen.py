@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from zerodyn.errors import ComputationError
+from zerodyn.progress import notify
 
 __all__ = ["KernelSpec", "CompiledLibrary", "cache_dir", "build_or_load", "CodegenError"]
 
@@ -302,7 +303,9 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
         cache entry records its layout in its manifest: a warm load does not call
         ``make_specs`` at all.
     progress : callable, optional
-        ``progress(message)`` for the slow steps of a cold build.
+        ``progress(done, total, message=None)`` (:mod:`zerodyn.progress`) over the four
+        slow steps of a cold build (derive, generate C, compile, check); a warm load
+        reports nothing.
 
     Returns
     -------
@@ -327,21 +330,20 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
         lib = _valid(entry, key, layout) if entry.exists() else None
         if lib is not None:
             return lib
-        say = progress or (lambda message: None)
-        say("deriving the symbolic model")
+        notify(progress, 0, 4, "deriving the symbolic model")
         specs = make_specs(symbolic=True)
-        say("generating C code")
+        notify(progress, 1, 4, "generating C code")
         source = _c_source(specs)
         tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{tag}-"))
         (tmp / "kernels.c").write_text(source)
-        say("compiling")
+        notify(progress, 2, 4, "compiling")
         result = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(tmp / "kernels.so"),
                                  str(tmp / "kernels.c"), "-lm"], capture_output=True,
                                 text=True)
         if result.returncode != 0:
             shutil.rmtree(tmp, ignore_errors=True)
             raise CodegenError(f"C compiler failed:\n{result.stderr[-2000:]}")
-        say("checking the compiled kernels")
+        notify(progress, 3, 4, "checking the compiled kernels")
         selftest = _selftest_data(specs, np.random.default_rng(20260))
         manifest = dict(key=key, tag=tag,
                         so_sha256=hashlib.sha256((tmp / "kernels.so").read_bytes()).hexdigest(),
@@ -354,4 +356,5 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
         if entry.exists():
             shutil.rmtree(entry)
         os.replace(tmp, entry)
+        notify(progress, 4, 4)
         return _valid(entry, key, layout)
