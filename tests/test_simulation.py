@@ -17,7 +17,8 @@ from scipy.integrate import solve_ivp
 from scipy.integrate._ivp import dop853_coefficients as scipy_dop853
 
 from zerodyn.params import load_params
-from zerodyn.simulation import (CompiledLoop, compiled_loop_unavailable, simulate_sampled)
+from zerodyn.simulation import (CHUNK, CompiledLoop, compiled_loop_unavailable,
+                                simulate_sampled)
 from zerodyn.symbolic import dop853
 from zerodyn.control.flexible import FlexibleHybridController
 from zerodyn.task import Task, _arm_guard, simulate_task
@@ -270,11 +271,13 @@ def test_divergence_stops_both_loops_at_the_same_sample_with_the_same_message():
     assert np.allclose(a.states, b.states, rtol=1e-6, atol=1e-9)
 
 
-def test_progress_reaches_the_end_in_steps():
+def test_progress_counts_the_samples_chunk_by_chunk():
     task = Task.from_params(load_params(None))
     seen = []
-    simulate_task(task, t_end=0.4, progress=seen.append)
-    assert seen[-1] == 1.0 and len(seen) > 3 and seen == sorted(seen)
+    simulate_task(task, t_end=0.4, progress=lambda d, t, m=None: seen.append((d, t)))
+    done = [d for d, _ in seen]
+    assert {t for _, t in seen} == {200} and done[-1] == 200
+    assert done == sorted(done) and set(done) == set(range(CHUNK, 201, CHUNK))
 
 
 def test_wrong_shapes_are_refused():

@@ -47,6 +47,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zerodyn.progress import notify
+
 __all__ = ["simulate_sampled", "SampledRun", "INTEGRATORS", "compiled_loop_unavailable",
            "compiled_loop_data", "CompiledLoop"]
 
@@ -360,7 +362,9 @@ def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,
         with an attribute ``bounds`` (ndarray (nstates,)) that fails exactly when some
         ``abs(X[i]) > bounds[i]``; ``"auto"`` runs the Python loop for a guard without one.
     progress : callable, optional
-        ``progress(fraction)`` called about every 1 % of the run.
+        ``progress(done, total, message=None)`` in samples (:mod:`zerodyn.progress`),
+        after every chunk of :data:`CHUNK` samples of the compiled loop, about every
+        1 % of the run on the Python loop.
 
     Returns
     -------
@@ -407,7 +411,6 @@ def _simulate_compiled(plant, controller, X, *, n_steps, period, rtol, atol, sta
     state = np.zeros(ns + 2 + n)
     state[:ns] = X
     chunks, message, n_rhs, k = [], None, 0, 0
-    report_every = max(1, n_steps // 100)
     while k <= n_steps:
         count = min(CHUNK, n_steps + 1 - k)
         rec, status, t, cond, calls = loop.run(state, k, count, n_steps)
@@ -436,10 +439,8 @@ def _simulate_compiled(plant, controller, X, *, n_steps, period, rtol, atol, sta
             break
         if status == "last":
             break
-        if progress is not None and (k // report_every) != ((k - len(rec)) // report_every):
-            progress(min(k, n_steps) / n_steps)
-    if progress is not None:
-        progress(1.0)
+        notify(progress, k, n_steps)
+    notify(progress, n_steps, n_steps)
     rec = np.concatenate(chunks)
     return SampledRun(time=rec[:, 0].copy(), states=rec[:, 1:1 + ns].copy(),
                       inputs=rec[:, 1 + ns:1 + ns + n].copy(),
@@ -497,10 +498,9 @@ def _simulate_python(plant, controller, X, *, n_steps, period, method, rtol, ato
             message = (f"diverged in the sample [{t:.6g}, {t + period:.6g}] s (data kept up "
                        f"to {t:.6g} s): {why}")
             break
-        if progress is not None and k % report_every == 0:
-            progress((k + 1) / n_steps)
-    if progress is not None:
-        progress(1.0)
+        if k % report_every == 0:
+            notify(progress, k + 1, n_steps)
+    notify(progress, n_steps, n_steps)
     return SampledRun(time=np.array(times), states=np.array(states),
                       inputs=np.array(inputs), measurements=np.array(meas),
                       completed=message is None, message=message,

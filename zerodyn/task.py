@@ -294,7 +294,7 @@ def simulate_task(params: "Params | Task | None" = None, *, controller: str = "f
         line, polynomial desired motions), else ``solve_ivp`` DOP853 (see
         :mod:`zerodyn.simulation`).
     progress : callable, optional
-        ``progress(fraction)``.
+        ``progress(done, total, message=None)`` in samples (:mod:`zerodyn.progress`).
 
     Returns
     -------
