@@ -290,3 +290,24 @@ def test_wrong_shapes_are_refused():
     with pytest.raises(ValueError, match="bounds must have shape"):
         CompiledLoop(task.plant(), task.controller("flexible"), period=0.002,
                      bounds=np.ones(3))
+
+
+def test_damped_controller_model_in_c():
+    """With structural damping in the plant and in the controller's model
+    (``damping_in='both'``), the C controller equals the Python one and both loops
+    give the same errors."""
+    params = load_params(None).replace(damping_ratio=0.02)
+    task = Task.from_params(params)
+    plant, ctl = task.plant(), task.controller("flexible", damping_in="both")
+    assert ctl.damping_matrix is not None and np.any(ctl.damping_matrix)
+    loop = CompiledLoop(plant, ctl, period=params.sampling_period)
+    ref = simulate_task(task, damping_in="both", method="DOP853", t_end=1.0)
+    run = simulate_task(task, damping_in="both", method="compiled", t_end=1.0)
+    for k in (1, 250, 499):
+        y, t = ref.measurements[k], ref.time[k]
+        want, _ = ctl.step(t, ctl.initial_state(y), y)
+        got, _, _ = loop.controller_step(t, ctl.initial_state(y), y)
+        assert np.allclose(got, want, rtol=1e-10, atol=1e-12 * np.max(np.abs(want)))
+    a, b = run.summary(), ref.summary()
+    assert a["max_position_error_m"] == pytest.approx(b["max_position_error_m"], rel=1e-5)
+    assert a["max_force_error_n"] == pytest.approx(b["max_force_error_n"], rel=1e-5)
