@@ -28,10 +28,10 @@ exogenous signals w = (F, Ḟ, F̈). Compared with eq (34) of
 * Z2, Z3 and the frozen-time poles agree with ``ZeroDynamicsModel.linearize`` to 1e-9
   relative at every grid time (observed ~1e-11 for Z2 and the poles, ~2e-10 for Z3);
 * Z1, Z3 and Z4 agree to 1e-9 with twice-extrapolated differences of
-  ``ZeroDynamicsModel.zdot`` (the arm's own map), but Z1 — and Z4, which holds Z1 ξ —
-  only to ~1e-7 with ``ZeroDynamicsModel.linearize``: its single central differences
-  in ξ (steps 1e-6 m for r2, 2e-4 m/s for ṙ2) carry an error of that size, which the
-  test measures against the same extrapolated reference;
+  ``ZeroDynamicsModel.zdot`` (the arm's own map), and so does
+  ``ZeroDynamicsModel.linearize`` (exact derivative of the normal-form inverse, single
+  differences of the equation of motion only: observed ≤ 6e-10 for Z1), so the engine
+  and eq (34) agree to 1e-9 in every block;
 * Zw over (F, Ḟ) equals eq (34)'s force sensitivity ``ZeroDynamicsModel.force_sensitivity``
   and the extrapolated differences to 1e-9.
 
@@ -185,15 +185,14 @@ def test_arm_along_the_task_through_a_user_given_chain_equals_eq34(model, stiffn
         scale = max(np.abs(R1 @ ref.xi).max(), np.abs(R3 @ ref.u).max(), np.abs(f0).max())
         assert note("Z4", np.max(np.abs(Z4 - R4)) / max(scale, 1e-300)) <= RTOL or (
             scale == 0 and np.all(Z4 == R4)), t                       # all zero at rest
-        # eq (34)'s own differences are the coarser side (measured ~1e-8 … 1e-7)
-        assert note("arm Z1", rel(arm.Z1[i], R1)) <= 1e-6
-        assert note("arm Z3", rel(arm.Z3[i], R3)) <= 1e-6
-        # directly against eq (34): Z3 to 1e-9; Z1 and Z4 (which holds Z1 ξ) only to
-        # the accuracy of its differences in ξ
+        # eq (34)'s own blocks against the same extrapolated reference
+        assert note("arm Z1", rel(arm.Z1[i], R1)) <= RTOL
+        assert note("arm Z3", rel(arm.Z3[i], R3)) <= RTOL
+        # directly against eq (34)
         assert rel(Z3, arm.Z3[i]) <= RTOL, t
-        assert note("Z1 vs eq34", rel(Z1, arm.Z1[i])) <= 1e-6
+        assert note("Z1 vs eq34", rel(Z1, arm.Z1[i])) <= RTOL
         scale = max(scale, np.abs(arm.Z1[i] @ ref.xi).max())
-        assert note("Z4 vs eq34", np.max(np.abs(Z4 - arm.Z4[i])) / max(scale, 1e-300)) <= 1e-6
+        assert note("Z4 vs eq34", np.max(np.abs(Z4 - arm.Z4[i])) / max(scale, 1e-300)) <= RTOL
         # Zw over (F, Ḟ) is eq (34)'s force sensitivity ZF
         RF = _richardson(lambda b: zm.zdot(t, ref.xi, z, ref.u, b[:2], b[2:], guess=X)[0],
                          np.concatenate([ref.F, ref.Fdot]), np.array([10, 10, 100, 100.0]))

@@ -46,5 +46,5 @@ def test_warnings_are_one_line_on_the_command(tmp_path, capsys, monkeypatch, pro
     err = [line for line in capsys.readouterr().err.splitlines()
            if line.strip() and not line.startswith("zero dynamics:")]
     assert err == ["zerodyn: warning: the zero dynamics runs away from the task (integrating "
-                   "the zero dynamics failed: Required step size is less than spacing "
-                   "between numbers.); linearised about z = 0 instead of z*(t)"]
+                   "the zero dynamics failed: z is not finite at t = 3 s); linearised "
+                   "about z = 0 instead of z*(t)"]

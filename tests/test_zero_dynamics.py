@@ -136,3 +136,94 @@ def test_linearised_zero_dynamics_predicts_the_simulated_internal_motion(zdm):
     without = predict_internal_motion(lin, run, zdm.controller, force_correction=False)
     assert with_f.relative_error[0] < 1e-2, with_f.relative_error
     assert with_f.relative_error[0] < without.relative_error[0]
+
+
+def _richardson_columns(fun, x, steps):
+    """Central differences at h, h/2, h/4 extrapolated twice (error O(h⁶))."""
+    cols = []
+    for j, h in enumerate(steps):
+        D = []
+        for hh in (h, h / 2, h / 4):
+            e = np.zeros(x.size)
+            e[j] = hh
+            D.append((fun(x + e) - fun(x - e)) / (2 * hh))
+        R1, R2 = (4 * D[1] - D[0]) / 3, (4 * D[2] - D[1]) / 3
+        cols.append((16 * R2 - R1) / 15)
+    return np.array(cols).T
+
+
+@pytest.mark.parametrize("t", [0.0, 1.3, 2.7])
+def test_z_blocks_equal_extrapolated_differences_of_the_nonlinear_map(zdm, t):
+    # the blocks of eq (34) come from the exact derivative of the normal-form inverse
+    # and single differences of the equation of motion; the independent check is the
+    # nonlinear map ż(ξ, z, u) (Newton inverse included) differenced at wide steps
+    # and extrapolated twice (1e-2 of each jet entry's size, as the engine's chains
+    # do; ten times eq (34)'s steps for z; ż is affine in u). Tolerance 1e-9.
+    ref = zdm.reference(t)
+    z = np.full(4, 2e-3) * (t > 0)
+    lin = zdm.linearize(t, z)
+    X = lin.state
+
+    def zdot(xi=ref.xi, zz=z, u=ref.u):
+        return zdm.zdot(t, xi, zz, u, ref.F, ref.Fdot, guess=X[:6])[0]
+
+    R1 = _richardson_columns(lambda xi: zdot(xi=xi), ref.xi,
+                             1e-2 * np.maximum(1.0, np.abs(ref.xi)))
+    R2 = _richardson_columns(lambda zz: zdot(zz=zz), z, 10 * zdm._z_steps)
+    R3 = _richardson_columns(lambda u: zdot(u=u), ref.u, np.full(2, 1.0))
+    for Z, R in ((lin.Z1, R1), (lin.Z2, R2), (lin.Z3, R3)):
+        assert np.max(np.abs(Z - R)) <= 1e-9 * np.max(np.abs(R))
+    f0 = zdot()
+    assert np.max(np.abs(lin.Z4 - (f0 - R1 @ ref.xi - R2 @ z - R3 @ ref.u))) <= 1e-9 * max(
+        np.abs(R1 @ ref.xi).max(), np.abs(f0).max(), 1e-300) or t == 0.0
+
+
+def test_affine_reference_motion_integrator_against_dop853(zdm):
+    # z*(t) of ż = Z2(t) z + ż|z=0 on the study's grid: the batched exponential steps
+    # against DOP853 at rtol 1e-12 on the same cubic interpolants (measured 1e-6 of
+    # max |z*| with the default steps, h·ρ(Z2) ≤ 1/2; fourth order on halving them)
+    from scipy.interpolate import CubicSpline
+
+    from zerodyn.analysis.zero_dynamics import _integrate_affine
+
+    times = np.linspace(0.0, 4.0, 101)
+    A, b = [], []
+    guess = None
+    for t in times:
+        lin, f0 = zdm._linearize(t, np.zeros(4), guess=guess, blocks=("Z2",),
+                                 reference=None)
+        guess = lin.state
+        A.append(lin.Z2)
+        b.append(f0)
+    A, b = np.array(A), np.array(b)
+    As, bs = CubicSpline(times, A, axis=0), CubicSpline(times, b, axis=0)
+    ref = solve_ivp(lambda t, z: As(t) @ z + bs(t), (0.0, 4.0), np.zeros(4),
+                    method="DOP853", rtol=1e-12, atol=1e-16, t_eval=times).y.T
+    scale = np.max(np.abs(ref))
+    errs = [np.max(np.abs(_integrate_affine(times, A, b, substeps=s) - ref)) / scale
+            for s in (8, 16)]
+    assert 10.0 < errs[0] / errs[1] < 25.0, errs           # fourth order
+    default = np.max(np.abs(_integrate_affine(times, A, b) - ref)) / scale
+    assert default < 5e-6, default
+
+
+def test_batched_matrix_exponential_equals_scipy():
+    from scipy.linalg import expm
+
+    from zerodyn.analysis.ltv import expm_batch
+
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(40, 5, 5)) * np.logspace(-3, 1.5, 40)[:, None, None]
+    A[0] = 0.0
+    E = expm_batch(A.reshape(4, 10, 5, 5)).reshape(40, 5, 5)
+    for a, e in zip(A, E):
+        # rounding of the squarings grows with the norm, for scipy's Padé form too
+        ref, norm = expm(a), np.abs(a).sum(axis=0).max()
+        assert np.max(np.abs(e - ref)) <= 1e-13 * max(1.0, norm) * np.max(np.abs(ref)), norm
+    # an undamped oscillator over an eighth of its period
+    w, h = 200.0, np.pi / 800.0
+    E = expm_batch(np.array([[0.0, 1.0], [-w * w, 0.0]]) * h)
+    exact = np.array([[np.cos(w * h), np.sin(w * h) / w], [-w * np.sin(w * h), np.cos(w * h)]])
+    assert np.max(np.abs(E - exact) / np.abs(exact)) < 1e-13
+    with pytest.raises(ValueError, match="square"):
+        expm_batch(np.zeros((3, 2)))

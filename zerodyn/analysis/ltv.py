@@ -22,12 +22,55 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 from threadpoolctl import threadpool_limits
 
 from zerodyn.errors import ZerodynWarning
 
-__all__ = ["TransitionGrowth", "transition_growth", "modal_basis"]
+__all__ = ["TransitionGrowth", "transition_growth", "modal_basis", "expm_batch"]
+
+
+#: Taylor degree and norm bound of :func:`expm_batch`: after scaling every matrix to
+#: ‖X‖₁ ≤ 1/2 the truncated series has relative error below 0.5¹⁴/14! ≈ 7e-16.
+_TAYLOR_DEGREE, _TAYLOR_NORM = 13, 0.5
+
+
+def expm_batch(A) -> np.ndarray:
+    """exp(A) of a stack of small matrices in one vectorised computation.
+
+    Scaling and squaring with a Taylor polynomial: each matrix is divided by 2^s so
+    that ‖A/2^s‖₁ ≤ 1/2, the degree-13 Taylor polynomial is evaluated by Horner's
+    rule for the whole stack at once, and each result is squared s times (its own
+    s). The truncation error is below the rounding of double precision; the result
+    agrees with ``scipy.linalg.expm`` to rounding (a test compares them). Meant for
+    the many small exponentials of the zero-dynamics study, where one call per
+    matrix would cost far more than the arithmetic.
+
+    Parameters
+    ----------
+    A : array_like, shape (..., n, n)
+
+    Returns
+    -------
+    ndarray, shape (..., n, n)
+    """
+    A = np.asarray(A, float)
+    shape = A.shape
+    if A.ndim < 2 or shape[-1] != shape[-2]:
+        raise ValueError(f"A must be a stack of square matrices, got shape {shape}")
+    X = A.reshape((-1,) + shape[-2:])
+    norms = np.abs(X).sum(axis=-2).max(axis=-1)
+    with np.errstate(divide="ignore"):
+        s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / _TAYLOR_NORM)))
+    s = np.where(np.isfinite(s), s, 0).astype(int)
+    X = X / np.exp2(s)[:, None, None]
+    eye = np.eye(shape[-1])
+    E = eye + X / _TAYLOR_DEGREE
+    for k in range(_TAYLOR_DEGREE - 1, 0, -1):
+        E = eye + (X @ E) / k
+    for level in range(int(s.max(initial=0))):
+        square = s > level
+        E[square] = E[square] @ E[square]
+    return E.reshape(shape)
 
 
 def modal_basis(A) -> np.ndarray:
@@ -120,6 +163,12 @@ def transition_growth(times, A, *, substeps: int = 4) -> TransitionGrowth:
     n = A.shape[1]
     V = modal_basis(A[0])
     Vinv = np.linalg.inv(V)
+    # exponential midpoint steps: A at the midpoint of every substep, all
+    # exponentials in one batched call
+    frac = (np.arange(substeps) + 0.5) / substeps
+    mids = (1 - frac)[None, :, None, None] * A[:-1, None] + frac[None, :, None, None] * A[1:, None]
+    h = (np.diff(times) / substeps)[:, None, None, None]
+    steps = expm_batch(mids * h)
     # Φ is kept as scale · P with ‖P‖ = 1 so that a fast-growing system does not
     # overflow; the log of the scale accumulates
     P = np.eye(n)
@@ -128,17 +177,14 @@ def transition_growth(times, A, *, substeps: int = 4) -> TransitionGrowth:
     # n is small: one BLAS thread (see zerodyn.analysis.stability.zero_dynamics_study)
     with threadpool_limits(limits=1, user_api="blas"):
         for i in range(times.size - 1):
-            h = (times[i + 1] - times[i]) / substeps
             for k in range(substeps):
-                a = (k + 0.5) / substeps
-                Am = (1 - a) * A[i] + a * A[i + 1]
-                P = expm(Am * h) @ P
-                s = np.linalg.norm(P, 2)
-                if not np.isfinite(s) or s == 0.0:
-                    raise ValueError("the transition matrix is not finite at "
-                                     f"t = {times[i]:.6g} s")
-                P /= s
-                log_scale += np.log(s)
+                P = steps[i, k] @ P
+            s = np.abs(P).max()
+            if not np.isfinite(s) or s == 0.0:
+                raise ValueError("the transition matrix is not finite at "
+                                 f"t = {times[i]:.6g} s")
+            P /= s
+            log_scale += np.log(s)
             log_norms.append(log_scale + np.log(np.linalg.norm(Vinv @ P @ V, 2)))
     log_norms = np.array(log_norms)
     span = times[-1] - times[0]
