@@ -60,7 +60,9 @@ def test_invariant_zeros_at_rest_are_the_zero_dynamics_poles_at_t0(name, study3)
     zeros = invariant_zeros(params)
     assert zeros.size == poles0.size
     scale = np.abs(zeros).max()
-    np.testing.assert_allclose(_sorted(poles0), _sorted(zeros), rtol=0, atol=1e-6 * scale)
+    # observed 6e-15 (paper) and 8e-12 (three-link) of the largest zero; the three-link
+    # arm's differences in the deflection δ2 of z get a step scaled to the direction
+    np.testing.assert_allclose(_sorted(poles0), _sorted(zeros), rtol=0, atol=1e-9 * scale)
     if name == "paper":
         assert np.sort(np.abs(zeros.imag))[::2] == pytest.approx([160.382, 200.730],
                                                                   abs=5e-4)
@@ -87,3 +89,23 @@ def test_linearised_zero_dynamics_predicts_the_three_link_run():
     assert with_f.names[:2] == ("delta2", "phi1")
     assert np.all(with_f.relative_error < 5e-2), with_f.relative_error
     assert with_f.relative_error[0] < without.relative_error[0]
+
+
+def test_three_link_z2_equals_extrapolated_differences_along_the_task(study3):
+    # Z2 of eq (34) against the nonlinear map ż(z) (Newton inverse included),
+    # differenced at 1e-5 rad / 2e-3 rad/s and extrapolated twice, at the grid times
+    # of the study about its z*(t); 1e-9 relative (observed ≤ 1e-10)
+    from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
+    from zerodyn.symbolic.chain import _richardson
+    from zerodyn.task import Task
+
+    params = load_params("three-link")
+    zm = ZeroDynamicsModel(Task.from_params(params).controller("flexible"))
+    lin = study3.linearization
+    m = zm.nz // 2
+    for i in (0, 7, 10, 15, 20):
+        t, z, X = lin.times[i], lin.z[i], lin.states[i]
+        ref = zm.reference(t)
+        R = _richardson(lambda zz: zm.zdot(t, ref.xi, zz, ref.u, ref.F, ref.Fdot,
+                                           guess=X)[0], z, np.repeat([1e-3, 0.2], m))
+        assert np.max(np.abs(lin.Z2[i] - R)) <= 1e-9 * np.max(np.abs(R)), t

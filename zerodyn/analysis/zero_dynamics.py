@@ -592,9 +592,11 @@ class ZeroDynamicsModel:
         Ninv = np.linalg.inv(Nmat)
         D = np.full((nz, n_xi + nz), np.nan)
         for j in np.flatnonzero(want):
-            h = steps[j]
             dq = Ninv @ P[:, j]
             dqd = Ninv @ V[:, j]
+            # a direction that moves the coordinates by more than its own size (N
+            # poorly conditioned) gets a proportionally shorter step
+            h = steps[j] / max(1.0, float(np.max(np.abs(dq))))
             if np.any(P[:, j]):
                 # how the velocity level's solution bends with x along dq
                 plus = self._velocities(q + h * dq, v0, ref.F, ref.Fdot)[0]
