@@ -112,7 +112,8 @@ class ClosedLoopLinearization:
 def linearize_closed_loop(zdm, t: float, X) -> ClosedLoopLinearization:
     """Linearise plant and control law of :class:`ZeroDynamicsModel` ``zdm`` at (t, X).
 
-    Steps: 1e-7 for coordinates (rad, m), 1e-5 for rates, 1e-6 N m for torques.
+    Steps: 1e-7 for coordinates (rad, m), 1e-5 for rates; B = [0; M⁻¹D] exactly (ẍ
+    is affine in τ).
     """
     ref = zdm.reference(t)
     arm, plant_arm, ctl = zdm.arm, zdm.plant_arm, zdm.controller
@@ -138,7 +139,12 @@ def linearize_closed_loop(zdm, t: float, X) -> ClosedLoopLinearization:
     steps = np.r_[np.full(N, 1e-7), np.full(N, 1e-5)]
     A = central_difference(lambda Xv: f(Xv, tau0), X, steps)
     K = central_difference(law, X, steps)
-    B = central_difference(lambda tau: f(X, tau), tau0, np.full(n, 1e-6))
+    # ẍ is affine in τ: B = [0; M⁻¹D] (the chosen model's mass matrix) exactly
+    q = np.ascontiguousarray(X[:N])
+    M = (plant_arm.dynamics(q, np.ascontiguousarray(X[N:])).M if zdm.model == "plant"
+         else arm.hybrid_terms(q).M0)
+    D = plant_arm.D if zdm.model == "plant" else arm.D
+    B = np.vstack([np.zeros((N, n)), np.linalg.solve(M, D)])
     return ClosedLoopLinearization(t, A, B, K)
 
 
@@ -207,21 +213,29 @@ def sampled_zero_dynamics_poles(zdm, lin, frozen, periods, *, indices=None,
     indices : sequence of int, optional
         Grid indices to evaluate (default all).
     """
+    from zerodyn.analysis.ltv import expm_batch
+
     idx = np.arange(len(lin.times)) if indices is None else np.asarray(indices)
     periods = [float(T) for T in periods]
-    cont, allc = [], []
-    samp = {T: [] for T in periods}
-    alls = {T: [] for T in periods}
+    loops = []
     for n, i in enumerate(idx):
-        cl = linearize_closed_loop(zdm, lin.times[i], lin.states[i])
-        pc = cl.continuous_poles
-        allc.append(pc)
-        cont.append(_match(frozen.poles[i], pc))
-        for T in periods:
-            ps = cl.sampled_poles(T)
-            alls[T].append(ps)
-            samp[T].append(_match(frozen.poles[i], ps))
+        loops.append(linearize_closed_loop(zdm, lin.times[i], lin.states[i]))
         if progress is not None:
             progress((n + 1) / len(idx))
-    return SampledPoles(lin.times[idx], np.array(cont), {T: np.array(v) for T, v in samp.items()},
-                        np.array(allc), {T: np.array(v) for T, v in alls.items()})
+    A = np.array([cl.A for cl in loops])
+    B = np.array([cl.B for cl in loops])
+    K = np.array([cl.K for cl in loops])
+    pc = np.linalg.eigvals(A + B @ K).astype(complex)
+    nx, nu = B.shape[1:]
+    # the zero-order-hold maps of every frozen time and period in one batched call
+    em = np.zeros((len(periods), len(idx), nx + nu, nx + nu))
+    for k, T in enumerate(periods):
+        em[k, :, :nx, :nx], em[k, :, :nx, nx:] = A * T, B * T
+    E = expm_batch(em)
+    lam = np.linalg.eigvals(E[..., :nx, :nx] + E[..., :nx, nx:] @ K[None]).astype(complex)
+    with np.errstate(divide="ignore"):
+        ps = {T: np.log(lam[k]) / T for k, T in enumerate(periods)}
+    cont = np.array([_match(frozen.poles[i], pc[n]) for n, i in enumerate(idx)])
+    samp = {T: np.array([_match(frozen.poles[i], P[n]) for n, i in enumerate(idx)])
+            for T, P in ps.items()}
+    return SampledPoles(lin.times[idx], cont, samp, pc, ps)

@@ -49,6 +49,7 @@ Paper eqs (25)–(34), Fig. 6.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -342,46 +343,45 @@ class ZeroDynamicsModel:
         sv_min : float
             Smallest singular value of N = [J; J̃_P; extra rows; S].
         """
+        X, Nmat = self._inverse(t, xi, z, F, Fdot, guess=guess)
+        return X, float(np.linalg.svd(Nmat, compute_uv=False)[-1])
+
+    def _inverse(self, t, xi, z, F, Fdot, *, guess=None):
+        """(X (6n,), N (3n, 3n)): eq (26)'s inverse and its matrix at the solution.
+
+        Position level: Newton on the coordinates not in z for the targets of
+        :meth:`_targets` (r2(x) = r2, g(x, F) = r̈2, c·x = e_k, −c·w = ë_k); its
+        Jacobian is analytic, the rows of N (∂r2/∂x = J, ∂g/∂x = J̃_P, c, −c ∂w/∂x)
+        restricted to the unknown columns. Velocity level: :meth:`_velocities`.
+        """
         arm = self.arm
         N, m, U = self._N, self.nz // 2, self._unknown
-        r2, rd, rdd, rddd = xi[0:2], xi[2:4], xi[4:6], xi[6:8]
-        ex_pos, ex_vel, k = [], [], 8
-        for d in self.extra_degrees:
-            jet = xi[k:k + d]
-            ex_pos.append(jet[0])
-            ex_vel.append(jet[1])
-            k += d
-        ex4_acc = [xi[8 + sum(self.extra_degrees[:j]) + 2]
-                   for j, d in enumerate(self.extra_degrees) if d == 4]
-        ex4_jerk = [xi[8 + sum(self.extra_degrees[:j]) + 3]
-                    for j, d in enumerate(self.extra_degrees) if d == 4]
+        pos, vel = self._targets(xi, z)
+        target = pos[:N - m]
         u = self._theta_guess.copy() if guess is None else np.asarray(guess)[U].copy()
         q = np.zeros(N)
         q[list(self.coordinates)] = z[:m]
         zero = np.zeros(N)
-
-        # Newton on the coordinates not in z; the Jacobian is analytic: ∂r2/∂x = J,
-        # ∂g/∂x = J̃_P (eq 12), c, −c ∂w/∂x, restricted to the unknown columns
-        scale = 1.0 + np.max(np.abs(rdd))
+        scale = 1.0 + np.max(np.abs(xi[4:6]))
         previous = np.inf
         for _ in range(30):
             q[U] = u
             d = arm.dynamics_views(arm.raw_dynamics(q, zero))
             terms = hybrid_terms(arm, q, zero, F, zero[:2])
-            res = [d["tip"] - r2, terms.r2_ddot - rdd]
-            jac = [d["J"][:, U], terms.J_tilde[:, U]]
+            res = [d["tip"], terms.r2_ddot]
+            jac = [d["J"], terms.J_tilde]
             if len(self.extra):
-                res.append(self._C @ q - np.array(ex_pos))
-                jac.append(self._C[:, U])
+                res.append(self._C @ q)
+                jac.append(self._C)
             if len(self._C4):
-                res.append(-self._C4 @ terms.w - np.array(ex4_acc))
-                jac.append(-(self._C4 @ terms.dw_dx)[:, U])
-            res = np.concatenate(res)
+                res.append(-self._C4 @ terms.w)
+                jac.append(-(self._C4 @ terms.dw_dx))
+            res = np.concatenate(res) - target
             size = np.max(np.abs(res))
             if size < 1e-12 * scale and size > 0.5 * previous:
                 break               # at the round-off floor: Newton no longer gains
             previous = size
-            step = np.linalg.solve(np.vstack(jac), -res)
+            step = np.linalg.solve(np.vstack(jac)[:, U], -res)
             u = u + step
             if np.max(np.abs(step)) < 1e-15 * (1.0 + np.max(np.abs(u))) or (
                     size < 1e-15 * scale):
@@ -390,14 +390,8 @@ class ZeroDynamicsModel:
             raise ZeroDynamicsError(f"t = {t:.6g} s: the position-level inverse of eq (26) "
                                     "did not converge")
         q[U] = u
-        rows, terms = self._rows(q, zero, F, Fdot)
-        Nmat = np.vstack([rows, self._S])
-        sv = np.linalg.svd(Nmat, compute_uv=False)
-        rhs = [rd, rddd - terms.J_F @ Fdot, np.array(ex_vel)]
-        if len(self._C4):
-            rhs.append(np.array(ex4_jerk) + self._C4 @ terms.M0_inv @ terms.J0.T @ Fdot)
-        qd = np.linalg.solve(Nmat, np.concatenate(rhs + [z[m:]]))
-        return np.concatenate([q, qd]), float(sv[-1])
+        qd, Nmat = self._velocities(q, vel, F, Fdot)
+        return np.concatenate([q, qd]), Nmat
 
     # --------------------------------------------------------------- dynamics
     def top(self, X, w):
@@ -530,9 +524,11 @@ class ZeroDynamicsModel:
             k += d
         return (np.concatenate(pos + [acc, z[:m]]), np.concatenate(vel + [jerk, z[m:]]))
 
-    def _target_map(self, n_xi):
+    @functools.cached_property
+    def _target_matrices(self):
         """The matrices P, V (N × (nξ + nz)) with (position, velocity targets) =
         (P, V) · [ξ; z]: which jet and internal entries feed which row of eq (26)."""
+        n_xi = self._xi_steps.size
         cols = n_xi + self.nz
         P, V = np.zeros((self._N, cols)), np.zeros((self._N, cols))
         for j in range(cols):
@@ -579,16 +575,16 @@ class ZeroDynamicsModel:
         z = np.asarray(z, float)
         N, nz, m = self._N, self.nz, self.nz // 2
         S = list(self.coordinates)
-        X, sv = self.reconstruct(t, ref.xi, z, ref.F, ref.Fdot, guess=guess)
+        X, Nmat = self._inverse(t, ref.xi, z, ref.F, ref.Fdot, guess=guess)
+        sv = float(np.linalg.svd(Nmat, compute_uv=False)[-1])
         q, qd = X[:N], X[N:]
         qdd, tau = self.accelerations(t, X, ref.F, ref.Fdot, ref.u)
         f0 = np.concatenate([qd[S], qdd[S]])
         n_xi = ref.xi.size
         want = [("Z1" in blocks)] * n_xi + [("Z2" in blocks)] * nz
         steps = np.concatenate([self._xi_steps, self._z_steps])
-        P, V = self._target_map(n_xi)
+        P, V = self._target_matrices
         v0 = self._targets(ref.xi, z)[1]
-        _, Nmat = self._velocities(q, v0, ref.F, ref.Fdot)
         Ninv = np.linalg.inv(Nmat)
         D = np.full((nz, n_xi + nz), np.nan)
         for j in np.flatnonzero(want):
