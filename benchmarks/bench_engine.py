@@ -16,12 +16,13 @@ compiled cold, under 2 s; the zero dynamics along a 200-point trajectory, warm, 
   closed-form Z2 and the same transition-matrix routine); the ratio engine/hand says
   what the generality costs.
 
-* arm chain: the paper's arm through its controller's user-given output chain
-  (docs/engine/arm_chain.py) along 31 points of the task, about the z*(t) of
-  ``ZeroDynamicsModel.along_task`` (Z1 … Z4, Zw, frozen poles, transition matrix),
-  median of ``--runs``. Baseline: ``ZeroDynamicsModel.linearize`` (eq 34, single
-  central differences) at the same 31 points; the ratio says what the engine's
-  twice-extrapolated differences (1e-12 instead of ~1e-8 … 1e-7) cost.
+* arm chain: the paper's arm through its controller's output chain
+  (``ZeroDynamicsModel.output_chain``) along 31 points of the task, about the z*(t)
+  of ``ZeroDynamicsModel.along_task`` (Z1 … Z4, Zw, frozen poles, transition matrix),
+  median of ``--runs``. Baseline: ``ZeroDynamicsModel.linearize`` (eq 34: the exact
+  derivative of the normal-form inverse and single differences of the equation of
+  motion) at the same 31 points; both agree to 1e-10, and the ratio says what the
+  general route (Newton inside twice-extrapolated differences) costs.
 
 Run: ``python benchmarks/bench_engine.py [--json] [--runs N]``. OpenBLAS threads
 compete on a loaded machine (a 2×2 ``scipy.linalg.expm`` then takes ~0.4 ms instead of
@@ -113,8 +114,6 @@ def hand_along(times):
 
 def arm_chain_along(runs: int) -> tuple[float, float]:
     """(engine, eq 34) median seconds for 31 points of the arm's task."""
-    import importlib.util
-
     from zerodyn import zero_dynamics_along
     from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
     from zerodyn.control.flexible import FlexibleHybridController
@@ -122,32 +121,24 @@ def arm_chain_along(runs: int) -> tuple[float, float]:
     from zerodyn.params import Params
     from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
-    spec = importlib.util.spec_from_file_location("arm_chain",
-                                                  ROOT / "docs" / "engine" / "arm_chain.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
     ctl = FlexibleHybridController(ArmModel(Params()), paper_position_trajectory(),
                                    paper_force_trajectory())
     zm = ZeroDynamicsModel(ctl)
     times = np.linspace(0.0, 3.0, 31)
     zs = zm.along_task(times).z
-    chain = mod.arm_output_chain(ctl)
-
-    def w(t):
-        ref = zm.reference(t)
-        return np.concatenate([ref.F, ref.Fdot, ref.Fddot])
+    chain = zm.output_chain()
 
     def engine():
         start = time.perf_counter()
-        zero_dynamics_along(chain, lambda t: mod.per_output(zm.reference(t)), times,
-                            eta_reference=zs, exogenous=w)
+        zero_dynamics_along(chain, lambda t: zm.reference(t).per_output(), times,
+                            eta_reference=zs, exogenous=lambda t: zm.reference(t).exogenous)
         return time.perf_counter() - start
 
     def eq34():
         start = time.perf_counter()
         guess = None
         for t, z in zip(times, zs):
-            guess = zm.linearize(t, z, guess=guess)[4]
+            guess = zm.linearize(t, z, guess=guess).state
         return time.perf_counter() - start
 
     return (float(np.median([engine() for _ in range(runs)])),

@@ -18,11 +18,14 @@ Along the task (under load) the controller's output chain is approximate: r̈2 i
 model's g = J_F F + J_P x (eq 11), r⃛2 = J̃_P ẋ + J_F Ḟ (eq 12) and r2⁽⁴⁾ = a + b τ
 with ẍ from the controller's model (eqs 13–17), the force held at its desired value
 (eq 25). No Lie-derivative chain reproduces it; a user-given
-:class:`~zerodyn.symbolic.chain.OutputChain` does. ``arm_output_chain`` (in
-docs/engine/arm_chain.py, the docs page's script) builds it from the arm's public
-functions (``ArmModel.dynamics``, ``forward_dynamics``, ``hybrid_terms``), with
-exogenous signals w = (F, Ḟ, F̈). Compared with eq (34) of
-``ZeroDynamicsModel`` on the paper's task (t = 0 … 3 s):
+:class:`~zerodyn.symbolic.chain.OutputChain` does:
+``ZeroDynamicsModel.output_chain()`` (used by the docs page's script,
+docs/engine/arm_chain.py) is built from the very functions eq (34) evaluates
+(``output_jet``, ``top``, ``plant``), with exogenous signals w = (F, Ḟ, F̈). The
+general engine (Newton on Φ(x, w), twice-extrapolated differences) and eq (34)
+(exact derivative of the normal-form inverse, single differences of the equation of
+motion) are two independent evaluations of it. Compared on the paper's task
+(t = 0 … 3 s):
 
 * the nonlinear zero dynamics ż and the reconstructed state agree to rounding (1e-12);
 * Z2, Z3 and the frozen-time poles agree with ``ZeroDynamicsModel.linearize`` to 1e-9
@@ -37,9 +40,6 @@ exogenous signals w = (F, Ḟ, F̈). Compared with eq (34) of
 
 Tolerance 1e-9 relative, as the issue asks.
 """
-
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -111,12 +111,13 @@ def test_arm_with_model_damping_has_relative_degree_three():
 
 # ------------------------------------------------------------------ along the task
 
-# the chain is written once, in the docs page's script (docs/engine/arm_chain.py)
-_spec = importlib.util.spec_from_file_location(
-    "arm_chain", Path(__file__).resolve().parents[1] / "docs" / "engine" / "arm_chain.py")
-arm_chain = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(arm_chain)
-arm_output_chain, per_output = arm_chain.arm_output_chain, arm_chain.per_output
+def arm_output_chain(controller, *, model="plant"):
+    """The controller's chain, defined once in the library."""
+    return ZeroDynamicsModel(controller, model=model).output_chain()
+
+
+def per_output(ref):
+    return ref.per_output()
 
 
 def by_level(Z1):
@@ -206,3 +207,27 @@ def test_arm_along_the_task_through_a_user_given_chain_equals_eq34(model, stiffn
           f"Z3 {worst['arm Z3']:.1e}; engine vs eq (34): Z1 {worst['Z1 vs eq34']:.1e}, "
           f"Z4 {worst['Z4 vs eq34']:.1e}; Zw(F, Ḟ) {worst['Zw']:.1e} vs extrapolated, "
           f"{worst['Zw vs eq34']:.1e} vs ZF")
+
+
+@pytest.mark.parametrize("model", ["plant", "controller"])
+def test_eq34_blocks_equal_the_engine_point_by_point(model):
+    # ZeroDynamicsModel.linearize and the engine's ChainZeroDynamics.at evaluate the
+    # same output chain (output_chain()) by independent means; from_engine maps the
+    # engine's (v, w) inputs and per-output ξ to eq (34)'s u and per-level ξ
+    controller = FlexibleHybridController(ArmModel(Params()), paper_position_trajectory(),
+                                          paper_force_trajectory())
+    zm = ZeroDynamicsModel(controller, model=model)
+    zd = zm.output_chain().zero_dynamics()
+    assert zd.orders == (4, 4) and zd.dimension == 4 and zd.nexogenous == 6
+    for t, z in ((0.7, [3e-3, -1e-3, 0.05, 0.02]), (2.4, [-2e-3, 1e-3, -0.1, 0.03])):
+        ref = zm.reference(t)
+        lin = zm.linearize(t, np.array(z))
+        pt = zd.at(z, reference=ref.per_output(), exogenous=ref.exogenous, guess=lin.state)
+        Z1, Z3, Z4 = zm.from_engine(pt, ref)
+        assert rel(pt.state, lin.state) <= 1e-12
+        assert rel(pt.input, lin.torque) <= 1e-10
+        assert rel(pt.Z2, lin.Z2) <= RTOL and rel(Z1, lin.Z1) <= RTOL
+        assert rel(Z3, lin.Z3) <= RTOL
+        # Z4 is the small remainder of large terms: scaled by them
+        scale = max(np.abs(lin.Z1 @ ref.xi).max(), np.abs(lin.Z2 @ z).max())
+        assert rel(Z4, lin.Z4, scale) <= RTOL

@@ -114,6 +114,8 @@ class ReferenceJet:
         Contact force of the end effector on the environment and its derivatives.
     u : ndarray, shape (n,)
         Servo inputs (u_P, u_F) = (y_Pd⁽⁴⁾, f̈_Fd) of exact tracking, then e_kd⁽ʳᵏ⁾.
+    degrees : tuple of int
+        Relative degree r_k of each extra output.
     """
 
     t: float
@@ -123,6 +125,23 @@ class ReferenceJet:
     Fdot: np.ndarray
     Fddot: np.ndarray
     u: np.ndarray
+    degrees: tuple = ()
+
+    @property
+    def exogenous(self) -> np.ndarray:
+        """w = (F, Ḟ, F̈), shape (6,): the exogenous signals of the output chain."""
+        return np.concatenate([self.F, self.Fdot, self.Fddot])
+
+    def per_output(self) -> list:
+        """The jet as per-output rows (y, y', …, y⁽ʳ⁾) for the engine
+        (:meth:`~zerodyn.symbolic.chain.ChainZeroDynamics.at`): r2x, r2y with
+        r = 4, then each extra output with its relative degree (``degrees``)."""
+        rows = [[*(self.xi[2 * lv + i] for lv in range(4)), self.r4[i]] for i in range(2)]
+        k = 8
+        for j, d in enumerate(self.degrees):
+            rows.append([*self.xi[k:k + d], self.u[2 + j]])
+            k += d
+        return rows
 
 
 @dataclass(frozen=True)
@@ -331,7 +350,8 @@ class ZeroDynamicsModel:
             ed = tr.derivatives(float(t), d)
             xi.append(ed[:d])
             u.append(ed[d])
-        return ReferenceJet(t, np.concatenate(xi), r[4], F[0], F[1], F[2], np.array(u))
+        return ReferenceJet(t, np.concatenate(xi), r[4], F[0], F[1], F[2], np.array(u),
+                            tuple(self.extra_degrees))
 
     # -------------------------------------------------------- normal form inverse
     def reconstruct(self, t, xi, z, F, Fdot, *, guess=None):
@@ -432,6 +452,76 @@ class ZeroDynamicsModel:
             acc = self.accelerations_for_torque(X, np.zeros(self._n), w[:2])
             MinvD = np.linalg.solve(self.arm.hybrid_terms(q).M0, self.arm.D)
         return np.concatenate([qd, acc]), np.vstack([np.zeros((N, self._n)), MinvD])
+
+    def output_jet(self, X, w):
+        """The output chain's coordinates ξ(x, w), per output: (r2x, ṙ2x, r̈2x, r⃛2x),
+        the same for r2y (eqs 11–12, the model's r̈2 = g and r⃛2), then each extra
+        output (e, ė) or (e, ė, −c·w, −c·ẇ); shape (8 + Σ r_k,)."""
+        N = self._N
+        q, qd = np.ascontiguousarray(X[:N]), np.ascontiguousarray(X[N:])
+        d = self.arm.dynamics_views(self.arm.raw_dynamics(q, qd))
+        levels = (d["tip"].copy(), d["J"] @ qd)
+        terms = hybrid_terms(self.arm, q, qd, w[:2], w[2:4])
+        levels += (terms.r2_ddot, terms.r2_dddot)
+        out = [lv[i] for i in range(2) for lv in levels]
+        for c, degree in zip(self._C, self.extra_degrees):
+            out += [c @ q, c @ qd] + ([-c @ terms.w, -c @ terms.w_dot] if degree == 4 else [])
+        return np.array(out)
+
+    def output_chain(self):
+        """The controller's output chain as an engine
+        :class:`~zerodyn.symbolic.chain.OutputChain`.
+
+        State x = [q, q̇] (6n), inputs τ (n), outputs r2 (base frame) and the extra
+        outputs, exogenous w = (F, Ḟ, F̈) (6), η = the internal coordinates
+        :attr:`coordinates` and their rates; ``coordinates`` is :meth:`output_jet`,
+        ``top`` is :meth:`top` and ``plant`` is :meth:`plant`: the same functions
+        that :meth:`linearize` evaluates, so the general engine and eq (34) compute
+        the zero dynamics of one definition. The engine's blocks convert to eq (34)'s
+        with :meth:`from_engine`.
+        """
+        from zerodyn.symbolic.chain import OutputChain
+
+        N, n = self._N, self._n
+        S = list(self.coordinates)
+        names = [e.name for e in self.extra] if self.extra else []
+        return OutputChain(
+            (4, 4, *self.extra_degrees), self.output_jet, self.top, self.plant,
+            eta=S + [N + i for i in S], nstates=2 * N, nexogenous=6,
+            inputs=[f"tau{i + 1}" for i in range(n)], outputs=["r2x", "r2y", *names],
+            exogenous=["Fx", "Fy", "Fx'", "Fy'", "Fx''", "Fy''"],
+            scales={"w": [10.0, 10.0, 100.0, 100.0, 1e3, 1e3]},
+            guess=np.concatenate([self.arm.x0, np.zeros(N)]), name=f"{n}-link arm")
+
+    def from_engine(self, point, reference: ReferenceJet):
+        """Eq (34)'s (Z1, Z3, Z4) from the engine's blocks at the same point.
+
+        The engine holds v = (r2⁽⁴⁾, e_k⁽ʳᵏ⁾) and w = (F, Ḟ, F̈) as separate inputs
+        and orders ξ per output; eq (34) has the servo inputs u = (u_P, u_F, …), in
+        which r2⁽⁴⁾ = E⁻¹[u_P, 0] and F̈ = Eᵀ[0, u_F], and orders ξ per derivative
+        level. Z2 is the same in both.
+
+        Parameters
+        ----------
+        point : ZeroDynamicsPoint
+            From ``output_chain().zero_dynamics().at(z, reference=ref.per_output(),
+            exogenous=ref.exogenous)``.
+        reference : ReferenceJet
+
+        Returns
+        -------
+        Z1 : ndarray, shape (nz, 8 + Σ r_k)
+        Z3 : ndarray, shape (nz, n)
+        Z4 : ndarray, shape (nz,)
+        """
+        order = [4 * i + lv for lv in range(4) for i in range(2)]
+        order += list(range(8, point.Z1.shape[1]))
+        Z1 = point.Z1[:, order]
+        Zw = point.Zw
+        Z3 = np.column_stack([point.Z3[:, :2] @ self._Einv[:, 0], Zw[:, 4:6] @ self._E[1],
+                              point.Z3[:, 2:]])
+        Z4 = point.Z4 - Zw[:, 4:6] @ reference.Fddot
+        return Z1, Z3, Z4
 
     def servo_to_output(self, u):
         """v = (r2⁽⁴⁾ (2,), e_k⁽ʳᵏ⁾) and F̈ (2,) of the servo inputs u = (u_P, u_F, …):
