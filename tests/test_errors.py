@@ -4,12 +4,11 @@ import numpy as np
 import pytest
 
 from zerodyn import errors
-from zerodyn.errors import ZerodynWarning, exit_code
+from zerodyn.errors import ZeroDynamicsError, ZerodynWarning, exit_code
 
 
 def test_every_error_has_its_code_by_class():
     from zerodyn.analysis.sweep import SweepError
-    from zerodyn.analysis.zero_dynamics import ZeroDynamicsError
     from zerodyn.control.flexible import SingularConfigurationError
     from zerodyn.model import ModelError
     from zerodyn.params import ParamsError
@@ -24,6 +23,11 @@ def test_every_error_has_its_code_by_class():
     assert exit_code(KeyboardInterrupt()) == 130
     # the built-in bases are kept for code written against them
     assert issubclass(ParamsError, ValueError) and issubclass(ZeroDynamicsError, RuntimeError)
+    # one class for the engine and the arm's eq (34)
+    from zerodyn.analysis import zero_dynamics
+    from zerodyn.symbolic import chain, compiled
+    assert zero_dynamics.ZeroDynamicsError is compiled.ZeroDynamicsError is ZeroDynamicsError
+    assert chain.ZeroDynamicsError is ZeroDynamicsError
     assert issubclass(errors.ClusterError, ConnectionError)
     assert set(errors.EXIT_CODES) == {0, 1, 2, 3, 130}
 

@@ -28,7 +28,7 @@ import sympy as sp
 import sympy.physics.mechanics as me
 
 from zerodyn.analysis.along import zero_dynamics_along
-from zerodyn.symbolic.compiled import ZeroDynamicsError
+from zerodyn.errors import ZeroDynamicsError
 from zerodyn.symbolic.mechanical import MechanicalSystem
 from zerodyn.symbolic.systems import ControlAffineSystem, RelativeDegreeError
 

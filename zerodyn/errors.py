@@ -34,7 +34,8 @@ stderr as one line.
 from __future__ import annotations
 
 __all__ = ["ZerodynError", "InputError", "InfeasibleTaskError", "SizeLimitError",
-           "OutputPathError", "OutputBusyError", "ComputationError", "ClusterError",
+           "OutputPathError", "OutputBusyError", "ComputationError", "ZeroDynamicsError",
+           "ClusterError",
            "ZerodynWarning", "exit_code", "EXIT_COMPLETED", "EXIT_FAILURE",
            "EXIT_BAD_INPUT", "EXIT_DIVERGED", "EXIT_INTERRUPTED", "EXIT_CODES"]
 
@@ -90,6 +91,15 @@ class OutputBusyError(InputError):
 class ComputationError(ZerodynError, RuntimeError):
     """A numerical step that failed: a singular configuration met while running, an
     inverse that did not converge. The message names the time and the cause."""
+
+
+class ZeroDynamicsError(ComputationError, ValueError):
+    """The zero dynamics cannot be evaluated where asked: the normal-form inverse
+    x = Φ⁻¹(ξ, η) did not converge or is singular there, or the decoupling matrix is
+    singular there. The message names the time or the point and the cause. Raised by
+    the engine (:mod:`zerodyn.symbolic.compiled`, :mod:`zerodyn.symbolic.chain`) and by
+    the arm's eq (34) (:mod:`zerodyn.analysis.zero_dynamics`); also a ``ValueError``,
+    as a point the caller chose is its cause."""
 
 
 class ClusterError(ZerodynError, ConnectionError):

@@ -59,12 +59,12 @@ from zerodyn.analysis.jacobian import central_difference
 from zerodyn.control.flexible import (FlexibleHybridController, SingularConfigurationError,
                                       hybrid_terms)
 from zerodyn.control.outputs import extra_rows
-from zerodyn.errors import ComputationError, InputError, ZerodynWarning
+from zerodyn.errors import InputError, ZeroDynamicsError, ZerodynWarning
 from zerodyn.model import ArmModel
 
 __all__ = ["ZeroDynamicsModel", "ReferenceJet", "LinearizedZeroDynamics",
            "FrozenLinearization",
-           "ZeroDynamicsError", "MODELS"]
+           "MODELS"]
 
 #: Which equation of motion drives the internal coordinates.
 MODELS = ("plant", "controller")
@@ -92,10 +92,6 @@ class FrozenLinearization(NamedTuple):
     state: np.ndarray
     torque: np.ndarray
     transform_min_singular_value: float
-
-
-class ZeroDynamicsError(ComputationError):
-    """The normal-form inversion failed (message names time and cause)."""
 
 
 @dataclass(frozen=True)

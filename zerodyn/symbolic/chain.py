@@ -48,8 +48,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from zerodyn.symbolic.compiled import (ClosedLoop, ZeroDynamicsError, ZeroDynamicsPoint,
-                                       _JetMixin, servo_coefficients)
+from zerodyn.errors import ZeroDynamicsError
+from zerodyn.symbolic.compiled import (ClosedLoop, ZeroDynamicsPoint, _JetMixin,
+                                       servo_coefficients)
 from zerodyn.symbolic.systems import RelativeDegreeResult
 
 __all__ = ["OutputChain", "ChainZeroDynamics"]

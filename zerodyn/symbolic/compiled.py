@@ -40,15 +40,11 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from zerodyn.errors import ComputationError
+from zerodyn.errors import ZeroDynamicsError
 from zerodyn.symbolic import normal_form as nf
 from zerodyn.symbolic.codegen import KernelSpec, build_or_load
 
-__all__ = ["CompiledZeroDynamics", "ZeroDynamicsPoint", "ClosedLoop", "ZeroDynamicsError"]
-
-
-class ZeroDynamicsError(ComputationError, ValueError):
-    """The zero dynamics cannot be evaluated at the requested point (message says why)."""
+__all__ = ["CompiledZeroDynamics", "ZeroDynamicsPoint", "ClosedLoop"]
 
 
 @dataclass(frozen=True)
@@ -285,7 +281,7 @@ class CompiledZeroDynamics(_JetMixin):
     def _symbolic(self) -> None:
         form, system = self.normal_form, self.system
         sampler = system._sampler(system.params)
-        u = nf._solve_linear(form.decoupling_matrix, -form.drift, lambda: sampler)
+        u = nf.solve_linear(form.decoupling_matrix, -form.drift, lambda: sampler)
         self.input_law = u
         self.rhs = sp.ImmutableMatrix(form.eta_drift + form.eta_input * u)
         eta_states = [e for e in form.eta if e in system.states]

@@ -63,18 +63,23 @@ from sympy.matrices import MatrixBase
 
 __all__ = [
     "DiffeomorphismCheck",
+    "GenericPoints",
     "NormalFormCoordinates",
     "RelativeDegree",
     "ZeroDynamics",
     "ZeroDynamicsLinearization",
     "check_local_diffeomorphism",
     "decoupling_matrix",
+    "evaluate_at_points",
     "lie_derivative",
+    "lie_row",
     "linearize_zero_dynamics",
     "normal_form_coordinates",
     "numeric_singular_values",
     "rank_at_points",
+    "real_if_close",
     "relative_degree",
+    "solve_linear",
     "zero_dynamics",
     "zero_dynamics_jacobian",
 ]
@@ -319,8 +324,21 @@ def _fields(v, n: int, name: str) -> sp.ImmutableMatrix:
     return matrix
 
 
-def _lie_row(phi, fields: sp.ImmutableMatrix, states) -> list:
-    """[L_{f_j} phi for each column f_j], the gradient taken once."""
+def lie_row(phi, fields: sp.ImmutableMatrix, states) -> list:
+    """The Lie derivatives of a scalar along each column of a matrix of fields.
+
+    Parameters
+    ----------
+    phi : sympy.Expr
+    fields : sympy.ImmutableMatrix, shape (n, k)
+        Vector fields f_1 … f_k as columns, in the coordinates ``states``.
+    states : sequence of n sympy.Symbol
+
+    Returns
+    -------
+    list of k sympy.Expr
+        [L_{f_j} φ], the gradient of φ taken once for all columns.
+    """
     grad = [phi.diff(s) for s in states]
     return [
         sp.Add(*[g * c for g, c in zip(grad, fields.col(j)) if g != 0 and c != 0])
@@ -341,10 +359,26 @@ def _other_symbols(exprs, states) -> set:
     return found - set(dummies.values())
 
 
-def _evaluate(exprs, variables, rows, dps: int) -> np.ndarray:
-    """Values of ``exprs`` at each row of ``rows``; NaN where undefined.
+def evaluate_at_points(exprs, variables, rows, dps: int) -> np.ndarray:
+    """Values of expressions at points, in extended precision; NaN where undefined.
 
-    Returns an ndarray of complex, shape (len(rows), len(exprs)).
+    Parameters
+    ----------
+    exprs : sequence of sympy.Expr
+    variables : sequence of sympy.Symbol
+        The symbols the columns of ``rows`` give values to.
+    rows : array_like, shape (P, len(variables))
+    dps : int
+        Decimal digits of the mpmath evaluation.
+
+    Returns
+    -------
+    ndarray of complex, shape (P, len(exprs))
+
+    Raises
+    ------
+    ValueError
+        A free symbol of ``exprs`` is not among ``variables``.
     """
     exprs = list(exprs)
     out = np.full((len(rows), len(exprs)), np.nan + 0j)
@@ -363,7 +397,9 @@ def _evaluate(exprs, variables, rows, dps: int) -> np.ndarray:
     return out
 
 
-def _real_if_close(a: np.ndarray) -> np.ndarray:
+def real_if_close(a: np.ndarray) -> np.ndarray:
+    """The real part of a complex array whose imaginary parts are rounding
+    (≤ 1e-12 of 1 + |real|), else the array unchanged."""
     if a.size == 0 or np.all(np.abs(a.imag) <= 1e-12 * (1.0 + np.abs(a.real))):
         return np.ascontiguousarray(a.real)
     return a
@@ -392,8 +428,24 @@ def _point_values(point, order, params) -> tuple[tuple, list]:
     return tuple(values), list(values.values())
 
 
-class _Sampler:
-    """Seeded random points at which generic properties are decided."""
+class GenericPoints:
+    """Seeded random points at which generic properties are decided.
+
+    States are drawn from [−1, 1], free parameters without values from [0.5, 1.5];
+    an expression is generically zero if it is below ``zero_tol`` at every point
+    (:meth:`is_zero`), a matrix has the largest rank found at the points (:meth:`rank`).
+
+    Parameters
+    ----------
+    states : sequence of sympy.Symbol
+    exprs : sequence of sympy.Expr
+        Their free symbols other than the states become random parameters.
+    params : Mapping, optional, keyword-only
+        Values that fix parameters instead.
+    n_points, seed, dps : int, keyword-only
+    zero_tol : float, keyword-only
+        At least 10**(5 − dps).
+    """
 
     def __init__(self, states, exprs, *, params, n_points, seed, dps, zero_tol):
         if n_points < 1:
@@ -418,7 +470,7 @@ class _Sampler:
         self.zero_tol = zero_tol
 
     def values(self, exprs) -> np.ndarray:
-        values = _evaluate(exprs, self.variables, self.rows, self.dps)
+        values = evaluate_at_points(exprs, self.variables, self.rows, self.dps)
         valid = np.all(np.isfinite(values), axis=1)
         if not np.any(valid):
             raise ValueError("the expressions are undefined at every random point")
@@ -453,14 +505,14 @@ def _chain(phi, f, states, r: int) -> tuple:
     """(phi, L_f phi, ..., L_f^(r-1) phi)."""
     chain = [phi]
     for _ in range(r - 1):
-        chain.append(_lie_row(chain[-1], f, states)[0])
+        chain.append(lie_row(chain[-1], f, states)[0])
     return tuple(chain)
 
 
 def _structure(f, G, h, states, orders):
     """Output chains, A(x) and b(x) for given orders."""
     chains = tuple(_chain(hi, f, states, r) for hi, r in zip(h, orders))
-    rows = [_lie_row(c[-1], f.row_join(G), states) for c in chains]
+    rows = [lie_row(c[-1], f.row_join(G), states) for c in chains]
     A = sp.ImmutableMatrix([row[1:] for row in rows]) if rows else sp.ImmutableMatrix(0, G.cols, [])
     b = sp.ImmutableMatrix(len(rows), 1, [row[0] for row in rows])
     return chains, A, b
@@ -512,8 +564,8 @@ def lie_derivative(h, f, x, *, order=1):
         for hi in column:
             phi = hi
             for _ in range(order - 1):
-                phi = _lie_row(phi, fields, states)[0]
-            rows.append(_lie_row(phi, fields, states))
+                phi = lie_row(phi, fields, states)[0]
+            rows.append(lie_row(phi, fields, states))
         result = sp.ImmutableMatrix(column.rows, fields.cols, sum(rows, []))
     if scalar and fields.cols == 1:
         return result[0, 0]
@@ -573,13 +625,13 @@ def relative_degree(
     if f.cols != 1:
         raise ValueError(f"f must be a single vector field, got shape {f.shape}")
     max_order = n if max_order is None else int(max_order)
-    sampler = _Sampler(states, [*f, *G, *h], params=params, n_points=n_points,
+    sampler = GenericPoints(states, [*f, *G, *h], params=params, n_points=n_points,
                        seed=seed, dps=dps, zero_tol=zero_tol)
     orders, chains, rows, drift = [], [], [], []
     for i, hi in enumerate(h):
         chain = [hi]
         while True:
-            row = _lie_row(chain[-1], G, states)
+            row = lie_row(chain[-1], G, states)
             if not all(sampler.is_zero(row)):
                 break
             if len(chain) == max_order:
@@ -587,16 +639,16 @@ def relative_degree(
                     f"output {i} ({hi}) has no relative degree <= {max_order}: "
                     f"L_G L_f^k h_{i} vanishes identically for k < {max_order}"
                 )
-            chain.append(_lie_row(chain[-1], f, states)[0])
+            chain.append(lie_row(chain[-1], f, states)[0])
         orders.append(len(chain))
         chains.append(tuple(chain))
         rows.append(row)
-        drift.append(_lie_row(chain[-1], f, states)[0])
+        drift.append(lie_row(chain[-1], f, states)[0])
     A = sp.ImmutableMatrix(rows)
     rank_at_point = None
     if point is not None:
         variables, values = _point_values(point, states, params)
-        entries = _evaluate(list(A), variables, [values], dps)[0]
+        entries = evaluate_at_points(list(A), variables, [values], dps)[0]
         if not np.all(np.isfinite(entries)):
             raise ValueError("the decoupling matrix is undefined at the given point")
         rank_at_point = _rank(np.linalg.svd(entries.reshape(A.shape), compute_uv=False),
@@ -664,11 +716,11 @@ def numeric_singular_values(matrix, symbols, points, *, params=None, dps=30) -> 
     fixed = _params(params)
     variables = symbols + tuple(fixed)
     rows = np.column_stack([rows, np.tile(list(fixed.values()), (len(rows), 1))])
-    values = _evaluate(list(matrix), variables, rows, dps)
+    values = evaluate_at_points(list(matrix), variables, rows, dps)
     if not np.all(np.isfinite(values)):
         bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1)).tolist()
         raise ValueError(f"the matrix is undefined at the points with index {bad}")
-    values = _real_if_close(values).reshape(len(rows), *matrix.shape)
+    values = real_if_close(values).reshape(len(rows), *matrix.shape)
     return np.array([np.linalg.svd(v, compute_uv=False) for v in values]).reshape(
         len(rows), min(matrix.shape))
 
@@ -778,7 +830,7 @@ def check_local_diffeomorphism(
         raise ValueError(f"the map has {mapping.rows} components for {len(states)} states")
     jacobian = mapping.jacobian(states)
     variables, values = _point_values(point, states, params)
-    numeric = _real_if_close(_evaluate(list(jacobian), variables, [values], dps)[0])
+    numeric = real_if_close(evaluate_at_points(list(jacobian), variables, [values], dps)[0])
     if not np.all(np.isfinite(numeric)):
         raise ValueError("the Jacobian is undefined at the given point")
     numeric = numeric.reshape(jacobian.shape)
@@ -794,8 +846,17 @@ def check_local_diffeomorphism(
     )
 
 
-def _solve_linear(A, rhs, sampler) -> sp.ImmutableMatrix:
-    """A^-1 rhs; ``sampler`` is a callable returning the _Sampler to use."""
+def solve_linear(A, rhs, sampler) -> sp.ImmutableMatrix:
+    """A⁻¹ rhs of symbolic matrices, pivots chosen by a numeric zero test.
+
+    Parameters
+    ----------
+    A : sympy.Matrix, shape (m, m)
+    rhs : sympy.Matrix, shape (m, k)
+    sampler : callable
+        ``sampler()`` returns the :class:`GenericPoints` whose ``is_zero`` decides
+        whether a candidate pivot vanishes.
+    """
     if A.shape == (1, 1):
         return sp.ImmutableMatrix([[rhs[0] / A[0, 0]]])
     # Pivots are chosen by the numeric zero test; the default test could take
@@ -876,8 +937,8 @@ def zero_dynamics(
         raise ValueError(f"zero dynamics need as many outputs as inputs, got {h.rows} and {m}")
 
     @functools.cache
-    def sampler() -> _Sampler:
-        return _Sampler(states, [*f, *G, *h], params=params, n_points=4, seed=seed,
+    def sampler() -> GenericPoints:
+        return GenericPoints(states, [*f, *G, *h], params=params, n_points=4, seed=seed,
                         dps=30, zero_tol=1e-20)
 
     if orders is None:
@@ -909,10 +970,10 @@ def zero_dynamics(
     xi_ref = sp.ImmutableMatrix(len(xi_ref), 1, xi_ref)
     v = sp.ImmutableMatrix(m, 1, v)
 
-    u = _solve_linear(A, v - b, sampler)
+    u = solve_linear(A, v - b, sampler)
     rhs = []
     for e in eta:
-        row = _lie_row(e, f.row_join(G), states)
+        row = lie_row(e, f.row_join(G), states)
         rhs.append(sp.Add(row[0], *[g * uj for g, uj in zip(row[1:], u) if g != 0]))
     rhs = sp.ImmutableMatrix(k, 1, rhs)
 
@@ -1014,7 +1075,7 @@ def linearize_zero_dynamics(
         d_rhs = dynamics.rhs.jacobian(dynamics.states) if k else sp.ImmutableMatrix(0, n, [])
         exprs = [*d_rhs, *phi.jacobian(dynamics.states), *dynamics.rhs, *dynamics.manifold]
         variables, values = _point_values(point, dynamics.states, params)
-    numeric = _evaluate(exprs, variables, [values], dps)[0]
+    numeric = evaluate_at_points(exprs, variables, [values], dps)[0]
     if not np.all(np.isfinite(numeric)):
         raise ValueError("the zero dynamics are undefined at the given point")
     if coordinates == "eta":
@@ -1029,8 +1090,8 @@ def linearize_zero_dynamics(
         matrix, rest = d_rhs @ along_manifold, numeric[k * n + n * n:]
     return ZeroDynamicsLinearization(
         coordinates=coordinates,
-        matrix=_real_if_close(matrix),
+        matrix=real_if_close(matrix),
         eigenvalues=np.linalg.eigvals(matrix).astype(complex),
-        rhs_value=_real_if_close(rest[:k]),
+        rhs_value=real_if_close(rest[:k]),
         manifold_residual=float(np.max(np.abs(rest[k:]), initial=0.0)),
     )

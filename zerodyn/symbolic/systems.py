@@ -455,31 +455,31 @@ class ControlAffineSystem:
         """L_f^k h_i."""
         if k == 0:
             return self.h[i]
-        return nf._lie_row(self._chain(i, k - 1), self.f, self.states)[0]
+        return nf.lie_row(self._chain(i, k - 1), self.f, self.states)[0]
 
     @functools.lru_cache(maxsize=None)
     def _lie_g(self, i: int, k: int) -> tuple:
         """(L_f^(k+1) h_i, L_G L_f^k h_i as a tuple of m expressions)."""
-        row = nf._lie_row(self._chain(i, k), self._fields, self.states)
+        row = nf.lie_row(self._chain(i, k), self._fields, self.states)
         return row[0], tuple(row[1:])
 
-    def _sampler(self, values: dict) -> nf._Sampler:
+    def _sampler(self, values: dict) -> nf.GenericPoints:
         """Random states (seeded) with the parameters at ``values`` (others random)."""
         return self._samplers(tuple(values.get(s) for s in self.parameters))
 
     @functools.lru_cache(maxsize=8)
-    def _samplers(self, key) -> nf._Sampler:
+    def _samplers(self, key) -> nf.GenericPoints:
         fixed = {s: v for s, v in zip(self.parameters, key) if v is not None}
-        return nf._Sampler(self.states, [*self.f, *self.G, *self.h], params=fixed,
+        return nf.GenericPoints(self.states, [*self.f, *self.G, *self.h], params=fixed,
                            n_points=4, seed=0, dps=30, zero_tol=self.zero_tol)
 
     def _at(self, exprs, x, values) -> np.ndarray:
         """Values of ``exprs`` at state x with the parameters at ``values``."""
         variables = tuple(self.states) + tuple(values)
-        out = nf._evaluate(list(exprs), variables, [[*x.tolist(), *values.values()]], 30)[0]
+        out = nf.evaluate_at_points(list(exprs), variables, [[*x.tolist(), *values.values()]], 30)[0]
         if not np.all(np.isfinite(out)):
             raise ValueError(f"an expression is undefined at the point {x.tolist()}")
-        return nf._real_if_close(out)
+        return nf.real_if_close(out)
 
     def relative_degree(self, point=None, *, params=None, tol: float = 1e-9
                         ) -> RelativeDegreeResult:
@@ -557,7 +557,7 @@ class ControlAffineSystem:
         if A_sym is None:
             A0 = np.zeros((m, m))
         elif x0 is None:
-            A0 = nf._real_if_close(sampler.values(list(A_sym))[0]).reshape(m, m)
+            A0 = nf.real_if_close(sampler.values(list(A_sym))[0]).reshape(m, m)
         else:
             A0 = np.asarray(self._at(A_sym, x0, values)).reshape(m, m)
         s = np.linalg.svd(A0, compute_uv=False)
@@ -620,7 +620,7 @@ class ControlAffineSystem:
             eta_m = _matrix(eta, "eta", column=True)
             if eta_m.rows != k:
                 raise ValueError(f"eta must have n - Σ r_i = {k} entries, got {eta_m.rows}")
-        lie = [nf._lie_row(e, self._fields, self.states) for e in eta_m]
+        lie = [nf.lie_row(e, self._fields, self.states) for e in eta_m]
         return NormalForm(
             states=self.states, orders=orders, xi=sp.ImmutableMatrix(len(xi), 1, xi),
             eta=eta_m, decoupling_matrix=sp.ImmutableMatrix([list(r[1]) for r in rows]),
@@ -630,10 +630,10 @@ class ControlAffineSystem:
 
     def _choose_eta(self, xi, params) -> sp.ImmutableMatrix:
         values = {**self.params, **self._check_params(params, "params")}
-        sampler = nf._Sampler(self.states, [*self.f, *self.G, *self.h], params=values,
+        sampler = nf.GenericPoints(self.states, [*self.f, *self.G, *self.h], params=values,
                               n_points=1, seed=3, dps=30, zero_tol=self.zero_tol)
         jac = sp.ImmutableMatrix(xi).jacobian(self.states) if xi else sp.zeros(0, 1)
-        rows = (nf._real_if_close(sampler.values(list(jac))[0]).reshape(len(xi), -1)
+        rows = (nf.real_if_close(sampler.values(list(jac))[0]).reshape(len(xi), -1)
                 if xi else np.zeros((0, self.nstates)))
         chosen = []
         for j, s in enumerate(self.states):
