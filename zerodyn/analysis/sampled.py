@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.analysis.jacobian import central_difference
+from zerodyn.progress import notify
 
 __all__ = ["ClosedLoopLinearization", "linearize_closed_loop", "SampledPoles", "zoh",
            "sampled_zero_dynamics_poles", "servo_poles"]
@@ -212,6 +213,9 @@ def sampled_zero_dynamics_poles(zdm, lin, frozen, periods, *, indices=None,
     periods : sequence of float, s
     indices : sequence of int, optional
         Grid indices to evaluate (default all).
+    progress : callable, optional
+        ``progress(done, total, message=None)`` in frozen times
+        (:mod:`zerodyn.progress`).
     """
     from zerodyn.analysis.ltv import expm_batch
 
@@ -220,8 +224,7 @@ def sampled_zero_dynamics_poles(zdm, lin, frozen, periods, *, indices=None,
     loops = []
     for n, i in enumerate(idx):
         loops.append(linearize_closed_loop(zdm, lin.times[i], lin.states[i]))
-        if progress is not None:
-            progress((n + 1) / len(idx))
+        notify(progress, n + 1, len(idx))
     A = np.array([cl.A for cl in loops])
     B = np.array([cl.B for cl in loops])
     K = np.array([cl.K for cl in loops])

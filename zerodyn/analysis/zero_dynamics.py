@@ -61,6 +61,7 @@ from zerodyn.control.flexible import (FlexibleHybridController, SingularConfigur
 from zerodyn.control.outputs import extra_rows
 from zerodyn.errors import InputError, ZeroDynamicsError, ZerodynWarning
 from zerodyn.model import ArmModel
+from zerodyn.progress import notify
 
 __all__ = ["ZeroDynamicsModel", "ReferenceJet", "LinearizedZeroDynamics",
            "FrozenLinearization",
@@ -723,7 +724,8 @@ class ZeroDynamicsModel:
             linearises about z*(t) — the error against the nonlinear zero dynamics
             is second order in |z*| (a test compares them). ``'zero'`` freezes z = 0.
         progress : callable, optional
-            ``progress(fraction)``.
+            ``progress(done, total, message=None)`` in grid points, over both passes
+            (:mod:`zerodyn.progress`).
         blocks : tuple of str
             Which of Z1, Z2, Z3 to compute (Z2 is always needed for 'integrated').
         """
@@ -748,8 +750,7 @@ class ZeroDynamicsModel:
                 for k, v in zip(out, (*lin, f0)):
                     out[k].append(v)
                 done[0] += 1
-                if progress is not None:
-                    progress(done[0] / total)
+                notify(progress, done[0], total)
             return out
 
         zeros = np.zeros((times.size, self.nz))
@@ -779,8 +780,7 @@ class ZeroDynamicsModel:
             else:
                 zs = zeros
                 out = first if tuple(blocks) == ("Z2",) else sweep(zeros, tuple(blocks))
-        if progress is not None:
-            progress(1.0)
+        notify(progress, total, total)
         names = [self.arm.state_names[i] for i in self.coordinates]
         return LinearizedZeroDynamics(times, np.array(out["Z1"]), np.array(out["Z2"]),
                                       np.array(out["Z3"]), np.array(out["Z4"]), zs,
