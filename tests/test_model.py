@@ -125,6 +125,23 @@ def test_cache_is_reused_and_a_corrupt_or_stale_entry_is_rebuilt(tmp_path, monke
     assert len(calls) == 5
 
 
+def test_compiler_version_is_asked_once_per_compiler_binary(tmp_path, monkeypatch):
+    # the cache key's compiler line comes from `cc --version` once, then from the
+    # cache root's record of that binary; a changed binary (size, time) is asked again
+    monkeypatch.setenv("ZERODYN_CACHE_DIR", str(tmp_path / "cache"))
+    log = tmp_path / "asked"
+    cc = tmp_path / "fakecc"
+    cc.write_text(f"#!/bin/sh\necho x >> {log}\necho 'fakecc 1.0'\n")
+    cc.chmod(0o755)
+    assert codegen._compiler_version(str(cc)) == "fakecc 1.0"
+    assert codegen._compiler_version(str(cc)) == "fakecc 1.0"
+    assert log.read_text().count("x") == 1
+    cc.write_text(f"#!/bin/sh\necho x >> {log}\necho 'fakecc 2.0 (new)'\n")
+    os.utime(cc, ns=(1, 2_000_000_000))
+    assert codegen._compiler_version(str(cc)) == "fakecc 2.0 (new)"
+    assert log.read_text().count("x") == 2
+
+
 def test_kernel_refuses_wrong_argument():
     arm = ArmModel()
     with pytest.raises(ValueError, match="argument 'q' must be a contiguous float64"):

@@ -207,6 +207,27 @@ def test_affine_reference_motion_integrator_against_dop853(zdm):
     assert default < 5e-6, default
 
 
+@pytest.mark.parametrize("n", [2, 3, 4, 7, 60])
+def test_not_a_knot_spline_equals_scipy_cubic_spline(n):
+    # the study's own spline (it avoids importing scipy.interpolate) against
+    # scipy.interpolate.CubicSpline with its default not-a-knot condition, on an uneven
+    # grid and matrix-valued data: values and derivatives 0-3 inside, at the knots and
+    # at the ends, to 1e-12 of the data's size (round-off of the two solves)
+    from scipy.interpolate import CubicSpline
+
+    from zerodyn.analysis.zero_dynamics import _NotAKnotSpline
+
+    rng = np.random.default_rng(n)
+    x = np.cumsum(rng.uniform(0.5, 1.5, n))
+    y = rng.normal(size=(n, 3, 2)) * 10.0
+    t = np.concatenate([x, rng.uniform(x[0], x[-1], 50)])
+    ours, theirs = _NotAKnotSpline(x, y), CubicSpline(x, y, axis=0)
+    for nu in range(4):
+        want = theirs(t, nu)
+        assert ours(t, nu).shape == want.shape
+        assert np.max(np.abs(ours(t, nu) - want)) <= 1e-12 * np.max(np.abs(y)) * 10 ** nu, nu
+
+
 def test_batched_matrix_exponential_equals_scipy():
     from scipy.linalg import expm
 

@@ -720,7 +720,7 @@ class ZeroDynamicsModel:
             The internal state about which to linearise. ``'integrated'`` follows the
             zero dynamics from z(0) = 0 under exact tracking: a first pass linearises
             about z = 0, the affine system ż = Z2 z + ż|_{z=0} is integrated on the
-            grid (cubic interpolation, DOP853) to give z*(t), and the second pass
+            grid (cubic interpolation, exponential steps) to give z*(t), and the second pass
             linearises about z*(t) — the error against the nonlinear zero dynamics
             is second order in |z*| (a test compares them). ``'zero'`` freezes z = 0.
         progress : callable, optional
@@ -827,8 +827,6 @@ def _integrate_affine(times, A, b, *, substeps: int | None = None):
     ZeroDynamicsError
         If z leaves the floating-point range (a run-away zero dynamics).
     """
-    from scipy.interpolate import CubicSpline
-
     from zerodyn.analysis.ltv import expm_batch
 
     nz = b.shape[1]
@@ -837,8 +835,8 @@ def _integrate_affine(times, A, b, *, substeps: int | None = None):
             rho = np.max(np.abs(np.linalg.eigvals(A)), initial=0.0)
         substeps = int(np.clip(np.ceil(2.0 * rho * np.max(np.diff(times))), 1, 10_000)
                        ) if np.isfinite(rho) else 1
-    As = CubicSpline(times, A, axis=0)
-    bs = CubicSpline(times, b, axis=0)
+    As = _NotAKnotSpline(times, A)
+    bs = _NotAKnotSpline(times, b)
     starts = (times[:-1, None] + np.diff(times)[:, None]
               * (np.arange(substeps) / substeps)[None, :]).reshape(-1)
     h = np.repeat(np.diff(times) / substeps, substeps)
@@ -863,3 +861,79 @@ def _integrate_affine(times, A, b, *, substeps: int | None = None):
                 raise ZeroDynamicsError(f"integrating the zero dynamics failed: z is not "
                                         f"finite at t = {times[i + 1]:.6g} s")
     return z
+
+
+class _NotAKnotSpline:
+    """The cubic interpolating spline with not-a-knot end conditions on a grid.
+
+    The same spline as ``scipy.interpolate.CubicSpline(x, y, axis=0)`` (its default
+    boundary condition; a test compares the two), written here so that the study does
+    not import :mod:`scipy.interpolate` (about 0.4 s of import, mostly scipy.special and
+    scipy.optimize, that the rest of the warm path does not need). The first
+    derivatives s at the knots solve the tridiagonal system of C² continuity, closed by
+    continuity of the third derivative at the second and the second-to-last knot
+    (de Boor, *A Practical Guide to Splines*, ch. IV); two knots give the line and three
+    the parabola through them.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N,), increasing
+    y : ndarray, shape (N, ...)
+
+    Calling ``spline(t, nu=0)`` gives the ``nu``-th derivative (0–3) at t (shape (M,)),
+    shape (M, ...).
+    """
+
+    def __init__(self, x, y):
+        from scipy.linalg import solve_banded
+
+        x = np.asarray(x, float)
+        y = np.asarray(y, float)
+        n = x.size
+        shape = y.shape[1:]
+        y2 = y.reshape(n, -1)
+        dx = np.diff(x)[:, None]
+        slope = np.diff(y2, axis=0) / dx
+        if n == 2:
+            s = np.vstack([slope, slope])
+        elif n == 3:                       # the parabola through the three points
+            curv = (slope[1] - slope[0]) / (x[2] - x[0])
+            s = np.vstack([slope[0] - curv * dx[0], slope[0] + curv * dx[0],
+                           slope[1] + curv * dx[1]])
+        else:
+            d = dx[:, 0]
+            A = np.zeros((3, n))            # banded: upper, main, lower diagonal
+            rhs = np.empty((n, y2.shape[1]))
+            A[1, 1:-1] = 2.0 * (d[:-1] + d[1:])
+            A[0, 2:] = d[:-1]
+            A[2, :-2] = d[1:]
+            rhs[1:-1] = 3.0 * (dx[1:] * slope[:-1] + dx[:-1] * slope[1:])
+            first, last = x[2] - x[0], x[-1] - x[-3]
+            A[1, 0], A[0, 1] = d[1], first
+            rhs[0] = ((d[0] + 2.0 * first) * d[1] * slope[0] + d[0] ** 2 * slope[1]) / first
+            A[1, -1], A[2, -2] = d[-2], last
+            rhs[-1] = (d[-1] ** 2 * slope[-2] + (2.0 * last + d[-1]) * d[-2] * slope[-1]
+                       ) / last
+            s = solve_banded((1, 1), A, rhs, overwrite_ab=True, overwrite_b=True,
+                             check_finite=False)
+        t = (s[:-1] + s[1:] - 2.0 * slope) / dx
+        # on [x_i, x_i+1]: y = c0 + c1 τ + c2 τ² + c3 τ³ with τ = t − x_i
+        self._c = (y2[:-1], s[:-1], (slope - s[:-1]) / dx - t, t / dx)
+        self._x, self._shape = x, shape
+
+    def __call__(self, t, nu: int = 0):
+        t = np.asarray(t, float)
+        i = np.clip(np.searchsorted(self._x, t, side="right") - 1, 0, self._x.size - 2)
+        tau = (t - self._x[i])[:, None]
+        c0, c1, c2, c3 = (c[i] for c in self._c)
+        if nu == 0:
+            v = c0 + tau * (c1 + tau * (c2 + tau * c3))
+        elif nu == 1:
+            v = c1 + tau * (2.0 * c2 + 3.0 * tau * c3)
+        elif nu == 2:
+            v = 2.0 * c2 + 6.0 * tau * c3
+        elif nu == 3:
+            v = 6.0 * c3 + 0.0 * tau
+        else:
+            raise ValueError(f"nu = {nu} is not one of 0, 1, 2, 3")
+        return v.reshape((t.size, *self._shape))

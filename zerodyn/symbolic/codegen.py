@@ -11,10 +11,10 @@ compiler into one shared library, loaded with :mod:`ctypes`.
 
 The cache lives in ``$ZERODYN_CACHE_DIR`` (default ``~/.cache/zerodyn``), in a folder
 named by a key that hashes the model's source text, the versions of Python, sympy
-and numpy, and the compiler. A cache entry is used only if its manifest parses, its
-key matches, the library's SHA-256 matches the manifest, and every kernel reproduces,
-at stored random inputs, the values sympy computed when the entry was built; anything
-else is rebuilt. Building takes a file lock so that parallel workers do not race.
+and numpy, and the compiler. A new entry is moved into place only after every kernel
+reproduces, at stored random inputs, the values sympy computed; a cache entry is used
+only if its manifest parses and is sealed (a hash of its content), its key matches and
+the library's SHA-256 matches the manifest; anything else is rebuilt. Building takes a file lock so that parallel workers do not race.
 
 References
 ----------
@@ -127,11 +127,43 @@ def _compiler() -> str:
 
 
 def _compiler_version(cc: str) -> str:
+    """The first line of ``cc --version``, remembered per compiler binary.
+
+    The answer is kept in ``compilers.json`` in the cache root under the binary's
+    resolved path, size and modification time, so a warm load costs a ``stat`` instead
+    of a subprocess; a changed or replaced compiler is asked again.
+    """
     try:
-        return subprocess.run([cc, "--version"], capture_output=True, text=True,
-                              timeout=30).stdout.splitlines()[0]
+        path = os.path.realpath(shutil.which(cc) or cc)
+        st = os.stat(path)
+        ident = f"{path}|{st.st_size}|{st.st_mtime_ns}"
+    except OSError:
+        ident = None
+    store = cache_dir() / "compilers.json"
+    known = {}
+    if ident is not None:
+        try:
+            known = json.loads(store.read_text())
+            if isinstance(known.get(ident), str):
+                return known[ident]
+        except (OSError, ValueError, AttributeError):
+            known = {}
+    try:
+        answer = subprocess.run([cc, "--version"], capture_output=True, text=True,
+                                timeout=30).stdout.splitlines()[0]
     except (OSError, subprocess.SubprocessError, IndexError):
         return "unknown"
+    if ident is not None:
+        known = known if isinstance(known, dict) else {}
+        known[ident] = answer
+        try:
+            store.parent.mkdir(parents=True, exist_ok=True)
+            tmp = store.with_name(f".compilers-{os.getpid()}.json")
+            tmp.write_text(json.dumps(known, indent=1))
+            os.replace(tmp, store)
+        except OSError:
+            pass
+    return answer
 
 
 def _c_source(specs) -> str:
@@ -271,7 +303,23 @@ def _stored_layout(entry: Path, key: str) -> list[KernelSpec] | None:
         return None
 
 
-def _valid(entry: Path, key: str, specs) -> CompiledLibrary | None:
+def _seal(manifest: dict) -> str:
+    """SHA-256 of the manifest's content other than the seal itself: a manifest edited
+    after its entry was checked (say its self-test values) no longer matches."""
+    body = {k: v for k, v in manifest.items() if k != "seal"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def _valid(entry: Path, key: str, specs, *, selftest: bool = True
+           ) -> CompiledLibrary | None:
+    """The library of ``entry`` if it belongs to ``key`` and is intact, else None.
+
+    Always checked: the manifest parses, its key matches, its seal (:func:`_seal`)
+    matches its content and the library's SHA-256 equals the manifest's. With ``selftest`` every kernel must also reproduce, at the
+    stored random inputs, the values sympy computed. A build runs the self-test
+    before it moves the entry into place (a rename), so an entry in the cache has
+    passed it once; a warm load checks the key and the hash only.
+    """
     try:
         manifest = json.loads((entry / "manifest.json").read_text())
         so = entry / "kernels.so"
@@ -279,9 +327,11 @@ def _valid(entry: Path, key: str, specs) -> CompiledLibrary | None:
             return None
         if hashlib.sha256(so.read_bytes()).hexdigest() != manifest["so_sha256"]:
             return None
+        if _seal(manifest) != manifest["seal"]:
+            return None
         lib = CompiledLibrary(so, specs)
         for spec in specs:
-            if spec.native:
+            if spec.native or not selftest:
                 continue
             ref = manifest["selftest"][spec.name]
             got = lib.call(spec.name, *[np.array(v) for v in ref["inputs"]])
@@ -328,13 +378,13 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
     root.mkdir(parents=True, exist_ok=True)
     entry = root / f"{tag}-{key}"
     layout = _stored_layout(entry, key)
-    lib = _valid(entry, key, layout) if layout is not None else None
+    lib = _valid(entry, key, layout, selftest=False) if layout is not None else None
     if lib is not None:
         return lib
     layout = make_specs(symbolic=False)
     with open(root / f"{tag}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        lib = _valid(entry, key, layout) if entry.exists() else None
+        lib = _valid(entry, key, layout, selftest=False) if entry.exists() else None
         if lib is not None:
             return lib
         notify(progress, 0, 4, "deriving the symbolic model")
@@ -356,6 +406,7 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
                         so_sha256=hashlib.sha256((tmp / "kernels.so").read_bytes()).hexdigest(),
                         kernels={s.name: s.docstring() for s in specs},
                         layout=[_layout_record(s) for s in specs], selftest=selftest)
+        manifest["seal"] = _seal(manifest)
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1))
         if _valid(tmp, key, layout) is None:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -364,4 +415,4 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
             shutil.rmtree(entry)
         os.replace(tmp, entry)
         notify(progress, 4, 4)
-        return _valid(entry, key, layout)
+        return _valid(entry, key, layout, selftest=False)
