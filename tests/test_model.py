@@ -146,3 +146,27 @@ def test_kernel_refuses_wrong_argument():
     arm = ArmModel()
     with pytest.raises(ValueError, match="argument 'q' must be a contiguous float64"):
         arm._dyn(np.zeros(5), np.zeros(6), arm.p)
+
+
+def test_batched_kernels_equal_the_point_by_point_calls():
+    # name_batch evaluates the same generated function at stacked points: rows equal
+    # the single calls; a shared argument (1-D) is used by every point
+    arm = ArmModel()
+    rng = np.random.default_rng(11)
+    q = arm.x0 + 0.1 * rng.normal(size=(5, 6))
+    qd = rng.normal(size=(5, 6))
+    tau, F = rng.normal(size=(5, 2)), rng.normal(size=(5, 2)) * 10
+    d = arm.dynamics_batch(q, qd)
+    acc = arm.forward_dynamics_batch(q, qd, tau, F)
+    hm = arm.hybrid_terms_batch(q)
+    for k in range(5):
+        one = arm.dynamics(q[k], qd[k])
+        for name in ("M", "h", "J", "tip", "Jdot_qd"):
+            np.testing.assert_allclose(d[name][k], getattr(one, name), rtol=1e-14, atol=0)
+        want = arm.forward_dynamics(q[k], qd[k], tau[k], F[k])
+        np.testing.assert_allclose(acc[k], want, rtol=0, atol=1e-12 * np.abs(want).max())
+        np.testing.assert_allclose(hm.M0[k], arm.hybrid_terms(q[k]).M0, rtol=1e-14, atol=0)
+    with pytest.raises(ValueError, match="argument 'qd' has 4 points, another 5"):
+        arm._dyn_batch(q, np.ascontiguousarray(qd[:4]), arm.p)
+    with pytest.raises(ValueError, match=r"shape \(6,\) or \(count, 6\)"):
+        arm._dyn_batch(q, np.zeros((5, 7)), arm.p)

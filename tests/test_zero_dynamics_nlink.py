@@ -109,3 +109,68 @@ def test_three_link_z2_equals_extrapolated_differences_along_the_task(study3):
         R = _richardson(lambda zz: zm.zdot(t, ref.xi, zz, ref.u, ref.F, ref.Fdot,
                                            guess=X)[0], z, np.repeat([1e-3, 0.2], m))
         assert np.max(np.abs(lin.Z2[i] - R)) <= 1e-9 * np.max(np.abs(R)), t
+
+
+def _model(name, **options):
+    from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
+    from zerodyn.task import Task
+
+    return ZeroDynamicsModel(Task.from_params(load_params(name)).controller(), **options)
+
+
+@pytest.mark.parametrize("case", [("paper", {}), ("paper", {"model": "controller"}),
+                                  ("three-link", {})])
+def test_batched_evaluations_equal_the_point_by_point_ones(case):
+    # the grid-batched pieces of eq (34) (one kernel call for all states) against the
+    # point-by-point methods at perturbed states along the task: the same arithmetic
+    # in another order, so equal to 1e-12 of each quantity's size
+    name, options = case
+    zdm = _model(name, **options)
+    rng = np.random.default_rng(7)
+    times = np.array([0.3, 1.7, 3.1])
+    refs = [zdm.reference(t) for t in times]
+    zs = 1e-3 * rng.normal(size=(3, zdm.nz))
+    single = [zdm._inverse(t, r.xi, z, r.F, r.Fdot) for t, r, z in zip(times, refs, zs)]
+    F, Fdot, u, xi = zdm._stacked(refs)
+    X, Nmat = zdm._inverse_batch(times, xi, zs, F, Fdot,
+                                 np.array([s[0] for s in single]) + 1e-6)
+    for k, (Xs, Ns) in enumerate(single):
+        np.testing.assert_allclose(X[k], Xs, rtol=0, atol=1e-12 * np.abs(Xs).max())
+        np.testing.assert_allclose(Nmat[k], Ns, rtol=0, atol=1e-12 * np.abs(Ns).max())
+    Xp = X + 1e-3 * rng.normal(size=X.shape)
+    qdd, tau = zdm._accelerations_batch(times, Xp, F, Fdot, u, check=True)
+    N = zdm.arm.nq
+    for k, t in enumerate(times):
+        qs, ts = zdm.accelerations(t, Xp[k], F[k], Fdot[k], u[k])
+        np.testing.assert_allclose(qdd[k], qs, rtol=0, atol=1e-12 * np.abs(qs).max())
+        np.testing.assert_allclose(tau[k], ts, rtol=0, atol=1e-12 * np.abs(ts).max())
+        v = rng.normal(size=N)
+        vs = zdm._velocities(Xp[k, :N], v, F[k], Fdot[k])[0]
+        vb = zdm._velocities_batch(Xp[k:k + 1, :N], v[None], F[k:k + 1], Fdot[k:k + 1])[0]
+        np.testing.assert_allclose(vb, vs, rtol=0, atol=1e-12 * np.abs(vs).max())
+
+
+def test_batched_top_of_a_degree_four_extra_output_equals_the_point_by_point_one():
+    from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
+
+    # body3 has relative degree 4 but is singular at the task's start (no Task): the
+    # controller is built directly and the two evaluations compared at loaded states
+    from zerodyn.control.flexible import FlexibleHybridController
+    from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
+
+    arm = ArmModel(load_params("three-link").replace(extra_outputs=("body3",)))
+    ctl = FlexibleHybridController(arm, paper_position_trajectory(), paper_force_trajectory(),
+                                   extra=extra_outputs(["body3"], 3))
+    zdm = ZeroDynamicsModel.__new__(ZeroDynamicsModel)
+    # only what top() and _top_batch() read
+    zdm.controller, zdm.arm, zdm._n, zdm._N = ctl, ctl.arm, 3, 9
+    zdm.extra, zdm.extra_degrees = ctl.extra, (4,)
+    zdm._C = np.array([e.c for e in ctl.extra])
+    rng = np.random.default_rng(5)
+    X = np.concatenate([ctl.arm.x0, np.zeros(9)]) + 1e-3 * rng.normal(size=(4, 18))
+    W = np.array([[0.0, -5.0, 0.3, -2.0, 10.0, -30.0]] * 4) + rng.normal(size=(4, 6))
+    a, b = zdm._top_batch(X, W)
+    for k in range(4):
+        ak, bk = zdm.top(X[k], W[k])
+        np.testing.assert_allclose(a[k], ak, rtol=0, atol=1e-12 * np.abs(ak).max())
+        np.testing.assert_allclose(b[k], bk, rtol=0, atol=1e-12 * np.abs(bk).max())

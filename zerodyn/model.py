@@ -42,6 +42,20 @@ class ModelError(InputError):
     """A state or configuration the model cannot handle (named in the message)."""
 
 
+def _stack(v, n: int, name: str) -> np.ndarray:
+    a = np.ascontiguousarray(v, dtype=float)
+    if a.ndim != 2 or a.shape[1] != n:
+        raise ModelError(f"{name} must have shape (count, {n}), got {a.shape}")
+    return a
+
+
+def unpack_batch(spec, out: np.ndarray) -> dict:
+    """Named, stacked views (count, *shape) of a batched kernel output (count, size)."""
+    count = out.shape[0]
+    return {name: out[:, sl].reshape((count, *shape))
+            for name, (sl, shape) in spec.offsets().items()}
+
+
 def _source(module: str) -> str:
     """The source text of ``module``, read without importing it (the derivation's
     modules import sympy, which a warm load does not need)."""
@@ -190,6 +204,9 @@ class ArmModel:
         self._rigid = lib.kernel("rigid")
         self._hybrid_full = lib.kernel("hybrid_full")
         self._plant_line = lib.kernel("plant_line")
+        self._dyn_batch = lib.batch("dynamics")
+        self._hybrid_batch = lib.batch("hybrid")
+        self._hybrid_full_batch = lib.batch("hybrid_full")
         self.p = np.array(self.params.model_vector(), dtype=float)
         K = np.zeros((N, N))
         for i in range(n):
@@ -278,6 +295,48 @@ class ArmModel:
         if damping:
             rhs -= self.damping_matrix @ qd
         return np.linalg.solve(d["M"], rhs)
+
+    def dynamics_batch(self, q, qd) -> dict:
+        """M, h, J, tip, J̇ẋ at many states in one kernel call.
+
+        Parameters
+        ----------
+        q, qd : array_like, shape (count, N)
+
+        Returns
+        -------
+        dict
+            ``M`` (count, N, N), ``h`` (count, N), ``J`` (count, 2, N), ``tip``
+            (count, 2), ``Jdot_qd`` (count, 2): row i is :meth:`dynamics` at
+            (q[i], qd[i]).
+        """
+        q, qd = _stack(q, self.nq, "q"), _stack(qd, self.nq, "qd")
+        return unpack_batch(self.kernels["dynamics"], self._dyn_batch(q, qd, self.p))
+
+    def forward_dynamics_batch(self, q, qd, tau, F, *, damping: bool = True) -> np.ndarray:
+        """:meth:`forward_dynamics` at many states: ẍ, shape (count, N).
+
+        Parameters
+        ----------
+        q, qd : array_like, shape (count, N)
+        tau : array_like, shape (count, n), N m
+        F : array_like, shape (count, 2) or (2,), N
+        damping : bool
+        """
+        q, qd = _stack(q, self.nq, "q"), _stack(qd, self.nq, "qd")
+        d = unpack_batch(self.kernels["dynamics"], self._dyn_batch(q, qd, self.p))
+        F = np.broadcast_to(np.asarray(F, float), (q.shape[0], 2))
+        rhs = -d["h"] - q @ self.K.T - np.einsum("kij,ki->kj", d["J"], F)
+        rhs[:, :self.n_links] += tau
+        if damping:
+            rhs -= qd @ self.damping_matrix.T
+        return np.linalg.solve(d["M"], rhs[..., None])[..., 0]
+
+    def hybrid_terms_batch(self, q) -> HybridModel:
+        """:meth:`hybrid_terms` at many configurations, each field stacked (count, …)."""
+        q = _stack(q, self.nq, "q")
+        return HybridModel(*unpack_batch(self.kernels["hybrid"],
+                                         self._hybrid_batch(q, self.p)).values())
 
     def hybrid_terms(self, q) -> HybridModel:
         """The controller's model at zero deflection (approximation 5), see

@@ -57,8 +57,8 @@ import numpy as np
 
 from zerodyn.analysis.jacobian import central_difference
 from zerodyn.control.flexible import (FlexibleHybridController, SingularConfigurationError,
-                                      hybrid_terms)
-from zerodyn.control.outputs import extra_rows
+                                      hybrid_terms, hybrid_terms_batch)
+from zerodyn.control.outputs import ZERO_ROW_RTOL, extra_rows
 from zerodyn.errors import InputError, ZeroDynamicsError, ZerodynWarning
 from zerodyn.model import ArmModel
 from zerodyn.progress import notify
@@ -410,6 +410,58 @@ class ZeroDynamicsModel:
         qd, Nmat = self._velocities(q, vel, F, Fdot)
         return np.concatenate([q, qd]), Nmat
 
+    def _inverse_batch(self, times, xi, zs, F, Fdot, guesses):
+        """:meth:`_inverse` at many points at once, each Newton search started from
+        its row of ``guesses`` (G, 6n) and stopped by the same rules; returns
+        (X (G, 6n), N (G, 3n, 3n))."""
+        arm = self.arm
+        N, m, U = self._N, self.nz // 2, self._unknown
+        G = times.size
+        P, V = self._target_matrices
+        jet = np.concatenate([xi, zs], axis=1)
+        target = (jet @ P.T)[:, :N - m]
+        q = np.zeros((G, N))
+        q[:, list(self.coordinates)] = zs[:, :m]
+        q[:, U] = guesses[:, U]
+        zero = np.zeros((G, N))
+        scale = 1.0 + np.max(np.abs(xi[:, 4:6]), axis=1)
+        previous = np.full(G, np.inf)
+        active = np.ones(G, bool)
+        for _ in range(30):
+            k = np.flatnonzero(active)
+            if not k.size:
+                break
+            d = arm.dynamics_batch(q[k], zero[k])
+            terms = hybrid_terms_batch(arm, q[k], zero[k], F[k], zero[k, :2])
+            res = [d["tip"], terms.r2_ddot]
+            jac = [d["J"], terms.J_tilde]
+            if len(self.extra):
+                res.append(q[k] @ self._C.T)
+                jac.append(np.broadcast_to(self._C, (k.size, *self._C.shape)))
+            if len(self._C4):
+                res.append(-terms.w @ self._C4.T)
+                jac.append(-np.einsum("ij,kjl->kil", self._C4, terms.dw_dx))
+            res = np.concatenate(res, axis=1) - target[k]
+            size = np.max(np.abs(res), axis=1)
+            floor = (size < 1e-12 * scale[k]) & (size > 0.5 * previous[k])
+            active[k[floor]] = False                # at the round-off floor
+            go = ~floor
+            k, res, size = k[go], res[go], size[go]
+            previous[k] = size
+            A = np.concatenate(jac, axis=1)[go][:, :, U]
+            step = np.linalg.solve(A, -res[..., None])[..., 0]
+            u = q[k][:, U] + step
+            q[np.ix_(k, U)] = u
+            done = (np.max(np.abs(step), axis=1) < 1e-15 * (1.0 + np.max(np.abs(u), axis=1))
+                    ) | (size < 1e-15 * scale[k])
+            active[k[done]] = False
+        if np.any(active):
+            t = times[np.flatnonzero(active)[0]]
+            raise ZeroDynamicsError(f"t = {t:.6g} s: the position-level inverse of eq (26) "
+                                    "did not converge")
+        qd, Nmat = self._velocities_batch(q, jet @ V.T, F, Fdot, matrix=True)
+        return np.concatenate([q, qd], axis=1), Nmat
+
     # --------------------------------------------------------------- dynamics
     def top(self, X, w):
         """The top of the controller's output chain: (a (n,), b (n, n)) with
@@ -659,46 +711,193 @@ class ZeroDynamicsModel:
     def _linearize(self, t, z, *, guess, blocks, reference):
         """(:class:`FrozenLinearization`, ż at the point)."""
         ref = self.reference(t) if reference is None else reference
-        z = np.asarray(z, float)
+        out = self._linearize_grid(np.array([float(t)]), np.asarray(z, float)[None, :],
+                                   [ref], guess=guess, blocks=blocks)
+        return FrozenLinearization(*(v[0] for v in out[:6]), float(out[6][0])), out[7][0]
+
+    def _linearize_grid(self, times, zs, refs, *, guess=None, guesses=None, blocks,
+                        progress=None, done=0, total=None):
+        """Eq (34) at the points (times[i], zs[i]) with references ``refs``.
+
+        The normal-form inverse runs point by point (Newton, each started from the
+        previous point's state), or for all points at once when ``guesses`` (G, 6n)
+        gives each its own start (:meth:`_inverse_batch`); the differences of
+        :meth:`linearize` are then
+        evaluated for all points and directions together, every state of a difference
+        one row of a batched kernel call (:meth:`_accelerations_batch`,
+        :meth:`_velocities_batch`).
+
+        Returns
+        -------
+        tuple
+            (Z1 (G, nz, nξ), Z2 (G, nz, nz), Z3 (G, nz, n), Z4 (G, nz), X (G, 6n),
+            τ* (G, n), σ_min (G,), ż (G, nz)).
+        """
         N, nz, m = self._N, self.nz, self.nz // 2
         S = list(self.coordinates)
-        X, Nmat = self._inverse(t, ref.xi, z, ref.F, ref.Fdot, guess=guess)
-        sv = float(np.linalg.svd(Nmat, compute_uv=False)[-1])
-        q, qd = X[:N], X[N:]
-        qdd, tau = self.accelerations(t, X, ref.F, ref.Fdot, ref.u)
-        f0 = np.concatenate([qd[S], qdd[S]])
-        n_xi = ref.xi.size
-        want = [("Z1" in blocks)] * n_xi + [("Z2" in blocks)] * nz
+        G = times.size
+        X = np.empty((G, 2 * N))
+        Nmats = np.empty((G, N, N))
+        if guesses is not None:
+            F, Fdot, _, xi = self._stacked(refs)
+            X, Nmats = self._inverse_batch(times, xi, zs, F, Fdot, guesses)
+            notify(progress, done + G, total)
+        for i, (t, ref) in enumerate(zip(times, refs) if guesses is None else ()):
+            try:
+                X[i], Nmats[i] = self._inverse(t, ref.xi, zs[i], ref.F, ref.Fdot,
+                                               guess=guess)
+            except ZeroDynamicsError:
+                if i:               # a singular configuration met earlier is reported
+                    self._accelerations_batch(times[:i], X[:i], *self._stacked(refs[:i]),
+                                              check=True)
+                raise
+            guess = X[i]
+            notify(progress, done + i + 1, total)
+        F, Fdot, u, xi = self._stacked(refs)
+        sv = np.linalg.svd(Nmats, compute_uv=False)[:, -1]
+        q, qd = X[:, :N], X[:, N:]
+        qdd, tau = self._accelerations_batch(times, X, F, Fdot, u, check=True)
+        f0 = np.concatenate([qd[:, S], qdd[:, S]], axis=1)
+        n_xi, nu = xi.shape[1], u.shape[1]
+        want = np.flatnonzero([("Z1" in blocks)] * n_xi + [("Z2" in blocks)] * nz)
         steps = np.concatenate([self._xi_steps, self._z_steps])
         P, V = self._target_matrices
-        v0 = self._targets(ref.xi, z)[1]
-        Ninv = np.linalg.inv(Nmat)
-        D = np.full((nz, n_xi + nz), np.nan)
-        for j in np.flatnonzero(want):
-            dq = Ninv @ P[:, j]
-            dqd = Ninv @ V[:, j]
+        v0 = np.concatenate([xi, zs], axis=1) @ V.T                 # (G, N)
+        D = np.full((G, nz, n_xi + nz), np.nan)
+        if want.size:
+            J = want.size
+            Ninv = np.linalg.inv(Nmats)
+            dq = np.einsum("gij,jd->gdi", Ninv, P[:, want])           # (G, J, N)
+            dqd = np.einsum("gij,jd->gdi", Ninv, V[:, want])
             # a direction that moves the coordinates by more than its own size (N
             # poorly conditioned) gets a proportionally shorter step
-            h = steps[j] / max(1.0, float(np.max(np.abs(dq))))
-            if np.any(P[:, j]):
+            h = steps[want] / np.maximum(1.0, np.max(np.abs(dq), axis=2))   # (G, J)
+            bend = np.flatnonzero(np.any(P[:, want] != 0, axis=0))
+            if bend.size:
                 # how the velocity level's solution bends with x along dq
-                plus = self._velocities(q + h * dq, v0, ref.F, ref.Fdot)[0]
-                minus = self._velocities(q - h * dq, v0, ref.F, ref.Fdot)[0]
-                dqd = dqd + (plus - minus) / (2 * h)
-            dX = np.concatenate([dq, dqd])
-            acc_p = self.accelerations(t, X + h * dX, ref.F, ref.Fdot, ref.u, check=False)[0]
-            acc_m = self.accelerations(t, X - h * dX, ref.F, ref.Fdot, ref.u, check=False)[0]
-            D[:, j] = np.concatenate([dqd[S], ((acc_p - acc_m) / (2 * h))[S]])
-        Z1, Z2 = D[:, :n_xi], D[:, n_xi:]
+                hb = h[:, bend, None]
+                qb = np.stack([q[:, None, :] + hb * dq[:, bend],
+                               q[:, None, :] - hb * dq[:, bend]])      # (2, G, B, N)
+                rep = (2, G, bend.size)
+                vel = self._velocities_batch(
+                    qb.reshape(-1, N), _repeat(v0, rep), _repeat(F, rep),
+                    _repeat(Fdot, rep)).reshape(2, G, bend.size, N)
+                dqd[:, bend] += (vel[0] - vel[1]) / (2.0 * hb)
+            dX = np.concatenate([dq, dqd], axis=2)                   # (G, J, 2N)
+            hX = h[..., None] * dX
+            states = np.stack([X[:, None, :] + hX, X[:, None, :] - hX])   # (2, G, J, 2N)
+            rep = (2, G, J)
+            acc = self._accelerations_batch(
+                None, states.reshape(-1, 2 * N), _repeat(F, rep), _repeat(Fdot, rep),
+                _repeat(u, rep), check=False)[0].reshape(2, G, J, N)
+            D[:, :, want] = np.concatenate(
+                [dqd[:, :, S], ((acc[0] - acc[1]) / (2.0 * h[..., None]))[:, :, S]],
+                axis=2).transpose(0, 2, 1)
+        Z1, Z2 = D[:, :, :n_xi], D[:, :, n_xi:]
         if "Z3" in blocks:
-            Z3 = central_difference(
-                lambda uu: self.accelerations(t, X, ref.F, ref.Fdot, uu, check=False)[0][S], ref.u,
-                np.full(ref.u.size, 1e2))
-            Z3 = np.vstack([np.zeros((m, ref.u.size)), Z3])
+            hu = 1e2
+            du = hu * np.eye(nu)
+            uu = np.stack([u[:, None, :] + du, u[:, None, :] - du])      # (2, G, nu, nu)
+            rep = (2, G, nu)
+            acc = self._accelerations_batch(
+                None, _repeat(X, rep), _repeat(F, rep), _repeat(Fdot, rep),
+                uu.reshape(-1, nu), check=False)[0].reshape(2, G, nu, N)
+            Z3 = np.concatenate([np.zeros((G, m, nu)),
+                                 ((acc[0] - acc[1]) / (2 * hu))[:, :, S].transpose(0, 2, 1)],
+                                axis=1)
         else:
-            Z3 = np.full((nz, ref.u.size), np.nan)
-        Z4 = f0 - Z1 @ ref.xi - Z2 @ z - Z3 @ ref.u
-        return FrozenLinearization(Z1, Z2, Z3, Z4, X, tau, sv), f0
+            Z3 = np.full((G, nz, nu), np.nan)
+        Z4 = (f0 - np.einsum("gij,gj->gi", Z1, xi) - np.einsum("gij,gj->gi", Z2, zs)
+              - np.einsum("gij,gj->gi", Z3, u))
+        return Z1, Z2, Z3, Z4, X, tau, sv, f0
+
+    @staticmethod
+    def _stacked(refs):
+        """(F, Ḟ, u, ξ) of a list of :class:`ReferenceJet`, each stacked (G, …)."""
+        return tuple(np.array([getattr(r, k) for r in refs]) for k in ("F", "Fdot", "u", "xi"))
+
+    def _top_batch(self, X, W):
+        """:meth:`top` at many states: (a (k, n), b (k, n, n)); W = (F, Ḟ, F̈) (k, 6)."""
+        N, ctl, n = self._N, self.controller, self._n
+        q, qd = X[:, :N], X[:, N:]
+        terms = hybrid_terms_batch(self.arm, q, qd, W[:, :2], W[:, 2:4])
+        wv = terms.w if ctl.damping_matrix is None else (
+            terms.w + np.einsum("kij,kj->ki", terms.M0_inv, qd @ ctl.damping_matrix.T))
+        a = [-np.einsum("kij,kj->ki", terms.J_tilde, wv)
+             + np.einsum("kij,kj->ki", terms.J_F, W[:, 4:6]) + terms.v1]
+        b = [terms.decoupling]
+        if self.extra:
+            MiD = terms.M0_inv[:, :, :n]
+            scale = np.linalg.norm(MiD, axis=(1, 2))
+            for k, (e, expected) in enumerate(zip(self.extra, self.extra_degrees)):
+                c = self._C[k]
+                r2 = c @ MiD                                            # (k, n)
+                degree = np.where(np.linalg.norm(r2, axis=1)
+                                  > ZERO_ROW_RTOL * np.linalg.norm(c) * scale, 2, 4)
+                bad = np.flatnonzero(degree != expected)
+                if bad.size:
+                    raise ZeroDynamicsError(
+                        f"extra output {k + 1} has relative degree {degree[bad[0]]} at this "
+                        f"state, not {expected}: eq (26) does not hold there")
+                if expected == 2:
+                    a.append((-(wv @ c))[:, None])
+                    b.append(r2[:, None, :])
+                else:
+                    dG = -np.einsum("j,kji->ki", c, terms.dw_dx)
+                    row = np.einsum("ki,kij->kj", dG, MiD)
+                    drift = (-np.einsum("ki,ki->k", dG, terms.w) - terms.w_ddot @ c)
+                    Frow = -np.einsum("ki,kji->kj", np.einsum("j,kji->ki", c, terms.M0_inv),
+                                      terms.J0)
+                    a.append((drift + np.einsum("ki,ki->k", Frow, W[:, 4:6]))[:, None])
+                    b.append(row[:, None, :])
+        return np.concatenate(a, axis=1), np.concatenate(b, axis=1)
+
+    def _accelerations_batch(self, times, X, F, Fdot, u, *, check: bool):
+        """:meth:`accelerations` at many states: (ẍ (k, N), τ* (k, n)); ``times`` (k,)
+        names the time of a singular configuration when ``check``."""
+        N = self._N
+        q, qd = X[:, :N], X[:, N:]
+        v = np.concatenate([u[:, :1] * self._Einv[:, 0], u[:, 2:]], axis=1)
+        Fdd = u[:, 1:2] * self._E[1]
+        a, b = self._top_batch(X, np.concatenate([F, Fdot, Fdd], axis=1))
+        if check:
+            scaled = b if not self.extra else b / np.linalg.norm(b, axis=2, keepdims=True)
+            cond = np.linalg.cond(scaled)
+            bad = np.flatnonzero(~(cond <= self.controller.max_condition))
+            if bad.size:
+                i = bad[0]
+                raise SingularConfigurationError(float(times[i]), float(cond[i]),
+                                                 self.controller.max_condition)
+        tau = np.linalg.solve(b, (v - a)[..., None])[..., 0]
+        if self.model == "plant":
+            return self.plant_arm.forward_dynamics_batch(q, qd, tau, F), tau
+        model = self.arm.hybrid_terms_batch(q)
+        M0, J0 = model.M0, model.J0
+        rhs = -q @ self.arm.K.T - np.einsum("kij,ki->kj", J0, F)
+        rhs[:, :self._n] += tau
+        if self.controller.damping_matrix is not None:
+            rhs -= qd @ self.controller.damping_matrix.T
+        return np.linalg.solve(M0, rhs[..., None])[..., 0], tau
+
+    def _velocities_batch(self, q, v, F, Fdot, *, matrix: bool = False):
+        """:meth:`_velocities` at many configurations: ẋ (k, N) (all arguments stacked),
+        with N (k, N, N) if ``matrix``."""
+        arm, N, k = self.arm, self._N, q.shape[0]
+        zero = np.zeros((k, N))
+        J = arm.dynamics_batch(q, zero)["J"]
+        terms = hybrid_terms_batch(arm, q, zero, F, Fdot)
+        rows = [J, terms.J_tilde, np.broadcast_to(self._C, (k, *self._C.shape))]
+        if len(self._C4):
+            rows.append(-np.einsum("ij,kjl->kil", self._C4, terms.dw_dx))
+        Nmat = np.concatenate(rows + [np.broadcast_to(self._S, (k, *self._S.shape))], axis=1)
+        c = np.zeros((k, N))
+        c[:, 2:4] = np.einsum("kij,kj->ki", terms.J_F, Fdot)
+        if len(self._C4):
+            j = 4 + len(self.extra)
+            MJ = np.einsum("kij,klj->kil", terms.M0_inv, terms.J0)     # M0⁻¹ J0ᵀ
+            c[:, j:j + len(self._C4)] = -np.einsum("ij,kjl,kl->ki", self._C4, MJ, Fdot)
+        qd = np.linalg.solve(Nmat, (v - c)[..., None])[..., 0]
+        return (qd, Nmat) if matrix else qd
 
     def force_sensitivity(self, t, z, *, guess=None):
         """ZF = ∂ż/∂(F, Ḟ), shape (nz, 4), at time t about z (the force held exogenous
@@ -740,18 +939,11 @@ class ZeroDynamicsModel:
 
         refs = [self.reference(float(t)) for t in times]
 
-        def sweep(zs, which):
-            out = {k: [] for k in ("Z1", "Z2", "Z3", "Z4", "X", "tau", "sv", "f0")}
-            guess = None
-            for i, t in enumerate(times):
-                lin, f0 = self._linearize(t, zs[i], guess=guess, blocks=which,
-                                          reference=refs[i])
-                guess = lin.state
-                for k, v in zip(out, (*lin, f0)):
-                    out[k].append(v)
-                done[0] += 1
-                notify(progress, done[0], total)
-            return out
+        def sweep(zs, which, guesses=None):
+            out = self._linearize_grid(times, zs, refs, blocks=which, guesses=guesses,
+                                       progress=progress, done=done[0], total=total)
+            done[0] += times.size
+            return dict(zip(("Z1", "Z2", "Z3", "Z4", "X", "tau", "sv", "f0"), out))
 
         zeros = np.zeros((times.size, self.nz))
         zs, used = zeros, "zero"
@@ -776,7 +968,8 @@ class ZeroDynamicsModel:
                               "linearised about z = 0 instead of z*(t)", ZerodynWarning,
                               stacklevel=2)
             if used == "integrated":
-                out = sweep(zs, tuple(blocks))
+                # each point's Newton search starts from its first-pass state
+                out = sweep(zs, tuple(blocks), guesses=first["X"])
             else:
                 zs = zeros
                 out = first if tuple(blocks) == ("Z2",) else sweep(zeros, tuple(blocks))
@@ -787,6 +980,14 @@ class ZeroDynamicsModel:
                                       np.array(out["X"]), np.array(out["tau"]),
                                       np.array(out["sv"]), used,
                                       tuple(names + [f"{v}_dot" for v in names]))
+
+
+def _repeat(a, shape):
+    """Rows of ``a`` (G, k) laid out over shape = (2, G, J) (the two signs of a
+    difference × the points × its directions), flattened to (2·G·J, k)."""
+    two, G, J = shape
+    return np.ascontiguousarray(np.broadcast_to(a[None, :, None], (two, G, J, *a.shape[1:]))
+                                ).reshape(-1, *a.shape[1:])
 
 
 #: Largest |φ| (rad) of an integrated z*(t) accepted as a tracked motion.

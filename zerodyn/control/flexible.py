@@ -37,7 +37,8 @@ from zerodyn.plant import measurement_layout
 from zerodyn.trajectories import (Constraint, EDerivatives, Trajectory, inv_T_derivatives,
                                   require_order)
 
-__all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationError", "hybrid_terms"]
+__all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationError", "hybrid_terms",
+           "hybrid_terms_batch"]
 
 
 class SingularConfigurationError(ComputationError):
@@ -116,6 +117,33 @@ def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
                            np.ascontiguousarray(F, dtype=float),
                            np.ascontiguousarray(Fdot, dtype=float), arm.p, arm.K_flat)
     v = arm.kernels["hybrid_full"].unpack(out)
+    return HybridTerms(v["J_F"], v["J_P"], v["J_tilde"], v["v1"], v["decoupling"], v["w"],
+                       v["g"], v["r3"], v["M0_inv"], v["J0"], v["w_dot"], v["w_ddot"],
+                       v["dw_dx"])
+
+
+def hybrid_terms_batch(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
+    """:func:`hybrid_terms` at many states in one call of the kernel ``hybrid_full``.
+
+    Parameters
+    ----------
+    arm : ArmModel
+    q, qd : ndarray, shape (count, N)
+    F, Fdot : ndarray, shape (count, 2) or (2,)
+        Stacked, or one value shared by all states.
+
+    Returns
+    -------
+    HybridTerms
+        Each field stacked along a leading axis of length count.
+    """
+    from zerodyn.model import unpack_batch
+
+    def arr(v):
+        return np.ascontiguousarray(v, dtype=float)
+
+    out = arm._hybrid_full_batch(arr(q), arr(qd), arr(F), arr(Fdot), arm.p, arm.K_flat)
+    v = unpack_batch(arm.kernels["hybrid_full"], out)
     return HybridTerms(v["J_F"], v["J_P"], v["J_tilde"], v["v1"], v["decoupling"], v["w"],
                        v["g"], v["r3"], v["M0_inv"], v["J0"], v["w_dot"], v["w_ddot"],
                        v["dw_dx"])

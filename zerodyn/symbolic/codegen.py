@@ -171,7 +171,7 @@ def _c_source(specs) -> str:
     from sympy.printing.c import C99CodePrinter
 
     printer = C99CodePrinter()
-    lines = ["#include <math.h>", ""]
+    lines = ["#include <math.h>", "#include <stdint.h>", ""]
     for spec in specs:
         if spec.native:
             continue
@@ -199,8 +199,23 @@ def _c_source(specs) -> str:
             lines.append(f"  out[{i}] = {printer.doprint(expr)};")
         lines.append("}")
         lines.append("")
+        lines += _batch_source(spec)
     lines += [spec.source for spec in specs if spec.native]
     return "\n".join(lines)
+
+
+def _batch_source(spec: KernelSpec) -> list[str]:
+    """C of ``name_batch(layout, a0, …, out)``: the kernel at ``layout[0]`` points, the
+    k-th input advancing by ``layout[k + 1]`` doubles a point (0: shared by all
+    points) and the output by the kernel's size."""
+    names = [n for n, _ in spec.args]
+    decl = ", ".join(f"const double *restrict {n}" for n in names)
+    call = ", ".join(f"{n} + i * layout[{k + 1}]" for k, n in enumerate(names))
+    return [f"void {spec.name}_batch(const int64_t *restrict layout, {decl}, "
+            "double *restrict out) {",
+            "  for (int64_t i = 0; i < layout[0]; ++i)",
+            f"    {spec.name}({call}, out + i * {spec.size});",
+            "}", ""]
 
 
 class CompiledLibrary:
@@ -208,7 +223,8 @@ class CompiledLibrary:
 
     ``lib.call(name, *arrays)`` evaluates kernel ``name`` and returns its flat output
     (a new array); :meth:`kernel` returns a faster bound caller that writes into a
-    preallocated buffer.
+    preallocated buffer, and :meth:`batch` one that evaluates a generated kernel at
+    many points in one call.
     """
 
     def __init__(self, path: Path, specs):
@@ -216,9 +232,54 @@ class CompiledLibrary:
         self.specs = {s.name: s for s in specs}
         self._lib = ctypes.CDLL(str(path))
         for spec in specs:
-            fn = getattr(self._lib, spec.name)
-            fn.restype = None
-            fn.argtypes = [ctypes.c_void_p] * (len(spec.args) + 1)
+            names = [spec.name] if spec.native else [spec.name, f"{spec.name}_batch"]
+            for k, name in enumerate(names):
+                fn = getattr(self._lib, name)
+                fn.restype = None
+                fn.argtypes = [ctypes.c_void_p] * (len(spec.args) + 1 + k)
+
+    def batch(self, name: str):
+        """A caller ``f(*arrays) -> out`` evaluating generated kernel ``name`` at many
+        points in one C call (``name_batch``).
+
+        Each array is either shape (k,) — one input shared by every point — or
+        (count, k), one row per point (C-contiguous float64; k the kernel's length for
+        that argument, count the same for all stacked arrays). Returns a new array of
+        shape (count, size), row i the kernel's flat output at point i.
+        """
+        spec = self.specs[name]
+        if spec.native:
+            raise KeyError(f"{name} is a native kernel: it has no batched entry point")
+        fn = getattr(self._lib, f"{name}_batch")
+        lengths = tuple(k for _, k in spec.args)
+        names = tuple(n for n, _ in spec.args)
+
+        def call(*arrays):
+            if len(arrays) != len(lengths):
+                raise TypeError(f"{name} takes {len(lengths)} arrays ({', '.join(names)})")
+            count, strides = None, []
+            for arr, n, arg_name in zip(arrays, lengths, names):
+                ok = arr.dtype == np.float64 and arr.flags.c_contiguous and (
+                    arr.shape == (n,) or (arr.ndim == 2 and arr.shape[1] == n))
+                if not ok:
+                    raise ValueError(f"{name}: argument {arg_name!r} must be a contiguous "
+                                     f"float64 array of shape ({n},) or (count, {n}), got "
+                                     f"{arr.dtype} {arr.shape}")
+                if arr.ndim == 2:
+                    if count is not None and arr.shape[0] != count:
+                        raise ValueError(f"{name}: argument {arg_name!r} has "
+                                         f"{arr.shape[0]} points, another {count}")
+                    count = arr.shape[0]
+                strides.append(n if arr.ndim == 2 else 0)
+            count = 1 if count is None else count
+            layout = np.array([count, *strides], dtype=np.int64)
+            out = np.empty((count, spec.size))
+            fn(layout.ctypes.data, *[a.ctypes.data for a in arrays], out.ctypes.data)
+            return out
+
+        call.__doc__ = f"{spec.docstring()}, batched over stacked points"
+        call.__name__ = f"{name}_batch"
+        return call
 
     def kernel(self, name: str):
         """A caller ``f(*arrays) -> out`` for kernel ``name``.
@@ -334,9 +395,16 @@ def _valid(entry: Path, key: str, specs, *, selftest: bool = True
             if spec.native or not selftest:
                 continue
             ref = manifest["selftest"][spec.name]
-            got = lib.call(spec.name, *[np.array(v) for v in ref["inputs"]])
+            inputs = [np.array(v) for v in ref["inputs"]]
+            got = lib.call(spec.name, *inputs)
             want = np.array(ref["outputs"])
             if got.shape != want.shape or not np.allclose(got, want, rtol=1e-10, atol=1e-12):
+                return None
+            # the batched entry: the first input shared, the others stacked twice
+            stacked = [inputs[0]] + [np.ascontiguousarray(np.vstack([v, v]))
+                                     for v in inputs[1:]]
+            if not np.allclose(lib.batch(spec.name)(*stacked), np.vstack([got, got]),
+                               rtol=1e-14, atol=1e-300):
                 return None
         return lib
     except (OSError, ValueError, KeyError, TypeError, json.JSONDecodeError):
