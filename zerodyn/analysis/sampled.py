@@ -69,13 +69,13 @@ def zoh(A, B, period: float) -> tuple[np.ndarray, np.ndarray]:
     Ad : ndarray, shape (nx, nx)
     Bd : ndarray, shape (nx, nu)
     """
-    from scipy.linalg import expm
+    from zerodyn.analysis.ltv import expm_batch
 
     A, B = np.asarray(A, float), np.asarray(B, float)
     nx, nu = B.shape
     em = np.zeros((nx + nu, nx + nu))
     em[:nx, :nx], em[:nx, nx:] = A, B
-    ms = expm(period * em)
+    ms = expm_batch(period * em)
     return ms[:nx, :nx], ms[:nx, nx:]
 
 

@@ -1064,6 +1064,31 @@ def _integrate_affine(times, A, b, *, substeps: int | None = None):
     return z
 
 
+def _solve_tridiagonal(lower, diag, upper, rhs):
+    """x with T x = rhs for the tridiagonal T (Thomas algorithm, no pivoting).
+
+    Parameters
+    ----------
+    lower, upper : ndarray, shape (n − 1,)
+        T[i + 1, i] and T[i, i + 1].
+    diag : ndarray, shape (n,)
+    rhs : ndarray, shape (n, k)
+    """
+    n = diag.size
+    c = np.empty(n - 1)
+    d = np.empty_like(rhs)
+    c[0] = upper[0] / diag[0]
+    d[0] = rhs[0] / diag[0]
+    for i in range(1, n):
+        denom = diag[i] - lower[i - 1] * c[i - 1]
+        if i < n - 1:
+            c[i] = upper[i] / denom
+        d[i] = (rhs[i] - lower[i - 1] * d[i - 1]) / denom
+    for i in range(n - 2, -1, -1):
+        d[i] -= c[i] * d[i + 1]
+    return d
+
+
 class _NotAKnotSpline:
     """The cubic interpolating spline with not-a-knot end conditions on a grid.
 
@@ -1073,8 +1098,10 @@ class _NotAKnotSpline:
     scipy.optimize, that the rest of the warm path does not need). The first
     derivatives s at the knots solve the tridiagonal system of C² continuity, closed by
     continuity of the third derivative at the second and the second-to-last knot
-    (de Boor, *A Practical Guide to Splines*, ch. IV); two knots give the line and three
-    the parabola through them.
+    (de Boor, *A Practical Guide to Splines*, ch. IV), solved by elimination without
+    pivoting (:func:`_solve_tridiagonal`: the inner rows are diagonally dominant, and
+    eliminating the first row leaves the second one so); two knots give the line and
+    three the parabola through them.
 
     Parameters
     ----------
@@ -1086,8 +1113,6 @@ class _NotAKnotSpline:
     """
 
     def __init__(self, x, y):
-        from scipy.linalg import solve_banded
-
         x = np.asarray(x, float)
         y = np.asarray(y, float)
         n = x.size
@@ -1115,8 +1140,7 @@ class _NotAKnotSpline:
             A[1, -1], A[2, -2] = d[-2], last
             rhs[-1] = (d[-1] ** 2 * slope[-2] + (2.0 * last + d[-1]) * d[-2] * slope[-1]
                        ) / last
-            s = solve_banded((1, 1), A, rhs, overwrite_ab=True, overwrite_b=True,
-                             check_finite=False)
+            s = _solve_tridiagonal(A[2, :-1], A[1], A[0, 1:], rhs)
         t = (s[:-1] + s[1:] - 2.0 * slope) / dx
         # on [x_i, x_i+1]: y = c0 + c1 τ + c2 τ² + c3 τ³ with τ = t − x_i
         self._c = (y2[:-1], s[:-1], (slope - s[:-1]) / dx - t, t / dx)
