@@ -10,8 +10,9 @@ common-subexpression elimination (:func:`sympy.cse`) and compiled with the syste
 compiler into one shared library, loaded with :mod:`ctypes`.
 
 The cache lives in ``$ZERODYN_CACHE_DIR`` (default ``~/.cache/zerodyn``), in a folder
-named by a key that hashes the model's source text, the versions of Python, sympy
-and numpy, and the compiler. A new entry is moved into place only after every kernel
+named by a key that hashes the model's source text, the text of this module (which
+writes the C and the manifest), the versions of Python, sympy and numpy, and the
+compiler. A new entry is moved into place only after every kernel
 reproduces, at stored random inputs, the values sympy computed; a cache entry is used
 only if its manifest parses and is sealed (a hash of its content), its key matches and
 the library's SHA-256 matches the manifest; anything else is rebuilt. Building takes a file lock so that parallel workers do not race.
@@ -407,7 +408,8 @@ def _valid(entry: Path, key: str, specs, *, selftest: bool = True
                                rtol=1e-14, atol=1e-300):
                 return None
         return lib
-    except (OSError, ValueError, KeyError, TypeError, json.JSONDecodeError):
+    except (OSError, ValueError, KeyError, TypeError, AttributeError,
+            json.JSONDecodeError):
         return None
 
 
@@ -439,7 +441,10 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
     from importlib.metadata import version
 
     cc = _compiler()
-    key_text = "\n".join([definition, sys.version, version("sympy"), np.__version__,
+    # this module's own text is part of the key: it writes the C (entry points such
+    # as name_batch) and the manifest that every entry is read by
+    key_text = "\n".join([definition, Path(__file__).read_text(encoding="utf-8"),
+                          sys.version, version("sympy"), np.__version__,
                           platform.machine(), _compiler_version(cc)])
     key = hashlib.sha256(key_text.encode()).hexdigest()[:20]
     root = cache_dir()
