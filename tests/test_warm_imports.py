@@ -1,7 +1,8 @@
 """With a warm cache, the task and the zero-dynamics study import only what they use.
 
 The symbolic derivation (sympy, mpmath) runs only when the compiled model is built;
-python-control, matplotlib and pandas are for systems, figures and tables. Each check
+python-control, matplotlib and pandas are for systems, figures and tables; the task
+and the study need no scipy at all. Each check
 runs the library calls in a fresh interpreter after a first run has filled the cache,
 and reads ``sys.modules`` (a list of modules, not a timing).
 """
@@ -45,8 +46,8 @@ def test_warm_task_and_study_import_no_symbolic_or_plotting_modules(config):
     first = _modules(config)             # fills the cache if it is cold
     assert "numpy" in first and "zerodyn" in first   # the probe sees imports at all
     warm = _modules(config)
-    assert "scipy" in warm
-    assert sorted(warm.intersection(NOT_NEEDED)) == []
+    # the study's spline, exponentials and zero-order hold are numpy: no scipy either
+    assert sorted(warm.intersection(NOT_NEEDED + ("scipy",))) == []
 
 
 _SIMULATE = """
