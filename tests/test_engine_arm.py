@@ -231,3 +231,64 @@ def test_eq34_blocks_equal_the_engine_point_by_point(model):
         # Z4 is the small remainder of large terms: scaled by them
         scale = max(np.abs(lin.Z1 @ ref.xi).max(), np.abs(lin.Z2 @ z).max())
         assert rel(Z4, lin.Z4, scale) <= RTOL
+
+
+def test_three_link_arm_along_the_task_through_its_chain_equals_eq34():
+    # the shipped three-link task (tip and the held wrist angle, relative degrees
+    # (4, 4, 2), nz = 8): the engine along the task, then point by point, against
+    # eq (34). The engine's steps follow the chain's scales (1 mm at the tip, 1e-4 in
+    # the deflection of z, see ZeroDynamicsModel.output_chain), not the size of the
+    # values: steps of 1e-2·|r2| (1.2 cm) take the arm off the manifold its Newton
+    # search finds. Same tolerance, 1e-9 relative (observed ~1e-10 for Z2).
+    from zerodyn.params import load_params
+    from zerodyn.task import Task
+
+    zm = ZeroDynamicsModel(Task.from_params(load_params("three-link")).controller())
+    times = np.linspace(0.0, 3.0, 7)
+    arm = zm.along_task(times)
+    assert arm.z_reference == "integrated" and zm.nz == 8
+    chain = zm.output_chain()
+    res = zero_dynamics_along(chain, lambda t: zm.reference(t).per_output(), times,
+                              eta_reference=arm.z, exogenous=lambda t: zm.reference(t).exogenous)
+    assert rel(res.states, arm.states) <= 1e-12
+    assert rel(res.inputs, arm.torques) <= 1e-10
+    for i in range(times.size):
+        assert rel(res.Z2[i], arm.Z2[i]) <= RTOL, times[i]
+        # poles to 1e-9 of the spectral radius: an error of 1e-9·max|Z2| in Z2 moves
+        # every eigenvalue by about that much, and the slow pair (23 rad/s) is 13×
+        # below the fastest (315 rad/s); observed 3e-8 rad/s on it, 1e-10 of 315
+        p_arm = np.linalg.eigvals(arm.Z2[i])
+        assert np.max(np.abs(_assign(p_arm, res.poles[i]) - p_arm)) <= RTOL * np.max(
+            np.abs(p_arm)), times[i]
+    zd = chain.zero_dynamics()
+    assert zd.orders == (4, 4, 2) and zd.dimension == 8
+    rng = np.random.default_rng(2)
+    for i in (2, 5):                          # t = 1.0, 2.5 s, near z*(t)
+        t = float(times[i])
+        z = arm.z[i] + np.concatenate([1e-6 * rng.normal(size=4), 1e-4 * rng.normal(size=4)])
+        ref = zm.reference(t)
+        lin = zm.linearize(t, z)
+        pt = zd.at(z, reference=ref.per_output(), exogenous=ref.exogenous, guess=lin.state)
+        Z1, Z3, Z4 = zm.from_engine(pt, ref)
+        assert rel(pt.state, lin.state) <= 1e-12
+        assert rel(pt.Z2, lin.Z2) <= RTOL and rel(Z3, lin.Z3) <= RTOL, t
+        # Z1 and Z4 against twice-extrapolated differences of the arm's own map ż
+        # (steps 1e-4 m / rad at the value level, converged: smaller steps change them
+        # by < 3e-9): the engine to 1e-9 (observed ≤ 1e-10). eq (34)'s central
+        # differences of the equation of motion have a truncation error that this
+        # three-link task exposes (observed 1.3e-10 at t = 1 s but 6e-7 of Z1 at
+        # t = 2.5 s), so eq (34) is held to 1e-6 here; its Z2 and Z3 agree to 1e-9.
+        order = [4 * i + lv for lv in range(4) for i in range(2)] + [8, 9]
+
+        def zdot(xi):
+            return zm.zdot(t, xi, z, ref.u, ref.F, ref.Fdot, guess=lin.state)[0]
+
+        R1 = _richardson(zdot, ref.xi, zm._chain_xi_scales()[order])
+        R4 = zdot(ref.xi) - R1 @ ref.xi - lin.Z2 @ z - lin.Z3 @ ref.u
+        scale = max(np.abs(R1 @ ref.xi).max(), np.abs(lin.Z2 @ z).max())
+        assert rel(Z1, R1) <= RTOL and rel(Z4, R4, scale) <= RTOL, t
+        assert rel(lin.Z1, R1) <= 1e-6 and rel(lin.Z4, R4, scale) <= 1e-6, t
+        print(f"\nthree links, t = {t}: Z1 engine vs extrapolated {rel(Z1, R1):.1e}, "
+              f"eq (34) vs extrapolated {rel(lin.Z1, R1):.1e}, Z2 {rel(pt.Z2, lin.Z2):.1e}, "
+              f"Z3 {rel(Z3, lin.Z3):.1e}, Z4 engine vs extrapolated "
+              f"{rel(Z4, R4, scale):.1e}")

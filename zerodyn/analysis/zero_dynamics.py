@@ -539,8 +539,20 @@ class ZeroDynamicsModel:
             eta=S + [N + i for i in S], nstates=2 * N, nexogenous=6,
             inputs=[f"tau{i + 1}" for i in range(n)], outputs=["r2x", "r2y", *names],
             exogenous=["Fx", "Fy", "Fx'", "Fy'", "Fx''", "Fy''"],
-            scales={"w": [10.0, 10.0, 100.0, 100.0, 1e3, 1e3]},
+            scales={"w": [10.0, 10.0, 100.0, 100.0, 1e3, 1e3], "xi": self._chain_xi_scales(),
+                    "eta": np.repeat([0.01, 1.0], len(S))},
             guess=np.concatenate([self.arm.x0, np.zeros(N)]), name=f"{n}-link arm")
+
+    def _chain_xi_scales(self):
+        """Sizes of the engine's jet variations, per output (y, y', …): 0.01 (m or rad)
+        at the value level and 1 above (the engine steps 1e-2 of them; η's are 0.01 for
+        the coordinates, 1 for their rates). Along the three-link task ż bends fast
+        with the tip position (the arm is near full reach): a 1 cm step leaves the
+        region in which Newton solves the chain from its guess, and the extrapolated
+        difference at 1 mm still errs by 4e-7 of Z1, at 0.1 mm by ~1e-10 (they then
+        converge to eq 34's exact derivative of the normal-form inverse)."""
+        return np.concatenate([[0.01, 1.0, 1.0, 1.0]] * 2
+                              + [[0.01] + [1.0] * (d - 1) for d in self.extra_degrees])
 
     def from_engine(self, point, reference: ReferenceJet):
         """Eq (34)'s (Z1, Z3, Z4) from the engine's blocks at the same point.

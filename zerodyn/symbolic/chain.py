@@ -73,11 +73,14 @@ def _richardson(fun, base, scales):
     fun : callable, p -> ndarray of shape (k,)
     base : ndarray, shape (P,)
     scales : ndarray, shape (P,)
-        Typical size of each variable; the step is STEP · max(scale, |p|).
+        Typical size of a variation of each variable; the step is STEP · scale,
+        whatever the variable's value (a step that grew with |p| would leave the
+        region where the chain is solvable: 1.2 cm at the tip of an arm reaching
+        1.2 m).
     """
     cols = []
     for j in range(base.size):
-        h = STEP * max(scales[j], abs(base[j]))
+        h = STEP * scales[j]
         D = []
         for hh in (h, h / 2, h / 4):
             e = np.zeros(base.size)
