@@ -32,7 +32,7 @@ from threadpoolctl import threadpool_limits
 from zerodyn.analysis.ltv import TransitionGrowth, transition_growth
 from zerodyn.analysis.poles import FrozenPoles, frozen_poles
 from zerodyn.analysis.sampled import SampledPoles, sampled_zero_dynamics_poles, servo_poles
-from zerodyn.analysis.zero_dynamics import LinearizedZeroDynamics, ZeroDynamicsModel
+from zerodyn.analysis.zero_dynamics import EVALUATIONS, LinearizedZeroDynamics, ZeroDynamicsModel
 from zerodyn.params import DAMPING_PLACES, Params
 from zerodyn.progress import stage
 from zerodyn.task import Task
@@ -133,7 +133,8 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
                         points: int = 201, sampling_period: float | None = None,
                         periods=(5e-4, 1e-3, 2e-3), sampled_points: int = 21,
                         position=None, force=None, constraint=None,
-                        blocks=("Z2",), progress=None) -> ZeroDynamicsStudy:
+                        blocks=("Z2",), evaluation: str = "eq34",
+                        progress=None) -> ZeroDynamicsStudy:
     """Run the zero-dynamics study for one configuration.
 
     Parameters
@@ -156,6 +157,12 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
     blocks : tuple of str
         Which of Z1, Z2, Z3 of eq (34) to compute (Z2 always; Z1 and Z3 are needed
         only to drive the linearised zero dynamics with tracking errors).
+    evaluation : {'eq34', 'engine'}
+        How eq (34) is evaluated along the task
+        (:meth:`~zerodyn.analysis.zero_dynamics.ZeroDynamicsModel.along_task`):
+        ``'engine'`` runs the general engine on the arm's output chain, slowly, as an
+        independent check of the frozen poles and the FTLE; the sampled-data poles are
+        computed the same way in both.
     progress : callable, optional
         ``progress(done, total, message=None)`` (:mod:`zerodyn.progress`): the
         linearisation along the task fills the first 80 % of ``total``, the
@@ -173,6 +180,8 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
     if damping_in not in DAMPING_PLACES:
         raise ValueError(f"damping_in = {damping_in!r} is not one of "
                          f"{', '.join(DAMPING_PLACES)}")
+    if evaluation not in EVALUATIONS:
+        raise ValueError(f"evaluation = {evaluation!r} is not one of {', '.join(EVALUATIONS)}")
     if int(points) < 2:
         raise ValueError(f"points = {points!r} must be at least 2")
     if int(sampled_points) < 1:
@@ -190,6 +199,7 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
         times = np.linspace(0.0, params.t_end, int(points))
         total = 5 * len(times)
         lin = zdm.along_task(times, blocks=tuple(sorted(set(blocks) | {"Z2"})),
+                             evaluation=evaluation,
                              progress=stage(progress, 0, 4 * len(times), total,
                                             "zero dynamics along the task"))
         fp = frozen_poles(lin, label=_label(params, damping_in))

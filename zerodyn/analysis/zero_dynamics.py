@@ -65,10 +65,13 @@ from zerodyn.progress import notify
 
 __all__ = ["ZeroDynamicsModel", "ReferenceJet", "LinearizedZeroDynamics",
            "FrozenLinearization",
-           "MODELS"]
+           "MODELS", "EVALUATIONS"]
 
 #: Which equation of motion drives the internal coordinates.
 MODELS = ("plant", "controller")
+
+#: How :meth:`ZeroDynamicsModel.along_task` evaluates eq (34).
+EVALUATIONS = ("eq34", "engine")
 
 
 class FrozenLinearization(NamedTuple):
@@ -823,6 +826,33 @@ class ZeroDynamicsModel:
               - np.einsum("gij,gj->gi", Z3, u))
         return Z1, Z2, Z3, Z4, X, tau, sv, f0
 
+    @functools.cached_property
+    def _engine(self):
+        """The engine's zero dynamics of :meth:`output_chain` (built once)."""
+        return self.output_chain().zero_dynamics()
+
+    def _engine_grid(self, times, zs, refs, *, guesses=None, blocks, progress=None,
+                     done=0, total=None):
+        """:meth:`_linearize_grid` through the engine (``evaluation='engine'`` of
+        :meth:`along_task`): the same outputs, every block computed."""
+        del blocks                                   # the engine computes them all
+        N = self._N
+        out = [[] for _ in range(8)]
+        guess = None
+        for i, (t, ref) in enumerate(zip(times, refs)):
+            start = guess if guesses is None else guesses[i]
+            pt = self._engine.at(zs[i], reference=ref.per_output(), exogenous=ref.exogenous,
+                                 guess=start)
+            Z1, Z3, Z4 = self.from_engine(pt, ref)
+            q = pt.state[:N]
+            rows, _ = self._rows(q, np.zeros(N), ref.F, ref.Fdot)
+            sv = np.linalg.svd(np.vstack([rows, self._S]), compute_uv=False)[-1]
+            for k, v in enumerate((Z1, pt.Z2, Z3, Z4, pt.state, pt.input, sv, pt.rate)):
+                out[k].append(v)
+            guess = pt.state
+            notify(progress, done + i + 1, total)
+        return tuple(np.array(v) for v in out)
+
     @staticmethod
     def _stacked(refs):
         """(F, Ḟ, u, ξ) of a list of :class:`ReferenceJet`, each stacked (G, …)."""
@@ -921,7 +951,8 @@ class ZeroDynamicsModel:
             np.array([1e-4, 1e-4, 1e-2, 1e-2]))
 
     def along_task(self, times, *, z_reference: str = "integrated", progress=None,
-                   blocks=("Z1", "Z2", "Z3")) -> LinearizedZeroDynamics:
+                   blocks=("Z1", "Z2", "Z3"), evaluation: str = "eq34"
+                   ) -> LinearizedZeroDynamics:
         """Eq (34) on the time grid ``times``.
 
         Parameters
@@ -939,7 +970,17 @@ class ZeroDynamicsModel:
             (:mod:`zerodyn.progress`).
         blocks : tuple of str
             Which of Z1, Z2, Z3 to compute (Z2 is always needed for 'integrated').
+        evaluation : {'eq34', 'engine'}, keyword-only
+            ``'eq34'``: :meth:`linearize`, batched over the grid. ``'engine'``: the
+            general engine's evaluation of the same chain (:meth:`output_chain`,
+            :meth:`~zerodyn.symbolic.chain.ChainZeroDynamics.at` point by point,
+            Newton on Φ and twice-extrapolated differences, converted with
+            :meth:`from_engine`); it computes every block and is some 50× slower — a
+            check of eq (34), not a production path. The two agree to 1e-9 (tests).
         """
+        if evaluation not in EVALUATIONS:
+            raise ValueError(f"evaluation = {evaluation!r} is not one of "
+                             f"{', '.join(EVALUATIONS)}")
         times = np.asarray(times, float)
         if times.ndim != 1 or times.size < 2 or np.any(np.diff(times) <= 0):
             raise ValueError("times must be an increasing 1-D grid of at least 2 points")
@@ -951,9 +992,11 @@ class ZeroDynamicsModel:
 
         refs = [self.reference(float(t)) for t in times]
 
+        grid = self._linearize_grid if evaluation == "eq34" else self._engine_grid
+
         def sweep(zs, which, guesses=None):
-            out = self._linearize_grid(times, zs, refs, blocks=which, guesses=guesses,
-                                       progress=progress, done=done[0], total=total)
+            out = grid(times, zs, refs, blocks=which, guesses=guesses, progress=progress,
+                       done=done[0], total=total)
             done[0] += times.size
             return dict(zip(("Z1", "Z2", "Z3", "Z4", "X", "tau", "sv", "f0"), out))
 
