@@ -41,7 +41,7 @@ TARGET_SPEEDUP = 1.6
 _CHILD = r"""
 import json, sys, tempfile
 from zerodyn.params import Params
-from zerodyn.analysis.sweep import run_sweep
+from zerodyn.studies.sweep import run_sweep
 cfg = json.loads(sys.argv[1])
 grid = {"EI2": [20.0, 35.0, 50.0, 65.0], "m2": [0.8, 1.3, 1.8, 2.3]}
 with tempfile.TemporaryDirectory() as out:

@@ -10,7 +10,7 @@ import ast
 from pathlib import Path
 
 ORDER = ["errors", "progress", "outputs", "params", "symbolic", "model", "trajectories", "plant", "preflight", "control", "simulation",
-         "task", "iosys", "analysis", "reporting", "cli"]
+         "task", "iosys", "analysis", "studies", "reporting", "cli"]
 ROOT = Path(__file__).resolve().parents[1] / "zerodyn"
 
 

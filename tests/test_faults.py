@@ -559,7 +559,7 @@ def _kill_after_first_record(victim, out: Path, timeout: float = 120.0):
 
 
 def _sweep_with_fault(tmp_path, capsys, monkeypatch, address, victim):
-    import zerodyn.analysis.sweep as sw
+    import zerodyn.studies.sweep as sw
     from zerodyn.params import Params
 
     monkeypatch.setattr(sw, "WORKER_TIMEOUT_S", 3.0)
@@ -600,7 +600,7 @@ def test_all_workers_dead_marks_the_rest_unfinished(tmp_path, capsys, monkeypatc
     # resumable: the finished cases have records, the unfinished ones have none ...
     assert len(list((out / "cases").glob("*.json"))) == d["n_ok"]
     # ... and with a worker back the same command computes only those
-    import zerodyn.analysis.sweep as sw
+    import zerodyn.studies.sweep as sw
     from zerodyn.params import Params
 
     add_worker()

@@ -1,4 +1,4 @@
-"""Tests of :mod:`zerodyn.analysis.reproduction`.
+"""Tests of :mod:`zerodyn.studies.reproduction`.
 
 Fast lane: the servo pole table against ``np.roots``; the signal tools on synthetic
 signals with known answers; the study's bookkeeping (checkpoint, resume, recorded
@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from zerodyn.analysis import reproduction as rep
+from zerodyn.studies import reproduction as rep
 from zerodyn.params import Params
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from zerodyn.analysis import sweep as sw
+from zerodyn.studies import sweep as sw
 from zerodyn.params import Params, ParamsError
 
 REPO = Path(__file__).resolve().parent.parent

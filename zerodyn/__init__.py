@@ -33,7 +33,7 @@ _LAZY = {
     "Task": "zerodyn.task",
     "simulate_task": "zerodyn.task",
     "zero_dynamics_study": "zerodyn.analysis.stability",
-    "run_sweep": "zerodyn.analysis.sweep",
+    "run_sweep": "zerodyn.studies.sweep",
     "build_report": "zerodyn.reporting.report",
     "ControlAffineSystem": "zerodyn.symbolic.systems",
     "MechanicalSystem": "zerodyn.symbolic.mechanical",

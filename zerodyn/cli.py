@@ -356,7 +356,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from zerodyn.analysis.sweep import parse_vary, run_sweep_command
+    from zerodyn.studies.sweep import parse_vary, run_sweep_command
 
     params = load_params(args.config)
     grid = [parse_vary(text) for text in args.vary]

@@ -14,7 +14,7 @@ local worker processes (``workers=2``).
 # ---------
 import matplotlib.pyplot as plt
 
-from zerodyn.analysis.sweep import run_sweep
+from zerodyn.studies.sweep import run_sweep
 from zerodyn.params import Params
 from zerodyn.reporting.sweep_report import plot_sweep_lines
 

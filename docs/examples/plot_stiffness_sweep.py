@@ -2,7 +2,7 @@
 Sweep: link stiffness
 =====================
 
-:func:`zerodyn.analysis.sweep.sweep` runs the zero-dynamics study (and, unless
+:func:`zerodyn.studies.sweep.sweep` runs the zero-dynamics study (and, unless
 ``simulate=False``, the task) for every point of a parameter grid and returns one
 table row per case. Here the bending rigidity of link 2 is varied; the link-2 pole
 pair should follow the closed form :math:`\\omega_2 = \\sqrt{(EI_2/l_2)/I_2}`
@@ -21,7 +21,7 @@ import numpy as np
 
 from zerodyn.analysis.closed_form import link_mode_omega_squared, zero_dynamics_frequencies
 from zerodyn.analysis.stability import growth_threshold
-from zerodyn.analysis.sweep import run_sweep
+from zerodyn.studies.sweep import run_sweep
 from zerodyn.params import Params
 from zerodyn.reporting.sweep_report import plot_sweep_lines, plot_verdict_map
 
@@ -39,7 +39,7 @@ print(table[["EI2", "pole_frequency_phi1_rad_s", "pole_frequency_phi2_rad_s",
 # Against the closed form
 # -----------------------
 # Each frequency column follows one mode, told apart by the internal coordinate it
-# lives on (φ1 or φ2, :func:`zerodyn.analysis.sweep.modes_by_coordinate`), and the
+# lives on (φ1 or φ2, :func:`zerodyn.studies.sweep.modes_by_coordinate`), and the
 # closed form gives each link's frequency:
 closed = np.sqrt([link_mode_omega_squared(base.replace(EI2=v)) for v in table["EI2"]])
 fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")

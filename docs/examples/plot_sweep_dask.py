@@ -2,7 +2,7 @@
 A sweep on a Dask cluster
 =========================
 
-:func:`zerodyn.analysis.sweep.sweep` sends its cases to an existing Dask scheduler
+:func:`zerodyn.studies.sweep.sweep` sends its cases to an existing Dask scheduler
 when given its address (``scheduler="tcp://host:port"``; ``zerodyn sweep
 --scheduler ADDRESS`` on the command line). The workers must be able to import
 zerodyn and should share a warm model cache (``ZERODYN_CACHE_DIR``); results come
@@ -28,7 +28,7 @@ loopback interface, runs a tiny sweep on it and shuts it down.
 # usual ``__main__`` guard.
 from distributed import Client, LocalCluster
 
-from zerodyn.analysis.sweep import run_sweep
+from zerodyn.studies.sweep import run_sweep
 from zerodyn.params import Params
 
 if __name__ == "__main__":

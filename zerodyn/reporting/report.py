@@ -267,7 +267,7 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
                           progress=stage(progress, 650, 700, _UNITS, "rigid controller"))
     summary["flexible"] = flex.summary()
     summary["rigid"] = rigid.summary()
-    from zerodyn.analysis.reproduction import (contact_loss_time, dominant_oscillation,
+    from zerodyn.studies.reproduction import (contact_loss_time, dominant_oscillation,
                                                exponential_modes)
 
     t_lost_flex = contact_loss_time(flex)

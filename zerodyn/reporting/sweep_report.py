@@ -1,4 +1,4 @@
-"""Figures of a parameter sweep (:mod:`zerodyn.analysis.sweep`).
+"""Figures of a parameter sweep (:mod:`zerodyn.studies.sweep`).
 
 Three figures, each drawn against the swept parameters — lines for one parameter, a
 heat map for two (with more, the first two, the others held at their first grid
@@ -303,7 +303,7 @@ def save_sweep_plots(table, axes, out_dir, *, simulate=True) -> dict:
     Parameters
     ----------
     table : DataFrame
-        The table of :func:`zerodyn.analysis.sweep.run_sweep`.
+        The table of :func:`zerodyn.studies.sweep.run_sweep`.
     axes : sequence of VaryAxis
     out_dir : str or Path
     simulate : bool

@@ -76,7 +76,7 @@ and returns the exit status.
 Examples
 --------
 >>> from zerodyn.params import Params
->>> from zerodyn.analysis.sweep import parse_vary, sweep
+>>> from zerodyn.studies.sweep import parse_vary, sweep
 >>> axis = parse_vary("Im2=log:1e-5:1e-3:3")
 >>> axis.values
 (1e-05, 0.0001, 0.001)
@@ -1187,7 +1187,7 @@ def sweep(base_params: Params, grid, *, workers: int | None = None,
     Examples
     --------
     >>> from zerodyn.params import Params
-    >>> from zerodyn.analysis.sweep import sweep
+    >>> from zerodyn.studies.sweep import sweep
     >>> df = sweep(Params(), {"EI2": [20.0, 41.4, 80.0], "m2": [0.5, 1.3]},
     ...            out="sweep-out", workers=2)  # doctest: +SKIP
     >>> df.pivot(index="EI2", columns="m2", values="verdict")  # doctest: +SKIP

@@ -1,0 +1,1 @@
+"""Batch drivers above the analysis: studies that run it over many configurations."""
