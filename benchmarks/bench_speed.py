@@ -7,8 +7,8 @@ with a warm cache:
   (median of ``--runs``; ``report`` once, with ``--report-points`` grid points);
 * in-process: τ* per controller step, the 4 s closed loop
   (:func:`zerodyn.task.simulate_task`) and one sweep case
-  (:func:`zerodyn.studies.sweep.run_case` with the default
-  :class:`~zerodyn.studies.sweep.SweepSettings`: task, zero dynamics, sampled poles and
+  (:func:`zerodyn.studies.case.run_case` with the default
+  :class:`~zerodyn.studies.case.SweepSettings`: task, zero dynamics, sampled poles and
   the simulation; the second of two calls, the first is shown too);
 
 and, in the same run, the straightforward loop of ``bench_control.baseline_loop_s``: the
@@ -157,7 +157,7 @@ def baseline(config: str | None, t_end: float) -> dict:
 
 def sweep_case_s(params) -> tuple[float, float]:
     """Wall time (s) of the first and of the second ``run_case`` in this process."""
-    from zerodyn.studies.sweep import SweepSettings, run_case
+    from zerodyn.studies.case import SweepSettings, run_case
 
     times = []
     for _ in range(2):

@@ -1,7 +1,7 @@
 """The rooms of zerodyn import only rooms to their left (module-level imports).
 
 errors → progress → outputs → params → symbolic → model → trajectories → plant → preflight →
-control → simulation → task → analysis → reporting → cli. Imports inside functions are allowed to the right only
+control → simulation → task → iosys → analysis → studies → reporting → cli. Imports inside functions are allowed to the right only
 for the documented convenience methods (``TaskResult.plot`` draws through
 ``zerodyn.reporting``), so that analysis code never pulls in matplotlib at import.
 """

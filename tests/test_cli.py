@@ -144,7 +144,8 @@ def test_simulate_on_hard_configurations(name, config, capsys, tmp_path):
 
 
 def test_sweep_over_an_unstable_boundary(tmp_path, capsys):
-    from zerodyn.studies.sweep import parse_vary, run_sweep_command
+    from zerodyn.cli import run_sweep_command
+    from zerodyn.studies.grid import parse_vary
     from zerodyn.params import Params
 
     kw = dict(out=str(tmp_path / "s"), workers=1, scheduler=None, points=11, simulate=True,
@@ -154,7 +155,7 @@ def test_sweep_over_an_unstable_boundary(tmp_path, capsys):
     d = _strict(capsys.readouterr().out)
     assert d["verdicts"] == {"marginal": 1, "unstable": 1} and d["n_diverged"] == 1
     assert d["n_warned"] == 1
-    from zerodyn.studies.sweep import read_table
+    from zerodyn.studies.store import read_table
 
     t = read_table(d["table"]).set_index("verdict")
     assert t.loc["unstable", "contact_lost_s"] > 0 and not t.loc["unstable", "completed"]

@@ -8,7 +8,7 @@ from zerodyn.errors import ZerodynWarning, exit_code
 
 
 def test_every_error_has_its_code_by_class():
-    from zerodyn.studies.sweep import SweepError
+    from zerodyn.studies.grid import SweepError
     from zerodyn.analysis.zero_dynamics import ZeroDynamicsError
     from zerodyn.control.flexible import SingularConfigurationError
     from zerodyn.model import ModelError

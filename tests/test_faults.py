@@ -559,17 +559,19 @@ def _kill_after_first_record(victim, out: Path, timeout: float = 120.0):
 
 
 def _sweep_with_fault(tmp_path, capsys, monkeypatch, address, victim):
-    import zerodyn.studies.sweep as sw
+    import zerodyn.studies.backends as backends
+    from zerodyn.cli import run_sweep_command
     from zerodyn.params import Params
+    from zerodyn.studies.grid import parse_vary
 
-    monkeypatch.setattr(sw, "WORKER_TIMEOUT_S", 3.0)
-    monkeypatch.setattr(sw, "HEARTBEAT_S", 0.5)
+    monkeypatch.setattr(backends, "WORKER_TIMEOUT_S", 3.0)
+    monkeypatch.setattr(backends, "HEARTBEAT_S", 0.5)
     out = tmp_path / "s"
     _kill_after_first_record(victim, out)
     start = time.monotonic()
-    code = sw.run_sweep_command(Params(t_end=0.2), [sw.parse_vary("EI2=20:60:20")],
-                                out=str(out), workers=None, scheduler=address,
-                                points=11, simulate=True, as_json=True)
+    code = run_sweep_command(Params(t_end=0.2), [parse_vary("EI2=20:60:20")],
+                             out=str(out), workers=None, scheduler=address,
+                             points=11, simulate=True, as_json=True)
     elapsed = time.monotonic() - start
     captured = capsys.readouterr()
     return code, json.loads(captured.out), captured.err, out, elapsed
@@ -600,14 +602,15 @@ def test_all_workers_dead_marks_the_rest_unfinished(tmp_path, capsys, monkeypatc
     # resumable: the finished cases have records, the unfinished ones have none ...
     assert len(list((out / "cases").glob("*.json"))) == d["n_ok"]
     # ... and with a worker back the same command computes only those
-    import zerodyn.studies.sweep as sw
+    from zerodyn.cli import run_sweep_command
     from zerodyn.params import Params
+    from zerodyn.studies.grid import parse_vary
 
     add_worker()
     first_ok = d["n_ok"]
-    code = sw.run_sweep_command(Params(t_end=0.2), [sw.parse_vary("EI2=20:60:20")],
-                                out=str(out), workers=None, scheduler=address, points=11,
-                                simulate=True, as_json=True)
+    code = run_sweep_command(Params(t_end=0.2), [parse_vary("EI2=20:60:20")],
+                             out=str(out), workers=None, scheduler=address, points=11,
+                             simulate=True, as_json=True)
     d = json.loads(capsys.readouterr().out)
     assert code == 0 and d["n_ok"] == 20
     assert d["n_skipped"] == first_ok and d["n_computed"] == 20 - first_ok

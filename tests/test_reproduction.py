@@ -1,7 +1,9 @@
-"""Tests of :mod:`zerodyn.studies.reproduction`.
+"""Tests of :mod:`zerodyn.studies.reproduction` and the analysis tools it uses
+(:mod:`zerodyn.analysis.signals`, :mod:`~zerodyn.analysis.quasi_static`,
+:mod:`~zerodyn.analysis.loop_poles`).
 
 Fast lane: the servo pole table against ``np.roots``; the signal tools on synthetic
-signals with known answers; the study's bookkeeping (checkpoint, resume, recorded
+signals with known answers; the study's bookkeeping (records, resume, recorded
 errors) with a stand-in for the simulation; and one full run of the paper's task
 (about 3 s) against the quasi-static prediction and against a finite-difference
 tip acceleration. Slow lane (``-m slow``): the whole study and the sampled-data
@@ -10,13 +12,13 @@ growth of the 160 rad/s zero-dynamics mode at three sampling periods.
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from zerodyn.analysis import loop_poles, quasi_static, signals
 from zerodyn.studies import reproduction as rep
 from zerodyn.params import Params
 
@@ -63,7 +65,7 @@ def _synthetic(T=2e-3, duration=4.0, omega=160.0, sigma=3.0, trend=0.2):
 
 def test_dominant_oscillation_recovers_a_growing_sinusoid():
     t, x = _synthetic()
-    o = rep.dominant_oscillation(t, x)
+    o = signals.dominant_oscillation(t, x)
     assert o.window == pytest.approx((3.0, 4.0), abs=2.5e-3)
     # the zero-padded Hann spectrum locates a clean peak to a small fraction of the
     # bin 2π/1 s; the envelope slope is exact for a pure exponential up to the
@@ -76,7 +78,7 @@ def test_exponential_modes_recovers_modes_in_a_short_window():
     t = np.arange(0.0, 0.4, 2e-3)
     x = (1e-3 * np.exp(22.5 * t) * np.sin(75.8 * t) + 5e-3 * np.exp(-4 * t) * np.sin(21 * t)
          + 0.01 * t ** 2)
-    modes = rep.exponential_modes(t, x)
+    modes = signals.exponential_modes(t, x)
     top = modes[0]
     # noiseless sum of exponentials: the pencil is exact up to the cubic detrend,
     # which removes the quadratic exactly and perturbs the modes only slightly
@@ -90,9 +92,9 @@ def test_contact_loss_time():
         force_desired = np.full(11, 10.0)
         normal_force = np.array([0, 0, 1, 2, 3, 0, 1, 2, 3, 3, 3], float)
 
-    assert rep.contact_loss_time(R) == pytest.approx(0.5)
+    assert signals.contact_loss_time(R) == pytest.approx(0.5)
     R.normal_force = np.array([0, 0, 1, 2, 3, 3, 1, 2, 3, 3, 3], float)
-    assert math.isnan(rep.contact_loss_time(R))
+    assert math.isnan(signals.contact_loss_time(R))
 
 
 # ----------------------------------------------------------------- bookkeeping
@@ -114,14 +116,14 @@ def _fake_run(base, reading, store=None):
 def test_study_checkpoint_resume_and_errors(tmp_path, monkeypatch):
     calls = []
 
-    def fake(base, reading, store=None):
+    def fake(base, reading, series=None):
         calls.append(reading)
-        return _fake_run(base, reading, store)
+        return _fake_run(base, reading, series)
 
     monkeypatch.setattr(rep, "_run_reading", fake)
-    ck = tmp_path / "study.jsonl"
+    out = tmp_path / "study"
     kw = dict(stiffness_models=("decoupled",), elbows=("negative",), periods=(2e-3, 1e-3),
-              force_rates=("ideal", "difference"), checkpoint=ck)
+              force_rates=("ideal", "difference"), out=out)
     seen = []
     df = rep.reproduction_study(progress=lambda done, total, message=None:
                                 seen.append((done, total)), **kw)
@@ -132,7 +134,8 @@ def test_study_checkpoint_resume_and_errors(tmp_path, monkeypatch):
     assert (df[df.controller == "rigid"].force_rate == "none").all()
     assert df[df.controller == "rigid"].paper_force_error_n.isna().all()
     assert (df[df.controller == "flexible"].paper_position_error_m == 1e-4).all()
-    assert len(ck.read_text().splitlines()) == 6
+    assert len(list((out / "cases").glob("*.json"))) == 6
+    assert len(pd.read_parquet(out / "results.parquet")) == 6
     # resuming reruns only the row that raised
     calls.clear()
     df2 = rep.reproduction_study(**kw)
@@ -142,7 +145,7 @@ def test_study_checkpoint_resume_and_errors(tmp_path, monkeypatch):
     calls.clear()
     rep.reproduction_study(base=Params().replace(K_Fp=7000.0), **kw)
     assert len(calls) == 6
-    json.loads(ck.read_text().splitlines()[0])
+    assert len(list((out / "cases").glob("*.json"))) == 12
 
 
 def test_markdown_table_has_one_row_per_run(monkeypatch):
@@ -171,7 +174,7 @@ def paper_run():
 @pytest.fixture(scope="module")
 def paper_qs(paper_run):
     res, arm = paper_run
-    return rep.quasi_static_error_prediction(res, arm)
+    return quasi_static.quasi_static_error_prediction(res, arm)
 
 
 def test_quasi_static_prediction_matches_the_run(paper_run, paper_qs):
@@ -258,7 +261,7 @@ def test_loop_poles_predict_the_growth_of_the_160_rad_s_mode(paper_run):
     res, _ = paper_run
     T = res.params.sampling_period
     ts = np.arange(1.0, 3.51, 0.25)
-    lp = rep.sampled_loop_poles(res, ts)
+    lp = loop_poles.sampled_loop_poles(res, ts)
     sigma = lp.near(160.0).real
     predicted = np.trapezoid(sigma, lp.times)
     nyq = np.pi / T
@@ -282,13 +285,13 @@ def test_quasi_static_prediction_refuses_other_runs(paper_run):
 
     res, arm = paper_run
     with pytest.raises(ValueError, match="params"):
-        rep.quasi_static_error_prediction(res, ArmModel(Params().replace(K_Fp=7000.0)))
+        quasi_static.quasi_static_error_prediction(res, ArmModel(Params().replace(K_Fp=7000.0)))
 
 
 # --------------------------------------------------------------------- slow lane
 @pytest.mark.slow
 def test_full_study(tmp_path):
-    df = rep.reproduction_study(checkpoint=tmp_path / "study.jsonl", n_jobs=2)
+    df = rep.reproduction_study(out=tmp_path / "study", workers=2)
     assert len(df) == 2 * 2 * 3 * (3 + 1)
     assert df.error.isna().all()
     flex = df[df.controller == "flexible"]
@@ -325,7 +328,7 @@ def test_160_rad_s_mode_grows_as_the_sampled_zero_dynamics_predicts():
     growth = {}
     for T in periods:
         res = simulate_task(Params(sampling_period=T))
-        o = rep.dominant_oscillation(res.time, res.states[:, 5], span=(1.0, 3.9))
+        o = signals.dominant_oscillation(res.time, res.states[:, 5], span=(1.0, 3.9))
         assert o.frequency == pytest.approx(160.0, rel=0.02)
         sigma = float(np.mean(st.sampled.sampled[T].real.max(axis=1)))
         assert 0.5 * sigma <= o.growth_rate <= 1.3 * sigma

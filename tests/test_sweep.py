@@ -13,6 +13,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from zerodyn import cli
+from zerodyn.studies import case, grid as gr, store
 from zerodyn.studies import sweep as sw
 from zerodyn.params import Params, ParamsError
 
@@ -37,7 +39,7 @@ def cache_env():
 
 
 def _json_run(capsys, *args, **kw):
-    code = sw.run_sweep_command(*args, as_json=True, **kw)
+    code = cli.run_sweep_command(*args, as_json=True, **kw)
     out = capsys.readouterr().out
     return code, json.loads(out)
 
@@ -48,7 +50,7 @@ def _fake_run_case(params, settings):
     return {
         "digest": params.digest(), "status": "ok", "error": None, "traceback": None,
         "settings": settings.to_dict(), "params": params.to_dict(),
-        "results": {**dict.fromkeys(sw._RESULT_KEYS),
+        "results": {**dict.fromkeys(case.RESULT_KEYS),
                     "mode_frequencies_rad_s": {"phi1": 2 * params.EI2 + params.m2,
                                                "phi2": params.EI2},
                     "max_real_part": params.EI2 - 30, "ftle_per_s": 0.0,
@@ -62,16 +64,16 @@ def _fake_run_case(params, settings):
 
 # ---------------------------------------------------------------------- parse_vary
 def test_parse_vary_linear_log_and_single():
-    a = sw.parse_vary("EI2=20:60:5")
+    a = gr.parse_vary("EI2=20:60:5")
     assert (a.name, a.scale, a.values) == ("EI2", "linear", (20.0, 30.0, 40.0, 50.0, 60.0))
-    b = sw.parse_vary("Im2=log:1e-5:1e-3:5")
+    b = gr.parse_vary("Im2=log:1e-5:1e-3:5")
     assert b.scale == "log" and len(b) == 5
     np.testing.assert_allclose(b.values, [1e-5, 10 ** -4.5, 1e-4, 10 ** -3.5, 1e-3],
                                rtol=1e-12)
     assert b.values[0] == 1e-5 and b.values[-1] == 1e-3
-    assert sw.parse_vary(" N1 = 100 : 50 : 3 ").values == (100.0, 75.0, 50.0)
-    assert sw.parse_vary("damping_ratio=0.02:0.02:1").values == (0.02,)
-    assert sw.parse_vary("m2=LOG:0.1:10:3").values == pytest.approx((0.1, 1.0, 10.0))
+    assert gr.parse_vary(" N1 = 100 : 50 : 3 ").values == (100.0, 75.0, 50.0)
+    assert gr.parse_vary("damping_ratio=0.02:0.02:1").values == (0.02,)
+    assert gr.parse_vary("m2=LOG:0.1:10:3").values == pytest.approx((0.1, 1.0, 10.0))
 
 
 @pytest.mark.parametrize("text, message", [
@@ -94,8 +96,8 @@ def test_parse_vary_linear_log_and_single():
     ("Im2=log:-1e-5:1e-3:3", "log range needs START > 0"),
 ])
 def test_parse_vary_errors(text, message):
-    with pytest.raises(sw.SweepError) as err:
-        sw.parse_vary(text)
+    with pytest.raises(gr.SweepError) as err:
+        gr.parse_vary(text)
     assert message in str(err.value)
     assert isinstance(err.value, ValueError)
 
@@ -103,14 +105,14 @@ def test_parse_vary_errors(text, message):
 def test_numeric_parameters_cover_the_issue_list():
     for name in ("EI1", "EI2", "m2", "damping_ratio", "sampling_period", "Im1", "Im2",
                  "N1", "N2"):
-        assert name in sw.NUMERIC_PARAMETERS
+        assert name in gr.NUMERIC_PARAMETERS
     for name in ("stiffness_model", "elbow", "damping_in"):
-        assert name not in sw.NUMERIC_PARAMETERS
+        assert name not in gr.NUMERIC_PARAMETERS
 
 
 # ---------------------------------------------------------------------- validation
 def test_expand_grid_order_and_params():
-    cases = sw.expand_grid(SHORT, {"EI2": [20.0, 40.0], "m2": [1.0, 2.0, 3.0]})
+    cases = gr.expand_grid(SHORT, {"EI2": [20.0, 40.0], "m2": [1.0, 2.0, 3.0]})
     assert [c.values for c in cases][:4] == [
         {"EI2": 20.0, "m2": 1.0}, {"EI2": 20.0, "m2": 2.0}, {"EI2": 20.0, "m2": 3.0},
         {"EI2": 40.0, "m2": 1.0}]
@@ -122,13 +124,13 @@ def test_expand_grid_order_and_params():
     ({"EI2": [10.0, -1.0]}, ParamsError, ["EI2", "-1", "must be positive", "case 2 of 2"]),
     ({"damping_ratio": [0.5, 1.2]}, ParamsError, ["damping_ratio", "1.2"]),
     ({"sampling_period": [1e-3, 0.5]}, ParamsError, ["sampling_period", "0.5", "t_end"]),
-    ({"EIx": [1.0]}, sw.SweepError, ["unknown parameter 'EIx'"]),
-    ({"elbow": [1.0]}, sw.SweepError, ["elbow is not numeric"]),
-    ({"EI2": []}, sw.SweepError, ["no values"]),
-    ({"EI2": [1.0, 1.0]}, sw.SweepError, ["appears more than once"]),
-    ({"EI2": ["stiff"]}, sw.SweepError, ["'stiff' is not a number"]),
-    ({"EI2": [float("nan")]}, sw.SweepError, ["not finite"]),
-    ({}, sw.SweepError, ["grid is empty"]),
+    ({"EIx": [1.0]}, gr.SweepError, ["unknown parameter 'EIx'"]),
+    ({"elbow": [1.0]}, gr.SweepError, ["elbow is not numeric"]),
+    ({"EI2": []}, gr.SweepError, ["no values"]),
+    ({"EI2": [1.0, 1.0]}, gr.SweepError, ["appears more than once"]),
+    ({"EI2": ["stiff"]}, gr.SweepError, ["'stiff' is not a number"]),
+    ({"EI2": [float("nan")]}, gr.SweepError, ["not finite"]),
+    ({}, gr.SweepError, ["grid is empty"]),
 ])
 def test_invalid_grid_is_refused_before_anything_runs(tmp_path, monkeypatch, grid, error,
                                                        words):
@@ -147,15 +149,15 @@ def test_invalid_grid_is_refused_before_anything_runs(tmp_path, monkeypatch, gri
 def test_command_refuses_bad_values_with_status_2(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(sw, "run_case", lambda *a: pytest.fail("a case ran"))
     out = tmp_path / "out"
-    grid = [sw.parse_vary("EI2=-10:10:3")]
-    code = sw.run_sweep_command(SHORT, grid, out=str(out), workers=1, scheduler=None,
+    grid = [gr.parse_vary("EI2=-10:10:3")]
+    code = cli.run_sweep_command(SHORT, grid, out=str(out), workers=1, scheduler=None,
                                 points=11, simulate=True, as_json=False)
     err = capsys.readouterr().err
     assert code == 2
     assert "EI2 = -10.0 must be positive" in err and "case 1 of 3" in err
     assert not out.exists()
     for bad in (dict(workers=0, scheduler=None), dict(workers=2, scheduler="tcp://x:1")):
-        assert sw.run_sweep_command(SHORT, [sw.parse_vary("EI2=1:2:2")], out=str(out),
+        assert cli.run_sweep_command(SHORT, [gr.parse_vary("EI2=1:2:2")], out=str(out),
                                     points=11, simulate=True, as_json=False, **bad) == 2
     assert not out.exists()
 
@@ -163,12 +165,12 @@ def test_command_refuses_bad_values_with_status_2(tmp_path, monkeypatch, capsys)
 # ---------------------------------------------------------------------- table logic
 def test_table_schema_csv_fallback_and_three_axis_plots(tmp_path, monkeypatch):
     monkeypatch.setattr(sw, "run_case", _fake_run_case)
-    monkeypatch.setattr(sw, "_table_format", lambda: "csv")
+    monkeypatch.setattr(store, "_table_format", lambda: "csv")
     grid = {"EI2": [20.0, 40.0, 60.0], "m2": [1.0, 2.0], "Im2": [1e-5, 1e-4, 1e-3]}
     res = sw.run_sweep(SHORT, grid, out=tmp_path, workers=1, **FAST)
     assert res.table_path == tmp_path / "results.csv"
     assert res.axes[2].scale == "log" and res.axes[0].scale == "linear"
-    t = sw.read_table(res.table_path)
+    t = store.read_table(res.table_path)
     assert len(t) == 18 and list(t["case"]) == list(range(18))
     assert list(t.columns[:4]) == ["case", "EI2", "m2", "Im2"]
     assert t["completed"].dtype == "boolean"
@@ -203,9 +205,9 @@ def test_interrupted_sweep_keeps_finished_cases_and_resumes(tmp_path, monkeypatc
         return _fake_run_case(params, settings)
 
     monkeypatch.setattr(sw, "run_case", interrupted)
-    grid = [sw.parse_vary("EI2=20:50:4")]
+    grid = [gr.parse_vary("EI2=20:50:4")]
     kw = dict(out=str(tmp_path), workers=1, scheduler=None, points=11, simulate=True)
-    assert sw.run_sweep_command(SHORT, grid, as_json=True, **kw) == 130
+    assert cli.run_sweep_command(SHORT, grid, as_json=True, **kw) == 130
     assert "re-run the same command to resume" in capsys.readouterr().err
     assert len(list((tmp_path / "cases").glob("*.json"))) == 2
     assert list(pd.read_parquet(tmp_path / "results.parquet")["EI2"]) == [20.0, 30.0]
@@ -264,7 +266,7 @@ def test_tiny_sweep_on_the_command_line(tmp_path, cache_env):
 
 
 def test_resume_computes_only_what_is_missing(tmp_path, capsys):
-    grid = [sw.parse_vary("EI2=30:50:2"), sw.parse_vary("m2=1.3:1.3:1")]
+    grid = [gr.parse_vary("EI2=30:50:2"), gr.parse_vary("m2=1.3:1.3:1")]
     kw = dict(out=str(tmp_path), workers=1, scheduler=None, points=11, simulate=True)
     code, first = _json_run(capsys, SHORT, grid, **kw)
     assert code == 0 and (first["n_computed"], first["n_skipped"]) == (2, 0)
@@ -301,7 +303,7 @@ def test_failing_case_records_its_message_and_others_finish(tmp_path, capsys):
     rec = json.loads((tmp_path / "cases" / f"{t.loc[-2.0, 'digest']}.json").read_text())
     assert rec["status"] == "failed" and "Traceback" in rec["traceback"]
     # failed cases are kept on resume, retried on request; the command says 1
-    code, d = _json_run(capsys, SHORT, [sw.VaryAxis("surface_y", (-0.3, -2.0))],
+    code, d = _json_run(capsys, SHORT, [gr.VaryAxis("surface_y", (-0.3, -2.0))],
                         out=str(tmp_path), workers=1, scheduler=None, points=11,
                         simulate=True)
     assert code == 1 and (d["n_skipped"], d["n_failed"]) == (2, 1)
@@ -340,7 +342,7 @@ def test_a_dying_local_worker_leaves_cases_unfinished(tmp_path, monkeypatch, cap
         return _fake_run_case(params, settings)
 
     monkeypatch.setattr(sw, "run_case", crashing)
-    grid = [sw.parse_vary("EI2=10:60:6")]
+    grid = [gr.parse_vary("EI2=10:60:6")]
     kw = dict(out=str(tmp_path), workers=2, scheduler=None, points=11, simulate=True)
     code, d = _json_run(capsys, SHORT, grid, **kw)
     assert code == 1 and d["n_unfinished"] >= 1
@@ -385,7 +387,7 @@ def test_sweep_on_a_dask_cluster(tmp_path, cache_env, capsys):
 
         with Client(address, timeout="30s") as client:
             client.wait_for_workers(2, timeout=60)
-        grid = [sw.parse_vary("EI2=30:50:2"), sw.parse_vary("m2=1:1.5:2")]
+        grid = [gr.parse_vary("EI2=30:50:2"), gr.parse_vary("m2=1:1.5:2")]
         code, d = _json_run(capsys, SHORT, grid, out=str(tmp_path / "out"), workers=None,
                             scheduler=address, points=11, simulate=True)
         assert code == 0, d
@@ -416,40 +418,6 @@ def test_sweep_on_a_dask_cluster(tmp_path, cache_env, capsys):
 
 
 # ---------------------------------------------------------------------- modes by identity
-def _second_order(K):
-    """First-order form [q, q̇] of q̈ = −K q."""
-    m = K.shape[0]
-    return np.block([[np.zeros((m, m)), np.eye(m)], [-K, np.zeros((m, m))]])
-
-
-def test_modes_by_coordinate_follow_each_coordinate_through_a_crossing():
-    # q1 feels q2 but not the other way round (as link 1 carries motor 2's rotor):
-    # the q1 mode has ω² = a, the q2 mode ω² = c, and the q2 mode's eigenvector has a
-    # q1 part that outweighs its q2 part near the crossing.
-    a, b = 4.0e4, -3.0e4
-    for c in (1.0e4, 3.9e4, 4.1e4, 9.0e4):
-        A = _second_order(np.array([[a, b], [0.0, c]]))
-        modes = sw.modes_by_coordinate(A, ("q1", "q2"))
-        assert abs(modes["q1"][0].imag) == pytest.approx(np.sqrt(a), rel=1e-12)
-        assert abs(modes["q2"][0].imag) == pytest.approx(np.sqrt(c), rel=1e-12)
-        assert modes["q1"][1] == pytest.approx(1.0) and modes["q2"][1] == pytest.approx(1.0)
-        # the right eigenvector alone would call the q2 mode a q1 mode here
-        s, v = np.linalg.eig(A)
-        k = np.argmin(np.abs(s.imag - np.sqrt(c)))
-        if abs(c - a) < 0.1 * a:
-            assert abs(v[0, k]) > abs(v[1, k])
-    swapped = sw.modes_by_coordinate(_second_order(np.array([[9.0e4, 0.0], [b, a]])),
-                                     ("q2", "q1"))
-    assert abs(swapped["q1"][0].imag) == pytest.approx(np.sqrt(a), rel=1e-12)
-
-
-def test_modes_by_coordinate_refuses_a_bad_matrix():
-    with pytest.raises(ValueError, match="3 coordinates need"):
-        sw.modes_by_coordinate(np.eye(4), ("a", "b", "c"))
-    with pytest.raises(ValueError, match="not finite"):
-        sw.modes_by_coordinate(np.full((4, 4), np.nan), ("a", "b"))
-
-
 def test_sweep_labels_each_mode_by_its_link_across_the_crossing():
     """EI2 = 20…80 takes the link-2 mode through the link-1 mode; each labelled column
     equals the closed form of its own link (ω_i² = k_i / I_i*, closed_form.py; the
@@ -460,7 +428,7 @@ def test_sweep_labels_each_mode_by_its_link_across_the_crossing():
     grid = {"EI2": [20.0, 35.0, 50.0, 60.0, 70.0, 80.0]}
     t = sw.run_sweep(SHORT, grid, workers=1, simulate=False,
                      **FAST).table
-    w1, w2 = t[sw.mode_column("phi1")].to_numpy(), t[sw.mode_column("phi2")].to_numpy()
+    w1, w2 = t[case.mode_column("phi1")].to_numpy(), t[case.mode_column("phi2")].to_numpy()
     closed = np.sqrt([link_mode_omega_squared(SHORT.replace(EI2=e)) for e in t["EI2"]])
     np.testing.assert_allclose(w1, closed[:, 0], rtol=1e-6)
     np.testing.assert_allclose(w2, closed[:, 1], rtol=1e-6)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from zerodyn.studies.sweep import NUMERIC_PARAMETERS, expand_grid, parse_vary
+from zerodyn.studies.grid import NUMERIC_PARAMETERS, expand_grid, parse_vary
 from zerodyn.params import ParamsError, load_params
 
 

@@ -34,6 +34,8 @@ _LAZY = {
     "simulate_task": "zerodyn.task",
     "zero_dynamics_study": "zerodyn.analysis.stability",
     "run_sweep": "zerodyn.studies.sweep",
+    "sweep": "zerodyn.studies.sweep",
+    "reproduction_study": "zerodyn.studies.reproduction",
     "build_report": "zerodyn.reporting.report",
     "ControlAffineSystem": "zerodyn.symbolic.systems",
     "MechanicalSystem": "zerodyn.symbolic.mechanical",

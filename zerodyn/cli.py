@@ -9,6 +9,7 @@ Every error and every :class:`~zerodyn.errors.ZerodynWarning` is one line on std
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -356,20 +357,184 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from zerodyn.studies.sweep import parse_vary, run_sweep_command
+    from zerodyn.studies.grid import parse_vary
 
     params = load_params(args.config)
     grid = [parse_vary(text) for text in args.vary]
     check_output_folder(args.out, option="--out")
+    _compiled_model(params)
+    return run_sweep_command(params, grid, out=args.out, workers=args.workers,
+                             scheduler=args.scheduler, points=args.points,
+                             simulate=not args.no_simulation, as_json=args.json,
+                             allow_large=args.allow_large,
+                             fail_on_divergence=args.fail_on_divergence)
+
+
+def _sweep_summary(result, plots: list, plot_error: str | None,
+             n_warned: int = 0) -> dict:
+    t = result.table
+    failed = [{"case": int(r.case), "values": {a.name: float(getattr(r, a.name))
+                                               for a in result.axes},
+               "digest": r.digest, "error": r.error}
+              for r in t[t["status"] == "failed"].itertuples(index=False)]
+    verdicts = {k: int(v) for k, v in t["verdict"].value_counts().items()}
+    sampled = {k: int(v) for k, v in t["sampled_verdict"].value_counts().items()}
+    return {
+        "out_dir": None if result.out is None else str(result.out),
+        "table": None if result.table_path is None else str(result.table_path),
+        "parameters": [a.to_dict() for a in result.axes],
+        "settings": result.settings.to_dict(),
+        "backend": result.backend,
+        "n_cases": result.n_cases,
+        "n_ok": result.n_ok,
+        "n_failed": result.n_failed,
+        "n_skipped": result.n_skipped,
+        "n_computed": result.n_computed,
+        "n_unfinished": result.n_unfinished,
+        "verdicts": verdicts,
+        "sampled_verdicts": sampled,
+        "failed": failed,
+        "unfinished": [{"case": label, "reason": why} for label, why in result.unfinished],
+        "plots": plots,
+        "plot_error": plot_error,
+        "stopped": result.stopped,
+        "n_diverged": _n_diverged(t),
+        "n_warned": n_warned,
+        "wall_time_s": result.wall_time,
+    }
+
+
+def _n_warned(result) -> int:
+    """Cases of the grid whose record holds warnings."""
+    if result.out is None:
+        return 0
+    n = 0
+    for digest in result.table["digest"]:
+        try:
+            n += bool(json.loads((result.out / "cases" / f"{digest}.json").read_text())
+                      .get("warnings"))
+        except (OSError, ValueError):
+            pass
+    return n
+
+
+def _n_diverged(t) -> int:
+    """Cases with an unstable verdict or a simulation that did not complete."""
+    bad = t["verdict"] == "unstable"
+    if "completed" in t:
+        bad |= t["completed"].eq(False)
+    return int(bad.sum())
+
+
+def _print_sweep_summary(d: dict) -> None:
+    axes = " x ".join(f"{a['name']} ({len(a['values'])} {a['scale']})"
+                      for a in d["parameters"])
+    print(f"zerodyn sweep: {d['n_cases']} cases over {axes}; {d['backend']}")
+    print(f"  computed {d['n_computed']}, resumed {d['n_skipped']}, "
+          f"unfinished {d['n_unfinished']}")
+    print(f"  ok {d['n_ok']}, failed {d['n_failed']}")
+    if d["verdicts"]:
+        print("  verdict        : " + ", ".join(f"{k} {v}" for k, v in
+                                                sorted(d["verdicts"].items())))
+    if d["sampled_verdicts"]:
+        print("  sampled verdict: " + ", ".join(f"{k} {v}" for k, v in
+                                                sorted(d["sampled_verdicts"].items())))
+    for f in d["failed"][:10]:
+        label = ", ".join(f"{k}={v:g}" for k, v in f["values"].items())
+        print(f"  failed  {label}: {f['error']}")
+    if len(d["failed"]) > 10:
+        print(f"  ... and {len(d['failed']) - 10} more failed cases (see the table)")
+    if d["n_warned"]:
+        print(f"  {d['n_warned']} cases computed with warnings (see \"warnings\" in their "
+              "records under cases/)")
+    if d["stopped"]:
+        print(f"  stopped: {d['stopped']}")
+    for u in d["unfinished"][:10]:
+        print(f"  unfinished {u['case']}: {u['reason']}")
+    if len(d["unfinished"]) > 10:
+        print(f"  ... and {len(d['unfinished']) - 10} more unfinished cases")
+    if d["n_unfinished"]:
+        print("  re-run the same command to compute the unfinished cases")
+    if d["table"]:
+        print(f"  table : {d['table']}")
+    for p in d["plots"]:
+        print(f"  plot  : {p}")
+    if d["plot_error"]:
+        print(f"  plots failed: {d['plot_error']}")
+    print(f"  wall time: {d['wall_time_s']:.1f} s")
+
+
+def run_sweep_command(params, grid, *, out, workers: int | None,
+                      scheduler: str | None, points: int, simulate: bool,
+                      as_json: bool, allow_large: bool = False,
+                      fail_on_divergence: bool = False) -> int:
+    """The ``zerodyn sweep`` command: run, write the table and the plots, report.
+
+    Prints a summary (or, with ``as_json``, one JSON object: ``out_dir``, ``table``,
+    ``n_cases``, ``n_ok``, ``n_failed``, ``n_skipped`` (resumed), ``n_computed``,
+    ``n_unfinished``, ``verdicts``, ``failed``, ``unfinished``, ``plots``,
+    ``stopped`` (why a cluster run stopped, or null), ``n_diverged`` (cases with an
+    unstable verdict or a diverged simulation), ``n_warned`` (cases whose record
+    holds warnings), ``wall_time_s``, ...), with a progress bar of cases on stderr
+    while it runs.
+
+    Returns
+    -------
+    int
+        Exit status (the contract of :mod:`zerodyn.errors`): 0 when every case of the
+        grid finished ok; 1 when a case failed or is unfinished (the table holds the
+        others; failed cases keep their message; a cluster that lost its scheduler or
+        workers leaves the rest unfinished), or the scheduler cannot be reached, or the
+        compiled model cannot be built, or another I/O error stopped the sweep, or the
+        plots failed; 2 for invalid input (nothing ran, nothing was written); 3 with
+        ``fail_on_divergence`` when every case finished and one has an unstable verdict
+        or a diverged simulation; 130 when interrupted (finished cases are kept; re-run
+        to resume).
+    """
+    from zerodyn.studies.backends import describe_error
+    from zerodyn.studies.grid import SweepError
+    from zerodyn.studies.sweep import run_sweep
+
     bar = _Bar("sweep", unit="case")
     try:
-        return run_sweep_command(params, grid, out=args.out, workers=args.workers,
-                                 scheduler=args.scheduler, points=args.points,
-                                 simulate=not args.no_simulation, as_json=args.json,
-                                 allow_large=args.allow_large,
-                                 fail_on_divergence=args.fail_on_divergence, progress=bar)
+        result = run_sweep(params, grid, out=out, workers=workers, scheduler=scheduler,
+                           points=points, simulate=simulate, progress=bar,
+                           allow_large=allow_large)
+    except (SweepError, ParamsError) as exc:
+        print(f"zerodyn: invalid sweep: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except ZerodynError as exc:
+        print(f"zerodyn: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except (OSError, RuntimeError) as exc:
+        print(f"zerodyn: sweep stopped: {describe_error(exc)}", file=sys.stderr)
+        return EXIT_FAILURE
+    except KeyboardInterrupt:
+        print(f"zerodyn: interrupted; finished cases are kept in {out}; re-run the same "
+              "command to resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
     finally:
         bar.close()
+    plots, plot_error = [], None
+    if result.out is not None:
+        try:
+            from zerodyn.reporting.sweep_report import save_sweep_plots
+
+            plots = list(save_sweep_plots(result.table, result.axes, result.out,
+                                          simulate=result.settings.simulate).values())
+        except Exception as exc:
+            plot_error = describe_error(exc)
+    data = _sweep_summary(result, plots, plot_error, n_warned=_n_warned(result))
+    if as_json:
+        sys.stdout.write(dumps(data) + "\n")
+    else:
+        _print_sweep_summary(data)
+    if data["stopped"]:
+        print(f"zerodyn: sweep stopped: {data['stopped']}; {data['n_unfinished']} cases "
+              "unfinished, re-run the same command to resume", file=sys.stderr)
+    if data["n_ok"] != data["n_cases"] or plot_error:
+        return EXIT_FAILURE
+    return EXIT_DIVERGED if fail_on_divergence and data["n_diverged"] else EXIT_COMPLETED
 
 
 def _cmd_report(args) -> int:

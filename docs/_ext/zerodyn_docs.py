@@ -336,7 +336,7 @@ def _quasi_static() -> dict:
     """Largest tracking errors of the paper's run and their quasi-static prediction."""
     import numpy as np
 
-    from zerodyn.studies.reproduction import quasi_static_error_prediction
+    from zerodyn.analysis.quasi_static import quasi_static_error_prediction
     from zerodyn.model import ArmModel
     from zerodyn.params import Params
     from zerodyn.task import simulate_task
@@ -424,7 +424,7 @@ def _tracking_text(s, paper) -> str:
             "deflection and drops :math:`h` (approximations 5 and 6); on the arm "
             "deflected under load this leaves model errors, and the servo's "
             "quasi-static response to them, evaluated along the same run "
-            "(:func:`zerodyn.studies.reproduction.quasi_static_error_prediction`), "
+            "(:func:`zerodyn.analysis.quasi_static.quasi_static_error_prediction`), "
             f"predicts max \\|e_P\\| = {_num(q['predicted_max_position_error_m'])} m "
             f"and max \\|e_F\\| = {_num(q['predicted_max_force_error_n'])} N. "
             ":func:`zerodyn.studies.reproduction.reproduction_study` varies the "

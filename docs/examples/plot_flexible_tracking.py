@@ -14,7 +14,7 @@ of Fig. 7 and 8.
 # -------
 import matplotlib.pyplot as plt
 
-from zerodyn.studies.reproduction import quasi_static_error_prediction
+from zerodyn.analysis.quasi_static import quasi_static_error_prediction
 from zerodyn.model import ArmModel
 from zerodyn.params import Params
 from zerodyn.task import simulate_task
@@ -36,7 +36,7 @@ plt.show()
 # :math:`J` at zero deflection and drops :math:`h` (approximations 5 and 6); on the
 # arm deflected under the pressing force this leaves two model errors, in the tip
 # acceleration of eq (11) and in the fourth derivative of eq (15).
-# :func:`~zerodyn.studies.reproduction.quasi_static_error_prediction` evaluates
+# :func:`~zerodyn.analysis.quasi_static.quasi_static_error_prediction` evaluates
 # them along the run and turns them into the tracking errors they imply once the
 # servo has settled (the derivation is in its docstring; :doc:`/reproduction`
 # discusses it).

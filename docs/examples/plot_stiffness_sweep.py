@@ -39,7 +39,7 @@ print(table[["EI2", "pole_frequency_phi1_rad_s", "pole_frequency_phi2_rad_s",
 # Against the closed form
 # -----------------------
 # Each frequency column follows one mode, told apart by the internal coordinate it
-# lives on (φ1 or φ2, :func:`zerodyn.studies.sweep.modes_by_coordinate`), and the
+# lives on (φ1 or φ2, :func:`zerodyn.analysis.modes.modes_by_coordinate`), and the
 # closed form gives each link's frequency:
 closed = np.sqrt([link_mode_omega_squared(base.replace(EI2=v)) for v in table["EI2"]])
 fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")

@@ -267,8 +267,8 @@ def _run_studies(params, undamped, damped, points, summary, figs, out, step, che
                           progress=stage(progress, 650, 700, _UNITS, "rigid controller"))
     summary["flexible"] = flex.summary()
     summary["rigid"] = rigid.summary()
-    from zerodyn.studies.reproduction import (contact_loss_time, dominant_oscillation,
-                                               exponential_modes)
+    from zerodyn.analysis.signals import (contact_loss_time, dominant_oscillation,
+                                          exponential_modes)
 
     t_lost_flex = contact_loss_time(flex)
     summary["flexible"]["contact_lost_s"] = _finite_or_none(t_lost_flex)

@@ -1,1 +1,0 @@
-"""Batch drivers above the analysis: studies that run it over many configurations."""

@@ -8,20 +8,16 @@ controller obtains Ḟ (ERRATA), and the sampling period is worth varying becaus
 sampled loop moves the zero dynamics. :func:`reproduction_study` runs every
 combination with the full nonlinear plant and tabulates each run against the paper.
 
-These tools explain the numbers:
-
-* :func:`quasi_static_error_prediction` — the tracking errors implied by the model
-  errors of approximations 5 and 6, evaluated along a run (the derivation is in its
-  docstring);
-* :func:`dominant_oscillation` — frequency and exponential growth rate of the
-  oscillation in an error signal (FFT and Hilbert envelope);
-* :func:`exponential_modes` — the same for the short linear phase before a
-  divergence (matrix pencil);
-* :func:`sampled_loop_poles` — frozen-time poles of the whole sampled loop (arm,
-  contact, controller, Ḟ estimator) along a run;
-* :func:`servo_pole_table` and :func:`sampled_zero_dynamics_table` — the poles of the
-  servo of eq (24) and the zero-dynamics poles of the sampled closed loop with the
-  contact force exogenous.
+The runs go through the study runner of the sweeps (:mod:`zerodyn.studies.runner`):
+the same backends, the same output folder and resume. The tools that explain the
+numbers are analysis modules: the quasi-static errors
+(:func:`zerodyn.analysis.quasi_static.quasi_static_error_prediction`), the signals of
+a run (:mod:`zerodyn.analysis.signals`: dominant oscillation, exponential modes, loss
+of contact) and the poles of the whole sampled loop
+(:func:`zerodyn.analysis.loop_poles.sampled_loop_poles`). :func:`servo_pole_table`
+and :func:`sampled_zero_dynamics_table` tabulate the poles of the servo of eq (24)
+and the zero-dynamics poles of the sampled closed loop with the contact force
+exogenous.
 
 References
 ----------
@@ -30,24 +26,28 @@ Paper eqs (10)–(24), section 5, Figs 7–10; ERRATA.md.
 
 from __future__ import annotations
 
-import json
+import contextlib
 import math
 import os
 import time as _time
 import traceback
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from zerodyn.analysis.loop_poles import sampled_loop_poles
+from zerodyn.analysis.quasi_static import quasi_static_error_prediction
 from zerodyn.analysis.sampled import servo_poles
+from zerodyn.analysis.signals import (contact_loss_time, dominant_oscillation,
+                                      exponential_modes)
+from zerodyn.outputs import OutputFolder
 from zerodyn.params import Params
-from zerodyn.progress import notify
+from zerodyn.progress import Progress, notify
+from zerodyn.studies.backends import Job
+from zerodyn.studies.runner import run_jobs
+from zerodyn.studies.store import Store
 
-__all__ = ["PAPER_POSITION_ERROR_M", "PAPER_FORCE_ERROR_N", "STUDY_COLUMNS", "Oscillation",
-           "QuasiStaticPrediction", "contact_loss_time", "dominant_oscillation",
-           "exponential_modes", "quasi_static_error_prediction", "LoopPoles",
-           "sampled_loop_poles",
+__all__ = ["PAPER_POSITION_ERROR_M", "PAPER_FORCE_ERROR_N", "STUDY_COLUMNS", "LOOP_TIMES",
            "reproduction_study", "servo_pole_table", "sampled_zero_dynamics_table",
            "markdown_table"]
 
@@ -70,509 +70,6 @@ STUDY_COLUMNS = (
     "phi2_growth_per_s", "contact_lost_s", "instability_rad_s", "instability_growth_per_s",
     "instability_window_s", "loop_max_real_per_s", "loop_max_real_rad_s", "loop_max_real_t_s",
     "loop_poles", "max_deflection_m", "max_torque_nm", "wall_time_s", "params_digest")
-
-
-# --------------------------------------------------------------------------- signals
-@dataclass(frozen=True)
-class Oscillation:
-    """The dominant oscillation of a signal in a time window.
-
-    Attributes
-    ----------
-    frequency : float, rad/s
-        Peak of the Hann-windowed spectrum above ``min_frequency`` (NaN if the window
-        is too short).
-    growth_rate : float, 1/s
-        Slope of ln(envelope) of the band-passed signal (positive: growing).
-    amplitude : float
-        RMS of the detrended signal in the window (signal units).
-    window : (float, float), s
-        The analysed time span.
-    """
-
-    frequency: float
-    growth_rate: float
-    amplitude: float
-    window: tuple
-
-
-def dominant_oscillation(time, signal, *, window: float = 1.0, span=None,
-                         min_frequency: float = 20.0, detrend_degree: int = 9) -> Oscillation:
-    """Frequency and growth rate of the dominant oscillation in the last ``window`` s.
-
-    The window is the last ``window`` seconds of the record, i.e. the last second of
-    a completed run or the second before a run stopped, or the given ``span``. In it
-    the slow (quasi-static) part is removed by a least-squares polynomial of degree
-    ``detrend_degree`` (over one second, degree 9 follows the smooth error profiles
-    of eqs 31–32 while a 160 rad/s oscillation passes untouched); the frequency is
-    the peak of the Hann-windowed spectrum (8× zero padding) above
-    ``min_frequency``; the growth rate is the least-squares slope of
-    ln|hilbert(x_bp)| over the central 80 % of the window, x_bp being the detrended
-    signal band-passed to [ω/1.3, 1.3ω] (2nd-order Butterworth, zero phase).
-
-    Meant for windows of about a second, where the spectrum resolves the peak (the
-    Hann main lobe is ±4π/L wide). For the short linear phase before a divergence use
-    :func:`exponential_modes`.
-
-    Parameters
-    ----------
-    time : array_like, shape (N,), s
-        Evenly spaced sample times.
-    signal : array_like, shape (N,)
-    window : float, s
-    span : (float, float), optional, s
-        Analyse this time span instead of the last ``window`` seconds.
-    min_frequency : float, rad/s
-    detrend_degree : int
-
-    Returns
-    -------
-    Oscillation
-        NaN fields when the window is too short or the signal is flat.
-    """
-    from scipy.signal import butter, hilbert, sosfiltfilt
-
-    t, x, span = _window(time, signal, window, span)
-    if len(t) < 4 * (detrend_degree + 1):
-        return Oscillation(math.nan, math.nan, math.nan, span)
-    dt = float(np.median(np.diff(t)))
-    nyquist = math.pi / dt
-    u = (t - t.mean()) / (t[-1] - t[0])
-    x = x - np.polyval(np.polyfit(u, x, detrend_degree), u)
-    amplitude = float(np.sqrt(np.mean(x * x)))
-    n = 8 * len(x)
-    spec = np.abs(np.fft.rfft(x * np.hanning(len(x)), n=n))
-    omega = 2 * np.pi * np.fft.rfftfreq(n, dt)
-    band = omega >= min_frequency
-    if not np.any(band) or amplitude == 0.0:
-        return Oscillation(math.nan, math.nan, amplitude, span)
-    w = float(omega[band][np.argmax(spec[band])])
-    lo, hi = w / 1.3, min(1.3 * w, 0.95 * nyquist)
-    growth = math.nan
-    if lo < hi:
-        sos = butter(2, [lo / nyquist, hi / nyquist], btype="band", output="sos")
-        env = np.abs(hilbert(sosfiltfilt(sos, x)))
-        k0, k1 = int(0.1 * len(x)), int(0.9 * len(x))
-        seg_t, seg_e = t[k0:k1], env[k0:k1]
-        ok = seg_e > 0
-        if ok.sum() >= 4:
-            growth = float(np.polyfit(seg_t[ok], np.log(seg_e[ok]), 1)[0])
-    return Oscillation(w, growth, amplitude, span)
-
-
-def _window(time, signal, window, span):
-    t = np.asarray(time, float)
-    x = np.asarray(signal, float)
-    if t.shape != x.shape or t.ndim != 1:
-        raise ValueError(f"time {t.shape} and signal {x.shape} must be 1-D of equal length")
-    keep = np.isfinite(x)
-    t, x = t[keep], x[keep]
-    if len(t) == 0:
-        return t, x, (math.nan, math.nan)
-    m = (t >= t[-1] - window) if span is None else (t >= span[0]) & (t <= span[1])
-    t, x = t[m], x[m]
-    return t, x, ((float(t[0]), float(t[-1])) if len(t) else (math.nan, math.nan))
-
-
-def exponential_modes(time, signal, *, window: float = 1.0, span=None, order: int = 16,
-                      min_frequency: float = 20.0, max_period: float = 2e-3) -> list:
-    """Damped or growing exponentials fitted to a signal (matrix pencil method).
-
-    The signal in the window (as :func:`dominant_oscillation`), minus a cubic
-    least-squares trend and resampled to a period ≤ ``max_period`` (FIR anti-alias,
-    zero phase), is fitted by ``order`` complex exponentials Σ aᵢ exp(sᵢ t): the sᵢ
-    from the shift invariance of the rank-``order`` truncated SVD of the Hankel
-    matrix (pencil parameter N/3), the aᵢ by least squares. This resolves a mode in
-    a fraction of a second, where a spectrum cannot: the right tool for the linear
-    phase of a divergence.
-
-    Returns
-    -------
-    list of Oscillation
-        Modes with Im s ≥ ``min_frequency``, largest first by their amplitude at the
-        end of the window (the one dominating when the window ends);
-        ``frequency`` = Im s, ``growth_rate`` = Re s, ``amplitude`` = that end
-        amplitude (signal units). Empty when the fit fails.
-    """
-    from scipy.signal import decimate
-
-    t, x, span = _window(time, signal, window, span)
-    if len(t) < 8:
-        return []
-    dt = float(np.median(np.diff(t)))
-    q = max(1, int(round(max_period / dt)))
-    if q > 1 and len(t) > 30 * q:
-        x = decimate(x, q, ftype="fir", zero_phase=True)
-        t = t[::q][:len(x)]
-        dt *= q
-    u = (t - t.mean()) / (t[-1] - t[0])
-    x = x - np.polyval(np.polyfit(u, x, 3), u)
-    N = len(x)
-    L = N // 3
-    if L <= order or not np.any(x):
-        return []
-    try:
-        Y = np.lib.stride_tricks.sliding_window_view(x, L + 1)
-        V = np.linalg.svd(Y, full_matrices=False)[2][:order].conj().T
-        z = np.linalg.eigvals(np.linalg.pinv(V[:-1]) @ V[1:])
-        # a pole growing or decaying by more than e^±50 over the window is a fit
-        # artefact (and would overflow the Vandermonde matrix)
-        z = z[(np.abs(z) > 0) & (np.abs(np.log(np.abs(z + 0j))) * (N - 1) < 50.0)]
-        if len(z) == 0 or not np.all(np.isfinite(z)):
-            return []
-        Z = np.power.outer(z, np.arange(N)).T
-        a = np.linalg.lstsq(Z, x.astype(complex), rcond=None)[0]
-        end = np.abs(a) * np.abs(z) ** (N - 1)
-    except (np.linalg.LinAlgError, ValueError):
-        return []
-    s = np.log(z) / dt
-    out = [Oscillation(float(si.imag), float(si.real), float(ei), span)
-           for si, ei in zip(s, end) if si.imag >= min_frequency and np.isfinite(ei)]
-    return sorted(out, key=lambda o: -o.amplitude)
-
-
-# ------------------------------------------------------------------- quasi-static
-@dataclass(frozen=True)
-class QuasiStaticPrediction:
-    """Tracking errors implied by the controller's model errors, along a run.
-
-    Vectors are in the constraint frame: component 0 along the surface (row ∂s/∂r of
-    E), component 1 along the normal (row ∂p/∂r). See
-    :func:`quasi_static_error_prediction` for the formulas.
-
-    Attributes
-    ----------
-    time : ndarray, shape (N,), s
-    position_error : ndarray, shape (N,), m
-        Predicted e_P = y_Pd − y_P.
-    force_error : ndarray, shape (N,), N
-        Predicted e_F = f_Fd − f_F.
-    position_terms : dict of str -> ndarray, shape (N,), m
-        The additive parts of ``position_error``: ``acceleration_bias``
-        (−K_Pa b_P/K_Pp), ``fourth_derivative_bias`` (−c_P/K_Pp) and
-        ``force_coupling`` (Λ_Pn c_n/(Λ_nn K_Pp)); also ``torque_term``, the part of
-        ``acceleration_bias`` due to J M⁻¹ D τ alone (not an extra summand).
-    acceleration_bias : ndarray, shape (N, 2), m/s²
-        b = r̈2 (true) − r̈2 (model of eq 11).
-    torque_bias : ndarray, shape (N, 2), m/s²
-        J M⁻¹ D τ, the term of eq (10) that approximation 5 sets to zero.
-    fourth_derivative_bias : ndarray, shape (N, 2), m/s⁴
-        c = J̃_P (ẍ − ẍ_model): the error of the controller's eq (15).
-    fourth_derivative_parts : dict of str -> ndarray, shape (N, 2), m/s⁴
-        c split by its source: ``torque`` J̃_P (M⁻¹ − M0⁻¹) D τ, ``contact``
-        −J̃_P (M⁻¹Jᵀ − M0⁻¹J0ᵀ) F, ``springs`` −J̃_P (M⁻¹ − M0⁻¹) K x, ``coriolis``
-        −J̃_P M⁻¹ h, ``damping`` −J̃_P M⁻¹ C_d ẋ (zero without structural damping).
-        They sum to ``fourth_derivative_bias``.
-    force_gain : ndarray, shape (N, 2, 2), 1/kg
-        Λ = E J_F Eᵀ, the controller's force-to-acceleration map in the frame.
-    """
-
-    time: np.ndarray
-    position_error: np.ndarray
-    force_error: np.ndarray
-    position_terms: dict
-    acceleration_bias: np.ndarray
-    torque_bias: np.ndarray
-    fourth_derivative_bias: np.ndarray
-    fourth_derivative_parts: dict
-    force_gain: np.ndarray
-
-    def to_pandas(self):
-        """One row per sample, SI units in the column names."""
-        import pandas as pd
-
-        data = {"t_s": self.time, "position_error_m": self.position_error,
-                "force_error_n": self.force_error}
-        for k, v in self.position_terms.items():
-            data[f"position_{k}_m"] = v
-        for i, ax in enumerate(("along", "normal")):
-            data[f"b_{ax}_m_s2"] = self.acceleration_bias[:, i]
-            data[f"b_tau_{ax}_m_s2"] = self.torque_bias[:, i]
-            data[f"c_{ax}_m_s4"] = self.fourth_derivative_bias[:, i]
-            for k, v in self.fourth_derivative_parts.items():
-                data[f"c_{k}_{ax}_m_s4"] = v[:, i]
-        return pd.DataFrame(data)
-
-
-def quasi_static_error_prediction(result, arm, *, constraint=None) -> QuasiStaticPrediction:
-    r"""Predict e_P(t) and e_F(t) of a flexible-controller run from its model errors.
-
-    Derivation
-    ----------
-    The controller (approximations 5, 6; :mod:`zerodyn.control.flexible`) models the
-    tip acceleration by g(x, F) = −J0 M0⁻¹ (J0ᵀF + Kx) (eq 11) and chooses τ so that
-    J̃_P ẍ_m + J_F F̈_d + v1 = r2d⁽⁴⁾ with ẍ_m = M0⁻¹(Dτ − J0ᵀF − Kx) (eqs 15–17).
-    Two model errors remain on the real arm (eq 7):
-
-    * b = r̈2 − g = J ẍ + J̇ ẋ − g, the error of eq (11); at zero deflection
-      J0 M0⁻¹ D = 0, but on the deflected arm eq (10) keeps J M⁻¹ D τ (reported
-      separately as ``torque_bias``), and J, M, h differ from J0, M0, 0;
-    * c = J̃_P (ẍ − ẍ_m), the error of eq (15): since J̃_P, v1 are the exact
-      derivatives of g, g̈ = J̃_P ẍ + J_F F̈ + v1 holds on the real trajectory, so
-
-          g̈ = r2d⁽⁴⁾ + J_F (F̈ − F̈_d) + c.
-
-    In the constraint frame (E constant for a line; ÿ_P = E₀ r̈2, p̈ = E₁ r̈2),
-    with F = Eᵀ[0, f] (frictionless contact), Λ = E J_F Eᵀ, and the servo of eq (24)
-    fed with the model's ÿ_P = E₀g and y_P⁽³⁾ = E₀ġ but measured y_P, ẏ_P, f, ḟ:
-
-        P_F(s) Λ_nn e_F = c_n + b̈_n − p⁽⁴⁾,
-        P_P(s) e_P     = −(s² + K_Pt s + K_Pa) b_P − c_P + Λ_Pn P_F(s) e_F,
-
-    with P_P = s⁴ + K_Pt s³ + K_Pa s² + K_Pv s + K_Pp and P_F = s² + K_Fv s + K_Fp.
-    The errors follow the load on a time scale of seconds, far slower than the servo
-    poles (the slowest position pair has |λ| ≈ 27 rad/s, the force pair 89 rad/s),
-    so each P(s) is replaced by its constant term (quasi-static):
-
-        e_F ≈ c_n / (Λ_nn K_Fp),
-        e_P ≈ (−K_Pa b_P − c_P + (Λ_Pn/Λ_nn) c_n) / K_Pp.
-
-    Neglected: b̈_n, K_Pt ḃ_P, b̈_P (b ≈ 0.05 m/s² changes over seconds: < 1 % of
-    K_Pa b_P), p⁽⁴⁾ ≈ f_d⁽⁴⁾/k (about 10⁻³ of c_n), and the servo lags K_Pv ė_P/K_Pp,
-    K_Fv ė_F/K_Fp (lags of 13 ms and 2.5 ms: ≈ 2 % of the error at the steepest part
-    of the force profile). Oscillations faster than the servo poles (the sampled-data
-    zero-dynamics mode near the end of a run) are not quasi-static, and the formula
-    does not hold for them.
-
-    Parameters
-    ----------
-    result : TaskResult
-        A run of the flexible controller (:func:`zerodyn.task.simulate_task`).
-    arm : ArmModel
-        The model of ``result.params``.
-    constraint : Constraint, optional
-        A straight-line constraint (default: the plane y = ``surface_y``).
-
-    Returns
-    -------
-    QuasiStaticPrediction
-
-    Notes
-    -----
-    F and Ḟ are the plant's true values (:meth:`zerodyn.plant.ArmPlant.measure`
-    with the torque of the sample); with the ``difference`` or ``filtered``
-    estimators the controller used a lagging Ḟ, an error this prediction does not
-    contain. The controller's model is taken without structural damping (the
-    default ``damping_in='plant'``).
-
-    References
-    ----------
-    Paper eqs (7), (10)–(17), (24); ERRATA (J̃_P, eq 24).
-    """
-    from zerodyn.control.flexible import hybrid_terms
-    from zerodyn.plant import ArmPlant
-    from zerodyn.trajectories import Constraint
-
-    if result.controller != "flexible":
-        raise ValueError(f"the prediction is for the flexible controller, not "
-                         f"{result.controller!r}")
-    if arm.params.digest() != result.params.digest():
-        raise ValueError("arm.params differ from result.params")
-    p = arm.params
-    constraint = constraint or Constraint.plane_y(p.surface_y)
-    if not constraint.is_line:
-        raise ValueError("the prediction assumes a straight-line constraint (constant E)")
-    plant = ArmPlant(arm, constraint)
-    E = constraint.E(result.tip[0])
-    n = len(result.time)
-    b = np.empty((n, 2))
-    bt = np.empty((n, 2))
-    c = np.empty((n, 2))
-    parts = {k: np.empty((n, 2)) for k in ("torque", "contact", "springs", "coriolis",
-                                            "damping")}
-    lam = np.empty((n, 2, 2))
-    Cd = arm.damping_matrix
-    for k in range(n):
-        X = result.states[k]
-        tau = result.torques[k]
-        q, qd = X[:6].copy(), X[6:].copy()
-        y = plant.measure(result.time[k], X, tau)
-        F, Fdot = y[16:18], y[18:20]
-        d = arm.dynamics(q, qd)
-        Minv = np.linalg.inv(d.M)
-        ht = hybrid_terms(arm, q, qd, F, Fdot)
-        M0i, J0 = ht.M0_inv, ht.J0
-        Dtau = np.zeros(6)
-        Dtau[:2] = tau
-        dMi = Minv - M0i
-        src = {"torque": dMi @ Dtau,
-               "contact": -(Minv @ d.J.T - M0i @ J0.T) @ F,
-               "springs": -dMi @ (arm.K @ q),
-               "coriolis": -Minv @ d.h,
-               "damping": -Minv @ (Cd @ qd)}
-        qdd_err = sum(src.values())
-        qdd = M0i @ (Dtau - J0.T @ F - arm.K @ q) + qdd_err
-        b[k] = E @ (d.J @ qdd + d.Jdot_qd - ht.r2_ddot)
-        bt[k] = E @ (d.J @ (Minv @ Dtau))
-        c[k] = E @ (ht.J_tilde @ qdd_err)
-        for name, v in src.items():
-            parts[name][k] = E @ (ht.J_tilde @ v)
-        lam[k] = E @ ht.J_F @ E.T
-    ratio = lam[:, 0, 1] / lam[:, 1, 1]
-    terms = {"acceleration_bias": -p.K_Pa * b[:, 0] / p.K_Pp,
-             "fourth_derivative_bias": -c[:, 0] / p.K_Pp,
-             "force_coupling": ratio * c[:, 1] / p.K_Pp}
-    eP = terms["acceleration_bias"] + terms["fourth_derivative_bias"] + terms["force_coupling"]
-    terms["torque_term"] = -p.K_Pa * bt[:, 0] / p.K_Pp
-    eF = c[:, 1] / (lam[:, 1, 1] * p.K_Fp)
-    return QuasiStaticPrediction(np.asarray(result.time, float), eP, eF, terms, b, bt, c,
-                                 parts, lam)
-
-
-# ------------------------------------------------------------- full sampled loop
-@dataclass(frozen=True)
-class LoopPoles:
-    """Poles of the complete sampled loop, linearised at frozen times along a run.
-
-    Attributes
-    ----------
-    times : ndarray, shape (N,), s
-    poles : ndarray, shape (N, n), complex, rad/s
-        s = ln(λ)/T of the eigenvalues λ of the one-sample map, each row sorted by
-        decreasing real part; n = 12 + 2 + controller states.
-    period : float, s
-    labels : tuple of str
-        Names of the state of the one-sample map.
-    vectors : ndarray, shape (N, n, n), complex
-        Eigenvectors (columns, matching ``poles``).
-    maps : ndarray, shape (N, n, n)
-        The Jacobians of the one-sample map w_k → w_{k+1}.
-    """
-
-    times: np.ndarray
-    poles: np.ndarray
-    period: float
-    labels: tuple
-    vectors: np.ndarray
-    maps: np.ndarray
-
-    def near(self, frequency: float, *, tolerance: float = 0.15) -> np.ndarray:
-        """Per time, the pole with Im s within ``tolerance``·frequency of
-        ``frequency`` and the largest real part (NaN if none), shape (N,), complex."""
-        out = np.full(len(self.times), np.nan + 0j)
-        for i, row in enumerate(self.poles):
-            m = np.abs(row.imag - frequency) <= tolerance * frequency
-            if np.any(m):
-                out[i] = row[m][np.argmax(row[m].real)]
-        return out
-
-
-def _task_controller(params, controller, force_rate, force_rate_cutoff=None, rigid_gains=None):
-    from zerodyn.control.flexible import FlexibleHybridController
-    from zerodyn.control.force_rate import ForceRateEstimator
-    from zerodyn.control.rigid import RigidHybridController
-    from zerodyn.model import ArmModel
-    from zerodyn.plant import ArmPlant
-    from zerodyn.trajectories import (Constraint, paper_force_trajectory,
-                                      paper_position_trajectory)
-
-    arm = ArmModel(params)
-    constraint = Constraint.plane_y(params.surface_y)
-    plant = ArmPlant(arm, constraint)
-    pos, frc = paper_position_trajectory(), paper_force_trajectory()
-    if controller == "flexible":
-        est = ForceRateEstimator(force_rate, params.sampling_period, force_rate_cutoff)
-        ctl = FlexibleHybridController(arm, pos, frc, constraint, force_rate=est)
-    else:
-        ctl = RigidHybridController(arm, pos, frc, constraint, gains=rigid_gains)
-    return plant, ctl
-
-
-def sampled_loop_poles(result, times, *, force_rate_cutoff: float | None = None,
-                       rigid_gains=None, rtol: float = 1e-11,
-                       atol: float = 1e-13) -> LoopPoles:
-    """Frozen-time poles of the whole sampled loop (plant, contact, controller).
-
-    The one-sample map of :func:`zerodyn.simulation.simulate_sampled` acts on
-    w = [X, τ_held, x_c] (arm state, the torque held since the last sample — the
-    ``ideal`` Ḟ sensor reads the acceleration under it — and the controller state):
-
-        y = measure(t_k, X, τ_held);  τ, x_c' = step(t_k, x_c, y);
-        X' = flow over [t_k, t_k + T] of eq (7) with the contact and τ held.
-
-    Unlike :func:`zerodyn.analysis.sampled.sampled_zero_dynamics_poles` (contact
-    force exogenous, state on the precisely tracked trajectory), this linearises
-    the actual loop on the actual run: the environment's spring and damper, the
-    force servo and the force-rate estimator are inside. The Jacobian of the map is
-    taken by central differences of the nonlinear map (steps 1e-7 rad or m, 1e-5
-    for rates, 1e-6 N m, 1e-6 for controller states), each flow integrated with
-    DOP853 at ``rtol``, ``atol``. At a time when the contact is open the map is not
-    smooth and the poles mean little.
-
-    Parameters
-    ----------
-    result : TaskResult
-        The run (its params, controller and force-rate method are reused).
-    times : sequence of float, s
-        Frozen times; each is rounded to the nearest recorded sample.
-    force_rate_cutoff : float, optional
-        Cutoff of the ``filtered`` estimator if the run used a non-default one.
-    rigid_gains : RigidGains, optional
-        Gains of the rigid controller if the run used non-default ones.
-
-    Returns
-    -------
-    LoopPoles
-    """
-    from scipy.integrate import solve_ivp
-
-    p = result.params
-    T = p.sampling_period
-    fr = result.force_rate if result.controller == "flexible" else "ideal"
-    plant, ctl = _task_controller(p, result.controller, fr, force_rate_cutoff, rigid_gains)
-    nc = int(ctl.nstates)
-    labels = (tuple(f"x{i}" for i in range(12)) + ("tau1_held", "tau2_held")
-              + tuple(f"xc{i}" for i in range(nc)))
-    n = 14 + nc
-    steps = np.r_[np.full(6, 1e-7), np.full(6, 1e-5), np.full(2, 1e-6), np.full(nc, 1e-6)]
-
-    def step_map(t, w):
-        X, held, xc = w[:12], w[12:14], w[14:]
-        y = plant.measure(t, X, held)
-        tau, xc_next = ctl.step(t, xc, y)
-        sol = solve_ivp(plant.rhs, (t, t + T), X, method="DOP853", rtol=rtol, atol=atol,
-                        args=(np.asarray(tau, float),))
-        return np.concatenate([sol.y[:, -1], tau, np.asarray(xc_next, float).reshape(-1)])
-
-    out_t, out_p, out_v, out_m = [], [], [], []
-    for tq in times:
-        k = int(np.clip(round(float(tq) / T), 1, len(result.time) - 1))
-        t = float(result.time[k])
-        X = result.states[k]
-        held = result.torques[k - 1]
-        if nc == 0:
-            xc = np.zeros(0)
-        elif result.controller == "flexible" and fr == "difference":
-            xc = result.force[k - 1].copy()
-        elif result.controller == "flexible":
-            xc = _filter_state(result, k, ctl.force_rate)
-        else:
-            xc = np.zeros(nc)
-        w0 = np.concatenate([X, held, xc])
-        Jm = np.empty((n, n))
-        for j in range(n):
-            e = np.zeros(n)
-            e[j] = steps[j]
-            Jm[:, j] = (step_map(t, w0 + e) - step_map(t, w0 - e)) / (2 * steps[j])
-        lam, vec = np.linalg.eig(Jm)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = np.log(lam.astype(complex)) / T
-        order = np.argsort(-s.real)
-        out_t.append(t)
-        out_p.append(s[order])
-        out_v.append(vec[:, order])
-        out_m.append(Jm)
-    return LoopPoles(np.array(out_t), np.array(out_p), T, labels, np.array(out_v),
-                     np.array(out_m))
-
-
-def _filter_state(result, k, estimator):
-    """State ξ of the ``filtered`` estimator at sample k, replayed from the force."""
-    xi = np.array(result.force[0], float)
-    alpha = 1.0 - math.exp(-estimator.cutoff * estimator.period)
-    for i in range(k):
-        xi = xi + alpha * (result.force[i] - xi)
-    return xi
 
 
 # ------------------------------------------------------------------------ poles
@@ -698,8 +195,9 @@ def _readings(stiffness_models, elbows, periods, force_rates, include_rigid):
 
 
 def _key(reading, digest):
+    """The record name of a reading of the study of the base ``digest``."""
     controller, sm, elbow, T, fr = reading
-    return f"{controller}|{sm}|{elbow}|{T:.6g}|{fr}|{digest}"
+    return f"{controller}-{sm}-{elbow}-T{T * 1e3:.6g}ms-{fr}-{digest}"
 
 
 def _nan_row(reading, digest):
@@ -713,17 +211,6 @@ def _nan_row(reading, digest):
                    paper_force_error_n=PAPER_FORCE_ERROR_N)
     return row
 
-
-def contact_loss_time(result) -> float:
-    """First sample time at which the contact, once made, is lost (f_F ≤ 0), s.
-
-    NaN if the contact is never lost. "Made" means f_F above 1 % of the largest
-    desired force.
-    """
-    from zerodyn.preflight import contact_loss_time as first_loss
-
-    t = first_loss(result.time, result.normal_force, result.force_desired)
-    return math.nan if t is None else t
 
 
 #: Frozen times of the full-loop poles reported by :func:`reproduction_study`, s.
@@ -757,8 +244,9 @@ def _loop_summary(res) -> dict:
     return out
 
 
-def _run_reading(base: Params, reading, store=None) -> dict:
-    """One run of the study; never raises (an exception is recorded in ``error``)."""
+def _run_reading(base: Params, reading, series=None) -> dict:
+    """One run of the study; never raises (an exception is recorded in ``error``).
+    With ``series`` (a folder) the run's time series are written there."""
     from zerodyn.model import ArmModel
     from zerodyn.task import simulate_task
 
@@ -800,9 +288,9 @@ def _run_reading(base: Params, reading, store=None) -> dict:
                 row["instability_growth_per_s"] = modes[0].growth_rate
                 row["instability_window_s"] = f"{modes[0].window[0]:.3f}-{modes[0].window[1]:.3f}"
         row.update(_loop_summary(res))
-        if store is not None:
-            store.mkdir(parents=True, exist_ok=True)
-            np.savez_compressed(store / (_key(reading, digest).replace("|", "_") + ".npz"),
+        if series is not None:
+            series.mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(series / f"{_key(reading, digest)}.npz",
                                 time=res.time, states=res.states, torques=res.torques,
                                 position_error=res.position_error,
                                 force_error=res.force_error, normal_force=res.normal_force,
@@ -815,7 +303,7 @@ def _run_reading(base: Params, reading, store=None) -> dict:
         row["error"] = f"{type(exc).__name__}: {exc}"
         row["traceback"] = traceback.format_exc(limit=6)
     row["analysis_wall_time_s"] = _time.perf_counter() - start
-    return row
+    return _json_safe(row)
 
 
 def _json_safe(row):
@@ -843,8 +331,9 @@ def reproduction_study(base: Params | None = None, *,
                        stiffness_models=("decoupled", "cantilever"),
                        elbows=("negative", "positive"), periods=(2e-3, 1e-3, 5e-4),
                        force_rates=("ideal", "difference", "filtered"),
-                       include_rigid: bool = True, checkpoint: str | os.PathLike | None = None,
-                       n_jobs: int = 1, progress=None):
+                       include_rigid: bool = True, out: str | os.PathLike | None = None,
+                       workers: int = 1, scheduler: str | None = None,
+                       progress: Progress | None = None):
     """Run the paper's task for every reading and compare each with the paper.
 
     For each stiffness model × elbow × sampling period: the flexible controller with
@@ -860,14 +349,19 @@ def reproduction_study(base: Params | None = None, *,
     stiffness_models, elbows, periods, force_rates : sequences
         The readings (sampling periods in s).
     include_rigid : bool
-    checkpoint : path, optional
-        A JSON-lines file: each finished run is appended as one line, and on a new
-        call the runs already in it (same reading and same ``base``, by
-        :meth:`Params.digest`) are read back instead of run again. Rows that ended
-        in an exception are run again. The time series of each run (time, states,
-        torques, errors, forces) are kept beside it, in ``<stem>_runs/*.npz``.
-    n_jobs : int
-        Worker processes (1: run in this process).
+    out : path, optional
+        Output folder (:mod:`zerodyn.studies.store`): one record per finished run in
+        ``cases/``, the table in ``results.parquet``, the time series of each run
+        (time, states, torques, errors, forces) in ``series/<key>.npz``. A new call
+        reads back the runs already recorded (same reading and same ``base``, by
+        :meth:`Params.digest`) instead of running them again; runs that ended in an
+        exception are run again.
+    workers : int
+        Local worker processes (1: run in this process), as in a sweep
+        (:mod:`zerodyn.studies.backends`).
+    scheduler : str, optional
+        Address of a Dask scheduler instead (then ``workers`` must be None; the time
+        series are written by the workers, so they need the folder).
     progress : callable, optional
         ``progress(done, total, message=None)`` in runs, after each run
         (:mod:`zerodyn.progress`).
@@ -877,75 +371,66 @@ def reproduction_study(base: Params | None = None, *,
     pandas.DataFrame
         One row per run with the columns :data:`STUDY_COLUMNS`: the reading, whether
         it completed and when it stopped (``t_end_s``, ``diverged_reason``), ``error``
-        (an exception's message, otherwise None), max and RMS of |e_P| (m) and |e_F|
-        (N), the paper's values (flexible rows only: the paper gives no number for the
-        rigid controller), the ratios zerodyn/paper, the maxima of
-        :func:`quasi_static_error_prediction` (completed flexible runs), the dominant
-        oscillation of e_P and e_F in the last second before the run ended
-        (:func:`dominant_oscillation`: frequency rad/s, growth rate 1/s, e_F amplitude
-        N), the same for the elastic rotations φ1, φ2 (the coordinates z of the
-        zero dynamics, eq 33), the first loss of contact (:func:`contact_loss_time`),
-        for runs that stopped early the dominant exponential of e_F in the linear
-        phase before the divergence (:func:`exponential_modes` over the second before
-        the contact was first lost, or before the stop: frequency, growth rate,
-        window), the most unstable oscillatory pole of the whole sampled loop
-        (:func:`sampled_loop_poles`, 10 rad/s ≤ Im s < 0.9 π/T) at the frozen times
-        :data:`LOOP_TIMES` at which the run is in contact (f_F > 0.2 N): its real part,
-        frequency and time, and the list per time (``loop_poles``), the largest
-        deflection and torque, and the wall time of the simulation.
+        (an exception's message, ``"lost: ..."`` for a run lost with its worker,
+        otherwise None), max and RMS of |e_P| (m) and |e_F| (N), the paper's values
+        (flexible rows only: the paper gives no number for the rigid controller), the
+        ratios zerodyn/paper, the maxima of
+        :func:`~zerodyn.analysis.quasi_static.quasi_static_error_prediction`
+        (completed flexible runs), the dominant oscillation of e_P and e_F in the last
+        second before the run ended
+        (:func:`~zerodyn.analysis.signals.dominant_oscillation`: frequency rad/s,
+        growth rate 1/s, e_F amplitude N), the same for the elastic rotations φ1, φ2
+        (the coordinates z of the zero dynamics, eq 33), the first loss of contact
+        (:func:`~zerodyn.analysis.signals.contact_loss_time`), for runs that stopped
+        early the dominant exponential of e_F in the linear phase before the
+        divergence (:func:`~zerodyn.analysis.signals.exponential_modes` over the
+        second before the contact was first lost, or before the stop: frequency,
+        growth rate, window), the most unstable oscillatory pole of the whole sampled
+        loop (:func:`~zerodyn.analysis.loop_poles.sampled_loop_poles`,
+        10 rad/s ≤ Im s < 0.9 π/T) at the frozen times :data:`LOOP_TIMES` at which the
+        run is in contact (f_F > 0.2 N): its real part, frequency and time, and the
+        list per time (``loop_poles``), the largest deflection and torque, and the
+        wall time of the simulation.
     """
-    import pandas as pd
-
     base = base or Params()
     digest = base.digest()
     readings = _readings(stiffness_models, elbows, periods, force_rates, include_rigid)
-    done: dict[str, dict] = {}
-    path = Path(checkpoint) if checkpoint is not None else None
-    store = path.with_name(path.stem + "_runs") if path is not None else None
-    if path is not None and path.exists():
-        for line in path.read_text().splitlines():
-            if not line.strip():
-                continue
-            try:
-                row = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # a line cut short by an interrupted write
-            if row.get("error"):
-                continue
-            reading = (row["controller"], row["stiffness_model"], row["elbow"],
-                       float(row["sampling_period_s"]), row["force_rate"])
-            if row.get("params_digest") == digest:
-                done[_key(reading, digest)] = _from_json(row)
-    todo = [r for r in readings if _key(r, digest) not in done]
-    total = len(readings)
-    count = [total - len(todo)]
-    notify(progress, count[0], total)
+    store = series = None
+    with contextlib.ExitStack() as stack:
+        if out is not None:
+            out = Path(out)
+            stack.enter_context(OutputFolder(out, option="out"))
+            store = Store(out, manifest_name="reproduction.json")
+            series = out / "series"
+        jobs = [Job(_key(r, digest), _key(r, digest), (base, r, series)) for r in readings]
 
-    def record(row, reading):
-        done[_key(reading, digest)] = row
-        if path is not None:
-            with path.open("a") as fh:
-                fh.write(json.dumps(_json_safe(row)) + "\n")
-        count[0] += 1
-        notify(progress, count[0], total)
+        def frame(records):
+            return _frame([_row(records, job, digest) for job in jobs])
 
-    if int(n_jobs) <= 1:
-        for r in todo:
-            record(_run_reading(base, r, store), r)
-    else:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        outcome = run_jobs(
+            _run_reading, jobs, workers=workers, scheduler=scheduler, store=store,
+            manifest={"base_params": base.to_dict(), "readings": [list(r) for r in readings]},
+            accept=lambda job, rec: not rec.get("error") and rec.get("params_digest") == digest,
+            table=frame, n_links=(base.n_links,), progress=progress)
+    lost = dict(outcome.unfinished)
+    rows = []
+    for job in jobs:
+        row = _row(outcome.records, job, digest)
+        if job.key in lost:
+            row["error"] = f"lost: {lost[job.key]}"
+        rows.append(row)
+    return _frame(rows)
 
-        with ProcessPoolExecutor(max_workers=int(n_jobs)) as pool:
-            futures = {pool.submit(_run_reading, base, r, store): r for r in todo}
-            for fut in as_completed(futures):
-                r = futures[fut]
-                try:
-                    row = fut.result()
-                except Exception as exc:  # a worker died
-                    row = _nan_row(r, digest)
-                    row["error"] = f"{type(exc).__name__}: {exc}"
-                record(row, r)
-    rows = [done[_key(r, digest)] for r in readings]
+
+def _row(records, job, digest) -> dict:
+    """The study row of ``job``: its record read from JSON, or NaN if it has none."""
+    rec = records.get(job.key)
+    return _nan_row(job.args[1], digest) if rec is None else _from_json(dict(rec))
+
+
+def _frame(rows):
+    import pandas as pd
+
     df = pd.DataFrame(rows)
     extra = [c for c in df.columns if c not in STUDY_COLUMNS]
     return df[list(STUDY_COLUMNS) + extra]
