@@ -497,9 +497,12 @@ def run_sweep_command(params, grid, *, out, workers: int | None,
 
     bar = _Bar("sweep", unit="case")
     try:
-        result = run_sweep(params, grid, out=out, workers=workers, scheduler=scheduler,
-                           points=points, simulate=simulate, progress=bar,
-                           allow_large=allow_large)
+        try:
+            result = run_sweep(params, grid, out=out, workers=workers,
+                               scheduler=scheduler, points=points, simulate=simulate,
+                               progress=bar, allow_large=allow_large)
+        finally:
+            bar.close()                      # before any line is printed
     except (SweepError, ParamsError) as exc:
         print(f"zerodyn: invalid sweep: {exc}", file=sys.stderr)
         return exc.exit_code
@@ -513,8 +516,6 @@ def run_sweep_command(params, grid, *, out, workers: int | None,
         print(f"zerodyn: interrupted; finished cases are kept in {out}; re-run the same "
               "command to resume", file=sys.stderr)
         return EXIT_INTERRUPTED
-    finally:
-        bar.close()
     plots, plot_error = [], None
     if result.out is not None:
         try:
