@@ -4,12 +4,11 @@ import numpy as np
 import pytest
 
 from zerodyn import errors
-from zerodyn.errors import ZerodynWarning, exit_code
+from zerodyn.errors import ZeroDynamicsError, ZerodynWarning, exit_code
 
 
 def test_every_error_has_its_code_by_class():
     from zerodyn.studies.grid import SweepError
-    from zerodyn.analysis.zero_dynamics import ZeroDynamicsError
     from zerodyn.control.flexible import SingularConfigurationError
     from zerodyn.model import ModelError
     from zerodyn.params import ParamsError
@@ -24,6 +23,11 @@ def test_every_error_has_its_code_by_class():
     assert exit_code(KeyboardInterrupt()) == 130
     # the built-in bases are kept for code written against them
     assert issubclass(ParamsError, ValueError) and issubclass(ZeroDynamicsError, RuntimeError)
+    # one class for the engine and the arm's eq (34)
+    from zerodyn.analysis import zero_dynamics
+    from zerodyn.symbolic import chain, compiled
+    assert zero_dynamics.ZeroDynamicsError is compiled.ZeroDynamicsError is ZeroDynamicsError
+    assert chain.ZeroDynamicsError is ZeroDynamicsError
     assert issubclass(errors.ClusterError, ConnectionError)
     assert set(errors.EXIT_CODES) == {0, 1, 2, 3, 130}
 
@@ -46,5 +50,5 @@ def test_warnings_are_one_line_on_the_command(tmp_path, capsys, monkeypatch, pro
     err = [line for line in capsys.readouterr().err.splitlines()
            if line.strip() and not line.startswith("zero dynamics:")]
     assert err == ["zerodyn: warning: the zero dynamics runs away from the task (integrating "
-                   "the zero dynamics failed: Required step size is less than spacing "
-                   "between numbers.); linearised about z = 0 instead of z*(t)"]
+                   "the zero dynamics failed: z is not finite at t = 3 s); linearised "
+                   "about z = 0 instead of z*(t)"]
