@@ -175,3 +175,131 @@ def test_pole_map_right_panel_holds_the_upper_poles_for_any_dimension():
         assert sorted(y[:4]) == pytest.approx(w)
         lo, hi = fig.axes[2].get_ylim()
         assert lo <= y.min() and y.max() <= hi        # no pole cropped by the view
+
+
+# ------------------------------------------------------------ the report object
+#: The keys of summary.json before the report became one object: users parse them,
+#: so every one of them stays (new keys may be added).
+SUMMARY_KEYS = {"zerodyn_version", "versions", "parameters", "parameters_digest",
+                "assumed_parameters", "study_damping_ratio", "errors",
+                "zero_dynamics_no_damping", "zero_dynamics_damping_plant",
+                "zero_dynamics_damping_both", "completed_steps",
+                "closed_form_frequencies_rad_s", "closed_form_real_poles_per_s",
+                "per_link_estimates_rad_s", "structure", "other_stiffness_model", "aliasing",
+                "flexible", "rigid", "crosscheck", "figures", "comparison", "wall_time_s"}
+CASE_KEYS = {"max_real_part", "frequencies_rad_s_at_t0", "frequency_ranges_rad_s",
+             "ftle_per_s", "transition_max_norm", "sampled_max_real_part_by_period",
+             "continuous_closed_loop_max_real_part", "transform_min_singular_value",
+             "verdict", "frozen_verdict", "sampled_verdict", "damping_ratio", "damping_in",
+             "growth_threshold_per_s", "servo_poles", "wall_time_s", "internal_coordinates"}
+
+
+def _json(d):
+    """``d`` as summary.json holds it (tuples as lists)."""
+    return json.loads(json.dumps(d))
+
+
+@pytest.mark.parametrize("which", ["paper", "three-link"])
+def test_summary_json_is_the_report_object_and_reads_back(which, report, three_link):
+    from zerodyn.reporting.stability_report import StabilityReport
+
+    result = report if which == "paper" else three_link[0]
+    s = json.loads(result.summary_path.read_text())
+    assert SUMMARY_KEYS <= set(s)
+    for key in ("no_damping", "damping_plant", "damping_both"):
+        assert set(s[f"zero_dynamics_{key}"]) == CASE_KEYS
+    assert set(s["timings_s"]) == set(s["completed_steps"])
+    assert _json(result.report.to_dict()) == s
+    back = StabilityReport.from_dict(s)
+    assert _json(back.to_dict()) == s
+    assert back.to_markdown() == result.markdown.read_text()
+    assert back.summary_lines() == result.report.summary_lines()
+
+
+def test_to_pandas_holds_every_number_of_the_summary(report):
+    df = report.report.to_pandas()
+    assert list(df.columns) == ["part", "quantity", "value"]
+    s = report.summary
+    row = df[(df.part == "flexible") & (df.quantity == "max_position_error_m")]
+    assert row.value.item() == s["flexible"]["max_position_error_m"]
+    row = df[(df.part == "zero_dynamics_no_damping")
+             & (df.quantity == "frequencies_rad_s_at_t0[1]")]
+    assert row.value.item() == s["zero_dynamics_no_damping"]["frequencies_rad_s_at_t0"][1]
+    assert df[df.part == "parameters_digest"].value.item() == s["parameters_digest"]
+
+
+def test_a_failed_study_is_rendered_as_failed(report):
+    """A report whose cross-check failed: no cross-check section or figure, the failure
+    listed in Markdown, HTML and the console summary, the rest rendered."""
+    from dataclasses import replace
+
+    from zerodyn.reporting.stability_report import StabilityReport
+
+    error = "cross-check: RuntimeError: the run has no force error"
+    figures = {k: v for k, v in report.report.figures.items() if k != "crosscheck"}
+    rep = replace(report.report, crosscheck=None, figures=figures, errors=(error,))
+    md = rep.to_markdown()
+    assert "## Steps that failed" in md and f"* {error}" in md
+    assert "## Cross-check" not in md and "crosscheck.png" not in md
+    assert "## Tracking (Fig. 7–10)" in md
+    page = rep.to_html(report.out_dir)
+    assert error in page and page.count("data:image/png;base64,") == 5
+    assert f"  failed: {error}" in rep.summary_lines()
+    s = _json(rep.to_dict())
+    assert "crosscheck" not in s and s["errors"] == [error]
+    assert StabilityReport.from_dict(s).to_markdown() == md
+
+
+def test_a_report_without_its_simulations_is_incomplete(report):
+    from dataclasses import replace
+
+    steps = report.report.completed_steps[:4]
+    rep = replace(report.report, tracking=None, crosscheck=None, figures=None,
+                  completed_steps=steps, errors=("RuntimeError: solver failed",))
+    md = rep.to_markdown()
+    assert md.startswith("# zerodyn stability report (incomplete)")
+    assert "A step failed: RuntimeError: solver failed" in md
+    assert ", ".join(steps) in md
+    s = _json(rep.to_dict())
+    assert "flexible" not in s and "comparison" not in s and "figures" not in s
+    assert s["completed_steps"] == list(steps)
+    # the console still says what was found
+    assert any(line.startswith("  zero dynamics (no damping):")
+               for line in rep.summary_lines())
+    assert not any("controller" in line for line in rep.summary_lines())
+
+
+def test_figure_numbers_and_paper_labels_only_for_the_paper_arm(report, three_link):
+    paper_md, three_md = report.markdown.read_text(), three_link[2]
+    for label in ("## Zero dynamics (Fig. 6)", "## Tracking (Fig. 7–10)",
+                  "| flexible (paper) |", "| rigid (ref. [2]) |"):
+        assert label in paper_md
+        assert label not in three_md
+    assert "## Zero dynamics\n" in three_md and "## Tracking\n" in three_md
+    assert "| flexible | yes |" in three_md
+
+
+def test_comparison_states_the_papers_values_from_one_place(report):
+    from zerodyn.reporting import paper
+
+    rows = {r.quantity: r for r in report.report.comparison()}
+    assert rows["largest position error (flexible) [m]"].paper == paper.MAX_POSITION_ERROR.short
+    assert rows["largest force error (flexible) [N]"].paper == paper.MAX_FORCE_ERROR.short
+    assert (rows["undamped zero-dynamics poles [rad/s]"].paper
+            == paper.ZERO_DYNAMICS_FREQUENCIES.short)
+    f = report.summary["flexible"]
+    # the agreement band is a factor 2 around the published value
+    ratio = f["max_position_error_m"] / paper.MAX_POSITION_ERROR.value
+    assert rows["largest position error (flexible) [m]"].agrees == (0.5 <= ratio <= 2.0)
+    assert paper.PAPER_VALUES["zero_dynamics_frequencies_rad_s"] == [160.0, 200.0]
+
+
+def test_console_summary_is_the_reports(report, three_link):
+    lines = report.summary_lines()
+    assert lines[0] == f"zerodyn report written to {report.html}"
+    assert lines[-1] == f"  also: {report.markdown}, {report.summary_path}"
+    s = report.summary
+    assert any("(closed form)" in line for line in lines)
+    assert any(f"max |e_P| {s['flexible']['max_position_error_m']:.3e} m" in line
+               for line in lines)
+    assert any("(frozen, t = 0)" in line for line in three_link[0].summary_lines())

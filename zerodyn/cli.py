@@ -335,7 +335,7 @@ def _cmd_sweep(args) -> int:
 
 def _cmd_report(args) -> int:
     from zerodyn.preflight import estimate_run
-    from zerodyn.reporting.report import build_report, closed_form_pairs
+    from zerodyn.reporting.report import build_report
 
     params = load_params(args.config)
     check_output_folder(args.out, option="--out")
@@ -347,24 +347,9 @@ def _cmd_report(args) -> int:
                               progress=lambda f, message: bar(f))
     finally:
         bar.close()
+    print("\n".join(result.summary_lines()))
     s = result.summary
     nd = s["zero_dynamics_no_damping"]
-    print(f"zerodyn report written to {result.html}")
-    at_rest = (f"{closed_form_pairs(s)} rad/s (closed form)"
-               if s["closed_form_frequencies_rad_s"] is not None else      # n ≠ 2 links
-               ", ".join(f"±{w:.1f}i" for w in nd["frequencies_rad_s_at_t0"])
-               + " rad/s (frozen, t = 0)")
-    print(f"  zero dynamics (no damping): {nd['verdict']}, poles at rest {at_rest}; "
-          f"sampled at {params.sampling_period * 1e3:g} ms: {nd['sampled_verdict']}")
-    print(f"  flexible controller: completed {s['flexible']['completed']}, max |e_P| "
-          f"{_num(s['flexible']['max_position_error_m'], '.3e')} m, max |e_F| "
-          f"{_num(s['flexible']['max_force_error_n'], '.3e')} N")
-    print(f"  rigid controller: completed {s['rigid']['completed']}"
-          + (f" (stopped at {s['rigid']['t_end_s']:.3f} s)" if not s['rigid']['completed']
-             else ""))
-    for note in s.get("aliasing", {}).get("notes", []):
-        print(f"  aliasing: {note}")
-    print(f"  also: {result.markdown}, {result.summary_path}")
     if s["errors"]:
         return EXIT_FAILURE
     return _divergence_status(args, (not s["flexible"]["completed"])

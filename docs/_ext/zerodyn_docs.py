@@ -21,7 +21,6 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import math
 import os
 import re
 import shutil
@@ -203,40 +202,17 @@ def _cli_help(out: Path) -> None:
             os.environ["COLUMNS"] = old
 
 
-def _cell(text) -> str:
-    text = str(text).replace("|", "\\|").replace("^2", "²")
-    # an empty cell, or one that reStructuredText would read as a bullet
-    return "—" if text.strip() in ("", "-", "*", "+") else text
+def _num(value) -> str:
+    """A number on the results page: the report's formatter, powers of ten typeset."""
+    from zerodyn.reporting.format import format_number
+
+    return format_number(value, exponent="unicode")
 
 
-def _list_table(header, rows, widths=None) -> str:
-    lines = [".. list-table::", "   :header-rows: 1"]
-    if widths:
-        lines.append("   :widths: " + " ".join(str(w) for w in widths))
-    lines.append("")
-    for row in [header, *rows]:
-        first = True
-        for value in row:
-            lines.append(("   * - " if first else "     - ") + _cell(value))
-            first = False
-    return "\n".join(lines) + "\n"
+def _rst_table(header, rows, widths=None) -> str:
+    from zerodyn.reporting.format import table
 
-
-_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
-
-
-def _num(v, digits=3) -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    v = float(v)
-    if v == 0 or not math.isfinite(v):
-        return f"{v:g}"
-    if 1e-3 <= abs(v) < 1e4:
-        return f"{v:.{digits}g}"
-    mantissa, exponent = f"{v:.{digits - 1}e}".split("e")
-    return f"{mantissa}·10{str(int(exponent)).translate(_SUPERSCRIPT)}"
+    return table(header, rows, style="rst", widths=widths)
 
 
 def _source_digest() -> str:
@@ -255,13 +231,16 @@ def _source_digest() -> str:
 
 
 def _results(out: Path) -> None:
-    """The report of the paper's configuration, and the tables of the results page.
+    """The report of the paper's configuration, and the tables of the results page,
+    rendered from its :class:`~zerodyn.reporting.stability_report.StabilityReport`.
 
     The report is rebuilt whenever zerodyn's source changed since the last build in
-    this folder (a fresh checkout always builds it).
+    this folder (a fresh checkout always builds it); otherwise it is read back from
+    its ``summary.json``.
     """
     from zerodyn.params import Params
-    from zerodyn.reporting.report import PAPER_VALUES, build_report
+    from zerodyn.reporting.report import build_report
+    from zerodyn.reporting.stability_report import StabilityReport
 
     start = time.perf_counter()
     report_dir = out / "report"
@@ -271,63 +250,59 @@ def _results(out: Path) -> None:
     if stamp.is_file() and stamp.read_text() == digest and summary_path.is_file():
         logger.info("zerodyn docs: zerodyn is unchanged, reusing the report of the "
                     "last build")
-        s = json.loads(summary_path.read_text())
+        rep = StabilityReport.from_dict(json.loads(summary_path.read_text()))
     else:
         logger.info("zerodyn docs: building the stability report for the results "
                     "page ...")
         stamp.unlink(missing_ok=True)
         with contextlib.redirect_stdout(io.StringIO()):
-            s = build_report(Params(), report_dir).summary
-    if s["errors"]:
-        raise ExtensionError("the report had failing steps: " + "; ".join(s["errors"]))
+            rep = build_report(Params(), report_dir).report
+    if rep.errors:
+        raise ExtensionError("the report had failing steps: " + "; ".join(rep.errors))
     qs_path = out / "quasi_static.json"
     if not (stamp.is_file() and stamp.read_text() == digest and qs_path.is_file()):
         _write(qs_path, json.dumps(_quasi_static(), indent=1))
-    s = dict(s, quasi_static=json.loads(qs_path.read_text()))
+    quasi_static = json.loads(qs_path.read_text())
 
-    comparison = _list_table(
+    _write(out / "comparison.rst", _rst_table(
         ("quantity", "paper", "zerodyn", "agrees"),
-        [(r["quantity"], r["paper"], r["zerodyn"], "yes" if r["agrees"] else "**no**")
-         for r in s["comparison"]], widths=(40, 18, 30, 8))
-    _write(out / "comparison.rst", comparison)
+        [(r.quantity, r.paper, r.zerodyn, "yes" if r.agrees else "**no**")
+         for r in rep.comparison()], widths=(40, 18, 30, 8)))
 
-    zeta = s["study_damping_ratio"]
-    cases = (("no damping", s["zero_dynamics_no_damping"]),
-             (f"ζ = {zeta:g} in the plant", s["zero_dynamics_damping_plant"]),
-             (f"ζ = {zeta:g} in the plant and the controller",
-              s["zero_dynamics_damping_both"]))
-    periods = sorted(s["zero_dynamics_no_damping"]["sampled_max_real_part_by_period"],
+    zeta = rep.configuration.study_damping_ratio
+    names = {"no_damping": "no damping", "damping_plant": f"ζ = {zeta:g} in the plant",
+             "damping_both": f"ζ = {zeta:g} in the plant and the controller"}
+    periods = sorted(rep.zero_dynamics.no_damping.sampled_max_real_part_by_period,
                      key=float)
-    zd = _list_table(
+    _write(out / "zero_dynamics.rst", _rst_table(
         ("case", "pole frequencies at t = 0 [rad/s]", "largest frozen-time Re [1/s]",
          "FTLE [1/s]", "verdict")
         + tuple(f"sampled Re, T = {float(T) * 1e3:g} ms [1/s]" for T in periods)
         + ("sampled verdict",),
-        [(name, ", ".join(f"{w:.2f}" for w in d["frequencies_rad_s_at_t0"]),
-          _num(d["max_real_part"]), _num(d["ftle_per_s"]), d["verdict"],
-          *(_num(d["sampled_max_real_part_by_period"][T]) for T in periods),
-          d["sampled_verdict"]) for name, d in cases])
-    _write(out / "zero_dynamics.rst", zd)
+        [(names[key], ", ".join(f"{w:.2f}" for w in d.frequencies_rad_s_at_t0),
+          _num(d.max_real_part), _num(d.ftle_per_s), d.verdict,
+          *(_num(d.sampled_max_real_part_by_period[T]) for T in periods),
+          d.sampled_verdict) for key, d in rep.zero_dynamics.items()]))
 
-    f, r = s["flexible"], s["rigid"]
-    tracking = _list_table(
-        ("controller", "completed", "max \\|e_P\\| [m]", "rms e_P [m]",
-         "max \\|e_F\\| [N]", "rms e_F [N]", "max \\|τ\\| [N m]"),
-        [(name, _num(d["completed"]) + ("" if d["completed"]
-                                        else f" (stopped at {d['t_end_s']:.3f} s)"),
-          _num(d["max_position_error_m"]), _num(d["rms_position_error_m"]),
-          _num(d["max_force_error_n"]), _num(d["rms_force_error_n"]),
-          _num(d["max_torque_nm"]))
-         for name, d in (("flexible (the paper's, eqs 17–24)", f),
-                         ("rigid (ref. [2])", r))])
-    _write(out / "tracking.rst", tracking)
+    rows = []
+    for name, t in (("flexible (the paper's, eqs 17–24)", rep.tracking.flexible),
+                    ("rigid (ref. [2])", rep.tracking.rigid)):
+        d = t.run
+        rows.append((name, _num(t.completed) + ("" if t.completed
+                                                else f" (stopped at {d['t_end_s']:.3f} s)"),
+                     _num(d["max_position_error_m"]), _num(d["rms_position_error_m"]),
+                     _num(d["max_force_error_n"]), _num(d["rms_force_error_n"]),
+                     _num(d["max_torque_nm"])))
+    _write(out / "tracking.rst", _rst_table(
+        ("controller", "completed", "max |e_P| [m]", "rms e_P [m]", "max |e_F| [N]",
+         "rms e_F [N]", "max |τ| [N m]"), rows))
 
-    _write(out / "zero_dynamics_text.rst", _zero_dynamics_text(s))
-    _write(out / "tracking_text.rst", _tracking_text(s, PAPER_VALUES))
+    _write(out / "zero_dynamics_text.rst", _zero_dynamics_text(rep))
+    _write(out / "tracking_text.rst", _tracking_text(rep, quasi_static))
     _write(out / "numbers.rst", "".join(
         f".. |{k}| replace:: {v}\n" for k, v in (
-            ("digest", s["parameters_digest"]),
-            ("report_seconds", f"{s['wall_time_s']:.0f}"))))
+            ("digest", rep.params.digest()),
+            ("report_seconds", f"{rep.wall_time_s:.0f}"))))
     _write(stamp, digest)
     logger.info(f"zerodyn docs: results generated in {time.perf_counter() - start:.1f} s")
 
@@ -354,71 +329,78 @@ def _pm(values, digits=2) -> str:
     return " and ".join(f":math:`\\pm{w:.{digits}f}i`" for w in values)
 
 
-def _zero_dynamics_text(s) -> str:
-    """The paragraphs of the results page on the zero dynamics, from the summary."""
-    nd, dp, db = (s["zero_dynamics_no_damping"], s["zero_dynamics_damping_plant"],
-                  s["zero_dynamics_damping_both"])
-    eps = nd["growth_threshold_per_s"]
-    T = s["parameters"]["sampling_period"]
-    other = s["other_stiffness_model"]
-    ranges = "; ".join(f"{lo:.2f}–{hi:.2f}" for lo, hi in nd["frequency_ranges_rad_s"])
+def _zero_dynamics_text(rep) -> str:
+    """The paragraphs of the results page on the zero dynamics, from the report."""
+    from zerodyn.reporting import paper
+
+    nd, dp, db = (rep.zero_dynamics.no_damping, rep.zero_dynamics.damping_plant,
+                  rep.zero_dynamics.damping_both)
+    eps = nd.growth_threshold_per_s
+    T = rep.params.sampling_period
+    closed, other = rep.at_rest.closed_form, rep.at_rest.other_stiffness_model
+    ranges = "; ".join(f"{lo:.2f}–{hi:.2f}" for lo, hi in nd.frequency_ranges_rad_s)
+    published = " and ".join(f":math:`\\pm {w:g}i`"
+                             for w in paper.ZERO_DYNAMICS_FREQUENCIES.value)
     paragraphs = [
         f"Without damping the frozen-time poles of eq (34) are "
-        f"{_pm(nd['frequencies_rad_s_at_t0'])} rad/s at the start of the task (Fig. 6: "
-        f"near :math:`\\pm 160i` and :math:`\\pm 200i`) and range over {ranges} rad/s "
+        f"{_pm(nd.frequencies_rad_s_at_t0)} rad/s at the start of the task (Fig. 6: "
+        f"near {published}) and range over {ranges} rad/s "
         f"along it. The closed form at rest (:doc:`theory/closed_form`) gives "
-        + ", ".join(f"{w:.3f}" for w in s["closed_form_frequencies_rad_s"])
-        + f" rad/s; the {other['stiffness_model']} stiffness reading would give "
-        + ", ".join(f"{w:.1f}" for w in other["closed_form_frequencies_rad_s"])
+        + ", ".join(f"{w:.3f}" for w in closed.frequencies_rad_s)
+        + f" rad/s; the {other.stiffness_model} stiffness reading would give "
+        + ", ".join(f"{w:.1f}" for w in other.frequencies_rad_s)
         + " rad/s."]
-    worst = max(nd["max_real_part"], nd["ftle_per_s"])
-    verdict = (f"The verdict is **{nd['verdict']}**: the largest frozen-time real part is "
-               f"{_num(nd['max_real_part'])} 1/s and the FTLE of the transition matrix "
-               f"{_num(nd['ftle_per_s'])} 1/s")
-    if nd["verdict"] == "marginal":
+    worst = max(nd.max_real_part, nd.ftle_per_s)
+    verdict = (f"The verdict is **{nd.verdict}**: the largest frozen-time real part is "
+               f"{_num(nd.max_real_part)} 1/s and the FTLE of the transition matrix "
+               f"{_num(nd.ftle_per_s)} 1/s")
+    if nd.verdict == "marginal":
         verdict += (f", both within ±{_num(eps)} 1/s: the paper's \"boundary of "
                     "stability\", measured on the time-varying system as well as at "
                     "frozen times.")
     else:
         verdict += f" (threshold ±{_num(eps)} 1/s; the larger of the two is {_num(worst)})."
     paragraphs.append(verdict)
-    by_period = sorted(nd["sampled_max_real_part_by_period"].items(),
+    by_period = sorted(nd.sampled_max_real_part_by_period.items(),
                        key=lambda kv: -float(kv[0]))
     sampled = (f"With the controller sampled every {T * 1e3:g} ms and the torque held, "
                f"the zero-dynamics poles of the closed loop have largest real part "
-               f"{_num(nd['sampled_max_real_part_by_period'][f'{T:g}'])} 1/s: sampled "
-               f"verdict **{nd['sampled_verdict']}**. For the sampling periods "
+               f"{_num(nd.sampled_max_real_part_by_period[f'{T:g}'])} 1/s: sampled "
+               f"verdict **{nd.sampled_verdict}**. For the sampling periods "
                + ", ".join(f"{float(k) * 1e3:g} ms: {_num(v)} 1/s" for k, v in by_period)
                + ".")
-    if nd["sampled_verdict"] != nd["verdict"]:
+    if nd.sampled_verdict != nd.verdict:
         sampled += (" The difference is the zero-order hold, which the paper's "
                     "continuous analysis does not see.")
     paragraphs.append(sampled)
-    zeta = s["study_damping_ratio"]
+    zeta = rep.configuration.study_damping_ratio
     paragraphs.append(
         f"With damping ratio {zeta:g} in the plant the largest frozen-time real part is "
-        f"{_num(dp['max_real_part'])} 1/s (verdict **{dp['verdict']}**, sampled "
-        f"**{dp['sampled_verdict']}**)"
-        + ("; the poles move left, as the paper expects" if dp["max_real_part"] < 0 else "")
+        f"{_num(dp.max_real_part)} 1/s (verdict **{dp.verdict}**, sampled "
+        f"**{dp.sampled_verdict}**)"
+        + ("; the poles move left, as the paper expects" if dp.max_real_part < 0 else "")
         + f". With the damping in the controller's model as well: "
-        f"{_num(db['max_real_part'])} 1/s (verdict **{db['verdict']}**, sampled "
-        f"**{db['sampled_verdict']}**).")
+        f"{_num(db.max_real_part)} 1/s (verdict **{db.verdict}**, sampled "
+        f"**{db.sampled_verdict}**).")
     return "\n\n".join(paragraphs) + "\n"
 
 
-def _tracking_text(s, paper) -> str:
-    """The paragraphs of the results page on tracking, from the summary."""
-    f, r = s["flexible"], s["rigid"]
+def _tracking_text(rep, q) -> str:
+    """The paragraphs of the results page on tracking, from the report and the
+    quasi-static prediction ``q`` of :func:`_quasi_static`."""
+    from zerodyn.reporting import paper
+
+    fl, rg = rep.tracking.flexible, rep.tracking.rigid
+    f, r = fl.run, rg.run
     out = []
-    q = s["quasi_static"]
-    if f["completed"]:
+    if fl.completed:
         eP, eF = f["max_position_error_m"], f["max_force_error_n"]
         out.append(
             f"The paper's controller completes the task. Its largest position error is "
-            f"{_num(eP)} m, {eP / paper['max_position_error_m']:.1f} times the paper's "
+            f"{_num(eP)} m, {eP / paper.MAX_POSITION_ERROR.value:.1f} times the paper's "
             f"\"about :math:`1\\times10^{{-4}}` m\", and its largest force error "
-            f"{_num(eF)} N, {eF / paper['max_force_error_n']:.1f} times the paper's "
-            f"\"about 0.03 N\"; the links deflect by up to "
+            f"{_num(eF)} N, {eF / paper.MAX_FORCE_ERROR.value:.1f} times the paper's "
+            f"\"about {paper.MAX_FORCE_ERROR.value:g} N\"; the links deflect by up to "
             f"{_num(f['max_deflection_m'])} m. zerodyn does not tune the model to the "
             "paper's numbers. The controller evaluates :math:`M` and :math:`J` at zero "
             "deflection and drops :math:`h` (approximations 5 and 6); on the arm "
@@ -432,25 +414,25 @@ def _tracking_text(s, paper) -> str:
     else:
         out.append(f"The paper's controller does **not** complete the task: it stopped "
                    f"at {f['t_end_s']:.3f} s ({f['diverged_reason']}).")
-    if r["completed"]:
+    if rg.completed:
         out.append("The rigid controller completes the task, unlike in Fig. 9–10.")
     else:
+        osc = rg.oscillation.frequency_rad_s if rg.oscillation else None
         out.append(
             f"The rigid controller loses stability, as in Fig. 9–10: it stops at "
             f"{r['t_end_s']:.3f} s ({r['diverged_reason']})"
             + ("; the report measures a dominant frequency of "
-               f"{_num(r['oscillation_rad_s'])} rad/s in the link-1 deflection"
-               if r.get("oscillation_rad_s") else "")
+               f"{_num(osc)} rad/s in the link-1 deflection" if osc else "")
             + ". :doc:`reproduction` follows the growing mode.")
-    c = s.get("crosscheck")
+    c = rep.crosscheck
     if c:
         out.append(
             "Driven by the output jet, the servo inputs and the force error of the "
             "flexible run, eq (34) predicts the internal coordinates φ1, φ2 of the "
             "nonlinear simulation with relative errors of "
-            + " and ".join(_num(x) for x in c["relative_error_phi_first_75_percent"])
+            + " and ".join(_num(x) for x in c.relative_error_first_75_percent)
             + " over the first 75 % of the task ("
-            + " and ".join(_num(x) for x in c["relative_error_phi"])
+            + " and ".join(_num(x) for x in c.relative_error)
             + " over all of it).")
     return "\n\n".join(out) + "\n"
 
@@ -462,7 +444,7 @@ def _params_table(out: Path) -> None:
     rows = [(f"``{r['name']}``", f"[{r['section']}]", f"``{r['default']!s}``",
              r["unit"] or "—", r["doc"], "**assumed**" if r["assumed"] else "paper")
             for r in Params.describe()]
-    _write(out / "parameters.rst", _list_table(
+    _write(out / "parameters.rst", _rst_table(
         ("name", "section", "default", "unit", "meaning", "source"), rows,
         widths=(14, 14, 12, 10, 38, 12)))
 

@@ -1,0 +1,431 @@
+"""Renderings of a :class:`~zerodyn.reporting.stability_report.StabilityReport`:
+Markdown (one function per section), a self-contained HTML page made from it, and
+the command's console summary.
+
+Figure numbers of the paper ("Fig. 6"), its controllers' names ("flexible (paper)",
+"rigid (ref. [2])") and the paper-specific paragraphs appear only in the report of a
+2-link arm, the arm the paper studies
+(:attr:`~zerodyn.reporting.stability_report.Configuration.is_paper_arm`).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import re
+from pathlib import Path
+
+from zerodyn.params import Params
+from zerodyn.reporting.format import format_number as _fmt
+from zerodyn.reporting.format import table
+
+__all__ = ["markdown", "html_page", "summary_lines", "symbol"]
+
+_GREEK = {"phi": "φ", "delta": "δ", "theta": "θ"}
+
+
+def symbol(name: str) -> str:
+    """A coordinate name as the report prints it.
+
+    Parameters
+    ----------
+    name : str
+        A state or internal-coordinate name (``"phi1"``, ``"delta2_dot"``).
+
+    Returns
+    -------
+    str
+        ``"φ1"``, ``"δ2_dot"``; a name without a Greek prefix unchanged.
+    """
+    for word, letter in _GREEK.items():
+        if name.startswith(word):
+            return letter + name[len(word):]
+    return name
+
+
+def _values(values) -> str:
+    """The distinct values of a rank over the states, plainly: '1', or '1–2'."""
+    values = sorted(int(v) for v in values)
+    return str(values[0]) if values[0] == values[-1] else f"{values[0]}–{values[-1]}"
+
+
+def _paragraphs(*blocks) -> list[str]:
+    """Lines of the given paragraphs (None skipped), each followed by a blank line."""
+    out = []
+    for block in blocks:
+        if block is None:
+            continue
+        out.extend(block if isinstance(block, list) else [block])
+        out.append("")
+    return out
+
+
+# ------------------------------------------------------------------ sections
+def _header(rep) -> list[str]:
+    c = rep.configuration
+    return _paragraphs("# zerodyn stability report",
+                       f"Configuration digest `{c.params.digest()}` · zerodyn "
+                       f"{rep.versions.get('zerodyn')} · generated in {rep.wall_time_s:.1f} s")
+
+
+def _verdict(rep) -> list[str]:
+    p, zeta = rep.params, rep.configuration.study_damping_ratio
+    nd, dp, db = (rep.zero_dynamics.no_damping, rep.zero_dynamics.damping_plant,
+                  rep.zero_dynamics.damping_both)
+    f, r = rep.tracking.flexible, rep.tracking.rigid
+    closed = rep.at_rest.closed_form
+    out = ["## Verdict", ""]
+    if closed is not None and closed.real_poles_per_s:
+        out += _paragraphs(
+            "**The zero dynamics is unstable**: at rest it has the real pole pair "
+            + ", ".join(f"±{x:.4g} 1/s" for x in closed.real_poles_per_s)
+            + f" ((N₂ − 1)·I_m2 = {(p.N2 - 1) * p.Im2:.3g} kg m² exceeds "
+            f"I₁ = {p.I1:.3g} kg m², so the link-1 pair leaves the imaginary "
+            "axis); a motion of the internal coordinates grows by a factor e every "
+            f"{1e3 / max(closed.real_poles_per_s):.3g} ms.")
+    for note in rep.at_rest.aliasing.notes:
+        out += _paragraphs(f"**Aliasing**: {note}.")
+    T = p.sampling_period
+    samp = nd.sampled_max_real_part_by_period
+    late = f.late_oscillation
+    out += [
+        f"* **Zero dynamics of eq (34), no damping: {nd.verdict}** — finite-time "
+        f"Lyapunov exponent of the transition matrix {_fmt(nd.ftle_per_s)} 1/s; "
+        f"beside it the largest frozen-time real part {_fmt(nd.max_real_part)} 1/s "
+        f"({nd.frozen_verdict}); threshold ±{_fmt(nd.growth_threshold_per_s)} 1/s.",
+        f"* **Sampled every {T * 1e3:g} ms: {nd.sampled_verdict}** — the "
+        "zero-dynamics poles of the sampled-data closed loop have largest real part "
+        + ", ".join(f"{_fmt(v)} 1/s at {float(k) * 1e3:g} ms" for k, v in samp.items())
+        + ".",
+        f"* With damping ratio {zeta:g} in the plant: **{dp.verdict}** (sampled: "
+        f"{dp.sampled_verdict}); in the plant and the controller's model: "
+        f"**{db.verdict}** (sampled: {db.sampled_verdict}).",
+        f"* Flexible controller on the task: completed **{_fmt(f.completed)}**, max "
+        f"|e_P| = {_fmt(f.run['max_position_error_m'])} m, max |e_F| = "
+        f"{_fmt(f.run['max_force_error_n'])} N; in the last second the force error "
+        f"oscillates at {_fmt(late.frequency_rad_s if late else None)} rad/s, growing "
+        f"at {_fmt(late.growth_per_s if late else None)} 1/s.",
+        f"* Rigid controller: completed **{_fmt(r.completed)}**"
+        + (f", stopped at {_fmt(r.run['t_end_s'])} s: {r.run['diverged_reason']}"
+           if not r.completed else "") + ".",
+        ""]
+    return out
+
+
+def _against_the_paper(rep) -> list[str]:
+    p, nd = rep.params, rep.zero_dynamics.no_damping
+    out = ["## Against the paper", ""]
+    if not rep.configuration.is_paper_arm:
+        out += _paragraphs(
+            f"The paper studies a 2-link arm; this arm has {p.n_links} links (extra "
+            f"outputs {', '.join(p.extra_outputs)}), so its numbers are not compared "
+            "with the paper's. Internal coordinates of the zero dynamics, chosen by "
+            "zerodyn where eq (26) is invertible: "
+            + ", ".join(nd.internal_coordinates or []) + ".")
+    else:
+        rows = [(row.quantity, row.paper, row.zerodyn, "yes" if row.agrees else "**no**")
+                for row in rep.comparison()]
+        other = rep.at_rest.other_stiffness_model
+        out += [table(("quantity", "paper", "zerodyn", "agrees"), rows).rstrip("\n"), ""]
+        out += _paragraphs(
+            "Where the numbers differ, the model is not bent to match. Where they "
+            "agree, note what the agreement rests on: the zero-dynamics frequencies "
+            f"follow from the {p.stiffness_model} reading of eq (4) (the "
+            f"{other.stiffness_model} reading gives {other.pairs()} rad/s) and, for the "
+            "higher pair, from the motor data the paper omits "
+            f"((N₂ − 1)·I_m2 = {(p.N2 - 1) * p.Im2:.3g} kg m² enters ω₁).")
+        out.append(
+            "For the paper's configuration the reproduction study "
+            "(docs/reproduction_notes.md) found the quasi-static tracking errors "
+            "(largest at the force peak, independent of the sampling period and of the "
+            "Ḟ estimate) to come from approximation 5: the controller evaluates M and J "
+            "at zero deflection, so at the pose deflected by the load its prediction of "
+            "r2⁽⁴⁾ (eq 15) is off — mostly in how the contact force maps to elastic "
+            "accelerations, −J̃_P(M⁻¹Jᵀ − M0⁻¹J0ᵀ)F — and by the term J M⁻¹ D τ dropped "
+            "from eq (10).")
+    if nd.sampled_verdict == "unstable":
+        seen_by = ("the paper's continuous analysis" if rep.configuration.is_paper_arm
+                   else "the continuous frozen-time analysis")
+        late = rep.tracking.flexible.late_oscillation
+        out += ["", f"Sampled every {p.sampling_period * 1e3:g} ms the zero dynamics has a "
+                "pole in the right half-plane that "
+                f"{seen_by} does not see: it comes from the zero-order hold. In this run "
+                f"the force error oscillates at "
+                f"{_fmt(late.frequency_rad_s if late else None)} rad/s in the last second, "
+                f"growing at {_fmt(late.growth_per_s if late else None)} 1/s."]
+    out.append("")
+    return out
+
+
+def _zero_dynamics(rep) -> list[str]:
+    p, paper_arm = rep.params, rep.configuration.is_paper_arm
+    zeta = rep.configuration.study_damping_ratio
+    nd = rep.zero_dynamics.no_damping
+    rest = rep.at_rest
+    out = ["## Zero dynamics (Fig. 6)" if paper_arm else "## Zero dynamics", ""]
+    w = nd.frequencies_rad_s_at_t0
+    ranges = "; ".join(f"{lo:.3f}–{hi:.3f}" for lo, hi in nd.frequency_ranges_rad_s)
+    if rest.closed_form is None:
+        out.append("Undamped pole frequencies at t = 0: " + ", ".join(f"±{x:.3f}i" for x in w)
+                   + f" rad/s; along the task {ranges} rad/s. The 2-link closed form does "
+                   "not apply to this arm (see zerodyn.analysis.closed_form).")
+    else:
+        out.append("Undamped pole frequencies at t = 0: "
+                   + " and ".join(f"±{x:.3f}i" for x in w) + f" rad/s; along the task "
+                   f"{ranges} rad/s. Closed form (ω₁² = (EI₁/l₁)/(I₁ − (N₂−1)I_m2), "
+                   "ω₂² = (EI₂/l₂)/I₂ for the decoupled stiffness): "
+                   f"{rest.closed_form.pairs()} rad/s. With the "
+                   f"{rest.other_stiffness_model.stiffness_model} stiffness model: "
+                   f"{rest.other_stiffness_model.pairs()} rad/s.")
+    st = rest.structure
+    tip, task = "", ""
+    if not paper_arm:
+        tip = " of the tip outputs"
+        task = ("; relative degrees of all task outputs at rest: " + ", ".join(
+            f"{o} {r}" for o, r in zip(st.outputs, st.relative_degrees)))
+    out += ["", f"Structure (computed at 50 task-like states): rank(J M⁻¹ D) = "
+            f"{_values(st.rank_JMinvD)} when deflected (largest singular value "
+            f"{_fmt(st.max_norm_JMinvD)}), {_fmt(st.max_norm_J0M0invD)} at zero "
+            "deflection; the decoupling matrix J̃_P M0⁻¹ D has rank "
+            f"{_values(st.rank_decoupling)} (smallest singular value "
+            f"{_fmt(st.min_decoupling_singular_value)}): relative degree{tip} "
+            f"{tuple(st.relative_degree)}; with damping in eq (11) it would be "
+            f"{tuple(st.relative_degree_with_model_damping)}{task}. Invariant zeros "
+            "of the linearised model at rest (independent check): ±"
+            + "i, ±".join(f"{x:.3f}" for x in st.invariant_zeros_at_rest_rad_s) + "i rad/s."]
+    out += ["", "Per-link estimates: " + "; ".join(
+        f"{k}: " + ", ".join(f"{x:.2f}" for x in v)
+        for k, v in rest.per_link_estimates_rad_s.items()) + " rad/s.", ""]
+    names = {"no_damping": "no damping", "damping_plant": f"ζ = {zeta:g}, plant",
+             "damping_both": f"ζ = {zeta:g}, plant + controller"}
+    rows = []
+    for key, d in rep.zero_dynamics.items():
+        sm = ", ".join(f"{_fmt(v)} ({float(k) * 1e3:g} ms)"
+                       for k, v in d.sampled_max_real_part_by_period.items())
+        rows.append((names[key], _fmt(d.max_real_part), d.frozen_verdict,
+                     _fmt(d.ftle_per_s), _fmt(d.transition_max_norm), d.verdict,
+                     _fmt(d.continuous_closed_loop_max_real_part), sm, d.sampled_verdict))
+    out.append(table(("case", "frozen max Re [1/s]", "frozen verdict", "FTLE [1/s]",
+                      "max ‖Φ‖", "verdict", "closed loop max Re [1/s]",
+                      "sampled max Re [1/s] (T)", "sampled verdict"), rows).rstrip("\n"))
+    out.append("")
+    figs = rep.figures
+    out += _paragraphs(f"![pole map]({figs['pole_map']})",
+                       f"![poles against time]({figs['poles_vs_time']})",
+                       f"![transition growth]({figs['transition']})")
+    return out
+
+
+def tracking_labels(paper_arm: bool) -> tuple[str, str]:
+    """Names of the two controllers in the report's tables.
+
+    Parameters
+    ----------
+    paper_arm : bool
+        The report is of the paper's 2-link arm.
+
+    Returns
+    -------
+    tuple of str
+        ``("flexible (paper)", "rigid (ref. [2])")`` for the paper's arm,
+        ``("flexible", "rigid")`` for any other.
+    """
+    return ("flexible (paper)", "rigid (ref. [2])") if paper_arm else ("flexible", "rigid")
+
+
+def _tracking(rep) -> list[str]:
+    paper_arm = rep.configuration.is_paper_arm
+    out = ["## Tracking (Fig. 7–10)" if paper_arm else "## Tracking", ""]
+    rows = []
+    for name, t in zip(tracking_labels(paper_arm),
+                       (rep.tracking.flexible, rep.tracking.rigid)):
+        d = t.run
+        rows.append((name, _fmt(t.completed), _fmt(d["max_position_error_m"]),
+                     _fmt(d["rms_position_error_m"]), _fmt(d["max_force_error_n"]),
+                     _fmt(d["rms_force_error_n"])))
+    out += [table(("controller", "completed", "max e_P [m]", "rms e_P [m]", "max e_F [N]",
+                   "rms e_F [N]"), rows).rstrip("\n"), ""]
+    return out + _paragraphs(f"![flexible controller errors]({rep.figures['flexible_errors']})",
+                             f"![rigid controller errors]({rep.figures['rigid_errors']})")
+
+
+def _crosscheck(rep) -> list[str]:
+    c = rep.crosscheck
+    if c is None or c.figure is None:
+        return []
+    return _paragraphs(
+        "## Cross-check: linearised zero dynamics against the simulation",
+        f"Relative error of {', '.join(symbol(n) for n in c.coordinates)} predicted by "
+        "eq (34) driven by the run's output jet, servo inputs and force error: "
+        + ", ".join(_fmt(x) for x in c.relative_error_first_75_percent)
+        + " over the first 75 % of the task, "
+        + ", ".join(_fmt(x) for x in c.relative_error) + " over all of it.",
+        f"![cross-check]({c.figure})")
+
+
+def _failures(rep) -> list[str]:
+    if not rep.errors:
+        return []
+    return ["## Steps that failed", "", *(f"* {e}" for e in rep.errors), ""]
+
+
+def _parameters(rep) -> list[str]:
+    p = rep.params
+    rows = [(row["name"] + ("*" if row["assumed"] else ""), getattr(p, row["name"]),
+             row["unit"], row["doc"]) for row in Params.describe()]
+    return _paragraphs("## Parameters",
+                       "Values marked * are not in the paper (assumptions of zerodyn).",
+                       table(("parameter", "value", "unit", "meaning"), rows).rstrip("\n"))
+
+
+def _reproducibility(rep) -> list[str]:
+    return _paragraphs(
+        "## Reproducibility",
+        table(("package", "version"), list(rep.versions.items())).rstrip("\n"),
+        f"Parameter digest `{rep.params.digest()}` (SHA-256 of the values, first 16 hex "
+        "digits); `summary.json` holds every number above.")
+
+
+def _incomplete(rep) -> str:
+    done = ", ".join(rep.completed_steps) or "none"
+    return ("# zerodyn stability report (incomplete)\n\n"
+            f"A step failed: {rep.errors[-1] if rep.errors else 'unknown'}\n\n"
+            f"Finished steps, kept in summary.json: {done}.\n")
+
+
+def markdown(rep) -> str:
+    """The report as Markdown.
+
+    Parameters
+    ----------
+    rep : StabilityReport
+
+    Returns
+    -------
+    str
+        The full report when :attr:`~StabilityReport.complete`; otherwise a short page
+        naming the failed step and the finished ones.
+    """
+    if not rep.complete:
+        return _incomplete(rep)
+    lines = []
+    for section in (_header, _verdict, _against_the_paper, _zero_dynamics, _tracking,
+                    _crosscheck, _failures, _parameters, _reproducibility):
+        lines += section(rep)
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- HTML
+def _inline(text: str) -> str:
+    out = html.escape(text)
+    out = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", out)
+    return re.sub(r"`(.+?)`", r"<code>\1</code>", out)
+
+
+_STYLE = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;"
+          "line-height:1.45}table{border-collapse:collapse;margin:1em 0;font-size:0.9em}"
+          "td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}"
+          "th{background:#f3f3f3}img{max-width:100%}figure{margin:1em 0}"
+          "figcaption{color:#555;font-size:0.85em}code{background:#f5f5f5}")
+
+
+def html_page(md: str, figure_dir: Path) -> str:
+    """A self-contained HTML page of the report's Markdown (the subset it writes:
+    headings, paragraphs, bullets, pipe tables, figures), figures embedded as data
+    URIs.
+
+    Parameters
+    ----------
+    md : str
+        The Markdown of :func:`markdown`.
+    figure_dir : Path
+        The folder holding the PNG figures the Markdown names.
+
+    Returns
+    -------
+    str
+    """
+    body, rows, in_list = [], [], False
+
+    def flush_table():
+        if not rows:
+            return
+        cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows
+                 if not re.match(r"^\|[-| ]+\|$", r)]
+        head = "".join(f"<th>{_inline(c)}</th>" for c in cells[0])
+        data = "".join("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in r) + "</tr>"
+                       for r in cells[1:])
+        body.append(f"<table><thead><tr>{head}</tr></thead><tbody>{data}</tbody></table>")
+        rows.clear()
+
+    for line in md.splitlines():
+        if line.startswith("|"):
+            rows.append(line)
+            continue
+        flush_table()
+        if line.startswith("* "):
+            if not in_list:
+                body.append("<ul>")
+                in_list = True
+            body.append(f"<li>{_inline(line[2:])}</li>")
+            continue
+        if in_list:
+            body.append("</ul>")
+            in_list = False
+        m = re.match(r"!\[(.*?)\]\((.*?)\)", line)
+        if m:
+            data = base64.b64encode((figure_dir / m.group(2)).read_bytes()).decode()
+            body.append(f'<figure><img alt="{html.escape(m.group(1))}" '
+                        f'src="data:image/png;base64,{data}"><figcaption>'
+                        f'{html.escape(m.group(1))}</figcaption></figure>')
+        elif line.startswith("## "):
+            body.append(f"<h2>{_inline(line[3:])}</h2>")
+        elif line.startswith("# "):
+            body.append(f"<h1>{_inline(line[2:])}</h1>")
+        elif line.strip():
+            body.append(f"<p>{_inline(line)}</p>")
+    flush_table()
+    if in_list:
+        body.append("</ul>")
+    return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
+            "<title>zerodyn stability report</title>"
+            f"<style>{_STYLE}</style></head><body>" + "\n".join(body) + "</body></html>\n")
+
+
+# ------------------------------------------------------------------- console
+def summary_lines(rep) -> list[str]:
+    """The command's console summary of a report.
+
+    Parameters
+    ----------
+    rep : StabilityReport
+
+    Returns
+    -------
+    list of str
+        The zero dynamics (verdict, poles at rest: the closed form for 2 links, the
+        frozen poles at t = 0 otherwise, sampled verdict), both controllers and the
+        aliasing notes, each indented by two spaces; the parts not yet studied are
+        left out.
+    """
+    p = rep.params
+    out = []
+    nd = rep.zero_dynamics.no_damping
+    if nd is not None and rep.at_rest is not None:
+        closed = rep.at_rest.closed_form
+        at_rest = (f"{closed.pairs()} rad/s (closed form)" if closed is not None else
+                   ", ".join(f"±{w:.1f}i" for w in nd.frequencies_rad_s_at_t0)
+                   + " rad/s (frozen, t = 0)")
+        out.append(f"  zero dynamics (no damping): {nd.verdict}, poles at rest {at_rest}; "
+                   f"sampled at {p.sampling_period * 1e3:g} ms: {nd.sampled_verdict}")
+    if rep.tracking is not None:
+        f, r = rep.tracking.flexible, rep.tracking.rigid
+        out.append(f"  flexible controller: completed {f.completed}, max |e_P| "
+                   f"{_fmt(f.run['max_position_error_m'])} m, max |e_F| "
+                   f"{_fmt(f.run['max_force_error_n'])} N")
+        out.append(f"  rigid controller: completed {r.completed}"
+                   + (f" (stopped at {r.run['t_end_s']:.3f} s)" if not r.completed else ""))
+    if rep.at_rest is not None:
+        out += [f"  aliasing: {note}" for note in rep.at_rest.aliasing.notes]
+    out += [f"  failed: {e}" for e in rep.errors]
+    return out

@@ -1,0 +1,822 @@
+"""The stability report of one configuration as one typed, frozen object.
+
+:class:`StabilityReport` holds every number ``zerodyn report`` states, part by part:
+the configuration, the zero dynamics of the three study cases (frozen-time poles,
+FTLE, sampled-data poles; undamped and damped), the structure and closed form at
+rest, the tracking of both controllers, the cross-check of the linearised zero
+dynamics against the simulation, the steps that failed, timings and versions.
+:func:`zerodyn.reporting.report.build_report` fills it study by study; each part is
+``None`` until its study has run. Every view of the report renders this one object:
+
+* :meth:`StabilityReport.to_dict` — ``summary.json`` (:meth:`~StabilityReport.from_dict`
+  reads it back),
+* :meth:`~StabilityReport.to_markdown`, :meth:`~StabilityReport.to_html` — the report,
+* :meth:`~StabilityReport.summary_lines` — the command's console summary,
+* :meth:`~StabilityReport.to_pandas` — every number in one table,
+* the docs' results page (``docs/_ext/zerodyn_docs.py``).
+
+In ``summary.json`` the cross-check's ``"coordinates"`` names the two internal
+coordinates compared (the first two of the study's ``internal_coordinates``: φ1, φ2
+for the 2-link arm, e.g. δ2, φ1 for three links); ``"relative_error_phi"``,
+``"relative_error_phi_first_75_percent"`` and ``"max_phi_simulated_rad"`` keep their
+2-link names and hold the values of those two coordinates, in that order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from zerodyn.params import Params
+from zerodyn.reporting import paper
+from zerodyn.reporting.format import format_number
+
+__all__ = ["StabilityReport", "Configuration", "ZeroDynamicsCase", "ZeroDynamicsCases",
+           "ClosedForm", "Structure", "Aliasing", "AtRest", "Oscillation",
+           "TrackingResult", "Tracking", "CrossCheck", "ComparisonRow", "CASES", "STEPS"]
+
+#: The zero-dynamics study cases: key, where the damping is, and whether it is damped.
+CASES = (("no_damping", "plant", False), ("damping_plant", "plant", True),
+         ("damping_both", "both", True))
+#: The computing steps, in order, as ``completed_steps`` names them.
+STEPS = ("zero dynamics (no_damping)", "zero dynamics (damping_plant)",
+         "zero dynamics (damping_both)", "closed form and structure", "simulations",
+         "cross-check")
+
+
+def _pick(cls, data: dict):
+    """An instance of the dataclass ``cls`` from the entries of ``data`` it names."""
+    return cls(**{f.name: data[f.name] for f in fields(cls)})
+
+
+def _flat(obj) -> dict:
+    """A dataclass's fields by name (one level: nested values as they are)."""
+    return {f.name: getattr(obj, f.name) for f in fields(obj)}
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """What the report was run on.
+
+    Attributes
+    ----------
+    params : Params
+        The configuration.
+    study_damping_ratio : float
+        Damping ratio of the damped study cases (``params.damping_ratio``, or
+        :data:`zerodyn.reporting.report.DEFAULT_STUDY_DAMPING` when that is 0).
+    """
+
+    params: Params
+    study_damping_ratio: float
+
+    @property
+    def is_paper_arm(self) -> bool:
+        """True for a 2-link arm, the only arm the paper studies: paper-specific prose,
+        figure numbers and the comparison with :mod:`zerodyn.reporting.paper` apply."""
+        return self.params.n_links == 2
+
+    def to_dict(self) -> dict:
+        """The ``summary.json`` entries: parameters, their digest, the assumed ones.
+
+        Returns
+        -------
+        dict
+        """
+        return {"parameters": self.params.to_dict(),
+                "parameters_digest": self.params.digest(),
+                "assumed_parameters": [r["name"] for r in Params.describe() if r["assumed"]],
+                "study_damping_ratio": self.study_damping_ratio}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Configuration":
+        """Read the entries of :meth:`to_dict` back.
+
+        Parameters
+        ----------
+        data : dict
+            A ``summary.json`` mapping.
+
+        Returns
+        -------
+        Configuration
+
+        Raises
+        ------
+        ValueError
+            The parameters rebuilt from ``data["parameters"]`` do not have the digest
+            ``data["parameters_digest"]``.
+        """
+        from zerodyn.params import Link
+
+        values = dict(data["parameters"])
+        links = tuple(Link(**d) for d in values.pop("further_links", ()))
+        for name in ("extra_outputs", "extra_changes", "initial_joints", "extra_gains"):
+            if name in values:
+                values[name] = tuple(values[name])
+        params = Params(further_links=links, **values)
+        if params.digest() != data["parameters_digest"]:
+            raise ValueError(f"parameters_digest = {data['parameters_digest']!r} is not the "
+                             f"digest of the parameters ({params.digest()!r})")
+        return cls(params, float(data["study_damping_ratio"]))
+
+
+@dataclass(frozen=True)
+class ZeroDynamicsCase:
+    """The zero dynamics of one study case (the keys of
+    :meth:`zerodyn.analysis.stability.ZeroDynamicsStudy.to_dict` the report keeps).
+
+    Attributes
+    ----------
+    max_real_part : float
+        Largest frozen-time real part along the task, 1/s.
+    frequencies_rad_s_at_t0 : list of float
+        Frozen-time pole frequencies at t = 0 (upper half-plane), rad/s.
+    frequency_ranges_rad_s : list of [float, float]
+        Range of each frequency along the task, rad/s.
+    ftle_per_s : float
+        Finite-time Lyapunov exponent of the transition matrix, 1/s.
+    transition_max_norm : float
+        Largest ‖Φ(t, 0)‖ in modal coordinates.
+    sampled_max_real_part_by_period : dict of str to float
+        Largest real part of the sampled-data zero-dynamics poles by sampling period
+        (key: the period in s, ``f"{T:g}"``), 1/s.
+    continuous_closed_loop_max_real_part : float
+        Largest real part of the continuous closed loop's zero-dynamics poles, 1/s.
+    transform_min_singular_value : float
+        Smallest singular value of the normal-form transformation along the task.
+    verdict, frozen_verdict, sampled_verdict : str
+        ``"stable"``, ``"marginal"`` or ``"unstable"`` of the FTLE, of the frozen-time
+        real part and of the sampled-data poles.
+    damping_ratio : float
+        Damping ratio of the case.
+    damping_in : str
+        Where the damping is modelled (``"plant"`` or ``"both"``).
+    growth_threshold_per_s : float
+        The ± band of a marginal verdict, 1/s.
+    servo_poles : dict
+        Poles of the servo compensators, ``{name: {"real": [...], "imag": [...]}}``.
+    wall_time_s : float
+        Time the study took, s.
+    internal_coordinates : list of str
+        Names of the internal coordinates of the zero dynamics.
+    """
+
+    max_real_part: float
+    frequencies_rad_s_at_t0: list
+    frequency_ranges_rad_s: list
+    ftle_per_s: float
+    transition_max_norm: float
+    sampled_max_real_part_by_period: dict
+    continuous_closed_loop_max_real_part: float
+    transform_min_singular_value: float
+    verdict: str
+    frozen_verdict: str
+    sampled_verdict: str
+    damping_ratio: float
+    damping_in: str
+    growth_threshold_per_s: float
+    servo_poles: dict
+    wall_time_s: float
+    internal_coordinates: list
+
+    @classmethod
+    def from_study(cls, study) -> "ZeroDynamicsCase":
+        """The report's part of a study.
+
+        Parameters
+        ----------
+        study : zerodyn.analysis.stability.ZeroDynamicsStudy
+
+        Returns
+        -------
+        ZeroDynamicsCase
+        """
+        return _pick(cls, study.to_dict())
+
+    def to_dict(self) -> dict:
+        """The ``summary.json`` entry ``zero_dynamics_<case>``.
+
+        Returns
+        -------
+        dict
+        """
+        return _flat(self)
+
+
+@dataclass(frozen=True)
+class ZeroDynamicsCases:
+    """The three study cases of :data:`CASES` (``None`` until studied)."""
+
+    no_damping: ZeroDynamicsCase | None = None
+    damping_plant: ZeroDynamicsCase | None = None
+    damping_both: ZeroDynamicsCase | None = None
+
+    def items(self):
+        """``(key, case)`` of the studied cases, in the order of :data:`CASES`.
+
+        Returns
+        -------
+        list of (str, ZeroDynamicsCase)
+        """
+        return [(k, getattr(self, k)) for k, _, _ in CASES if getattr(self, k) is not None]
+
+    @property
+    def complete(self) -> bool:
+        """Every case was studied."""
+        return len(self.items()) == len(CASES)
+
+
+@dataclass(frozen=True)
+class ClosedForm:
+    """The closed-form zero-dynamics poles of a 2-link arm at rest.
+
+    Attributes
+    ----------
+    stiffness_model : str
+        The reading of eq (4) they are computed with.
+    frequencies_rad_s : list of float
+        Frequencies ω of the oscillatory pairs ±iω, ascending, rad/s.
+    real_poles_per_s : list of float
+        Rates σ of the real pairs ±σ (an unstable zero dynamics), ascending, 1/s.
+    """
+
+    stiffness_model: str
+    frequencies_rad_s: list
+    real_poles_per_s: list
+
+    def pairs(self) -> str:
+        """The poles as ``'±160.4i, ±285.0'`` (rad/s and 1/s).
+
+        Returns
+        -------
+        str
+        """
+        return ", ".join([f"±{x:.1f}i" for x in self.frequencies_rad_s]
+                         + [f"±{x:.1f}" for x in self.real_poles_per_s])
+
+    def to_dict(self) -> dict:
+        """The ``closed_form_*`` entries of ``summary.json``.
+
+        Returns
+        -------
+        dict
+        """
+        return {"closed_form_frequencies_rad_s": list(self.frequencies_rad_s),
+                "closed_form_real_poles_per_s": list(self.real_poles_per_s)}
+
+
+@dataclass(frozen=True)
+class Structure:
+    """Ranks, singular values and relative degrees at task-like states and at rest
+    (:func:`zerodyn.analysis.structure.input_output_structure`).
+
+    Attributes
+    ----------
+    rank_JMinvD : list of int
+        Distinct ranks of J M⁻¹ D at the deflected states.
+    max_norm_JMinvD, max_norm_J0M0invD : float
+        Largest singular value of J M⁻¹ D (deflected) and of J0 M0⁻¹ D (zero
+        deflection, rounding level).
+    min_decoupling_singular_value : float
+        Smallest singular value of the decoupling matrix J̃_P M0⁻¹ D.
+    rank_decoupling, rank_damped_third_derivative : list of int
+        Distinct ranks of J̃_P M0⁻¹ D and of J0 M0⁻¹ C_d M0⁻¹ D.
+    relative_degree, relative_degree_with_model_damping : list of int
+        Relative degree of the tip outputs, without and with damping in eq (11).
+    outputs : list of str
+        Names of all task outputs.
+    relative_degrees : list of int
+        Relative degree of each task output at rest.
+    invariant_zeros_at_rest_rad_s : list of float
+        Frequencies of the invariant zeros of the linearised model at rest, rad/s.
+    """
+
+    rank_JMinvD: list
+    max_norm_JMinvD: float
+    max_norm_J0M0invD: float
+    min_decoupling_singular_value: float
+    rank_decoupling: list
+    rank_damped_third_derivative: list
+    relative_degree: list
+    relative_degree_with_model_damping: list
+    outputs: list
+    relative_degrees: list
+    invariant_zeros_at_rest_rad_s: list
+
+    def to_dict(self) -> dict:
+        """The ``summary.json`` entry ``structure``.
+
+        Returns
+        -------
+        dict
+        """
+        return _flat(self)
+
+
+@dataclass(frozen=True)
+class Aliasing:
+    """Modes above the Nyquist frequency π/T of the controller's sampling period.
+
+    Attributes
+    ----------
+    nyquist_rad_s : float
+        π/T, rad/s.
+    elastic_modes_above_nyquist_rad_s : list of float
+        Elastic modes with the joints locked above π/T, rad/s.
+    zero_dynamics_modes_above_nyquist_rad_s : list of float
+        Zero-dynamics frequencies above π/T, rad/s.
+    notes : list of str
+        One sentence per kind of mode above π/T.
+    """
+
+    nyquist_rad_s: float
+    elastic_modes_above_nyquist_rad_s: list
+    zero_dynamics_modes_above_nyquist_rad_s: list
+    notes: list
+
+    def to_dict(self) -> dict:
+        """The ``summary.json`` entry ``aliasing``.
+
+        Returns
+        -------
+        dict
+        """
+        return _flat(self)
+
+
+@dataclass(frozen=True)
+class AtRest:
+    """The step "closed form and structure": what holds at rest.
+
+    Attributes
+    ----------
+    closed_form : ClosedForm or None
+        The closed-form poles (``None``: the arm has not 2 links; the closed form
+        is the 2-link arm's).
+    other_stiffness_model : ClosedForm or None
+        The closed form with the other reading of eq (4) (2 links only).
+    per_link_estimates_rad_s : dict of str to list of float
+        Per-link frequency estimates by estimate, rad/s.
+    structure : Structure
+    aliasing : Aliasing
+    """
+
+    closed_form: ClosedForm | None
+    other_stiffness_model: ClosedForm | None
+    per_link_estimates_rad_s: dict
+    structure: Structure
+    aliasing: Aliasing
+
+    def to_dict(self) -> dict:
+        """The ``summary.json`` entries of the step.
+
+        Returns
+        -------
+        dict
+        """
+        closed = (self.closed_form.to_dict() if self.closed_form is not None else
+                  {"closed_form_frequencies_rad_s": None,
+                   "closed_form_real_poles_per_s": None})
+        other = self.other_stiffness_model
+        return {**closed, "per_link_estimates_rad_s": self.per_link_estimates_rad_s,
+                "structure": self.structure.to_dict(),
+                "other_stiffness_model": (None if other is None else
+                                          {"stiffness_model": other.stiffness_model,
+                                           **other.to_dict()}),
+                "aliasing": self.aliasing.to_dict()}
+
+    @classmethod
+    def from_dict(cls, data: dict, stiffness_model: str) -> "AtRest":
+        """Read the entries of :meth:`to_dict` back.
+
+        Parameters
+        ----------
+        data : dict
+            A ``summary.json`` mapping.
+        stiffness_model : str
+            The configuration's stiffness model (that of ``closed_form``).
+
+        Returns
+        -------
+        AtRest
+        """
+        closed = None
+        if data["closed_form_frequencies_rad_s"] is not None:
+            closed = ClosedForm(stiffness_model, data["closed_form_frequencies_rad_s"],
+                                data["closed_form_real_poles_per_s"])
+        o = data["other_stiffness_model"]
+        other = None if o is None else ClosedForm(
+            o["stiffness_model"], o["closed_form_frequencies_rad_s"],
+            o["closed_form_real_poles_per_s"])
+        return cls(closed, other, data["per_link_estimates_rad_s"],
+                   _pick(Structure, data["structure"]), _pick(Aliasing, data["aliasing"]))
+
+
+@dataclass(frozen=True)
+class Oscillation:
+    """A dominant oscillation measured in a run's force error.
+
+    Attributes
+    ----------
+    frequency_rad_s : float or None
+        rad/s (``None``: not finite).
+    growth_per_s : float or None
+        Exponential growth rate, 1/s (``None``: not finite).
+    """
+
+    frequency_rad_s: float | None
+    growth_per_s: float | None
+
+
+@dataclass(frozen=True)
+class TrackingResult:
+    """One controller on the task.
+
+    Attributes
+    ----------
+    run : dict
+        :meth:`zerodyn.task.SimResult.summary` of the run (SI units).
+    contact_lost_s : float or None
+        When the tip left the surface, s (``None``: it did not; measured for the
+        paper's controller, which must keep the contact).
+    late_oscillation : Oscillation or None
+        The dominant oscillation of the force error in the last second (measured for
+        the paper's controller).
+    oscillation : Oscillation or None
+        The growing mode of the force error before a run stopped (measured for a run
+        that did not complete).
+    """
+
+    run: dict
+    contact_lost_s: float | None = None
+    late_oscillation: Oscillation | None = None
+    oscillation: Oscillation | None = None
+
+    @property
+    def completed(self) -> bool:
+        """The run reached the end of the task."""
+        return bool(self.run["completed"])
+
+    def to_dict(self) -> dict:
+        """The ``summary.json`` entry ``flexible`` or ``rigid``.
+
+        Returns
+        -------
+        dict
+        """
+        out = dict(self.run)
+        if self.late_oscillation is not None:
+            out["contact_lost_s"] = self.contact_lost_s
+            out["late_oscillation_rad_s"] = self.late_oscillation.frequency_rad_s
+            out["late_oscillation_growth_per_s"] = self.late_oscillation.growth_per_s
+        if self.oscillation is not None:
+            out["oscillation_rad_s"] = self.oscillation.frequency_rad_s
+            out["oscillation_growth_per_s"] = self.oscillation.growth_per_s
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "TrackingResult":
+        """Read the entry of :meth:`to_dict` back.
+
+        Parameters
+        ----------
+        data : dict
+            The ``flexible`` or ``rigid`` entry of ``summary.json``.
+
+        Returns
+        -------
+        TrackingResult
+        """
+        extra = ("late_oscillation_rad_s", "late_oscillation_growth_per_s",
+                 "oscillation_rad_s", "oscillation_growth_per_s")
+        run = {k: v for k, v in data.items() if k not in extra}
+        late = osc = None
+        if "late_oscillation_rad_s" in data:
+            late = Oscillation(data["late_oscillation_rad_s"],
+                               data["late_oscillation_growth_per_s"])
+        if "oscillation_rad_s" in data:
+            osc = Oscillation(data["oscillation_rad_s"], data["oscillation_growth_per_s"])
+        return cls(run, data.get("contact_lost_s"), late, osc)
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """The step "simulations": the paper's controller and the rigid one."""
+
+    flexible: TrackingResult
+    rigid: TrackingResult
+
+
+@dataclass(frozen=True)
+class CrossCheck:
+    """The linearised zero dynamics (eq 34) driven by the flexible run, against it.
+
+    Attributes
+    ----------
+    coordinates : list of str
+        The two internal coordinates compared.
+    relative_error : list of float
+        Largest error of each over the task, relative to its largest simulated value.
+    relative_error_first_75_percent : list of float
+        The same over the first 75 % of the task.
+    max_simulated_rad : list of float
+        Largest simulated value of each, rad or m.
+    figure : str or None
+        File name of its figure.
+    """
+
+    coordinates: list
+    relative_error: list
+    relative_error_first_75_percent: list
+    max_simulated_rad: list
+    figure: str | None = None
+
+    def to_dict(self) -> dict:
+        """The ``summary.json`` entry ``crosscheck`` (2-link key names, see the
+        module docstring).
+
+        Returns
+        -------
+        dict
+        """
+        return {"coordinates": list(self.coordinates),
+                "relative_error_phi": list(self.relative_error),
+                "relative_error_phi_first_75_percent": list(
+                    self.relative_error_first_75_percent),
+                "max_phi_simulated_rad": list(self.max_simulated_rad)}
+
+
+@dataclass(frozen=True)
+class ComparisonRow:
+    """One row of the comparison with the paper.
+
+    Attributes
+    ----------
+    quantity : str
+    paper : str
+        What the paper states.
+    zerodyn : str
+        What zerodyn computed.
+    agrees : bool
+    """
+
+    quantity: str
+    paper: str
+    zerodyn: str
+    agrees: bool
+
+
+@dataclass(frozen=True)
+class StabilityReport:
+    """Every number of the stability report of one configuration (see the module
+    docstring); parts are ``None`` until their study has run.
+
+    Attributes
+    ----------
+    configuration : Configuration
+    versions : dict of str to str or None
+        Versions of Python, zerodyn and its dependencies.
+    zero_dynamics : ZeroDynamicsCases
+    at_rest : AtRest or None
+    tracking : Tracking or None
+    crosscheck : CrossCheck or None
+        ``None`` until run, or when it failed (see ``errors``).
+    errors : tuple of str
+        The steps that failed, ``"<step>: <Error>: <message>"``.
+    completed_steps : tuple of str
+        The steps of :data:`STEPS` that finished (a failed cross-check included).
+    figures : dict of str to str or None
+        The figures' file names by role, once drawn (the report is complete).
+    timings_s : dict of str to float
+        Wall time of each finished step, s.
+    wall_time_s : float or None
+        Wall time of the whole report, s.
+    """
+
+    configuration: Configuration
+    versions: dict
+    zero_dynamics: ZeroDynamicsCases = ZeroDynamicsCases()
+    at_rest: AtRest | None = None
+    tracking: Tracking | None = None
+    crosscheck: CrossCheck | None = None
+    errors: tuple = ()
+    completed_steps: tuple = ()
+    figures: dict | None = None
+    timings_s: dict = field(default_factory=dict)
+    wall_time_s: float | None = None
+
+    @property
+    def params(self) -> Params:
+        """The configuration's parameters."""
+        return self.configuration.params
+
+    @property
+    def complete(self) -> bool:
+        """Every study ran and the figures are drawn."""
+        return (self.zero_dynamics.complete and self.at_rest is not None
+                and self.tracking is not None and self.figures is not None)
+
+    # ------------------------------------------------------------ comparison
+    def comparison(self) -> list[ComparisonRow]:
+        """The rows comparing the report with the paper's values
+        (:mod:`zerodyn.reporting.paper`); the agreement bands are zerodyn's: a
+        factor 2 on the errors, 8 and 10 rad/s on the pole frequencies.
+
+        Returns
+        -------
+        list of ComparisonRow
+            Empty until the zero dynamics, the structure and the tracking are in.
+        """
+        if not (self.zero_dynamics.complete and self.at_rest and self.tracking):
+            return []
+        fl, rg = self.tracking.flexible, self.tracking.rigid
+        f, r = fl.run, rg.run
+        nd, dp = self.zero_dynamics.no_damping, self.zero_dynamics.damping_plant
+        closed = self.at_rest.closed_form
+        real = bool(closed and closed.real_poles_per_s)
+        w = sorted(nd.frequencies_rad_s_at_t0)
+        w_paper = paper.ZERO_DYNAMICS_FREQUENCIES.value
+        eP, eF = paper.MAX_POSITION_ERROR.value, paper.MAX_FORCE_ERROR.value
+        fmt = format_number
+        rigid = (("diverged at " + fmt(r["t_end_s"]) + " s, oscillation "
+                  + fmt(rg.oscillation.frequency_rad_s if rg.oscillation else None)
+                  + " rad/s growing at "
+                  + fmt(rg.oscillation.growth_per_s if rg.oscillation else None) + " 1/s")
+                 if not rg.completed else "completed")
+        return [
+            ComparisonRow("flexible controller completes the task", paper.FLEXIBLE_STABLE.short,
+                          fmt(fl.completed), fl.completed),
+            ComparisonRow("largest position error (flexible) [m]", paper.MAX_POSITION_ERROR.short,
+                          fmt(f["max_position_error_m"]),
+                          f["max_position_error_m"] is not None
+                          and 0.5 <= f["max_position_error_m"] / eP <= 2.0),
+            ComparisonRow("largest force error (flexible) [N]", paper.MAX_FORCE_ERROR.short,
+                          fmt(f["max_force_error_n"]),
+                          f["max_force_error_n"] is not None
+                          and 0.5 <= f["max_force_error_n"] / eF <= 2.0),
+            ComparisonRow("undamped zero-dynamics poles [rad/s]",
+                          paper.ZERO_DYNAMICS_FREQUENCIES.short,
+                          (", ".join(f"±{x:.1f}i" for x in w) if not real else
+                           closed.pairs() + " (closed form; a real pair: unstable)"),
+                          not real and len(w) == 2 and abs(w[0] - w_paper[0]) < 8
+                          and abs(w[1] - w_paper[1]) < 10),
+            ComparisonRow("undamped zero dynamics on the stability boundary",
+                          paper.UNDAMPED_ON_STABILITY_BOUNDARY.short,
+                          nd.verdict, nd.verdict == "marginal"),
+            ComparisonRow("damping moves the poles left", "expected",
+                          fmt(dp.max_real_part) + " 1/s", dp.max_real_part < 0),
+            ComparisonRow("rigid controller: large oscillation, stability lost",
+                          paper.RIGID_LOSES_STABILITY.short,
+                          rigid, not rg.completed),
+            ComparisonRow("rigid force error as small as the proposed method's [N]",
+                          paper.RIGID_FORCE_ERROR_AS_SMALL.short,
+                          fmt(r["max_force_error_n"]) + " vs " + fmt(f["max_force_error_n"])
+                          + (" (until it stopped)" if not rg.completed else ""),
+                          r["max_force_error_n"] is not None
+                          and f["max_force_error_n"] is not None
+                          and r["max_force_error_n"] <= 2.0 * f["max_force_error_n"]),
+            ComparisonRow("flexible controller keeps the contact", "yes (implied)",
+                          "yes" if fl.contact_lost_s is None
+                          else f"lost at {fmt(fl.contact_lost_s)} s",
+                          fl.contact_lost_s is None),
+        ]
+
+    # ------------------------------------------------------------ summary.json
+    def to_dict(self) -> dict:
+        """``summary.json``: every number the report states, strict JSON once
+        non-finite values are written as ``null`` (:func:`zerodyn.outputs.write_json`).
+
+        Returns
+        -------
+        dict
+            The parts studied so far; ``figures`` and ``comparison`` once complete.
+        """
+        out = {"zerodyn_version": self.versions.get("zerodyn"), "versions": self.versions,
+               **self.configuration.to_dict(), "errors": list(self.errors)}
+        for key, case in self.zero_dynamics.items():
+            out[f"zero_dynamics_{key}"] = case.to_dict()
+        if self.completed_steps:
+            out["completed_steps"] = list(self.completed_steps)
+        if self.at_rest is not None:
+            out.update(self.at_rest.to_dict())
+        if self.tracking is not None:
+            out["flexible"] = self.tracking.flexible.to_dict()
+            out["rigid"] = self.tracking.rigid.to_dict()
+        if self.crosscheck is not None:
+            out["crosscheck"] = self.crosscheck.to_dict()
+        if self.figures is not None:
+            out["figures"] = dict(self.figures)
+            out["comparison"] = [_flat(row) for row in self.comparison()]
+        if self.timings_s:
+            out["timings_s"] = dict(self.timings_s)
+        if self.wall_time_s is not None:
+            out["wall_time_s"] = self.wall_time_s
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "StabilityReport":
+        """Read a ``summary.json`` back (the inverse of :meth:`to_dict`).
+
+        Parameters
+        ----------
+        data : dict
+            A mapping written by :meth:`to_dict`.
+
+        Returns
+        -------
+        StabilityReport
+
+        Raises
+        ------
+        ValueError
+            The parameters do not match their digest.
+        """
+        config = Configuration.from_dict(data)
+        cases = ZeroDynamicsCases(**{
+            key: _pick(ZeroDynamicsCase, data[f"zero_dynamics_{key}"])
+            for key, _, _ in CASES if f"zero_dynamics_{key}" in data})
+        at_rest = (AtRest.from_dict(data, config.params.stiffness_model)
+                   if "structure" in data else None)
+        tracking = (Tracking(TrackingResult.from_dict(data["flexible"]),
+                             TrackingResult.from_dict(data["rigid"]))
+                    if "flexible" in data else None)
+        figures = data.get("figures")
+        crosscheck = None
+        if "crosscheck" in data:
+            c = data["crosscheck"]
+            crosscheck = CrossCheck(c["coordinates"], c["relative_error_phi"],
+                                    c["relative_error_phi_first_75_percent"],
+                                    c["max_phi_simulated_rad"],
+                                    (figures or {}).get("crosscheck"))
+        return cls(config, data["versions"], cases, at_rest, tracking, crosscheck,
+                   tuple(data["errors"]), tuple(data.get("completed_steps", ())),
+                   figures, dict(data.get("timings_s", {})), data.get("wall_time_s"))
+
+    def to_pandas(self):
+        """Every number of :meth:`to_dict` in one long table.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``part`` (``"zero_dynamics_no_damping"``, ``"flexible"``, …),
+            ``quantity`` (the key, nested keys joined by ``.``, list items by
+            ``[i]``) and ``value``; one row per number, bool or string.
+        """
+        import pandas as pd
+
+        rows = []
+
+        def walk(part, name, v):
+            if isinstance(v, dict):
+                for k, x in v.items():
+                    walk(part, f"{name}.{k}" if name else str(k), x)
+            elif isinstance(v, (list, tuple)):
+                for i, x in enumerate(v):
+                    walk(part, f"{name}[{i}]", x)
+            else:
+                rows.append((part, name, v))
+
+        for part, v in self.to_dict().items():
+            walk(part, "", v) if isinstance(v, (dict, list)) else rows.append((part, "", v))
+        return pd.DataFrame(rows, columns=["part", "quantity", "value"])
+
+    # ------------------------------------------------------------ renderings
+    def to_markdown(self) -> str:
+        """The report as Markdown, figures referenced by file name beside it.
+
+        Returns
+        -------
+        str
+        """
+        from zerodyn.reporting.render import markdown
+
+        return markdown(self)
+
+    def to_html(self, figure_dir: str | Path) -> str:
+        """The report as one self-contained HTML page (figures embedded).
+
+        Parameters
+        ----------
+        figure_dir : str or Path
+            The folder holding the figures named in :attr:`figures`.
+
+        Returns
+        -------
+        str
+        """
+        from zerodyn.reporting.render import html_page
+
+        return html_page(self.to_markdown(), Path(figure_dir))
+
+    def summary_lines(self) -> list[str]:
+        """The command's console summary of the report.
+
+        Returns
+        -------
+        list of str
+            One line per finding: the zero dynamics, both controllers, aliasing.
+        """
+        from zerodyn.reporting.render import summary_lines
+
+        return summary_lines(self)
