@@ -11,6 +11,7 @@ lane); see ``docs/README.md``.
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -70,11 +71,26 @@ autosummary_ignore_module_all = False
 autodoc_default_options = {"members": True, "show-inheritance": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "none"
-# numpydoc renders the signatures' types from the docstrings; it does not validate
-# them (the project's own tests check the docstrings it cares about).
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
-numpydoc_validation_checks: set[str] = set()
+# numpydoc validates every docstring the API reference renders (with -W a failure is
+# an error): each parameter documented (PR01), no parameter documented that does not
+# exist (PR02), a Returns section for a callable that returns a value (RT01), a
+# docstring (GL08). A class that documents its fields (a dataclass's constructor
+# parameters) under Attributes passes PR01 here; tests/test_docstrings.py runs the same
+# checks on every public callable, per field. The callables that do not pass yet are
+# listed in numpydoc_gaps.txt (that test keeps the list exact) and skipped here.
+numpydoc_validation_checks = {"PR01", "PR02", "RT01", "GL08"}
+
+
+def _known_gaps() -> set[str]:
+    lines = (DOCS / "numpydoc_gaps.txt").read_text().splitlines()
+    return {line.split("#", 1)[0].split()[0] for line in lines
+            if line.split("#", 1)[0].strip()}
+
+
+numpydoc_validation_exclude = {rf"^{re.escape(name)}$" for name in sorted(_known_gaps())}
+numpydoc_validation_overrides = {"PR01": [r"(?m)^\s*Attributes\n\s*----------$"]}
 numpydoc_xref_param_type = False
 
 # ---------------------------------------------------------------------- MathJax

@@ -108,7 +108,17 @@ def _signal_name(label: str, names) -> str:
 
 @functools.lru_cache(maxsize=None)
 def signals(n_links: int) -> Signals:
-    """The :class:`Signals` of an ``n_links``-link arm."""
+    """The :class:`Signals` of an ``n_links``-link arm.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links, at least 2.
+
+    Returns
+    -------
+    Signals
+    """
     names = state_names(n_links)
     measurement = tuple(_signal_name(label, names)
                         for label in measurement_layout(n_links).names)

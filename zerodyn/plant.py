@@ -72,7 +72,17 @@ class MeasurementLayout:
 
 @functools.lru_cache(maxsize=None)
 def measurement_layout(n_links: int) -> MeasurementLayout:
-    """The :class:`MeasurementLayout` of an ``n_links``-link arm."""
+    """The :class:`MeasurementLayout` of an ``n_links``-link arm.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links, at least 2.
+
+    Returns
+    -------
+    MeasurementLayout
+    """
     N = 3 * n_links
     names = (tuple(f"x[{i}]" for i in range(N)) + tuple(f"xd[{i}]" for i in range(N))
              + ("r2_x", "r2_y", "r2dot_x", "r2dot_y", "F_x", "F_y", "Fdot_x", "Fdot_y"))

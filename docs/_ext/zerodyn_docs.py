@@ -10,10 +10,11 @@
 * At ``build-finished`` the MathJax files the pages load are copied from
   ``zerodyn_mathjax_dir`` (set in ``conf.py``) into ``_static/mathjax``.
 * Docstrings are read as zerodyn writes them: ``|x|`` (an absolute value or a norm)
-  is text, not a reStructuredText substitution, and a section numpydoc does not know
-  is shown at the end of the extended summary under its own heading instead of being
-  dropped. numpydoc's other docstring warnings (a wrong underline, a repeated
-  section) are reported as Sphinx warnings, so ``-W`` turns them into errors.
+  is text, not a reStructuredText substitution. numpydoc's docstring warnings (a
+  wrong underline, a repeated section) are reported as Sphinx warnings, so ``-W``
+  turns them into errors; its validation (``numpydoc_validation_checks`` in
+  ``conf.py``) reports through Sphinx itself. A docstring section numpydoc does not
+  know is refused by ``tests/test_docstrings.py`` (fold it into Notes).
 """
 
 from __future__ import annotations
@@ -72,20 +73,11 @@ def _configure_lane(app, config):
 
 # ------------------------------------------------------------ numpydoc warnings
 def _route_numpydoc_warnings():
-    """Report numpydoc's docstring warnings through Sphinx (so ``-W`` sees them).
-
-    "Unknown section" is the exception: :func:`_docstring_hygiene` moves such
-    sections where numpydoc keeps them before the docstring is rendered, and the
-    warning then only comes from numpydoc's reading of the raw docstring for the
-    signature, which loses nothing.
-    """
+    """Report numpydoc's docstring warnings through Sphinx (so ``-W`` sees them)."""
     previous = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
         text = str(message)
-        if issubclass(category, UserWarning) and "Unknown section" in text:
-            logger.debug(f"numpydoc: {text} (shown in the extended summary)")
-            return
         if issubclass(category, UserWarning) and (
                 "potentially wrong underline" in text or "appears twice" in text):
             logger.warning(f"numpydoc: {text}", type="zerodyn", subtype="numpydoc")
@@ -98,11 +90,6 @@ def _route_numpydoc_warnings():
 
 
 # ------------------------------------------------------------ docstring hygiene
-#: Section names numpydoc knows; any other underlined heading in a function's or a
-#: class's docstring is dropped by numpydoc with a warning.
-NUMPYDOC_SECTIONS = {"Parameters", "Returns", "Yields", "Receives", "Raises", "Warns",
-                     "Other Parameters", "Attributes", "Methods", "See Also", "Notes",
-                     "Warnings", "References", "Examples", "Summary", "Extended Summary"}
 _TICKS = re.compile(r"(``.+?``|`[^`]*`)")
 
 
@@ -139,40 +126,7 @@ def _plain_bars(lines: list[str]) -> None:
             protect = indent
 
 
-def _unknown_sections_to_extended_summary(lines: list[str]) -> None:
-    """Move every section numpydoc does not know, headed by a rubric with its name,
-    to the end of the extended summary, so that its text is shown, not dropped."""
-    headers = [i for i in range(len(lines) - 1)
-               if lines[i].strip() and not lines[i].startswith(" ")
-               and set(lines[i + 1].strip()) == {"-"}
-               and len(lines[i + 1].strip()) == len(lines[i].strip())]
-    if not any(lines[i].strip() not in NUMPYDOC_SECTIONS for i in headers):
-        return
-    bounds = [*headers, len(lines)]
-    keep, moved = lines[:headers[0]], []
-    for a, b in zip(bounds, bounds[1:]):
-        name = lines[a].strip()
-        if name in NUMPYDOC_SECTIONS:
-            keep_tail = lines[a:b]
-            moved_here = None
-        else:
-            keep_tail = None
-            moved_here = ["", f".. rubric:: {name}", "", *lines[a + 2:b]]
-        if keep_tail is not None:
-            keep.append(("section", keep_tail))
-        else:
-            moved.extend(moved_here)
-    head = [x for x in keep if not isinstance(x, tuple)]
-    sections = [x[1] for x in keep if isinstance(x, tuple)]
-    out = head + moved + [""]
-    for block in sections:
-        out.extend(block)
-    lines[:] = out
-
-
 def _docstring_hygiene(app, what, name, obj, options, lines):
-    if what != "module":
-        _unknown_sections_to_extended_summary(lines)
     _plain_bars(lines)
 
 

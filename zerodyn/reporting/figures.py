@@ -30,12 +30,29 @@ def new_figure(*, figsize, layout=None) -> Figure:
         Width and height [inch].
     layout : {None, 'constrained', 'tight'}
         Layout engine, as for :class:`matplotlib.figure.Figure`.
+
+    Returns
+    -------
+    Figure
     """
     return Figure(figsize=figsize, layout=layout)
 
 
 def new_subplots(nrows=1, ncols=1, *, figsize, layout=None, sharex=False, squeeze=True):
     """A figure outside pyplot and its grid of axes, as ``pyplot.subplots`` returns them.
+
+    Parameters
+    ----------
+    nrows, ncols : int
+        Rows and columns of the grid of axes.
+    figsize : (float, float)
+        Width and height [inch].
+    layout : {None, 'constrained', 'tight'}
+        Layout engine, as for :class:`matplotlib.figure.Figure`.
+    sharex : bool
+        The axes share their x axis.
+    squeeze : bool
+        A 1×1 grid gives one Axes, a single row or column a 1-D array (as pyplot).
 
     Returns
     -------
@@ -53,9 +70,20 @@ def _pyplot_subplots(nrows=1, ncols=1, *, figsize, sharex=False):
 
 
 def save_figure(fig, path) -> str:
-    """Write ``fig`` to ``path`` (PNG, 120 dpi) and release it; returns the path.
+    """Write ``fig`` to ``path`` (PNG, 120 dpi) and release it.
 
     A figure that pyplot manages is closed; one of :func:`new_figure` needs no closing.
+
+    Parameters
+    ----------
+    fig : Figure
+    path : str or Path
+        The PNG file.
+
+    Returns
+    -------
+    str
+        ``path``.
     """
     fig.savefig(path, dpi=120, bbox_inches="tight")
     if getattr(fig.canvas, "manager", None) is not None:
@@ -72,6 +100,11 @@ def plot_tracking_errors(result, axes=None):
     ----------
     result : zerodyn.task.TaskResult
     axes : sequence of two Axes, optional
+        Position error above, force error below (default: a new pyplot figure).
+
+    Returns
+    -------
+    sequence of two Axes
     """
     if axes is None:
         _, axes = _pyplot_subplots(2, 1, figsize=(7, 5), sharex=True)
@@ -90,7 +123,19 @@ def plot_tracking_errors(result, axes=None):
 
 
 def save_tracking_figure(result, path) -> str:
-    """Figure of :func:`plot_tracking_errors` written to ``path``."""
+    """Figure of :func:`plot_tracking_errors` written to ``path``.
+
+    Parameters
+    ----------
+    result : zerodyn.task.TaskResult
+    path : str or Path
+        The PNG file.
+
+    Returns
+    -------
+    str
+        ``path``.
+    """
     fig, axes = new_subplots(2, 1, figsize=(7, 5), sharex=True)
     plot_tracking_errors(result, axes=axes)
     return save_figure(fig, path)
@@ -102,9 +147,19 @@ def plot_pole_map(frozen, ax=None, *, sampled=None, marker_size=6, colorbar=True
     Parameters
     ----------
     frozen : FrozenPoles or sequence of FrozenPoles
+    ax : Axes, optional
+        Default: a new pyplot figure.
     sampled : SampledPoles, optional
         Adds the sampled-data poles (one marker per period) and the continuous
         closed-loop poles.
+    marker_size : float
+        Size of the frozen-time markers [pt²].
+    colorbar : bool
+        Adds the colour bar of time along the task.
+
+    Returns
+    -------
+    Axes
     """
     if ax is None:
         _, ax = _pyplot_subplots(figsize=(6, 5))
@@ -155,7 +210,13 @@ def plot_poles_vs_time(frozen, axes=None, *, sampled=None):
     ----------
     frozen : FrozenPoles or sequence of FrozenPoles
     axes : two Axes, optional
+        Frequencies above, real parts below (default: a new pyplot figure).
     sampled : SampledPoles, optional
+        Adds the sampled-data closed loop's real parts (markers).
+
+    Returns
+    -------
+    two Axes
     """
     if axes is None:
         _, axes = _pyplot_subplots(2, 1, figsize=(7, 5), sharex=True)
@@ -189,6 +250,18 @@ def plot_transition_growth(growths, ax=None, *, labels=None):
 
     On a log axis; when a norm exceeds 1e100 (an unstable case, possibly beyond the
     range of a float) log10 ‖Φ‖ is drawn on a linear axis instead.
+
+    Parameters
+    ----------
+    growths : TransitionGrowth or sequence of TransitionGrowth
+    ax : Axes, optional
+        Default: a new pyplot figure.
+    labels : sequence of str, optional
+        One legend entry per case.
+
+    Returns
+    -------
+    Axes
     """
     if ax is None:
         _, ax = _pyplot_subplots(figsize=(7, 3))
@@ -218,6 +291,11 @@ def save_pole_figure(study, path, *, tracking=None) -> str:
     path : str or Path
     tracking : TaskResult, optional
         Adds the tracking error of the same run beneath (as Fig. 6 next to Fig. 7).
+
+    Returns
+    -------
+    str
+        ``path``.
     """
     rows = 4 if tracking is not None else 3
     fig = new_figure(figsize=(12, 3.2 * rows))

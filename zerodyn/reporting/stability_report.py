@@ -206,7 +206,12 @@ class ZeroDynamicsCase:
 
 @dataclass(frozen=True)
 class ZeroDynamicsCases:
-    """The three study cases of :data:`CASES` (``None`` until studied)."""
+    """The three study cases of :data:`CASES` (``None`` until studied).
+
+    Attributes
+    ----------
+    no_damping, damping_plant, damping_both : ZeroDynamicsCase or None
+    """
 
     no_damping: ZeroDynamicsCase | None = None
     damping_plant: ZeroDynamicsCase | None = None
@@ -502,7 +507,12 @@ class TrackingResult:
 
 @dataclass(frozen=True)
 class Tracking:
-    """The step "simulations": the paper's controller and the rigid one."""
+    """The step "simulations": the paper's controller and the rigid one.
+
+    Attributes
+    ----------
+    flexible, rigid : TrackingResult
+    """
 
     flexible: TrackingResult
     rigid: TrackingResult
