@@ -105,6 +105,15 @@ def exit_code(exc: BaseException) -> int:
 
     :class:`ZerodynError` subclasses carry their code; ``KeyboardInterrupt`` is 130;
     anything else is a failure (1).
+
+    Parameters
+    ----------
+    exc : BaseException
+        The exception that ended the command.
+
+    Returns
+    -------
+    int
     """
     if isinstance(exc, ZerodynError):
         return exc.exit_code

@@ -102,7 +102,19 @@ def json_safe(value, *, _path: str = "", _found: list | None = None):
 
 
 def dumps(data, *, indent: int | None = 1) -> str:
-    """Strict JSON text of ``data`` under the module's non-finite policy."""
+    """Strict JSON text of ``data`` under the module's non-finite policy.
+
+    Parameters
+    ----------
+    data : object
+        JSON data as :func:`json_safe` takes it.
+    indent : int or None
+        Indentation of :func:`json.dumps`.
+
+    Returns
+    -------
+    str
+    """
     safe, found = json_safe(data)
     if found and isinstance(safe, dict):
         safe["non_finite"] = dict(found[:NON_FINITE_LISTED])
@@ -112,7 +124,19 @@ def dumps(data, *, indent: int | None = 1) -> str:
 
 def write_text_atomic(path, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary file in the same folder and
-    :func:`os.replace`: a reader sees the old file or the new one, never a part."""
+    :func:`os.replace`: a reader sees the old file or the new one, never a part.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file; its folder must exist.
+    text : str
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -126,7 +150,22 @@ def write_text_atomic(path, text: str) -> Path:
 
 
 def write_json(path, data, *, indent: int | None = 1) -> Path:
-    """Strict JSON (see :func:`dumps`) written atomically to ``path``."""
+    """Strict JSON (see :func:`dumps`) written atomically to ``path``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file; its folder must exist.
+    data : object
+        JSON data as :func:`json_safe` takes it.
+    indent : int or None
+        Indentation of :func:`json.dumps`.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     return write_text_atomic(path, dumps(data, indent=indent) + "\n")
 
 
@@ -191,6 +230,18 @@ def check_output_folder(path, *, option: str) -> Path:
 
     The folder itself may be missing (it is created later); then its nearest
     existing ancestor must be a writable folder.
+
+    Parameters
+    ----------
+    path : str or Path
+        The output folder.
+    option : str
+        The option or argument that named it, for the message (``"--out"``).
+
+    Returns
+    -------
+    Path
+        ``path``.
 
     Raises
     ------

@@ -102,7 +102,12 @@ class Link:
             object.__setattr__(self, key, float(value))
 
     def to_dict(self) -> dict:
-        """The keys of :data:`LINK_FIELDS` and their values."""
+        """The keys of :data:`LINK_FIELDS` and their values.
+
+        Returns
+        -------
+        dict of str to float
+        """
         return {key: getattr(self, key) for key in LINK_FIELDS}
 
 
@@ -289,6 +294,11 @@ class Params:
         which a tip force f along a_i gives δ = fl³/3EI and φ = +fl²/2EI, so the
         off-diagonal stiffness is negative.
 
+        Parameters
+        ----------
+        link : int
+            The link, 1 … ``n_links``.
+
         Returns
         -------
         (K_b, K_e, K_d) : tuple of float, N/m, N, N m
@@ -304,7 +314,13 @@ class Params:
     def model_vector(self) -> tuple[float, ...]:
         """Numeric values of the symbolic model's parameters, in the order of
         :func:`zerodyn.symbolic.model.parameter_names` (``l``, ``m``, ``I``, ``Im``,
-        ``N`` of every link, then ``Kb, Ke, Kd`` link by link)."""
+        ``N`` of every link, then ``Kb, Ke, Kd`` link by link).
+
+        Returns
+        -------
+        tuple of float
+            SI units.
+        """
         links = self.links
         values = [getattr(link, key) for key in ("l", "m", "I", "Im", "N") for link in links]
         for i in range(1, self.n_links + 1):
@@ -348,7 +364,13 @@ class Params:
 
     def to_dict(self) -> dict:
         """All values by name (SI units); links beyond the second under
-        ``further_links`` (absent for a 2-link arm)."""
+        ``further_links`` (absent for a 2-link arm).
+
+        Returns
+        -------
+        dict
+            Tuples as lists, links as dicts of :meth:`Link.to_dict`.
+        """
         out = dataclasses.asdict(self)
         for name in _TUPLE_FIELDS:
             if not getattr(self, name):
@@ -358,7 +380,13 @@ class Params:
         return out
 
     def to_toml_dict(self) -> dict:
-        """All values grouped by TOML section."""
+        """All values grouped by TOML section.
+
+        Returns
+        -------
+        dict of str to dict
+            What :meth:`from_toml_dict` reads back.
+        """
         out: dict = {}
         for f in dataclasses.fields(self):
             if f.name in _TUPLE_FIELDS:
@@ -374,7 +402,13 @@ class Params:
         return out
 
     def digest(self) -> str:
-        """A short hash of every value, to tie a result to its parameters."""
+        """A short hash of every value, to tie a result to its parameters.
+
+        Returns
+        -------
+        str
+            The first 16 hex digits of the SHA-256 of :meth:`to_dict` as sorted JSON.
+        """
         text = json.dumps(self.to_dict(), sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -467,13 +501,28 @@ def _links_from_toml(tables) -> tuple[Link, ...]:
 
 
 def shipped_configs() -> dict[str, Path]:
-    """The configurations shipped with zerodyn: name -> file (``zerodyn/configs``)."""
+    """The configurations shipped with zerodyn (``zerodyn/configs``).
+
+    Returns
+    -------
+    dict of str to Path
+        Name -> TOML file, by name.
+    """
     folder = Path(__file__).parent / "configs"
     return {p.stem: p for p in sorted(folder.glob("*.toml"))}
 
 
 def resolve_config(config: str | Path) -> Path:
     """The file of a configuration given by name (see :func:`shipped_configs`) or path.
+
+    Parameters
+    ----------
+    config : str or Path
+        A TOML file, or the name of a shipped configuration (``"three-link"``).
+
+    Returns
+    -------
+    Path
 
     Raises
     ------
@@ -493,6 +542,16 @@ def resolve_config(config: str | Path) -> Path:
 def load_params(path: str | Path | None = None) -> Params:
     """Parameters from a TOML file or a shipped configuration's name, or the defaults
     when ``path`` is None.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A TOML file, or the name of a shipped configuration (``"paper"``,
+        ``"three-link"``; see :func:`shipped_configs`).
+
+    Returns
+    -------
+    Params
 
     Raises
     ------

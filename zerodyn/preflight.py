@@ -215,6 +215,11 @@ def contact_loss_time(time, normal_force, force_desired) -> float | None:
     ----------
     time, normal_force, force_desired : ndarray, shape (N,)
         s, N, N.
+
+    Returns
+    -------
+    float or None
+        s.
     """
     fF = np.asarray(normal_force, float)
     level = 0.01 * float(np.max(np.abs(force_desired))) if len(fF) else 0.0
@@ -227,7 +232,20 @@ def contact_loss_time(time, normal_force, force_desired) -> float | None:
 
 def modes_above_nyquist(frequencies, period: float) -> list[float]:
     """The distinct frequencies (rad/s, ascending; equal within 1e-6 relative counted
-    once) above the Nyquist frequency π/T of sampling period T."""
+    once) above the Nyquist frequency π/T of sampling period T.
+
+    Parameters
+    ----------
+    frequencies : array_like
+        rad/s, any shape; non-finite values are ignored.
+    period : float
+        The sampling period T, s.
+
+    Returns
+    -------
+    list of float
+        rad/s.
+    """
     limit = math.pi / float(period)
     out: list[float] = []
     for w in sorted(float(w) for w in np.ravel(frequencies)
@@ -256,6 +274,13 @@ class RunEstimate:
     bytes: float
 
     def describe(self) -> str:
+        """The estimate in words.
+
+        Returns
+        -------
+        str
+            ``"about 3 min and 40 MB"``.
+        """
         s = self.seconds
         t = (f"{s:.0f} s" if s < 120 else f"{s / 60:.0f} min" if s < 7200 else
              f"{s / 3600:.1f} h" if s < 172800 else f"{s / 86400:.0f} days")
@@ -266,6 +291,13 @@ class RunEstimate:
     def check(self, *, allowed: bool, flag: str = "--allow-large") -> None:
         """Refuse the run if it is over the limits and not ``allowed``, or if it needs
         more memory than the machine has.
+
+        Parameters
+        ----------
+        allowed : bool
+            The user allowed a large run (``flag`` was given).
+        flag : str
+            The option that allows it, for the message.
 
         Raises
         ------
@@ -309,6 +341,12 @@ def estimate_run(what: str, *, points: int = 0, studies: int = 1, samples: int =
         Simulations per case.
     cases : int
         Cases (a sweep), run ``workers`` at a time.
+    workers : int
+        Cases run at the same time.
+
+    Returns
+    -------
+    RunEstimate
     """
     per_case_s = (studies * (_STUDY_FIXED_S + _STUDY_S_PER_POINT * points) if points else 0.0)
     per_case_s += simulations * _SIM_S_PER_SAMPLE * samples
