@@ -89,7 +89,28 @@ def _known_gaps() -> set[str]:
             if line.split("#", 1)[0].strip()}
 
 
-numpydoc_validation_exclude = {rf"^{re.escape(name)}$" for name in sorted(_known_gaps())}
+def _public_data() -> set[str]:
+    """The module-level data of the public modules (constants and type aliases in
+    ``__all__``, documented by ``#:`` comments): numpydoc's checks are for callables,
+    and it takes a data object's docstring from its type (none for a type alias)."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    names = set()
+    for info in pkgutil.walk_packages(zerodyn.__path__, "zerodyn."):
+        if any(part.startswith("_") for part in info.name.split(".")):
+            continue
+        module = importlib.import_module(info.name)
+        for name in getattr(module, "__all__", ()):
+            obj = getattr(module, name)
+            if not (inspect.isclass(obj) or inspect.isfunction(inspect.unwrap(obj))):
+                names.add(f"{info.name}.{name}")
+    return names
+
+
+numpydoc_validation_exclude = {rf"^{re.escape(name)}$"
+                               for name in sorted(_known_gaps() | _public_data())}
 numpydoc_validation_overrides = {"PR01": [r"(?m)^\s*Attributes\n\s*----------$"]}
 numpydoc_xref_param_type = False
 

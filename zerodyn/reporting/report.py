@@ -34,6 +34,7 @@ import numpy as np
 from zerodyn import __version__
 from zerodyn.outputs import OutputFolder, write_json
 from zerodyn.params import Params
+from zerodyn.progress import notify, stage
 from zerodyn.reporting.render import symbol
 from zerodyn.reporting.stability_report import (CASES, AtRest, Aliasing, ClosedForm,
                                                 Configuration, CrossCheck, Oscillation,
@@ -44,6 +45,9 @@ __all__ = ["build_report", "ReportResult", "versions", "DEFAULT_STUDY_DAMPING"]
 
 #: Damping ratio of the damped cases when the configuration has none.
 DEFAULT_STUDY_DAMPING = 0.02
+
+#: Units of the report's progress (its stages share them).
+_UNITS = 1000
 
 
 def versions() -> dict:
@@ -113,7 +117,8 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
     points : int
         Time-grid points of the zero-dynamics studies.
     progress : callable, optional
-        ``progress(fraction, message)``.
+        ``progress(done, total, message=None)`` (:mod:`zerodyn.progress`): the
+        studies, simulations and cross-check are stages of one total of 1000 units.
 
     Returns
     -------
@@ -144,18 +149,18 @@ def _check_inputs(params) -> None:
 
 
 class _Progress:
-    """The report's progress: its steps share the fraction 0..1 of ``progress``
-    (``progress(fraction, message)``); a study gets the callback of its share."""
+    """The report's progress (:mod:`zerodyn.progress`): its steps share
+    :data:`_UNITS` units of one total; each study gets the callback of its share."""
 
     def __init__(self, progress):
         self.progress = progress
 
     def at(self, fraction: float, message: str) -> None:
-        if self.progress is not None:
-            self.progress(fraction, message)
+        notify(self.progress, round(_UNITS * fraction), _UNITS, message)
 
     def share(self, start: float, stop: float, message: str):
-        return lambda f: self.at(start + (stop - start) * f, message)
+        return stage(self.progress, round(_UNITS * start), round(_UNITS * stop), _UNITS,
+                     message)
 
 
 class _Run:
