@@ -19,7 +19,7 @@ from zerodyn.params import Params
 from zerodyn.reporting.format import format_number as _fmt
 from zerodyn.reporting.format import table
 
-__all__ = ["markdown", "html_page", "summary_lines", "symbol"]
+__all__ = ["markdown", "html_page", "summary_lines", "symbol", "tracking_labels"]
 
 _GREEK = {"phi": "φ", "delta": "δ", "theta": "θ"}
 
