@@ -193,3 +193,25 @@ def test_the_checks_see_a_missing_parameter_and_an_unknown_section():
         assert "Derivation" in problems("zerodyn_docstring_probe.custom", custom)["US01"]
     finally:
         del sys.modules[module.__name__]
+
+
+def write_gaps(path: Path = GAPS) -> None:
+    """Rewrite docs/numpydoc_gaps.txt from the callables that fail now, grouped by
+    module (for merging work written before a callable's docstring was complete;
+    review the diff: an entry added is a docstring to complete)."""
+    header = [line for line in GAPS.read_text().splitlines() if line.startswith("# ")
+              and not line.startswith("# zerodyn.")]
+    by_module: dict[str, list[str]] = {}
+    for name, obj in public_callables().items():
+        found = problems(name, obj)
+        if found:
+            by_module.setdefault(obj.__module__, []).append(
+                f"{name} {' '.join(sorted(found))}")
+    lines = header
+    for module in sorted(by_module):
+        lines += ["", f"# {module}", *by_module[module]]
+    path.write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    write_gaps()
