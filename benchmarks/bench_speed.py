@@ -8,8 +8,8 @@ with a warm cache:
 * in-process: τ* per controller step inside the compiled loop (``controller.step``
   from Python for reference), the 4 s closed loop (:func:`zerodyn.task.simulate_task`,
   the compiled loop; the Python loop with ``solve_ivp`` for reference) and one sweep case
-  (:func:`zerodyn.analysis.sweep.run_case` with the default
-  :class:`~zerodyn.analysis.sweep.SweepSettings`: task, zero dynamics, sampled poles and
+  (:func:`zerodyn.studies.case.run_case` with the default
+  :class:`~zerodyn.studies.case.SweepSettings`: task, zero dynamics, sampled poles and
   the simulation; the second of two calls, the first is shown too);
 
 and, in the same run, the straightforward loop of ``bench_control.baseline_loop_s``: the
@@ -161,7 +161,7 @@ def baseline(config: str | None, t_end: float) -> dict:
 
 def sweep_case_s(params) -> tuple[float, float]:
     """Wall time (s) of the first and of the second ``run_case`` in this process."""
-    from zerodyn.analysis.sweep import SweepSettings, run_case
+    from zerodyn.studies.case import SweepSettings, run_case
 
     times = []
     for _ in range(2):
