@@ -322,6 +322,11 @@ class ArmModel:
         tau : array_like, shape (count, n), N m
         F : array_like, shape (count, 2) or (2,), N
         damping : bool
+
+        Returns
+        -------
+        ndarray, shape (count, N)
+            Row i is :meth:`forward_dynamics` at point i.
         """
         q, qd = _stack(q, self.nq, "q"), _stack(qd, self.nq, "qd")
         d = unpack_batch(self.kernels["dynamics"], self._dyn_batch(q, qd, self.p))
@@ -333,7 +338,17 @@ class ArmModel:
         return np.linalg.solve(d["M"], rhs[..., None])[..., 0]
 
     def hybrid_terms_batch(self, q) -> HybridModel:
-        """:meth:`hybrid_terms` at many configurations, each field stacked (count, …)."""
+        """:meth:`hybrid_terms` at many configurations.
+
+        Parameters
+        ----------
+        q : array_like, shape (count, N)
+
+        Returns
+        -------
+        HybridModel
+            Each field stacked along a leading axis of length count.
+        """
         q = _stack(q, self.nq, "q")
         return HybridModel(*unpack_batch(self.kernels["hybrid"],
                                          self._hybrid_batch(q, self.p)).values())

@@ -243,10 +243,19 @@ class CompiledLibrary:
         """A caller ``f(*arrays) -> out`` evaluating generated kernel ``name`` at many
         points in one C call (``name_batch``).
 
-        Each array is either shape (k,) — one input shared by every point — or
-        (count, k), one row per point (C-contiguous float64; k the kernel's length for
-        that argument, count the same for all stacked arrays). Returns a new array of
-        shape (count, size), row i the kernel's flat output at point i.
+        Parameters
+        ----------
+        name : str
+            A generated (not native) kernel of the library.
+
+        Returns
+        -------
+        callable
+            ``f(*arrays)``: each array is either shape (k,) — one input shared by every
+            point — or (count, k), one row per point (C-contiguous float64; k the
+            kernel's length for that argument, count the same for all stacked arrays).
+            It returns a new array of shape (count, size), row i the kernel's flat
+            output at point i.
         """
         spec = self.specs[name]
         if spec.native:
