@@ -76,3 +76,20 @@ def test_general_normal_form_tools_on_the_arm():
         return np.array(sorted(z, key=lambda v: (round(v.imag, 3), v.real)))
 
     assert np.allclose(paired(poles_d), paired(zd), rtol=1e-6)
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.02])
+def test_pencil_zeros_equal_python_control_zeros(arm, zeta):
+    # the Rosenbrock-pencil QZ of linear_zero_dynamics_poles against control.zeros of
+    # the same linear model (python-control's own route; equal to rounding)
+    control = pytest.importorskip("control")
+    from zerodyn.analysis.structure import _linear_model
+
+    damping = arm.modal_damping_matrix(zeta) if zeta else None
+    A, B, C = _linear_model(arm, None, damping)
+    want = np.asarray(control.zeros(control.ss(A, B, C, np.zeros((2, 2)))), complex)
+    want = want[np.abs(want) < 1e8]
+    want = want[np.lexsort((want.real, want.imag))]
+    got = linear_zero_dynamics_poles(arm, damping=damping)
+    assert got.shape == want.shape == ((6,) if zeta else (4,))
+    assert np.max(np.abs(got - want)) <= 1e-12 * np.max(np.abs(want))

@@ -98,8 +98,9 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
     z = z_sim[0].copy()
     pred = [z.copy()]
     # inputs are piecewise constant over a sample (they are what the sampled
-    # controller saw); integrate exactly over each sample with the matrix exponential
-    from scipy.linalg import expm
+    # controller saw); integrate exactly over each sample with the matrix exponential,
+    # all samples' exponentials in one batched call
+    from zerodyn.analysis.ltv import expm_batch
 
     ZF = None
     if force_correction:
@@ -107,6 +108,7 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
             raise ValueError("force_correction needs the ZeroDynamicsModel (zdm=...)")
         ZF = np.array([zdm.force_sensitivity(t, zz, guess=X[:N])
                        for t, zz, X in zip(lin.times, lin.z, lin.states)])
+    M = np.zeros((n - 1, nz + 1, nz + 1))
     for k in range(n - 1):
         t0, t1 = result.time[k], result.time[k + 1]
         tm = 0.5 * (t0 + t1)
@@ -118,10 +120,11 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
             ref = zdm.reference(result.time[k])
             dF = np.concatenate([y[k, L.force] - ref.F, y[k, L.force_rate] - ref.Fdot])
             b = b + ((1 - a) * ZF[i] + a * ZF[i + 1]) @ dF
-        M = np.zeros((nz + 1, nz + 1))
-        M[:nz, :nz] = Z2 * (t1 - t0)
-        M[:nz, nz] = b * (t1 - t0)
-        z = (expm(M) @ np.r_[z, 1.0])[:nz]
+        M[k, :nz, :nz] = Z2 * (t1 - t0)
+        M[k, :nz, nz] = b * (t1 - t0)
+    steps = expm_batch(M)
+    for k in range(n - 1):
+        z = (steps[k] @ np.r_[z, 1.0])[:nz]
         pred.append(z.copy())
     pred = np.array(pred)
     scale = np.max(np.abs(z_sim[:, :2]), axis=0)

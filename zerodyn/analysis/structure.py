@@ -222,7 +222,11 @@ def linear_zero_dynamics_poles(arm: ArmModel, q=None, *, damping=None) -> np.nda
     The model ẍ = M0⁻¹(Dτ − Kx − C ẋ) (approximations 5–6, F = 0) linearised at the
     undeflected pose ``q`` (default x0) with output δr2 = J0 δx (and the extra outputs
     c·δx of an arm of n ≥ 3 links); its zeros
-    (``control.zeros``) are the zero-dynamics poles at that frozen pose.
+    are the zero-dynamics poles at that frozen pose. They are the finite generalised
+    eigenvalues of the Rosenbrock pencil ([A B; C 0], [I 0; 0 0]) (QZ; Emami-Naeini
+    and Van Dooren, Automatica 18, 1982) — what ``control.zeros`` computes without
+    slycot, here without importing python-control (about 1 s on the warm path of
+    ``zerodyn report``).
 
     Parameters
     ----------
@@ -239,10 +243,14 @@ def linear_zero_dynamics_poles(arm: ArmModel, q=None, *, damping=None) -> np.nda
         160 rad/s pair lies in the right half-plane (+3.6 ± 156.5i), which is why an
         exact relative-degree-3 inversion of the damped model is not used.
     """
-    import control
+    from scipy.linalg import eigvals
 
     A, B, Cout = _linear_model(arm, q, damping)
-    n = arm.n_links
-    z = np.asarray(control.zeros(control.ss(A, B, Cout, np.zeros((n, n)))), complex)
+    nx, n = B.shape
+    L = np.block([[A, B], [Cout, np.zeros((n, n))]])
+    M = np.zeros_like(L)
+    M[:nx, :nx] = np.eye(nx)
+    z = np.asarray(eigvals(L, M), complex)
+    z = z[np.isfinite(z)]
     z = z[np.abs(z) < 1e8]          # drop the numerically infinite zeros of the pencil
     return z[np.lexsort((z.real, z.imag))]
