@@ -320,8 +320,9 @@ CASES = [
          files={"c.toml": STIFF}),
     # ----------------------------------------------------------------- caches
     Case("corrupt-model-cache", "caches", "a compiled-model cache whose kernels.so was "
-         "damaged", 0, "zerodyn: deriving the symbolic model", "the cache is checked (hash "
-         "and a self-test) before every use and rebuilt", argv=("model",),
+         "damaged", 0, "zerodyn: deriving the symbolic model", "the cache is checked before "
+         "every use (its key, a sealed manifest and the library's hash; the kernel "
+         "self-test ran when the entry was built) and rebuilt", argv=("model",),
          env={"ZERODYN_CACHE_DIR": "{tmp}/cache"}, prepare=_corrupt_model_cache,
          subprocess=True),
     Case("cache-is-file", "caches", "`ZERODYN_CACHE_DIR` naming a file", 2,
