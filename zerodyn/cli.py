@@ -15,6 +15,8 @@ import os
 import sys
 import warnings
 
+from zerodyn.control import CONTROLLERS
+from zerodyn.control.force_rate import FORCE_RATE_METHODS
 from zerodyn.errors import (EXIT_BAD_INPUT, EXIT_COMPLETED, EXIT_DIVERGED, EXIT_FAILURE,
                             EXIT_INTERRUPTED, InputError, ZerodynError, ZerodynWarning)
 from zerodyn.outputs import check_output_file, check_output_folder, dumps
@@ -161,11 +163,6 @@ def _cmd_configs(args) -> int:
 
     _emit({"configs": rows}, args.json, table)
     return 0
-def _num(value, spec: str = ".4e") -> str:
-    """A number of a summary for a table; None (a non-finite value) as 'n/a'."""
-    return "n/a" if value is None else format(value, spec)
-
-
 def _samples(params) -> int:
     return int(params.t_end / params.sampling_period) + 1
 
@@ -337,15 +334,17 @@ def _cmd_simulate(args) -> int:
         data["plot"] = args.plot
 
     def table(d):
+        from zerodyn.reporting.format import format_number
+
         print(f"zerodyn simulate: {d['controller']} controller, T = "
               f"{d['sampling_period_s'] * 1e3:g} ms, force rate {d['force_rate']}")
         print(f"  completed           : {d['completed']} (stopped at {d['t_end_s']:.4f} s)")
         if d["diverged_reason"]:
             print(f"  reason              : {d['diverged_reason']}")
-        print(f"  max |position error|: {_num(d['max_position_error_m'])} m "
-              f"(rms {_num(d['rms_position_error_m'])})")
-        print(f"  max |force error|   : {_num(d['max_force_error_n'])} N "
-              f"(rms {_num(d['rms_force_error_n'])})")
+        print(f"  max |position error|: {format_number(d['max_position_error_m'])} m "
+              f"(rms {format_number(d['rms_position_error_m'])})")
+        print(f"  max |force error|   : {format_number(d['max_force_error_n'])} N "
+              f"(rms {format_number(d['rms_force_error_n'])})")
         if d["contact_lost_s"] is not None:
             print(f"  contact lost        : at t = {d['contact_lost_s']:.4g} s")
         print(f"  wall time           : {d['wall_time_s']:.2f} s")
@@ -613,12 +612,13 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Simulate the paper's task: the full nonlinear arm "
                        "against the spring-damper environment, the controller sampled "
                        "every T with a zero-order hold.")
-    p.add_argument("--controller", choices=("flexible", "rigid"), default="flexible",
+    p.add_argument("--controller", choices=CONTROLLERS, default=CONTROLLERS[0],
                    help="the paper's controller or the rigid-manipulator comparison")
     _add_config(p)
     _add_damping(p)
-    p.add_argument("--force-rate", choices=("ideal", "difference", "filtered"),
-                   default="ideal", help="how the flexible controller obtains dF/dt "
+    p.add_argument("--force-rate", choices=FORCE_RATE_METHODS,
+                   default=FORCE_RATE_METHODS[0], help="how the flexible controller "
+                   "obtains dF/dt "
                    "(default: ideal sensor)")
     p.add_argument("--t-end", type=_positive, default=None, metavar="S",
                    help="duration (default: the task's 4 s)")

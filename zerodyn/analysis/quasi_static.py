@@ -64,7 +64,16 @@ class QuasiStaticPrediction:
     force_gain: np.ndarray
 
     def to_pandas(self):
-        """One row per sample, SI units in the column names."""
+        """One row per sample, SI units in the column names.
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``t_s``, ``position_error_m``, ``force_error_n``, one
+            ``position_<term>_m`` column per entry of ``position_terms``, and per
+            constraint axis (``along``, ``normal``) ``b_<axis>_m_s2``,
+            ``b_tau_<axis>_m_s2``, ``c_<axis>_m_s4`` and ``c_<part>_<axis>_m_s4``.
+        """
         import pandas as pd
 
         data = {"t_s": self.time, "position_error_m": self.position_error,
@@ -83,10 +92,31 @@ class QuasiStaticPrediction:
 def quasi_static_error_prediction(result, arm, *, constraint=None) -> QuasiStaticPrediction:
     r"""Predict e_P(t) and e_F(t) of a flexible-controller run from its model errors.
 
-    Derivation
+    Parameters
     ----------
-    The controller (approximations 5, 6; :mod:`zerodyn.control.flexible`) models the
-    tip acceleration by g(x, F) = −J0 M0⁻¹ (J0ᵀF + Kx) (eq 11) and chooses τ so that
+    result : TaskResult
+        A run of the flexible controller (:func:`zerodyn.task.simulate_task`).
+    arm : ArmModel
+        The model of ``result.params``.
+    constraint : Constraint, optional
+        A straight-line constraint (default: the plane y = ``surface_y``).
+
+    Returns
+    -------
+    QuasiStaticPrediction
+        The predicted errors e_P (m) and e_F (N) per sample of ``result``, with the
+        model errors b, c they are built from.
+
+    Notes
+    -----
+    F and Ḟ are the plant's true values (:meth:`zerodyn.plant.ArmPlant.measure`
+    with the torque of the sample); with the ``difference`` or ``filtered``
+    estimators the controller used a lagging Ḟ, an error this prediction does not
+    contain. The controller's model is taken without structural damping (the
+    default ``damping_in='plant'``).
+
+    **Derivation.** The controller (approximations 5, 6;
+    :mod:`zerodyn.control.flexible`) models the tip acceleration by g(x, F) = −J0 M0⁻¹ (J0ᵀF + Kx) (eq 11) and chooses τ so that
     J̃_P ẍ_m + J_F F̈_d + v1 = r2d⁽⁴⁾ with ẍ_m = M0⁻¹(Dτ − J0ᵀF − Kx) (eqs 15–17).
     Two model errors remain on the real arm (eq 7):
 
@@ -119,27 +149,6 @@ def quasi_static_error_prediction(result, arm, *, constraint=None) -> QuasiStati
     of the force profile). Oscillations faster than the servo poles (the sampled-data
     zero-dynamics mode near the end of a run) are not quasi-static, and the formula
     does not hold for them.
-
-    Parameters
-    ----------
-    result : TaskResult
-        A run of the flexible controller (:func:`zerodyn.task.simulate_task`).
-    arm : ArmModel
-        The model of ``result.params``.
-    constraint : Constraint, optional
-        A straight-line constraint (default: the plane y = ``surface_y``).
-
-    Returns
-    -------
-    QuasiStaticPrediction
-
-    Notes
-    -----
-    F and Ḟ are the plant's true values (:meth:`zerodyn.plant.ArmPlant.measure`
-    with the torque of the sample); with the ``difference`` or ``filtered``
-    estimators the controller used a lagging Ḟ, an error this prediction does not
-    contain. The controller's model is taken without structural damping (the
-    default ``damping_in='plant'``).
 
     References
     ----------

@@ -266,14 +266,14 @@ def plot_transition_growth(growths, ax=None, *, labels=None):
     if ax is None:
         _, ax = _pyplot_subplots(figsize=(7, 3))
     growths = growths if isinstance(growths, (list, tuple)) else [growths]
-    huge = any(not np.all(np.asarray(g.norms) < 1e100) for g in growths)
-    for k, g in enumerate(growths):
+    huge = any(not np.all(np.asarray(growth.norms) < 1e100) for growth in growths)
+    for k, growth in enumerate(growths):
         lab = labels[k] if labels else None
         if huge:
-            logs = g.log_norms if g.log_norms is not None else np.log(g.norms)
-            ax.plot(g.times, np.asarray(logs) / np.log(10.0), label=lab)
+            logs = growth.log_norms if growth.log_norms is not None else np.log(growth.norms)
+            ax.plot(growth.times, np.asarray(logs) / np.log(10.0), label=lab)
         else:
-            ax.semilogy(g.times, g.norms, label=lab)
+            ax.semilogy(growth.times, growth.norms, label=lab)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("log10 ‖Φ(t, 0)‖ (modal norm)" if huge else "‖Φ(t, 0)‖ (modal norm)")
     ax.grid(True, which="both", alpha=0.3)

@@ -24,6 +24,7 @@ from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm
 from matplotlib.patches import Rectangle
 
 from zerodyn.reporting.figures import _pyplot_subplots, new_subplots, save_figure
+from zerodyn.reporting.format import format_number
 
 __all__ = ["plot_sweep_lines", "plot_sweep_heatmap", "plot_verdict_map",
            "save_sweep_plots", "VERDICT_COLORS", "sweep_slice"]
@@ -66,7 +67,7 @@ def sweep_slice(table, axes):
         for name, value in fixed.items():
             mask &= table[name].to_numpy() == value
         table = table[mask]
-        note = " (" + ", ".join(f"{k} = {v:g}" for k, v in fixed.items()) + ")"
+        note = " (" + ", ".join(f"{k} = {format_number(v)}" for k, v in fixed.items()) + ")"
     return table, note
 
 
@@ -86,7 +87,7 @@ def _ticks(ax, x_axis, y_axis):
         n = len(axis.values)
         step = max(1, int(np.ceil(n / 8)))
         idx = list(range(0, n, step))
-        return idx, [f"{axis.values[i]:.3g}" for i in idx]
+        return idx, [format_number(axis.values[i]) for i in idx]
 
     ix, lx = labels(x_axis)
     iy, ly = labels(y_axis)
@@ -219,7 +220,7 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
         n = len(axis.values)
         step = max(1, int(np.ceil(n / 10)))
         idx = list(range(0, n, step))
-        ax.set_xticks(idx, [f"{axis.values[i]:.3g}" for i in idx],
+        ax.set_xticks(idx, [format_number(axis.values[i]) for i in idx],
                       rotation=45 if len(idx) > 5 else 0)
         ax.set_yticks(range(len(columns)), [c.replace("_", " ") for c in columns])
         ax.set_xlabel(axis.name + (" (log grid)" if axis.scale == "log" else ""))
