@@ -71,6 +71,8 @@ def public_callables():
 def _class_parameters_missing(obj) -> list[str]:
     """Constructor parameters of a class documented neither under Parameters nor
     (a dataclass's fields) under Attributes."""
+    if getattr(obj, "_is_protocol", False):
+        return []                       # a typing.Protocol has no constructor of its own
     doc = NumpyDocString(inspect.getdoc(obj) or "")
     documented = {n.strip().lstrip("*") for p in doc["Parameters"] + doc["Attributes"]
                   for n in p.name.split(",")}

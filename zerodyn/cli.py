@@ -690,8 +690,18 @@ _default_showwarning = warnings.showwarning
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``zerodyn`` command; returns the exit status (see
-    :mod:`zerodyn.errors` for the contract)."""
+    """Entry point of the ``zerodyn`` command.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line without the program name (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status (see :mod:`zerodyn.errors` for the contract).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     from zerodyn.symbolic.codegen import CodegenError, cache_dir

@@ -56,7 +56,7 @@ def _pointer_token(key) -> str:
     return str(key).replace("~", "~0").replace("/", "~1")
 
 
-def json_safe(value, *, _path: str = "", _found: list | None = None):
+def json_safe(value):
     """``value`` as plain JSON types with every non-finite number replaced by None.
 
     Parameters
@@ -69,13 +69,24 @@ def json_safe(value, *, _path: str = "", _found: list | None = None):
     (object, list of (str, str))
         The converted value and the (JSON Pointer, ``'nan' | 'inf' | '-inf'``) of each
         replaced number, in document order.
+
+    Raises
+    ------
+    TypeError
+        A complex number or a value of another type, named by its JSON Pointer.
     """
-    found = [] if _found is None else _found
+    found = []
+    return _convert(value, "", found), found
+
+
+def _convert(value, path: str, found: list):
+    """``value`` as JSON types; appends (pointer, kind) of a replaced number to
+    ``found``. ``path`` is the JSON Pointer of ``value``."""
     if isinstance(value, dict):
-        out = {str(k): json_safe(v, _path=f"{_path}/{_pointer_token(k)}", _found=found)[0]
+        out = {str(k): _convert(v, f"{path}/{_pointer_token(k)}", found)
                for k, v in value.items()}
     elif isinstance(value, (list, tuple, np.ndarray)):
-        out = [json_safe(v, _path=f"{_path}/{i}", _found=found)[0]
+        out = [_convert(v, f"{path}/{i}", found)
                for i, v in enumerate(value)]
     elif isinstance(value, (bool, np.bool_)):
         out = bool(value)
@@ -86,19 +97,19 @@ def json_safe(value, *, _path: str = "", _found: list | None = None):
         if math.isfinite(v):
             out = v
         else:
-            found.append((_path or "/", "nan" if math.isnan(v) else
+            found.append((path or "/", "nan" if math.isnan(v) else
                           ("inf" if v > 0 else "-inf")))
             out = None
     elif isinstance(value, (complex, np.complexfloating)):
-        raise TypeError(f"{_path or '/'}: complex value {value!r}; write real and "
+        raise TypeError(f"{path or '/'}: complex value {value!r}; write real and "
                         "imaginary parts separately")
     elif value is None or isinstance(value, str):
         out = value
     elif isinstance(value, Path):
         out = str(value)
     else:
-        raise TypeError(f"{_path or '/'}: {type(value).__name__} is not JSON data")
-    return out, found
+        raise TypeError(f"{path or '/'}: {type(value).__name__} is not JSON data")
+    return out
 
 
 def dumps(data, *, indent: int | None = 1) -> str:

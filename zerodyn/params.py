@@ -125,7 +125,8 @@ class Params:
 
     Attributes are grouped in sections (the TOML sections). The paper's Table 1
     gives the link data; ``Im1``, ``Im2``, ``N1``, ``N2`` (eq 5) are not in the
-    paper and are marked *assumed*.
+    paper and are marked *assumed*. Every attribute is also a keyword of the
+    constructor; the list below is written from the fields themselves.
 
     References
     ----------
@@ -330,9 +331,23 @@ class Params:
     def replace(self, **changes) -> "Params":
         """A copy with ``changes`` applied and validated; unknown names are refused.
 
-        A per-link value is named ``links.<i>.<key>`` (``i`` from 1, ``key`` one of
-        :data:`LINK_FIELDS`), e.g. ``params.replace(**{"links.3.EI": 10.0})``; for
-        links 1 and 2 it is the flat key (``EI2``).
+        Parameters
+        ----------
+        **changes
+            New values by name: a field of :class:`Params` (SI units), or a per-link
+            value ``links.<i>.<key>`` (``i`` from 1, ``key`` one of
+            :data:`LINK_FIELDS`), e.g. ``params.replace(**{"links.3.EI": 10.0})``;
+            for links 1 and 2 that is the flat key (``EI2``).
+
+        Returns
+        -------
+        Params
+            The copy, validated as the constructor validates.
+
+        Raises
+        ------
+        ParamsError
+            An unknown name, or a value the constructor refuses (named).
         """
         known = {f.name for f in dataclasses.fields(self)}
         further = list(self.further_links)
@@ -422,8 +437,25 @@ class Params:
 
     @classmethod
     def with_links(cls, links, **values) -> "Params":
-        """Parameters of the arm ``links`` (a sequence of :class:`Link`, link 1 first,
-        at least two) and the other values by name."""
+        """Parameters of the arm ``links`` and the other values by name.
+
+        Parameters
+        ----------
+        links : sequence of Link
+            The links, link 1 first, at least two; links 1 and 2 give the flat keys
+            (``l1`` … ``N2``), the others ``further_links``.
+        **values
+            Any other field of :class:`Params` by name (not a key of links 1, 2).
+
+        Returns
+        -------
+        Params
+
+        Raises
+        ------
+        ParamsError
+            Fewer than two links, a link-1/2 key given twice, or an invalid value.
+        """
         links = tuple(links)
         if not links:
             raise ParamsError("the arm has no links: hybrid position/force control needs "
@@ -442,7 +474,27 @@ class Params:
     @classmethod
     def from_toml_dict(cls, data: dict, *, source: str = "config") -> "Params":
         """Build from a TOML mapping of sections; unknown sections or keys are
-        refused, naming them."""
+        refused, naming them.
+
+        Parameters
+        ----------
+        data : dict of str to dict
+            The TOML document as :func:`tomllib.load` reads it: one table per section
+            (``[arm]``, ``[environment]``, …), the links of an n-link arm as
+            ``[[arm.links]]``.
+        source : str
+            What the error messages name as the origin (a file name).
+
+        Returns
+        -------
+        Params
+
+        Raises
+        ------
+        ParamsError
+            An unknown section or key, both ``[[arm.links]]`` and the 2-link keys,
+            or an invalid value; the message starts with ``source``.
+        """
         sections: dict[str, set[str]] = {}
         for f in dataclasses.fields(cls):
             if f.name != "further_links":
@@ -471,6 +523,23 @@ class Params:
             return cls.with_links(_links_from_toml(values.pop("links")), **values)
         except ParamsError as exc:
             raise ParamsError(f"{source}: {exc}") from None
+
+
+def _attributes_section(cls) -> str:
+    """The numpydoc Attributes section of ``cls`` from its fields' metadata."""
+    lines = ["Attributes", "----------"]
+    for f in dataclasses.fields(cls):
+        meta = f.metadata
+        unit = f", {meta['unit']}" if meta["unit"] not in ("", "-") else ""
+        default = f"default {f.default!r}" if f.default != () else "default empty"
+        assumed = "; assumed, not in the paper" if meta["assumed"] else ""
+        lines += [f"{f.name} : {f.type}",
+                  f"    [{meta['section']}] {meta['doc']}{unit} ({default}{assumed})."]
+    return "\n".join("    " + line for line in lines)
+
+
+Params.__doc__ = Params.__doc__.replace(
+    "\n    References\n", "\n" + _attributes_section(Params) + "\n\n    References\n", 1)
 
 
 _TUPLE_FIELDS = ("further_links", "extra_outputs", "extra_changes", "initial_joints",

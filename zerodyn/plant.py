@@ -173,7 +173,13 @@ class ArmPlant:
             self._g = slice(2 * arm.nq ** 2, 2 * arm.nq ** 2 + 2)
 
     def initial_state(self) -> np.ndarray:
-        """X0: the arm at rest at ``arm.x0``."""
+        """X0: the arm at rest at ``arm.x0``.
+
+        Returns
+        -------
+        ndarray, shape (6n,)
+            [``arm.x0``, 0]: the initial pose with zero rates.
+        """
         return np.concatenate([self.arm.x0, np.zeros(self.arm.nq)])
 
     # ----------------------------------------------------------------- contact
@@ -188,12 +194,36 @@ class ArmPlant:
         return max(0.0, self.k * pen + self.c * rate), g / norm, pen, rate
 
     def contact_force(self, X) -> np.ndarray:
-        """F (2,), N: force of the end effector on the environment at state X."""
+        """F (2,), N: force of the end effector on the environment at state X.
+
+        Parameters
+        ----------
+        X : ndarray, shape (6n,)
+            Arm state [x, ẋ]: joint and elastic coordinates (rad, m) and their rates.
+
+        Returns
+        -------
+        ndarray, shape (2,), N
+            The contact force (zero while the tip is off the surface).
+        """
         return self.evaluate(X, np.zeros(self.ninputs)).force
 
     # ---------------------------------------------------------------- dynamics
     def evaluate(self, X, tau) -> PlantState:
-        """The arm and its contact at state ``X`` (6n,) under the torque ``tau`` (n,)."""
+        """The arm and its contact at state ``X`` (6n,) under the torque ``tau`` (n,).
+
+        Parameters
+        ----------
+        X : ndarray, shape (6n,)
+            Arm state [x, ẋ]: joint and elastic coordinates (rad, m) and their rates.
+        tau : ndarray, shape (n,), N m
+            Joint torques.
+
+        Returns
+        -------
+        PlantState
+            Accelerations, contact force, penetration and tip kinematics.
+        """
         N = self.arm.nq
         q = np.ascontiguousarray(X[:N])
         qd = np.ascontiguousarray(X[N:])
@@ -216,7 +246,22 @@ class ArmPlant:
         return PlantState(qdd, F, fn, n, pen, rate, J, d["Jdot_qd"].copy(), tip, v)
 
     def rhs(self, t, X, tau) -> np.ndarray:
-        """Ẋ = [ẋ, ẍ] (6n,) for held torque τ."""
+        """Ẋ = [ẋ, ẍ] (6n,) for held torque τ.
+
+        Parameters
+        ----------
+        t : float, s
+            Time (the plant is time-invariant; for ODE solvers).
+        X : ndarray, shape (6n,)
+            Arm state [x, ẋ]: joint and elastic coordinates (rad, m) and their rates.
+        tau : ndarray, shape (n,), N m
+            Joint torques.
+
+        Returns
+        -------
+        ndarray, shape (6n,)
+            The state derivative.
+        """
         N = self.arm.nq
         if self._env is not None:
             o = self._line(np.ascontiguousarray(X[:N]), np.ascontiguousarray(X[N:]),
@@ -230,6 +275,20 @@ class ArmPlant:
 
         Ḟ is the exact rate of the contact force (the ``ideal`` sensor), computed from
         the acceleration under the torque ``tau`` held at that instant.
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample (the plant is time-invariant).
+        X : ndarray, shape (6n,)
+            Arm state [x, ẋ]: joint and elastic coordinates (rad, m) and their rates.
+        tau : ndarray, shape (n,), N m
+            The torque held at that instant.
+
+        Returns
+        -------
+        ndarray, shape (6n + 8,)
+            [X, r2 (m), ṙ2 (m/s), F (N), Ḟ (N/s)]; Ḟ is zero without contact.
         """
         e = self.evaluate(X, tau)
         Fdot = np.zeros(2)
@@ -251,6 +310,17 @@ class ArmPlant:
         return np.concatenate([X, e.tip, e.tip_velocity, e.force, Fdot])
 
     def outputs(self, X) -> np.ndarray:
-        """[tip x, tip y, F_x, F_y] (4,): the outputs of the NonlinearIOSystem."""
+        """[tip x, tip y, F_x, F_y] (4,): the outputs of the NonlinearIOSystem.
+
+        Parameters
+        ----------
+        X : ndarray, shape (6n,)
+            Arm state [x, ẋ]: joint and elastic coordinates (rad, m) and their rates.
+
+        Returns
+        -------
+        ndarray, shape (4,)
+            Tip position (m) and contact force (N).
+        """
         e = self.evaluate(X, np.zeros(self.ninputs))
         return np.concatenate([e.tip, e.force])

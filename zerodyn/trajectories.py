@@ -298,7 +298,21 @@ class PolynomialTrajectory(Trajectory):
     def derivatives(self, t: float, n: int) -> np.ndarray:
         """Value and the first `n` time derivatives at one time (see
         :meth:`Trajectory.derivatives`); the polynomial's output is finite and of the
-        right shape by construction, so only the arguments are checked."""
+        right shape by construction, so only the arguments are checked.
+
+        Parameters
+        ----------
+        t : float
+            Time, s (outside the window of a held trajectory: the end value, zero
+            derivatives).
+        n : int
+            Highest derivative wanted, ``0 <= n <= self.order``.
+
+        Returns
+        -------
+        ndarray, shape (n+1,)
+            ``[f(t), f'(t), ..., f^(n)(t)]`` in the signal's unit per s^k.
+        """
         if type(n) is not int or type(t) not in (float, int):
             return super().derivatives(t, n)
         if not 0 <= n <= self.order:
@@ -333,7 +347,20 @@ class PolynomialTrajectory(Trajectory):
         return cache[: n + 1]
 
     def evaluate(self, times: Sequence[float] | np.ndarray, n: int) -> np.ndarray:
-        """Vectorised :meth:`Trajectory.evaluate`; returns ndarray, shape (n+1, m)."""
+        """Vectorised :meth:`Trajectory.evaluate`.
+
+        Parameters
+        ----------
+        times : array_like, shape (m,)
+            Times, s.
+        n : int
+            Highest derivative wanted, ``0 <= n <= self.order``.
+
+        Returns
+        -------
+        ndarray, shape (n+1, m)
+            Row ``k`` holds the k-th derivative at every time.
+        """
         n = _check_n(n)
         if n > self.order:
             raise ValueError(
@@ -368,6 +395,11 @@ def paper_position_trajectory() -> PolynomialTrajectory:
     ``s = t / 4``, on ``0 <= t <= 4`` s: 1.2 m to 1.05 m with derivatives 1..4 zero at
     both ends; held at those values outside the window (``order`` 4).
 
+    Returns
+    -------
+    PolynomialTrajectory
+        y_Pd(t), m, named ``"eq (31) position"``.
+
     References
     ----------
     Eq (31); the text before it gives the vanishing end derivatives.
@@ -386,6 +418,11 @@ def paper_force_trajectory() -> PolynomialTrajectory:
     ``f_Fd = 10 (-64 s^6 + 192 s^5 - 192 s^4 + 64 s^3)`` with ``s = t / 4``, on
     ``0 <= t <= 4`` s: 0 N, 10 N at t = 2 s, 0 N at 4 s, derivatives 1..2 zero at
     both ends; held at 0 N outside the window (``order`` 2).
+
+    Returns
+    -------
+    PolynomialTrajectory
+        f_Fd(t), N, named ``"eq (32) force"``.
 
     References
     ----------
@@ -484,7 +521,20 @@ class SympyTrajectory(Trajectory):
             return np.array([float(f(np.float64(t))) for f in self._funcs[: n + 1]])
 
     def evaluate(self, times: Sequence[float] | np.ndarray, n: int) -> np.ndarray:
-        """Vectorised :meth:`Trajectory.evaluate`; returns ndarray, shape (n+1, m)."""
+        """Vectorised :meth:`Trajectory.evaluate`.
+
+        Parameters
+        ----------
+        times : array_like, shape (m,)
+            Times, s.
+        n : int
+            Highest derivative wanted, ``0 <= n <= self.order``.
+
+        Returns
+        -------
+        ndarray, shape (n+1, m)
+            Row ``k`` holds the k-th derivative at every time.
+        """
         times = np.asarray(times, dtype=float)
         n = _check_n(n)
         if times.ndim != 1 or n > self.order or not np.all(np.isfinite(times)):
@@ -505,6 +555,13 @@ class EDerivatives(NamedTuple):
 
     Row 0 is the along-surface direction (paired with u_P), row 1 the normal (paired
     with u_F); units 1/s^k times those of ``E``.
+
+    Attributes
+    ----------
+    E : ndarray, shape (2, 2)
+        ``[∂s/∂r; ∂p/∂r]`` at the tip position.
+    E_dot, E_ddot, E_dddot : ndarray, shape (2, 2)
+        Its first, second and third time derivatives, 1/s, 1/s², 1/s³.
     """
 
     E: np.ndarray
@@ -514,7 +571,15 @@ class EDerivatives(NamedTuple):
 
 
 class InverseTransposeDerivatives(NamedTuple):
-    """``E^{-T}`` and its first two time derivatives, each shape (2, 2) (eq (19))."""
+    """``E^{-T}`` and its first two time derivatives, each shape (2, 2) (eq (19)).
+
+    Attributes
+    ----------
+    E_inv_T : ndarray, shape (2, 2)
+        ``E^{-T}``, which maps the force F to the frame's (tangential, normal) parts.
+    E_inv_T_dot, E_inv_T_ddot : ndarray, shape (2, 2)
+        Its first and second time derivatives, 1/s and 1/s².
+    """
 
     E_inv_T: np.ndarray
     E_inv_T_dot: np.ndarray
@@ -675,6 +740,15 @@ class Constraint:
 
         ``p = y0 - y`` (penetration depth, m) and ``s = x``; default ``y0 = -0.3`` m is
         the surface of the paper's simulation (section 5).
+
+        Parameters
+        ----------
+        y0 : float, m
+            Height of the surface.
+
+        Returns
+        -------
+        Constraint
         """
         return cls.line((0.0, y0), 0.0, environment="right")
 
@@ -785,6 +859,11 @@ class Constraint:
         ----------
         r : array_like, shape (2,)
             Tip position (x, y), m.
+
+        Returns
+        -------
+        float
+            p(r): the penetration depth, m for a line (negative off the surface).
         """
         return float(self._values(r)[1])
 
@@ -795,6 +874,11 @@ class Constraint:
         ----------
         r : array_like, shape (2,)
             Tip position (x, y), m.
+
+        Returns
+        -------
+        float
+            s(r), m for a line.
         """
         return float(self._values(r)[0])
 
@@ -828,19 +912,57 @@ class Constraint:
         ----------
         r : array_like, shape (2,)
             Tip position (x, y), m.
+
+        Returns
+        -------
+        ndarray, shape (2, 2)
+            Row 0 the along-surface direction ∂s/∂r, row 1 the normal ∂p/∂r.
         """
         return self._jet(r, 0)
 
     def dE_dr(self, r: Sequence[float] | np.ndarray) -> np.ndarray:
-        """``∂E_ij/∂r_k``, ndarray shape (2, 2, 2), per m."""
+        """``∂E_ij/∂r_k``, ndarray shape (2, 2, 2), per m.
+
+        Parameters
+        ----------
+        r : array_like, shape (2,)
+            Tip position (x, y), m.
+
+        Returns
+        -------
+        ndarray, shape (2, 2, 2), 1/m
+            Indexed ``[i, j, k]``; zero for a line.
+        """
         return self._jet(r, 1)
 
     def d2E_dr2(self, r: Sequence[float] | np.ndarray) -> np.ndarray:
-        """``∂²E_ij/∂r_k∂r_l``, ndarray shape (2, 2, 2, 2), per m²."""
+        """``∂²E_ij/∂r_k∂r_l``, ndarray shape (2, 2, 2, 2), per m².
+
+        Parameters
+        ----------
+        r : array_like, shape (2,)
+            Tip position (x, y), m.
+
+        Returns
+        -------
+        ndarray, shape (2, 2, 2, 2), 1/m²
+            Indexed ``[i, j, k, l]``; zero for a line.
+        """
         return self._jet(r, 2)
 
     def d3E_dr3(self, r: Sequence[float] | np.ndarray) -> np.ndarray:
-        """``∂³E_ij/∂r_k∂r_l∂r_m``, ndarray shape (2, 2, 2, 2, 2), per m³."""
+        """``∂³E_ij/∂r_k∂r_l∂r_m``, ndarray shape (2, 2, 2, 2, 2), per m³.
+
+        Parameters
+        ----------
+        r : array_like, shape (2,)
+            Tip position (x, y), m.
+
+        Returns
+        -------
+        ndarray, shape (2, 2, 2, 2, 2), 1/m³
+            Indexed ``[i, j, k, l, m]``; zero for a line.
+        """
         return self._jet(r, 3)
 
     def E_derivatives(

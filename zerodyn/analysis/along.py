@@ -111,7 +111,19 @@ class ZeroDynamicsAlong:
         return float("nan") if self.growth is None else self.growth.ftle
 
     def ss(self, index: int):
-        """``control.ss(Z2, Z3, I, 0)`` at grid point ``index``."""
+        """``control.ss(Z2, Z3, I, 0)`` at grid point ``index``.
+
+        Parameters
+        ----------
+        index : int
+            The grid point, ``0 <= index < N`` (time ``times[index]``).
+
+        Returns
+        -------
+        control.StateSpace
+            The frozen-time linear zero dynamics δη' = Z2 δη + Z3 δv, with the state
+            η as the output: k states, m inputs, k outputs.
+        """
         import control
 
         k = self.Z2.shape[1]
@@ -119,7 +131,16 @@ class ZeroDynamicsAlong:
                           np.zeros((k, self.Z3.shape[2])))
 
     def to_pandas(self):
-        """Long table of poles: t, index, case ('frozen' or 'sampled'), period, real, imag."""
+        """Long table of poles: t, index, case ('frozen' or 'sampled'), period, real, imag.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per pole and grid point: ``t`` (s), ``index`` (of the pole in
+            its row), ``case``, ``period`` (s; 0 for the frozen poles), ``real`` and
+            ``imag`` (1/s and rad/s), the frozen poles first, then each sampling
+            period of ``sampled``.
+        """
         import pandas as pd
 
         N, k = self.poles.shape

@@ -125,6 +125,11 @@ def effective_rotational_stiffness(params: Params) -> np.ndarray:
 def effective_tip_inertia(params: Params) -> np.ndarray:
     """Inertia I_i* each tip body presents in its zero-dynamics mode.
 
+    Parameters
+    ----------
+    params : Params
+        The arm (n links; the link data ``I``, ``Im``, ``N`` are used).
+
     Returns
     -------
     inertia : ndarray, shape (n,), kg m²

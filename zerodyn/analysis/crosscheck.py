@@ -48,6 +48,14 @@ class InternalMotionCheck:
     names: tuple = ("phi1", "phi2", "phi1_dot", "phi2_dot")
 
     def to_pandas(self):
+        """One row per sample of the run.
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``t`` (s) and, per internal coordinate ``<name>`` of :attr:`names`,
+            ``<name>_sim`` and ``<name>_pred`` (rad for φ, rad/s for φ̇).
+        """
         import pandas as pd
 
         data = {"t": self.time}
@@ -73,6 +81,17 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
         Needed for ``force_correction``.
     force_correction : bool
         Add the first-order effect of the force error (see module docstring).
+
+    Returns
+    -------
+    InternalMotionCheck
+        The simulated internal coordinates and the prediction, integrated sample by
+        sample with the inputs held over each sample.
+
+    Raises
+    ------
+    ValueError
+        ``lin`` lacks Z1 or Z3, or ``force_correction`` without ``zdm``.
     """
     if np.isnan(lin.Z1).any() or np.isnan(lin.Z3).any():
         raise ValueError("the linearisation lacks Z1 or Z3: compute it with "

@@ -45,7 +45,20 @@ class LoopPoles:
 
     def near(self, frequency: float, *, tolerance: float = 0.15) -> np.ndarray:
         """Per time, the pole with Im s within ``tolerance``·frequency of
-        ``frequency`` and the largest real part (NaN if none), shape (N,), complex."""
+        ``frequency`` and the largest real part.
+
+        Parameters
+        ----------
+        frequency : float, rad/s
+            The oscillation to follow (positive: the upper half-plane pole).
+        tolerance : float
+            Relative width of the band of Im s accepted around ``frequency``.
+
+        Returns
+        -------
+        ndarray, shape (N,), complex, 1/s
+            One pole per frozen time; NaN where no pole lies in the band.
+        """
         out = np.full(len(self.times), np.nan + 0j)
         for i, row in enumerate(self.poles):
             m = np.abs(row.imag - frequency) <= tolerance * frequency
@@ -106,10 +119,14 @@ def sampled_loop_poles(result, times, *, force_rate_cutoff: float | None = None,
         Cutoff of the ``filtered`` estimator if the run used a non-default one.
     rigid_gains : RigidGains, optional
         Gains of the rigid controller if the run used non-default ones.
+    rtol, atol : float
+        Tolerances of the DOP853 flow over each sample.
 
     Returns
     -------
     LoopPoles
+        Per frozen time, the continuous-equivalent poles s = ln(λ)/T of the
+        eigenvalues λ of the one-sample map's Jacobian.
     """
     from scipy.integrate import solve_ivp
 

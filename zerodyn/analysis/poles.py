@@ -17,13 +17,39 @@ __all__ = ["FrozenPoles", "frozen_poles", "distinct_frequencies", "sorted_by_ima
 
 
 def sorted_by_imag(poles) -> np.ndarray:
-    """Poles ordered by imaginary part (then real part), shape preserved (k,)."""
+    """Poles ordered by imaginary part (then real part).
+
+    Parameters
+    ----------
+    poles : array_like, shape (k,), complex
+        The poles.
+
+    Returns
+    -------
+    ndarray, shape (k,), complex
+        The same poles, by ascending imaginary part; ties by ascending real part.
+    """
     poles = np.asarray(poles, complex)
     return poles[np.lexsort((poles.real, poles.imag))]
 
 
 def distinct_frequencies(poles, *, rtol: float = 1e-6) -> np.ndarray:
-    """Distinct |Im p| values, ascending, merging those within ``rtol``."""
+    """Distinct |Im p| values, ascending, merging those within ``rtol``.
+
+    Parameters
+    ----------
+    poles : array_like of complex
+        The poles (any shape; flattened).
+    rtol : float
+        Two values closer than ``rtol · max(|v|, 1)`` count as one (so values below
+        1 rad/s merge within an absolute ``rtol``).
+
+    Returns
+    -------
+    ndarray, shape (j,), float
+        The distinct frequencies |Im p| (rad/s for poles in 1/s); a conjugate pair
+        gives one value, a real pole gives 0.
+    """
     w = np.sort(np.abs(np.asarray(poles, complex).imag))
     out = []
     for v in w:
@@ -60,12 +86,29 @@ class FrozenPoles:
         return distinct_frequencies(self.poles[0])
 
     def frequency_range(self) -> np.ndarray:
-        """(min, max) over time of each distinct frequency at t0, shape (k, 2)."""
+        """(min, max) over time of each oscillation frequency.
+
+        At each time the values |Im p| are sorted and every second one is kept
+        (one per conjugate pair, for poles that all come in pairs); the j-th kept
+        value is followed over time by its rank, not by its mode.
+
+        Returns
+        -------
+        ndarray, shape (ceil(nz / 2), 2), rad/s
+            Per rank, the smallest and the largest frequency over the times.
+        """
         w = np.sort(np.abs(self.poles.imag), axis=1)[:, ::2]
         return np.stack([w.min(axis=0), w.max(axis=0)], axis=1)
 
     def to_pandas(self):
-        """Long table: t, index, real, imag, case."""
+        """Long table: t, index, real, imag, case.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per pole and time: ``t`` (s), ``index`` (of the pole in its
+            sorted row), ``real`` (1/s), ``imag`` (rad/s), ``case`` (:attr:`label`).
+        """
         import pandas as pd
 
         n, k = self.poles.shape

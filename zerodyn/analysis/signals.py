@@ -130,6 +130,23 @@ def exponential_modes(time, signal, *, window: float = 1.0, span=None, order: in
     a fraction of a second, where a spectrum cannot: the right tool for the linear
     phase of a divergence.
 
+    Parameters
+    ----------
+    time : array_like, shape (N,), s
+        Sample times, ascending.
+    signal : array_like, shape (N,)
+        The signal (any unit; non-finite samples are dropped).
+    window : float, s
+        Fit the last ``window`` seconds of the record.
+    span : (float, float), optional, s
+        Fit this time span instead of the last ``window`` seconds.
+    order : int
+        Number of complex exponentials (rank of the truncated SVD).
+    min_frequency : float, rad/s
+        Modes with a smaller Im s (the trend, slow drifts) are dropped.
+    max_period : float, s
+        The signal is decimated to a sample period at most this long before the fit.
+
     Returns
     -------
     list of Oscillation
@@ -180,6 +197,16 @@ def contact_loss_time(result) -> float:
 
     NaN if the contact is never lost. "Made" means f_F above 1 % of the largest
     desired force.
+
+    Parameters
+    ----------
+    result : TaskResult
+        A run (its ``time``, ``normal_force`` and ``force_desired``).
+
+    Returns
+    -------
+    float, s
+        The time of the first sample with f_F ≤ 0 after the contact was made, or NaN.
     """
     from zerodyn.preflight import contact_loss_time as first_loss
 

@@ -32,7 +32,20 @@ __all__ = ["StructureFacts", "input_output_structure", "linear_zero_dynamics_pol
 
 
 def numeric_rank(A, rtol: float = 1e-9) -> int:
-    """Number of singular values above ``rtol`` × the largest (0 for a zero matrix)."""
+    """Number of singular values above ``rtol`` × the largest (0 for a zero matrix).
+
+    Parameters
+    ----------
+    A : array_like, shape (m, n)
+        The matrix (a vector is taken as one row).
+    rtol : float
+        Threshold relative to the largest singular value.
+
+    Returns
+    -------
+    int
+        The rank at that relative threshold.
+    """
     s = np.linalg.svd(np.atleast_2d(A), compute_uv=False)
     if s.size == 0 or s[0] == 0.0:
         return 0
@@ -75,6 +88,16 @@ class StructureFacts:
     relative_degree_with_model_damping: tuple
 
     def to_dict(self) -> dict:
+        """A summary over the states, as JSON types.
+
+        Returns
+        -------
+        dict
+            The distinct ranks found (``rank_JMinvD``, ``rank_decoupling``,
+            ``rank_damped_third_derivative``: sorted lists), the largest norms
+            ``max_norm_JMinvD`` and ``max_norm_J0M0invD``, the smallest
+            ``min_decoupling_singular_value``, and both relative degrees as lists.
+        """
         return {
             "rank_JMinvD": sorted(set(self.rank_JMinvD.tolist())),
             "max_norm_JMinvD": float(self.norm_JMinvD.max()),
@@ -107,11 +130,19 @@ def input_output_structure(arm: ArmModel, states=None, *, damping_ratio: float =
     Parameters
     ----------
     arm : ArmModel
-    states : ndarray, shape (n, 12), optional
+        The arm.
+    states : ndarray, shape (n, 2 nq), optional
+        States [q, q̇] (rad, rad/s; 12 columns for the paper's arm); default 50
+        random states near the task (:func:`random_states`).
     damping_ratio : float
         Modal damping used for the damped-model check.
     rtol : float
         Relative singular-value threshold of the rank decisions.
+
+    Returns
+    -------
+    StructureFacts
+        The ranks, norms and relative degrees at every state.
     """
     X = random_states(arm, 50) if states is None else np.atleast_2d(states)
     C = arm.modal_damping_matrix(damping_ratio)
@@ -186,6 +217,17 @@ def linear_normal_form(arm: ArmModel, q=None, *, damping=None, zero_tol: float =
     ``zero_tol`` is the absolute level below which a Lie derivative counts as zero:
     the coefficients are floating-point numbers, so structural zeros such as
     J0 M0⁻¹ D = 0 leave rounding residues of ~1e-16.
+
+    Parameters
+    ----------
+    arm : ArmModel
+        A 2-link arm.
+    q : ndarray, shape (6,), optional
+        The undeflected pose of the linearisation, rad (default ``arm.x0``).
+    damping : ndarray, shape (6, 6), optional
+        Damping matrix C of the model, N m s/rad (default none).
+    zero_tol : float
+        Absolute level below which a Lie derivative counts as zero.
 
     Returns
     -------

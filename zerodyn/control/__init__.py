@@ -29,7 +29,18 @@ __all__ = ["Controller", "CONTROLLERS", "controller_class"]
 
 @runtime_checkable
 class Controller(Protocol):
-    """The contract every controller of :data:`CONTROLLERS` fulfils."""
+    """The contract every controller of :data:`CONTROLLERS` fulfils.
+
+    Attributes
+    ----------
+    requires : tuple of int
+        (position order, force order): the derivatives of the desired trajectories
+        the controller reads.
+    period : float, s
+        Its sampling period.
+    nstates : int
+        Length of its own state ``xc``.
+    """
 
     requires: tuple
     period: float
@@ -37,9 +48,38 @@ class Controller(Protocol):
     @property
     def nstates(self) -> int: ...
 
-    def initial_state(self, y0) -> np.ndarray: ...
+    def initial_state(self, y0) -> np.ndarray:
+        """The controller state before the first sample.
 
-    def step(self, t, xc, y): ...
+        Parameters
+        ----------
+        y0 : ndarray
+            The first measurement (:class:`zerodyn.plant.MeasurementLayout`).
+
+        Returns
+        -------
+        ndarray, shape (nstates,)
+        """
+
+    def step(self, t, xc, y):
+        """One sample of the controller.
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample.
+        xc : ndarray, shape (nstates,)
+            The controller state.
+        y : ndarray
+            The measurement (:class:`zerodyn.plant.MeasurementLayout`).
+
+        Returns
+        -------
+        tau : ndarray, shape (n,), N m
+            The torques held until the next sample.
+        xc_next : ndarray, shape (nstates,)
+            The controller state for the next sample.
+        """
 
 
 def _registry():
@@ -54,7 +94,23 @@ CONTROLLERS = ("flexible", "rigid")
 
 
 def controller_class(name: str):
-    """The controller class registered under ``name`` (one of :data:`CONTROLLERS`)."""
+    """The controller class registered under ``name`` (one of :data:`CONTROLLERS`).
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`CONTROLLERS`.
+
+    Returns
+    -------
+    type
+        The class (``FlexibleHybridController``, ``RigidHybridController``).
+
+    Raises
+    ------
+    ValueError
+        An unknown name; the message lists the known ones.
+    """
     registry = _registry()
     if name not in registry:
         raise ValueError(f"controller = {name!r} is not one of {', '.join(CONTROLLERS)}")

@@ -41,7 +41,17 @@ __all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationErro
 
 
 class SingularConfigurationError(ComputationError):
-    """The decoupling matrix of eq (15) lost rank; names the time and condition number."""
+    """The decoupling matrix of eq (15) lost rank; names the time and condition number.
+
+    Parameters
+    ----------
+    t : float, s
+        Time of the sample.
+    condition : float
+        Condition number of the decoupling matrix found (inf when it is singular).
+    threshold : float
+        The largest condition number accepted (``max_condition``).
+    """
 
     def __init__(self, t: float, condition: float, threshold: float):
         super().__init__(f"singular configuration at t = {t:.6g} s: condition number of "
@@ -107,9 +117,16 @@ def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
     Parameters
     ----------
     arm : ArmModel
+        The arm whose compiled kernels evaluate the terms.
     q, qd : ndarray, shape (N,)
+        Generalised coordinates [θ, φ] (rad) and their rates (rad/s).
     F, Fdot : ndarray, shape (2,)
-        Measured force of the end effector on the environment and its rate.
+        Measured force of the end effector on the environment and its rate, N and
+        N/s.
+
+    Returns
+    -------
+    HybridTerms
     """
     out = arm._hybrid_full(np.ascontiguousarray(q, dtype=float),
                            np.ascontiguousarray(qd, dtype=float),
@@ -175,13 +192,13 @@ class FlexibleHybridController:
         Their desired motions (default :func:`~zerodyn.control.outputs.extra_trajectories`
         from ``arm.x0`` and ``arm.params.extra_changes``); 4 derivatives.
 
+    Notes
+    -----
     Each extra output gets a servo of its relative degree on the controller's model
     (computed at ``arm.x0``): ë = ë_d + K_Ev(ė_d − ė) + K_Ep(e_d − e) for degree 2
     (``arm.params.extra_servo_gains``), the position servo's form and gains for
     degree 4. τ* solves the n×n system of eq (17) with the extra rows.
 
-    Notes
-    -----
     The measurement is ``y = [x, ẋ, r2, ṙ2, F, Ḟ_true]`` (see
     :data:`zerodyn.plant.MEASUREMENT_NAMES`): joint and elastic coordinates with their
     rates, the tip position and velocity, the contact force and its true rate (used
@@ -229,17 +246,60 @@ class FlexibleHybridController:
         return self.force_rate.nstates
 
     def initial_state(self, y0) -> np.ndarray:
-        """Controller state before the first sample (the force-rate estimator's)."""
+        """Controller state before the first sample (the force-rate estimator's).
+
+        Parameters
+        ----------
+        y0 : ndarray, shape (6n + 8,)
+            The first measurement (its force is the estimator's first sample).
+
+        Returns
+        -------
+        ndarray, shape (nstates,)
+        """
         return self.force_rate.initial_state(y0[self.layout.force])
 
     def step(self, t, xc, y):
-        """One sample: (τ, next controller state)."""
+        """One sample: (τ, next controller state).
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample.
+        xc : ndarray, shape (nstates,)
+            The controller state (the force-rate estimator's).
+        y : ndarray, shape (6n + 8,)
+            Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
+
+        Returns
+        -------
+        tau : ndarray, shape (n,), N m
+            τ* of eq (17), held until the next sample.
+        xc_next : ndarray, shape (nstates,)
+            The controller state for the next sample.
+
+        Raises
+        ------
+        SingularConfigurationError
+            If J̃_P M0⁻¹ D is (near) singular.
+        """
         L = self.layout
         Fdot, xc_next = self.force_rate.step(xc, y[L.force], y[L.force_rate])
         return self.torque(t, y, Fdot), xc_next
 
     def servo_signals(self, t, y, Fdot, terms: HybridTerms):
         """Measured and desired constraint-frame signals and the servo inputs (eq 24).
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample.
+        y : ndarray, shape (6n + 8,)
+            Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
+        Fdot : ndarray, shape (2,), N/s
+            Force-rate estimate.
+        terms : HybridTerms
+            The controller's model at the measured state (:func:`hybrid_terms`).
 
         Returns
         -------
@@ -289,6 +349,11 @@ class FlexibleHybridController:
             the input transformation of eq (17) alone, as the zero-dynamics analysis
             needs it.
 
+        Returns
+        -------
+        ndarray, shape (n,), N m
+            The joint torques τ*.
+
         Raises
         ------
         SingularConfigurationError
@@ -335,6 +400,15 @@ class FlexibleHybridController:
 
     def extra_signals(self, t, y, terms: HybridTerms):
         """Measured and desired derivatives of each extra output and its servo input.
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample.
+        y : ndarray, shape (6n + 8,)
+            Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
+        terms : HybridTerms
+            The controller's model at the measured state (:func:`hybrid_terms`).
 
         Returns
         -------

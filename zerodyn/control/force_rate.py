@@ -69,7 +69,19 @@ class ForceRateEstimator:
         return 0 if self.method == "ideal" else 2
 
     def initial_state(self, F0) -> np.ndarray:
-        """State before the first sample, given the first force sample F0."""
+        """State before the first sample, given the first force sample F0.
+
+        Parameters
+        ----------
+        F0 : array_like, shape (2,), N
+            The first sampled contact force.
+
+        Returns
+        -------
+        ndarray, shape (nstates,)
+            F0 (the previous sample of the difference, the filter's state) for the
+            ``difference`` and ``filtered`` methods; empty for ``ideal``.
+        """
         return np.array(F0, dtype=float) if self.nstates else np.zeros(0)
 
     def step(self, xe, F, Fdot_true):
@@ -78,8 +90,17 @@ class ForceRateEstimator:
         Parameters
         ----------
         xe : ndarray, shape (nstates,)
+            The estimator state (the previous force sample, or the filter state), N.
         F, Fdot_true : ndarray, shape (2,)
             Sampled force and the plant's true force rate, N and N/s.
+
+        Returns
+        -------
+        Fdot : ndarray, shape (2,), N/s
+            The estimate: ``Fdot_true`` (``ideal``), (F − F_prev)/T (``difference``),
+            or ω_c (F − x_e) (``filtered``: the rate of a first-order low-pass of F).
+        xe_next : ndarray, shape (nstates,)
+            The state for the next sample.
         """
         if self.method == "ideal":
             return np.asarray(Fdot_true, float), xe

@@ -105,7 +105,13 @@ class RigidGains:
                              "(otherwise the position servo is not asymptotically stable)")
 
     def position_poles(self) -> np.ndarray:
-        """Roots of s² + K_v s + K_p, ndarray shape (2,), rad/s."""
+        """Roots of s² + K_v s + K_p.
+
+        Returns
+        -------
+        ndarray, shape (2,), complex, 1/s
+            The poles of the rigid controller's position servo.
+        """
         return np.roots([1.0, self.K_v, self.K_p])
 
 
@@ -297,6 +303,11 @@ class RigidHybridController:
     def initial_state(self, y0) -> np.ndarray:
         """Controller state before the first sample: the force-error integral, 0 N s.
 
+        Parameters
+        ----------
+        y0 : ndarray, shape (6n + 8,)
+            The first measurement (not used: the integral starts at zero).
+
         Returns
         -------
         ndarray, shape (1,)
@@ -324,7 +335,21 @@ class RigidHybridController:
         return tau, xi + self.period * (sig.f_Fd - sig.f_F)
 
     def torque(self, t, xc, y) -> np.ndarray:
-        """τ = Mr θ̈* + hr + Jrᵀ F_cmd, ndarray shape (2,), N m.
+        """τ = Mr θ̈* + hr + Jrᵀ F_cmd of one sample.
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample.
+        xc : ndarray, shape (1,)
+            Force-error integral, N s.
+        y : ndarray, shape (6n + 8,)
+            Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
+
+        Returns
+        -------
+        ndarray, shape (2,), N m
+            The joint torques.
 
         Raises
         ------
@@ -334,7 +359,21 @@ class RigidHybridController:
         return self._solve(t, xc, y)[0]
 
     def servo_signals(self, t, xc, y) -> RigidSignals:
-        """The constraint-frame signals and commands of one sample."""
+        """The constraint-frame signals and commands of one sample.
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample.
+        xc : ndarray, shape (1,)
+            Force-error integral, N s.
+        y : ndarray, shape (6n + 8,)
+            Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
+
+        Returns
+        -------
+        RigidSignals
+        """
         return self._signals(t, xc, *self._rigid(y))
 
     # ---------------------------------------------------------------- internals

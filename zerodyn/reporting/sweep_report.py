@@ -56,9 +56,18 @@ def sweep_slice(table, axes):
     """The rows to draw and a note: all rows for one or two axes; for more, the
     rows with the third and later axes at their first value.
 
+    Parameters
+    ----------
+    table : DataFrame
+        A sweep table.
+    axes : sequence of VaryAxis
+        The swept parameters, in the order of the sweep.
+
     Returns
     -------
     (DataFrame, str)
+        The rows, and the note for a title (``" (m2 = 0.5)"``; empty for one or two
+        axes).
     """
     note = ""
     if len(axes) > 2:
@@ -108,11 +117,22 @@ def plot_sweep_lines(table, axis, columns, ax=None, *, labels=None, logy=False,
     axis : VaryAxis
         The parameter on the x axis (log scale for a log axis).
     columns : sequence of str
+        The table columns to draw, one line each.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw (default: a new figure).
     labels : sequence of str, optional
+        Legend labels, one per column (default: the column names).
     logy : bool
         Log y axis (non-positive values are not drawn).
+    ylabel : str, optional
+        Label of the y axis.
     mark_incomplete : bool
         Mark with × the cases whose simulation stopped early.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes drawn on.
     """
     if ax is None:
         _, ax = _pyplot_subplots(figsize=(6, 4))
@@ -149,14 +169,26 @@ def plot_sweep_heatmap(table, x_axis, y_axis, column, ax=None, *, log_color=Fals
     Parameters
     ----------
     table : DataFrame
+        A sweep table (rows in any order; a cell without a row is left blank).
     x_axis, y_axis : VaryAxis
+        The parameters along x and y.
     column : str
+        The numeric column to colour the cells by.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw (default: a new figure).
     log_color : bool
         Logarithmic colour scale (non-positive values left blank).
     label : str, optional
         Colour bar label (default ``column``).
     mark_incomplete : bool
         Mark with × the cells whose simulation stopped early.
+    colorbar : bool
+        Draw the colour bar beside the axes.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes drawn on.
     """
     if ax is None:
         _, ax = _pyplot_subplots(figsize=(6, 4.5))
@@ -193,11 +225,22 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
     Parameters
     ----------
     table : DataFrame
+        A sweep table (rows in any order).
     axes : sequence of VaryAxis
         One or two (more: the first two are used).
+    ax : matplotlib.axes.Axes, optional
+        Where to draw (default: a new figure).
     columns : sequence of str
+        The verdict columns (``verdict`` of the continuous zero dynamics,
+        ``sampled_verdict`` of the sampled-data loop); a cell whose value is not a
+        verdict string is drawn as ``failed``.
     legend : bool
         Draw the colour key beside the axes.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes drawn on.
     """
     if ax is None:
         _, ax = _pyplot_subplots(figsize=(6, 4))

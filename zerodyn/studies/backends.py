@@ -79,7 +79,19 @@ class Job:
 
 
 class Outcome(NamedTuple):
-    """A finished job: its ``result``, or ``lost`` (why the infrastructure lost it)."""
+    """A finished job: its ``result``, or ``lost`` (why the infrastructure lost it).
+
+    Parameters
+    ----------
+    job : Job
+        The job that finished.
+    result : object
+        What the study's function returned for it; None when the job was lost.
+    lost : str or None
+        Why the backend lost the job (a worker died, the scheduler went away, the
+        function raised in a worker), from :func:`describe_error`; None when
+        ``result`` is the function's answer.
+    """
 
     job: Job
     result: Any
@@ -87,13 +99,31 @@ class Outcome(NamedTuple):
 
 
 def describe_error(exc: BaseException) -> str:
-    """``"Type: message"`` of an exception, on one line's worth of text."""
+    """``"Type: message"`` of an exception, on one line's worth of text.
+
+    Parameters
+    ----------
+    exc : BaseException
+        The exception to describe.
+
+    Returns
+    -------
+    str
+        ``"ValueError: bad m2"``; the type's name alone when the message is empty.
+    """
     text = str(exc).strip()
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 def available_cores() -> int:
-    """Cores this process may run on."""
+    """Cores this process may run on.
+
+    Returns
+    -------
+    int
+        The size of this process's CPU affinity set where the system has one, else
+        ``os.cpu_count()`` (1 when unknown).
+    """
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:
@@ -109,6 +139,12 @@ def check_workers(workers, scheduler) -> int | None:
         Local worker processes; None: :func:`available_cores`.
     scheduler : str or None
         Address of a Dask scheduler.
+
+    Returns
+    -------
+    int or None
+        The number of local workers (``available_cores()`` for None); None with a
+        scheduler.
 
     Raises
     ------
@@ -140,7 +176,13 @@ def check_workers(workers, scheduler) -> int | None:
 def warm_worker(n_links: tuple = (2,)) -> None:
     """Prepare a worker process once: load the compiled kernels of the arms with
     ``n_links`` links and import the modules of a case (neither sympy nor
-    python-control). An error here is left for the jobs to record."""
+    python-control). An error here is left for the jobs to record.
+
+    Parameters
+    ----------
+    n_links : tuple of int
+        The numbers of links of the arms whose compiled kernels to load.
+    """
     try:
         import zerodyn.analysis.stability  # noqa: F401
         import zerodyn.task  # noqa: F401
@@ -170,7 +212,21 @@ class Backend:
         return None
 
     def run(self, fn: Callable, jobs: Sequence[Job]) -> Iterator[Outcome]:
-        """Run ``fn(*job.args)`` for every job; yield each outcome as it finishes."""
+        """Run ``fn(*job.args)`` for every job; yield each outcome as it finishes.
+
+        Parameters
+        ----------
+        fn : callable
+            The study's function, called as ``fn(*job.args)`` (picklable for a
+            backend with worker processes).
+        jobs : sequence of Job
+            The jobs to run.
+
+        Yields
+        ------
+        Outcome
+            One per job, in the order the jobs finish (not the order of ``jobs``).
+        """
         raise NotImplementedError
 
 
@@ -180,6 +236,22 @@ class SerialBackend(Backend):
     name = "serial"
 
     def run(self, fn, jobs):
+        """Run ``fn(*job.args)`` for every job in turn, in this process.
+
+        An exception of ``fn`` propagates (a job is never lost here).
+
+        Parameters
+        ----------
+        fn : callable
+            The study's function.
+        jobs : sequence of Job
+            The jobs to run, in order.
+
+        Yields
+        ------
+        Outcome
+            One per job, in the order of ``jobs``.
+        """
         for job in jobs:
             yield Outcome(job, fn(*job.args), None)
 
@@ -208,6 +280,24 @@ class LokyBackend(Backend):
         self.name = f"loky ({self.workers} workers)"
 
     def run(self, fn, jobs):
+        """Run ``fn(*job.args)`` for every job in the pool of worker processes.
+
+        A job whose worker raised or died is yielded as lost (its error in
+        ``Outcome.lost``); an interruption cancels the pending jobs and stops the
+        workers.
+
+        Parameters
+        ----------
+        fn : callable
+            The study's function (picklable).
+        jobs : sequence of Job
+            The jobs to run.
+
+        Yields
+        ------
+        Outcome
+            One per job, as each finishes.
+        """
         from joblib.externals.loky import get_reusable_executor
 
         executor = get_reusable_executor(max_workers=self.workers, env=_worker_env(),
@@ -331,6 +421,28 @@ class DaskBackend(Backend):
             self._quiet.__exit__(None, None, None)
 
     def run(self, fn, jobs):
+        """Run ``fn(*job.args)`` for every job on the Dask cluster.
+
+        Each worker is warmed first (:func:`warm_worker`); a job the cluster lost
+        (its worker died, the scheduler went away) is yielded as lost.
+
+        Parameters
+        ----------
+        fn : callable
+            The study's function (picklable).
+        jobs : sequence of Job
+            The jobs to run.
+
+        Yields
+        ------
+        Outcome
+            One per job, as each finishes.
+
+        Raises
+        ------
+        RuntimeError
+            The backend has not been entered (``with backend:``).
+        """
         from distributed import as_completed
 
         client = self._client
@@ -418,7 +530,21 @@ def make_backend(workers: int | None, scheduler: str | None, n_jobs: int, *,
     """The backend for ``n_jobs`` jobs: Dask with a scheduler, serial for one worker
     or at most one job, otherwise a local pool of ``min(workers, n_jobs)`` processes.
 
-    ``workers`` is the value :func:`check_workers` returned.
+    Parameters
+    ----------
+    workers : int or None
+        The value :func:`check_workers` returned (None with a scheduler).
+    scheduler : str or None
+        Address of a Dask scheduler; None for local workers.
+    n_jobs : int
+        How many jobs the study will run.
+    n_links : tuple of int
+        The numbers of links of the arms whose kernels the workers load.
+
+    Returns
+    -------
+    Backend
+        A :class:`DaskBackend`, :class:`SerialBackend` or :class:`LokyBackend`.
     """
     if scheduler is not None:
         return DaskBackend(scheduler, n_links=n_links)

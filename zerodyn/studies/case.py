@@ -85,6 +85,13 @@ class SweepSettings:
         object.__setattr__(self, "simulate", bool(self.simulate))
 
     def to_dict(self) -> dict:
+        """The settings as stored in every record and the manifest.
+
+        Returns
+        -------
+        dict
+            ``{"points": int, "simulate": bool, "sampled_points": int}``.
+        """
         return dataclasses.asdict(self)
 
 
@@ -128,7 +135,18 @@ def run_case(params: Params, settings: SweepSettings) -> dict:
 
 
 def mode_column(coordinate: str) -> str:
-    """Table column of the zero-dynamics frequency of the mode of ``coordinate``."""
+    """Table column of the zero-dynamics frequency of the mode of ``coordinate``.
+
+    Parameters
+    ----------
+    coordinate : str
+        The flexible coordinate that names the mode (``"phi1"``, ``"phi2"``, ...).
+
+    Returns
+    -------
+    str
+        ``"pole_frequency_<coordinate>_rad_s"`` (the frequency in rad/s).
+    """
     return f"pole_frequency_{coordinate}_rad_s"
 
 
@@ -206,7 +224,24 @@ def accepts(rec: dict, params: Params, settings: SweepSettings, *,
             retry_failed: bool = False) -> bool:
     """Whether the stored record ``rec`` stands for the case of ``params`` computed
     with ``settings``: same digest, parameters and settings, a known status, the
-    result keys of this version; a failed record only without ``retry_failed``."""
+    result keys of this version; a failed record only without ``retry_failed``.
+
+    Parameters
+    ----------
+    rec : dict
+        A case record as :meth:`zerodyn.studies.store.Store.load` read it.
+    params : Params
+        The parameters of the case.
+    settings : SweepSettings
+        How the case is to be computed.
+    retry_failed : bool
+        Refuse a record whose status is ``failed`` (so the case runs again).
+
+    Returns
+    -------
+    bool
+        True when the record can be reused instead of computing the case.
+    """
     return (rec.get("digest") == params.digest()
             and rec.get("params") == params.to_dict()
             and rec.get("settings") == settings.to_dict()

@@ -105,6 +105,13 @@ class VaryAxis:
         return len(self.values)
 
     def to_dict(self) -> dict:
+        """The axis as the sweep's manifest stores it.
+
+        Returns
+        -------
+        dict
+            ``{"name": str, "values": list of float, "scale": str}``.
+        """
         return {"name": self.name, "values": list(self.values), "scale": self.scale}
 
 

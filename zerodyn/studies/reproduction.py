@@ -454,6 +454,17 @@ def markdown_table(df) -> str:
     for a completed run in its last second (spectrum and envelope), for a diverged
     run in the linear phase before it (matrix pencil, marked "pre"); and the most
     unstable oscillatory pole of the linearised sampled loop with its frozen time.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The frame :func:`reproduction_study` returned (one row per reading).
+
+    Returns
+    -------
+    str
+        The Markdown table, one row per reading; a value that was not measured (or
+        is not finite) prints as ``–``.
     """
     head = ("| controller | stiffness | elbow | T (ms) | Ḟ | outcome | max e_P (m) | paper | "
             "ratio | max e_F (N) | paper | ratio | quasi-static e_P / e_F | "

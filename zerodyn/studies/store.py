@@ -44,7 +44,18 @@ def _table_format() -> str:
 
 
 def read_table(path) -> pd.DataFrame:
-    """Read a study table written by a :class:`Store` (Parquet or CSV)."""
+    """Read a study table written by a :class:`Store` (Parquet or CSV).
+
+    Parameters
+    ----------
+    path : str or Path
+        ``results.parquet`` or ``results.csv``; the suffix chooses the reader.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The table; from CSV, the ``completed`` column as pandas' nullable boolean.
+    """
     import pandas as pd
 
     path = Path(path)
@@ -93,7 +104,21 @@ class Store:
 
     def load(self, key: str, accept: Callable[[dict], bool]) -> dict | None:
         """The record of job ``key`` if it exists, is valid JSON and ``accept(record)``;
-        otherwise None (the job is computed again)."""
+        otherwise None (the job is computed again).
+
+        Parameters
+        ----------
+        key : str
+            The job's key (:attr:`zerodyn.studies.backends.Job.key`).
+        accept : callable
+            ``accept(record) -> bool``: whether a stored record may be reused.
+
+        Returns
+        -------
+        dict or None
+            The stored record, or None (missing, unreadable, invalid JSON — with a
+            warning — or not accepted).
+        """
         path = self.cases / f"{key}.json"
         try:
             rec = json.loads(path.read_text())
@@ -108,16 +133,42 @@ class Store:
         return rec if isinstance(rec, dict) and accept(rec) else None
 
     def prepare(self, manifest: dict) -> None:
-        """Create the folder and write the manifest."""
+        """Create the folder and write the manifest.
+
+        Parameters
+        ----------
+        manifest : dict
+            What the study stores about itself (JSON-serialisable; written to
+            ``out / manifest_name``).
+        """
         self.cases.mkdir(parents=True, exist_ok=True)
         write_text_atomic(self.out / self.manifest_name, dumps(manifest) + "\n")
 
     def write(self, key: str, rec: dict) -> None:
-        """Write the record of job ``key`` (atomically)."""
+        """Write the record of job ``key`` (atomically).
+
+        Parameters
+        ----------
+        key : str
+            The job's key; the record goes to ``cases/<key>.json``.
+        rec : dict
+            The record (JSON-serialisable).
+        """
         write_text_atomic(self.cases / f"{key}.json", dumps(rec) + "\n")
 
     def write_table(self, df: pd.DataFrame) -> Path:
-        """Write the table (atomically); returns its path."""
+        """Write the table (atomically).
+
+        Parameters
+        ----------
+        df : pandas.DataFrame
+            The study's table.
+
+        Returns
+        -------
+        Path
+            :attr:`table_path` (Parquet when pyarrow is installed, else CSV).
+        """
         if self.format == "parquet":
             _atomic_write(self.table_path, lambda p: df.to_parquet(p, index=False))
         else:

@@ -222,7 +222,15 @@ def sweep(base_params: Params, grid, *, workers: int | None = None,
           progress: Progress | None = None, allow_large: bool = False) -> pd.DataFrame:
     """Run a sweep and return its table: ``run_sweep(...).table``.
 
-    Parameters are those of :func:`run_sweep`.
+    Parameters
+    ----------
+    base_params, grid
+        As for :func:`run_sweep`: the parameters not swept and the swept ones.
+    workers, scheduler, out, points, simulate
+        As for :func:`run_sweep`: where the cases run, the output folder, what each
+        case computes.
+    retry_failed, progress, allow_large
+        As for :func:`run_sweep`.
 
     Returns
     -------

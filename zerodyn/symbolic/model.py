@@ -51,6 +51,21 @@ def parameter_names(n_links: int) -> tuple[str, ...]:
 
     ``l1 … ln, m1 … mn, I1 … In, Im1 … Imn, N1 … Nn`` followed by ``Kb_i, Ke_i, Kd_i``
     link by link (for n = 2 the order the model has always used).
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links (positive).
+
+    Returns
+    -------
+    tuple of str
+        8n names.
+
+    Raises
+    ------
+    ValueError
+        ``n_links`` is not a positive integer.
     """
     _check_n(n_links)
     names = [f"{k}{i}" for k in LINK_KEYS for i in range(1, n_links + 1)]
@@ -59,7 +74,23 @@ def parameter_names(n_links: int) -> tuple[str, ...]:
 
 
 def coordinate_names(n_links: int) -> tuple[str, ...]:
-    """Names of the generalised coordinates ``[θ1 … θn, δ1 … δn, φ1 … φn]``."""
+    """Names of the generalised coordinates ``[θ1 … θn, δ1 … δn, φ1 … φn]``.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links (positive).
+
+    Returns
+    -------
+    tuple of str
+        ``("theta1", …, "thetan", "delta1", …, "phin")``: 3n names.
+
+    Raises
+    ------
+    ValueError
+        ``n_links`` is not a positive integer.
+    """
     _check_n(n_links)
     return tuple(f"{k}{i}" for k in ("theta", "delta", "phi") for i in range(1, n_links + 1))
 
@@ -121,7 +152,23 @@ class SymbolicModel:
         return self.tips[-1]
 
     def parameter(self, name: str) -> sp.Symbol:
-        """The symbol of parameter ``name`` (one of :func:`parameter_names`)."""
+        """The symbol of parameter ``name`` (one of :func:`parameter_names`).
+
+        Parameters
+        ----------
+        name : str
+            A parameter name of this arm (``"EI2"`` is not one: the stiffness enters
+            as ``Kb2``, ``Ke2``, ``Kd2``).
+
+        Returns
+        -------
+        sympy.Symbol
+
+        Raises
+        ------
+        ValueError
+            ``name`` is not a parameter of the model.
+        """
         return self.params[parameter_names(self.n_links).index(name)]
 
 
@@ -220,7 +267,20 @@ class StateEquation:
 
 
 def state_equation(model: SymbolicModel, *, coriolis: bool = True) -> StateEquation:
-    """The state equation (25) of ``model`` (see :class:`StateEquation`)."""
+    """The state equation (25) of ``model`` (see :class:`StateEquation`).
+
+    Parameters
+    ----------
+    model : SymbolicModel
+        The derived arm (:func:`derive`).
+    coriolis : bool
+        Keep the Coriolis and centrifugal vector h in f; False drops it as the
+        paper's eq (25) does (approximation 6).
+
+    Returns
+    -------
+    StateEquation
+    """
     nq = 3 * model.n_links
     F = sp.Matrix(sp.symbols("F_x F_y", real=True))
     E = sp.diag(sp.eye(nq), model.M)

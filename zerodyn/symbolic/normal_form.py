@@ -399,7 +399,19 @@ def evaluate_at_points(exprs, variables, rows, dps: int) -> np.ndarray:
 
 def real_if_close(a: np.ndarray) -> np.ndarray:
     """The real part of a complex array whose imaginary parts are rounding
-    (≤ 1e-12 of 1 + |real|), else the array unchanged."""
+    (≤ 1e-12 of 1 + |real|), else the array unchanged.
+
+    Parameters
+    ----------
+    a : ndarray
+        A complex (or real) array.
+
+    Returns
+    -------
+    ndarray
+        Real and contiguous when every imaginary part is rounding (or ``a`` is
+        empty); otherwise ``a`` itself.
+    """
     if a.size == 0 or np.all(np.abs(a.imag) <= 1e-12 * (1.0 + np.abs(a.real))):
         return np.ascontiguousarray(a.real)
     return a
@@ -470,6 +482,23 @@ class GenericPoints:
         self.zero_tol = zero_tol
 
     def values(self, exprs) -> np.ndarray:
+        """Values of ``exprs`` at the points where all of them are defined.
+
+        Parameters
+        ----------
+        exprs : sequence of sympy.Expr
+            Expressions in :attr:`variables`.
+
+        Returns
+        -------
+        ndarray of complex, shape (P', len(exprs))
+            One row per point at which every expression is finite (P' ≤ n_points).
+
+        Raises
+        ------
+        ValueError
+            The expressions are undefined at every point.
+        """
         values = evaluate_at_points(exprs, self.variables, self.rows, self.dps)
         valid = np.all(np.isfinite(values), axis=1)
         if not np.any(valid):
@@ -477,6 +506,19 @@ class GenericPoints:
         return values[valid]
 
     def is_zero(self, exprs) -> list[bool]:
+        """Whether each expression is generically zero.
+
+        Parameters
+        ----------
+        exprs : iterable of sympy.Expr
+            The expressions; one that is structurally ``0`` is not evaluated.
+
+        Returns
+        -------
+        list of bool
+            Per expression: True when it is ``0`` or below ``zero_tol`` in absolute
+            value at every point where the expressions are defined.
+        """
         exprs = list(exprs)
         result = [e == 0 for e in exprs]
         pending = [i for i, z in enumerate(result) if not z]
@@ -487,6 +529,20 @@ class GenericPoints:
         return result
 
     def rank(self, matrix: sp.ImmutableMatrix) -> int:
+        """Generic rank of a symbolic matrix: the largest numeric rank at the points.
+
+        Parameters
+        ----------
+        matrix : sympy.ImmutableMatrix
+            The matrix (any shape).
+
+        Returns
+        -------
+        int
+            The largest number, over the points, of singular values above
+            max(``zero_tol``, a relative tolerance × the largest); 0 for an empty
+            matrix.
+        """
         if 0 in matrix.shape:
             return 0
         values = self.values(list(matrix)).reshape(-1, *matrix.shape)
@@ -856,6 +912,11 @@ def solve_linear(A, rhs, sampler) -> sp.ImmutableMatrix:
     sampler : callable
         ``sampler()`` returns the :class:`GenericPoints` whose ``is_zero`` decides
         whether a candidate pivot vanishes.
+
+    Returns
+    -------
+    sympy.ImmutableMatrix, shape (m, k)
+        The solution X of A X = rhs (LU with those pivots).
     """
     if A.shape == (1, 1):
         return sp.ImmutableMatrix([[rhs[0] / A[0, 0]]])

@@ -62,7 +62,13 @@ CAUSES = {
 
 
 class RelativeDegreeError(InputError):
-    """No relative degree where one is needed; ``result`` says why."""
+    """No relative degree where one is needed; ``result`` says why.
+
+    Parameters
+    ----------
+    result : RelativeDegreeResult
+        The search that failed; its ``message`` is the error's text.
+    """
 
     def __init__(self, result: RelativeDegreeResult):
         super().__init__(result.message)
@@ -145,7 +151,14 @@ class RelativeDegreeResult:
         return self.message
 
     def to_pandas(self):
-        """One row per Lie derivative examined: output, k, identically_zero, norms."""
+        """One row per Lie derivative examined: output, k, identically_zero, norms.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``output``, ``k``, ``identically_zero``, ``norm_at_point`` and
+            ``generic_norm`` (see :class:`LieEntry`).
+        """
         import pandas as pd
 
         return pd.DataFrame([dict(output=e.output, k=e.k, identically_zero=e.identically_zero,
@@ -413,8 +426,20 @@ class ControlAffineSystem:
     def parameter_values(self, params=None) -> dict:
         """Every parameter's value: the defaults updated by ``params``.
 
+        Parameters
+        ----------
+        params : mapping of str or sympy.Symbol to float, optional
+            Values that replace the system's defaults, by parameter (symbol or name).
+
+        Returns
+        -------
+        dict of sympy.Symbol to float
+            A value for every free parameter of the system.
+
         Raises
         ------
+        TypeError
+            ``params`` is not a mapping.
         ValueError
             Naming the free symbols that have no value.
         """
