@@ -64,6 +64,45 @@ def test_simulate_json_contract(tmp_path):
     assert (tmp_path / "s.csv").read_text().startswith("t_s,")
 
 
+def test_simulate_choices_are_the_registered_controllers_and_estimators(capsys):
+    """--controller and --force-rate offer exactly the names of the controller
+    registry and of the force-rate methods, and refuse any other."""
+    from zerodyn.control import CONTROLLERS, controller_class
+    from zerodyn.control.force_rate import FORCE_RATE_METHODS
+
+    parser = build_parser()
+    for name in CONTROLLERS:
+        controller_class(name)                      # registered, not just listed
+        assert parser.parse_args(["simulate", "--controller", name]).controller == name
+    for name in FORCE_RATE_METHODS:
+        assert parser.parse_args(["simulate", "--force-rate", name]).force_rate == name
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    usage = capsys.readouterr().out
+    assert "{" + ",".join(CONTROLLERS) + "}" in usage
+    assert "{" + ",".join(FORCE_RATE_METHODS) + "}" in usage
+    for option, bad in (("--controller", "pid"), ("--force-rate", "guess")):
+        with pytest.raises(SystemExit) as e:
+            parser.parse_args(["simulate", option, bad])
+        assert e.value.code == 2
+        assert f"invalid choice: '{bad}'" in capsys.readouterr().err
+
+
+def test_simulate_summary_prints_numbers_as_the_reports_do(capsys):
+    """The console summary writes each error with reporting.format.format_number,
+    the formatter of the stability report."""
+    from zerodyn.reporting.format import format_number
+
+    assert main(["simulate", "--t-end", "0.1", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert main(["simulate", "--t-end", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert (f"max |position error|: {format_number(d['max_position_error_m'])} m "
+            f"(rms {format_number(d['rms_position_error_m'])})") in out
+    assert (f"max |force error|   : {format_number(d['max_force_error_n'])} N "
+            f"(rms {format_number(d['rms_force_error_n'])})") in out
+
+
 def test_poles_json_contract(tmp_path):
     r = run("poles", "--points", "11", "--json", "--plot", str(tmp_path / "p.png"))
     assert r.returncode == 0, r.stderr
