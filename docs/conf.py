@@ -75,12 +75,12 @@ numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 # numpydoc validates every docstring the API reference renders (with -W a failure is
 # an error): each parameter documented (PR01), no parameter documented that does not
-# exist (PR02), a Returns section for a callable that returns a value (RT01), a
-# docstring (GL08). A class that documents its fields (a dataclass's constructor
+# exist (PR02), each documented parameter described (PR07), a Returns section for a
+# callable that returns a value (RT01), a docstring (GL08). A class that documents its fields (a dataclass's constructor
 # parameters) under Attributes passes PR01 here; tests/test_docstrings.py runs the same
 # checks on every public callable, per field. The callables that do not pass yet are
 # listed in numpydoc_gaps.txt (that test keeps the list exact) and skipped here.
-numpydoc_validation_checks = {"PR01", "PR02", "RT01", "GL08"}
+numpydoc_validation_checks = {"PR01", "PR02", "PR07", "RT01", "GL08"}
 
 
 def _known_gaps() -> set[str]:

@@ -34,9 +34,10 @@ import zerodyn  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 GAPS = ROOT / "docs" / "numpydoc_gaps.txt"
 #: numpydoc checks: PR01 a parameter is not documented, PR02 a documented parameter
-#: does not exist, RT01 no Returns section (for a callable that returns a value),
-#: GL08 no docstring; US01 (zerodyn's) a section numpydoc does not know.
-CHECKS = ("GL08", "PR01", "PR02", "RT01", "US01")
+#: does not exist, PR07 a parameter is named but not described, RT01 no Returns
+#: section (for a callable that returns a value), GL08 no docstring; US01 (zerodyn's)
+#: a section numpydoc does not know.
+CHECKS = ("GL08", "PR01", "PR02", "PR07", "RT01", "US01")
 
 
 def public_callables():

@@ -152,6 +152,7 @@ def plant_iosys(plant: ArmPlant, *, outputs: str = "measurement",
     Parameters
     ----------
     plant : ArmPlant
+        The arm and its contact.
     outputs : {'measurement', 'tip'}
         ``'measurement'``: the 20 signals of :data:`MEASUREMENT_SIGNALS` (what the
         controllers read); ``'tip'``: :data:`TIP_SIGNALS`, [r2_x, r2_y, F_x, F_y].
@@ -275,6 +276,7 @@ def controller_iosys(controller, *, dt: float | None = None,
         contact law defines the true Ḟ. The law then solves the loop Ḟ ↔ τ itself
         (see the module docstring) and does not read the Ḟ signals.
     name : str
+        System name (prefix of its states in an interconnection).
 
     Returns
     -------
@@ -408,9 +410,11 @@ def closed_loop_iosys(plant: ArmPlant, controller, *,
     Parameters
     ----------
     plant : ArmPlant
+        The arm and its contact.
     controller : FlexibleHybridController
         With the ``ideal`` or ``filtered`` force-rate estimator.
     name : str
+        Name of the interconnected system.
 
     Returns
     -------
@@ -450,7 +454,9 @@ def closed_loop_initial_state(plant: ArmPlant, controller, X0=None) -> np.ndarra
     Parameters
     ----------
     plant : ArmPlant
+        The arm and its contact (its measurement gives the controller's first sample).
     controller : FlexibleHybridController
+        The controller of :func:`closed_loop_iosys`.
     X0 : array_like, shape (6n,), optional
         Plant state (default ``plant.initial_state()``).
 

@@ -142,6 +142,7 @@ def write_text_atomic(path, text: str) -> Path:
     path : str or Path
         The file; its folder must exist.
     text : str
+        The content, written as UTF-8.
 
     Returns
     -------
@@ -201,6 +202,7 @@ def check_output_file(path, *, option: str, suffixes: tuple[str, ...] = ()) -> P
     Parameters
     ----------
     path : str or Path
+        The output file to be written.
     option : str
         Name of the option or argument, for the message (e.g. ``'--csv'``).
     suffixes : tuple of str, optional
@@ -283,6 +285,7 @@ class OutputFolder:
     Parameters
     ----------
     path : str or Path
+        The output folder (created if missing).
     option : str
         For messages, e.g. ``'--out'``.
 

@@ -138,6 +138,7 @@ class ArmPlant:
     Parameters
     ----------
     arm : ArmModel
+        The arm (its params give the default spring and damper of the environment).
     constraint : Constraint, optional
         Default: the plane y = ``arm.params.surface_y``.
     stiffness, damping : float, optional

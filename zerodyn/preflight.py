@@ -79,6 +79,7 @@ def reach_bounds(lengths) -> tuple[float, float]:
     Parameters
     ----------
     lengths : sequence of float, shape (n,), m
+        The link lengths.
 
     Returns
     -------
@@ -133,7 +134,9 @@ def check_task(arm, *, position, force, constraint, t_end: float,
     position, force : Trajectory
         Desired y_Pd(t) along the surface (m) and f_Fd(t) along the normal (N).
     constraint : Constraint
+        The surface the tip moves along.
     t_end : float, s
+        Duration of the task.
     samples : int
         Times of the dense grid over [0, t_end].
 

@@ -161,6 +161,8 @@ class ZeroDynamicsAlong:
         Parameters
         ----------
         axes : sequence of three Axes, optional
+            Where to draw the pole map, the poles against time and the transition growth
+            (default: a new pyplot figure).
 
         Returns
         -------
@@ -242,6 +244,7 @@ def zero_dynamics_along(system, trajectory, times, *, sampling_period=None,
     substeps : int, keyword-only
         Exponential-midpoint steps per grid interval of the transition matrix.
     label : str, keyword-only
+        Names the case in tables and plots.
     progress : callable, optional, keyword-only
         ``progress(done, total, message=None)`` in grid points (:mod:`zerodyn.progress`).
 

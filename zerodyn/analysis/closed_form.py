@@ -101,6 +101,7 @@ def effective_rotational_stiffness(params: Params) -> np.ndarray:
     Parameters
     ----------
     params : Params
+        The arm (link data and stiffness model; SI units).
 
     Returns
     -------
@@ -156,6 +157,7 @@ def link_mode_omega_squared(params: Params, theta=None) -> np.ndarray:
     Parameters
     ----------
     params : Params
+        The arm (link data and stiffness model; SI units).
     theta : array_like, shape (2,), rad, optional
         Joint angles [θ1, θ2] of the rest configuration. The roots do not depend on
         them; when given they are only checked against the singular configurations
@@ -189,6 +191,7 @@ def zero_dynamics_poles(params: Params, theta=None) -> np.ndarray:
     Parameters
     ----------
     params : Params
+        The arm (link data and stiffness model; SI units).
     theta : array_like, shape (2,), rad, optional
         See :func:`link_mode_omega_squared`.
 
@@ -235,6 +238,7 @@ def zero_dynamics_frequencies(params: Params, theta=None) -> np.ndarray:
     Parameters
     ----------
     params : Params
+        The arm (link data and stiffness model; SI units).
     theta : array_like, shape (2,), rad, optional
         See :func:`link_mode_omega_squared`.
 
@@ -275,6 +279,7 @@ def per_link_estimates(params: Params) -> dict:
     Parameters
     ----------
     params : Params
+        The arm (link data and stiffness model; SI units).
 
     Returns
     -------

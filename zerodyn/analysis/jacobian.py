@@ -20,6 +20,7 @@ def central_difference(fun, x, steps) -> np.ndarray:
     fun : callable
         ``fun(x) -> array_like, shape (m,)``.
     x : array_like, shape (k,)
+        The point, each coordinate in its unit.
     steps : array_like, shape (k,)
         Step hⱼ of each coordinate, in its unit.
 

@@ -31,6 +31,7 @@ def modes_by_coordinate(A, coordinates) -> dict:
     Parameters
     ----------
     A : array_like, shape (2m, 2m)
+        The state matrix of δ[q, q̇]' = A δ[q, q̇].
     coordinates : sequence of m str
         Names of ``q`` (e.g. ``('phi1', 'phi2')``).
 

@@ -124,7 +124,9 @@ def frozen_poles(lin, *, label: str = "") -> FrozenPoles:
     Parameters
     ----------
     lin : zerodyn.analysis.zero_dynamics.LinearizedZeroDynamics
+        The linearisation along the task (its ``times`` and ``Z2``).
     label : str
+        Names the case (e.g. ``"no damping"``).
 
     Returns
     -------

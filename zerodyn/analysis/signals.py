@@ -63,11 +63,15 @@ def dominant_oscillation(time, signal, *, window: float = 1.0, span=None,
     time : array_like, shape (N,), s
         Evenly spaced sample times.
     signal : array_like, shape (N,)
+        The signal (any unit; non-finite samples are dropped).
     window : float, s
+        Analyse the last ``window`` seconds of the record.
     span : (float, float), optional, s
         Analyse this time span instead of the last ``window`` seconds.
     min_frequency : float, rad/s
+        The spectral peak is sought above this frequency (below it: the trend).
     detrend_degree : int
+        Degree of the least-squares polynomial removed first.
 
     Returns
     -------

@@ -269,7 +269,9 @@ def linear_zero_dynamics_poles(arm: ArmModel, q=None, *, damping=None) -> np.nda
     Parameters
     ----------
     arm : ArmModel
+        The arm.
     q : ndarray, shape (6,), optional
+        The undeflected pose of the linearisation, rad (default ``arm.x0``).
     damping : ndarray, shape (6, 6), optional
         C of the model (default none).
 

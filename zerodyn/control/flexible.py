@@ -340,6 +340,7 @@ class FlexibleHybridController:
         Parameters
         ----------
         t : float, s
+            Time of the sample.
         y : ndarray, shape (6n + 8,)
             Measurement (see class notes).
         Fdot : ndarray, shape (2,), N/s

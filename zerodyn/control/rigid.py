@@ -320,6 +320,7 @@ class RigidHybridController:
         Parameters
         ----------
         t : float, s
+            Time of the sample.
         xc : ndarray, shape (1,)
             Force-error integral, N s.
         y : ndarray, shape (6n + 8,)

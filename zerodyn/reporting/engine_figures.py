@@ -19,7 +19,9 @@ def plot_zero_dynamics_along(result, axes=None):
     Parameters
     ----------
     result : zerodyn.analysis.along.ZeroDynamicsAlong
+        The zero dynamics along a trajectory.
     axes : sequence of three Axes, optional
+        Where to draw (default: a new pyplot figure).
 
     Returns
     -------

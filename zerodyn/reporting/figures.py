@@ -77,6 +77,7 @@ def save_figure(fig, path) -> str:
     Parameters
     ----------
     fig : Figure
+        The figure to write (closed afterwards if pyplot manages it).
     path : str or Path
         The PNG file.
 
@@ -99,6 +100,7 @@ def plot_tracking_errors(result, axes=None):
     Parameters
     ----------
     result : zerodyn.task.TaskResult
+        A run of the task (its position and force errors).
     axes : sequence of two Axes, optional
         Position error above, force error below (default: a new pyplot figure).
 
@@ -128,6 +130,7 @@ def save_tracking_figure(result, path) -> str:
     Parameters
     ----------
     result : zerodyn.task.TaskResult
+        A run of the task (its position and force errors).
     path : str or Path
         The PNG file.
 
@@ -147,6 +150,7 @@ def plot_pole_map(frozen, ax=None, *, sampled=None, marker_size=6, colorbar=True
     Parameters
     ----------
     frozen : FrozenPoles or sequence of FrozenPoles
+        Frozen-time poles of one or more cases (one colour each).
     ax : Axes, optional
         Default: a new pyplot figure.
     sampled : SampledPoles, optional
@@ -209,6 +213,7 @@ def plot_poles_vs_time(frozen, axes=None, *, sampled=None):
     Parameters
     ----------
     frozen : FrozenPoles or sequence of FrozenPoles
+        Frozen-time poles of one or more cases (one colour each).
     axes : two Axes, optional
         Frequencies above, real parts below (default: a new pyplot figure).
     sampled : SampledPoles, optional
@@ -254,6 +259,7 @@ def plot_transition_growth(growths, ax=None, *, labels=None):
     Parameters
     ----------
     growths : TransitionGrowth or sequence of TransitionGrowth
+        ‖Φ(t, 0)‖ of one or more cases.
     ax : Axes, optional
         Default: a new pyplot figure.
     labels : sequence of str, optional
@@ -288,7 +294,9 @@ def save_pole_figure(study, path, *, tracking=None) -> str:
     Parameters
     ----------
     study : ZeroDynamicsStudy
+        The zero-dynamics study of a parameter set.
     path : str or Path
+        The image file (.png, .pdf or .svg).
     tracking : TaskResult, optional
         Adds the tracking error of the same run beneath (as Fig. 6 next to Fig. 7).
 

@@ -299,6 +299,7 @@ def markdown(rep) -> str:
     Parameters
     ----------
     rep : StabilityReport
+        The report (:func:`zerodyn.reporting.report.build_report`).
 
     Returns
     -------
@@ -399,6 +400,7 @@ def summary_lines(rep) -> list[str]:
     Parameters
     ----------
     rep : StabilityReport
+        The report (:func:`zerodyn.reporting.report.build_report`).
 
     Returns
     -------

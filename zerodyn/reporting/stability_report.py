@@ -187,6 +187,7 @@ class ZeroDynamicsCase:
         Parameters
         ----------
         study : zerodyn.analysis.stability.ZeroDynamicsStudy
+            The zero-dynamics study of one case.
 
         Returns
         -------

@@ -349,7 +349,9 @@ def save_sweep_plots(table, axes, out_dir, *, simulate=True) -> dict:
     table : DataFrame
         The table of :func:`zerodyn.studies.sweep.run_sweep`.
     axes : sequence of VaryAxis
+        The swept parameters (one: line plots; two or more: heat maps).
     out_dir : str or Path
+        The folder the PNG files go to (created if missing).
     simulate : bool
         Whether the cases ran the simulation (otherwise no error figure).
 

@@ -271,6 +271,7 @@ class LokyBackend(Backend):
     Parameters
     ----------
     workers : int
+        Number of worker processes.
     n_links : tuple of int
         The arms whose kernels each worker loads.
     """

@@ -110,7 +110,9 @@ def run_case(params: Params, settings: SweepSettings) -> dict:
     Parameters
     ----------
     params : Params
+        The parameters of the case.
     settings : SweepSettings
+        What the case computes (time grid, simulation, sampled poles).
 
     Returns
     -------
@@ -268,9 +270,11 @@ def records_table(cases, records: dict, axes) -> pd.DataFrame:
     Parameters
     ----------
     cases : sequence of Case
+        The cases of the grid, in grid order.
     records : dict of str to dict
         Records by case digest (cases without one are left out).
     axes : sequence of VaryAxis
+        The swept parameters (one column each).
 
     Returns
     -------

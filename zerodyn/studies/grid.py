@@ -276,6 +276,7 @@ def expand_grid(base_params: Params, grid) -> list[Case]:
     Parameters
     ----------
     base_params : Params
+        Values of the parameters that are not swept.
     grid : mapping of str to sequence of float, or sequence of VaryAxis
         ``{"EI2": [20.0, 40.0], ...}`` or ``[parse_vary("EI2=20:40:2"), ...]``.
 

@@ -349,6 +349,7 @@ def reproduction_study(base: Params | None = None, *,
     stiffness_models, elbows, periods, force_rates : sequences
         The readings (sampling periods in s).
     include_rigid : bool
+        Also run the rigid controller once per stiffness model × elbow × period.
     out : path, optional
         Output folder (:mod:`zerodyn.studies.store`): one record per finished run in
         ``cases/``, the table in ``results.parquet``, the time series of each run

@@ -38,6 +38,7 @@ class MechanicalSystem(ControlAffineSystem):
     coordinates : sequence of N sympy Symbols
         q.
     outputs : sequence of m sympy expressions in q
+        The outputs y = h(q), one per input.
     velocities : sequence of N sympy Symbols, optional, keyword-only
         q̇ (default ``<q>_dot``).
     inputs, output_names, params, name, zero_tol
@@ -91,6 +92,7 @@ class MechanicalSystem(ControlAffineSystem):
         inputs : sequence of m symbols or dynamicsymbols
             The inputs, which must enter the forcing affinely.
         outputs : sequence of m expressions in the coordinates q(t)
+            The outputs y = h(q), one per input.
         output_names, params, name
             As for :class:`MechanicalSystem`.
         """

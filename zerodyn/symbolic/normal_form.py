@@ -330,9 +330,11 @@ def lie_row(phi, fields: sp.ImmutableMatrix, states) -> list:
     Parameters
     ----------
     phi : sympy.Expr
+        The scalar function φ of ``states``.
     fields : sympy.ImmutableMatrix, shape (n, k)
         Vector fields f_1 … f_k as columns, in the coordinates ``states``.
     states : sequence of n sympy.Symbol
+        The coordinates.
 
     Returns
     -------
@@ -365,9 +367,11 @@ def evaluate_at_points(exprs, variables, rows, dps: int) -> np.ndarray:
     Parameters
     ----------
     exprs : sequence of sympy.Expr
+        The expressions to evaluate.
     variables : sequence of sympy.Symbol
         The symbols the columns of ``rows`` give values to.
     rows : array_like, shape (P, len(variables))
+        One point per row.
     dps : int
         Decimal digits of the mpmath evaluation.
 
@@ -450,11 +454,14 @@ class GenericPoints:
     Parameters
     ----------
     states : sequence of sympy.Symbol
+        The state symbols, drawn from [−1, 1].
     exprs : sequence of sympy.Expr
         Their free symbols other than the states become random parameters.
     params : Mapping, optional, keyword-only
         Values that fix parameters instead.
     n_points, seed, dps : int, keyword-only
+        Number of random points, the seed of their generator, and the decimal digits
+        of the mpmath evaluation.
     zero_tol : float, keyword-only
         At least 10**(5 − dps).
     """
@@ -750,6 +757,7 @@ def numeric_singular_values(matrix, symbols, points, *, params=None, dps=30) -> 
     Parameters
     ----------
     matrix : sympy Matrix, shape (a, b)
+        The matrix to evaluate.
     symbols : sequence of s sympy symbols
         The symbols whose values ``points`` lists.
     points : array_like, shape (n_points, s) or (s,)
@@ -861,10 +869,13 @@ def check_local_diffeomorphism(
     Parameters
     ----------
     mapping : NormalFormCoordinates, or sympy column of n expressions
+        The map Φ (for NormalFormCoordinates, its ``mapping``).
     x : sequence of n sympy symbols
+        The coordinates Φ is a function of.
     point : Mapping or array_like of shape (n,)
         The state; parameters come from ``params``.
     params : Mapping[Symbol, float], optional
+        Values of the free parameters of Φ.
     tol : float
         Relative threshold on the smallest singular value.
     dps : int
@@ -908,7 +919,9 @@ def solve_linear(A, rhs, sampler) -> sp.ImmutableMatrix:
     Parameters
     ----------
     A : sympy.Matrix, shape (m, m)
+        The matrix of the system (invertible).
     rhs : sympy.Matrix, shape (m, k)
+        The right-hand sides, one per column.
     sampler : callable
         ``sampler()`` returns the :class:`GenericPoints` whose ``is_zero`` decides
         whether a candidate pivot vanishes.
@@ -1097,6 +1110,7 @@ def linearize_zero_dynamics(
     Parameters
     ----------
     dynamics : ZeroDynamics
+        The zero dynamics (:func:`zero_dynamics`).
     point : Mapping or array_like
         With ``coordinates="eta"`` the values of ``eta_symbols`` (array of
         shape (k,)); with ``coordinates="state"`` a state on the manifold

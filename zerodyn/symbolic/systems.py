@@ -385,6 +385,7 @@ class ControlAffineSystem:
         sys : control.StateSpace
             D must be zero (a nonzero D is relative degree 0, no zero dynamics here).
         name : str, keyword-only
+            Name of the system.
         zero_tol : float, keyword-only
             Floating-point entries cancel only to rounding, hence 1e-9.
 
