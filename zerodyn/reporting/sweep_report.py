@@ -24,6 +24,7 @@ from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm
 from matplotlib.patches import Rectangle
 
 from zerodyn.reporting.figures import _pyplot_subplots, new_subplots, save_figure
+from zerodyn.reporting.format import format_number
 
 __all__ = ["plot_sweep_lines", "plot_sweep_heatmap", "plot_verdict_map",
            "save_sweep_plots", "VERDICT_COLORS", "sweep_slice"]
@@ -55,9 +56,18 @@ def sweep_slice(table, axes):
     """The rows to draw and a note: all rows for one or two axes; for more, the
     rows with the third and later axes at their first value.
 
+    Parameters
+    ----------
+    table : DataFrame
+        A sweep table.
+    axes : sequence of VaryAxis
+        The swept parameters, in the order of the sweep.
+
     Returns
     -------
     (DataFrame, str)
+        The rows, and the note for a title (``" (m2 = 0.5)"``; empty for one or two
+        axes).
     """
     note = ""
     if len(axes) > 2:
@@ -66,7 +76,7 @@ def sweep_slice(table, axes):
         for name, value in fixed.items():
             mask &= table[name].to_numpy() == value
         table = table[mask]
-        note = " (" + ", ".join(f"{k} = {v:g}" for k, v in fixed.items()) + ")"
+        note = " (" + ", ".join(f"{k} = {format_number(v)}" for k, v in fixed.items()) + ")"
     return table, note
 
 
@@ -86,7 +96,7 @@ def _ticks(ax, x_axis, y_axis):
         n = len(axis.values)
         step = max(1, int(np.ceil(n / 8)))
         idx = list(range(0, n, step))
-        return idx, [f"{axis.values[i]:.3g}" for i in idx]
+        return idx, [format_number(axis.values[i]) for i in idx]
 
     ix, lx = labels(x_axis)
     iy, ly = labels(y_axis)
@@ -107,11 +117,22 @@ def plot_sweep_lines(table, axis, columns, ax=None, *, labels=None, logy=False,
     axis : VaryAxis
         The parameter on the x axis (log scale for a log axis).
     columns : sequence of str
+        The table columns to draw, one line each.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw (default: a new figure).
     labels : sequence of str, optional
+        Legend labels, one per column (default: the column names).
     logy : bool
         Log y axis (non-positive values are not drawn).
+    ylabel : str, optional
+        Label of the y axis.
     mark_incomplete : bool
         Mark with × the cases whose simulation stopped early.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes drawn on.
     """
     if ax is None:
         _, ax = _pyplot_subplots(figsize=(6, 4))
@@ -148,14 +169,26 @@ def plot_sweep_heatmap(table, x_axis, y_axis, column, ax=None, *, log_color=Fals
     Parameters
     ----------
     table : DataFrame
+        A sweep table (rows in any order; a cell without a row is left blank).
     x_axis, y_axis : VaryAxis
+        The parameters along x and y.
     column : str
+        The numeric column to colour the cells by.
+    ax : matplotlib.axes.Axes, optional
+        Where to draw (default: a new figure).
     log_color : bool
         Logarithmic colour scale (non-positive values left blank).
     label : str, optional
         Colour bar label (default ``column``).
     mark_incomplete : bool
         Mark with × the cells whose simulation stopped early.
+    colorbar : bool
+        Draw the colour bar beside the axes.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes drawn on.
     """
     if ax is None:
         _, ax = _pyplot_subplots(figsize=(6, 4.5))
@@ -192,11 +225,22 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
     Parameters
     ----------
     table : DataFrame
+        A sweep table (rows in any order).
     axes : sequence of VaryAxis
         One or two (more: the first two are used).
+    ax : matplotlib.axes.Axes, optional
+        Where to draw (default: a new figure).
     columns : sequence of str
+        The verdict columns (``verdict`` of the continuous zero dynamics,
+        ``sampled_verdict`` of the sampled-data loop); a cell whose value is not a
+        verdict string is drawn as ``failed``.
     legend : bool
         Draw the colour key beside the axes.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes drawn on.
     """
     if ax is None:
         _, ax = _pyplot_subplots(figsize=(6, 4))
@@ -219,7 +263,7 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
         n = len(axis.values)
         step = max(1, int(np.ceil(n / 10)))
         idx = list(range(0, n, step))
-        ax.set_xticks(idx, [f"{axis.values[i]:.3g}" for i in idx],
+        ax.set_xticks(idx, [format_number(axis.values[i]) for i in idx],
                       rotation=45 if len(idx) > 5 else 0)
         ax.set_yticks(range(len(columns)), [c.replace("_", " ") for c in columns])
         ax.set_xlabel(axis.name + (" (log grid)" if axis.scale == "log" else ""))
@@ -305,7 +349,9 @@ def save_sweep_plots(table, axes, out_dir, *, simulate=True) -> dict:
     table : DataFrame
         The table of :func:`zerodyn.studies.sweep.run_sweep`.
     axes : sequence of VaryAxis
+        The swept parameters (one: line plots; two or more: heat maps).
     out_dir : str or Path
+        The folder the PNG files go to (created if missing).
     simulate : bool
         Whether the cases ran the simulation (otherwise no error figure).
 

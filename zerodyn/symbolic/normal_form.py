@@ -330,9 +330,11 @@ def lie_row(phi, fields: sp.ImmutableMatrix, states) -> list:
     Parameters
     ----------
     phi : sympy.Expr
+        The scalar function φ of ``states``.
     fields : sympy.ImmutableMatrix, shape (n, k)
         Vector fields f_1 … f_k as columns, in the coordinates ``states``.
     states : sequence of n sympy.Symbol
+        The coordinates.
 
     Returns
     -------
@@ -365,9 +367,11 @@ def evaluate_at_points(exprs, variables, rows, dps: int) -> np.ndarray:
     Parameters
     ----------
     exprs : sequence of sympy.Expr
+        The expressions to evaluate.
     variables : sequence of sympy.Symbol
         The symbols the columns of ``rows`` give values to.
     rows : array_like, shape (P, len(variables))
+        One point per row.
     dps : int
         Decimal digits of the mpmath evaluation.
 
@@ -399,7 +403,19 @@ def evaluate_at_points(exprs, variables, rows, dps: int) -> np.ndarray:
 
 def real_if_close(a: np.ndarray) -> np.ndarray:
     """The real part of a complex array whose imaginary parts are rounding
-    (≤ 1e-12 of 1 + |real|), else the array unchanged."""
+    (≤ 1e-12 of 1 + |real|), else the array unchanged.
+
+    Parameters
+    ----------
+    a : ndarray
+        A complex (or real) array.
+
+    Returns
+    -------
+    ndarray
+        Real and contiguous when every imaginary part is rounding (or ``a`` is
+        empty); otherwise ``a`` itself.
+    """
     if a.size == 0 or np.all(np.abs(a.imag) <= 1e-12 * (1.0 + np.abs(a.real))):
         return np.ascontiguousarray(a.real)
     return a
@@ -438,11 +454,14 @@ class GenericPoints:
     Parameters
     ----------
     states : sequence of sympy.Symbol
+        The state symbols, drawn from [−1, 1].
     exprs : sequence of sympy.Expr
         Their free symbols other than the states become random parameters.
     params : Mapping, optional, keyword-only
         Values that fix parameters instead.
     n_points, seed, dps : int, keyword-only
+        Number of random points, the seed of their generator, and the decimal digits
+        of the mpmath evaluation.
     zero_tol : float, keyword-only
         At least 10**(5 − dps).
     """
@@ -470,6 +489,23 @@ class GenericPoints:
         self.zero_tol = zero_tol
 
     def values(self, exprs) -> np.ndarray:
+        """Values of ``exprs`` at the points where all of them are defined.
+
+        Parameters
+        ----------
+        exprs : sequence of sympy.Expr
+            Expressions in :attr:`variables`.
+
+        Returns
+        -------
+        ndarray of complex, shape (P', len(exprs))
+            One row per point at which every expression is finite (P' ≤ n_points).
+
+        Raises
+        ------
+        ValueError
+            The expressions are undefined at every point.
+        """
         values = evaluate_at_points(exprs, self.variables, self.rows, self.dps)
         valid = np.all(np.isfinite(values), axis=1)
         if not np.any(valid):
@@ -477,6 +513,19 @@ class GenericPoints:
         return values[valid]
 
     def is_zero(self, exprs) -> list[bool]:
+        """Whether each expression is generically zero.
+
+        Parameters
+        ----------
+        exprs : iterable of sympy.Expr
+            The expressions; one that is structurally ``0`` is not evaluated.
+
+        Returns
+        -------
+        list of bool
+            Per expression: True when it is ``0`` or below ``zero_tol`` in absolute
+            value at every point where the expressions are defined.
+        """
         exprs = list(exprs)
         result = [e == 0 for e in exprs]
         pending = [i for i, z in enumerate(result) if not z]
@@ -487,6 +536,20 @@ class GenericPoints:
         return result
 
     def rank(self, matrix: sp.ImmutableMatrix) -> int:
+        """Generic rank of a symbolic matrix: the largest numeric rank at the points.
+
+        Parameters
+        ----------
+        matrix : sympy.ImmutableMatrix
+            The matrix (any shape).
+
+        Returns
+        -------
+        int
+            The largest number, over the points, of singular values above
+            max(``zero_tol``, a relative tolerance × the largest); 0 for an empty
+            matrix.
+        """
         if 0 in matrix.shape:
             return 0
         values = self.values(list(matrix)).reshape(-1, *matrix.shape)
@@ -694,6 +757,7 @@ def numeric_singular_values(matrix, symbols, points, *, params=None, dps=30) -> 
     Parameters
     ----------
     matrix : sympy Matrix, shape (a, b)
+        The matrix to evaluate.
     symbols : sequence of s sympy symbols
         The symbols whose values ``points`` lists.
     points : array_like, shape (n_points, s) or (s,)
@@ -805,10 +869,13 @@ def check_local_diffeomorphism(
     Parameters
     ----------
     mapping : NormalFormCoordinates, or sympy column of n expressions
+        The map Φ (for NormalFormCoordinates, its ``mapping``).
     x : sequence of n sympy symbols
+        The coordinates Φ is a function of.
     point : Mapping or array_like of shape (n,)
         The state; parameters come from ``params``.
     params : Mapping[Symbol, float], optional
+        Values of the free parameters of Φ.
     tol : float
         Relative threshold on the smallest singular value.
     dps : int
@@ -852,10 +919,17 @@ def solve_linear(A, rhs, sampler) -> sp.ImmutableMatrix:
     Parameters
     ----------
     A : sympy.Matrix, shape (m, m)
+        The matrix of the system (invertible).
     rhs : sympy.Matrix, shape (m, k)
+        The right-hand sides, one per column.
     sampler : callable
         ``sampler()`` returns the :class:`GenericPoints` whose ``is_zero`` decides
         whether a candidate pivot vanishes.
+
+    Returns
+    -------
+    sympy.ImmutableMatrix, shape (m, k)
+        The solution X of A X = rhs (LU with those pivots).
     """
     if A.shape == (1, 1):
         return sp.ImmutableMatrix([[rhs[0] / A[0, 0]]])
@@ -1036,6 +1110,7 @@ def linearize_zero_dynamics(
     Parameters
     ----------
     dynamics : ZeroDynamics
+        The zero dynamics (:func:`zero_dynamics`).
     point : Mapping or array_like
         With ``coordinates="eta"`` the values of ``eta_symbols`` (array of
         shape (k,)); with ``coordinates="state"`` a state on the manifold
