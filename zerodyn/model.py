@@ -302,6 +302,7 @@ class ArmModel:
         Parameters
         ----------
         q, qd : array_like, shape (count, N)
+            Generalised coordinates (rad, m) and their rates, one state a row.
 
         Returns
         -------
@@ -319,9 +320,14 @@ class ArmModel:
         Parameters
         ----------
         q, qd : array_like, shape (count, N)
+            Generalised coordinates (rad, m) and their rates, one state a row.
         tau : array_like, shape (count, n), N m
+            Joint torques.
         F : array_like, shape (count, 2) or (2,), N
+            Force the end effector exerts on the environment (one row a state, or
+            shared).
         damping : bool
+            Include the structural damping matrix.
 
         Returns
         -------
@@ -343,6 +349,7 @@ class ArmModel:
         Parameters
         ----------
         q : array_like, shape (count, N)
+            Generalised coordinates (rad, m), one configuration a row.
 
         Returns
         -------

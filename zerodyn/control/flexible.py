@@ -145,9 +145,12 @@ def hybrid_terms_batch(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
     Parameters
     ----------
     arm : ArmModel
+        The arm whose compiled kernels evaluate the terms.
     q, qd : ndarray, shape (count, N)
+        Generalised coordinates (rad, m) and their rates, one state a row.
     F, Fdot : ndarray, shape (count, 2) or (2,)
-        Stacked, or one value shared by all states.
+        Measured force (N) and its rate (N/s), stacked or one value shared by all
+        states.
 
     Returns
     -------
