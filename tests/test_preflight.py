@@ -114,9 +114,12 @@ def test_modes_above_nyquist_are_distinct_and_above_pi_over_T():
 def test_size_limits():
     estimate_run("small", points=201).check(allowed=False)
     with pytest.raises(SizeLimitError, match="pass --allow-large"):
-        estimate_run("big", points=300_000).check(allowed=False)
-    estimate_run("big", points=300_000).check(allowed=True)
+        estimate_run("big", points=3_000_000).check(allowed=False)
+    estimate_run("big", points=3_000_000).check(allowed=True)
     with pytest.raises(SizeLimitError, match="more than this machine's memory"):
         RunEstimate("huge", 1.0, 1e15).check(allowed=True)
     e = estimate_run("sweep", points=81, samples=2001, cases=100, workers=2)
-    assert e.seconds == pytest.approx(50 * (2.0 + 0.81 + 2.5e-3 * 2001))
+    assert e.seconds == pytest.approx(50 * (0.15 + 6e-4 * 81 + 1e-5 * 2001))
+    three = estimate_run("sweep", points=81, samples=2001, cases=100, workers=2, n_links=3)
+    assert three.seconds == pytest.approx(50 * (2.25 * (0.15 + 6e-4 * 81)
+                                                + 5.0625 * 1e-5 * 2001))

@@ -236,7 +236,8 @@ def _cmd_poles(args) -> int:
         params = params.replace(damping_ratio=args.damping)
     if args.plot:
         check_output_file(args.plot, option="--plot", suffixes=PLOT_SUFFIXES)
-    estimate_run(f"poles --points {args.points}", points=args.points).check(
+    estimate_run(f"poles --points {args.points}", points=args.points,
+                 n_links=params.n_links).check(
         allowed=args.allow_large)
     _compiled_model(params)
     bar = _Bar("zero dynamics")
@@ -309,7 +310,8 @@ def _cmd_simulate(args) -> int:
         check_output_file(args.csv, option="--csv")
     if args.plot:
         check_output_file(args.plot, option="--plot", suffixes=PLOT_SUFFIXES)
-    estimate_run(f"simulate with {_samples(params)} samples", samples=_samples(params)).check(
+    estimate_run(f"simulate with {_samples(params)} samples", samples=_samples(params),
+                 n_links=params.n_links).check(
         allowed=args.allow_large)
     _compiled_model(params)
     bar = _Bar(f"simulate ({args.controller})")
@@ -544,7 +546,8 @@ def _cmd_report(args) -> int:
     params = load_params(args.config)
     check_output_folder(args.out, option="--out")
     estimate_run(f"report --points {args.points}", points=args.points, studies=4,
-                 samples=_samples(params), simulations=2).check(allowed=args.allow_large)
+                 samples=_samples(params), simulations=2,
+                 n_links=params.n_links).check(allowed=args.allow_large)
     _compiled_model(params)
     bar = _Bar("report")
     try:

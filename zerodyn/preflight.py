@@ -28,8 +28,10 @@ base), so a path that crosses the inner circle between samples is still caught.
 Sizes
 -----
 :func:`estimate_run` gives a rough time and memory of a zero-dynamics study, a
-simulation, a report or a sweep from costs measured on a two-core machine (about
-10 ms and 4 kB per grid point of a study, 2.5 ms and 1.2 kB per controller sample);
+simulation, a report or a sweep from costs measured on a two-core machine for the
+paper's arm (about 0.15 s per study plus 0.6 ms and 4 kB per grid point, 10 µs and
+1.2 kB per controller sample; a study grows as (n/2)², a simulation as (n/2)⁴ with the
+number of links n);
 :meth:`RunEstimate.check` refuses a run estimated above :data:`TIME_LIMIT_S` or
 :data:`MEMORY_LIMIT_BYTES` unless it is explicitly allowed, and any run that needs
 more memory than the machine has.
@@ -66,9 +68,11 @@ TIME_LIMIT_S = 1800.0
 #: A run estimated to need more memory than this needs an explicit go-ahead, bytes.
 MEMORY_LIMIT_BYTES = 2e9
 
-# costs per unit measured on a two-core machine (see the module docstring)
-_STUDY_S_PER_POINT, _STUDY_BYTES_PER_POINT, _STUDY_FIXED_S = 0.01, 4e3, 2.0
-_SIM_S_PER_SAMPLE, _SIM_BYTES_PER_SAMPLE = 2.5e-3, 1.2e3
+# costs per unit measured on a two-core machine, paper's arm, warm cache, with a
+# margin of about 1.5 for a loaded machine (see the module docstring): a study of
+# 41 / 201 / 401 points took 0.14 / 0.23 / 0.22 s, the 2001-sample task 0.012 s
+_STUDY_S_PER_POINT, _STUDY_BYTES_PER_POINT, _STUDY_FIXED_S = 6e-4, 4e3, 0.15
+_SIM_S_PER_SAMPLE, _SIM_BYTES_PER_SAMPLE = 1e-5, 1.2e3
 _CASE_RECORD_BYTES = 2e3
 
 
@@ -327,7 +331,8 @@ def _physical_memory() -> float | None:
 
 
 def estimate_run(what: str, *, points: int = 0, studies: int = 1, samples: int = 0,
-                 simulations: int = 1, cases: int = 1, workers: int = 1) -> RunEstimate:
+                 simulations: int = 1, cases: int = 1, workers: int = 1,
+                 n_links: int = 2) -> RunEstimate:
     """Estimate of a run made of zero-dynamics studies and simulations.
 
     Parameters
@@ -346,13 +351,20 @@ def estimate_run(what: str, *, points: int = 0, studies: int = 1, samples: int =
         Cases (a sweep), run ``workers`` at a time.
     workers : int
         Cases run at the same time.
+    n_links : int
+        Links of the arm: the costs are measured on the paper's 2-link arm and grow
+        as (n/2)² for a study and (n/2)⁴ for a simulation (the generated kernels grow
+        faster than the state).
 
     Returns
     -------
     RunEstimate
+        The estimated wall time (s) and memory (bytes).
     """
-    per_case_s = (studies * (_STUDY_FIXED_S + _STUDY_S_PER_POINT * points) if points else 0.0)
-    per_case_s += simulations * _SIM_S_PER_SAMPLE * samples
+    study_scale, sim_scale = (n_links / 2) ** 2, (n_links / 2) ** 4
+    per_case_s = (studies * study_scale * (_STUDY_FIXED_S + _STUDY_S_PER_POINT * points)
+                  if points else 0.0)
+    per_case_s += simulations * sim_scale * _SIM_S_PER_SAMPLE * samples
     per_case_b = max(studies * _STUDY_BYTES_PER_POINT * points,
                      _SIM_BYTES_PER_SAMPLE * samples)
     seconds = per_case_s * math.ceil(cases / max(1, workers))

@@ -185,12 +185,13 @@ def _run_sweep(stack, base_params, grid, *, workers, scheduler, out, points, sim
     # a first estimate before the grid's Params are built (a huge grid takes long)
     estimate_run(f"sweep of {n_cases} cases", points=settings.points,
                  samples=base_samples if simulate else 0, cases=n_cases,
-                 workers=n_workers or 1).check(allowed=allow_large)
+                 workers=n_workers or 1, n_links=base_params.n_links).check(allowed=allow_large)
     cases = expand_grid(base_params, axes)
     samples = max(int(c.params.t_end / c.params.sampling_period) + 1 for c in cases)
     estimate_run(f"sweep of {len(cases)} cases", points=settings.points,
                  samples=samples if simulate else 0, cases=len(cases),
-                 workers=n_workers or 1).check(allowed=allow_large)
+                 workers=n_workers or 1,
+                 n_links=max(c.params.n_links for c in cases)).check(allowed=allow_large)
     store = None
     if out is not None:
         out = Path(out)
