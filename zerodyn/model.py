@@ -31,7 +31,18 @@ __all__ = ["ArmModel", "Dynamics", "HybridModel", "RigidModel", "load_kernels",
 
 
 def state_names(n_links: int) -> tuple[str, ...]:
-    """Names of the generalised coordinates ``[θ1 … θn, δ1 … δn, φ1 … φn]``."""
+    """Names of the generalised coordinates ``[θ1 … θn, δ1 … δn, φ1 … φn]``.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    tuple of str, length 3n
+        ``theta1 … thetan, delta1 … deltan, phi1 … phin``.
+    """
     return tuple(f"{k}{i}" for k in ("theta", "delta", "phi") for i in range(1, n_links + 1))
 
 
@@ -77,6 +88,13 @@ def load_kernels(progress=None, *, n_links: int = 2):
         ``progress(done, total, message=None)`` (:mod:`zerodyn.progress`) over the
         steps of a cold build (derivation, C code, compile, self-check).
     n_links : int
+        Number of links n (one library per n, kept for the process).
+
+    Returns
+    -------
+    CompiledLibrary
+        The loaded library (:class:`zerodyn.symbolic.codegen.CompiledLibrary`) of
+        the kernels of :func:`zerodyn.symbolic.kernels.kernel_specs`.
     """
     lib = _LIBRARIES.get(n_links)
     if lib is None:
@@ -165,7 +183,8 @@ class ArmModel:
 
     Parameters
     ----------
-    params : Params
+    params : Params, optional
+        Arm and environment parameters (default ``Params()``, the paper's arm).
     progress : callable, optional
         ``progress(done, total, message=None)``, passed to :func:`load_kernels` for a
         cold build.
@@ -239,7 +258,20 @@ class ArmModel:
         return a
 
     def dynamics(self, q, qd) -> Dynamics:
-        """M, h, J, the tip position and J̇ẋ at (q, q̇)."""
+        """M, h, J, the tip position and J̇ẋ at (q, q̇).
+
+        Parameters
+        ----------
+        q : array_like, shape (N,)
+            Generalised coordinates x (rad, m).
+        qd : array_like, shape (N,)
+            Their rates ẋ (rad/s, m/s).
+
+        Returns
+        -------
+        Dynamics
+            The terms of eq (7) at (q, qd).
+        """
         out = self._dyn(self._vec(q, "q"), self._vec(qd, "qd"), self.p)
         return Dynamics(**self.kernels["dynamics"].unpack(out))
 
@@ -247,31 +279,116 @@ class ArmModel:
         """The flat kernel output [M, h, J, tip, J̇ẋ]; :meth:`dynamics_views` names it.
 
         The buffer is reused by the next call; for hot loops only.
+
+        Parameters
+        ----------
+        q : ndarray, shape (N,), float, C-contiguous
+            Generalised coordinates x (rad, m); not checked.
+        qd : ndarray, shape (N,), float, C-contiguous
+            Their rates ẋ (rad/s, m/s); not checked.
+
+        Returns
+        -------
+        ndarray, shape (N² + N + 2N + 2 + 2,)
+            The kernel's output buffer (overwritten by the next call).
         """
         return self._dyn(q, qd, self.p)
 
     def dynamics_views(self, flat) -> dict:
-        """Named views (no copies) into a flat ``dynamics`` output: M, h, J, tip, Jdot_qd."""
+        """Named views (no copies) into a flat ``dynamics`` output: M, h, J, tip, Jdot_qd.
+
+        Parameters
+        ----------
+        flat : ndarray
+            An output of :meth:`raw_dynamics`.
+
+        Returns
+        -------
+        dict of str -> ndarray
+            ``M`` (N, N), ``h`` (N,), ``J`` (2, N), ``tip`` (2,), ``Jdot_qd`` (2,),
+            views into ``flat``.
+        """
         return {name: flat[sl].reshape(shape) for name, (sl, shape) in self._dyn_views.items()}
 
     def mass_matrix(self, q) -> np.ndarray:
-        """M(x), shape (N, N)."""
+        """M(x), shape (N, N).
+
+        Parameters
+        ----------
+        q : array_like, shape (N,)
+            Generalised coordinates x (rad, m).
+
+        Returns
+        -------
+        ndarray, shape (N, N)
+            The mass matrix of eq (7).
+        """
         return self.dynamics(q, np.zeros(self.nq)).M
 
     def bias(self, q, qd) -> np.ndarray:
-        """h(x, ẋ), shape (N,)."""
+        """h(x, ẋ), shape (N,).
+
+        Parameters
+        ----------
+        q : array_like, shape (N,)
+            Generalised coordinates x (rad, m).
+        qd : array_like, shape (N,)
+            Their rates ẋ (rad/s, m/s).
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            The Coriolis, centrifugal and gravity terms h of eq (7).
+        """
         return self.dynamics(q, qd).h
 
     def jacobian(self, q) -> np.ndarray:
-        """J(x) = ∂rₙ/∂x, shape (2, N)."""
+        """J(x) = ∂rₙ/∂x, shape (2, N).
+
+        Parameters
+        ----------
+        q : array_like, shape (N,)
+            Generalised coordinates x (rad, m).
+
+        Returns
+        -------
+        ndarray, shape (2, N)
+            The end-effector Jacobian.
+        """
         return self.dynamics(q, np.zeros(self.nq)).J
 
     def tip_position(self, q) -> np.ndarray:
-        """rₙ(x), eq (2), shape (2,), m."""
+        """rₙ(x), eq (2), shape (2,), m.
+
+        Parameters
+        ----------
+        q : array_like, shape (N,)
+            Generalised coordinates x (rad, m).
+
+        Returns
+        -------
+        ndarray, shape (2,), m
+            Position of the end effector.
+        """
         return self.dynamics(q, np.zeros(self.nq)).tip
 
     def energy(self, q, qd) -> tuple[float, float]:
-        """(kinetic eq 5, potential eq 6), J."""
+        """(kinetic eq 5, potential eq 6), J.
+
+        Parameters
+        ----------
+        q : array_like, shape (N,)
+            Generalised coordinates x (rad, m).
+        qd : array_like, shape (N,)
+            Their rates ẋ (rad/s, m/s).
+
+        Returns
+        -------
+        kinetic : float
+            Kinetic energy, eq (5), J.
+        potential : float
+            Potential energy, eq (6), J.
+        """
         out = self._energy(self._vec(q, "q"), self._vec(qd, "qd"), self.p)
         return float(out[0]), float(out[1])
 
@@ -281,11 +398,18 @@ class ArmModel:
         Parameters
         ----------
         q, qd : array_like, shape (N,)
+            Generalised coordinates x (rad, m) and their rates ẋ.
         tau : array_like, shape (n,), N m
+            Joint torques.
         F : array_like, shape (2,), N
             Force the end effector exerts on the environment.
         damping : bool
             Include the structural damping matrix.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            ẍ (rad/s², m/s²).
         """
         q = self._vec(q, "q")
         qd = self._vec(qd, "qd")
@@ -362,12 +486,36 @@ class ArmModel:
 
     def hybrid_terms(self, q) -> HybridModel:
         """The controller's model at zero deflection (approximation 5), see
-        :class:`HybridModel`."""
+        :class:`HybridModel`.
+
+        Parameters
+        ----------
+        q : array_like, shape (N,)
+            Generalised coordinates x (rad, m).
+
+        Returns
+        -------
+        HybridModel
+            M0, J0 and their θ derivatives at q.
+        """
         return HybridModel(*self.kernels["hybrid"].unpack(
             self._hybrid(self._vec(q, "q"), self.p)).values())
 
     def rigid_terms(self, q, qd) -> RigidModel:
-        """The rigid model (θ only), see :class:`RigidModel`."""
+        """The rigid model (θ only), see :class:`RigidModel`.
+
+        Parameters
+        ----------
+        q : array_like, shape (N,)
+            Generalised coordinates x (rad, m).
+        qd : array_like, shape (N,)
+            Their rates ẋ (rad/s, m/s).
+
+        Returns
+        -------
+        RigidModel
+            The rigid terms at the joint angles and rates of (q, qd).
+        """
         return RigidModel(*self.kernels["rigid"].unpack(
             self._rigid(self._vec(q, "q"), self._vec(qd, "qd"), self.p)).values())
 
@@ -382,6 +530,7 @@ class ArmModel:
         Parameters
         ----------
         tip : array_like, shape (2,), m
+            Target position of the undeflected end effector.
         elbow : {'negative', 'positive'}
             Sign of the angle between link 1 and the line from joint 2 to the tip.
         joints : array_like, shape (n − 2,), rad, optional
@@ -426,6 +575,15 @@ class ArmModel:
                       joints=None) -> np.ndarray:
         """x0: tip at rest on the surface at (1.2, surface_y), zero deflection.
 
+        Parameters
+        ----------
+        elbow : {'negative', 'positive'}
+            Elbow branch, see :meth:`inverse_kinematics`.
+        tip : (float, float or None), m
+            Tip position; a ``None`` second entry is ``params.surface_y``.
+        joints : array_like, shape (n − 2,), rad, optional
+            θ3 … θn (default zeros).
+
         Returns
         -------
         ndarray, shape (N,)
@@ -436,7 +594,18 @@ class ArmModel:
         return x0
 
     def link_tips(self, q) -> np.ndarray:
-        """Tip positions r1 … rn of the links (eqs 1–2), shape (n, 2), m."""
+        """Tip positions r1 … rn of the links (eqs 1–2), shape (n, 2), m.
+
+        Parameters
+        ----------
+        q : array_like, shape (N,)
+            Generalised coordinates x (rad, m).
+
+        Returns
+        -------
+        ndarray, shape (n, 2), m
+            Row i is the tip of link i + 1.
+        """
         n = self.n_links
         q = self._vec(q, "q")
         out = np.zeros((n, 2))
@@ -449,11 +618,27 @@ class ArmModel:
         return out
 
     def elbow_position(self, q) -> np.ndarray:
-        """r1(x), eq (1), shape (2,), m."""
+        """r1(x), eq (1), shape (2,), m.
+
+        Parameters
+        ----------
+        q : array_like, shape (N,)
+            Generalised coordinates x (rad, m).
+
+        Returns
+        -------
+        ndarray, shape (2,), m
+            Position of the tip of link 1.
+        """
         return self.link_tips(q)[0]
 
     def locked_modes(self, q=None):
         """Natural frequencies and mass-normalised mode shapes with θ held fixed.
+
+        Parameters
+        ----------
+        q : array_like, shape (N,), optional
+            Configuration at which M_ee is evaluated (default x0).
 
         Returns
         -------
@@ -477,6 +662,13 @@ class ArmModel:
         C_ee = M_ee Φ diag(2ζωᵢ) Φᵀ M_ee on the elastic coordinates, evaluated at ``q``
         (default x0) and held constant; the θ rows and columns are zero (no joint
         friction, assumption 3).
+
+        Parameters
+        ----------
+        ratio : float
+            Damping ratio ζ of every elastic mode (0 gives the zero matrix).
+        q : array_like, shape (N,), optional
+            Configuration of the modes and of M_ee (default x0).
 
         Returns
         -------

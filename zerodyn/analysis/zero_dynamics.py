@@ -135,7 +135,14 @@ class ReferenceJet:
     def per_output(self) -> list:
         """The jet as per-output rows (y, y', …, y⁽ʳ⁾) for the engine
         (:meth:`~zerodyn.symbolic.chain.ChainZeroDynamics.at`): r2x, r2y with
-        r = 4, then each extra output with its relative degree (``degrees``)."""
+        r = 4, then each extra output with its relative degree (``degrees``).
+
+        Returns
+        -------
+        list of list of float
+            One row per output, its value and derivatives up to its relative degree
+            (2 + len(``degrees``) rows).
+        """
         rows = [[*(self.xi[2 * lv + i] for lv in range(4)), self.r4[i]] for i in range(2)]
         k = 8
         for j, d in enumerate(self.degrees):
@@ -186,7 +193,18 @@ class LinearizedZeroDynamics:
     z_names: tuple = ("phi1", "phi2", "phi1_dot", "phi2_dot")
 
     def at(self, t: float):
-        """(Z1, Z2, Z3, Z4) at time t, linear interpolation between grid points."""
+        """(Z1, Z2, Z3, Z4) at time t, linear interpolation between grid points.
+
+        Parameters
+        ----------
+        t : float, s
+            Time; outside the grid the first or last interval is extrapolated.
+
+        Returns
+        -------
+        Z1, Z2, Z3, Z4 : ndarray
+            Shapes (nz, nξ), (nz, nz), (nz, n), (nz,).
+        """
         ts = self.times
         i = int(np.clip(np.searchsorted(ts, t) - 1, 0, len(ts) - 2))
         a = (t - ts[i]) / (ts[i + 1] - ts[i])
@@ -194,7 +212,14 @@ class LinearizedZeroDynamics:
                                                             self.Z4))
 
     def to_pandas(self):
-        """One row per time: t, z*, min singular value, τ*."""
+        """One row per time: t, z*, min singular value, τ*.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``t``, one per name of ``z_names``, ``tau1`` … ``taun`` (N m) and
+            ``transform_min_sv``.
+        """
         import pandas as pd
 
         data = {"t": self.times}
@@ -338,7 +363,18 @@ class ZeroDynamicsModel:
 
     # ------------------------------------------------------------- reference
     def reference(self, t: float) -> ReferenceJet:
-        """The desired output jet, force and servo inputs at t (exact tracking)."""
+        """The desired output jet, force and servo inputs at t (exact tracking).
+
+        Parameters
+        ----------
+        t : float, s
+            Time along the task.
+
+        Returns
+        -------
+        ReferenceJet
+            The controller's position, force and extra-output references at t.
+        """
         yd = self.controller.position.derivatives(t, 4)
         fd = self.controller.force.derivatives(t, 2)
         Ei, E = self._Einv, self._E
@@ -356,6 +392,19 @@ class ZeroDynamicsModel:
     # -------------------------------------------------------- normal form inverse
     def reconstruct(self, t, xi, z, F, Fdot, *, guess=None):
         """State [x, ẋ] (6n,) of eq (26)'s inverse for output jet ξ and internal z.
+
+        Parameters
+        ----------
+        t : float, s
+            Time (named in the error when Newton does not converge).
+        xi : ndarray, shape (8 + Σ r_k,)
+            Output jet, ordered as :attr:`ReferenceJet.xi`.
+        z : ndarray, shape (nz,)
+            Internal state [x_S, ẋ_S] (:attr:`coordinates` and their rates).
+        F, Fdot : ndarray, shape (2,)
+            Contact force (N) and its rate (N/s).
+        guess : ndarray, shape (6n,), optional
+            Start of the position-level Newton search (default: x0's entries).
 
         Returns
         -------
@@ -472,6 +521,25 @@ class ZeroDynamicsModel:
 
         ``w`` = (F, Ḟ, F̈) (6,), the force held exogenous. Rows: the tip (eq 15,
         b = J̃_P M0⁻¹ D), then each extra output (:func:`zerodyn.control.outputs.extra_rows`).
+
+        Parameters
+        ----------
+        X : ndarray, shape (6n,)
+            Arm state [x, ẋ].
+        w : ndarray, shape (6,)
+            (F, Ḟ, F̈), N, N/s, N/s².
+
+        Returns
+        -------
+        a : ndarray, shape (n,)
+            Drift of the top derivatives.
+        b : ndarray, shape (n, n)
+            Decoupling matrix.
+
+        Raises
+        ------
+        ZeroDynamicsError
+            If an extra output's relative degree at X is not the controller's.
         """
         N, ctl = self._N, self.controller
         q, qd = X[:N], X[N:]
@@ -493,7 +561,22 @@ class ZeroDynamicsModel:
 
     def plant(self, X, w):
         """The motion that drives z: (f (6n,), G (6n, n)) with Ẋ = f + G τ, for
-        ``model`` ('plant': eq (7) of ``plant_arm``; 'controller': M0, J0, no h)."""
+        ``model`` ('plant': eq (7) of ``plant_arm``; 'controller': M0, J0, no h).
+
+        Parameters
+        ----------
+        X : ndarray, shape (6n,)
+            Arm state [x, ẋ].
+        w : ndarray, shape (6,)
+            (F, Ḟ, F̈); only F enters.
+
+        Returns
+        -------
+        f : ndarray, shape (6n,)
+            Ẋ at τ = 0.
+        G : ndarray, shape (6n, n)
+            Input matrix [0; M⁻¹D].
+        """
         N = self._N
         q, qd = X[:N], X[N:]
         if self.model == "plant":
@@ -508,7 +591,20 @@ class ZeroDynamicsModel:
     def output_jet(self, X, w):
         """The output chain's coordinates ξ(x, w), per output: (r2x, ṙ2x, r̈2x, r⃛2x),
         the same for r2y (eqs 11–12, the model's r̈2 = g and r⃛2), then each extra
-        output (e, ė) or (e, ė, −c·w, −c·ẇ); shape (8 + Σ r_k,)."""
+        output (e, ė) or (e, ė, −c·w, −c·ẇ); shape (8 + Σ r_k,).
+
+        Parameters
+        ----------
+        X : ndarray, shape (6n,)
+            Arm state [x, ẋ].
+        w : ndarray, shape (6,)
+            (F, Ḟ, F̈); F and Ḟ enter.
+
+        Returns
+        -------
+        ndarray, shape (8 + Σ r_k,)
+            ξ in the engine's per-output order.
+        """
         N = self._N
         q, qd = np.ascontiguousarray(X[:N]), np.ascontiguousarray(X[N:])
         d = self.arm.dynamics_views(self.arm.raw_dynamics(q, qd))
@@ -531,6 +627,12 @@ class ZeroDynamicsModel:
         that :meth:`linearize` evaluates, so the general engine and eq (34) compute
         the zero dynamics of one definition. The engine's blocks convert to eq (34)'s
         with :meth:`from_engine`.
+
+        Returns
+        -------
+        OutputChain
+            Relative degrees (4, 4, r_k …), with the scales and initial guess of the
+            arm.
         """
         from zerodyn.symbolic.chain import OutputChain
 
@@ -571,6 +673,7 @@ class ZeroDynamicsModel:
             From ``output_chain().zero_dynamics().at(z, reference=ref.per_output(),
             exogenous=ref.exogenous)``.
         reference : ReferenceJet
+            The reference at the point (its F̈ turns the engine's Z4 into eq 34's).
 
         Returns
         -------
@@ -589,7 +692,20 @@ class ZeroDynamicsModel:
 
     def servo_to_output(self, u):
         """v = (r2⁽⁴⁾ (2,), e_k⁽ʳᵏ⁾) and F̈ (2,) of the servo inputs u = (u_P, u_F, …):
-        eqs (18)–(19) on a straight line, r2⁽⁴⁾ = E⁻¹[u_P, 0], F̈ = Eᵀ[0, u_F]."""
+        eqs (18)–(19) on a straight line, r2⁽⁴⁾ = E⁻¹[u_P, 0], F̈ = Eᵀ[0, u_F].
+
+        Parameters
+        ----------
+        u : array_like, shape (n,)
+            Servo inputs (u_P, u_F, e_kd⁽ʳᵏ⁾ …).
+
+        Returns
+        -------
+        v : ndarray, shape (n,)
+            (r2⁽⁴⁾, e_k⁽ʳᵏ⁾).
+        Fddot : ndarray, shape (2,)
+            F̈, N/s².
+        """
         u = np.asarray(u, float)
         return (np.concatenate([self._Einv[:, 0] * u[0], u[2:]]), self._E[1] * u[1])
 
@@ -601,6 +717,31 @@ class ZeroDynamicsModel:
         :meth:`plant`. With ``check`` the decoupling matrix b must be better
         conditioned than the controller's limit, as in
         :meth:`~zerodyn.control.flexible.FlexibleHybridController.torque`.
+
+        Parameters
+        ----------
+        t : float, s
+            Time (named in the error).
+        X : ndarray, shape (6n,)
+            Arm state [x, ẋ].
+        F, Fdot : ndarray, shape (2,)
+            Contact force (N) and its rate (N/s).
+        u : array_like, shape (n,)
+            Servo inputs, see :meth:`servo_to_output`.
+        check : bool
+            Check the condition number of b.
+
+        Returns
+        -------
+        qdd : ndarray, shape (N,)
+            ẍ under τ*.
+        tau : ndarray, shape (n,), N m
+            τ*.
+
+        Raises
+        ------
+        SingularConfigurationError
+            With ``check``, if b is conditioned worse than the controller's limit.
         """
         N = self._N
         q, qd = X[:N], X[N:]
@@ -617,7 +758,22 @@ class ZeroDynamicsModel:
         return self.accelerations_for_torque(X, tau, F), tau
 
     def accelerations_for_torque(self, X, tau, F):
-        """ẍ of the controller's own model (M0, J0, no h, its damping) under τ."""
+        """ẍ of the controller's own model (M0, J0, no h, its damping) under τ.
+
+        Parameters
+        ----------
+        X : ndarray, shape (6n,)
+            Arm state [x, ẋ].
+        tau : array_like, shape (n,), N m
+            Joint torques.
+        F : ndarray, shape (2,), N
+            Contact force.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            ẍ.
+        """
         N = self._N
         q, qd = X[:N], X[N:]
         M0, _, _, J0, _, _ = self.arm.hybrid_terms(q)
@@ -628,14 +784,56 @@ class ZeroDynamicsModel:
         return np.linalg.solve(M0, rhs)
 
     def zdot(self, t, xi, z, u, F, Fdot, *, guess=None):
-        """ż of eqs (28)–(30) at (t, ξ, z, u); returns (ż, X, τ*, sv_min)."""
+        """ż of eqs (28)–(30) at (t, ξ, z, u); returns (ż, X, τ*, sv_min).
+
+        Parameters
+        ----------
+        t : float, s
+            Time.
+        xi : ndarray, shape (8 + Σ r_k,)
+            Output jet (:attr:`ReferenceJet.xi`).
+        z : ndarray, shape (nz,)
+            Internal state.
+        u : array_like, shape (n,)
+            Servo inputs.
+        F, Fdot : ndarray, shape (2,)
+            Contact force (N) and its rate (N/s).
+        guess : ndarray, shape (6n,), optional
+            Start of the Newton search of :meth:`reconstruct`.
+
+        Returns
+        -------
+        zdot : ndarray, shape (nz,)
+            ż.
+        X : ndarray, shape (6n,)
+            Reconstructed arm state.
+        tau : ndarray, shape (n,), N m
+            τ*.
+        sv_min : float
+            Smallest singular value of N.
+        """
         X, sv = self.reconstruct(t, xi, z, F, Fdot, guess=guess)
         qdd, tau = self.accelerations(t, X, F, Fdot, u)
         S = list(self.coordinates)
         return np.concatenate([X[self._N:][S], qdd[S]]), X, tau, sv
 
     def rhs_on_reference(self, t, z, *, guess=None):
-        """ż along the precisely tracked task: ξ, u, F from :meth:`reference`."""
+        """ż along the precisely tracked task: ξ, u, F from :meth:`reference`.
+
+        Parameters
+        ----------
+        t : float, s
+            Time.
+        z : ndarray, shape (nz,)
+            Internal state.
+        guess : ndarray, shape (6n,), optional
+            Start of the Newton search of :meth:`reconstruct`.
+
+        Returns
+        -------
+        ndarray, shape (nz,)
+            ż.
+        """
         ref = self.reference(t)
         return self.zdot(t, ref.xi, z, ref.u, ref.F, ref.Fdot, guess=guess)[0]
 
@@ -714,12 +912,20 @@ class ZeroDynamicsModel:
         Parameters
         ----------
         t : float, s
+            Time.
         z : array_like, shape (nz,)
+            Internal state about which to linearise.
         guess : ndarray, shape (6n,), optional
             Start of the position-level Newton search (a nearby reconstructed state).
         blocks : tuple of str, keyword-only
+            Which of ``'Z1'``, ``'Z2'``, ``'Z3'`` to compute.
         reference : ReferenceJet, optional, keyword-only
             :meth:`reference` at t (computed when not given).
+
+        Returns
+        -------
+        FrozenLinearization
+            Z1 … Z4, the reconstructed state, τ* and σ_min of N there.
         """
         return self._linearize(t, z, guess=guess, blocks=blocks, reference=reference)[0]
 
@@ -943,7 +1149,22 @@ class ZeroDynamicsModel:
 
     def force_sensitivity(self, t, z, *, guess=None):
         """ZF = ∂ż/∂(F, Ḟ), shape (nz, 4), at time t about z (the force held exogenous
-        in eq 34; used to account for the force error of a real run)."""
+        in eq 34; used to account for the force error of a real run).
+
+        Parameters
+        ----------
+        t : float, s
+            Time.
+        z : ndarray, shape (nz,)
+            Internal state.
+        guess : ndarray, shape (6n,), optional
+            Start of the Newton search of :meth:`reconstruct`.
+
+        Returns
+        -------
+        ndarray, shape (nz, 4)
+            Central differences of ż in (Fx, Fy, Ḟx, Ḟy) (steps 1e-4 N, 1e-2 N/s).
+        """
         ref = self.reference(t)
         base = np.concatenate([ref.F, ref.Fdot])
         return central_difference(
@@ -958,6 +1179,7 @@ class ZeroDynamicsModel:
         Parameters
         ----------
         times : array_like, shape (N,), s, increasing
+            Time grid (at least 2 points).
         z_reference : {'integrated', 'zero'}
             The internal state about which to linearise. ``'integrated'`` follows the
             zero dynamics from z(0) = 0 under exact tracking: a first pass linearises
@@ -977,6 +1199,18 @@ class ZeroDynamicsModel:
             Newton on Φ and twice-extrapolated differences, converted with
             :meth:`from_engine`); it computes every block and is some 50× slower — a
             check of eq (34), not a production path. The two agree to 1e-9 (tests).
+
+        Returns
+        -------
+        LinearizedZeroDynamics
+            The blocks on the grid, the reference z* and the reconstructed states and
+            torques (``z_reference`` says which z was used).
+
+        Raises
+        ------
+        ValueError
+            If ``evaluation`` or ``z_reference`` is unknown or ``times`` is not an
+            increasing grid of at least 2 points.
         """
         if evaluation not in EVALUATIONS:
             raise ValueError(f"evaluation = {evaluation!r} is not one of "
