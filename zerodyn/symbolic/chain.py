@@ -139,6 +139,7 @@ class OutputChain:
     inputs, outputs, exogenous : sequence of str, optional, keyword-only
         Signal names.
     name : str, keyword-only
+        Name of the chain (in messages and the names of linearisations).
 
     Raises
     ------
@@ -263,7 +264,9 @@ class OutputChain:
         Parameters
         ----------
         point : array_like, shape (n,)
+            The state x0.
         exogenous : array_like, shape (n_w,), keyword-only
+            w at the point (required when the chain has exogenous signals).
         tol : float, keyword-only
             b(x0, w) is singular when σ_min ≤ ``tol`` σ_max.
 
@@ -296,7 +299,13 @@ class OutputChain:
             generic_rank=rank, lie_derivatives=())
 
     def zero_dynamics(self) -> ChainZeroDynamics:
-        """The zero and tracking dynamics of the chain (see :class:`ChainZeroDynamics`)."""
+        """The zero and tracking dynamics of the chain (see :class:`ChainZeroDynamics`).
+
+        Returns
+        -------
+        ChainZeroDynamics
+            Of this chain.
+        """
         return ChainZeroDynamics(self)
 
     # ------------------------------------------------------------ from sympy
@@ -309,6 +318,7 @@ class OutputChain:
         Parameters
         ----------
         states : sequence of n sympy Symbols
+            The state x.
         coordinates : sequence of Σ r_i sympy expressions
             ξ in the order of :class:`OutputChain` (output by output).
         drift : sequence of m sympy expressions
@@ -316,13 +326,22 @@ class OutputChain:
         input_matrix : sympy Matrix, shape (m, m)
             b(x, w).
         f : sequence of n sympy expressions
+            Drift f(x, w) of the plant.
         G : sympy Matrix, shape (n, m)
-        orders, eta : as for :class:`OutputChain`, keyword-only
+            Input matrix G(x, w) of the plant.
+        orders, eta : keyword-only
+            As for :class:`OutputChain`.
         exogenous : sequence of n_w sympy Symbols, keyword-only
+            The exogenous signals w (default none).
         params : Mapping, keyword-only
             A value (float) for every other free symbol.
         inputs, outputs, scales, guess, name : keyword-only
             As for :class:`OutputChain`.
+
+        Returns
+        -------
+        OutputChain
+            Its functions evaluate the lambdified expressions.
 
         Raises
         ------
@@ -382,6 +401,11 @@ class ChainZeroDynamics(_JetMixin):
     dimension : int
         k = n − Σ r_i.
     nexogenous : int
+
+    Parameters
+    ----------
+    chain : OutputChain
+        The chain (kept as ``system``).
     """
 
     def __init__(self, chain: OutputChain):
@@ -398,7 +422,24 @@ class ChainZeroDynamics(_JetMixin):
                 f"dimension {self.dimension}>")
 
     def parameter_array(self, params=None) -> np.ndarray:
-        """A chain's parameters live in its functions: ``params`` must be None."""
+        """A chain's parameters live in its functions: ``params`` must be None.
+
+        Parameters
+        ----------
+        params : None
+            Accepted for the interface of
+            :class:`~zerodyn.symbolic.compiled.CompiledZeroDynamics`.
+
+        Returns
+        -------
+        ndarray, shape (1,)
+            Zeros (a placeholder).
+
+        Raises
+        ------
+        ValueError
+            If ``params`` is not None.
+        """
         if params is not None:
             raise ValueError("a user-given chain takes no params=: its functions hold "
                              "their parameter values")
@@ -424,13 +465,28 @@ class ChainZeroDynamics(_JetMixin):
         Parameters
         ----------
         xi : ndarray, shape (Σr,)
+            Output jet ξ.
         eta : ndarray, shape (k,)
+            Internal coordinates η.
         w : ndarray, shape (n_w,)
+            Exogenous signals.
         guess : ndarray, shape (n,), optional
             Start (default: the chain's ``guess``, with η in place).
         dphi : ndarray, shape (n, n), optional
             A Jacobian to start iterating with (chord steps); it is refreshed by
             differences whenever the residual falls by less than half in a step.
+
+        Returns
+        -------
+        x : ndarray, shape (n,)
+            The state.
+        dphi : ndarray, shape (n, n)
+            The Jacobian ∂Φ/∂x the last step used (by differences or the one given).
+
+        Raises
+        ------
+        ZeroDynamicsError
+            If ∂Φ/∂x is singular or Newton finds no state in 60 steps.
         """
         try:
             return self._newton(xi, eta, w, guess, dphi)
@@ -551,17 +607,52 @@ class ChainZeroDynamics(_JetMixin):
                            None if guess is None else np.asarray(guess, float), w)
 
     def vector_field(self, eta, *, reference=None, exogenous=None, guess=None) -> np.ndarray:
-        """η' = q(ξ_d, η, v, w), shape (k,) (see :meth:`at`)."""
+        """η' = q(ξ_d, η, v, w), shape (k,) (see :meth:`at`).
+
+        Parameters
+        ----------
+        eta : array_like, shape (k,)
+            Internal coordinates η.
+        reference, exogenous, guess : keyword-only
+            As for :meth:`at`.
+
+        Returns
+        -------
+        ndarray, shape (k,)
+            η'.
+        """
         xi, v = self.jet(reference)
         w = self.system._w(exogenous)
         return self._rate(xi, self._eta(eta), v, None, guess, w)[0]
 
     def poles(self, eta=None, *, reference=None, exogenous=None, guess=None) -> np.ndarray:
-        """Eigenvalues of Z2 at η, shape (k,), sorted by imaginary then real part."""
+        """Eigenvalues of Z2 at η, shape (k,), sorted by imaginary then real part.
+
+        Parameters
+        ----------
+        eta, reference, exogenous, guess
+            As for :meth:`at`.
+
+        Returns
+        -------
+        ndarray, shape (k,), complex
+            The poles of the (tracking) zero dynamics at η.
+        """
         return self.at(eta, reference=reference, exogenous=exogenous, guess=guess).poles
 
     def linearize(self, eta=None, *, reference=None, exogenous=None, guess=None):
-        """``control.ss(Z2, Z3, I, 0)`` at η: inputs v, outputs η."""
+        """``control.ss(Z2, Z3, I, 0)`` at η: inputs v, outputs η.
+
+        Parameters
+        ----------
+        eta, reference, exogenous, guess
+            As for :meth:`at`.
+
+        Returns
+        -------
+        control.StateSpace
+            k states η, m inputs v, outputs η.
+        """
         import control
 
         pt = self.at(eta, reference=reference, exogenous=exogenous, guess=guess)
@@ -575,6 +666,21 @@ class ChainZeroDynamics(_JetMixin):
 
         A = ∂(f + G u)/∂x at u = u*, B = G, K = ∂u/∂x (differences as for the Z
         blocks); see :class:`~zerodyn.symbolic.compiled.ClosedLoop`.
+
+        Parameters
+        ----------
+        point : ZeroDynamicsPoint
+            From :meth:`at`: the state x*, input u* and w about which to linearise.
+        params : None
+            Must be None (:meth:`parameter_array`).
+        servo_poles : sequence of Σr complex, optional, keyword-only
+            Poles of the output-error chains (see
+            :func:`~zerodyn.symbolic.compiled.servo_coefficients`; default none).
+
+        Returns
+        -------
+        ClosedLoop
+            A = ∂(f + G u*)/∂x, B = G, K = ∂u/∂x at x*.
         """
         self.parameter_array(params)
         chain = self.system

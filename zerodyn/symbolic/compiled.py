@@ -126,6 +126,16 @@ class ClosedLoop:
 
         The map is A_d + B_d K with (A_d, B_d) the zero-order-hold discretisation
         exp([[A, B], [0, 0]] T).
+
+        Parameters
+        ----------
+        period : float, s
+            Sampling period T.
+
+        Returns
+        -------
+        ndarray, shape (n,), complex, 1/s
+            ln(λ)/T of each eigenvalue λ of the map (−inf real part for λ = 0).
         """
         from scipy.linalg import expm
 
@@ -255,6 +265,16 @@ class CompiledZeroDynamics(_JetMixin):
         The coordinates of ``rhs_eta`` (the chosen states when η is a set of states).
     rhs_eta : sympy.ImmutableMatrix, shape (k, 1), or None
         η' = q(η) in η, when ξ(x) = 0 is linear in the states outside η (else None).
+
+    Parameters
+    ----------
+    system : ControlAffineSystem
+        The system.
+    normal_form : NormalForm
+        Its normal form (the output chains and η).
+    symbolic : bool, keyword-only
+        Also derive ``input_law``, ``rhs``, ``eta_symbols`` and ``rhs_eta`` in sympy
+        (they are None otherwise).
     """
 
     def __init__(self, system, normal_form, *, symbolic: bool = True):
@@ -348,7 +368,19 @@ class CompiledZeroDynamics(_JetMixin):
 
     # ---------------------------------------------------------------- numerics
     def parameter_array(self, params=None) -> np.ndarray:
-        """The kernels' parameter vector, shape (max(1, P),), from defaults and ``params``."""
+        """The kernels' parameter vector, shape (max(1, P),), from defaults and ``params``.
+
+        Parameters
+        ----------
+        params : mapping of str or sympy.Symbol to float, optional
+            Values that replace the system's defaults, by parameter (symbol or name).
+
+        Returns
+        -------
+        ndarray, shape (max(1, P),)
+            The values in the order of ``system.parameters`` ([0.0] when there are
+            none).
+        """
         values = self.system.parameter_values(params)
         return np.array([values[s] for s in self.system.parameters] or [0.0])
 
@@ -358,11 +390,25 @@ class CompiledZeroDynamics(_JetMixin):
         Parameters
         ----------
         xi : ndarray, shape (Σr,)
+            Output jet ξ.
         eta : ndarray, shape (k,)
+            Internal coordinates η.
         p : ndarray
             From :meth:`parameter_array`.
         guess : ndarray, shape (n,), optional
             Start (default zeros); picks the branch where Φ is not globally invertible.
+
+        Returns
+        -------
+        x : ndarray, shape (n,)
+            The state.
+        dphi : ndarray, shape (n, n)
+            ∂Φ/∂x at the last iterate (a copy).
+
+        Raises
+        ------
+        ZeroDynamicsError
+            If ∂Φ/∂x is singular or Newton does not converge in 50 steps.
         """
         n = self._n
         target = np.concatenate([xi, eta])
@@ -443,7 +489,8 @@ class CompiledZeroDynamics(_JetMixin):
             Default zeros.
         reference : sequence of m sequences, optional, keyword-only
             Output jets (y_d,i, …, y_d,i^(r_i)); default the zero dynamics.
-        params : Mapping, optional, keyword-only
+        params : mapping of str or sympy.Symbol to float, optional, keyword-only
+            Parameter values that replace the defaults (:meth:`parameter_array`).
         guess : array_like, shape (n,), optional, keyword-only
             Start of the Newton search for x.
 
@@ -456,7 +503,20 @@ class CompiledZeroDynamics(_JetMixin):
                            None if guess is None else np.asarray(guess, float))
 
     def vector_field(self, eta, *, reference=None, params=None, guess=None) -> np.ndarray:
-        """η' = q(ξ_d, η, v), shape (k,) (see :meth:`at`)."""
+        """η' = q(ξ_d, η, v), shape (k,) (see :meth:`at`).
+
+        Parameters
+        ----------
+        eta : array_like, shape (k,)
+            Internal coordinates η.
+        reference, params, guess : keyword-only
+            As for :meth:`at`.
+
+        Returns
+        -------
+        ndarray, shape (k,)
+            η'.
+        """
         return self.at(eta, reference=reference, params=params, guess=guess).rate
 
     def linearize(self, eta=None, *, reference=None, params=None, guess=None):
@@ -464,9 +524,15 @@ class CompiledZeroDynamics(_JetMixin):
 
         Inputs are v (the highest output derivatives), outputs η.
 
+        Parameters
+        ----------
+        eta, reference, params, guess
+            As for :meth:`at`.
+
         Returns
         -------
         control.StateSpace
+            k states η, m inputs v, outputs η.
         """
         import control
 
@@ -479,7 +545,18 @@ class CompiledZeroDynamics(_JetMixin):
                           outputs=names, states=names, name=f"{self.system.name} zero dynamics")
 
     def poles(self, eta=None, *, reference=None, params=None, guess=None) -> np.ndarray:
-        """Eigenvalues of Z2 at η, shape (k,), sorted by imaginary then real part."""
+        """Eigenvalues of Z2 at η, shape (k,), sorted by imaginary then real part.
+
+        Parameters
+        ----------
+        eta, reference, params, guess
+            As for :meth:`at`.
+
+        Returns
+        -------
+        ndarray, shape (k,), complex
+            The poles of the (tracking) zero dynamics at η.
+        """
         return self.at(eta, reference=reference, params=params, guess=guess).poles
 
     def closed_loop(self, point: ZeroDynamicsPoint, params=None, *, servo_poles=None
@@ -490,7 +567,8 @@ class CompiledZeroDynamics(_JetMixin):
         ----------
         point : ZeroDynamicsPoint
             From :meth:`at`: the state x* and input u* about which to linearise.
-        params : Mapping, optional
+        params : mapping of str or sympy.Symbol to float, optional
+            Parameter values that replace the defaults (:meth:`parameter_array`).
         servo_poles : sequence of Σr complex, optional, keyword-only
             Poles of the output-error chains (see :func:`servo_coefficients`).
 
