@@ -66,12 +66,42 @@ class ExtraOutput:
     c: np.ndarray
 
     def value(self, x) -> float:
-        """e(x), rad."""
+        """e(x), rad.
+
+        Parameters
+        ----------
+        x : array_like, shape (N,) or longer
+            Generalised coordinates (rad, m); entries past N (rates) are ignored.
+
+        Returns
+        -------
+        float, rad
+            cᵀx.
+        """
         return float(self.c @ np.asarray(x)[:self.c.size])
 
 
 def extra_outputs(names, n_links: int) -> tuple[ExtraOutput, ...]:
-    """The :class:`ExtraOutput` of each name for an ``n_links``-link arm."""
+    """The :class:`ExtraOutput` of each name for an ``n_links``-link arm.
+
+    Parameters
+    ----------
+    names : iterable of str
+        ``theta<i>`` (joint angle θi) or ``body<i>`` (absolute angle of the tip body
+        of link i, Σ_{j≤i} (θj + φj)), 1 ≤ i ≤ n.
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    tuple of ExtraOutput
+        One per name, in order.
+
+    Raises
+    ------
+    ValueError
+        Naming an entry that is not ``theta<i>`` or ``body<i>`` with i in 1 … n.
+    """
     out = []
     n, N = n_links, 3 * n_links
     for name in names:
@@ -91,7 +121,18 @@ def extra_outputs(names, n_links: int) -> tuple[ExtraOutput, ...]:
 
 
 def task_output_names(extra) -> tuple[str, ...]:
-    """``("tip_tangent", "tip_normal", *extra)``."""
+    """``("tip_tangent", "tip_normal", *extra)``.
+
+    Parameters
+    ----------
+    extra : iterable of str
+        Names of the extra outputs.
+
+    Returns
+    -------
+    tuple of str
+        The names of all task outputs, the tip's two first.
+    """
     return ("tip_tangent", "tip_normal") + tuple(extra)
 
 
@@ -127,9 +168,21 @@ class OutputStructure:
 def extra_rows(outputs, terms, n_links: int):
     """Relative degree, τ-row and drift of each extra output at one state.
 
-    Returns a list of (degree, row (n,), drift) where the output's derivative of that
-    order is ``row @ τ + drift`` (``drift`` without the F̈ term for degree 4, which
-    is returned separately as the 4th item ``F̈ row`` (2,)).
+    Parameters
+    ----------
+    outputs : sequence of ExtraOutput
+        The extra outputs.
+    terms : HybridTerms
+        :func:`zerodyn.control.flexible.hybrid_terms` at the state.
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    list of (int, ndarray, float, ndarray)
+        Per output (degree, row (n,), drift, F̈ row (2,)): the output's derivative of
+        that order (2, or 4 when its second derivative has no τ) is
+        ``row @ τ + drift + F̈row @ F̈`` (the F̈ row is zero for degree 2).
     """
     n = n_links
     MiD = terms.M0_inv[:, :n]
@@ -155,12 +208,19 @@ def output_structure(arm: ArmModel, outputs, q, qd=None, F=None, Fdot=None
     Parameters
     ----------
     arm : ArmModel
+        The controller's model.
     outputs : sequence of ExtraOutput
         The n − 2 extra outputs.
     q, qd : array_like, shape (N,)
         State (default rest).
     F, Fdot : array_like, shape (2,), N, N/s
         Contact force and rate (default zero).
+
+    Returns
+    -------
+    OutputStructure
+        Names, relative degrees, decoupling matrix and its row-normalised singular
+        values.
     """
     from zerodyn.control.flexible import hybrid_terms
 
@@ -189,6 +249,17 @@ def extra_trajectories(outputs, x0, changes=(), *, t_end: float = 4.0):
     """Desired motion of each extra output: its value at ``x0`` plus ``change`` along the
     profile of eq (31) over [0, t_end] (held at its initial value when the change is 0).
 
+    Parameters
+    ----------
+    outputs : sequence of ExtraOutput
+        The extra outputs.
+    x0 : array_like, shape (N,)
+        Initial coordinates (rad, m).
+    changes : sequence of float, rad
+        Change of each output over the task (default all zero).
+    t_end : float, s, keyword-only
+        Duration of the profile.
+
     Returns
     -------
     tuple of PolynomialTrajectory
@@ -212,6 +283,7 @@ def controller_extras(arm, extra, trajectories, *, order: int, consumer: str):
     Parameters
     ----------
     arm : ArmModel
+        The controller's model (its ``params`` and ``x0`` give the defaults).
     extra : sequence of ExtraOutput or None
         Default: the outputs named by ``arm.params.extra_outputs``.
     trajectories : sequence of Trajectory or None
@@ -288,6 +360,13 @@ class TaskCheck:
         return float(self.singular_values[:, -1].min())
 
     def to_pandas(self):
+        """One row per time: the pose and the smallest singular value.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``t_s``, ``theta1_rad`` … ``thetan_rad`` and ``sigma_min``.
+        """
         import pandas as pd
 
         data = {"t_s": self.times}
@@ -302,6 +381,23 @@ def task_poses(arm: ArmModel, outputs, position, extra, constraint, times, *, th
 
     Solves s(r(θ)) = y_Pd(t), p(r(θ)) = 0 and cᵢ·θ = eᵢd(t) on the rigid kinematics
     (δ = φ = 0, where ``body<i>`` = Σ_{j≤i} θj).
+
+    Parameters
+    ----------
+    arm : ArmModel
+        The arm (its rigid kinematics).
+    outputs : sequence of ExtraOutput
+        The extra outputs.
+    position : Trajectory
+        Desired tangential tip position y_Pd(t), m.
+    extra : sequence of Trajectory
+        Desired value of each extra output, rad.
+    constraint : Constraint
+        The contact surface (s and p of the tip, the frame E).
+    times : sequence of float, s
+        Times, visited in order (each solve starts from the previous pose).
+    theta0 : array_like, shape (n,), rad, optional, keyword-only
+        Start of the first Newton search (default the joint angles of ``arm.x0``).
 
     Returns
     -------
@@ -345,9 +441,36 @@ def check_task(arm: ArmModel, outputs, position, force, extra, constraint, *,
     changes sign between two grid times (it is then singular in between; the time is
     found by bisection).
 
+    Parameters
+    ----------
+    arm : ArmModel
+        The controller's model.
+    outputs : sequence of ExtraOutput
+        The extra outputs.
+    position : Trajectory
+        Desired tangential tip position y_Pd(t), m.
+    force : Trajectory
+        Desired normal contact force f_Fd(t), N.
+    extra : sequence of Trajectory
+        Desired value of each extra output, rad.
+    constraint : Constraint
+        The contact surface.
+    points : int, keyword-only
+        Number of grid times.
+    t_end : float, s, optional, keyword-only
+        End of the grid (default ``position.t_end``).
+    min_singular_value : float, keyword-only
+        Smallest admissible singular value of the row-normalised decoupling matrix.
+
     Returns
     -------
     TaskCheck
+        The poses, relative degrees and singular values on the grid.
+
+    Raises
+    ------
+    SingularTaskError
+        When the task is refused (see above), naming the time.
     """
     t_end = float(position.t_end if t_end is None else t_end)
     times = np.linspace(0.0, t_end, int(points))

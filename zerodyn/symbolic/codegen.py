@@ -69,6 +69,8 @@ class KernelSpec:
     source : str
         Hand-written C body of a *native* kernel; such a kernel has no expressions and
         is not checked by the cache self-test.
+    native : bool
+        The kernel is hand-written C (``source``): it has no batched entry point.
     steps : tuple of tuple of (sympy.Symbol, sympy.Expr)
         Blocks of intermediate values evaluated in order before ``exprs``; an
         expression may use the inputs and the symbols of earlier blocks, and ``exprs``
@@ -98,23 +100,54 @@ class KernelSpec:
         return tuple(out)
 
     def offsets(self) -> dict:
-        """Where each named output lives in the flat output: name -> (slice, shape)."""
+        """Where each named output lives in the flat output: name -> (slice, shape).
+
+        Returns
+        -------
+        dict of str -> (slice, tuple of int)
+            Per output, in the order of :attr:`outputs`, its slice of the flat output
+            and its shape.
+        """
         return {name: (sl, shape) for name, sl, shape in self._offsets}
 
     def unpack(self, flat) -> dict:
         """The named outputs of a flat kernel output (one fresh copy, viewed by name
-        in the shapes of :attr:`outputs`)."""
+        in the shapes of :attr:`outputs`).
+
+        Parameters
+        ----------
+        flat : array_like, shape (size,)
+            A flat output of the kernel.
+
+        Returns
+        -------
+        dict of str -> ndarray
+            Each output in its shape, views into one copy of ``flat``.
+        """
         flat = np.array(flat)
         return {name: flat[sl].reshape(shape) for name, sl, shape in self._offsets}
 
     def docstring(self) -> str:
+        """A one-line description of the kernel's signature.
+
+        Returns
+        -------
+        str
+            ``name(arg[k], …) -> out (shape), … (row-major, flat)``.
+        """
         ins = ", ".join(f"{n}[{k}]" for n, k in self.args)
         outs = ", ".join(f"{n} {tuple(shape)}" for n, shape in self.outputs)
         return f"{self.name}({ins}) -> {outs} (row-major, flat)"
 
 
 def cache_dir() -> Path:
-    """The root of the compiled-model cache."""
+    """The root of the compiled-model cache.
+
+    Returns
+    -------
+    pathlib.Path
+        ``$ZERODYN_CACHE_DIR`` when set, else ``~/.cache/zerodyn``.
+    """
     root = os.environ.get("ZERODYN_CACHE_DIR")
     return Path(root) if root else Path.home() / ".cache" / "zerodyn"
 
@@ -226,6 +259,13 @@ class CompiledLibrary:
     (a new array); :meth:`kernel` returns a faster bound caller that writes into a
     preallocated buffer, and :meth:`batch` one that evaluates a generated kernel at
     many points in one call.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The shared library.
+    specs : sequence of KernelSpec
+        The kernels it holds (each generated kernel ``name`` also as ``name_batch``).
     """
 
     def __init__(self, path: Path, specs):
@@ -297,6 +337,17 @@ class CompiledLibrary:
         Each array must be C-contiguous float64 of the length the kernel declares; the
         returned buffer is reused by the next call of the same caller, so copy it if
         it must be kept.
+
+        Parameters
+        ----------
+        name : str
+            A kernel of the library.
+
+        Returns
+        -------
+        callable
+            ``f(*arrays)`` returning the kernel's flat output, shape (size,), in a
+            buffer the next call overwrites.
         """
         spec = self.specs[name]
         fn = getattr(self._lib, name)
@@ -324,13 +375,43 @@ class CompiledLibrary:
 
     def function(self, name: str):
         """The raw ctypes function ``name`` (every argument a pointer: pass
-        ``array.ctypes.data`` of C-contiguous float64 arrays, as its spec documents)."""
+        ``array.ctypes.data`` of C-contiguous float64 arrays, as its spec documents).
+
+        Parameters
+        ----------
+        name : str
+            A kernel of the library.
+
+        Returns
+        -------
+        ctypes function
+            Returns None; writes its output through the last pointer.
+
+        Raises
+        ------
+        KeyError
+            If the library has no kernel ``name``.
+        """
         if name not in self.specs:
             raise KeyError(f"no kernel {name!r} in {self.path}")
         return getattr(self._lib, name)
 
     def call(self, name: str, *arrays) -> np.ndarray:
-        """Evaluate kernel ``name`` once; returns a new flat array."""
+        """Evaluate kernel ``name`` once; returns a new flat array.
+
+        Parameters
+        ----------
+        name : str
+            A kernel of the library.
+        *arrays : array_like
+            Its inputs, in the order of the spec's ``args`` (converted to contiguous
+            float64).
+
+        Returns
+        -------
+        ndarray, shape (size,)
+            The kernel's flat output (a copy).
+        """
         arrays = [np.ascontiguousarray(a, dtype=float) for a in arrays]
         return self.kernel(name)(*arrays).copy()
 
