@@ -110,8 +110,11 @@ class CompiledLoop:
     Parameters
     ----------
     plant : ArmPlant
+        The plant (straight-line contact surface).
     controller : FlexibleHybridController or RigidHybridController
+        The controller (straight-line constraint, polynomial desired motions).
     period : float, s
+        Sampling period of the controller (zero-order hold).
     rtol, atol : float
         Integrator tolerances.
     bounds : ndarray, shape (nstates,)
@@ -156,6 +159,12 @@ class CompiledLoop:
         ----------
         state : ndarray, shape (nstates + 2 + n,)
             [X, controller state, held torque], updated in place.
+        k0 : int
+            First sample to run.
+        count : int
+            Number of samples to run (the rows of the record buffer).
+        last : int
+            Index of the run's final sample.
 
         Returns
         -------
@@ -167,6 +176,12 @@ class CompiledLoop:
         t, condition : float
             Time of the failing sample and the controller's condition number there.
         n_rhs : int
+            Right-hand-side evaluations of the integrator.
+
+        Raises
+        ------
+        ValueError
+            If ``state`` is not a contiguous float64 array of that shape.
         """
         from zerodyn.symbolic.loop import STATUS
 
@@ -187,8 +202,11 @@ class CompiledLoop:
         Parameters
         ----------
         X : ndarray, shape (nstates,)
+            Plant state at ``t0``.
         tau : ndarray, shape (n,), N m
+            Torque held over [t0, t1].
         t0, t1 : float, s
+            Start and end of the interval.
         fixed_steps : int
             0: adaptive DOP853 at the loop's tolerances; m > 0: m equal steps.
 
@@ -215,12 +233,22 @@ class CompiledLoop:
         Parameters
         ----------
         t : float, s
+            Time of the sample.
         xc : ndarray, shape (0,) or (2,)
             Controller state (the force-rate estimator's).
         y : ndarray, shape (6n + 8,)
             Measurement.
         repeat : int
             Evaluate it this many times (for timing).
+
+        Returns
+        -------
+        tau : ndarray, shape (n,), N m
+            The torque to hold over the next sample.
+        xc : ndarray, shape like ``xc``
+            The next controller state.
+        condition : float
+            Condition number of the controller's matrix at this step.
 
         Raises
         ------
@@ -243,7 +271,20 @@ class CompiledLoop:
 
     def singular(self, t: float, condition: float):
         """The controller's :class:`SingularConfigurationError` at ``t`` (its message
-        names the controller's matrix, as the Python controller's does)."""
+        names the controller's matrix, as the Python controller's does).
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the failing sample.
+        condition : float
+            The condition number found there.
+
+        Returns
+        -------
+        SingularConfigurationError
+            The exception (not raised).
+        """
         from zerodyn.control.rigid import RigidHybridController, _singular
 
         if type(self.controller) is RigidHybridController:
@@ -254,7 +295,22 @@ class CompiledLoop:
 
 
 def compiled_loop_unavailable(plant, controller) -> str | None:
-    """Why the compiled loop cannot run this plant and controller (None if it can)."""
+    """Why the compiled loop cannot run this plant and controller (None if it can).
+
+    Parameters
+    ----------
+    plant : object
+        The plant; served: an :class:`~zerodyn.plant.ArmPlant` on a straight line.
+    controller : object
+        The controller; served: a :class:`~zerodyn.control.flexible.FlexibleHybridController`
+        or :class:`~zerodyn.control.rigid.RigidHybridController` on a straight line,
+        on an arm of the plant's number of links, with polynomial desired motions.
+
+    Returns
+    -------
+    str or None
+        The first reason found, or None.
+    """
     from zerodyn.control.flexible import FlexibleHybridController
     from zerodyn.control.rigid import RigidHybridController
     from zerodyn.plant import ArmPlant
@@ -293,7 +349,28 @@ def _trajectory_record(tr, nder: int) -> list:
 def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: float,
                        bounds, fixed_steps: int = 0) -> np.ndarray:
     """The data vector of the compiled loop, in the order :mod:`zerodyn.symbolic.loop`
-    reads it (plant, controller, gains, desired motions, extra outputs)."""
+    reads it (plant, controller, gains, desired motions, extra outputs).
+
+    Parameters
+    ----------
+    plant : ArmPlant
+        The plant (parameters and contact surface).
+    controller : FlexibleHybridController or RigidHybridController
+        The controller (model, gains, desired motions, force-rate estimator).
+    period : float, s, keyword-only
+        Sampling period.
+    rtol, atol : float, keyword-only
+        Integrator tolerances.
+    bounds : array_like, shape (nstates,), keyword-only
+        Per-state bound |X[i]| after which the run stops.
+    fixed_steps : int, keyword-only
+        0: adaptive DOP853; m > 0: m equal steps per sample.
+
+    Returns
+    -------
+    ndarray, float64, C-contiguous
+        The flat data vector.
+    """
     from zerodyn.control.force_rate import FORCE_RATE_METHODS
     from zerodyn.control.outputs import ZERO_ROW_RTOL
 

@@ -41,6 +41,11 @@ __all__ = ["ClosedLoopLinearization", "linearize_closed_loop", "SampledPoles", "
 def servo_poles(params) -> dict:
     """Poles of eq (24) on the linearised chains y_P⁽⁴⁾ = u_P and f̈_F = u_F (eq 23).
 
+    Parameters
+    ----------
+    params : Params
+        Supplies the servo gains K_Pt, K_Pa, K_Pv, K_Pp, K_Fv, K_Fp.
+
     Returns
     -------
     dict
@@ -61,8 +66,11 @@ def zoh(A, B, period: float) -> tuple[np.ndarray, np.ndarray]:
     Parameters
     ----------
     A : ndarray, shape (nx, nx)
+        State matrix.
     B : ndarray, shape (nx, nu)
+        Input matrix.
     period : float, s
+        Sampling period T.
 
     Returns
     -------
@@ -103,7 +111,18 @@ class ClosedLoopLinearization:
         return np.linalg.eigvals(self.A + self.B @ self.K)
 
     def sampled_poles(self, period: float) -> np.ndarray:
-        """s = ln(λ)/T for the eigenvalues λ of the ZOH one-sample map, shape (6n,)."""
+        """s = ln(λ)/T for the eigenvalues λ of the ZOH one-sample map, shape (6n,).
+
+        Parameters
+        ----------
+        period : float, s
+            Sampling period T (τ = K X held over each sample).
+
+        Returns
+        -------
+        ndarray, shape (6n,), complex, 1/s
+            ln(λ)/T of each eigenvalue λ of Ad + Bd K (−inf real part for λ = 0).
+        """
         Ad, Bd = zoh(self.A, self.B, period)
         lam = np.linalg.eigvals(Ad + Bd @ self.K)
         with np.errstate(divide="ignore"):
@@ -115,6 +134,21 @@ def linearize_closed_loop(zdm, t: float, X) -> ClosedLoopLinearization:
 
     Steps: 1e-7 for coordinates (rad, m), 1e-5 for rates; B = [0; M⁻¹D] exactly (ẍ
     is affine in τ).
+
+    Parameters
+    ----------
+    zdm : ZeroDynamicsModel
+        Supplies the controller, the reference at t and which model drives the arm
+        (``zdm.model``).
+    t : float, s
+        The frozen time.
+    X : array_like, shape (6n,)
+        Arm state [x, ẋ] about which to linearise (a reconstructed reference state).
+
+    Returns
+    -------
+    ClosedLoopLinearization
+        A = ∂Ẋ/∂X at τ*(X), B = [0; M⁻¹D] and K = ∂τ*/∂X.
     """
     ref = zdm.reference(t)
     arm, plant_arm, ctl = zdm.arm, zdm.plant_arm, zdm.controller
@@ -181,10 +215,30 @@ class SampledPoles:
     all_sampled: dict
 
     def max_real_part(self, period: float) -> float:
-        """Largest real part of the matched sampled-data poles for ``period``, 1/s."""
+        """Largest real part of the matched sampled-data poles for ``period``, 1/s.
+
+        Parameters
+        ----------
+        period : float, s
+            One of the sampling periods of :attr:`sampled`.
+
+        Returns
+        -------
+        float, 1/s
+            The maximum over the frozen times and matched poles.
+        """
         return float(self.sampled[period].real.max())
 
     def to_pandas(self):
+        """One row per frozen time, matched pole and case.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``t``, ``index`` (pole 0 … 3), ``case`` (``'continuous'`` or
+            ``'sampled'``), ``period`` (s, 0 for continuous), ``real`` and ``imag``
+            (1/s).
+        """
         import pandas as pd
 
         rows = []
@@ -206,16 +260,24 @@ def sampled_zero_dynamics_poles(zdm, lin, frozen, periods, *, indices=None,
     Parameters
     ----------
     zdm : ZeroDynamicsModel
+        The analysed controller and arm (see :func:`linearize_closed_loop`).
     lin : LinearizedZeroDynamics
         Supplies the reference states X*(t).
     frozen : FrozenPoles
         The Z2 poles used to identify the zero-dynamics modes.
     periods : sequence of float, s
+        Sampling periods T.
     indices : sequence of int, optional
         Grid indices to evaluate (default all).
     progress : callable, optional
         ``progress(done, total, message=None)`` in frozen times
         (:mod:`zerodyn.progress`).
+
+    Returns
+    -------
+    SampledPoles
+        At ``lin.times[indices]``: the closed-loop poles nearest the Z2 poles,
+        continuous and per period, and all closed-loop poles.
     """
     from zerodyn.analysis.ltv import expm_batch
 

@@ -53,7 +53,21 @@ __all__ = ["kernel_specs", "layout", "Program"]
 
 
 def layout(n_links: int) -> dict:
-    """name -> (args, outputs) of every kernel of an ``n_links``-link arm."""
+    """name -> (args, outputs) of every kernel of an ``n_links``-link arm.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n (N = 3n coordinates).
+
+    Returns
+    -------
+    dict of str -> (tuple, tuple)
+        Per generated kernel (``dynamics``, ``energy``, ``hybrid``, ``rigid``,
+        ``hybrid_full``, ``plant_line``): its input arrays ``(name, length)`` and its
+        output blocks ``(name, shape)``, as :class:`~zerodyn.symbolic.codegen.KernelSpec`
+        takes them.
+    """
     from zerodyn.symbolic.model import parameter_names
 
     n = n_links
@@ -111,7 +125,25 @@ class Program:
         self._names = set()
 
     def let(self, name: str, value):
-        """Name the entries of ``value`` (sympy.Matrix) ``name_i_j``; returns their matrix."""
+        """Name the entries of ``value`` (sympy.Matrix) ``name_i_j``; returns their matrix.
+
+        Parameters
+        ----------
+        name : str
+            Prefix of the new symbols; each name is defined once.
+        value : sympy.Matrix or matrix-like
+            The expressions to name (an entry that already is its symbol is skipped).
+
+        Returns
+        -------
+        sympy.Matrix
+            The symbols ``name_i_j``, in the shape of ``value``.
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is already defined.
+        """
         sp = self._sp
         if name in self._names:
             raise ValueError(f"{name!r} is already defined")
@@ -124,7 +156,22 @@ class Program:
         return syms
 
     def cholesky(self, name: str, A):
-        """Lower factor L of A = L Lᵀ and the reciprocals of its diagonal, as symbols."""
+        """Lower factor L of A = L Lᵀ and the reciprocals of its diagonal, as symbols.
+
+        Parameters
+        ----------
+        name : str
+            Prefix of the blocks it defines.
+        A : sympy.Matrix, shape (n, n)
+            Symmetric positive definite (a non-positive pivot gives NaN in the C).
+
+        Returns
+        -------
+        L : sympy.Matrix, shape (n, n)
+            Lower triangular, entries symbols of the program.
+        inv_d : list of sympy.Symbol, length n
+            1 / L[j, j].
+        """
         sp = self._sp
         n = A.rows
         L = sp.zeros(n, n)
@@ -142,7 +189,22 @@ class Program:
         return L, inv_d
 
     def cholesky_solve(self, name: str, L, inv_d, b):
-        """x = (L Lᵀ)⁻¹ b by forward and back substitution."""
+        """x = (L Lᵀ)⁻¹ b by forward and back substitution.
+
+        Parameters
+        ----------
+        name : str
+            Prefix of the blocks it defines.
+        L, inv_d
+            From :meth:`cholesky`.
+        b : sympy.Matrix, shape (n, 1)
+            Right-hand side.
+
+        Returns
+        -------
+        sympy.Matrix, shape (n, 1)
+            x, as symbols of the program.
+        """
         sp = self._sp
         n = L.rows
         y = [None] * n
@@ -158,7 +220,20 @@ class Program:
         return sp.Matrix(x)
 
     def spd_inverse(self, name: str, L, inv_d):
-        """(L Lᵀ)⁻¹ = L⁻ᵀ L⁻¹, with L⁻¹ by forward substitution."""
+        """(L Lᵀ)⁻¹ = L⁻ᵀ L⁻¹, with L⁻¹ by forward substitution.
+
+        Parameters
+        ----------
+        name : str
+            Name of the inverse's block (and prefix of the rows of L⁻¹).
+        L, inv_d
+            From :meth:`cholesky`.
+
+        Returns
+        -------
+        sympy.Matrix, shape (n, n)
+            The inverse, as symbols ``name_i_j`` of the program.
+        """
         sp = self._sp
         n = L.rows
         Li = sp.zeros(n, n)
@@ -180,7 +255,22 @@ def _symbol_matrix(sp, name, rows, cols):
 
 def kernel_specs(symbolic: bool = True, *, n_links: int = 2) -> list[KernelSpec]:
     """The kernel specifications of an ``n_links``-link arm (layout only unless
-    ``symbolic``)."""
+    ``symbolic``).
+
+    Parameters
+    ----------
+    symbolic : bool
+        Derive the expressions (imports sympy); False gives the layout only, enough
+        to load a cached library.
+    n_links : int, keyword-only
+        Number of links n.
+
+    Returns
+    -------
+    list of KernelSpec
+        The kernels of :func:`layout`, then the native sampled-data loop kernels of
+        :func:`zerodyn.symbolic.loop.native_specs`.
+    """
     from zerodyn.symbolic.loop import native_specs
 
     lay = layout(n_links)
