@@ -68,7 +68,30 @@ class Task:
     @classmethod
     def from_params(cls, params: Params | None = None, *, position=None, force=None,
                     constraint: Constraint | None = None) -> "Task":
-        """Build and check the task of ``params`` (default the paper's)."""
+        """Build and check the task of ``params`` (default the paper's).
+
+        Parameters
+        ----------
+        params : Params, optional
+            The configuration (default ``Params()``).
+        position : Trajectory, optional, keyword-only
+            Desired y_Pd(t), m (default eq 31).
+        force : Trajectory, optional, keyword-only
+            Desired f_Fd(t), N (default eq 32).
+        constraint : Constraint, optional, keyword-only
+            The contact surface (default the plane y = ``params.surface_y``).
+
+        Returns
+        -------
+        Task
+            With the extra outputs and their desired motions of ``params``.
+
+        Raises
+        ------
+        SingularTaskError
+            If the extra outputs make the task singular
+            (:func:`~zerodyn.control.outputs.check_task`).
+        """
         params = params or Params()
         position = position or paper_position_trajectory()
         force = force or paper_force_trajectory()
@@ -83,7 +106,13 @@ class Task:
         return cls(params, arm, constraint, position, force, extra, trajectories)
 
     def plant(self) -> ArmPlant:
-        """The real arm against the environment (:class:`~zerodyn.plant.ArmPlant`)."""
+        """The real arm against the environment (:class:`~zerodyn.plant.ArmPlant`).
+
+        Returns
+        -------
+        ArmPlant
+            A new plant of this task's arm and constraint.
+        """
         return ArmPlant(self.arm, self.constraint)
 
     def controller(self, name: str = "flexible", *, force_rate: str = "ideal",
@@ -91,9 +120,30 @@ class Task:
                    damping_in: str | None = None):
         """A controller of :data:`~zerodyn.control.CONTROLLERS` for this task.
 
-        ``damping_in`` (default ``params.damping_in``): with ``'both'`` and a nonzero
-        damping ratio the flexible controller's model includes the structural
-        damping.
+        Parameters
+        ----------
+        name : {'flexible', 'rigid'}
+            The paper's controller or the rigid comparison.
+        force_rate : {'ideal', 'difference', 'filtered'}, keyword-only
+            How the flexible controller obtains Ḟ (:mod:`zerodyn.control.force_rate`).
+        force_rate_cutoff : float, rad/s, optional, keyword-only
+            Cutoff of the ``filtered`` estimator (default its ``DEFAULT_CUTOFF``).
+        rigid_gains : RigidGains, optional, keyword-only
+            Gains of the rigid controller (default
+            :func:`~zerodyn.control.rigid.default_rigid_gains` of the arm's params).
+        damping_in : {'plant', 'both'}, optional, keyword-only
+            Default ``params.damping_in``: with ``'both'`` and a nonzero damping ratio
+            the flexible controller's model includes the structural damping.
+
+        Returns
+        -------
+        FlexibleHybridController or RigidHybridController
+            Built on this task's arm, desired motions, constraint and extra outputs.
+
+        Raises
+        ------
+        ValueError
+            Naming an unknown controller, ``force_rate`` or ``damping_in``.
         """
         controller_class(name)
         damping_in = self.params.damping_in if damping_in is None else damping_in
@@ -178,7 +228,15 @@ class TaskResult:
         return float(self.time[-1])
 
     def summary(self) -> dict:
-        """The numbers of ``zerodyn simulate --json``."""
+        """The numbers of ``zerodyn simulate --json``.
+
+        Returns
+        -------
+        dict
+            JSON-serialisable: the configuration, the maximum and RMS errors, the
+            largest deflection and torque, and how the run ended (keys carry their
+            units; a non-finite number is None).
+        """
         eP, eF = self.position_error, self.force_error
 
         def fin(v):
@@ -206,7 +264,14 @@ class TaskResult:
         }
 
     def to_pandas(self):
-        """One row per sample, SI units, column names with units."""
+        """One row per sample, SI units, column names with units.
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``t_s``, the coordinates and their rates (``theta1``, …, ``theta1_dot``,
+            …), the torques, tip, force, and the position and force signals.
+        """
         import pandas as pd
 
         from zerodyn.model import state_names
@@ -229,7 +294,18 @@ class TaskResult:
         return pd.DataFrame(data)
 
     def plot(self, axes=None):
-        """Position and force errors against time (Fig. 7–10); returns the axes."""
+        """Position and force errors against time (Fig. 7–10); returns the axes.
+
+        Parameters
+        ----------
+        axes : sequence of two matplotlib Axes, optional
+            Position error above, force error below (default a new figure).
+
+        Returns
+        -------
+        sequence of two Axes
+            The axes drawn on.
+        """
         from zerodyn.reporting.figures import plot_tracking_errors
 
         return plot_tracking_errors(self, axes=axes)
@@ -286,6 +362,7 @@ def simulate_task(params: "Params | Task | None" = None, *, controller: str = "f
     constraint : Constraint, optional
         Default: the plane y = ``params.surface_y``.
     rigid_gains : RigidGains, optional
+        Gains of the rigid controller (see :meth:`Task.controller`).
     damping_in : {'plant', 'both'}
         Whether the flexible controller's model includes the structural damping.
     method : str

@@ -48,10 +48,17 @@ def expm_batch(A) -> np.ndarray:
     Parameters
     ----------
     A : array_like, shape (..., n, n)
+        A stack of square matrices.
 
     Returns
     -------
     ndarray, shape (..., n, n)
+        exp of each matrix of the stack.
+
+    Raises
+    ------
+    ValueError
+        If ``A`` is not a stack of square matrices.
     """
     A = np.asarray(A, float)
     shape = A.shape
@@ -80,6 +87,17 @@ def modal_basis(A) -> np.ndarray:
     so that the block is [[σ, ω], [−ω, σ]]; real eigenvalues keep their eigenvectors.
     Falls back to the identity, with a :class:`~zerodyn.errors.ZerodynWarning`, if A
     is defective (its eigenvectors are nearly dependent).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        A real matrix.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        V (columns: the (Re, Im) pairs by |ω| descending, then the real
+        eigenvectors), or the identity when V would have condition number > 1e10.
     """
     w, v = np.linalg.eig(A)
     cols, used = [], np.zeros(len(w), bool)
@@ -135,6 +153,13 @@ class TransitionGrowth:
     log_norms: np.ndarray | None = None
 
     def to_pandas(self):
+        """One row per grid time.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``t`` (s) and ``transition_norm`` (‖Φ(t, t0)‖₂, modal coordinates).
+        """
         import pandas as pd
 
         return pd.DataFrame({"t": self.times, "transition_norm": self.norms})
@@ -146,7 +171,9 @@ def transition_growth(times, A, *, substeps: int = 4) -> TransitionGrowth:
     Parameters
     ----------
     times : ndarray, shape (N,), s
+        The grid.
     A : ndarray, shape (N, n, n)
+        A(t) at the grid times (linearly interpolated in between).
     substeps : int
         Exponential-midpoint steps per grid interval.
 

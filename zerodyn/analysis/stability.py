@@ -43,12 +43,36 @@ __all__ = ["ZeroDynamicsStudy", "zero_dynamics_study", "verdict", "growth_thresh
 
 
 def growth_threshold(t_task: float) -> float:
-    """ε = 1/(10 T_task), 1/s."""
+    """ε = 1/(10 T_task), 1/s.
+
+    Parameters
+    ----------
+    t_task : float, s
+        Duration of the task.
+
+    Returns
+    -------
+    float, 1/s
+        The growth rate below which (in magnitude) a mode counts as marginal.
+    """
     return 1.0 / (10.0 * t_task)
 
 
 def verdict(rate: float, eps: float) -> str:
-    """Class a growth rate (1/s) by the documented rule (see module docstring)."""
+    """Class a growth rate (1/s) by the documented rule (see module docstring).
+
+    Parameters
+    ----------
+    rate : float, 1/s
+        A growth rate (an FTLE or a largest real part).
+    eps : float, 1/s
+        The threshold ε (:func:`growth_threshold`).
+
+    Returns
+    -------
+    {'unstable', 'stable', 'marginal'}
+        ``'unstable'`` if rate > ε, ``'stable'`` if rate < −ε, else ``'marginal'``.
+    """
     if rate > eps:
         return "unstable"
     if rate < -eps:
@@ -58,7 +82,29 @@ def verdict(rate: float, eps: float) -> str:
 
 @dataclass(frozen=True)
 class ZeroDynamicsStudy:
-    """Results of :func:`zero_dynamics_study` for one configuration."""
+    """Results of :func:`zero_dynamics_study` for one configuration.
+
+    Attributes
+    ----------
+    params : Params
+        The configuration.
+    damping_in : {'plant', 'both'}
+        Where the structural damping acts.
+    linearization : LinearizedZeroDynamics
+        Eq (34) along the task.
+    frozen : FrozenPoles
+        The frozen-time poles of Z2.
+    growth : TransitionGrowth
+        Growth of the transition matrix of the time-varying zero dynamics (the FTLE).
+    sampled : SampledPoles
+        The closed-loop zero-dynamics poles, continuous and sampled.
+    sampling_period : float, s
+        The period of ``sampled_max_real_part`` and ``sampled_verdict``.
+    wall_time : float, s
+        Duration of the study.
+    servo : dict of str -> ndarray
+        :func:`zerodyn.analysis.sampled.servo_poles` of ``params``.
+    """
 
     params: Params
     damping_in: str
@@ -93,7 +139,14 @@ class ZeroDynamicsStudy:
         return verdict(self.sampled_max_real_part, self.threshold)
 
     def to_dict(self) -> dict:
-        """The JSON contract of ``zerodyn poles --json`` (see the CLI docs)."""
+        """The JSON contract of ``zerodyn poles --json`` (see the CLI docs).
+
+        Returns
+        -------
+        dict
+            JSON-serialisable: times, poles, growth rates, thresholds, verdicts and
+            the configuration (keys carry their units, e.g. ``ftle_per_s``).
+        """
         fp = self.frozen
         ranges = fp.frequency_range()
         return {
@@ -167,6 +220,17 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
         ``progress(done, total, message=None)`` (:mod:`zerodyn.progress`): the
         linearisation along the task fills the first 80 % of ``total``, the
         sampled-data poles the rest.
+
+    Returns
+    -------
+    ZeroDynamicsStudy
+        The linearisation, frozen poles, transition growth and sampled-data poles.
+
+    Raises
+    ------
+    ValueError
+        Naming an unknown ``damping_in`` or ``evaluation``, too few ``points`` or
+        ``sampled_points``, or a non-positive sampling period.
 
     Notes
     -----

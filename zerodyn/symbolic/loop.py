@@ -55,7 +55,24 @@ STATUS = {0: "chunk", 1: "controller", 2: "integrator", 3: "bounds", 4: "last",
 
 
 def native_specs(lay: dict, n_links: int, *, symbolic: bool) -> list[KernelSpec]:
-    """The native loop functions of an ``n_links`` arm (C source only if ``symbolic``)."""
+    """The native loop functions of an ``n_links`` arm (C source only if ``symbolic``).
+
+    Parameters
+    ----------
+    lay : dict
+        :func:`zerodyn.symbolic.kernels.layout` of the arm.
+    n_links : int
+        Number of links n.
+    symbolic : bool, keyword-only
+        Generate the C source (for a build); False gives the layout only (for a
+        cached load).
+
+    Returns
+    -------
+    list of KernelSpec
+        ``run_samples`` (holding the source of all three), ``loop_integrate`` and
+        ``loop_controller``, all native.
+    """
     source = loop_source(lay, n_links) if symbolic else ""
     return [KernelSpec("run_samples", (("data", 0), ("state", 0), ("span", 3),
                                        ("records", 0)), (("info", (5,)),),
@@ -80,7 +97,21 @@ def _offsets(outputs) -> dict:
 
 
 def loop_source(lay: dict, n_links: int) -> str:
-    """The C source of the loop functions for an ``n_links``-link arm."""
+    """The C source of the loop functions for an ``n_links``-link arm.
+
+    Parameters
+    ----------
+    lay : dict
+        :func:`zerodyn.symbolic.kernels.layout` of the arm (sizes and offsets of the
+        kernels the loop calls).
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    str
+        C: the size and offset macros, the DOP853 tables and the loop's body.
+    """
     from zerodyn.symbolic import dop853
 
     n, N = n_links, 3 * n_links
