@@ -78,15 +78,8 @@ numpydoc_class_members_toctree = False
 # exist (PR02), each documented parameter described (PR07), a Returns section for a
 # callable that returns a value (RT01), a docstring (GL08). A class that documents its fields (a dataclass's constructor
 # parameters) under Attributes passes PR01 here; tests/test_docstrings.py runs the same
-# checks on every public callable, per field. The callables that do not pass yet are
-# listed in numpydoc_gaps.txt (that test keeps the list exact) and skipped here.
+# checks on every public callable, per field.
 numpydoc_validation_checks = {"PR01", "PR02", "PR07", "RT01", "GL08"}
-
-
-def _known_gaps() -> set[str]:
-    lines = (DOCS / "numpydoc_gaps.txt").read_text().splitlines()
-    return {line.split("#", 1)[0].split()[0] for line in lines
-            if line.split("#", 1)[0].strip()}
 
 
 def _public_data() -> set[str]:
@@ -109,8 +102,7 @@ def _public_data() -> set[str]:
     return names
 
 
-numpydoc_validation_exclude = {rf"^{re.escape(name)}$"
-                               for name in sorted(_known_gaps() | _public_data())}
+numpydoc_validation_exclude = {rf"^{re.escape(name)}$" for name in sorted(_public_data())}
 numpydoc_validation_overrides = {"PR01": [r"(?m)^\s*Attributes\n\s*----------$"]}
 numpydoc_xref_param_type = False
 

@@ -8,11 +8,7 @@ validator (the checks :data:`CHECKS`; the docs build runs the same ones, see
 ``docs/conf.py``). A dataclass may document its fields, which are its constructor's
 parameters, under Attributes. A docstring section numpydoc does not know is an error
 too (``US01``): numpydoc drops such a section from the rendered page; fold its text
-into Notes.
-
-Callables that do not pass yet are listed, with their failing checks, in
-``docs/numpydoc_gaps.txt``; the list is exact: a new failure, and an entry that
-now passes, both fail the test, so the list only shrinks.
+into Notes. There is no list of exceptions: every callable passes every check.
 """
 
 from __future__ import annotations
@@ -22,8 +18,6 @@ import inspect
 import pkgutil
 import re
 import warnings
-from pathlib import Path
-
 import pytest
 
 numpydoc_validate = pytest.importorskip("numpydoc.validate")
@@ -31,8 +25,6 @@ from numpydoc.docscrape import NumpyDocString  # noqa: E402
 
 import zerodyn  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-GAPS = ROOT / "docs" / "numpydoc_gaps.txt"
 #: numpydoc checks: PR01 a parameter is not documented, PR02 a documented parameter
 #: does not exist, PR07 a parameter is named but not described, RT01 no Returns
 #: section (for a callable that returns a value), GL08 no docstring; US01 (zerodyn's)
@@ -108,17 +100,6 @@ def problems(name: str, obj) -> dict[str, str]:
     return out
 
 
-def known_gaps() -> dict[str, set[str]]:
-    """``docs/numpydoc_gaps.txt``: ``name CODE CODE ...`` per line, ``#`` comments."""
-    gaps = {}
-    for line in GAPS.read_text().splitlines():
-        line = line.split("#", 1)[0].strip()
-        if line:
-            name, *codes = line.split()
-            gaps[name] = set(codes)
-    return gaps
-
-
 @pytest.fixture(scope="module")
 def found():
     return {name: problems(name, obj) for name, obj in public_callables().items()}
@@ -135,24 +116,11 @@ def test_the_walk_covers_the_public_api():
 
 
 def test_every_public_callable_documents_its_parameters_and_returns(found):
-    gaps = known_gaps()
-    new = {name: {c: m for c, m in p.items() if c not in gaps.get(name, set())}
-           for name, p in found.items()}
-    new = {name: p for name, p in new.items() if p}
-    assert not new, ("docstrings to complete (numpydoc, see the module docstring):\n"
-                     + "\n".join(f"  {name}: {code} {message}"
-                                 for name, p in new.items() for code, message in p.items()))
-
-
-def test_the_list_of_known_gaps_is_exact(found):
-    """An entry of docs/numpydoc_gaps.txt that passes now, or names no public
-    callable, is removed from the list."""
-    stale = {name: sorted(codes - set(found.get(name, {})))
-             for name, codes in known_gaps().items()}
-    stale = {name: codes for name, codes in stale.items() if codes}
-    assert not stale, ("remove from docs/numpydoc_gaps.txt (these pass now):\n"
-                       + "\n".join(f"  {name}: {' '.join(codes)}"
-                                   for name, codes in stale.items()))
+    failing = {name: p for name, p in found.items() if p}
+    assert not failing, ("docstrings to complete (numpydoc, see the module docstring):\n"
+                         + "\n".join(f"  {name}: {code} {message}"
+                                     for name, p in failing.items()
+                                     for code, message in p.items()))
 
 
 def test_the_checks_see_a_missing_parameter_and_an_unknown_section():
@@ -197,24 +165,3 @@ def test_the_checks_see_a_missing_parameter_and_an_unknown_section():
     finally:
         del sys.modules[module.__name__]
 
-
-def write_gaps(path: Path = GAPS) -> None:
-    """Rewrite docs/numpydoc_gaps.txt from the callables that fail now, grouped by
-    module (for merging work written before a callable's docstring was complete;
-    review the diff: an entry added is a docstring to complete)."""
-    header = [line for line in GAPS.read_text().splitlines() if line.startswith("# ")
-              and not line.startswith("# zerodyn.")]
-    by_module: dict[str, list[str]] = {}
-    for name, obj in public_callables().items():
-        found = problems(name, obj)
-        if found:
-            by_module.setdefault(obj.__module__, []).append(
-                f"{name} {' '.join(sorted(found))}")
-    lines = header
-    for module in sorted(by_module):
-        lines += ["", f"# {module}", *by_module[module]]
-    path.write_text("\n".join(lines) + "\n")
-
-
-if __name__ == "__main__":
-    write_gaps()
