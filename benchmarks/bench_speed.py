@@ -89,7 +89,13 @@ print(json.dumps({{"loop_s": loop, "t_end_s": t_end, "state": X.tolist(),
 
 
 def _env() -> dict:
+    """The subprocesses' environment: the checkout on the path, and bytecode caching on
+    (``PYTHONDONTWRITEBYTECODE`` dropped) as for an installed package, whose modules pip
+    byte-compiles at install: otherwise every process would compile zerodyn's sources
+    again (about 40 ms), which no installed copy does; the baseline's sympy and scipy
+    are byte-compiled in site-packages either way."""
     env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
     return env
 
