@@ -1,7 +1,7 @@
 """Throughput and memory of the parameter sweep: serial against 2 local workers, and
 a Dask cluster of 2 workers against 1, as ratios measured in the same run.
 
-A 16-case sweep (EI2 × m2, 4 × 4) runs each case's zero-dynamics study and the
+A 16-case sweep (EI2 × m2, 4 × 4; ``--side K`` for K × K) runs each case's zero-dynamics study and the
 flexible controller's simulation. To keep the benchmark to a few minutes the task
 is shortened to ``t_end = 1 s`` (the paper's task is 4 s) and the zero-dynamics time
 grid has 41 points; both are options.
@@ -54,7 +54,9 @@ import contextlib, json, sys, tempfile
 from zerodyn.params import Params
 from zerodyn.studies.sweep import run_sweep
 cfg = json.loads(sys.argv[1])
-grid = {"EI2": [20.0, 35.0, 50.0, 65.0], "m2": [0.8, 1.3, 1.8, 2.3]}
+k = cfg["side"]
+grid = {"EI2": [20.0 + 45.0 * i / (k - 1) for i in range(k)],
+        "m2": [0.8 + 1.5 * i / (k - 1) for i in range(k)]}
 with contextlib.ExitStack() as stack:
     kw = dict(workers=cfg["workers"])
     if cfg["dask"]:
@@ -86,8 +88,9 @@ def _env() -> dict:
     return env
 
 
-def _run(label: str, workers, dask: int, t_end: float, points: int) -> dict:
-    cfg = json.dumps(dict(workers=workers, dask=dask, t_end=t_end, points=points))
+def _run(label: str, workers, dask: int, t_end: float, points: int, side: int) -> dict:
+    cfg = json.dumps(dict(workers=workers, dask=dask, t_end=t_end, points=points,
+                          side=side))
     proc = subprocess.run([sys.executable, "-c", _CHILD, cfg], capture_output=True,
                           text=True, env=_env(), cwd=tempfile.gettempdir())
     if proc.returncode != 0:
@@ -107,11 +110,17 @@ def main(argv=None) -> int:
                     help="task duration of each case (default 1 s; the paper's is 4 s)")
     ap.add_argument("--points", type=int, default=41, metavar="N",
                     help="zero-dynamics time grid points (default 41)")
+    ap.add_argument("--side", type=int, default=4, metavar="K",
+                    help="cases per axis: a K x K grid of EI2 20..65 and m2 0.8..2.3 "
+                         "(default 4: 16 cases; the start-up of the workers weighs "
+                         "less on a larger grid)")
     ap.add_argument("--repeat", type=int, default=1, metavar="K",
                     help="runs per configuration, alternating; the median is reported "
                     "(default 1)")
     ap.add_argument("--no-dask", action="store_true", help="skip the Dask runs")
     args = ap.parse_args(argv)
+    if args.side < 2:
+        ap.error(f"--side {args.side}: the grid needs at least 2 cases per axis")
     if args.repeat < 1:
         ap.error("--repeat must be at least 1")
 
@@ -125,7 +134,8 @@ def main(argv=None) -> int:
     runs = {c[0]: [] for c in configs}
     for _ in range(args.repeat):
         for label, workers, dask in configs:
-            runs[label].append(_run(label, workers, dask, args.t_end, args.points))
+            runs[label].append(_run(label, workers, dask, args.t_end, args.points,
+                                    args.side))
     rows = {}
     for label, got in runs.items():
         rows[label] = sorted(got, key=lambda r: r["wall_s"])[(len(got) - 1) // 2]
