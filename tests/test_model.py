@@ -142,6 +142,22 @@ def test_compiler_version_is_asked_once_per_compiler_binary(tmp_path, monkeypatc
     assert log.read_text().count("x") == 2
 
 
+def test_sympy_version_is_read_once_per_installation(tmp_path, monkeypatch):
+    # the cache key's sympy line is importlib.metadata's answer, remembered under the
+    # stat of sympy's __init__.py: a warm load does not look the metadata up again
+    import importlib.metadata
+
+    monkeypatch.setenv("ZERODYN_CACHE_DIR", str(tmp_path / "cache"))
+    expected = importlib.metadata.version("sympy")
+    assert codegen._sympy_version() == expected
+
+    def refuse(name):
+        raise AssertionError(f"metadata of {name} looked up again")
+
+    monkeypatch.setattr(importlib.metadata, "version", refuse)
+    assert codegen._sympy_version() == expected
+
+
 def test_kernel_refuses_wrong_argument():
     arm = ArmModel()
     with pytest.raises(ValueError, match="argument 'q' must be a contiguous float64"):

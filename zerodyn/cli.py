@@ -47,12 +47,13 @@ class _Bar:
         self._message = None
 
     def __call__(self, done: int, total: int, message: str | None = None) -> None:
+        if os.environ.get("ZERODYN_PROGRESS") == "0":
+            return                              # silenced: tqdm is not even imported
         if self._bar is None:
             from tqdm import tqdm
 
             counts = f"{{n_fmt}}/{{total_fmt}} {self._unit}s " if self._unit else ""
             self._bar = tqdm(total=total, desc=self._desc, file=sys.stderr,
-                             disable=os.environ.get("ZERODYN_PROGRESS") == "0",
                              mininterval=0.1 if sys.stderr.isatty() else 5.0,
                              bar_format="{desc}: {percentage:3.0f}%|{bar}| " + counts
                              + "{elapsed}<{remaining}{postfix}")

@@ -160,44 +160,72 @@ def _compiler() -> str:
     return cc
 
 
-def _compiler_version(cc: str) -> str:
-    """The first line of ``cc --version``, remembered per compiler binary.
+def _remembered(kind: str, path: str | None, ask):
+    """``ask()``'s answer about the file ``path``, remembered under its stat.
 
-    The answer is kept in ``compilers.json`` in the cache root under the binary's
-    resolved path, size and modification time, so a warm load costs a ``stat`` instead
-    of a subprocess; a changed or replaced compiler is asked again.
+    Answers are kept in ``versions.json`` in the cache root under ``kind``, the file's
+    resolved path, size and modification time, so a warm load costs a ``stat``
+    instead of a subprocess or a metadata lookup; a changed or replaced file is asked
+    again. Without a path (or when it cannot be read) ``ask()`` is called every time.
     """
     try:
-        path = os.path.realpath(shutil.which(cc) or cc)
+        path = os.path.realpath(path)
         st = os.stat(path)
-        ident = f"{path}|{st.st_size}|{st.st_mtime_ns}"
-    except OSError:
-        ident = None
-    store = cache_dir() / "compilers.json"
-    known = {}
-    if ident is not None:
-        try:
-            known = json.loads(store.read_text())
-            if isinstance(known.get(ident), str):
-                return known[ident]
-        except (OSError, ValueError, AttributeError):
-            known = {}
+        ident = f"{kind}|{path}|{st.st_size}|{st.st_mtime_ns}"
+    except (OSError, TypeError):
+        answer = ask()
+        return "unknown" if answer is None else answer
+    store = cache_dir() / "versions.json"
     try:
-        answer = subprocess.run([cc, "--version"], capture_output=True, text=True,
-                                timeout=30).stdout.splitlines()[0]
-    except (OSError, subprocess.SubprocessError, IndexError):
-        return "unknown"
-    if ident is not None:
+        known = json.loads(store.read_text())
         known = known if isinstance(known, dict) else {}
-        known[ident] = answer
-        try:
-            store.parent.mkdir(parents=True, exist_ok=True)
-            tmp = store.with_name(f".compilers-{os.getpid()}.json")
-            tmp.write_text(json.dumps(known, indent=1))
-            os.replace(tmp, store)
-        except OSError:
-            pass
+    except (OSError, ValueError):
+        known = {}
+    if isinstance(known.get(ident), str):
+        return known[ident]
+    answer = ask()
+    if answer is None:
+        return "unknown"
+    known[ident] = answer
+    try:
+        store.parent.mkdir(parents=True, exist_ok=True)
+        tmp = store.with_name(f".versions-{os.getpid()}.json")
+        tmp.write_text(json.dumps(known, indent=1))
+        os.replace(tmp, store)
+    except OSError:
+        pass
     return answer
+
+
+def _compiler_version(cc: str) -> str:
+    """The first line of ``cc --version``, remembered per compiler binary
+    (:func:`_remembered`)."""
+
+    def ask():
+        try:
+            return subprocess.run([cc, "--version"], capture_output=True, text=True,
+                                  timeout=30).stdout.splitlines()[0]
+        except (OSError, subprocess.SubprocessError, IndexError):
+            return None
+
+    return _remembered("cc", shutil.which(cc) or cc, ask)
+
+
+def _sympy_version() -> str:
+    """The installed sympy's version, remembered per installation (the stat of its
+    ``__init__.py``, :func:`_remembered`), so that a warm load neither imports sympy
+    nor pays for ``importlib.metadata``."""
+    import importlib.util
+
+    def ask():
+        from importlib.metadata import PackageNotFoundError, version
+        try:
+            return version("sympy")
+        except PackageNotFoundError:
+            return None
+
+    spec = importlib.util.find_spec("sympy")
+    return _remembered("sympy", spec.origin if spec is not None else None, ask)
 
 
 def _c_source(specs) -> str:
@@ -528,13 +556,11 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
     -------
     CompiledLibrary
     """
-    from importlib.metadata import version
-
     cc = _compiler()
     # this module's own text is part of the key: it writes the C (entry points such
     # as name_batch) and the manifest that every entry is read by
     key_text = "\n".join([definition, Path(__file__).read_text(encoding="utf-8"),
-                          sys.version, version("sympy"), np.__version__,
+                          sys.version, _sympy_version(), np.__version__,
                           platform.machine(), _compiler_version(cc)])
     key = hashlib.sha256(key_text.encode()).hexdigest()[:20]
     root = cache_dir()
