@@ -82,15 +82,16 @@ class Controller(Protocol):
         """
 
 
-def _registry():
-    from zerodyn.control.flexible import FlexibleHybridController
-    from zerodyn.control.rigid import RigidHybridController
-
-    return {"flexible": FlexibleHybridController, "rigid": RigidHybridController}
-
+#: The registry: name → (module, class), in the order the CLI and the reports list
+#: them. The classes are imported when first asked for, so that importing this
+#: module stays light; a new controller is one line here.
+_REGISTRY = {
+    "flexible": ("zerodyn.control.flexible", "FlexibleHybridController"),
+    "rigid": ("zerodyn.control.rigid", "RigidHybridController"),
+}
 
 #: Names of the controllers, in the order the CLI and the reports list them.
-CONTROLLERS = ("flexible", "rigid")
+CONTROLLERS = tuple(_REGISTRY)
 
 
 def controller_class(name: str):
@@ -111,7 +112,9 @@ def controller_class(name: str):
     ValueError
         An unknown name; the message lists the known ones.
     """
-    registry = _registry()
-    if name not in registry:
+    import importlib
+
+    if name not in _REGISTRY:
         raise ValueError(f"controller = {name!r} is not one of {', '.join(CONTROLLERS)}")
-    return registry[name]
+    module, cls = _REGISTRY[name]
+    return getattr(importlib.import_module(module), cls)
