@@ -164,9 +164,9 @@ class ArmPlant:
         self._env = None
         if self.constraint.is_line:
             # straight line: the native kernel evaluates contact and eq (7) together
-            g = self.constraint.E(np.zeros(2))[1]
+            normal = self.constraint.E(np.zeros(2))[1]
             self._env = np.concatenate([self._K.ravel(), self._C.ravel(),
-                                        [g[0], g[1], self.constraint.p(np.zeros(2)),
+                                        [normal[0], normal[1], self.constraint.p(np.zeros(2)),
                                          self.k, self.c]])
             self._line = arm._plant_line
             self._line_views = arm.kernels["plant_line"].offsets()
@@ -186,13 +186,13 @@ class ArmPlant:
     # ----------------------------------------------------------------- contact
     def _contact(self, r, v):
         """(f_n, unit normal n, p, ṗ) of the contact at tip position r, velocity v."""
-        g = self.constraint.E(r)[1]
-        norm = float(np.hypot(g[0], g[1]))
+        normal = self.constraint.E(r)[1]
+        norm = float(np.hypot(normal[0], normal[1]))
         pen = self.constraint.p(r)
-        rate = float(g @ v)
+        rate = float(normal @ v)
         if pen <= 0.0:
-            return 0.0, g / norm, pen, rate
-        return max(0.0, self.k * pen + self.c * rate), g / norm, pen, rate
+            return 0.0, normal / norm, pen, rate
+        return max(0.0, self.k * pen + self.c * rate), normal / norm, pen, rate
 
     def contact_force(self, X) -> np.ndarray:
         """F (2,), N: force of the end effector on the environment at state X.
@@ -231,9 +231,9 @@ class ArmPlant:
         if self._env is not None:
             o = self._line(q, qd, np.ascontiguousarray(tau, dtype=float), self._p, self._env)
             v = {name: o[sl].copy() for name, (sl, _) in self._line_views.items()}
-            g = self._env[self._g]
-            return PlantState(v["qdd"], v["F"], float(v["fn"][0]), g, float(v["pen"][0]),
-                              float(g @ v["tip_velocity"]), None, v["Jdot_qd"], v["tip"],
+            normal = self._env[self._g]
+            return PlantState(v["qdd"], v["F"], float(v["fn"][0]), normal, float(v["pen"][0]),
+                              float(normal @ v["tip_velocity"]), None, v["Jdot_qd"], v["tip"],
                               v["tip_velocity"])
         d = self.arm.dynamics_views(self._kernel(q, qd, self._p))
         J = d["J"].copy()
@@ -302,9 +302,9 @@ class ArmPlant:
             v, r2, n, fn = e.tip_velocity, e.tip, e.normal, e.normal_force
             a = J @ e.qdd + e.Jdot_qd
             H = self.constraint.dE_dr(r2)[1]
-            g = self.constraint.E(r2)[1]
-            norm = float(np.hypot(g[0], g[1]))
-            acc = float(g @ a + v @ H @ v)
+            normal = self.constraint.E(r2)[1]
+            norm = float(np.hypot(normal[0], normal[1]))
+            acc = float(normal @ a + v @ H @ v)
             fn_dot = self.k * e.penetration_rate + self.c * acc
             n_dot = (np.eye(2) - np.outer(n, n)) @ (H @ v) / norm
             Fdot = fn_dot * n + fn * n_dot

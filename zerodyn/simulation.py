@@ -396,8 +396,8 @@ def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: f
     data += list(c.damping_matrix.ravel()) if damped else [0.0] * (N * N)
     data += list(np.ravel(E)) + list(np.ravel(Eit)) + [c.constraint.s(zero)]
     if rigid:
-        g = c.gains
-        data += [g.K_v, g.K_p, g.K_nv, g.K_f, g.K_fi, float(c.use_measured_tip), c.period]
+        k = c.gains
+        data += [k.K_v, k.K_p, k.K_nv, k.K_f, k.K_fi, float(c.use_measured_tip), c.period]
         data += _trajectory_record(c.position, 2) + _trajectory_record(c.force, 0)
         data += [len(c.extra)]
         for row, tr in zip(c._extra_rows, c.extra_trajectories):

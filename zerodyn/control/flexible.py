@@ -263,9 +263,9 @@ class FlexibleHybridController:
             Z = np.zeros((2, 2))
             self._frame = (EDerivatives(E, Z, Z, Z), inv_T_derivatives(E, Z, Z))
             self._s_offset = self.constraint.s(np.zeros(2))
-        g = arm.params
-        self.gains = (g.K_Pt, g.K_Pa, g.K_Pv, g.K_Pp, g.K_Fv, g.K_Fp)
-        self.extra_gains = g.extra_servo_gains
+        p = arm.params
+        self.gains = (p.K_Pt, p.K_Pa, p.K_Pv, p.K_Pp, p.K_Fv, p.K_Fp)
+        self.extra_gains = p.extra_servo_gains
         self.extra_degrees = outputs.output_structure(
             arm, self.extra, arm.x0).relative_degrees[2:]
         if self.damping_matrix is not None and 4 in self.extra_degrees:

@@ -402,16 +402,16 @@ class RigidHybridController:
         else:
             zero = np.zeros(2)
             E_dot = c.E_derivatives(r, r_dot, zero, zero).E_dot
-        g = self.gains
+        k = self.gains
         y_P = np.array([c.s(r), E[0] @ r_dot])
         yd = self.position.derivatives(t, 2)
         y_n_dot = float(E[1] @ r_dot)
-        accel = np.array([yd[2] + g.K_v * (yd[1] - y_P[1]) + g.K_p * (yd[0] - y_P[0]),
-                          -g.K_nv * y_n_dot])
+        accel = np.array([yd[2] + k.K_v * (yd[1] - y_P[1]) + k.K_p * (yd[0] - y_P[0]),
+                          -k.K_nv * y_n_dot])
         f_F = float(np.linalg.solve(E.T, y[self.layout.force])[1])
         f_Fd = float(self.force.derivatives(t, 0)[0])
         xi = float(np.asarray(xc, dtype=float).reshape(-1)[0])
-        f_cmd = f_Fd + g.K_f * (f_Fd - f_F) + g.K_fi * xi
+        f_cmd = f_Fd + k.K_f * (f_Fd - f_F) + k.K_fi * xi
         F_cmd = E.T @ np.array([0.0, f_cmd])
         return RigidSignals(r=r, r_dot=r_dot, y_P=y_P, y_Pd=yd, y_n_dot=y_n_dot,
                             accel_command=accel, f_F=f_F, f_Fd=f_Fd, f_cmd=f_cmd,
@@ -426,9 +426,9 @@ class RigidHybridController:
             # extra outputs e = c·θ on the rigid model: ë = c·θ̈ = ë_d + K_v ė~ + K_p e~
             L = self.layout
             th, thd = y[L.theta], y[L.theta_dot]
-            g = self.gains
+            k = self.gains
             u = [tr.derivatives(float(t), 2) for tr in self.extra_trajectories]
-            u = np.array([ud[2] + g.K_v * (ud[1] - c @ thd) + g.K_p * (ud[0] - c @ th)
+            u = np.array([ud[2] + k.K_v * (ud[1] - c @ thd) + k.K_p * (ud[0] - c @ th)
                           for c, ud in zip(self._extra_rows, u)])
             A, rhs = np.vstack([A, self._extra_rows]), np.concatenate([rhs, u])
         cond = float(np.linalg.cond(A))
