@@ -41,3 +41,22 @@ def test_the_study_through_the_engine_gives_the_same_poles_and_ftle():
     assert abs(slow.sampled_max_real_part - fast.sampled_max_real_part) <= 1e-9 * scale
     with pytest.raises(ValueError, match="evaluation = 'fast' is not one of eq34, engine"):
         zero_dynamics_study(points=3, evaluation="fast")
+
+
+def test_a_task_built_once_gives_the_same_study_as_its_parameters():
+    # a sweep case builds the Task once for its study and its simulation: the study
+    # of the Task must be the study of the parameters, bit for bit
+    import numpy as np
+
+    from zerodyn.params import Params
+    from zerodyn.task import Task
+
+    params = Params()
+    task = Task.from_params(params)
+    a = zero_dynamics_study(params, points=21, sampled_points=3)
+    b = zero_dynamics_study(task, points=21, sampled_points=3)
+    assert np.array_equal(a.frozen.poles, b.frozen.poles)
+    assert a.growth.ftle == b.growth.ftle
+    assert a.sampled_max_real_part == b.sampled_max_real_part
+    with pytest.raises(ValueError, match="belong to the Task"):
+        zero_dynamics_study(task, position=task.position)

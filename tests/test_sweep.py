@@ -318,10 +318,10 @@ def test_a_failing_stage_keeps_the_other_stage(tmp_path, monkeypatch):
 
     real = zerodyn.task.simulate_task
 
-    def flaky(params, **kw):
-        if params.EI2 > 40:
+    def flaky(task, **kw):                 # a case hands its Task (built once)
+        if getattr(task, "params", task).EI2 > 40:
             raise RuntimeError("boom")
-        return real(params, **kw)
+        return real(task, **kw)
 
     monkeypatch.setattr(zerodyn.task, "simulate_task", flaky)
     res = sw.run_sweep(SHORT, {"EI2": [30.0, 50.0]}, out=tmp_path, workers=1, **FAST)

@@ -182,7 +182,7 @@ class ZeroDynamicsStudy:
         }
 
 
-def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plant",
+def zero_dynamics_study(params: Params | Task | None = None, *, damping_in: str = "plant",
                         points: int = 201, sampling_period: float | None = None,
                         periods=(5e-4, 1e-3, 2e-3), sampled_points: int = 21,
                         position=None, force=None, constraint=None,
@@ -192,8 +192,10 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
 
     Parameters
     ----------
-    params : Params, optional
-        Default: the paper's. ``params.damping_ratio`` sets the structural damping.
+    params : Params or Task, optional
+        Default: the paper's. ``params.damping_ratio`` sets the structural damping. A
+        :class:`~zerodyn.task.Task` built already (its checks run once) is used as it
+        is; then ``position``, ``force`` and ``constraint`` must stay None.
     damping_in : {'plant', 'both'}
         Damping in the plant only, or also in the controller's model.
     points : int
@@ -240,6 +242,12 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
     one). The results are the same.
     """
     start = time.perf_counter()
+    task = None
+    if isinstance(params, Task):
+        if position is not None or force is not None or constraint is not None:
+            raise ValueError("position, force and constraint belong to the Task; give "
+                             "them to Task.from_params")
+        task, params = params, params.params
     params = params or Params()
     if damping_in not in DAMPING_PLACES:
         raise ValueError(f"damping_in = {damping_in!r} is not one of "
@@ -257,7 +265,9 @@ def zero_dynamics_study(params: Params | None = None, *, damping_in: str = "plan
     # every matrix of the study is small (at most 6n + n square): BLAS threads only
     # add wake-up latency, which on a loaded machine makes each call up to 30× slower
     with threadpool_limits(limits=1, user_api="blas"):
-        task = Task.from_params(params, position=position, force=force, constraint=constraint)
+        if task is None:
+            task = Task.from_params(params, position=position, force=force,
+                                    constraint=constraint)
         ctl = task.controller("flexible", damping_in=damping_in)
         zdm = ZeroDynamicsModel(ctl)
         times = np.linspace(0.0, params.t_end, int(points))

@@ -161,13 +161,17 @@ def _mode_frequencies(lin) -> dict:
 
 def _run_case(params: Params, settings: SweepSettings) -> dict:
     from zerodyn.analysis.stability import zero_dynamics_study
-    from zerodyn.task import simulate_task
+    from zerodyn.task import Task, simulate_task
 
     start = time.perf_counter()
     results = dict.fromkeys(RESULT_KEYS)
     errors, tracebacks = [], []
+    try:                    # the task's checks run once for both parts of the case
+        task = Task.from_params(params)
+    except Exception:       # each part then builds it again and records the error
+        task = params
     try:
-        study = zero_dynamics_study(params, damping_in=params.damping_in,
+        study = zero_dynamics_study(task, damping_in=params.damping_in,
                                     points=settings.points,
                                     sampled_points=settings.sampled_points)
         results.update(
@@ -184,7 +188,7 @@ def _run_case(params: Params, settings: SweepSettings) -> dict:
         tracebacks.append(traceback.format_exc())
     if settings.simulate:
         try:
-            s = simulate_task(params, controller="flexible",
+            s = simulate_task(task, controller="flexible",
                               damping_in=params.damping_in).summary()
             results.update(
                 max_position_error_m=_finite(s["max_position_error_m"]),
