@@ -222,7 +222,7 @@ def test_the_one_bar_takes_the_progress_protocol(setting, capsys, monkeypatch):
     from zerodyn.progress import stage
 
     monkeypatch.setenv("ZERODYN_PROGRESS", setting)
-    bar = _Bar("study", unit="case")
+    bar = _Bar("study", unit="case", delay=0.0)
     first = stage(bar, 0, 3, 4, "undamped")
     for k in range(4):
         first(k, 3)
@@ -235,3 +235,28 @@ def test_the_one_bar_takes_the_progress_protocol(setting, capsys, monkeypatch):
         last = err.replace("\r", "\n").strip().splitlines()[-1]
         assert last.startswith("study: 100%") and "4/4 cases" in last
         assert last.endswith(", damped")
+
+
+def test_the_bar_waits_for_work_that_lasts(capsys, monkeypatch):
+    """Work done before the delay draws nothing; after it, the bar shows the latest
+    state and the message of the stage that started before it appeared."""
+    from zerodyn import cli
+
+    monkeypatch.setenv("ZERODYN_PROGRESS", "1")
+    clock = [100.0]
+    monkeypatch.setattr(cli.time, "monotonic", lambda: clock[0])
+    bar = cli._Bar("study", delay=0.5)
+    bar(0, 10, "stage one")
+    clock[0] = 100.4
+    bar(3, 10)
+    assert capsys.readouterr().err == ""
+    clock[0] = 100.6
+    bar(4, 10)
+    bar.close()
+    last = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[-1]
+    assert last.startswith("study:  40%") and last.endswith(", stage one")
+
+    quick = cli._Bar("quick", delay=0.5)
+    quick(10, 10, "done")
+    quick.close()
+    assert capsys.readouterr().err == ""

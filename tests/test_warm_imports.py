@@ -55,7 +55,7 @@ import atexit, json, runpy, sys
 atexit.register(lambda: print(json.dumps(sorted(m for m in sys.modules
                                                  if m.split(".")[0] in ("scipy", "sympy",
                                                  "mpmath", "control", "matplotlib",
-                                                 "pandas")))))
+                                                 "pandas", "subprocess", "tomllib")))))
 sys.argv = ["zerodyn", "simulate", "--json"] + {config!r}
 runpy.run_module("zerodyn.cli", run_name="__main__")
 """
@@ -64,7 +64,8 @@ runpy.run_module("zerodyn.cli", run_name="__main__")
 @pytest.mark.parametrize("config", [[], ["--config", "three-link"]])
 def test_warm_simulate_command_runs_without_scipy_integrate(config):
     """``zerodyn simulate`` on a warm cache: the compiled loop needs neither
-    scipy.integrate (its DOP853 is generated C) nor the symbolic or plotting stacks."""
+    scipy.integrate (its DOP853 is generated C) nor the symbolic or plotting stacks,
+    and the warm load neither runs the compiler nor, for the default arm, reads TOML."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
     env["ZERODYN_PROGRESS"] = "0"
@@ -77,3 +78,6 @@ def test_warm_simulate_command_runs_without_scipy_integrate(config):
     loaded = json.loads(runs[1].strip().splitlines()[-1])
     assert [m for m in loaded if m.startswith("scipy.integrate")] == []
     assert sorted({m.split(".")[0] for m in loaded}.intersection(NOT_NEEDED)) == []
+    # a warm load asks no compiler; only a config file needs the TOML parser
+    assert "subprocess" not in loaded
+    assert ("tomllib" in loaded) == bool(config)

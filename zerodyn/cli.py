@@ -13,6 +13,7 @@ import json
 import math
 import os
 import sys
+import time
 import warnings
 
 from zerodyn.control import CONTROLLERS
@@ -30,8 +31,10 @@ class _Bar:
     protocol of :mod:`zerodyn.progress` that draws one tqdm bar on stderr, with the
     message of the running stage after the times.
 
-    The bar appears at the first call; ``ZERODYN_PROGRESS=0`` silences it, and away from
-    a terminal it updates at most every 5 s.
+    The bar appears at the first call made ``delay`` seconds or more after the bar was
+    made, so that work done in a blink draws nothing (and does not import tqdm);
+    ``ZERODYN_PROGRESS=0`` silences it, and away from a terminal it updates at most
+    every 5 s.
 
     Parameters
     ----------
@@ -39,17 +42,25 @@ class _Bar:
         What the bar counts ("zero dynamics", "sweep").
     unit : str, optional
         Name of the callee's unit ("case"): the bar then also shows ``done/total unit``.
+    delay : float, optional
+        Seconds of work before the bar is drawn (0.5).
     """
 
-    def __init__(self, desc: str, *, unit: str | None = None):
+    def __init__(self, desc: str, *, unit: str | None = None, delay: float = 0.5):
         self._desc, self._unit = desc, unit
+        self._delay = delay
+        self._start = time.monotonic()
         self._bar = None
         self._message = None
 
     def __call__(self, done: int, total: int, message: str | None = None) -> None:
         if os.environ.get("ZERODYN_PROGRESS") == "0":
             return                              # silenced: tqdm is not even imported
+        if message is not None:
+            self._message = message
         if self._bar is None:
+            if time.monotonic() - self._start < self._delay:
+                return
             from tqdm import tqdm
 
             counts = f"{{n_fmt}}/{{total_fmt}} {self._unit}s " if self._unit else ""
@@ -57,12 +68,13 @@ class _Bar:
                              mininterval=0.1 if sys.stderr.isatty() else 5.0,
                              bar_format="{desc}: {percentage:3.0f}%|{bar}| " + counts
                              + "{elapsed}<{remaining}{postfix}")
+            self._shown = None
         bar = self._bar
         if total != bar.total:
             bar.total = total
-        if message is not None and message != self._message:
-            self._message = message
-            bar.set_postfix_str(message, refresh=False)
+        if self._message is not None and self._message != self._shown:
+            self._shown = self._message
+            bar.set_postfix_str(self._message, refresh=False)
         if done != bar.n:
             bar.update(done - bar.n)
 

@@ -29,7 +29,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -632,6 +631,8 @@ def load_params(path: str | Path | None = None) -> Params:
     path = Path(path)
     if not path.exists() and str(path) in shipped_configs():
         path = shipped_configs()[str(path)]
+    import tomllib
+
     try:
         data = tomllib.loads(path.read_text())
     except OSError as exc:

@@ -207,6 +207,14 @@ def require_order(
 _ARGUMENTS = ("normalised", "time")
 
 
+def _derivative(c: np.ndarray) -> np.ndarray:
+    """Coefficients (lowest power first) of the derivative of the polynomial ``c``, as
+    ``numpy.polynomial.polynomial.polyder`` gives them (a constant gives ``[0]``)."""
+    if c.size == 1:
+        return np.zeros(1)
+    return c[1:] * np.arange(1, c.size)
+
+
 @dataclass(frozen=True)
 class PolynomialTrajectory(Trajectory):
     """A polynomial on a time window, optionally held at its end values outside it.
@@ -286,7 +294,7 @@ class PolynomialTrajectory(Trajectory):
         ends = [(t - offset) / scale for t in (self.t_start, self.t_end)]
         k = 0
         while True:
-            c = np.polynomial.polynomial.polyder(c)
+            c = _derivative(c)
             if not np.any(c):
                 return math.inf
             for u in ends:
@@ -380,8 +388,8 @@ class PolynomialTrajectory(Trajectory):
         c = np.asarray(self.coeffs)
         for k in range(n + 1):
             if k > 0:
-                c = np.polynomial.polynomial.polyder(c)
-            out[k] = np.polynomial.polynomial.polyval(u, c) / scale**k
+                c = _derivative(c)
+            out[k] = np.polyval(c[::-1], u) / scale**k
         if self.hold:
             outside = (times < self.t_start) | (times > self.t_end)
             out[1:, outside] = 0.0

@@ -32,7 +32,6 @@ import json
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -202,6 +201,8 @@ def _compiler_version(cc: str) -> str:
     (:func:`_remembered`)."""
 
     def ask():
+        import subprocess
+
         try:
             return subprocess.run([cc, "--version"], capture_output=True, text=True,
                                   timeout=30).stdout.splitlines()[0]
@@ -583,6 +584,8 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None) -> Co
         tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{tag}-"))
         (tmp / "kernels.c").write_text(source)
         notify(progress, 2, 4, "compiling")
+        import subprocess
+
         result = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(tmp / "kernels.so"),
                                  str(tmp / "kernels.c"), "-lm"], capture_output=True,
                                 text=True)
