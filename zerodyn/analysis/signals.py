@@ -52,7 +52,10 @@ def dominant_oscillation(time, signal, *, window: float = 1.0, span=None,
     the peak of the Hann-windowed spectrum (8× zero padding) above
     ``min_frequency``; the growth rate is the least-squares slope of
     ln|hilbert(x_bp)| over the central 80 % of the window, x_bp being the detrended
-    signal band-passed to [ω/1.3, 1.3ω] (2nd-order Butterworth, zero phase).
+    signal band-passed to [ω/1.3, 1.3ω] (2nd-order Butterworth, zero phase). The
+    filter, its forward-backward pass and the analytic signal follow
+    ``scipy.signal``'s ``butter(..., output="sos")``, ``sosfiltfilt`` and ``hilbert``
+    step for step, in numpy (importing ``scipy.signal`` costs more than the analysis).
 
     Meant for windows of about a second, where the spectrum resolves the peak (the
     Hann main lobe is ±4π/L wide). For the short linear phase before a divergence use
@@ -78,8 +81,6 @@ def dominant_oscillation(time, signal, *, window: float = 1.0, span=None,
     Oscillation
         NaN fields when the window is too short or the signal is flat.
     """
-    from scipy.signal import butter, hilbert, sosfiltfilt
-
     t, x, span = _window(time, signal, window, span)
     if len(t) < 4 * (detrend_degree + 1):
         return Oscillation(math.nan, math.nan, math.nan, span)
@@ -98,14 +99,90 @@ def dominant_oscillation(time, signal, *, window: float = 1.0, span=None,
     lo, hi = w / 1.3, min(1.3 * w, 0.95 * nyquist)
     growth = math.nan
     if lo < hi:
-        sos = butter(2, [lo / nyquist, hi / nyquist], btype="band", output="sos")
-        env = np.abs(hilbert(sosfiltfilt(sos, x)))
+        sos = _butter_bandpass(lo / nyquist, hi / nyquist)
+        env = np.abs(_analytic(_sosfiltfilt(sos, x)))
         k0, k1 = int(0.1 * len(x)), int(0.9 * len(x))
         seg_t, seg_e = t[k0:k1], env[k0:k1]
         ok = seg_e > 0
         if ok.sum() >= 4:
             growth = float(np.polyfit(seg_t[ok], np.log(seg_e[ok]), 1)[0])
     return Oscillation(w, growth, amplitude, span)
+
+
+def _butter_bandpass(low: float, high: float) -> np.ndarray:
+    """Second-order sections of the 2nd-order digital Butterworth band-pass with band
+    edges ``low < high`` (fractions of the Nyquist frequency): the analog prototype,
+    pre-warped, shifted to the band and mapped by the bilinear transform, as
+    ``scipy.signal.butter(2, [low, high], btype="band", output="sos")`` builds it.
+
+    Returns
+    -------
+    numpy.ndarray, shape (2, 6)
+        Rows ``[b0, b1, b2, 1, a1, a2]``: each section has one pole pair and a
+        double zero at z = 1 or z = −1; the gain is in the first.
+    """
+    prototype = -np.exp(1j * np.pi * np.array([-1.0, 1.0]) / 4)    # buttap(2)
+    warped = 4.0 * np.tan(np.pi * np.array([low, high]) / 2)       # fs = 2
+    bw, wo = warped[1] - warped[0], math.sqrt(warped[0] * warped[1])
+    p = prototype * bw / 2
+    root = np.sqrt(p * p - wo * wo)
+    p = np.concatenate([p + root, p - root])                       # lp2bp_zpk
+    gain = bw**2 * np.real(4.0**2 / np.prod(4.0 - p))             # bilinear_zpk
+    pz = (4.0 + p) / (4.0 - p)
+    # zpk2sos's "nearest" pairing: the pole pair nearest the unit circle is the last
+    # section and takes the double zero (z = 1 or z = -1) nearest to it
+    near, far = sorted(pz[np.imag(pz) > 0], key=abs)[::-1]
+    zero = 1.0 if near.real > 0 else -1.0
+    sos = np.array([[1.0, 2.0 * zero, 1.0, 1.0, -2.0 * far.real, abs(far) ** 2],
+                    [1.0, -2.0 * zero, 1.0, 1.0, -2.0 * near.real, abs(near) ** 2]])
+    sos[0, :3] *= gain
+    return sos
+
+
+def _sosfilt(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> np.ndarray:
+    """Cascade of second-order sections in transposed direct form II from the states
+    ``zi`` (shape (sections, 2)), as ``scipy.signal.sosfilt``."""
+    y = np.array(x, dtype=float)
+    for (b0, b1, b2, _, a1, a2), (z0, z1) in zip(sos.tolist(), zi.tolist()):
+        out = y.tolist()
+        for k, xk in enumerate(out):
+            yk = b0 * xk + z0
+            z0 = b1 * xk - a1 * yk + z1
+            z1 = b2 * xk - a2 * yk
+            out[k] = yk
+        y = np.array(out)
+    return y
+
+
+def _sosfiltfilt(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Zero-phase forward-backward filtering, as ``scipy.signal.sosfiltfilt`` with its
+    defaults: odd extension by 3 × (2 × sections + 1) samples and each pass started
+    from the steady state of its first sample (``sosfilt_zi``)."""
+    pad = 3 * (2 * len(sos) + 1)
+    if len(x) <= pad:
+        raise ValueError(f"the signal has {len(x)} samples; the band-pass needs more "
+                         f"than {pad}")
+    ext = np.concatenate([2 * x[0] - x[pad:0:-1], x, 2 * x[-1] - x[-2:-pad - 2:-1]])
+    zi = np.zeros((len(sos), 2))
+    scale = 1.0
+    for s, (b0, b1, b2, _, a1, a2) in enumerate(sos):              # lfilter_zi
+        rhs = np.array([b1 - a1 * b0, b2 - a2 * b0])
+        zi[s] = scale * np.linalg.solve(np.array([[1.0 + a1, -1.0], [a2, 1.0]]), rhs)
+        scale *= (b0 + b1 + b2) / (1.0 + a1 + a2)
+    y = _sosfilt(sos, ext, zi * ext[0])
+    y = _sosfilt(sos, y[::-1], zi * y[-1])[::-1]
+    return y[pad:-pad]
+
+
+def _analytic(x: np.ndarray) -> np.ndarray:
+    """The analytic signal x + i·H[x] by the FFT, as ``scipy.signal.hilbert``."""
+    n = len(x)
+    h = np.zeros(n)
+    h[0] = 1.0
+    h[1:(n + 1) // 2] = 2.0
+    if n % 2 == 0:
+        h[n // 2] = 1.0
+    return np.fft.ifft(np.fft.fft(x) * h)
 
 
 def _window(time, signal, window, span):
@@ -159,14 +236,14 @@ def exponential_modes(time, signal, *, window: float = 1.0, span=None, order: in
         ``frequency`` = Im s, ``growth_rate`` = Re s, ``amplitude`` = that end
         amplitude (signal units). Empty when the fit fails.
     """
-    from scipy.signal import decimate
-
     t, x, span = _window(time, signal, window, span)
     if len(t) < 8:
         return []
     dt = float(np.median(np.diff(t)))
     q = max(1, int(round(max_period / dt)))
     if q > 1 and len(t) > 30 * q:
+        from scipy.signal import decimate
+
         x = decimate(x, q, ftype="fir", zero_phase=True)
         t = t[::q][:len(x)]
         dt *= q
