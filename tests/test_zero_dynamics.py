@@ -138,6 +138,27 @@ def test_linearised_zero_dynamics_predicts_the_simulated_internal_motion(zdm):
     assert with_f.relative_error[0] < without.relative_error[0]
 
 
+def test_force_sensitivity_over_a_grid_equals_it_point_by_point(zdm):
+    """The grid call evaluates all points and differences in one batch; each point
+    must come out as when it is asked alone (no mixing between rows)."""
+    lin = zdm.along_task(np.linspace(0.0, 2.0, 5))
+    grid = zdm.force_sensitivity(lin.times, lin.z, guess=lin.states)
+    assert grid.shape == (5, 4, 4)
+    for k, t in enumerate(lin.times):
+        alone = zdm.force_sensitivity(t, lin.z[k], guess=lin.states[k])
+        assert alone.shape == (4, 4)
+        np.testing.assert_allclose(grid[k], alone, rtol=0, atol=1e-12 * np.abs(alone).max())
+
+
+def test_reference_forces_are_those_of_the_reference_jet(zdm):
+    times = np.linspace(0.0, 4.0, 9)
+    F, Fdot = zdm.reference_forces(times)
+    for k, t in enumerate(times):
+        ref = zdm.reference(t)
+        np.testing.assert_allclose(F[k], ref.F, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(Fdot[k], ref.Fdot, rtol=1e-14, atol=1e-14)
+
+
 def _richardson_columns(fun, x, steps):
     """Central differences at h, h/2, h/4 extrapolated twice (error O(h⁶))."""
     cols = []

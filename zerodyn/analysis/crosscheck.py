@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zerodyn.control.flexible import hybrid_terms
+from zerodyn.control.flexible import hybrid_terms_batch
 
 __all__ = ["InternalMotionCheck", "predict_internal_motion"]
 
@@ -96,15 +96,18 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
     if np.isnan(lin.Z1).any() or np.isnan(lin.Z3).any():
         raise ValueError("the linearisation lacks Z1 or Z3: compute it with "
                          "blocks=('Z1', 'Z2', 'Z3')")
-    y = result.measurements
-    n = len(result.time)
-    xi, u = [], []
+    if force_correction and zdm is None:
+        raise ValueError("force_correction needs the ZeroDynamicsModel (zdm=...)")
+    y, time = result.measurements, result.time
+    n = len(time)
     L = controller.layout
+    batch = hybrid_terms_batch(controller.arm, y[:, L.x], y[:, L.xd], y[:, L.force],
+                               y[:, L.force_rate])
+    xi, u = [], []
     for k in range(n):
-        Fdot = y[k, L.force_rate]
-        terms = hybrid_terms(controller.arm, y[k, L.x], y[k, L.xd], y[k, L.force], Fdot)
-        sig = controller.servo_signals(result.time[k], y[k], Fdot, terms)
-        extra = controller.extra_signals(result.time[k], y[k], terms)
+        terms = batch.row(k)
+        sig = controller.servo_signals(time[k], y[k], y[k, L.force_rate], terms)
+        extra = controller.extra_signals(time[k], y[k], terms)
         xi.append(np.concatenate([sig["r"], sig["rd"], sig["rdd"], sig["rddd"]]
                                  + [e["e"] for e in extra]))
         u.append([sig["u_P"], sig["u_F"]] + [e["u"] for e in extra])
@@ -114,37 +117,38 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
     N = controller.arm.nq
     z_sim = result.states[:, coords + [N + i for i in coords]]
     nz = z_sim.shape[1]
-    z = z_sim[0].copy()
-    pred = [z.copy()]
     # inputs are piecewise constant over a sample (they are what the sampled
     # controller saw); integrate exactly over each sample with the matrix exponential,
-    # all samples' exponentials in one batched call
+    # all samples' exponentials in one batched call; the blocks are interpolated
+    # linearly in time at each sample's midpoint, as LinearizedZeroDynamics.at does
     from zerodyn.analysis.ltv import expm_batch
 
-    ZF = None
+    dt = np.diff(time)
+    tm = 0.5 * (time[:-1] + time[1:])
+    ts = lin.times
+    i = np.clip(np.searchsorted(ts, tm) - 1, 0, len(ts) - 2)
+    a = (tm - ts[i]) / (ts[i + 1] - ts[i])
+
+    def at(Z):
+        w = a.reshape(-1, *([1] * (Z.ndim - 1)))
+        return (1 - w) * Z[i] + w * Z[i + 1]
+
+    b = (np.einsum("kij,kj->ki", at(lin.Z1), xi[:-1]) + np.einsum("kij,kj->ki", at(lin.Z3),
+                                                                   u[:-1]) + at(lin.Z4))
     if force_correction:
-        if zdm is None:
-            raise ValueError("force_correction needs the ZeroDynamicsModel (zdm=...)")
-        ZF = np.array([zdm.force_sensitivity(t, zz, guess=X[:N])
-                       for t, zz, X in zip(lin.times, lin.z, lin.states)])
+        ZF = zdm.force_sensitivity(lin.times, lin.z, guess=lin.states[:, :N])
+        F, Fdot = zdm.reference_forces(time[:-1])
+        dF = np.concatenate([y[:-1, L.force] - F, y[:-1, L.force_rate] - Fdot], axis=1)
+        b = b + np.einsum("kij,kj->ki", at(ZF), dF)
     M = np.zeros((n - 1, nz + 1, nz + 1))
-    for k in range(n - 1):
-        t0, t1 = result.time[k], result.time[k + 1]
-        tm = 0.5 * (t0 + t1)
-        Z1, Z2, Z3, Z4 = lin.at(tm)
-        b = Z1 @ xi[k] + Z3 @ u[k] + Z4
-        if ZF is not None:
-            i = int(np.clip(np.searchsorted(lin.times, tm) - 1, 0, len(lin.times) - 2))
-            a = (tm - lin.times[i]) / (lin.times[i + 1] - lin.times[i])
-            ref = zdm.reference(result.time[k])
-            dF = np.concatenate([y[k, L.force] - ref.F, y[k, L.force_rate] - ref.Fdot])
-            b = b + ((1 - a) * ZF[i] + a * ZF[i + 1]) @ dF
-        M[k, :nz, :nz] = Z2 * (t1 - t0)
-        M[k, :nz, nz] = b * (t1 - t0)
+    M[:, :nz, :nz] = at(lin.Z2) * dt[:, None, None]
+    M[:, :nz, nz] = b * dt[:, None]
     steps = expm_batch(M)
+    z = z_sim[0].copy()
+    pred = [z.copy()]
     for k in range(n - 1):
-        z = (steps[k] @ np.r_[z, 1.0])[:nz]
-        pred.append(z.copy())
+        z = steps[k, :nz, :nz] @ z + steps[k, :nz, nz]
+        pred.append(z)
     pred = np.array(pred)
     scale = np.max(np.abs(z_sim[:, :2]), axis=0)
     err = np.max(np.abs(pred[:, :2] - z_sim[:, :2]), axis=0) / np.where(scale > 0, scale, 1)

@@ -1151,25 +1151,64 @@ class ZeroDynamicsModel:
         """ZF = ∂ż/∂(F, Ḟ), shape (nz, 4), at time t about z (the force held exogenous
         in eq 34; used to account for the force error of a real run).
 
+        Every point and difference is one row of the batched inverse and dynamics
+        (:meth:`_inverse_batch`, :meth:`_accelerations_batch`), so a whole grid costs
+        about as much as one point.
+
         Parameters
         ----------
-        t : float, s
-            Time.
-        z : ndarray, shape (nz,)
-            Internal state.
-        guess : ndarray, shape (6n,), optional
-            Start of the Newton search of :meth:`reconstruct`.
+        t : float or ndarray, shape (G,), s
+            Time, or the times of a grid of G points.
+        z : ndarray, shape (nz,) or (G, nz)
+            Internal state (one row per point for a grid).
+        guess : ndarray, shape (6n,) or (G, 6n), optional
+            Start of the Newton search of :meth:`reconstruct` (its first 3n entries,
+            the positions, are used; default: x0's entries).
 
         Returns
         -------
-        ndarray, shape (nz, 4)
+        ndarray, shape (nz, 4) or (G, nz, 4)
             Central differences of ż in (Fx, Fy, Ḟx, Ḟy) (steps 1e-4 N, 1e-2 N/s).
         """
-        ref = self.reference(t)
-        base = np.concatenate([ref.F, ref.Fdot])
-        return central_difference(
-            lambda b: self.zdot(t, ref.xi, z, ref.u, b[:2], b[2:], guess=guess)[0], base,
-            np.array([1e-4, 1e-4, 1e-2, 1e-2]))
+        N, S = self._N, list(self.coordinates)
+        times = np.atleast_1d(np.asarray(t, dtype=float))
+        G = times.size
+        zs = np.asarray(z, dtype=float).reshape(G, self.nz)
+        if guess is None:
+            guesses = np.zeros((G, N))
+            guesses[:, self._unknown] = self._theta_guess
+        else:
+            guesses = np.asarray(guess, dtype=float).reshape(G, -1)[:, :N]
+        F, Fdot, u, xi = self._stacked([self.reference(float(s)) for s in times])
+        steps = np.array([1e-4, 1e-4, 1e-2, 1e-2])
+        shift = np.concatenate([np.diag(steps), -np.diag(steps)])          # (8, 4)
+        W = (np.concatenate([F, Fdot], axis=1)[None] + shift[:, None]).reshape(-1, 4)
+        rep = (8, G, 1)                    # differences × points, as _repeat lays out
+        X, _ = self._inverse_batch(_repeat(times, rep), _repeat(xi, rep), _repeat(zs, rep),
+                                   W[:, :2], W[:, 2:], _repeat(guesses, rep))
+        qdd, _ = self._accelerations_batch(_repeat(times, rep), X, W[:, :2], W[:, 2:],
+                                           _repeat(u, rep), check=True)
+        f = np.concatenate([X[:, N:][:, S], qdd[:, S]], axis=1).reshape(2, 4, G, self.nz)
+        ZF = ((f[0] - f[1]) / (2.0 * steps[:, None, None])).transpose(1, 2, 0)
+        return ZF[0] if np.ndim(t) == 0 else ZF
+
+    def reference_forces(self, times):
+        """The desired contact force and its rate at many times (exact tracking).
+
+        Parameters
+        ----------
+        times : array_like, shape (G,), s
+            Times along the task.
+
+        Returns
+        -------
+        F, Fdot : ndarray, shape (G, 2)
+            Force of the end effector on the environment (N) and its rate (N/s), as
+            :meth:`reference` gives them one time at a time.
+        """
+        fd = self.controller.force.evaluate(np.asarray(times, dtype=float), 1)
+        normal = self._E[1]
+        return fd[0][:, None] * normal, fd[1][:, None] * normal
 
     def along_task(self, times, *, z_reference: str = "integrated", progress=None,
                    blocks=("Z1", "Z2", "Z3"), evaluation: str = "eq34"

@@ -25,6 +25,7 @@ Paper eqs (8)–(24); ERRATA.md.
 from __future__ import annotations
 
 import math
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,6 +100,21 @@ class HybridTerms:
     w_dot: np.ndarray
     w_ddot: np.ndarray
     dw_dx: np.ndarray
+
+    def row(self, k: int) -> "HybridTerms":
+        """The terms of state ``k`` of a batch (:func:`hybrid_terms_batch`).
+
+        Parameters
+        ----------
+        k : int
+            Index along the batch's leading axis.
+
+        Returns
+        -------
+        HybridTerms
+            Each field without the leading axis, as :func:`hybrid_terms` gives it.
+        """
+        return HybridTerms(*(getattr(self, f.name)[k] for f in dataclasses.fields(self)))
 
 
 def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:

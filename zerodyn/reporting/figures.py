@@ -21,15 +21,16 @@ __all__ = ["plot_tracking_errors", "plot_pole_map", "plot_poles_vs_time",
            "save_figure", "new_figure", "new_subplots", "upper_half_poles"]
 
 
-def new_figure(*, figsize, layout=None) -> Figure:
+def new_figure(*, figsize, layout="constrained") -> Figure:
     """A figure outside pyplot (no backend involved until it is saved).
 
     Parameters
     ----------
     figsize : (float, float)
         Width and height [inch].
-    layout : {None, 'constrained', 'tight'}
-        Layout engine, as for :class:`matplotlib.figure.Figure`.
+    layout : {'constrained', 'tight', None}
+        Layout engine, as for :class:`matplotlib.figure.Figure` (default: constrained,
+        which also lets :func:`save_figure` write the figure in one drawing).
 
     Returns
     -------
@@ -38,7 +39,8 @@ def new_figure(*, figsize, layout=None) -> Figure:
     return Figure(figsize=figsize, layout=layout)
 
 
-def new_subplots(nrows=1, ncols=1, *, figsize, layout=None, sharex=False, squeeze=True):
+def new_subplots(nrows=1, ncols=1, *, figsize, layout="constrained", sharex=False,
+                 squeeze=True):
     """A figure outside pyplot and its grid of axes, as ``pyplot.subplots`` returns them.
 
     Parameters
@@ -47,8 +49,8 @@ def new_subplots(nrows=1, ncols=1, *, figsize, layout=None, sharex=False, squeez
         Rows and columns of the grid of axes.
     figsize : (float, float)
         Width and height [inch].
-    layout : {None, 'constrained', 'tight'}
-        Layout engine, as for :class:`matplotlib.figure.Figure`.
+    layout : {'constrained', 'tight', None}
+        Layout engine, as for :class:`matplotlib.figure.Figure` (default: constrained).
     sharex : bool
         The axes share their x axis.
     squeeze : bool
@@ -72,7 +74,10 @@ def _pyplot_subplots(nrows=1, ncols=1, *, figsize, sharex=False):
 def save_figure(fig, path) -> str:
     """Write ``fig`` to ``path`` (PNG, 120 dpi) and release it.
 
-    A figure that pyplot manages is closed; one of :func:`new_figure` needs no closing.
+    A figure with a layout engine (those of :func:`new_figure`) is written as laid
+    out, in one drawing; one without is cropped to its drawn extent
+    (``bbox_inches="tight"``, which draws it twice). A figure that pyplot manages is
+    closed; one of :func:`new_figure` needs no closing.
 
     Parameters
     ----------
@@ -86,7 +91,8 @@ def save_figure(fig, path) -> str:
     str
         ``path``.
     """
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+    laid_out = fig.get_layout_engine() is not None
+    fig.savefig(path, dpi=120, bbox_inches=None if laid_out else "tight")
     if getattr(fig.canvas, "manager", None) is not None:
         import matplotlib.pyplot as plt
 

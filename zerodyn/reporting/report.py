@@ -407,7 +407,7 @@ def _save(out, name, fn, *args, direct=False):
 def _pole_map_figure(studies):
     from zerodyn.reporting.figures import new_subplots, plot_pole_map, upper_half_poles
 
-    fig, axes = new_subplots(1, 3, figsize=(16, 5), layout="constrained")
+    fig, axes = new_subplots(1, 3, figsize=(16, 5))
     nd = studies["no_damping"]
     plot_pole_map(nd.frozen, axes[0], sampled=nd.sampled)
     axes[0].set_title("no damping: frozen-time (dots) and sampled-data (rings)")
@@ -433,7 +433,7 @@ def _pole_map_figure(studies):
 def _poles_time_figure(studies, flex):
     from zerodyn.reporting.figures import new_subplots, plot_poles_vs_time
 
-    fig, axes = new_subplots(3, 1, figsize=(9, 8), sharex=True, layout="constrained")
+    fig, axes = new_subplots(3, 1, figsize=(9, 8), sharex=True)
     plot_poles_vs_time([s.frozen for s in studies.values()], axes=axes[:2],
                        sampled=studies["no_damping"].sampled)
     axes[2].plot(flex.time, flex.position_error * 1e3, lw=0.8)

@@ -282,8 +282,7 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
 def _save_poles(t, axes, note, path):
     freqs = _freq_columns(t)
     if len(axes) == 1:
-        fig, (a0, a1) = new_subplots(2, 1, figsize=(7, 6), sharex=True,
-                                     layout="constrained")
+        fig, (a0, a1) = new_subplots(2, 1, figsize=(7, 6), sharex=True)
         if freqs:
             plot_sweep_lines(t, axes[0], freqs, ax=a0,
                              labels=[_mode_label(c) for c in freqs],
@@ -297,8 +296,7 @@ def _save_poles(t, axes, note, path):
         a0.set_xlabel("")
     else:
         n = max(1, len(freqs))
-        fig, axs = new_subplots(1, n, figsize=(5.5 * n, 4.5), squeeze=False,
-                                layout="constrained")
+        fig, axs = new_subplots(1, n, figsize=(5.5 * n, 4.5), squeeze=False)
         for a, col in zip(axs[0], freqs):
             plot_sweep_heatmap(t, axes[0], axes[1], col, ax=a,
                                label=f"{_mode_label(col)} at t = 0 [rad/s]")
@@ -313,14 +311,13 @@ def _save_errors(t, axes, note, path):
     cols = [("max_position_error_m", "max |e_P| [m]"), ("max_force_error_n",
                                                         "max |e_F| [N]")]
     if len(axes) == 1:
-        fig, axs = new_subplots(2, 1, figsize=(7, 6), sharex=True,
-                                layout="constrained")
+        fig, axs = new_subplots(2, 1, figsize=(7, 6), sharex=True)
         for a, (col, label) in zip(axs, cols):
             plot_sweep_lines(t, axes[0], [col], ax=a, logy=True, ylabel=label,
                              mark_incomplete=True)
         axs[0].set_xlabel("")
     else:
-        fig, axs = new_subplots(1, 2, figsize=(11, 4.5), layout="constrained")
+        fig, axs = new_subplots(1, 2, figsize=(11, 4.5))
         for a, (col, label) in zip(axs, cols):
             plot_sweep_heatmap(t, axes[0], axes[1], col, ax=a, log_color=True,
                                label=label, mark_incomplete=True)
@@ -330,10 +327,10 @@ def _save_errors(t, axes, note, path):
 
 def _save_verdicts(t, axes, note, path):
     if len(axes) == 1:
-        fig, ax = new_subplots(figsize=(7, 2.6), layout="constrained")
+        fig, ax = new_subplots(figsize=(7, 2.6))
         plot_verdict_map(t, axes, ax=ax, legend=False)
     else:
-        fig, axs = new_subplots(1, 2, figsize=(11, 4.5), layout="constrained")
+        fig, axs = new_subplots(1, 2, figsize=(11, 4.5))
         for a, col in zip(axs, ("verdict", "sampled_verdict")):
             plot_verdict_map(t, axes[:2], ax=a, columns=(col,), legend=False)
     fig.legend(_verdict_handles(), _VERDICTS, loc="outside right upper", fontsize=8)
