@@ -4,7 +4,9 @@ For each arm (``--config paper`` and ``--config three-link`` by default) it meas
 with a warm cache:
 
 * whole processes: ``zerodyn simulate``, ``zerodyn poles`` and ``zerodyn report``
-  (median of ``--runs``; ``report`` once, with ``--report-points`` grid points);
+  (median of ``--runs``; ``report`` median of ``--report-runs``, with
+  ``--report-points`` grid points, after one report that warms what a report loads
+  besides the kernels: matplotlib's font cache, the bytecode of the reporting modules);
 * in-process: τ* per controller step inside the compiled loop (``controller.step``
   from Python for reference), the 4 s closed loop (:func:`zerodyn.task.simulate_task`,
   the compiled loop; the Python loop with ``solve_ivp`` for reference) and one sweep case
@@ -33,9 +35,9 @@ before and after, numpy and scipy versions with their BLAS builds, and the threa
 variables of the environment. Other load on the machine inflates the times; the ratios
 of one run are comparable.
 
-Run: ``python benchmarks/bench_speed.py [--config NAME ...] [--runs N] [--report-points N]
-[--baseline-t-end S] [--json] [--check]``. With the defaults it takes about 4 minutes on
-a 2-core machine. ``--check`` exits with status 1 when a target of the paper's arm is
+Run: ``python benchmarks/bench_speed.py [--config NAME ...] [--runs N] [--report-runs N]
+[--report-points N] [--baseline-t-end S] [--json] [--check]``. With the defaults it takes
+about 4 minutes on a 2-core machine. ``--check`` exits with status 1 when a target of the paper's arm is
 missed.
 """
 
@@ -179,8 +181,8 @@ def sweep_case_s(params) -> tuple[float, float]:
     return times[0], times[1]
 
 
-def measure(config: str, *, runs: int, report_points: int, baseline_t_end: float,
-            say) -> dict:
+def measure(config: str, *, runs: int, report_runs: int, report_points: int,
+            baseline_t_end: float, say) -> dict:
     from zerodyn.params import load_params
 
     name = None if config == "paper" else config
@@ -195,10 +197,11 @@ def measure(config: str, *, runs: int, report_points: int, baseline_t_end: float
     failures = []
     sim = process_s(["simulate", *cfg, "--json"], runs, failures)
     poles = process_s(["poles", *cfg, "--json"], runs, failures)
-    say(f"[{config}] zerodyn report --points {report_points}")
+    say(f"[{config}] zerodyn report --points {report_points} (1 warm-up + {report_runs})")
     with tempfile.TemporaryDirectory() as out:
-        report = process_s(["report", *cfg, "--points", str(report_points), "--out", out],
-                           1, failures)
+        argv = ["report", *cfg, "--points", str(report_points), "--out", out]
+        _run([sys.executable, "-m", "zerodyn.cli", *argv], failures)
+        report = process_s(argv, report_runs, failures)
     say(f"[{config}] in-process: tau*, the 4 s loop, one sweep case")
     tau = compiled_controller_step_us(params) * 1e-6
     tau_python = controller_step_us(params) * 1e-6
@@ -223,7 +226,8 @@ def measure(config: str, *, runs: int, report_points: int, baseline_t_end: float
         "closed_loop_python": (loop_python, base["loop_4s_s"]),
     }
     result = {"config": config, "n_links": params.n_links, "baseline": base,
-              "report_points": report_points, "closed_loop_completed": bool(res.completed),
+              "report_points": report_points, "report_runs": report_runs,
+              "closed_loop_completed": bool(res.completed),
               "sweep_case_first_s": case_first, "failed_commands": failures, "rows": {}}
     for key, (value, ref) in rows.items():
         target, kind = TARGETS[key]
@@ -281,7 +285,8 @@ def print_table(m: dict, results: list[dict]) -> None:
             note = "" if r["config"] == "paper" else " (paper's target)"
             print(f"  {what:30s} {_fmt_s(row['s'])}  {row['ratio']:7.2f}x  {against:20s} "
                   f"{tgt}: {'met' if row['target_met'] else 'missed'}{note}")
-        print(f"  (report with --points {r['report_points']}; first sweep case of the process "
+        print(f"  (report with --points {r['report_points']}, median of {r['report_runs']} after "
+              f"a warm-up; first sweep case of the process "
               f"{r['sweep_case_first_s']:.2f} s; closed loop completed: "
               f"{r['closed_loop_completed']})")
         for what in r["failed_commands"]:
@@ -294,6 +299,8 @@ def main() -> int:
                     help="arm to measure, repeatable (default: paper and three-link)")
     ap.add_argument("--runs", type=int, default=3,
                     help="runs of each whole-process simulate and poles (median)")
+    ap.add_argument("--report-runs", type=int, default=3,
+                    help="runs of the whole-process report after its warm-up (median)")
     ap.add_argument("--report-points", type=int, default=201,
                     help="--points of zerodyn report (default 201, the command's own)")
     ap.add_argument("--baseline-t-end", type=float, default=TASK_S,
@@ -303,14 +310,17 @@ def main() -> int:
     ap.add_argument("--check", action="store_true",
                     help="exit status 1 when a target of the paper's arm is missed")
     args = ap.parse_args()
-    if args.runs < 1 or args.report_points < 2 or not 0 < args.baseline_t_end <= TASK_S:
-        ap.error("--runs >= 1, --report-points >= 2 and 0 < --baseline-t-end <= 4")
+    if (args.runs < 1 or args.report_runs < 1 or args.report_points < 2
+            or not 0 < args.baseline_t_end <= TASK_S):
+        ap.error("--runs >= 1, --report-runs >= 1, --report-points >= 2 and "
+                 "0 < --baseline-t-end <= 4")
 
     def say(msg):
         print(msg, file=sys.stderr, flush=True)
 
     m = machine()
-    results = [measure(c, runs=args.runs, report_points=args.report_points,
+    results = [measure(c, runs=args.runs, report_runs=args.report_runs,
+                       report_points=args.report_points,
                        baseline_t_end=args.baseline_t_end, say=say)
                for c in (args.config or ["paper", "three-link"])]
     m["load_average_after"] = list(os.getloadavg())

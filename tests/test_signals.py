@@ -47,3 +47,21 @@ def test_envelope_of_a_pure_tone_is_its_amplitude():
     t = np.arange(1000) / 1000
     x = 2.5 * np.cos(2 * np.pi * 50 * t)
     np.testing.assert_allclose(np.abs(signals._analytic(x)), 2.5, rtol=1e-12)
+
+
+def test_the_dominant_oscillation_does_not_import_scipy_signal():
+    """scipy.signal (with scipy.stats) costs more to import than the analysis; the
+    report's measured oscillations run without it (a list of modules, not a timing)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys, numpy as np\n"
+            "from zerodyn.analysis.signals import dominant_oscillation\n"
+            "t = np.arange(2000) * 2e-3\n"
+            "o = dominant_oscillation(t, np.exp(0.3 * t) * np.sin(160 * t))\n"
+            "print(round(o.frequency), 'scipy.signal' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=Path(__file__).resolve().parents[1]).stdout.split()
+    assert out == ["160", "False"], out
+
