@@ -71,6 +71,29 @@ def test_a_failing_step_keeps_what_finished(tmp_path, monkeypatch):
     assert "incomplete" in (tmp_path / "report.md").read_text()
 
 
+def test_a_figure_that_cannot_be_drawn_is_named_and_the_report_written(tmp_path,
+                                                                       monkeypatch):
+    """Drawn in this process (one core), the transition figure fails: the report is
+    complete without it, names it under the failed steps, and keeps the others."""
+    import zerodyn.reporting.drawing as drawing
+    import zerodyn.reporting.report as report_module
+
+    def boom(studies):
+        raise RuntimeError("no ink")
+
+    monkeypatch.setattr(drawing, "available_cores", lambda: 1)
+    monkeypatch.setattr(report_module, "_growth_figure", boom)
+    result = build_report(Params(), tmp_path, points=11)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["errors"] == ["figure transition_growth.png: RuntimeError: no ink"]
+    assert "transition" not in s["figures"] and len(s["figures"]) == 5
+    assert not (tmp_path / "transition_growth.png").exists()
+    md = (tmp_path / "report.md").read_text()
+    assert "![transition growth]" not in md and "![pole map](pole_map.png)" in md
+    assert "* figure transition_growth.png: RuntimeError: no ink" in md
+    assert result.report.complete and "figures" in s["completed_steps"]
+
+
 def test_three_link_report_through_the_command(tmp_path, capsys):
     """An arm of three links: the report is written, its summary is strict JSON, the
     command's summary gives the frozen poles at rest (the 2-link closed form does not

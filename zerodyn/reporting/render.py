@@ -49,6 +49,12 @@ def _values(values) -> str:
     return str(values[0]) if values[0] == values[-1] else f"{values[0]}–{values[-1]}"
 
 
+def _figure(alt: str, name: str | None) -> str | None:
+    """The Markdown image of a figure, or None (skipped) when it was not drawn (the
+    error is listed under "Steps that failed")."""
+    return None if name is None else f"![{alt}]({name})"
+
+
 def _paragraphs(*blocks) -> list[str]:
     """Lines of the given paragraphs (None skipped), each followed by a blank line."""
     out = []
@@ -210,9 +216,9 @@ def _zero_dynamics(rep) -> list[str]:
                       "sampled max Re [1/s] (T)", "sampled verdict"), rows).rstrip("\n"))
     out.append("")
     figs = rep.figures
-    out += _paragraphs(f"![pole map]({figs['pole_map']})",
-                       f"![poles against time]({figs['poles_vs_time']})",
-                       f"![transition growth]({figs['transition']})")
+    out += _paragraphs(_figure("pole map", figs.get("pole_map")),
+                       _figure("poles against time", figs.get("poles_vs_time")),
+                       _figure("transition growth", figs.get("transition")))
     return out
 
 
@@ -245,13 +251,14 @@ def _tracking(rep) -> list[str]:
                      _fmt(d["rms_force_error_n"])))
     out += [table(("controller", "completed", "max e_P [m]", "rms e_P [m]", "max e_F [N]",
                    "rms e_F [N]"), rows).rstrip("\n"), ""]
-    return out + _paragraphs(f"![flexible controller errors]({rep.figures['flexible_errors']})",
-                             f"![rigid controller errors]({rep.figures['rigid_errors']})")
+    return out + _paragraphs(
+        _figure("flexible controller errors", rep.figures.get("flexible_errors")),
+        _figure("rigid controller errors", rep.figures.get("rigid_errors")))
 
 
 def _crosscheck(rep) -> list[str]:
     c = rep.crosscheck
-    if c is None or c.figure is None:
+    if c is None:
         return []
     return _paragraphs(
         "## Cross-check: linearised zero dynamics against the simulation",
@@ -260,7 +267,7 @@ def _crosscheck(rep) -> list[str]:
         + ", ".join(_fmt(x) for x in c.relative_error_first_75_percent)
         + " over the first 75 % of the task, "
         + ", ".join(_fmt(x) for x in c.relative_error) + " over all of it.",
-        f"![cross-check]({c.figure})")
+        _figure("cross-check", c.figure))
 
 
 def _failures(rep) -> list[str]:

@@ -9,7 +9,9 @@ simulation. Each study is one small function that fills its own part of a
 
 * ``report.html`` — self-contained (figures embedded as data URIs, no network),
 * ``report.md`` — the same text, figures referenced beside it,
-* the figures as PNG,
+* the figures as PNG (queued as soon as their data exists and drawn by a helper
+  process while the next study runs, :mod:`zerodyn.reporting.drawing`; a figure
+  that cannot be drawn is named under ``"errors"`` and left out),
 * ``summary.json`` — every number the report states
   (:meth:`~zerodyn.reporting.stability_report.StabilityReport.to_dict`; the keys are
   described in :mod:`zerodyn.reporting.stability_report`).
@@ -193,23 +195,27 @@ class _Run:
 
 
 def _build_report(params, out, *, points, progress) -> ReportResult:
-    run = _Run(params, out, points, progress)
-    try:
-        for k, (key, where, damped) in enumerate(CASES):
-            _zero_dynamics_step(run, k, key, where, damped)
-        _at_rest_step(run)
-        _tracking_step(run)
-    except Exception as exc:
-        run.report = replace(run.report, errors=(*run.report.errors,
-                                                 f"{type(exc).__name__}: {exc}"),
-                             wall_time_s=time.perf_counter() - run.start)
-        run.write_documents()
-        raise
-    _crosscheck_step(run)
-    run.progress.at(0.88, "drawing figures")
-    figures = _draw_figures(run)
-    run.report = replace(run.report, figures=figures,
-                         wall_time_s=time.perf_counter() - run.start)
+    from zerodyn.reporting.drawing import FigureQueue
+
+    with FigureQueue() as queue:
+        run = _Run(params, out, points, progress)
+        try:
+            for k, (key, where, damped) in enumerate(CASES):
+                _zero_dynamics_step(run, k, key, where, damped)
+            _queue_study_figures(run, queue)
+            _at_rest_step(run)
+            _tracking_step(run)
+            _queue_tracking_figures(run, queue)
+        except Exception as exc:
+            run.report = replace(run.report, errors=(*run.report.errors,
+                                                     f"{type(exc).__name__}: {exc}"),
+                                 wall_time_s=time.perf_counter() - run.start)
+            run.write_documents()
+            raise
+        _crosscheck_step(run, queue)
+        run.progress.at(0.88, "drawing figures")
+        _collect_figures(run, queue)
+    run.report = replace(run.report, wall_time_s=time.perf_counter() - run.start)
     run.write_documents()
     run.progress.at(1.0, "done")
     return ReportResult(out, out / "report.html", out / "report.md", out / "summary.json",
@@ -337,9 +343,10 @@ def _tracking_step(run) -> None:
                started)
 
 
-def _crosscheck_step(run) -> None:
-    """eq (34) linearised along the task and driven by the flexible run, against it;
-    a failure is recorded in the report's errors and the report goes on."""
+def _crosscheck_step(run, queue) -> None:
+    """eq (34) linearised along the task and driven by the flexible run, against it
+    (its figure queued on ``queue``); a failure is recorded in the report's errors and
+    the report goes on."""
     from zerodyn.analysis.crosscheck import predict_internal_motion
     from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
     from zerodyn.control.flexible import FlexibleHybridController
@@ -361,7 +368,8 @@ def _crosscheck_step(run) -> None:
         window = check.time <= 0.75 * params.t_end
         err = np.abs(check.predicted[:, :2] - check.simulated[:, :2])
         scale = np.max(np.abs(check.simulated[:, :2]), axis=0)
-        figure = _save(run.out, "crosscheck.png", _crosscheck_figure, check)
+        figure = "crosscheck.png"
+        queue.submit("crosscheck", run.out / figure, _crosscheck_figure, check)
         report = replace(report, crosscheck=CrossCheck(
             coordinates=list(check.names[:2]),
             relative_error=check.relative_error.tolist(),
@@ -375,33 +383,41 @@ def _crosscheck_step(run) -> None:
 
 
 # ------------------------------------------------------------------- figures
-def _draw_figures(run) -> dict:
-    """The report's figures, saved beside it; their file names by role."""
-    from zerodyn.reporting import figures
-
-    out, studies = run.out, run.studies
-    names = {} if run.report.crosscheck is None else {
-        "crosscheck": run.report.crosscheck.figure}
-    names["pole_map"] = _save(out, "pole_map.png", _pole_map_figure, studies)
-    names["poles_vs_time"] = _save(out, "poles_vs_time.png", _poles_time_figure, studies,
-                                   run.flex)
-    names["transition"] = _save(out, "transition_growth.png", _growth_figure, studies)
-    names["flexible_errors"] = _save(out, "flexible_errors.png",
-                                     figures.save_tracking_figure, run.flex, direct=True)
-    names["rigid_errors"] = _save(out, "rigid_errors.png", figures.save_tracking_figure,
-                                  run.rigid, direct=True)
-    return names
+#: The report's figures by role, in the order the report shows them.
+FIGURES = ("crosscheck", "pole_map", "poles_vs_time", "transition", "flexible_errors",
+           "rigid_errors")
 
 
-def _save(out, name, fn, *args, direct=False):
-    path = out / name
-    if direct:
-        fn(*args, path)
-    else:
-        from zerodyn.reporting.figures import save_figure
+def _queue_study_figures(run, queue) -> None:
+    """The figures of the three zero-dynamics studies alone, queued once they ran."""
+    queue.submit("pole_map", run.out / "pole_map.png", _pole_map_figure, run.studies)
+    queue.submit("transition", run.out / "transition_growth.png", _growth_figure,
+                 run.studies)
 
-        save_figure(fn(*args), path)
-    return name
+
+def _queue_tracking_figures(run, queue) -> None:
+    """The figures that also show the runs of the two controllers."""
+    from zerodyn.reporting.figures import save_tracking_figure
+
+    queue.submit("poles_vs_time", run.out / "poles_vs_time.png", _poles_time_figure,
+                 run.studies, run.flex)
+    queue.submit("flexible_errors", run.out / "flexible_errors.png", save_tracking_figure,
+                 run.flex, direct=True)
+    queue.submit("rigid_errors", run.out / "rigid_errors.png", save_tracking_figure,
+                 run.rigid, direct=True)
+
+
+def _collect_figures(run, queue) -> None:
+    """Wait for the queued figures; a figure that could not be drawn is recorded in
+    the report's errors and left out of it."""
+    started = time.perf_counter()
+    drawn, errors = queue.wait(run.progress.share(0.88, 1.0, "figures"))
+    report = run.report
+    if report.crosscheck is not None and "crosscheck" not in drawn:
+        report = replace(report, crosscheck=replace(report.crosscheck, figure=None))
+    report = replace(report, figures={k: drawn[k] for k in FIGURES if k in drawn},
+                     errors=(*report.errors, *errors))
+    run.finish("figures", report, started)
 
 
 def _pole_map_figure(studies):

@@ -41,7 +41,7 @@ CASES = (("no_damping", "plant", False), ("damping_plant", "plant", True),
 #: The computing steps, in order, as ``completed_steps`` names them.
 STEPS = ("zero dynamics (no_damping)", "zero dynamics (damping_plant)",
          "zero dynamics (damping_both)", "closed form and structure", "simulations",
-         "cross-check")
+         "cross-check", "figures")
 
 
 def _pick(cls, data: dict):

@@ -1,0 +1,92 @@
+"""The figure queue: jobs drawn by the helper process equal those drawn here, failures
+are named, a helper that stops leaves its jobs to this process, and a script without a
+``__main__`` guard is not run again."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from zerodyn.reporting.drawing import FigureQueue
+from zerodyn.reporting.figures import save_tracking_figure
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def run():
+    from zerodyn.task import simulate_task
+
+    return simulate_task(t_end=0.2)
+
+
+def _draw_all(tmp, background, run, names=("a", "b", "c")):
+    with FigureQueue(background=background) as queue:
+        assert queue.background is background
+        for name in names:
+            queue.submit(name, tmp / f"{name}.png", save_tracking_figure, run, direct=True)
+        return queue.wait()
+
+
+def test_the_helper_draws_what_this_process_draws(tmp_path, run):
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    assert _draw_all(here, False, run) == ({"a": "a.png", "b": "b.png", "c": "c.png"}, [])
+    assert _draw_all(there, True, run) == ({"a": "a.png", "b": "b.png", "c": "c.png"}, [])
+    for name in "abc":
+        assert (there / f"{name}.png").read_bytes() == (here / f"{name}.png").read_bytes()
+
+
+@pytest.mark.parametrize("background", [False, True])
+def test_a_failing_figure_is_named_and_the_others_are_drawn(tmp_path, run, background):
+    with FigureQueue(background=background) as queue:
+        queue.submit("good", tmp_path / "good.png", save_tracking_figure, run, direct=True)
+        queue.submit("bad", tmp_path / "bad.png", save_tracking_figure, None, direct=True)
+        drawn, errors = queue.wait()
+    assert drawn == {"good": "good.png"}
+    assert len(errors) == 1 and errors[0].startswith("figure bad.png: AttributeError")
+    assert (tmp_path / "good.png").stat().st_size > 0
+    assert not (tmp_path / "bad.png").exists()
+
+
+def test_jobs_of_a_helper_that_stopped_are_drawn_here(tmp_path, run):
+    with FigureQueue(background=True) as queue:
+        queue._proc.kill()
+        queue._proc.wait()
+        for name in "xy":
+            queue.submit(name, tmp_path / f"{name}.png", save_tracking_figure, run,
+                         direct=True)
+        drawn, errors = queue.wait()
+    assert (drawn, errors) == ({"x": "x.png", "y": "y.png"}, [])
+
+
+def test_progress_counts_every_figure(tmp_path, run):
+    seen = []
+    with FigureQueue(background=True) as queue:
+        for name in "pqr":
+            queue.submit(name, tmp_path / f"{name}.png", save_tracking_figure, run,
+                         direct=True)
+        queue.wait(lambda done, total, message=None: seen.append((done, total)))
+    assert seen and seen[-1] == (3, 3)
+    assert all(total == 3 and 0 <= done <= 3 for done, total in seen)
+
+
+def test_a_script_without_a_main_guard_runs_once(tmp_path):
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "print('top level ran')\n"
+        "from zerodyn.task import simulate_task\n"
+        "from zerodyn.reporting.drawing import FigureQueue\n"
+        "from zerodyn.reporting.figures import save_tracking_figure\n"
+        "run = simulate_task(t_end=0.05)\n"
+        f"with FigureQueue(background=True) as q:\n"
+        f"    q.submit('f', {str(tmp_path / 'f.png')!r}, save_tracking_figure, run,"
+        " direct=True)\n"
+        "    print(q.wait())\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         check=True, cwd=REPO,
+                         env={**__import__("os").environ, "PYTHONPATH": str(REPO)}).stdout
+    assert out.count("top level ran") == 1
+    assert "({'f': 'f.png'}, [])" in out
