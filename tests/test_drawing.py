@@ -90,3 +90,23 @@ def test_a_script_without_a_main_guard_runs_once(tmp_path):
                          env={**__import__("os").environ, "PYTHONPATH": str(REPO)}).stdout
     assert out.count("top level ran") == 1
     assert "({'f': 'f.png'}, [])" in out
+
+
+def test_the_report_leaves_matplotlib_to_its_helper_until_it_waits(tmp_path):
+    """With a helper drawing, the report's own process imports matplotlib only if it
+    draws a figure itself, after its studies (a list of modules, not a timing)."""
+    code = ("import sys\n"
+            "import zerodyn.reporting.report as R\n"
+            "import zerodyn.reporting.drawing as D\n"
+            "D.available_cores = lambda: 2\n"
+            "seen = []\n"
+            "orig = R._collect_figures\n"
+            "def collect(run, queue):\n"
+            "    seen.append(('matplotlib' in sys.modules, queue.background))\n"
+            "    return orig(run, queue)\n"
+            "R._collect_figures = collect\n"
+            f"result = R.build_report(None, {str(tmp_path / 'r')!r}, points=11)\n"
+            "print(seen, len(result.report.figures), result.report.errors)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=REPO).stdout.strip()
+    assert out == "[(False, True)] 6 ()", out

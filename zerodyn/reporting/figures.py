@@ -18,7 +18,8 @@ from matplotlib.figure import Figure
 
 __all__ = ["plot_tracking_errors", "plot_pole_map", "plot_poles_vs_time",
            "plot_transition_growth", "save_pole_figure", "save_tracking_figure",
-           "save_figure", "new_figure", "new_subplots", "upper_half_poles"]
+           "tracking_figure", "save_figure", "new_figure", "new_subplots",
+           "upper_half_poles"]
 
 
 def new_figure(*, figsize, layout="constrained") -> Figure:
@@ -130,6 +131,23 @@ def plot_tracking_errors(result, axes=None):
     return axes
 
 
+def tracking_figure(result):
+    """Figure of :func:`plot_tracking_errors` (outside pyplot).
+
+    Parameters
+    ----------
+    result : zerodyn.task.TaskResult
+        A run of the task (its position and force errors).
+
+    Returns
+    -------
+    Figure
+    """
+    fig, axes = new_subplots(2, 1, figsize=(7, 5), sharex=True)
+    plot_tracking_errors(result, axes=axes)
+    return fig
+
+
 def save_tracking_figure(result, path) -> str:
     """Figure of :func:`plot_tracking_errors` written to ``path``.
 
@@ -145,9 +163,7 @@ def save_tracking_figure(result, path) -> str:
     str
         ``path``.
     """
-    fig, axes = new_subplots(2, 1, figsize=(7, 5), sharex=True)
-    plot_tracking_errors(result, axes=axes)
-    return save_figure(fig, path)
+    return save_figure(tracking_figure(result), path)
 
 
 def plot_pole_map(frozen, ax=None, *, sampled=None, marker_size=6, colorbar=True):

@@ -397,14 +397,11 @@ def _queue_study_figures(run, queue) -> None:
 
 def _queue_tracking_figures(run, queue) -> None:
     """The figures that also show the runs of the two controllers."""
-    from zerodyn.reporting.figures import save_tracking_figure
-
     queue.submit("poles_vs_time", run.out / "poles_vs_time.png", _poles_time_figure,
                  run.studies, run.flex)
-    queue.submit("flexible_errors", run.out / "flexible_errors.png", save_tracking_figure,
-                 run.flex, direct=True)
-    queue.submit("rigid_errors", run.out / "rigid_errors.png", save_tracking_figure,
-                 run.rigid, direct=True)
+    queue.submit("flexible_errors", run.out / "flexible_errors.png", _tracking_figure,
+                 run.flex)
+    queue.submit("rigid_errors", run.out / "rigid_errors.png", _tracking_figure, run.rigid)
 
 
 def _collect_figures(run, queue) -> None:
@@ -468,6 +465,12 @@ def _growth_figure(studies):
                            labels=[f"{s.frozen.label}: FTLE {s.growth.ftle:+.3g} 1/s"
                                    for s in studies.values()])
     return fig
+
+
+def _tracking_figure(result):
+    from zerodyn.reporting.figures import tracking_figure
+
+    return tracking_figure(result)
 
 
 def _crosscheck_figure(check):
