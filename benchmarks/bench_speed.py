@@ -19,9 +19,11 @@ same model's M, h, J, tip and J̇ẋ from ``sympy.lambdify`` (numpy backend, ``c
 the same contact law and measurement (the exact force rate under the held torque), the
 same controller, ``solve_ivp`` (DOP853, rtol 1e-8, atol 1e-10) restarted every sample,
 over the whole 4 s task (``--baseline-t-end`` shortens it; the loop time is then scaled
-to 4 s and the output says so). It runs in a fresh subprocess, so that its whole-process
-time (imports, derivation, ``lambdify``, loop) is measured as well; its final state is
-compared with zerodyn's (the largest difference is printed: it is the same loop).
+to 4 s and the output says so). It runs in fresh subprocesses (``--baseline-runs``, 3;
+the run of median process time is the baseline, the others are printed), so that its
+whole-process time (imports, derivation, ``lambdify``, loop) is measured as well; its
+final state is compared with zerodyn's (the largest difference is printed: it is the
+same loop).
 
 Each row prints its ratio ``baseline / this`` against the baseline quantity named in the
 row: the baseline's whole process for ``simulate``, its 4 s loop for the closed loop and
@@ -36,8 +38,8 @@ variables of the environment. Other load on the machine inflates the times; the 
 of one run are comparable.
 
 Run: ``python benchmarks/bench_speed.py [--config NAME ...] [--runs N] [--report-runs N]
-[--report-points N] [--baseline-t-end S] [--json] [--check]``. With the defaults it takes
-about 4 minutes on a 2-core machine. ``--check`` exits with status 1 when a target of the paper's arm is
+[--report-points N] [--baseline-runs N] [--baseline-t-end S] [--json] [--check]``. With
+the defaults it takes about 6 minutes on a 2-core machine. ``--check`` exits with status 1 when a target of the paper's arm is
 missed.
 """
 
@@ -152,9 +154,14 @@ def process_s(argv: list[str], runs: int, failures: list) -> float:
                              for _ in range(runs))
 
 
-def baseline(config: str | None, t_end: float) -> dict:
-    """The straightforward loop in a fresh subprocess: its whole-process time and its
-    loop time, both for the 4 s task (the loop scaled when ``t_end`` < 4 s)."""
+def baseline(config: str | None, t_end: float, runs: int = 1) -> dict:
+    """The straightforward loop in fresh subprocesses: its whole-process time and its
+    loop time, both for the 4 s task (the loop scaled when ``t_end`` < 4 s); with
+    ``runs`` > 1 the run of median process time."""
+    if runs > 1:
+        done = sorted((baseline(config, t_end) for _ in range(runs)),
+                      key=lambda b: b["process_s"])
+        return {**done[len(done) // 2], "process_runs_s": [b["process_s"] for b in done]}
     code = _BASELINE.format(paths=[str(HERE), str(REPO)], config=config, t_end=t_end)
     start = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=_env(), check=True,
@@ -182,7 +189,7 @@ def sweep_case_s(params) -> tuple[float, float]:
 
 
 def measure(config: str, *, runs: int, report_runs: int, report_points: int,
-            baseline_t_end: float, say) -> dict:
+            baseline_t_end: float, baseline_runs: int, say) -> dict:
     from zerodyn.params import load_params
 
     name = None if config == "paper" else config
@@ -191,8 +198,9 @@ def measure(config: str, *, runs: int, report_runs: int, report_points: int,
     say(f"[{config}] warming the cache")
     _run([sys.executable, "-m", "zerodyn.cli", "simulate", *cfg, "--json"])
     _run([sys.executable, "-m", "zerodyn.cli", "poles", *cfg, "--json"])
-    say(f"[{config}] the straightforward loop (t_end {baseline_t_end:g} s)")
-    base = baseline(name, baseline_t_end)
+    say(f"[{config}] the straightforward loop (t_end {baseline_t_end:g} s, "
+        f"{baseline_runs} process{'es' if baseline_runs > 1 else ''})")
+    base = baseline(name, baseline_t_end, baseline_runs)
     say(f"[{config}] zerodyn simulate / poles ({runs} runs each)")
     failures = []
     sim = process_s(["simulate", *cfg, "--json"], runs, failures)
@@ -271,6 +279,9 @@ def print_table(m: dict, results: list[dict]) -> None:
               f"{b['process_s']:.2f} s (derivation + lambdify {b['setup_s']:.2f} s); its "
               f"state at {b['measured_t_end_s']:g} s differs from zerodyn's by "
               f"{b['max_state_difference']:.1e} at most")
+        if "process_runs_s" in b:
+            print("  (median of its processes: "
+                  + ", ".join(f"{x:.2f}" for x in b["process_runs_s"]) + " s)")
         print(f"  {'what':30s} {'time':>11s}  {'ratio':>8s}  {'against':20s} target")
         for key, row in r["rows"].items():
             what, against = LABELS[key]
@@ -299,6 +310,9 @@ def main() -> int:
                     help="arm to measure, repeatable (default: paper and three-link)")
     ap.add_argument("--runs", type=int, default=3,
                     help="runs of each whole-process simulate and poles (median)")
+    ap.add_argument("--baseline-runs", type=int, default=3,
+                    help="processes of the straightforward loop (the median process is "
+                         "the baseline)")
     ap.add_argument("--report-runs", type=int, default=3,
                     help="runs of the whole-process report after its warm-up (median)")
     ap.add_argument("--report-points", type=int, default=201,
@@ -310,16 +324,17 @@ def main() -> int:
     ap.add_argument("--check", action="store_true",
                     help="exit status 1 when a target of the paper's arm is missed")
     args = ap.parse_args()
-    if (args.runs < 1 or args.report_runs < 1 or args.report_points < 2
+    if (min(args.runs, args.report_runs, args.baseline_runs) < 1 or args.report_points < 2
             or not 0 < args.baseline_t_end <= TASK_S):
-        ap.error("--runs >= 1, --report-runs >= 1, --report-points >= 2 and "
-                 "0 < --baseline-t-end <= 4")
+        ap.error("--runs, --report-runs and --baseline-runs >= 1, --report-points >= 2 "
+                 "and 0 < --baseline-t-end <= 4")
 
     def say(msg):
         print(msg, file=sys.stderr, flush=True)
 
     m = machine()
     results = [measure(c, runs=args.runs, report_runs=args.report_runs,
+                       baseline_runs=args.baseline_runs,
                        report_points=args.report_points,
                        baseline_t_end=args.baseline_t_end, say=say)
                for c in (args.config or ["paper", "three-link"])]

@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -260,3 +261,24 @@ def test_the_bar_waits_for_work_that_lasts(capsys, monkeypatch):
     quick(10, 10, "done")
     quick.close()
     assert capsys.readouterr().err == ""
+
+
+def test_the_program_freezes_what_the_imports_left_and_exits_with_mains_status(
+        monkeypatch):
+    """``run`` (the console script and ``python -m zerodyn.cli``) moves the imported
+    modules out of the collector's reach before the command, then exits with the
+    command's status."""
+    import gc
+    import tomllib
+
+    from zerodyn import cli
+
+    calls = []
+    monkeypatch.setattr(gc, "freeze", lambda: calls.append("freeze"))
+    monkeypatch.setattr(cli, "main", lambda: calls.append("main") or 3)
+    with pytest.raises(SystemExit) as stop:
+        cli.run()
+    assert stop.value.code == 3 and calls == ["freeze", "main"]
+    scripts = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml")
+                            .read_text())["project"]["scripts"]
+    assert scripts == {"zerodyn": "zerodyn.cli:run"}

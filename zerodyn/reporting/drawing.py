@@ -14,7 +14,8 @@ the helper left unfinished because it stopped, is drawn once more in this proces
 before it counts as failed; a helper that cannot be started leaves every job to this
 process. The helper is a plain subprocess fed pickled jobs on its standard input: it
 does not run the caller's ``__main__`` again, so scripts need no
-``if __name__ == "__main__"`` guard.
+``if __name__ == "__main__"`` guard, and it ignores Ctrl-C (the caller, interrupted,
+stops it; a helper whose caller is gone sees its input end and stops).
 
 A job is a module-level function and picklable arguments: ``fn(*args)`` returns a
 :class:`matplotlib.figure.Figure` that :func:`~zerodyn.reporting.figures.save_figure`
@@ -106,6 +107,17 @@ def _serve(jobs, replies) -> None:
         _send(replies, _READY)
 
 
+def _main() -> None:
+    """The helper process: jobs on standard input, replies on standard output (which
+    nothing else may write to: ``sys.stdout`` goes to standard error). Ctrl-C is left
+    to the caller, which stops the helper."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    replies, sys.stdout = sys.stdout.buffer, sys.stderr
+    _serve(sys.stdin.buffer, replies)
+
+
 class FigureQueue:
     """Figure jobs drawn by a helper process or on the spot.
 
@@ -138,9 +150,8 @@ class FigureQueue:
         env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
         try:
             proc = subprocess.Popen(
-                [sys.executable, "-c", "import sys; from zerodyn.reporting.drawing import "
-                 "_serve; out = sys.stdout.buffer; sys.stdout = sys.stderr; "
-                 "_serve(sys.stdin.buffer, out)"],
+                [sys.executable, "-c",
+                 "from zerodyn.reporting.drawing import _main; _main()"],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
         except (OSError, ValueError):     # no interpreter to start: draw here
             return None
