@@ -120,28 +120,20 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
     # inputs are piecewise constant over a sample (they are what the sampled
     # controller saw); integrate exactly over each sample with the matrix exponential,
     # all samples' exponentials in one batched call; the blocks are interpolated
-    # linearly in time at each sample's midpoint, as LinearizedZeroDynamics.at does
+    # linearly in time at each sample's midpoint (LinearizedZeroDynamics.at)
     from zerodyn.analysis.ltv import expm_batch
 
     dt = np.diff(time)
     tm = 0.5 * (time[:-1] + time[1:])
-    ts = lin.times
-    i = np.clip(np.searchsorted(ts, tm) - 1, 0, len(ts) - 2)
-    a = (tm - ts[i]) / (ts[i + 1] - ts[i])
-
-    def at(Z):
-        w = a.reshape(-1, *([1] * (Z.ndim - 1)))
-        return (1 - w) * Z[i] + w * Z[i + 1]
-
-    b = (np.einsum("kij,kj->ki", at(lin.Z1), xi[:-1]) + np.einsum("kij,kj->ki", at(lin.Z3),
-                                                                   u[:-1]) + at(lin.Z4))
+    Z1, Z2, Z3, Z4 = lin.at(tm)
+    b = np.einsum("kij,kj->ki", Z1, xi[:-1]) + np.einsum("kij,kj->ki", Z3, u[:-1]) + Z4
     if force_correction:
         ZF = zdm.force_sensitivity(lin.times, lin.z, guess=lin.states[:, :N])
         F, Fdot = zdm.reference_forces(time[:-1])
         dF = np.concatenate([y[:-1, L.force] - F, y[:-1, L.force_rate] - Fdot], axis=1)
-        b = b + np.einsum("kij,kj->ki", at(ZF), dF)
+        b = b + np.einsum("kij,kj->ki", lin.interpolate(ZF, tm), dF)
     M = np.zeros((n - 1, nz + 1, nz + 1))
-    M[:, :nz, :nz] = at(lin.Z2) * dt[:, None, None]
+    M[:, :nz, :nz] = Z2 * dt[:, None, None]
     M[:, :nz, nz] = b * dt[:, None]
     steps = expm_batch(M)
     z = z_sim[0].copy()

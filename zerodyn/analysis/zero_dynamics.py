@@ -55,7 +55,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from zerodyn.analysis.jacobian import central_difference
 from zerodyn.control.flexible import (FlexibleHybridController, SingularConfigurationError,
                                       hybrid_terms, hybrid_terms_batch)
 from zerodyn.control.outputs import ZERO_ROW_RTOL, extra_rows
@@ -192,24 +191,43 @@ class LinearizedZeroDynamics:
     z_reference: str = "integrated"
     z_names: tuple = ("phi1", "phi2", "phi1_dot", "phi2_dot")
 
-    def at(self, t: float):
+    def at(self, t):
         """(Z1, Z2, Z3, Z4) at time t, linear interpolation between grid points.
 
         Parameters
         ----------
-        t : float, s
-            Time; outside the grid the first or last interval is extrapolated.
+        t : float or ndarray, shape (M,), s
+            Time or times; outside the grid the first or last interval is
+            extrapolated.
 
         Returns
         -------
         Z1, Z2, Z3, Z4 : ndarray
-            Shapes (nz, nξ), (nz, nz), (nz, n), (nz,).
+            Shapes (nz, nξ), (nz, nz), (nz, n), (nz,), each with a leading axis of
+            length M for an array of times.
+        """
+        return tuple(self.interpolate(Z, t) for Z in (self.Z1, self.Z2, self.Z3, self.Z4))
+
+    def interpolate(self, values, t):
+        """Values given on :attr:`times`, linearly interpolated at time t.
+
+        Parameters
+        ----------
+        values : ndarray, shape (N, ...)
+            One value per grid time (a block of eq 34, or any quantity on the grid).
+        t : float or ndarray, shape (M,), s
+            Time or times; outside the grid the first or last interval is
+            extrapolated.
+
+        Returns
+        -------
+        ndarray, shape (...) or (M, ...)
         """
         ts = self.times
-        i = int(np.clip(np.searchsorted(ts, t) - 1, 0, len(ts) - 2))
+        i = np.clip(np.searchsorted(ts, t) - 1, 0, len(ts) - 2)
         a = (t - ts[i]) / (ts[i + 1] - ts[i])
-        return tuple((1 - a) * Z[i] + a * Z[i + 1] for Z in (self.Z1, self.Z2, self.Z3,
-                                                            self.Z4))
+        a = np.reshape(a, np.shape(a) + (1,) * (np.ndim(values) - 1))
+        return (1 - a) * values[i] + a * values[i + 1]
 
     def to_pandas(self):
         """One row per time: t, z*, min singular value, τ*.

@@ -24,8 +24,8 @@ Paper eqs (8)–(24); ERRATA.md.
 
 from __future__ import annotations
 
-import math
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
