@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from zerodyn.reporting.drawing import FigureQueue
-from zerodyn.reporting.figures import save_tracking_figure
+from zerodyn.reporting.figures import tracking_figure
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -25,7 +25,7 @@ def _draw_all(tmp, background, run, names=("a", "b", "c")):
     with FigureQueue(background=background) as queue:
         assert queue.background is background
         for name in names:
-            queue.submit(name, tmp / f"{name}.png", save_tracking_figure, run, direct=True)
+            queue.submit(name, tmp / f"{name}.png", tracking_figure, run)
         return queue.wait()
 
 
@@ -42,8 +42,8 @@ def test_the_helper_draws_what_this_process_draws(tmp_path, run):
 @pytest.mark.parametrize("background", [False, True])
 def test_a_failing_figure_is_named_and_the_others_are_drawn(tmp_path, run, background):
     with FigureQueue(background=background) as queue:
-        queue.submit("good", tmp_path / "good.png", save_tracking_figure, run, direct=True)
-        queue.submit("bad", tmp_path / "bad.png", save_tracking_figure, None, direct=True)
+        queue.submit("good", tmp_path / "good.png", tracking_figure, run)
+        queue.submit("bad", tmp_path / "bad.png", tracking_figure, None)
         drawn, errors = queue.wait()
     assert drawn == {"good": "good.png"}
     assert len(errors) == 1 and errors[0].startswith("figure bad.png: AttributeError")
@@ -56,8 +56,7 @@ def test_jobs_of_a_helper_that_stopped_are_drawn_here(tmp_path, run):
         queue._proc.kill()
         queue._proc.wait()
         for name in "xy":
-            queue.submit(name, tmp_path / f"{name}.png", save_tracking_figure, run,
-                         direct=True)
+            queue.submit(name, tmp_path / f"{name}.png", tracking_figure, run)
         drawn, errors = queue.wait()
     assert (drawn, errors) == ({"x": "x.png", "y": "y.png"}, [])
 
@@ -66,8 +65,7 @@ def test_progress_counts_every_figure(tmp_path, run):
     seen = []
     with FigureQueue(background=True) as queue:
         for name in "pqr":
-            queue.submit(name, tmp_path / f"{name}.png", save_tracking_figure, run,
-                         direct=True)
+            queue.submit(name, tmp_path / f"{name}.png", tracking_figure, run)
         queue.wait(lambda done, total, message=None: seen.append((done, total)))
     assert seen and seen[-1] == (3, 3)
     assert all(total == 3 and 0 <= done <= 3 for done, total in seen)
@@ -79,11 +77,10 @@ def test_a_script_without_a_main_guard_runs_once(tmp_path):
         "print('top level ran')\n"
         "from zerodyn.task import simulate_task\n"
         "from zerodyn.reporting.drawing import FigureQueue\n"
-        "from zerodyn.reporting.figures import save_tracking_figure\n"
+        "from zerodyn.reporting.figures import tracking_figure\n"
         "run = simulate_task(t_end=0.05)\n"
         f"with FigureQueue(background=True) as q:\n"
-        f"    q.submit('f', {str(tmp_path / 'f.png')!r}, save_tracking_figure, run,"
-        " direct=True)\n"
+        f"    q.submit('f', {str(tmp_path / 'f.png')!r}, tracking_figure, run)\n"
         "    print(q.wait())\n")
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                          check=True, cwd=REPO,

@@ -19,7 +19,7 @@ stops it; a helper whose caller is gone sees its input end and stops).
 
 A job is a module-level function and picklable arguments: ``fn(*args)`` returns a
 :class:`matplotlib.figure.Figure` that :func:`~zerodyn.reporting.figures.save_figure`
-writes, or, with ``direct=True``, ``fn(*args, path)`` writes the file itself.
+writes.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ __all__ = ["FigureQueue", "draw"]
 _READY = "ready"
 
 
-def draw(path, fn, args, direct: bool) -> str:
+def draw(path, fn, args) -> str:
     """Draw one job and write it to ``path``.
 
     Parameters
@@ -49,24 +49,18 @@ def draw(path, fn, args, direct: bool) -> str:
     path : str or Path
         The image file.
     fn : callable
-        ``fn(*args) -> Figure``, or with ``direct`` ``fn(*args, path)``.
+        ``fn(*args) -> Figure``.
     args : tuple
         Its arguments.
-    direct : bool
-        ``fn`` writes the file itself.
 
     Returns
     -------
     str
         ``path``.
     """
-    if direct:
-        fn(*args, path)
-    else:
-        from zerodyn.reporting.figures import save_figure
+    from zerodyn.reporting.figures import save_figure
 
-        save_figure(fn(*args), path)
-    return str(path)
+    return save_figure(fn(*args), path)
 
 
 def _send(stream, message) -> None:
@@ -141,7 +135,6 @@ class FigureQueue:
         self._busy = None                 # key the helper is drawing
         self._idle = False                # the helper waits for a job
         self._helper_errors: dict = {}    # key -> error text from the helper
-        self._done: set = set()           # keys the helper drew
         self._proc = self._start() if background else None
         self._alive = self._proc is not None
 
@@ -173,9 +166,7 @@ class FigureQueue:
                 else:
                     key, error = message
                     self._busy = None
-                    if error is None:
-                        self._done.add(key)
-                    else:
+                    if error is not None:
                         self._helper_errors[key] = error
                 self._feed()
                 self._cond.notify_all()
@@ -204,7 +195,7 @@ class FigureQueue:
         except Exception as exc:  # noqa: BLE001 — reported by wait()
             self._failed[key] = f"{type(exc).__name__}: {exc}"
 
-    def submit(self, key: str, path, fn, *args, direct: bool = False) -> None:
+    def submit(self, key: str, path, fn, *args) -> None:
         """Queue the figure ``key``, to be written to ``path``.
 
         Parameters
@@ -214,14 +205,11 @@ class FigureQueue:
         path : str or Path
             The image file.
         fn : callable
-            A module-level function: ``fn(*args) -> Figure``, or with ``direct``
-            ``fn(*args, path)``.
+            A module-level function: ``fn(*args) -> Figure``.
         *args
             Its arguments (picklable: they are sent to the helper).
-        direct : bool
-            ``fn`` writes the file itself.
         """
-        self._jobs[key] = (Path(path), fn, args, direct)
+        self._jobs[key] = (Path(path), fn, args)
         with self._cond:
             if self._alive:
                 self._pending.append(key)
@@ -272,7 +260,6 @@ class FigureQueue:
         self._jobs.clear()
         self._failed.clear()
         self._helper_errors.clear()
-        self._done.clear()
         return drawn, errors
 
     def close(self, *, cancel: bool = False) -> None:
