@@ -88,7 +88,10 @@ def test_real_pair_when_rotor_momentum_exceeds_tip_inertia():
 @pytest.mark.parametrize("stiffness_model", STIFFNESS_MODELS)
 def test_independent_of_configuration(stiffness_model):
     # the constrained pencil det[(K − λ M0) elastic rows; J0] evaluated numerically
-    # at configurations other than x0
+    # at configurations other than x0. B is singular, so the pencil has infinite
+    # eigenvalues, which QZ returns as inf or, on some BLAS kernels, as |λ| of order
+    # ‖A‖/(ε‖B‖) (5.6e17 seen); the finite ones are of order ‖A‖/‖B‖ (here 1e2 of it).
+    # A value counts as finite below ‖A‖/(√ε ‖B‖), eight orders clear of both.
     p = Params(stiffness_model=stiffness_model)
     arm = ArmModel(p)
     closed = np.sort(cf.link_mode_omega_squared(p))
@@ -98,8 +101,10 @@ def test_independent_of_configuration(stiffness_model):
         M0, J0 = arm.hybrid_terms(q)[0], arm.hybrid_terms(q)[3]
         A = np.vstack([arm.K[2:], J0])
         B = np.vstack([M0[2:], np.zeros((2, 6))])
-        lam = eig(A, B, right=False)
-        lam = np.sort(lam[np.isfinite(lam)].real)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = eig(A, B, right=False)
+        finite_below = np.linalg.norm(A) / (np.linalg.norm(B) * np.sqrt(np.finfo(float).eps))
+        lam = np.sort(lam[np.abs(lam) < finite_below].real)
         assert lam.size == 2
         np.testing.assert_allclose(lam, closed, rtol=1e-9)
         np.testing.assert_allclose(np.sort(cf.link_mode_omega_squared(p, theta)), closed)

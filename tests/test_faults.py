@@ -567,6 +567,7 @@ def _sweep_with_fault(tmp_path, capsys, monkeypatch, address, victim):
 
     monkeypatch.setattr(backends, "WORKER_TIMEOUT_S", 3.0)
     monkeypatch.setattr(backends, "HEARTBEAT_S", 0.5)
+    monkeypatch.setenv("ZERODYN_PROGRESS", "0")     # the error lines, without the bar's
     out = tmp_path / "s"
     _kill_after_first_record(victim, out)
     start = time.monotonic()

@@ -12,6 +12,8 @@ from zerodyn.model import ArmModel
 from zerodyn.params import Params
 from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
+from sets import assert_same_set
+
 
 @pytest.fixture(scope="module", params=["decoupled", "cantilever"])
 def arm(request):
@@ -89,7 +91,6 @@ def test_pencil_zeros_equal_python_control_zeros(arm, zeta):
     A, B, C = _linear_model(arm, None, damping)
     want = np.asarray(control.zeros(control.ss(A, B, C, np.zeros((2, 2)))), complex)
     want = want[np.abs(want) < 1e8]
-    want = want[np.lexsort((want.real, want.imag))]
     got = linear_zero_dynamics_poles(arm, damping=damping)
     assert got.shape == want.shape == ((6,) if zeta else (4,))
-    assert np.max(np.abs(got - want)) <= 1e-12 * np.max(np.abs(want))
+    assert_same_set(got, want, rtol=1e-12)

@@ -179,7 +179,12 @@ def test_z_blocks_equal_extrapolated_differences_of_the_nonlinear_map(zdm, t):
     # and single differences of the equation of motion; the independent check is the
     # nonlinear map ż(ξ, z, u) (Newton inverse included) differenced at wide steps
     # and extrapolated twice (1e-2 of each jet entry's size, as the engine's chains
-    # do; ten times eq (34)'s steps for z; ż is affine in u). Tolerance 1e-9.
+    # do; ten times eq (34)'s steps for z; ż is affine in u). Tolerance 1e-9 of the
+    # block plus the rounding of the differences themselves: the extrapolation's
+    # weights add up to 6.6/h, and one evaluation of ż (Newton inverse and two
+    # solves) is taken as accurate to 150 ε of max |ż| (about 10 ε observed), so
+    # 1e3 ε max|ż|/h. That term decides for Z3 (∂ż/∂u is 1e-5 of |ż|/h; its
+    # differences are pure rounding, measured 4e-12 = 1e-9 of Z3).
     ref = zdm.reference(t)
     z = np.full(4, 2e-3) * (t > 0)
     lin = zdm.linearize(t, z)
@@ -188,13 +193,14 @@ def test_z_blocks_equal_extrapolated_differences_of_the_nonlinear_map(zdm, t):
     def zdot(xi=ref.xi, zz=z, u=ref.u):
         return zdm.zdot(t, xi, zz, u, ref.F, ref.Fdot, guess=X[:6])[0]
 
-    R1 = _richardson_columns(lambda xi: zdot(xi=xi), ref.xi,
-                             1e-2 * np.maximum(1.0, np.abs(ref.xi)))
-    R2 = _richardson_columns(lambda zz: zdot(zz=zz), z, 10 * zdm._z_steps)
-    R3 = _richardson_columns(lambda u: zdot(u=u), ref.u, np.full(2, 1.0))
-    for Z, R in ((lin.Z1, R1), (lin.Z2, R2), (lin.Z3, R3)):
-        assert np.max(np.abs(Z - R)) <= 1e-9 * np.max(np.abs(R))
+    steps = (1e-2 * np.maximum(1.0, np.abs(ref.xi)), 10 * zdm._z_steps, np.full(2, 1.0))
+    R1 = _richardson_columns(lambda xi: zdot(xi=xi), ref.xi, steps[0])
+    R2 = _richardson_columns(lambda zz: zdot(zz=zz), z, steps[1])
+    R3 = _richardson_columns(lambda u: zdot(u=u), ref.u, steps[2])
     f0 = zdot()
+    rounding = 1e3 * np.finfo(float).eps * np.abs(f0).max()
+    for Z, R, h in ((lin.Z1, R1, steps[0]), (lin.Z2, R2, steps[1]), (lin.Z3, R3, steps[2])):
+        assert np.max(np.abs(Z - R)) <= 1e-9 * np.max(np.abs(R)) + rounding / h.min()
     assert np.max(np.abs(lin.Z4 - (f0 - R1 @ ref.xi - R2 @ z - R3 @ ref.u))) <= 1e-9 * max(
         np.abs(R1 @ ref.xi).max(), np.abs(f0).max(), 1e-300) or t == 0.0
 

@@ -21,6 +21,8 @@ from zerodyn.control.outputs import extra_outputs  # noqa: E402
 from zerodyn.model import ArmModel  # noqa: E402
 from zerodyn.params import Params, load_params  # noqa: E402
 
+from sets import assert_same_set  # noqa: E402
+
 
 def invariant_zeros(params):
     arm = ArmModel(params)
@@ -32,11 +34,6 @@ def invariant_zeros(params):
     C = np.vstack([J0] + [e.c for e in extra_outputs(params.extra_outputs, n)])
     C = np.hstack([C, np.zeros_like(C)])
     return control.zeros(control.ss(A, B, C, np.zeros((n, n))))
-
-
-def _sorted(p):
-    p = np.asarray(p, complex)
-    return p[np.lexsort((p.real, p.imag))]
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +59,7 @@ def test_invariant_zeros_at_rest_are_the_zero_dynamics_poles_at_t0(name, study3)
     scale = np.abs(zeros).max()
     # observed 6e-15 (paper) and 8e-12 (three-link) of the largest zero; the three-link
     # arm's differences in the deflection δ2 of z get a step scaled to the direction
-    np.testing.assert_allclose(_sorted(poles0), _sorted(zeros), rtol=0, atol=1e-9 * scale)
+    assert_same_set(poles0, zeros, atol=1e-9 * scale)
     if name == "paper":
         assert np.sort(np.abs(zeros.imag))[::2] == pytest.approx([160.382, 200.730],
                                                                   abs=5e-4)
