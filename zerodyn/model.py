@@ -102,8 +102,8 @@ def load_kernels(progress=None, *, n_links: int = 2):
 
         description = f"planar flexible arm, n_links = {n_links}"
         definition = "\n".join([description] + [_source(f"zerodyn.symbolic.{name}")
-                                                for name in ("model", "kernels", "codegen",
-                                                             "loop", "dop853")])
+                                                for name in ("model", "kernels", "program",
+                                                             "codegen", "loop", "dop853")])
         lib = codegen.build_or_load(f"arm{n_links}", definition,
                                     functools.partial(kernels.kernel_specs,
                                                       n_links=n_links),
@@ -480,9 +480,7 @@ class ArmModel:
         HybridModel
             Each field stacked along a leading axis of length count.
         """
-        q = _stack(q, self.nq, "q")
-        return HybridModel(*unpack_batch(self.kernels["hybrid"],
-                                         self._hybrid_batch(q, self.p)).values())
+        return self._hybrid_model(_stack(q, self.nq, "q"))
 
     def hybrid_terms(self, q) -> HybridModel:
         """The controller's model at zero deflection (approximation 5), see
@@ -498,8 +496,40 @@ class ArmModel:
         HybridModel
             M0, J0 and their θ derivatives at q.
         """
-        return HybridModel(*self.kernels["hybrid"].unpack(
-            self._hybrid(self._vec(q, "q"), self.p)).values())
+        return HybridModel(*(v[0] for v in self._hybrid_model(self._vec(q, "q")[None])))
+
+    def _hybrid_model(self, q) -> HybridModel:
+        """M0, J0 and their first θ derivatives from the ``hybrid`` kernel; the second
+        derivatives from the first ones at shifted angles.
+
+        At zero deflection every entry of M0 and J0 is a sum of terms in cos and sin
+        of γ_k (for J0) or of γ_k − γ_l (for M0), γ_k = θ1 + … + θk, so along any one
+        θj it has the form A + B cos θj + C sin θj, and so have its derivatives. For
+        such f, f' = f(θj + π/2) − (f(θj) + f(θj + π))/2 exactly (A is the mean of f
+        and its half-turn). Applied to ∂M0/∂θl and ∂J0/∂θl it gives ∂²/∂θj∂θl with
+        2n + 1 evaluations of the first-derivative kernel (one batched call) and no
+        truncation error: an n-link arm no longer compiles n²·N² second-derivative
+        expressions that only this method returns.
+        """
+        n, k = self.n_links, q.shape[0]
+        shifts = [np.zeros(self.nq)]
+        for amount in (np.pi / 2, np.pi):
+            for j in range(n):
+                e = np.zeros(self.nq)
+                e[j] = amount
+                shifts.append(e)
+        points = np.ascontiguousarray((q[None, :, :] + np.array(shifts)[:, None, :])
+                                      .reshape(-1, self.nq))
+        out = unpack_batch(self.kernels["hybrid"], self._hybrid_batch(points, self.p))
+        parts = {name: v.reshape((2 * n + 1, k) + v.shape[1:]) for name, v in out.items()}
+
+        def second(d):                   # d: (2n + 1, k, n, ...) first derivatives
+            dd = d[1:n + 1] - (d[0][None] + d[n + 1:]) / 2        # (j, k, l, ...)
+            dd = np.moveaxis(dd, 0, 1)                            # (k, j, l, ...)
+            return (dd + np.swapaxes(dd, 1, 2)) / 2
+
+        return HybridModel(parts["M0"][0], parts["dM0"][0], second(parts["dM0"]),
+                           parts["J0"][0], parts["dJ0"][0], second(parts["dJ0"]))
 
     def rigid_terms(self, q, qd) -> RigidModel:
         """The rigid model (θ only), see :class:`RigidModel`.

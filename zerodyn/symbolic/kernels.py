@@ -49,7 +49,7 @@ from __future__ import annotations
 
 from zerodyn.symbolic.codegen import KernelSpec
 
-__all__ = ["kernel_specs", "layout", "Program"]
+__all__ = ["kernel_specs", "layout"]
 
 
 def layout(n_links: int) -> dict:
@@ -77,8 +77,8 @@ def layout(n_links: int) -> dict:
         "dynamics": ((Q, QD, P), (("M", (N, N)), ("h", (N,)), ("J", (2, N)),
                                   ("tip", (2,)), ("Jdot_qd", (2,)))),
         "energy": ((Q, QD, P), (("kinetic", (1,)), ("potential", (1,)))),
-        "hybrid": ((Q, P), (("M0", (N, N)), ("dM0", (n, N, N)), ("ddM0", (n, n, N, N)),
-                            ("J0", (2, N)), ("dJ0", (n, 2, N)), ("ddJ0", (n, n, 2, N)))),
+        "hybrid": ((Q, P), (("M0", (N, N)), ("dM0", (n, N, N)), ("J0", (2, N)),
+                            ("dJ0", (n, 2, N)))),
         "rigid": ((Q, QD, P), (("Mr", (n, n)), ("hr", (n,)), ("Jr", (2, n)),
                                ("Jr_dot_qd", (2,)), ("tip_r", (2,)))),
         "hybrid_full": ((Q, QD, ("F", 2), ("Fdot", 2), P, ("K", N * N)),
@@ -109,153 +109,124 @@ def _flat(*blocks):
     return tuple(out)
 
 
-class Program:
-    """Straight-line numerical code built from sympy expressions, block by block.
-
-    :meth:`let` names the entries of a matrix expression (a new block of the kernel's
-    ``steps``) and returns the matrix of their symbols, so that the next expression is
-    written in terms of them; the generated C evaluates the blocks in order.
-    """
-
-    def __init__(self):
-        import sympy as sp
-
-        self._sp = sp
-        self.blocks = []
-        self._names = set()
-
-    def let(self, name: str, value):
-        """Name the entries of ``value`` (sympy.Matrix) ``name_i_j``; returns their matrix.
-
-        Parameters
-        ----------
-        name : str
-            Prefix of the new symbols; each name is defined once.
-        value : sympy.Matrix or matrix-like
-            The expressions to name (an entry that already is its symbol is skipped).
-
-        Returns
-        -------
-        sympy.Matrix
-            The symbols ``name_i_j``, in the shape of ``value``.
-
-        Raises
-        ------
-        ValueError
-            If ``name`` is already defined.
-        """
-        sp = self._sp
-        if name in self._names:
-            raise ValueError(f"{name!r} is already defined")
-        self._names.add(name)
-        value = sp.Matrix(value)
-        syms = sp.Matrix(value.rows, value.cols,
-                         lambda i, j: sp.Symbol(f"{name}_{i}_{j}", real=True))
-        self.blocks.append(tuple((syms[i, j], value[i, j]) for i in range(value.rows)
-                                 for j in range(value.cols) if syms[i, j] != value[i, j]))
-        return syms
-
-    def cholesky(self, name: str, A):
-        """Lower factor L of A = L Lᵀ and the reciprocals of its diagonal, as symbols.
-
-        Parameters
-        ----------
-        name : str
-            Prefix of the blocks it defines.
-        A : sympy.Matrix, shape (n, n)
-            Symmetric positive definite (a non-positive pivot gives NaN in the C).
-
-        Returns
-        -------
-        L : sympy.Matrix, shape (n, n)
-            Lower triangular, entries symbols of the program.
-        inv_d : list of sympy.Symbol, length n
-            1 / L[j, j].
-        """
-        sp = self._sp
-        n = A.rows
-        L = sp.zeros(n, n)
-        inv_d = [None] * n
-        for j in range(n):
-            d = A[j, j] - sum(L[j, k] ** 2 for k in range(j))
-            L[j, j] = self.let(f"{name}d{j}", sp.Matrix([[sp.sqrt(d)]]))[0]
-            inv_d[j] = self.let(f"{name}i{j}", sp.Matrix([[1 / L[j, j]]]))[0]
-            if j + 1 < n:
-                col = sp.Matrix([(A[i, j] - sum(L[i, k] * L[j, k] for k in range(j)))
-                                 * inv_d[j] for i in range(j + 1, n)])
-                col = self.let(f"{name}c{j}", col)
-                for i in range(j + 1, n):
-                    L[i, j] = col[i - j - 1]
-        return L, inv_d
-
-    def cholesky_solve(self, name: str, L, inv_d, b):
-        """x = (L Lᵀ)⁻¹ b by forward and back substitution.
-
-        Parameters
-        ----------
-        name : str
-            Prefix of the blocks it defines.
-        L, inv_d
-            From :meth:`cholesky`.
-        b : sympy.Matrix, shape (n, 1)
-            Right-hand side.
-
-        Returns
-        -------
-        sympy.Matrix, shape (n, 1)
-            x, as symbols of the program.
-        """
-        sp = self._sp
-        n = L.rows
-        y = [None] * n
-        for i in range(n):
-            y[i] = self.let(f"{name}f{i}", sp.Matrix([[(b[i] - sum(L[i, k] * y[k]
-                                                                for k in range(i)))
-                                                        * inv_d[i]]]))[0]
-        x = [None] * n
-        for i in reversed(range(n)):
-            x[i] = self.let(f"{name}b{i}", sp.Matrix([[(y[i] - sum(L[k, i] * x[k]
-                                                                for k in range(i + 1, n)))
-                                                        * inv_d[i]]]))[0]
-        return sp.Matrix(x)
-
-    def spd_inverse(self, name: str, L, inv_d):
-        """(L Lᵀ)⁻¹ = L⁻ᵀ L⁻¹, with L⁻¹ by forward substitution.
-
-        Parameters
-        ----------
-        name : str
-            Name of the inverse's block (and prefix of the rows of L⁻¹).
-        L, inv_d
-            From :meth:`cholesky`.
-
-        Returns
-        -------
-        sympy.Matrix, shape (n, n)
-            The inverse, as symbols ``name_i_j`` of the program.
-        """
-        sp = self._sp
-        n = L.rows
-        Li = sp.zeros(n, n)
-        for i in range(n):
-            Li[i, i] = inv_d[i]
-            if i:
-                row = sp.Matrix([[-sum(L[i, k] * Li[k, j] for k in range(j, i)) * inv_d[i]
-                                  for j in range(i)]])
-                row = self.let(f"{name}r{i}", row)
-                for j in range(i):
-                    Li[i, j] = row[j]
-        return self.let(name, sp.Matrix(n, n, lambda i, j: sum(
-            Li[k, i] * Li[k, j] for k in range(max(i, j), n))))
-
-
 def _symbol_matrix(sp, name, rows, cols):
     return sp.Matrix(rows, cols, lambda i, j: sp.Symbol(f"{name}_in_{i}_{j}", real=True))
+
+
+class _Arm:
+    """The symbols of an n-link arm and its kinematics as blocks of a :class:`Program`.
+
+    Eqs (1)–(3): the base of link i turns by γi = Σ_{j≤i} θj + Σ_{j<i} φj, the link
+    vector is dᵢ = lᵢ b(γᵢ) + δᵢ a(γᵢ) and the tip rᵢ = Σ_{k≤i} dₖ. The Jacobians,
+    velocities and accelerations are forward-mode derivatives of these blocks.
+    """
+
+    def __init__(self, sp, n):
+        from zerodyn.symbolic.model import coordinate_names, parameter_names
+
+        self.sp, self.n, self.N = sp, n, 3 * n
+        names = coordinate_names(n)
+        self.q = list(sp.symbols(" ".join(names), real=True))
+        self.qd = list(sp.symbols(" ".join(f"{v}_d" for v in names), real=True))
+        self.p = list(sp.symbols(" ".join(parameter_names(n)), real=True))
+        n_ = n
+        self.l, self.m, self.I, self.Im, self.gear = (
+            self.p[k * n_:(k + 1) * n_] for k in range(5))
+        self.springs = [self.p[5 * n + 3 * i:5 * n + 3 * i + 3] for i in range(n)]
+        from zerodyn.symbolic.program import Program
+
+        self.prog = Program()
+
+    def tips(self):
+        """Named tip positions r1 … rn (list of 2×1 matrices of symbols)."""
+        sp, n, q, prog = self.sp, self.n, self.q, self.prog
+        th, de, ph = q[:n], q[n:2 * n], q[2 * n:]
+        gamma, rows = 0, []
+        for i in range(n):
+            gamma = gamma + th[i] + (ph[i - 1] if i > 0 else 0)
+            rows.append([sp.cos(gamma), sp.sin(gamma)])
+        cs = prog.let("cs", sp.Matrix(rows))
+        d = prog.let("d", sp.Matrix([[self.l[i] * cs[i, 0] - de[i] * cs[i, 1],
+                                      self.l[i] * cs[i, 1] + de[i] * cs[i, 0]]
+                                     for i in range(n)]))
+        r = prog.let("r", sp.Matrix([[sum(d[k, c] for k in range(i + 1)) for c in (0, 1)]
+                                     for i in range(n)]))
+        return [r[i, :].T for i in range(n)]
+
+    def jacobians(self, tips, columns):
+        """Per body, the 2×N Jacobian ∂rᵢ/∂x (columns not in ``columns`` left zero)."""
+        sp, N = self.sp, self.N
+        J = [sp.zeros(2, N) for _ in tips]
+        for a in columns:
+            cols = self.prog.derivative(sp.Matrix.hstack(*tips), {self.q[a]: 1}, f"x{a}")
+            for i in range(len(tips)):
+                J[i][:, a] = cols[:, i]
+        return J
+
+    def rotation_rows(self):
+        """Rate rows of the tip bodies (θ̇ and φ̇ of the links up to i) and of the
+        rotors (the body the motor sits on plus Nᵢθ̇ᵢ), eq (5)."""
+        n, N = self.n, self.N
+        body, rotor, prev = [], [], [0] * N
+        for i in range(n):
+            u = list(prev)
+            u[i] = u[i] + self.gear[i]
+            rotor.append(u)
+            b = list(prev)
+            b[i], b[2 * n + i] = b[i] + 1, b[2 * n + i] + 1
+            body.append(b)
+            prev = b
+        return body, rotor
+
+    def stack(self, J, size=None):
+        """The per-body 2×N blocks stacked, (2n, size), and the body masses twice
+        each (2n, 1): Σ mᵢ AᵢᵀBᵢ = stackᵀ diag(w) stack."""
+        sp = self.sp
+        size = self.N if size is None else size
+        S = sp.Matrix.vstack(*[Ji[:, :size] for Ji in J])
+        w = sp.Matrix([self.m[i // 2] for i in range(2 * self.n)])
+        return S, w
+
+    def rotational(self, size):
+        """Σ Iᵢ wᵢᵀwᵢ + Σ Imᵢ uᵢᵀuᵢ of eq (5), the leading size × size block."""
+        sp = self.sp
+        body, rotor = self.rotation_rows()
+        return sp.Matrix(size, size, lambda a, b: sp.Add(
+            *[self.I[i] * body[i][a] * body[i][b] + self.Im[i] * rotor[i][a] * rotor[i][b]
+              for i in range(self.n)]))
+
+    def mass_matrix(self, name, J, size):
+        """M = Σ mᵢ JᵢᵀJᵢ + Σ Iᵢ wᵢᵀwᵢ + Σ Imᵢ uᵢᵀuᵢ (eq 5's Hessian), the leading
+        ``size`` × ``size`` block (exactly symmetric)."""
+        sp = self.sp
+        S, w = self.stack(J, size)
+        G = self.prog.op("gram", f"{name}g", S, w)
+        R = self.rotational(size)
+        lower = sp.Matrix(size, size, lambda a, b: G[a, b] + R[a, b] if b <= a else 0)
+        L = self.prog.let(name, lower)
+        return sp.Matrix(size, size, lambda a, b: L[max(a, b), min(a, b)])
+
+    def rates(self, tips, direction, tag):
+        """Velocities Jᵢ v and accelerations J̇ᵢ v along the rates ``direction``."""
+        sp = self.sp
+        R = sp.Matrix.hstack(*tips)
+        V = self.prog.derivative(R, direction, f"v{tag}")
+        A = self.prog.derivative(V, direction, f"a{tag}")
+        return ([V[:, i] for i in range(len(tips))], [A[:, i] for i in range(len(tips))])
 
 
 def kernel_specs(symbolic: bool = True, *, n_links: int = 2) -> list[KernelSpec]:
     """The kernel specifications of an ``n_links``-link arm (layout only unless
     ``symbolic``).
+
+    The kernels are generated from the body-by-body form of eqs (1)–(7): the tips rᵢ
+    as small blocks, their Jacobians, velocities and J̇ᵢẋ by forward-mode
+    derivatives (:meth:`Program.derivative`), M = Σ mᵢ JᵢᵀJᵢ + the constant
+    rotational terms of eq (5), h = Σ mᵢ Jᵢᵀ(J̇ᵢẋ) (the rotations' Jacobians are
+    constant, so they add nothing to h), and the linear algebra as array steps. Nothing
+    is expanded; the cost grows as a power of n instead of geometrically.
+    :func:`zerodyn.symbolic.model.derive` is the paper's Lagrangian derivation of the
+    same equation, which the tests hold these kernels to.
 
     Parameters
     ----------
@@ -279,133 +250,183 @@ def kernel_specs(symbolic: bool = True, *, n_links: int = 2) -> list[KernelSpec]
         return [KernelSpec(name, args, outs) for name, (args, outs) in lay.items()] + loop
     import sympy as sp
 
-    from zerodyn.symbolic.model import derive
-
-    n = n_links
-    N = 3 * n
-    m = derive(n)
-    q, qd, p = list(m.q), list(m.qd), list(m.params)
-    th = q[:n]
-    thd = sp.Matrix(qd[:n])
-    zero_defl = {v: 0 for v in q[n:]}
-
-    M = m.M
-    Jdot_qd = (m.J * m.qd).jacobian(m.q) * m.qd
-    specs = {"dynamics": (_flat(M, m.h, m.J, m.tip, Jdot_qd), (q, qd, p), ()),
-             "energy": ((m.kinetic, m.potential), (q, qd, p), ())}
-
-    M0 = M.xreplace(zero_defl)
-    J0 = m.J.xreplace(zero_defl)
-    dM0 = [M0.diff(t) for t in th]
-    ddM0 = [[d.diff(t) for t in th] for d in dM0]
-    dJ0 = [J0.diff(t) for t in th]
-    ddJ0 = [[d.diff(t) for t in th] for d in dJ0]
-    specs["hybrid"] = (_flat(M0, dM0, ddM0, J0, dJ0, ddJ0), (q, p), ())
-
-    # rigid model: eq (5) with every elastic coordinate and rate held at zero
-    rigid_subs = dict(zero_defl)
-    rigid_subs.update({v: 0 for v in qd[n:]})
-    qth = sp.Matrix(th)
-    T_r = m.kinetic.xreplace(rigid_subs)
-    Mr = sp.hessian(T_r, thd).applyfunc(sp.expand)
-    hr = ((Mr * thd).jacobian(qth) * thd
-          - sp.Matrix([T_r.diff(t) for t in th])).applyfunc(sp.expand)
-    tip_r = m.tip.xreplace(zero_defl)
-    Jr = tip_r.jacobian(qth)
-    Jr_dot_qd = (Jr * thd).jacobian(qth) * thd
-    specs["rigid"] = (_flat(Mr, hr, Jr, Jr_dot_qd, tip_r), (q, qd, p), ())
-
-    specs["hybrid_full"] = _hybrid_full(sp, n, q, qd, p, M0, dM0, J0, dJ0)
-    specs["plant_line"] = _plant_line(sp, n, q, qd, p, M, m.h, m.J, m.tip, Jdot_qd)
-    return [KernelSpec(name, args, outs, tuple(tuple(s) for s in specs[name][1]),
-                       specs[name][0], steps=specs[name][2])
-            for name, (args, outs) in lay.items()] + loop
+    builders = {"dynamics": _dynamics, "energy": _energy, "hybrid": _hybrid,
+                "rigid": _rigid, "hybrid_full": _hybrid_full, "plant_line": _plant_line}
+    specs = []
+    for name, (args, outs) in lay.items():
+        exprs, symbols, steps = builders[name](sp, n_links)
+        specs.append(KernelSpec(name, args, outs, tuple(tuple(s) for s in symbols),
+                                tuple(exprs), steps=tuple(steps)))
+    return specs + loop
 
 
-def _hybrid_full(sp, n, q, qd, p, M0e, dM0e, J0e, dJ0e):
+def _dynamics(sp, n):
+    arm = _Arm(sp, n)
+    tips = arm.tips()
+    J = arm.jacobians(tips, range(arm.N))
+    M = arm.mass_matrix("M", J, arm.N)
+    _, acc = arm.rates(tips, dict(zip(arm.q, arm.qd)), "")
+    S, w = arm.stack(J)
+    wacc = sp.Matrix([w[i] * acc[i // 2][i % 2] for i in range(2 * n)])
+    h = arm.prog.op("matmul", "h", S.T, wacc)
+    return (_flat(M, h, J[-1], tips[-1], acc[-1]), (arm.q, arm.qd, arm.p),
+            arm.prog.blocks)
+
+
+def _energy(sp, n):
+    arm = _Arm(sp, n)
+    tips = arm.tips()
+    vel = arm.prog.derivative(sp.Matrix.hstack(*tips), dict(zip(arm.q, arm.qd)), "v")
+    body, rotor = arm.rotation_rows()
+    qd = sp.Matrix(arm.qd)
+    kinetic = sp.Add(*[arm.m[i] * (vel[0, i] ** 2 + vel[1, i] ** 2)
+                       + arm.I[i] * (sp.Matrix([body[i]]) * qd)[0] ** 2
+                       + arm.Im[i] * (sp.Matrix([rotor[i]]) * qd)[0] ** 2
+                       for i in range(n)]) / 2
+    q = arm.q
+    potential = sp.Add(*[kb * q[n + i] ** 2 + 2 * ke * q[n + i] * q[2 * n + i]
+                         + kd * q[2 * n + i] ** 2
+                         for i, (kb, ke, kd) in enumerate(arm.springs)]) / 2
+    return (kinetic, potential), (arm.q, arm.qd, arm.p), arm.prog.blocks
+
+
+def _zero_deflection(arm):
+    """δ = φ = 0 in every block (approximation 5), after the derivatives are taken."""
+    arm.prog.substitute({v: 0 for v in arm.q[arm.n:]})
+
+
+def _hybrid(sp, n):
+    arm = _Arm(sp, n)
+    tips = arm.tips()
+    J = arm.jacobians(tips, range(arm.N))
+    M0 = arm.mass_matrix("M", J, arm.N)
+    S, w = arm.stack(J)
+    dM0, dJ0 = [], []
+    for k in range(n):
+        # ∂M0/∂θk = Σ mᵢ (∂Jᵢ/∂θkᵀ Jᵢ + Jᵢᵀ ∂Jᵢ/∂θk): the rotational part is constant
+        dS = arm.prog.derivative(S, {arm.q[k]: 1}, f"x{k}")
+        dM0.append(arm.prog.op("symgram", f"dM{k}", dS, S, w))
+        dJ0.append(dS[-2:, :])
+    _zero_deflection(arm)
+    zero = {v: 0 for v in arm.q[n:]}
+    exprs = [sp.sympify(e).xreplace(zero) for e in _flat(M0, dM0, J[-1], dJ0)]
+    return exprs, (arm.q, arm.p), arm.prog.blocks
+
+
+def _rigid(sp, n):
+    arm = _Arm(sp, n)
+    tips = arm.tips()
+    J = arm.jacobians(tips, range(n))
+    Mr = arm.mass_matrix("M", J, n)
+    _, acc = arm.rates(tips, dict(zip(arm.q[:n], arm.qd[:n])), "")
+    hr = arm.prog.let("hr", sp.Matrix([sp.Add(*[arm.m[i] * (J[i][:, a].T * acc[i])[0]
+                                                 for i in range(n)]) for a in range(n)]))
+    _zero_deflection(arm)
+    zero = {v: 0 for v in arm.q[n:]}
+    exprs = [sp.sympify(e).xreplace(zero)
+             for e in _flat(Mr, hr, J[-1][:, :n], acc[-1], tips[-1])]
+    return exprs, (arm.q, arm.qd, arm.p), arm.prog.blocks
+
+
+def _hybrid_full(sp, n):
     """Eqs (11)–(15) under approximations 5 and 6, by implicit differentiation of
     M0 w = J0ᵀF + Kx (see :func:`zerodyn.control.flexible.hybrid_terms`)."""
-    N = 3 * n
+    arm = _Arm(sp, n)
+    N, prog = arm.N, arm.prog
     F = sp.Matrix(sp.symbols("F_in_0 F_in_1", real=True))
     Fd = sp.Matrix(sp.symbols("Fd_in_0 Fd_in_1", real=True))
     K = _symbol_matrix(sp, "K", N, N)
-    qv, qdv = sp.Matrix(q), sp.Matrix(qd)
-    th, a = q[:n], qd[:n]
-    # directional derivatives along θ̇ of M0 and J0 (they depend on θ only)
-    dMe = sum((a[k] * dM0e[k] for k in range(n)), sp.zeros(N, N))
-    dJe = sum((a[k] * dJ0e[k] for k in range(n)), sp.zeros(2, N))
-    ddMe = sum((a[k] * dMe.diff(th[k]) for k in range(n)), sp.zeros(N, N))
-    ddJe = sum((a[k] * dJe.diff(th[k]) for k in range(n)), sp.zeros(2, N))
+    qv, qdv = sp.Matrix(arm.q), sp.Matrix(arm.qd)
+    # M0, ∂M0/∂θk, J0, ∂J0/∂θk from the hybrid kernel
+    hyb = prog.op("call", "hyb", qv, sp.Matrix(arm.p), kernel="hybrid",
+                  shape=(N * N * (n + 1) + 2 * N * (n + 1), 1))
+    flat = list(hyb)
+    M0 = sp.Matrix(N, N, flat[:N * N])
+    dM0 = [sp.Matrix(N, N, flat[N * N * (k + 1):N * N * (k + 2)]) for k in range(n)]
+    off = N * N * (n + 1)
+    J0 = sp.Matrix(2, N, flat[off:off + 2 * N])
+    dJ0 = [sp.Matrix(2, N, flat[off + 2 * N * (k + 1):off + 2 * N * (k + 2)])
+           for k in range(n)]
+    # first and second derivatives along θ̇ of M0(θ) and J0(θ), from those of the
+    # per-body Jacobians (forward mode): Ṁ0 = Σ mᵢ(J̇ᵢᵀJᵢ + JᵢᵀJ̇ᵢ),
+    # M̈0 = Σ mᵢ(J̈ᵢᵀJᵢ + JᵢᵀJ̈ᵢ + 2J̇ᵢᵀJ̇ᵢ)
+    tips = arm.tips()
+    S, wm = arm.stack(arm.jacobians(tips, range(N)))
+    along = dict(zip(arm.q[:n], arm.qd[:n]))
+    dS = prog.derivative(S, along, "a")
+    ddS = prog.derivative(dS, along, "a")
+    _zero_deflection(arm)
+    zero = {v: 0 for v in arm.q[n:]}
+    S, dS, ddS = (X.xreplace(zero) for X in (S, dS, ddS))
+    dM = prog.op("symgram", "dM", dS, S, wm)
+    G2 = prog.op("gram", "G2", dS, wm)
+    G1 = prog.op("symgram", "G1", ddS, S, wm)
+    ddM = prog.let("ddM", G1 + 2 * G2)
+    dJ, ddJ = dS[-2:, :], ddS[-2:, :]
 
-    prog = Program()
-    model = prog.blocks
-    names = ("M0", "J0", "dM", "dJ", "ddM", "ddJ") + tuple(
-        f"dM0{k}" for k in range(n)) + tuple(f"dJ0{k}" for k in range(n))
-    values = (M0e, J0e, dMe, dJe, ddMe, ddJe) + tuple(dM0e) + tuple(dJ0e)
-    syms = {}
-    block = []
-    for name, value in zip(names, values):
-        S = sp.Matrix(value.rows, value.cols, lambda i, j: sp.Symbol(f"{name}_{i}_{j}"))
-        syms[name] = S
-        block += [(S[i, j], value[i, j]) for i in range(value.rows)
-                  for j in range(value.cols)]
-    model.append(tuple(block))          # one block: the model's expressions share CSE
-    M0, J0, dM, dJ, ddM, ddJ = (syms[k] for k in names[:6])
-
-    L, inv_d = prog.cholesky("L", M0)
-    Mi = prog.spd_inverse("Mi", L, inv_d)
-    J0M = prog.let("J0M", J0 * Mi)
-    w = prog.let("w", Mi * (J0.T * F + K * qv))
-    J_P = prog.let("JP", -J0M * K)
-    # ∂w/∂x at fixed F: M0⁻¹K, with the θ columns adding M0⁻¹(∂J0ᵀ/∂θj F − ∂M0/∂θj w)
-    dw = Mi * K
-    Jt = sp.Matrix(J_P)
+    Mi = prog.op("spd_inverse", "Mi", M0)
+    J0M = prog.op("matmul", "J0M", J0, Mi)
+    Kq = prog.op("matmul", "Kq", K, qv)
+    Kqd = prog.op("matmul", "Kqd", K, qdv)
+    w = prog.op("matmul", "w", Mi, prog.let("wr", J0.T * F + Kq))
+    JPK = prog.op("matmul", "JPK", J0M, K)
+    dMw = prog.op("matmul", "dMw", sp.Matrix.vstack(*dM0), w)
+    # u_j = ∂J0ᵀ/∂θj F − ∂M0/∂θj w, the columns of U
+    U = prog.let("U", sp.Matrix.hstack(*[dJ0[j].T * F - dMw[j * N:(j + 1) * N, :]
+                                         for j in range(n)]))
+    MiK = prog.op("matmul", "MiK", Mi, K)
+    MiU = prog.op("matmul", "MiU", Mi, U)
+    J0MU = prog.op("matmul", "J0MU", J0M, U)
+    # ∂w/∂x at fixed F: M0⁻¹K, with the θ columns adding M0⁻¹ u_j
+    dw = sp.Matrix(MiK)
+    Jt = -sp.Matrix(JPK)
+    dJw = prog.op("matmul", "dJw", sp.Matrix.vstack(*dJ0), w)
     for j in range(n):
-        u = prog.let(f"u{j}", syms[f"dJ0{j}"].T * F - syms[f"dM0{j}"] * w)
-        dw[:, j] = dw[:, j] + Mi * u
-        Jt[:, j] = Jt[:, j] - syms[f"dJ0{j}"] * w - J0M * u
+        dw[:, j] = dw[:, j] + MiU[:, j]
+        Jt[:, j] = Jt[:, j] - dJw[2 * j:2 * j + 2, :] - J0MU[:, j]
     dw = prog.let("dw", dw)
     Jt = prog.let("Jt", Jt)
-    wd = prog.let("wd", Mi * (dJ.T * F + J0.T * Fd + K * qdv - dM * w))
-    wdd = prog.let("wdd", Mi * (ddJ.T * F + 2 * dJ.T * Fd - 2 * dM * wd - ddM * w))
+    dMw_a = prog.op("matmul", "dMwa", dM, w)
+    wd = prog.op("matmul", "wd", Mi, prog.let("wdr", dJ.T * F + J0.T * Fd + Kqd - dMw_a))
+    dMwd = prog.op("matmul", "dMwd", dM, wd)
+    ddMw = prog.op("matmul", "ddMw", ddM, w)
+    wdd = prog.op("matmul", "wdd", Mi, prog.let("wddr", ddJ.T * F + 2 * dJ.T * Fd
+                                                  - 2 * dMwd - ddMw))
+    decoupling = prog.op("matmul", "dec", Jt, Mi[:, :n])
     outputs = dict(
-        J_F=-J0M * J0.T, J_P=J_P, J_tilde=Jt, v1=-ddJ * w - 2 * dJ * wd - J0 * wdd,
-        decoupling=Jt * Mi[:, :n], w=w, g=-J0 * w, r3=-dJ * w - J0 * wd, M0_inv=Mi, J0=J0,
+        J_F=-J0M * J0.T, J_P=-JPK, J_tilde=Jt, v1=-ddJ * w - 2 * dJ * wd - J0 * wdd,
+        decoupling=decoupling, w=w, g=-J0 * w, r3=-dJ * w - J0 * wd, M0_inv=Mi, J0=J0,
         w_dot=wd, w_ddot=wdd, dw_dx=dw)
     exprs = _flat(*outputs.values())
-    return exprs, (q, qd, list(F), list(Fd), p, list(K)), tuple(prog.blocks)
+    return exprs, (arm.q, arm.qd, list(F), list(Fd), arm.p, list(K)), prog.blocks
 
 
-def _plant_line(sp, n, q, qd, p, Me, he, Je, tipe, Jdqde):
+def _plant_line(sp, n):
     """ẍ of eq (7) with the line contact, solved by Cholesky."""
-    N = 3 * n
+    arm = _Arm(sp, n)
+    N, prog = arm.N, arm.prog
     tau = sp.Matrix(sp.symbols(" ".join(f"tau_in_{i}" for i in range(n)), real=True))
     K = _symbol_matrix(sp, "K", N, N)
     C = _symbol_matrix(sp, "C", N, N)
     gx, gy, p0, k, c = env_tail = sp.symbols("gx gy p0 kenv cenv", real=True)
-    qv, qdv = sp.Matrix(q), sp.Matrix(qd)
-
-    prog = Program()
-    block, syms = [], {}
-    for name, value in (("M", Me), ("h", he), ("J", Je), ("r", tipe), ("Jdqd", Jdqde)):
-        S = sp.Matrix(value.rows, value.cols, lambda i, j: sp.Symbol(f"{name}_{i}_{j}"))
-        syms[name] = S
-        block += [(S[i, j], value[i, j]) for i in range(value.rows)
-                  for j in range(value.cols)]
-    prog.blocks.append(tuple(block))
-    M, h, J, r, Jdqd = (syms[k] for k in ("M", "h", "J", "r", "Jdqd"))
+    qv, qdv = sp.Matrix(arm.q), sp.Matrix(arm.qd)
+    dyn = list(prog.op("call", "dyn", qv, qdv, sp.Matrix(arm.p), kernel="dynamics",
+                       shape=(N * N + N + 2 * N + 4, 1)))
+    M = sp.Matrix(N, N, dyn[:N * N])
+    h = sp.Matrix(dyn[N * N:N * N + N])
+    J = sp.Matrix(2, N, dyn[N * N + N:N * N + 3 * N])
+    r = dyn[N * N + 3 * N:N * N + 3 * N + 2]
+    Jdqd = sp.Matrix(dyn[N * N + 3 * N + 2:])
     v = prog.let("v", J * qdv)
     pen, rate = prog.let("pen", sp.Matrix([[gx * r[0] + gy * r[1] + p0,
                                             gx * v[0] + gy * v[1]]]))
     fn = prog.let("fn", sp.Matrix([[sp.Piecewise((sp.Max(0, k * pen + c * rate), pen > 0),
                                                   (0, True))]]))[0]
     Fv = sp.Matrix([fn * gx, fn * gy])
-    rhs = -h - K * qv - C * qdv - J.T * Fv
+    rhs = -h - prog.op("matmul", "Kq", K, qv) - prog.op("matmul", "Cqd", C, qdv) - J.T * Fv
     for i in range(n):
         rhs[i] += tau[i]
-    rhs = prog.let("rhs", rhs)
-    L, inv_d = prog.cholesky("L", M)
-    qdd = prog.cholesky_solve("x", L, inv_d, rhs)
-    exprs = _flat(qdd, Fv, r, v, Jdqd, sp.Matrix([fn]), sp.Matrix([pen]))
+    qdd = prog.op("spd_solve", "x", M, prog.let("rhs", rhs))
+    exprs = _flat(qdd, Fv, sp.Matrix(r), v, Jdqd, sp.Matrix([fn]), sp.Matrix([pen]))
     env = list(K) + list(C) + list(env_tail)
-    return exprs, (q, qd, list(tau), p, env), tuple(prog.blocks)
+    return exprs, (arm.q, arm.qd, list(tau), arm.p, env), prog.blocks
