@@ -720,14 +720,60 @@ SELFTEST_SAFETY = 8.0
 _UNIT_ROUNDOFF = 2.0 ** -53
 
 
+def _rounding_printer():
+    """An mpmath printer that applies ``_zd_p`` (the Monte Carlo rounding) to the
+    result of every operation, sums and products taken two operands at a time as the
+    C evaluates them: the spread then reflects cancellation inside an expression too."""
+    from sympy.printing.pycode import MpmathPrinter
+
+    class Printer(MpmathPrinter):
+        def _print_Add(self, expr):
+            terms = [self._print(a) for a in expr.args]
+            s = terms[0]
+            for t in terms[1:]:
+                s = f"_zd_p({s} + {t})"
+            return s
+
+        def _print_Mul(self, expr):
+            coeff, factors = expr.as_coeff_mul()
+            s = None
+            for f in factors:
+                if f.is_Pow and f.exp.is_Integer and f.exp < 0:
+                    den = self._print(f.base ** -f.exp)
+                    s = f"_zd_p(1 / {den})" if s is None else f"_zd_p({s} / {den})"
+                else:
+                    t = self._print(f)
+                    s = t if s is None else f"_zd_p({s} * {t})"
+            s = "1" if s is None else s
+            if coeff == -1:
+                return f"(-{s})"
+            if coeff != 1:
+                return f"_zd_p({self._print(coeff)} * {s})"
+            return s
+
+        def _print_Pow(self, expr):
+            return f"_zd_p({super()._print_Pow(expr)})"
+
+        def _print_Function(self, expr):
+            return f"_zd_p({super()._print_Function(expr)})"
+
+    def rounded(method):
+        return lambda self, expr: f"_zd_p({method(self, expr)})"
+
+    for name in ("sin", "cos", "tan", "exp", "log", "atan2", "Abs"):
+        method = getattr(MpmathPrinter, f"_print_{name}", None)
+        if method is not None:
+            setattr(Printer, f"_print_{name}", rounded(method))
+    return Printer({"fully_qualified_modules": False})
+
+
 def _reference_function(spec: KernelSpec):
     """``f(arrays, perturb, call) -> list of mpf``: the lowered kernel (:func:`_lower`)
     evaluated in mpmath; ``perturb(value)`` is applied to every named value and
     ``call(kernel, arrays)`` evaluates a called kernel."""
     import mpmath
-    from sympy.printing.pycode import MpmathPrinter
 
-    printer = MpmathPrinter({"fully_qualified_modules": False})
+    printer = _rounding_printer()
     names = [n for n, _ in spec.args]
     body = [f"def _zd_kernel({', '.join(names)}, _zd_p, _zd_op):"]
     for st in spec.statements:
