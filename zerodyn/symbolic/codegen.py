@@ -420,6 +420,7 @@ def _printer():
         def __init__(self):
             super().__init__()
             self.alias = {}
+            self.gathered = {}
 
         def _print_Symbol(self, expr):
             where = self.alias.get(expr)
@@ -451,13 +452,19 @@ def _c_op(k: int, op: ArrayOp, printer, specs_by_name) -> list[str]:
     names = []
     for j, (entries, shape) in enumerate(op.ins):
         name = f"op{k}_in{j}"
-        whole = _run(entries, printer)
-        if whole is not None:           # an array as it is: pass its pointer
+        whole = _run(entries, printer) or printer.gathered.get(entries)
+        if whole is not None:           # an array as it is, or gathered before
             names.append(whole)
             continue
         names.append(name)
-        lines.append(f"  double {name}[{max(1, len(entries))}] = {{"
-                     + ", ".join(printer.doprint(e) for e in entries) + "};")
+        printer.gathered[entries] = name
+        nonzero = [(i, e) for i, e in enumerate(entries) if e != 0]
+        if 2 * len(nonzero) < len(entries):    # mostly zero (a stack of sparse Jacobians)
+            lines.append(f"  double {name}[{max(1, len(entries))}] = {{0}};")
+            lines += [f"  {name}[{i}] = {printer.doprint(e)};" for i, e in nonzero]
+        else:
+            lines.append(f"  double {name}[{max(1, len(entries))}] = {{"
+                         + ", ".join(printer.doprint(e) for e in entries) + "};")
     res = f"op{k}"
     lines.append(f"  double {res}[{max(1, len(op.out))}];")
     shapes = [s for _, s in op.ins]

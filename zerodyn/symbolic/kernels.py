@@ -149,9 +149,13 @@ class _Arm:
         d = prog.let("d", sp.Matrix([[self.l[i] * cs[i, 0] - de[i] * cs[i, 1],
                                       self.l[i] * cs[i, 1] + de[i] * cs[i, 0]]
                                      for i in range(n)]))
-        r = prog.let("r", sp.Matrix([[sum(d[k, c] for k in range(i + 1)) for c in (0, 1)]
-                                     for i in range(n)]))
-        return [r[i, :].T for i in range(n)]
+        # rᵢ = rᵢ₋₁ + dᵢ, one block per body, so that every derivative of rᵢ is one
+        # addition to that of rᵢ₋₁ instead of a sum over the links
+        tips, prev = [], sp.zeros(2, 1)
+        for i in range(n):
+            prev = prog.let(f"r{i}", prev + d[i, :].T)
+            tips.append(prev)
+        return tips
 
     def jacobians(self, tips, columns):
         """Per body, the 2×N Jacobian ∂rᵢ/∂x (columns not in ``columns`` left zero)."""

@@ -49,6 +49,7 @@ class Program:
         self._names = set()
         self._defs = {}
         self._memo = {}
+        self._canon = {}
 
     def _claim(self, name: str) -> None:
         if name in self._names:
@@ -124,8 +125,11 @@ class Program:
                 return self._memo[key]
             e = self._defs.get(u)
             result = sp.Integer(0) if e is None else d_expr(e)
-            if not _plain(result):
+            if not _plain(result) and result in self._canon:
+                result = self._canon[result]      # the same derivative along another
+            elif not _plain(result):              # direction (say −sin γ for every θ)
                 s = sp.Symbol(f"{u.name}_{tag}", real=True)
+                self._canon[result] = s
                 self._claim(s.name)
                 self._defs[s] = result
                 level[s] = 1 + max((level.get(v, 0) for v in result.free_symbols), default=0)
@@ -212,3 +216,4 @@ class Program:
         self.blocks = blocks
         self._defs = {s: e.xreplace(mapping) for s, e in self._defs.items()}
         self._memo = {}
+        self._canon = {}
