@@ -876,7 +876,7 @@ def _selftest_data(specs, rng, *, progress=None):
 def _where(spec: KernelSpec, index: int) -> str:
     for name, sl, shape in spec._offsets:
         if sl.start <= index < sl.stop:
-            return f"{name}{list(np.unravel_index(index - sl.start, shape))}"
+            return f"{name}{[int(i) for i in np.unravel_index(index - sl.start, shape)]}"
     return f"out[{index}]"
 
 
