@@ -90,3 +90,25 @@ def test_tolerance_follows_the_computation_and_a_failure_names_what_disagreed(
     msg = str(err.value)
     assert "kernel 'cancel', output y[1]" in msg and "times its tolerance" in msg
     assert "input x = [" in msg and "manifest.json" in msg
+
+
+def test_a_cold_build_says_its_expected_cost_first_and_reports_progress(tmp_path,
+                                                                        monkeypatch):
+    from zerodyn import model
+    from zerodyn.preflight import estimate_build
+
+    monkeypatch.setenv("ZERODYN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(model, "_LIBRARIES", {})
+    seen = []
+    model.load_kernels(lambda d, t, m=None: seen.append((d, t, m)), n_links=2)
+    messages = [m for _, _, m in seen if m]
+    expected = estimate_build(2)
+    assert messages[0].startswith("building the compiled model: expected about ")
+    assert f"{expected.seconds:.0f} s" in messages[0]
+    assert any("compiling" in m for m in messages) and any("checking" in m for m in messages)
+    done = [d for d, _, _ in seen]
+    assert done == sorted(done) and seen[-1][:2] == (100, 100)
+    seen.clear()
+    monkeypatch.setattr(model, "_LIBRARIES", {})
+    model.load_kernels(lambda d, t, m=None: seen.append(m), n_links=2)
+    assert seen == []                                # a warm load says nothing

@@ -86,7 +86,9 @@ def load_kernels(progress=None, *, n_links: int = 2):
     ----------
     progress : callable, optional
         ``progress(done, total, message=None)`` (:mod:`zerodyn.progress`) over the
-        steps of a cold build (derivation, C code, compile, self-check).
+        steps of a cold build (derivation, C code, compile, self-check); its first
+        message is the expected time and memory of the build
+        (:func:`zerodyn.symbolic.kernels.build_cost`).
     n_links : int
         Number of links n (one library per n, kept for the process).
 
@@ -104,10 +106,13 @@ def load_kernels(progress=None, *, n_links: int = 2):
         definition = "\n".join([description] + [_source(f"zerodyn.symbolic.{name}")
                                                 for name in ("model", "kernels", "program",
                                                              "codegen", "loop", "dop853")])
+        seconds, peak = kernels.build_cost(n_links)
+        estimate = (f"about {seconds:.0f} s and {peak / 1e6:.0f} MB for {n_links} links "
+                    "(measured on a 2-core machine)")
         lib = codegen.build_or_load(f"arm{n_links}", definition,
                                     functools.partial(kernels.kernel_specs,
                                                       n_links=n_links),
-                                    progress=progress)
+                                    progress=progress, estimate=estimate)
         _LIBRARIES[n_links] = lib
     return lib
 

@@ -54,7 +54,7 @@ import numpy as np
 from zerodyn.errors import InfeasibleTaskError, SizeLimitError
 
 __all__ = ["reach_bounds", "check_task", "contact_loss_time", "modes_above_nyquist",
-           "RunEstimate", "estimate_run", "DENSE_SAMPLES", "SINGULAR_MARGIN",
+           "RunEstimate", "estimate_run", "estimate_build", "DENSE_SAMPLES", "SINGULAR_MARGIN",
            "START_TOLERANCE", "TIME_LIMIT_S", "MEMORY_LIMIT_BYTES"]
 
 #: Times at which the desired path and force are checked.
@@ -370,3 +370,24 @@ def estimate_run(what: str, *, points: int = 0, studies: int = 1, samples: int =
     seconds = per_case_s * math.ceil(cases / max(1, workers))
     memory = per_case_b * min(cases, max(1, workers)) + _CASE_RECORD_BYTES * cases
     return RunEstimate(what, seconds, memory)
+
+
+def estimate_build(n_links: int) -> RunEstimate:
+    """Estimate of the cold build of the compiled model of an n-link arm (derivation,
+    C, compiler, self-check), from the cost model of
+    :func:`zerodyn.symbolic.kernels.build_cost` (measured on a two-core machine).
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links.
+
+    Returns
+    -------
+    RunEstimate
+        Wall time (s) and peak memory (bytes) of the build.
+    """
+    from zerodyn.symbolic.kernels import build_cost
+
+    seconds, peak = build_cost(n_links)
+    return RunEstimate(f"building the compiled model of a {n_links}-link arm", seconds, peak)

@@ -49,7 +49,7 @@ from __future__ import annotations
 
 from zerodyn.symbolic.codegen import KernelSpec
 
-__all__ = ["kernel_specs", "layout"]
+__all__ = ["kernel_specs", "layout", "build_cost"]
 
 
 def layout(n_links: int) -> dict:
@@ -90,6 +90,35 @@ def layout(n_links: int) -> dict:
                        (("qdd", (N,)), ("F", (2,)), ("tip", (2,)), ("tip_velocity", (2,)),
                         ("Jdot_qd", (2,)), ("fn", (1,)), ("pen", (1,)))),
     }
+
+
+#: Cold-build cost model, CPU seconds = FIXED + PER · n^POWER, fitted to whole-process
+#: ``zerodyn model`` builds on a 2-core machine (user + system time, the compiler
+#: included): n = 2, 4, 6, 8, 10 took 3.5, 6.2, 12.5, 22.7, 42.7 s and peaked at 150,
+#: 165, 196, 238, 402 MB; the margin 1.5 covers a machine shared with other work.
+_BUILD_FIXED_S, _BUILD_PER_S, _BUILD_POWER, _BUILD_MARGIN = 2.5, 0.1, 2.6, 1.5
+_BUILD_FIXED_B, _BUILD_PER_B = 110e6, 3e6
+
+
+def build_cost(n_links: int) -> tuple[float, float]:
+    """Expected wall time and peak memory of the cold build of an n-link arm.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    seconds : float
+        Expected time of derivation, C generation, compilation and self-check, s
+        (the fit of the measurements above, times the margin).
+    bytes : float
+        Expected peak memory (of the Python process or the compiler), bytes.
+    """
+    n = float(n_links)
+    seconds = _BUILD_MARGIN * (_BUILD_FIXED_S + _BUILD_PER_S * n ** _BUILD_POWER)
+    return seconds, _BUILD_FIXED_B + _BUILD_PER_B * n * n
 
 
 def _flat(*blocks):
