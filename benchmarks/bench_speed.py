@@ -37,8 +37,18 @@ before and after, numpy and scipy versions with their BLAS builds, and the threa
 variables of the environment. Other load on the machine inflates the times; the ratios
 of one run are comparable.
 
+Arms of n links (``--links 2,4,6,8,10``, the default; ``--links ''`` skips them): for each
+n, the cold build as a whole process (``zerodyn model --config FILE`` with an empty cache:
+wall time, CPU time of the process and its compiler, peak memory) and warm ``zerodyn
+simulate`` and ``zerodyn poles`` (median of ``--runs``), each with its ratio to the
+paper's 2-link arm measured in the same run. The n-link arms (n ≥ 3) are the three-link
+arm's shoulder and forearm with its tool link split into n − 2 links, the joints 2 … n − 1
+held (extra outputs); a command that refuses the task or diverges is timed all the same
+and says so. ``--plot FILE.png`` draws these costs against n.
+
 Run: ``python benchmarks/bench_speed.py [--config NAME ...] [--runs N] [--report-runs N]
-[--report-points N] [--baseline-runs N] [--baseline-t-end S] [--json] [--check]``. With
+[--report-points N] [--baseline-runs N] [--baseline-t-end S] [--links LIST] [--skip-configs]
+[--plot FILE] [--json] [--check]``. With
 the defaults it takes about 6 minutes on a 2-core machine. ``--check`` exits with status 1 when a target of the paper's arm is
 missed.
 """
@@ -304,6 +314,119 @@ def print_table(m: dict, results: list[dict]) -> None:
             print(f"  command failed (timed all the same): {what}")
 
 
+def nlink_config(n: int, folder: Path) -> str:
+    """``paper`` for n = 2, else a TOML file of the n-link arm of the module docstring."""
+    if n == 2:
+        return "paper"
+    k = n - 2
+    links = ([dict(l=0.6, m=3.0, EI=288.8, I=1.2e-2, Im=1e-4, N=75.0),
+              dict(l=0.5, m=1.5, EI=120.0, I=1.0e-2, Im=1e-4, N=75.0)]
+             + [dict(l=0.35 / k, m=0.8 / k, EI=41.4, I=2.22e-3 / k, Im=1e-4, N=50.0)
+                for _ in range(k)])
+    text = '[arm]\nstiffness_model = "decoupled"\n'
+    text += "".join("\n[[arm.links]]\n" + "".join(f"{a} = {b!r}\n" for a, b in L.items())
+                    for L in links)
+    held = ", ".join(f'"theta{i}"' for i in range(2, n))
+    joints = ", ".join(["-0.15"] * (n - 3) + ["0.6"])
+    text += (f"\n[task]\nextra_outputs = [{held}]\nextra_changes = "
+             f"[{', '.join(['0.0'] * (n - 2))}]\ninitial_joints = [{joints}]\n")
+    path = folder / f"arm{n}.toml"
+    path.write_text(text)
+    return str(path)
+
+
+def _child_usage(cmd: list[str], env: dict) -> dict:
+    """Wall time, CPU time (the process and its compiler) and peak memory of ``cmd``."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    p = subprocess.run(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.PIPE, text=True)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    last = (p.stderr.strip().splitlines() or [""])[-1]
+    return {"s": wall, "cpu_s": cpu, "peak_bytes": after.ru_maxrss * 1024.0,
+            "exit": p.returncode, "message": last if p.returncode else ""}
+
+
+def measure_links(ns, *, runs: int, say) -> dict:
+    """Cold build, warm simulate and warm poles per number of links (module docstring)."""
+    rows = {}
+    with tempfile.TemporaryDirectory() as folder:
+        folder = Path(folder)
+        for n in ns:
+            cfg = nlink_config(n, folder)
+            cache = folder / f"cache{n}"
+            env = {**_env(), "ZERODYN_CACHE_DIR": str(cache)}
+            say(f"[{n} links] cold build")
+            build = _child_usage([sys.executable, "-m", "zerodyn.cli", "model", "--config",
+                                  cfg], env)
+            row = {"n_links": n, "build": build, "load_average": os.getloadavg()[0]}
+            for command in ("simulate", "poles"):
+                say(f"[{n} links] warm {command} ({runs} runs)")
+                done = [_child_usage([sys.executable, "-m", "zerodyn.cli", command,
+                                      "--config", cfg, "--json"], env) for _ in range(runs)]
+                row[command] = {"s": statistics.median(d["s"] for d in done),
+                                "exit": done[-1]["exit"], "message": done[-1]["message"]}
+            rows[n] = row
+    if 2 in rows:
+        ref = rows[2]
+        for row in rows.values():
+            row["ratio_to_2_links"] = {
+                "build_s": row["build"]["s"] / ref["build"]["s"],
+                "build_cpu_s": row["build"]["cpu_s"] / ref["build"]["cpu_s"],
+                "simulate_s": row["simulate"]["s"] / ref["simulate"]["s"],
+                "poles_s": row["poles"]["s"] / ref["poles"]["s"]}
+    return rows
+
+
+def print_links(rows: dict) -> None:
+    print("\narms of n links (cold build: empty cache, whole process `zerodyn model`; warm: "
+          "median process; ratios to the paper's 2-link arm in this run)")
+    print(f"  {'n':>3s} {'build s':>8s} {'CPU s':>7s} {'peak MB':>8s} {'ratio':>6s} "
+          f"{'CPU ratio':>9s} {'simulate s':>10s} {'ratio':>6s} {'poles s':>8s} {'ratio':>6s}  "
+          "load")
+    for n, r in rows.items():
+        q = r.get("ratio_to_2_links", {})
+        print(f"  {n:3d} {r['build']['s']:8.2f} {r['build']['cpu_s']:7.2f} "
+              f"{r['build']['peak_bytes'] / 1e6:8.0f} {q.get('build_s', float('nan')):6.2f} "
+              f"{q.get('build_cpu_s', float('nan')):9.2f} {r['simulate']['s']:10.3f} "
+              f"{q.get('simulate_s', float('nan')):6.2f} {r['poles']['s']:8.3f} "
+              f"{q.get('poles_s', float('nan')):6.2f}  {r['load_average']:.2f}")
+        for what in ("build", "simulate", "poles"):
+            if r[what]["exit"]:
+                print(f"      {what}: exit {r[what]['exit']}: {r[what]['message'][:150]}")
+
+
+def plot_links(rows: dict, path: str) -> None:
+    """Cost against n: cold build (wall and CPU) and the warm commands, log scale."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ns = sorted(rows)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(ns, [rows[n]["build"]["s"] for n in ns], "o-", label="cold build, wall")
+    ax.plot(ns, [rows[n]["build"]["cpu_s"] for n in ns], "s--", label="cold build, CPU")
+    ax.plot(ns, [rows[n]["simulate"]["s"] for n in ns], "^-", label="warm simulate")
+    ax.plot(ns, [rows[n]["poles"]["s"] for n in ns], "v-", label="warm poles")
+    from zerodyn.symbolic.kernels import build_cost
+
+    ax.plot(ns, [build_cost(n)[0] for n in ns], ":", color="gray",
+            label="build estimate (cost model)")
+    ax.set_yscale("log")
+    ax.set_xlabel("links n")
+    ax.set_ylabel("s")
+    ax.set_xticks(ns)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("zerodyn: cost against the number of links")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", action="append", metavar="NAME|FILE",
@@ -320,6 +443,11 @@ def main() -> int:
     ap.add_argument("--baseline-t-end", type=float, default=TASK_S,
                     help="simulated time of the straightforward loop (s; default the "
                          "whole 4 s task)")
+    ap.add_argument("--links", default="2,4,6,8,10",
+                    help="numbers of links of the n-link rows, comma-separated ('' skips)")
+    ap.add_argument("--skip-configs", action="store_true",
+                    help="only the n-link rows")
+    ap.add_argument("--plot", metavar="FILE.png", help="draw the n-link rows against n")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--check", action="store_true",
                     help="exit status 1 when a target of the paper's arm is missed")
@@ -333,16 +461,22 @@ def main() -> int:
         print(msg, file=sys.stderr, flush=True)
 
     m = machine()
-    results = [measure(c, runs=args.runs, report_runs=args.report_runs,
-                       baseline_runs=args.baseline_runs,
-                       report_points=args.report_points,
-                       baseline_t_end=args.baseline_t_end, say=say)
-               for c in (args.config or ["paper", "three-link"])]
+    results = [] if args.skip_configs else [
+        measure(c, runs=args.runs, report_runs=args.report_runs,
+                baseline_runs=args.baseline_runs, report_points=args.report_points,
+                baseline_t_end=args.baseline_t_end, say=say)
+        for c in (args.config or ["paper", "three-link"])]
+    ns = [int(v) for v in args.links.split(",") if v.strip()]
+    links = measure_links(ns, runs=args.runs, say=say) if ns else {}
     m["load_average_after"] = list(os.getloadavg())
     if args.json:
-        print(json.dumps({"machine": m, "results": results}, indent=1))
+        print(json.dumps({"machine": m, "results": results, "links": links}, indent=1))
     else:
         print_table(m, results)
+        if links:
+            print_links(links)
+    if args.plot and links:
+        plot_links(links, args.plot)
     missed = [k for r in results if r["config"] == "paper"
               for k, row in r["rows"].items() if row["target_met"] is False]
     return 1 if args.check and missed else 0
