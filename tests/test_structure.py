@@ -72,12 +72,7 @@ def test_general_normal_form_tools_on_the_arm():
     orders_d, poles_d = linear_normal_form(arm, damping=arm.modal_damping_matrix(0.02))
     assert orders_d == (3, 3) and len(poles_d) == 6
     zd = linear_zero_dynamics_poles(arm, damping=arm.modal_damping_matrix(0.02))
-    # pair the poles by imaginary part first: the two members of a conjugate pair have
-    # the same real part up to rounding, which must not decide their order
-    def paired(z):
-        return np.array(sorted(z, key=lambda v: (round(v.imag, 3), v.real)))
-
-    assert np.allclose(paired(poles_d), paired(zd), rtol=1e-6)
+    assert_same_set(poles_d, zd, rtol=1e-6)
 
 
 @pytest.mark.parametrize("zeta", [0.0, 0.02])
