@@ -13,6 +13,7 @@ a nonlinear simulation of the sampled loop are the independent references.
 """
 
 import numpy as np
+from sets import assert_same_set, paired
 import pytest
 from scipy.integrate import solve_ivp
 
@@ -106,24 +107,21 @@ def test_sampled_poles_against_a_nonlinear_simulation_c2d_and_the_limit(zd):
                               sampling_period=[T, 1e-5], servo_poles=servo)
     w = np.sqrt(g / l)
     # continuous closed loop at the equilibrium: zero-dynamics and servo poles, exactly
-    assert np.allclose(np.sort_complex(res.closed_loop_poles[0]),
-                       np.sort_complex([-8.0, -6.0, -w, w]), rtol=1e-10)
+    assert_same_set(res.closed_loop_poles[0], [-8.0, -6.0, -w, w], rtol=1e-10)
     # the sampled loop against the simulated nonlinear loop (FD error ~1e-9)
     J = _closed_loop_one_sample_map(T, 48.0, 14.0)
     sim = np.log(np.linalg.eigvals(J).astype(complex)) / T
-    assert np.allclose(np.sort_complex(res.all_sampled[T][0]), np.sort_complex(sim),
-                       rtol=1e-6)
+    assert_same_set(res.all_sampled[T][0], sim, rtol=1e-6)
     # against python-control's zero-order hold of the same linearisation
     pt = zd.at([0.0, 0.0])
     loop = zd.closed_loop(pt, servo_poles=servo)
     sysd = control.c2d(control.ss(loop.A, loop.B, np.eye(4), np.zeros((4, 1))), T, "zoh")
     lam = np.linalg.eigvals(sysd.A + sysd.B @ loop.K).astype(complex)
-    assert np.allclose(np.sort_complex(np.log(lam) / T),
-                       np.sort_complex(res.all_sampled[T][0]), rtol=1e-10)
+    assert_same_set(np.log(lam) / T, res.all_sampled[T][0], rtol=1e-10)
     # the zero-dynamics modes are identified, and tend to ±√(g/l) as T → 0
-    assert np.allclose(np.sort(res.sampled[1e-5][0].real), [-w, w], rtol=1e-4)
-    zd_T = np.sort(res.sampled[T][0].real)
-    assert np.all(np.abs(zd_T - [-w, w]) < 0.2 * w) and np.all(np.abs(zd_T - [-w, w]) > 0)
+    assert_same_set(res.sampled[1e-5][0], [-w, w], rtol=1e-4)
+    zd_T, limit = paired(res.sampled[T][0], [-w, w])
+    assert np.all(np.abs(zd_T - limit) < 0.2 * w) and np.all(np.abs(zd_T - limit) > 0)
     assert set(res.to_pandas()["case"]) == {"frozen", "sampled"}
 
 

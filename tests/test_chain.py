@@ -18,6 +18,7 @@ With m̂ = m (the exact chain) the tracking dynamics are l θ̈ = g sin θ − �
 """
 
 import numpy as np
+from sets import assert_same_set
 import pytest
 import sympy as sp
 
@@ -56,7 +57,7 @@ def test_approximate_chain_and_exogenous_force_at_upright():
     assert np.allclose(pt.Z1, 0.0, atol=1e-9)
     assert np.allclose(pt.Z4, 0.0, atol=1e-12)
     w = np.sqrt(g * (1 - (m_hat - m) / M) / l)
-    assert np.allclose(np.sort(pt.poles.real), [-w, w], rtol=1e-9)
+    assert_same_set(pt.poles, [-w, w], rtol=1e-9)
     # the chain defines the relative degree and the margin: b = 1/(M + m̂ sin²θ)
     th = 0.4
     rd = cart_pole_chain(m_hat).relative_degree([0.0, th, 0.0, 0.0], exogenous=[0.0])
@@ -93,8 +94,7 @@ def test_along_with_exogenous_signal_and_sampled_poles_of_the_exact_chain():
                             exogenous=lambda t: [0.0], sampling_period=T, servo_poles=servo)
     b = zero_dynamics_along(cart_pole().zero_dynamics(), traj, [0.0, 0.1],
                             eta_reference="fixed", sampling_period=T, servo_poles=servo)
-    assert np.allclose(np.sort_complex(a.all_sampled[T][0]),
-                       np.sort_complex(b.all_sampled[T][0]), rtol=1e-8)
+    assert_same_set(a.all_sampled[T][0], b.all_sampled[T][0], rtol=1e-8)
     assert np.allclose(a.sampled[T], b.sampled[T], rtol=1e-8)
 
 

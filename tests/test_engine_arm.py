@@ -42,6 +42,7 @@ Tolerance 1e-9 relative, as the issue asks.
 """
 
 import numpy as np
+from sets import set_distance
 import pytest
 
 from zerodyn.analysis.along import _assign, zero_dynamics_along
@@ -68,11 +69,6 @@ def arm_at_rest(arm, damping=None):
     return control.ss(A, B, np.hstack([J0, np.zeros((2, 6))]), np.zeros((2, 2)))
 
 
-def sort(p):
-    p = np.asarray(p, complex)
-    return p[np.lexsort((p.real, p.imag))]
-
-
 @pytest.mark.parametrize("stiffness", ["decoupled", "cantilever"])
 def test_arm_zero_dynamics_at_rest_equals_eq34_and_the_normal_form_tools(stiffness):
     arm = ArmModel(Params(stiffness_model=stiffness))
@@ -90,8 +86,8 @@ def test_arm_zero_dynamics_at_rest_equals_eq34_and_the_normal_form_tools(stiffne
     orders, poles = linear_normal_form(arm)
     assert orders == rd.orders
     scale = np.max(np.abs(poles))
-    assert np.max(np.abs(sort(zd.poles()) - sort(poles))) <= RTOL * scale
-    assert np.max(np.abs(sort(zd.poles()) - linear_zero_dynamics_poles(arm))) <= RTOL * scale
+    assert set_distance(zd.poles(), poles) <= RTOL * scale
+    assert set_distance(zd.poles(), linear_zero_dynamics_poles(arm)) <= RTOL * scale
 
 
 def test_arm_with_model_damping_has_relative_degree_three():
@@ -104,7 +100,7 @@ def test_arm_with_model_damping_has_relative_degree_three():
     orders, poles = linear_normal_form(arm, damping=C)
     assert orders == (3, 3) and zd.dimension == 6
     scale = np.max(np.abs(poles))
-    assert np.max(np.abs(sort(zd.poles()) - sort(poles))) <= RTOL * scale
+    assert set_distance(zd.poles(), poles) <= RTOL * scale
     # the right-half-plane pair of the damped model (structure.py: +3.6 ± 156.5i)
     assert np.max(zd.poles().real) > 3.0
 

@@ -13,6 +13,7 @@ matrix norm; ``RTOL = 1e-10`` leaves five orders of magnitude of margin.
 import dataclasses
 
 import numpy as np
+from sets import assert_same_set
 import pytest
 import sympy as sp
 
@@ -165,8 +166,7 @@ def test_linear_fourth_order_in_other_coordinates():
     zd = zero_dynamics(fz, Gz, hz, z, eta, rd)
     lin = linearize_zero_dynamics(zd, [0.0] * 4)
     assert lin.coordinates == "state"
-    expected = np.sort_complex(np.roots(num[::-1]).astype(complex))
-    np.testing.assert_allclose(np.sort_complex(lin.eigenvalues), expected, rtol=RTOL)
+    assert_same_set(lin.eigenvalues, np.roots(num[::-1]), rtol=RTOL)
 
 
 def test_dependent_complement_is_not_a_diffeomorphism():
@@ -343,9 +343,7 @@ def test_flexible_joint_poles_and_coordinate_routes(motor_output_zero_dynamics, 
     inertia, _, stiffness, gravity = values
     lin = linearize_zero_dynamics(zd, [0.0, 0.0], params=params)
     omega = np.sqrt((gravity + stiffness) / inertia)
-    # Sorted by imaginary part: rounding leaves real parts of order 1e-16.
-    poles = sorted(lin.eigenvalues, key=lambda z: z.imag)
-    np.testing.assert_allclose(poles, [-1j * omega, 1j * omega], rtol=0, atol=RTOL * omega)
+    assert_same_set(lin.eigenvalues, [-1j * omega, 1j * omega], atol=RTOL * omega)
     np.testing.assert_allclose(lin.rhs_value, [0.0, 0.0], atol=1e-15)
     # Away from the equilibrium the two routes must agree as well.
     by_eta = linearize_zero_dynamics(zd, [a, b], params=params)
