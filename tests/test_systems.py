@@ -23,6 +23,7 @@ agree with the closed forms to rounding (1e-12 relative unless stated).
 """
 
 import numpy as np
+from sets import assert_same_set
 import pytest
 import sympy as sp
 import sympy.physics.mechanics as me
@@ -224,26 +225,32 @@ def test_linear_zero_dynamics_poles_are_the_invariant_zeros():
     ss = control.ss(A, B, C, np.zeros((2, 2)))
     sys = ControlAffineSystem.from_statespace(ss)
     assert sys.relative_degree(np.zeros(5)).orders == (1, 1)
-    poles = np.sort_complex(sys.zero_dynamics().poles())
-    zeros = np.sort_complex(np.asarray(control.zeros(ss), complex))
-    assert poles.shape == (3,) and np.allclose(poles, zeros, rtol=1e-9)
+    poles = sys.zero_dynamics().poles()
+    assert poles.shape == (3,)
+    assert_same_set(poles, control.zeros(ss), rtol=1e-9)
     # SISO, relative degree 2: (s + 2)(s - 3) / (s + 1)^4
     tf = control.tf([1, -1, -6], [1, 4, 6, 4, 1])
     sys = ControlAffineSystem.from_statespace(control.ss(tf))
     zd = sys.zero_dynamics()
     assert zd.orders == (2,)
-    assert np.allclose(np.sort(zd.poles().real), [-2.0, 3.0], rtol=1e-9)
-    assert np.allclose(np.sort_complex(zd.linearize().poles()), np.sort_complex(zd.poles()))
+    assert_same_set(zd.poles(), [-2.0, 3.0], rtol=1e-9)
+    assert_same_set(zd.linearize().poles(), zd.poles(), rtol=1e-12)
 
 
 # ----------------------------------------------------------------- bad input
 def test_bad_input_gets_one_clear_error():
     x1, x2, a = sp.symbols("x1 x2 a")
     f, G = [x2, -a * x1], [[0], [1]]
-    with pytest.raises(ValueError, match="2 inputs and 1 output"):
-        ControlAffineSystem(f, [[0, 1], [1, 0]], [x1], [x1, x2])
-    with pytest.raises(ValueError, match="1 input and 2 outputs"):
-        ControlAffineSystem(f, G, [x1, x2], [x1, x2])
+    # non-square systems are systems: the relative degree says why it is not defined
+    # and which route answers instead, the zero dynamics refuses with that message
+    fat = ControlAffineSystem(f, [[0, 1], [1, 0]], [x1], [x1, x2], params={a: 1.0})
+    rd = fat.relative_degree([0.0, 0.0])
+    assert rd.cause == "non_square" and "2 inputs and 1 output" in rd.message
+    assert "zeros(point) answers" in rd.route
+    with pytest.raises(RelativeDegreeError, match="2 inputs and 1 output"):
+        fat.zero_dynamics()
+    with pytest.raises(RelativeDegreeError, match="1 input and 2 outputs"):
+        ControlAffineSystem(f, G, [x1, x2], [x1, x2], params={a: 1.0}).normal_form()
     with pytest.raises(ValueError, match=r"h\[0\] = a does not depend on the state"):
         ControlAffineSystem(f, G, [a], [x1, x2])
     with pytest.raises(TypeError, match=r"f\[1\] is a function"):
@@ -311,7 +318,7 @@ def test_zero_dynamics_poles_do_not_depend_on_the_choice_of_eta():
     zd = sys.zero_dynamics(eta=[th + sp.Rational(1, 2) * x + thd / 10, thd - xd])
     assert zd.rhs_eta is None and zd.rhs is not None
     w = np.sqrt(CART["g"] / CART["l"])
-    assert np.allclose(np.sort(zd.poles().real), [-w, w], rtol=1e-10)
+    assert_same_set(zd.poles(), [-w, w], rtol=1e-10)
     pt = zd.at([0.3, -0.2])
     assert np.allclose(pt.state[[0, 2]], 0.0, atol=1e-14)            # on ξ = 0
     assert pt.state[1] + pt.state[3] / 10 == pytest.approx(0.3, rel=1e-13)

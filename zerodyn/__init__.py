@@ -10,7 +10,8 @@ points are re-exported lazily and import their modules on first use:
 * its zero dynamics and studies: ``zero_dynamics_study``, ``run_sweep``,
   ``build_report``;
 * the engine for any system: ``ControlAffineSystem``, ``MechanicalSystem``,
-  ``OutputChain``, ``zero_dynamics_along``;
+  ``OutputChain``, ``zero_dynamics_along``, ``sampled_zeros`` (the zeros of a plant
+  under a zero-order hold);
 * errors and warnings: ``ZerodynError``, ``InputError``, ``ParamsError``,
   ``RelativeDegreeError``, ``ZerodynWarning``.
 
@@ -42,6 +43,7 @@ _LAZY = {
     "OutputChain": "zerodyn.symbolic.chain",
     "RelativeDegreeError": "zerodyn.symbolic.systems",
     "zero_dynamics_along": "zerodyn.analysis.along",
+    "sampled_zeros": "zerodyn.symbolic.sampled_zeros",
     "ZerodynError": "zerodyn.errors",
     "InputError": "zerodyn.errors",
     "ZerodynWarning": "zerodyn.errors",

@@ -33,7 +33,7 @@ stderr as one line.
 
 from __future__ import annotations
 
-__all__ = ["ZerodynError", "InputError", "InfeasibleTaskError", "SizeLimitError",
+__all__ = ["ZerodynError", "InputError", "InputTypeError", "InfeasibleTaskError", "SizeLimitError",
            "OutputPathError", "OutputBusyError", "ComputationError", "ZeroDynamicsError",
            "ClusterError",
            "ZerodynWarning", "exit_code", "EXIT_COMPLETED", "EXIT_FAILURE",
@@ -66,6 +66,11 @@ class InputError(ZerodynError, ValueError):
     """Bad input, refused before anything runs: a parameter, an option, a grid."""
 
     exit_code = EXIT_BAD_INPUT
+
+
+class InputTypeError(InputError, TypeError):
+    """Bad input of the wrong type (a string where a sympy expression is expected, a
+    value where a callable is); also a ``TypeError``, which such input used to raise."""
 
 
 class InfeasibleTaskError(InputError):

@@ -48,7 +48,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from zerodyn.errors import ZeroDynamicsError
+from zerodyn.errors import InputError, InputTypeError, ZeroDynamicsError
 from zerodyn.symbolic.compiled import (ClosedLoop, ZeroDynamicsPoint, _JetMixin,
                                        servo_coefficients)
 from zerodyn.symbolic.systems import RelativeDegreeResult
@@ -61,7 +61,7 @@ STEP = 1e-2
 
 def _count(value, where: str, *, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ValueError(f"{where} must be an integer ≥ {minimum}, got {value!r}")
+        raise InputError(f"{where} must be an integer ≥ {minimum}, got {value!r}")
     return int(value)
 
 
@@ -97,11 +97,11 @@ def _pair(out, what: str, names: tuple[str, str], shapes: tuple[tuple, tuple]):
     try:
         first, second = out
     except (TypeError, ValueError):
-        raise ValueError(f"{what} must return the pair ({names[0]}, {names[1]})") from None
+        raise InputError(f"{what} must return the pair ({names[0]}, {names[1]})") from None
     first = np.asarray(first, float).reshape(-1)
     second = np.asarray(second, float)
     if first.shape != shapes[0] or second.shape != shapes[1]:
-        raise ValueError(f"{what} returned {names[0]} of shape {first.shape} and "
+        raise InputError(f"{what} returned {names[0]} of shape {first.shape} and "
                          f"{names[1]} of shape {second.shape}; expected "
                          f"{shapes[0]} and {shapes[1]}")
     return first, second
@@ -165,11 +165,11 @@ class OutputChain:
                  scales=None, guess=None, inputs=None, outputs=None, exogenous=None,
                  name: str = "chain"):
         if isinstance(orders, (str, bytes)) or not isinstance(orders, Sequence) or not orders:
-            raise ValueError(f"orders must be a non-empty sequence of integers, got {orders!r}")
+            raise InputError(f"orders must be a non-empty sequence of integers, got {orders!r}")
         self.orders = tuple(_count(r, f"orders[{i}]", minimum=1) for i, r in enumerate(orders))
         for label, fn in (("coordinates", coordinates), ("top", top), ("plant", plant)):
             if not callable(fn):
-                raise TypeError(f"{label} must be a callable (x, w) -> arrays, got "
+                raise InputTypeError(f"{label} must be a callable (x, w) -> arrays, got "
                                 f"{type(fn).__name__}")
         self._coordinates, self._top, self._plant_fn = coordinates, top, plant
         n = _count(nstates, "nstates", minimum=1)
@@ -177,10 +177,10 @@ class OutputChain:
         m, s = len(self.orders), sum(self.orders)
         idx = [_count(i, f"eta[{j}]") for j, i in enumerate(eta)]
         if len(idx) != n - s:
-            raise ValueError(f"eta must name n − Σ r_i = {n} − {s} = {n - s} states, got "
+            raise InputError(f"eta must name n − Σ r_i = {n} − {s} = {n - s} states, got "
                              f"{len(idx)}")
         if len(set(idx)) != len(idx) or any(i >= n for i in idx):
-            raise ValueError(f"eta = {idx} must be distinct state indices below {n}")
+            raise InputError(f"eta = {idx} must be distinct state indices below {n}")
         self.eta = tuple(idx)
         self.guess = np.zeros(n) if guess is None else self._state(guess, "guess")
         self.ninputs = m
@@ -191,16 +191,16 @@ class OutputChain:
         sizes = {"xi": s, "eta": n - s, "w": self.nexogenous, "x": n}
         scales = {} if scales is None else scales
         if not isinstance(scales, Mapping):
-            raise TypeError("scales must be a mapping such as {'xi': [...], 'eta': [...]}")
+            raise InputTypeError("scales must be a mapping such as {'xi': [...], 'eta': [...]}")
         unknown = set(scales) - set(sizes)
         if unknown:
-            raise ValueError(f"scales: unknown keys {sorted(unknown)} (known: "
+            raise InputError(f"scales: unknown keys {sorted(unknown)} (known: "
                              f"{', '.join(sizes)})")
         self.scales = {}
         for key, size in sizes.items():
             value = np.ones(size) if key not in scales else np.asarray(scales[key], float)
             if value.shape != (size,) or not np.all(np.isfinite(value)) or np.any(value <= 0):
-                raise ValueError(f"scales[{key!r}] must be {size} positive numbers, got "
+                raise InputError(f"scales[{key!r}] must be {size} positive numbers, got "
                                  f"{scales[key]!r}")
             self.scales[key] = value
 
@@ -210,7 +210,7 @@ class OutputChain:
             return tuple(f"{default}[{i}]" for i in range(count))
         names = tuple(str(v) for v in names)
         if len(names) != count:
-            raise ValueError(f"{where} must name {count} signals, got {len(names)}")
+            raise InputError(f"{where} must name {count} signals, got {len(names)}")
         return names
 
     def __repr__(self) -> str:
@@ -221,16 +221,16 @@ class OutputChain:
     def _state(self, x, where="point") -> np.ndarray:
         x = np.asarray(x, float).reshape(-1)
         if x.size != self.nstates:
-            raise ValueError(f"{where} must have {self.nstates} entries (one per state), "
+            raise InputError(f"{where} must have {self.nstates} entries (one per state), "
                              f"got {x.size}")
         if not np.all(np.isfinite(x)):
-            raise ValueError(f"{where} has non-finite entries: {x}")
+            raise InputError(f"{where} has non-finite entries: {x}")
         return x
 
     def _xi(self, x, w) -> np.ndarray:
         xi = np.asarray(self._coordinates(x, w), float).reshape(-1)
         if xi.size != sum(self.orders):
-            raise ValueError(f"coordinates(x, w) returned {xi.size} values, the orders "
+            raise InputError(f"coordinates(x, w) returned {xi.size} values, the orders "
                              f"{self.orders} need Σ r_i = {sum(self.orders)}")
         return xi
 
@@ -245,15 +245,15 @@ class OutputChain:
     def _w(self, w) -> np.ndarray:
         if w is None:
             if self.nexogenous:
-                raise ValueError(f"the chain has {self.nexogenous} exogenous signals "
+                raise InputError(f"the chain has {self.nexogenous} exogenous signals "
                                  f"({', '.join(self.exogenous)}): give exogenous=")
             return np.zeros(0)
         w = np.asarray(w, float).reshape(-1)
         if w.size != self.nexogenous:
-            raise ValueError(f"exogenous gives {w.size} values, the chain has "
+            raise InputError(f"exogenous gives {w.size} values, the chain has "
                              f"{self.nexogenous}")
         if not np.all(np.isfinite(w)):
-            raise ValueError(f"exogenous has non-finite values {w}")
+            raise InputError(f"exogenous has non-finite values {w}")
         return w
 
     # ------------------------------------------------------------ structure
@@ -367,7 +367,7 @@ class OutputChain:
         values = {str(k): v for k, v in (params or {}).items()}
         missing = sorted(str(s) for s in found if str(s) not in values)
         if missing:
-            raise ValueError(f"free symbols without values: {', '.join(missing)} (give them "
+            raise InputError(f"free symbols without values: {', '.join(missing)} (give them "
                              "in params=, or list signals in exogenous=)")
         subs = {s: sp.Float(values[str(s)]) for s in found}
         args = (list(x), list(w))
@@ -441,7 +441,7 @@ class ChainZeroDynamics(_JetMixin):
             If ``params`` is not None.
         """
         if params is not None:
-            raise ValueError("a user-given chain takes no params=: its functions hold "
+            raise InputError("a user-given chain takes no params=: its functions hold "
                              "their parameter values")
         return np.zeros(1)
 

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from zerodyn.errors import ZeroDynamicsError
+from zerodyn.errors import InputError, ZeroDynamicsError
 from zerodyn.symbolic import normal_form as nf
 from zerodyn.symbolic.codegen import KernelSpec, build_or_load
 
@@ -164,13 +164,13 @@ def servo_coefficients(servo_poles, orders) -> np.ndarray:
         return C
     poles = np.asarray(servo_poles, complex).reshape(-1)
     if poles.size != total:
-        raise ValueError(f"servo_poles must hold Σ r_i = {total} poles (orders {orders}), "
+        raise InputError(f"servo_poles must hold Σ r_i = {total} poles (orders {orders}), "
                          f"got {poles.size}")
     start = 0
     for i, r in enumerate(orders):
         coeffs = np.poly(poles[start:start + r])
         if np.max(np.abs(coeffs.imag)) > 1e-9 * np.max(np.abs(coeffs)):
-            raise ValueError(f"servo_poles of output {i} are not closed under conjugation: "
+            raise InputError(f"servo_poles of output {i} are not closed under conjugation: "
                              f"{poles[start:start + r]}")
         C[i, start:start + r] = coeffs.real[::-1][:-1]
         start += r
@@ -204,19 +204,19 @@ class _JetMixin:
         try:
             rows = [np.asarray(r, float).reshape(-1) for r in reference]
         except (TypeError, ValueError):
-            raise ValueError(f"{where} must give, per output, the values y, y', …, "
+            raise InputError(f"{where} must give, per output, the values y, y', …, "
                              "y^(r) as numbers") from None
         if len(rows) != self._m:
-            raise ValueError(f"{where} gives {len(rows)} outputs, the system has {self._m}")
+            raise InputError(f"{where} gives {len(rows)} outputs, the system has {self._m}")
         xi, v = [], []
         for i, (row, r) in enumerate(zip(rows, self.orders)):
             if row.size < r + 1:
-                raise ValueError(
+                raise InputError(
                     f"{where}: output {self.system.outputs[i]} gives {row.size} value"
                     f"{'s' * (row.size != 1)}, but its relative degree {r} needs y and its "
                     f"first {r} derivatives ({r + 1} values)")
             if not np.all(np.isfinite(row[:r + 1])):
-                raise ValueError(f"{where}: output {self.system.outputs[i]} has non-finite "
+                raise InputError(f"{where}: output {self.system.outputs[i]} has non-finite "
                                  f"values {row[:r + 1]}")
             xi.extend(row[:r])
             v.append(row[r])
@@ -225,7 +225,7 @@ class _JetMixin:
     def _eta(self, eta) -> np.ndarray:
         e = np.zeros(self.dimension) if eta is None else np.asarray(eta, float).reshape(-1)
         if e.size != self.dimension:
-            raise ValueError(f"eta must have k = {self.dimension} entries, got {e.size}")
+            raise InputError(f"eta must have k = {self.dimension} entries, got {e.size}")
         return e
 
     def _exogenous(self, w, *, where: str = "exogenous") -> np.ndarray:
@@ -236,12 +236,12 @@ class _JetMixin:
         try:
             w = np.asarray(w, float).reshape(-1)
         except (TypeError, ValueError):
-            raise ValueError(f"{where} must be {nw} numbers") from None
+            raise InputError(f"{where} must be {nw} numbers") from None
         if w.size != nw:
-            raise ValueError(f"{where} gives {w.size} values, the system has {nw} exogenous "
+            raise InputError(f"{where} gives {w.size} values, the system has {nw} exogenous "
                              "signals" + (" (none)" if nw == 0 else ""))
         if not np.all(np.isfinite(w)):
-            raise ValueError(f"{where} has non-finite values {w}")
+            raise InputError(f"{where} has non-finite values {w}")
         return w
 
 

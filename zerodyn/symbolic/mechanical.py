@@ -16,6 +16,7 @@ from __future__ import annotations
 import sympy as sp
 from sympy.core.function import AppliedUndef
 
+from zerodyn.errors import InputError
 from zerodyn.symbolic.systems import ControlAffineSystem, _expr, _matrix, _plain_symbols
 
 __all__ = ["MechanicalSystem"]
@@ -56,21 +57,21 @@ class MechanicalSystem(ControlAffineSystem):
             qd, more = _plain_symbols(velocities, "velocities")
             renames.update(more)
         if len(qd) != N:
-            raise ValueError(f"{len(qd)} velocities for {N} coordinates")
+            raise InputError(f"{len(qd)} velocities for {N} coordinates")
         M = _matrix(mass_matrix, "mass_matrix", column=False).xreplace(renames)
         c = _matrix(forces, "forces", column=True).xreplace(renames)
         B = _matrix(input_matrix, "input_matrix", column=False).xreplace(renames)
         y = _matrix(outputs, "outputs", column=True).xreplace(renames)
         if M.shape != (N, N):
-            raise ValueError(f"mass_matrix must be ({N}, {N}), got {M.shape}")
+            raise InputError(f"mass_matrix must be ({N}, {N}), got {M.shape}")
         if c.rows != N or B.rows != N:
-            raise ValueError(f"forces and input_matrix need {N} rows, got {c.rows} and "
+            raise InputError(f"forces and input_matrix need {N} rows, got {c.rows} and "
                              f"{B.rows}")
         if M.free_symbols & set(qd) or B.free_symbols & set(qd):
-            raise ValueError("mass_matrix and input_matrix may depend on q only, not q̇")
+            raise InputError("mass_matrix and input_matrix may depend on q only, not q̇")
         for i, yi in enumerate(y):
             if yi.free_symbols & set(qd):
-                raise ValueError(f"outputs[{i}] = {yi} depends on velocities; a mechanical "
+                raise InputError(f"outputs[{i}] = {yi} depends on velocities; a mechanical "
                                  "system's outputs are functions y(q)")
         solved = M.LUsolve(sp.Matrix(c).row_join(sp.Matrix(B)))
         f = sp.Matrix.vstack(sp.Matrix(qd), -solved[:, 0])
@@ -97,7 +98,7 @@ class MechanicalSystem(ControlAffineSystem):
             As for :class:`MechanicalSystem`.
         """
         if getattr(method, "coneqs", None):
-            raise ValueError("LagrangesMethod with constraints is not supported")
+            raise InputError("LagrangesMethod with constraints is not supported")
         q = list(method.q)
         t = sp.Symbol("t")
         qd = [s.diff(t) for s in q]
@@ -120,7 +121,7 @@ class MechanicalSystem(ControlAffineSystem):
         t = sp.Symbol("t")
         for qi, ui in zip(q, u):
             if sp.simplify(kin.get(qi.diff(t), sp.nan) - ui) != 0:
-                raise ValueError(f"the generalized speeds must be u = q̇; got "
+                raise InputError(f"the generalized speeds must be u = q̇; got "
                                  f"{qi.diff(t)} = {kin.get(qi.diff(t))}")
         return cls._from_method(method, q, u, inputs, outputs, output_names, params, name)
 
@@ -139,9 +140,9 @@ class MechanicalSystem(ControlAffineSystem):
         dummies = list(ins.values())
         B = F.jacobian(dummies)
         if B.free_symbols & set(dummies):
-            raise ValueError("the inputs do not enter the equations affinely")
+            raise InputError("the inputs do not enter the equations affinely")
         if any(a.has(t) for a in (*M, *F)):
-            raise ValueError("the equations contain functions of time other than q, q̇ "
+            raise InputError("the equations contain functions of time other than q, q̇ "
                              "and the inputs: list every input in inputs=")
         c = -F.xreplace({d: 0 for d in dummies})
         y = [_expr(e, f"outputs[{i}]") for i, e in enumerate(outputs)]

@@ -61,6 +61,8 @@ import numpy as np
 import sympy as sp
 from sympy.matrices import MatrixBase
 
+from zerodyn.errors import InputError
+
 __all__ = [
     "DiffeomorphismCheck",
     "GenericPoints",
@@ -303,14 +305,14 @@ class ZeroDynamicsLinearization:
 def _states(x) -> tuple:
     states = tuple(sp.sympify(s) for s in x)
     if len(set(states)) != len(states):
-        raise ValueError(f"the states {states} contain duplicates")
+        raise InputError(f"the states {states} contain duplicates")
     return states
 
 
 def _column(v, name: str) -> sp.ImmutableMatrix:
     if isinstance(v, MatrixBase):
         if v.rows > 1 and v.cols > 1:
-            raise ValueError(f"{name} must be a vector, got shape {v.shape}")
+            raise InputError(f"{name} must be a vector, got shape {v.shape}")
         return sp.ImmutableMatrix(len(v), 1, list(v))
     if isinstance(v, (list, tuple)):
         return sp.ImmutableMatrix(len(v), 1, [sp.sympify(e) for e in v])
@@ -320,7 +322,7 @@ def _column(v, name: str) -> sp.ImmutableMatrix:
 def _fields(v, n: int, name: str) -> sp.ImmutableMatrix:
     matrix = sp.ImmutableMatrix(v)
     if matrix.rows != n:
-        raise ValueError(f"{name} must have n = {n} rows, got shape {matrix.shape}")
+        raise InputError(f"{name} must have n = {n} rows, got shape {matrix.shape}")
     return matrix
 
 
@@ -394,7 +396,7 @@ def evaluate_at_points(exprs, variables, rows, dps: int) -> np.ndarray:
             try:
                 values = fn(*[mpmath.mpf(float(v)) for v in row])
             except NameError as err:
-                raise ValueError(f"no numeric value given for a symbol ({err})") from None
+                raise InputError(f"no numeric value given for a symbol ({err})") from None
             except (ZeroDivisionError, ValueError, OverflowError):
                 continue
             out[i] = [complex(v) for v in values]
@@ -435,11 +437,11 @@ def _point_values(point, order, params) -> tuple[tuple, list]:
     else:
         array = np.asarray(point, dtype=float).reshape(-1)
         if array.size != len(order):
-            raise ValueError(f"point must have {len(order)} entries, got {array.size}")
+            raise InputError(f"point must have {len(order)} entries, got {array.size}")
         values = dict(zip(order, array.tolist()))
     for key, value in _params(params).items():
         if key in values and values[key] != value:
-            raise ValueError(f"{key} is given both in point and in params")
+            raise InputError(f"{key} is given both in point and in params")
         values[key] = value
     return tuple(values), list(values.values())
 
@@ -468,15 +470,15 @@ class GenericPoints:
 
     def __init__(self, states, exprs, *, params, n_points, seed, dps, zero_tol):
         if n_points < 1:
-            raise ValueError(f"n_points must be >= 1, got {n_points}")
+            raise InputError(f"n_points must be >= 1, got {n_points}")
         # Exact cancellations leave residues near 10**-dps times the size of
         # the terms; the threshold must sit well above them.
         if not zero_tol >= 10.0 ** (5 - dps):
-            raise ValueError(f"zero_tol = {zero_tol} is too small for dps = {dps}; "
+            raise InputError(f"zero_tol = {zero_tol} is too small for dps = {dps}; "
                              f"use zero_tol >= 1e{5 - dps} or raise dps")
         fixed = _params(params)
         if set(fixed) & set(states):
-            raise ValueError("params may not fix states; use point instead")
+            raise InputError("params may not fix states; use point instead")
         others = sorted(_other_symbols(exprs, states) | set(fixed), key=str)
         rng = np.random.default_rng(seed)
         columns = [rng.uniform(*_STATE_RANGE, n_points) for _ in states]
@@ -509,7 +511,7 @@ class GenericPoints:
         values = evaluate_at_points(exprs, self.variables, self.rows, self.dps)
         valid = np.all(np.isfinite(values), axis=1)
         if not np.any(valid):
-            raise ValueError("the expressions are undefined at every random point")
+            raise InputError("the expressions are undefined at every random point")
         return values[valid]
 
     def is_zero(self, exprs) -> list[bool]:
@@ -560,7 +562,7 @@ class GenericPoints:
 def _orders(orders, p: int) -> tuple[int, ...]:
     orders = tuple(int(r) for r in orders)
     if len(orders) != p or any(r < 1 for r in orders):
-        raise ValueError(f"orders must be {p} integers >= 1, got {orders}")
+        raise InputError(f"orders must be {p} integers >= 1, got {orders}")
     return orders
 
 
@@ -615,9 +617,9 @@ def lie_derivative(h, f, x, *, order=1):
     states = _states(x)
     fields = _fields(f, len(states), "f")
     if not isinstance(order, int) or order < 0:
-        raise ValueError(f"order must be an integer >= 0, got {order!r}")
+        raise InputError(f"order must be an integer >= 0, got {order!r}")
     if order > 1 and fields.cols != 1:
-        raise ValueError("a repeated Lie derivative needs a single vector field")
+        raise InputError("a repeated Lie derivative needs a single vector field")
     scalar = not isinstance(h, (MatrixBase, list, tuple))
     column = _column(h, "h")
     if order == 0:
@@ -686,7 +688,7 @@ def relative_degree(
     G = _fields(G, n, "G")
     h = _column(h, "h")
     if f.cols != 1:
-        raise ValueError(f"f must be a single vector field, got shape {f.shape}")
+        raise InputError(f"f must be a single vector field, got shape {f.shape}")
     max_order = n if max_order is None else int(max_order)
     sampler = GenericPoints(states, [*f, *G, *h], params=params, n_points=n_points,
                        seed=seed, dps=dps, zero_tol=zero_tol)
@@ -698,7 +700,7 @@ def relative_degree(
             if not all(sampler.is_zero(row)):
                 break
             if len(chain) == max_order:
-                raise ValueError(
+                raise InputError(
                     f"output {i} ({hi}) has no relative degree <= {max_order}: "
                     f"L_G L_f^k h_{i} vanishes identically for k < {max_order}"
                 )
@@ -713,7 +715,7 @@ def relative_degree(
         variables, values = _point_values(point, states, params)
         entries = evaluate_at_points(list(A), variables, [values], dps)[0]
         if not np.all(np.isfinite(entries)):
-            raise ValueError("the decoupling matrix is undefined at the given point")
+            raise InputError("the decoupling matrix is undefined at the given point")
         rank_at_point = _rank(np.linalg.svd(entries.reshape(A.shape), compute_uv=False),
                               _RANK_RTOL, zero_tol)
     return RelativeDegree(
@@ -776,14 +778,14 @@ def numeric_singular_values(matrix, symbols, points, *, params=None, dps=30) -> 
     symbols = _states(symbols)
     rows = np.atleast_2d(np.asarray(points, dtype=float))
     if rows.shape[1] != len(symbols):
-        raise ValueError(f"points must have {len(symbols)} columns, got shape {rows.shape}")
+        raise InputError(f"points must have {len(symbols)} columns, got shape {rows.shape}")
     fixed = _params(params)
     variables = symbols + tuple(fixed)
     rows = np.column_stack([rows, np.tile(list(fixed.values()), (len(rows), 1))])
     values = evaluate_at_points(list(matrix), variables, rows, dps)
     if not np.all(np.isfinite(values)):
         bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1)).tolist()
-        raise ValueError(f"the matrix is undefined at the points with index {bad}")
+        raise InputError(f"the matrix is undefined at the points with index {bad}")
     values = real_if_close(values).reshape(len(rows), *matrix.shape)
     return np.array([np.linalg.svd(v, compute_uv=False) for v in values]).reshape(
         len(rows), min(matrix.shape))
@@ -855,7 +857,7 @@ def normal_form_coordinates(f, h, x, orders, *, eta=None) -> NormalFormCoordinat
     xi = [e for chain in chains for e in chain]
     eta = sp.ImmutableMatrix(0, 1, []) if eta is None else _column(eta, "eta")
     if len(eta) and len(xi) + len(eta) != len(states):
-        raise ValueError(f"eta must have n - sum(orders) = {len(states) - len(xi)} entries, "
+        raise InputError(f"eta must have n - sum(orders) = {len(states) - len(xi)} entries, "
                          f"got {len(eta)}")
     return NormalFormCoordinates(states=states, orders=tuple(orders),
                                  xi=sp.ImmutableMatrix(len(xi), 1, xi), eta=eta)
@@ -894,12 +896,12 @@ def check_local_diffeomorphism(
         mapping = mapping.mapping
     mapping = _column(mapping, "mapping")
     if mapping.rows != len(states):
-        raise ValueError(f"the map has {mapping.rows} components for {len(states)} states")
+        raise InputError(f"the map has {mapping.rows} components for {len(states)} states")
     jacobian = mapping.jacobian(states)
     variables, values = _point_values(point, states, params)
     numeric = real_if_close(evaluate_at_points(list(jacobian), variables, [values], dps)[0])
     if not np.all(np.isfinite(numeric)):
-        raise ValueError("the Jacobian is undefined at the given point")
+        raise InputError("the Jacobian is undefined at the given point")
     numeric = numeric.reshape(jacobian.shape)
     s = np.linalg.svd(numeric, compute_uv=False)
     smallest = float(s[-1]) if s.size else 0.0
@@ -944,7 +946,7 @@ def _solve_inverse(manifold, eta, eta_symbols, states) -> dict:
     solutions = [s for s in sp.solve(equations, list(states), dict=True)
                  if all(x in s for x in states)]
     if len(solutions) != 1:
-        raise ValueError(f"solving (xi, eta) = (xi_d, eta_symbols) for x gave "
+        raise InputError(f"solving (xi, eta) = (xi_d, eta_symbols) for x gave "
                          f"{len(solutions)} complete solutions; pass inverse= instead")
     back = dict(zip(dummies, eta_symbols))
     return {x: solutions[0][x].xreplace(back) for x in states}
@@ -1008,7 +1010,7 @@ def zero_dynamics(
     f, G, h = _fields(f, n, "f"), _fields(G, n, "G"), _column(h, "h")
     m = G.cols
     if h.rows != m:
-        raise ValueError(f"zero dynamics need as many outputs as inputs, got {h.rows} and {m}")
+        raise InputError(f"zero dynamics need as many outputs as inputs, got {h.rows} and {m}")
 
     @functools.cache
     def sampler() -> GenericPoints:
@@ -1025,18 +1027,18 @@ def zero_dynamics(
         chains, A, b = _structure(f, G, h, states, orders)
         rank = sampler().rank(A)
     if rank < m:
-        raise ValueError(f"the decoupling matrix has generic rank {rank} < {m}: "
+        raise InputError(f"the decoupling matrix has generic rank {rank} < {m}: "
                          "no vector relative degree, u* is not defined")
     k = n - sum(orders)
     eta = _column(eta, "eta")
     if eta.rows != k:
-        raise ValueError(f"eta must have n - sum(orders) = {k} entries, got {eta.rows}")
+        raise InputError(f"eta must have n - sum(orders) = {k} entries, got {eta.rows}")
 
     if reference is None:
         xi_ref, v = [sp.S.Zero] * sum(orders), [sp.S.Zero] * m
     else:
         if len(reference) != m or any(len(ri) != r + 1 for ri, r in zip(reference, orders)):
-            raise ValueError(f"reference must hold, per output i, r_i + 1 entries "
+            raise InputError(f"reference must hold, per output i, r_i + 1 entries "
                              f"(orders {orders})")
         xi_ref = [sp.sympify(e) for ri in reference for e in ri[:-1]]
         v = [sp.sympify(ri[-1]) for ri in reference]
@@ -1052,13 +1054,13 @@ def zero_dynamics(
     rhs = sp.ImmutableMatrix(k, 1, rhs)
 
     if inverse is not None and solve_inverse:
-        raise ValueError("give either inverse or solve_inverse=True, not both")
+        raise InputError("give either inverse or solve_inverse=True, not both")
     if eta_symbols is not None:
         eta_symbols = _states(eta_symbols)
         if len(eta_symbols) != k:
-            raise ValueError(f"eta_symbols must have {k} entries, got {len(eta_symbols)}")
+            raise InputError(f"eta_symbols must have {k} entries, got {len(eta_symbols)}")
     elif inverse is not None or solve_inverse:
-        raise ValueError("inverse and solve_inverse need eta_symbols")
+        raise InputError("inverse and solve_inverse need eta_symbols")
     if solve_inverse:
         inverse = _solve_inverse(xi - xi_ref, eta, eta_symbols, states)
     u_eta = rhs_eta = None
@@ -1066,7 +1068,7 @@ def zero_dynamics(
         inverse = {sp.sympify(key): sp.sympify(val) for key, val in inverse.items()}
         missing = [s for s in states if s not in inverse]
         if missing:
-            raise ValueError(f"inverse gives no expression for the states {missing}")
+            raise InputError(f"inverse gives no expression for the states {missing}")
         u_eta, rhs_eta = u.xreplace(inverse), rhs.xreplace(inverse)
         inverse = MappingProxyType(inverse)
 
@@ -1094,7 +1096,7 @@ def zero_dynamics_jacobian(dynamics: ZeroDynamics) -> sp.ImmutableMatrix:
     sympy.ImmutableMatrix, shape (k, k)
     """
     if dynamics.rhs_eta is None:
-        raise ValueError("the zero dynamics are known in x only; give zero_dynamics an "
+        raise InputError("the zero dynamics are known in x only; give zero_dynamics an "
                          "inverse (or solve_inverse=True), or linearise with "
                          "coordinates='state'")
     if dynamics.dimension == 0:
@@ -1137,7 +1139,7 @@ def linearize_zero_dynamics(
     if coordinates is None:
         coordinates = "eta" if dynamics.rhs_eta is not None else "state"
     if coordinates not in _COORDINATES:
-        raise ValueError(f"coordinates must be one of {_COORDINATES}, got {coordinates!r}")
+        raise InputError(f"coordinates must be one of {_COORDINATES}, got {coordinates!r}")
     k, s = dynamics.dimension, sum(dynamics.orders)
     n = len(dynamics.states)
     if coordinates == "eta":
@@ -1152,7 +1154,7 @@ def linearize_zero_dynamics(
         variables, values = _point_values(point, dynamics.states, params)
     numeric = evaluate_at_points(exprs, variables, [values], dps)[0]
     if not np.all(np.isfinite(numeric)):
-        raise ValueError("the zero dynamics are undefined at the given point")
+        raise InputError("the zero dynamics are undefined at the given point")
     if coordinates == "eta":
         matrix, rest = numeric[:k * k].reshape(k, k), numeric[k * k:]
     else:
@@ -1160,7 +1162,7 @@ def linearize_zero_dynamics(
         try:
             along_manifold = np.linalg.solve(d_phi, np.eye(n)[:, s:])
         except np.linalg.LinAlgError:
-            raise ValueError("x -> (xi, eta) is singular at the given point; "
+            raise InputError("x -> (xi, eta) is singular at the given point; "
                              "choose another eta (see check_local_diffeomorphism)") from None
         matrix, rest = d_rhs @ along_manifold, numeric[k * n + n * n:]
     return ZeroDynamicsLinearization(

@@ -46,18 +46,34 @@ import sympy as sp
 from sympy.core.function import AppliedUndef
 from sympy.matrices import MatrixBase
 
-from zerodyn.errors import InputError
+from zerodyn.errors import InputError, InputTypeError
 from zerodyn.symbolic import normal_form as nf
 
-__all__ = ["CAUSES", "ControlAffineSystem", "NormalForm", "LieEntry",
+__all__ = ["CAUSES", "ROUTES", "ControlAffineSystem", "NormalForm", "LieEntry",
            "RelativeDegreeResult", "RelativeDegreeError"]
 
 #: Why a relative degree is not defined, by name (``RelativeDegreeResult.cause``).
 CAUSES = {
+    "non_square": "the numbers of inputs and outputs differ",
     "no_input_path": "an output is never reached by the input",
     "singular_decoupling_matrix": "the decoupling matrix has lower rank at every state",
     "vanishing_lie_derivative": "a Lie derivative vanishes at the point but not identically",
     "singular_at_point": "the decoupling matrix is singular at the point only",
+}
+
+
+#: What answers instead when the relative degree is not defined, by cause.
+ROUTES = {
+    "non_square": "zeros(point) answers through the linearisation (the invariant zeros "
+                  "of its system matrix)",
+    "no_input_path": "zeros(point) answers through the linearisation; an output the input "
+                     "never reaches has no zero dynamics of its own",
+    "singular_decoupling_matrix": "zeros(point) answers through the linearisation (the "
+                                  "invariant zeros of its system matrix)",
+    "vanishing_lie_derivative": "zeros(point) answers through the linearisation, and "
+                                "zero_dynamics() where the relative degree is defined",
+    "singular_at_point": "zeros(point) answers through the linearisation, and "
+                         "zero_dynamics() at points where A is nonsingular",
 }
 
 
@@ -121,14 +137,21 @@ class RelativeDegreeResult:
     point : ndarray, shape (n,), or None
     margin : float
         σ_min(A(x0)), the smallest singular value of the decoupling matrix at the point
-        (at the first random state without a point); units of y^(r) per unit of u.
-    singular_values : ndarray, shape (m,)
-    decoupling_matrix : ndarray, shape (m, m)
+        (at the first random state without a point). Row i of A maps u to y_i^(r_i),
+        so with all r_i = r the margin is in units of y / s^r per unit of u (e.g.
+        m/s² per N for a position output of relative degree 2 driven by a force); with
+        mixed orders the rows have different units and the margin depends on how the
+        outputs are scaled.
+    singular_values : ndarray, shape (min(p, m),)
+    decoupling_matrix : ndarray, shape (p, m)
         A at the point (or the first random state).
     generic_rank : int
         Rank of A(x) at random states.
     lie_derivatives : tuple of LieEntry
         Every row examined, with its size at the point.
+    route : str or None
+        Where the relative degree is not defined, what answers instead
+        (:data:`ROUTES`); None when defined.
     """
 
     orders: tuple
@@ -141,6 +164,7 @@ class RelativeDegreeResult:
     decoupling_matrix: np.ndarray
     generic_rank: int
     lie_derivatives: tuple
+    route: str | None = None
 
     @property
     def total(self) -> int:
@@ -220,7 +244,7 @@ def _expr(value, where: str) -> sp.Expr:
         return value
     if isinstance(value, numbers.Real) and not isinstance(value, bool):
         return sp.sympify(value)
-    raise TypeError(f"{where} is a {type(value).__name__} ({value!r:.60}), not a sympy "
+    raise InputTypeError(f"{where} is a {type(value).__name__} ({value!r:.60}), not a sympy "
                     "expression")
 
 
@@ -238,15 +262,15 @@ def _matrix(value, where: str, *, column: bool) -> sp.ImmutableMatrix:
             rows = [list(r) if isinstance(r, (Sequence, np.ndarray, MatrixBase))
                     and not isinstance(r, str) else [r] for r in items]
     else:
-        raise TypeError(f"{where} is a {type(value).__name__}, not a sympy matrix or a "
+        raise InputTypeError(f"{where} is a {type(value).__name__}, not a sympy matrix or a "
                         "sequence of sympy expressions")
     checked = [[_expr(e, f"{where}[{i}, {j}]" if not column else f"{where}[{i}]")
                 for j, e in enumerate(r)] for i, r in enumerate(rows)]
     if column and any(len(r) != 1 for r in checked):
-        raise ValueError(f"{where} must be a column, got rows of lengths "
+        raise InputError(f"{where} must be a column, got rows of lengths "
                          f"{sorted({len(r) for r in checked})}")
     if len({len(r) for r in checked}) > 1:
-        raise ValueError(f"{where} has rows of different lengths")
+        raise InputError(f"{where} has rows of different lengths")
     cols = len(checked[0]) if checked else 0
     return sp.ImmutableMatrix(len(checked), cols, [e for r in checked for e in r])
 
@@ -260,10 +284,10 @@ def _plain_symbols(values, where: str) -> tuple[tuple, dict]:
             renames[s] = sp.Symbol(s.func.__name__)
             s = renames[s]
         if not isinstance(s, sp.Symbol):
-            raise TypeError(f"{where}[{i}] = {s} is not a sympy Symbol")
+            raise InputTypeError(f"{where}[{i}] = {s} is not a sympy Symbol")
         out.append(s)
     if len(set(out)) != len(out):
-        raise ValueError(f"{where} contain duplicates: {out}")
+        raise InputError(f"{where} contain duplicates: {out}")
     return tuple(out), renames
 
 
@@ -272,7 +296,7 @@ def _names(names, default: str, count: int, where: str) -> tuple:
         return tuple(f"{default}[{i}]" for i in range(count))
     names = tuple(str(n) for n in names)
     if len(names) != count:
-        raise ValueError(f"{where} must name {count} signals, got {len(names)}")
+        raise InputError(f"{where} must name {count} signals, got {len(names)}")
     return names
 
 
@@ -330,33 +354,30 @@ class ControlAffineSystem:
         states, renames = _plain_symbols(states, "states")
         n = len(states)
         if n == 0:
-            raise ValueError("states must hold at least one symbol")
+            raise InputError("states must hold at least one symbol")
         f = _matrix(f, "f", column=True).xreplace(renames)
         G = _matrix(G, "G", column=False).xreplace(renames)
         h = _matrix(h, "h", column=True).xreplace(renames)
         if f.rows != n:
-            raise ValueError(f"f has {f.rows} entries for {n} states")
+            raise InputError(f"f has {f.rows} entries for {n} states")
         if G.rows != n and G.rows == 1 and G.cols == n:
-            raise ValueError(f"G must have shape (n, m) = ({n}, m); got (1, {n}): a single "
+            raise InputError(f"G must have shape (n, m) = ({n}, m); got (1, {n}): a single "
                              "input field is a column")
         if G.rows != n:
-            raise ValueError(f"G has {G.rows} rows for {n} states")
+            raise InputError(f"G has {G.rows} rows for {n} states")
         m, p = G.cols, h.rows
         if m == 0:
-            raise ValueError("G has no columns: the system has no input")
-        if m != p:
-            raise ValueError(f"the system has {m} input{'s' * (m > 1)} and {p} "
-                             f"output{'s' * (p > 1)}: relative degree and zero dynamics "
-                             "need as many outputs as inputs (add or remove outputs, or fix "
-                             "inputs to known signals)")
+            raise InputError("G has no columns: the system has no input")
+        if p == 0:
+            raise InputError("h has no entries: the system has no output")
         for i, hi in enumerate(h):
             if not hi.free_symbols & set(states):
-                raise ValueError(f"output h[{i}] = {hi} does not depend on the state")
+                raise InputError(f"output h[{i}] = {hi} does not depend on the state")
         if not np.isfinite(zero_tol) or zero_tol <= 0:
-            raise ValueError(f"zero_tol must be a positive number, got {zero_tol!r}")
+            raise InputError(f"zero_tol must be a positive number, got {zero_tol!r}")
         self.f, self.G, self.h, self.states = f, G, h, states
         self.inputs = _names(inputs, "u", m, "inputs")
-        self.outputs = _names(outputs, "y", m, "outputs")
+        self.outputs = _names(outputs, "y", p, "outputs")
         found = set().union(*(e.free_symbols for e in (*f, *G, *h))) - set(states)
         self.parameters = tuple(sorted(found, key=str))
         self.name = str(name)
@@ -366,11 +387,18 @@ class ControlAffineSystem:
     # ------------------------------------------------------------ properties
     @property
     def nstates(self) -> int:
+        """n, the number of states."""
         return len(self.states)
 
     @property
     def ninputs(self) -> int:
+        """m, the number of inputs."""
         return self.G.cols
+
+    @property
+    def noutputs(self) -> int:
+        """p, the number of outputs."""
+        return self.h.rows
 
     def __repr__(self) -> str:
         return (f"<{type(self).__name__} {self.name!r}: {self.nstates} states, "
@@ -396,7 +424,7 @@ class ControlAffineSystem:
         """
         A, B, C, D = (np.asarray(getattr(sys, k), float) for k in "ABCD")
         if np.any(D != 0):
-            raise ValueError("D is not zero: the output depends directly on the input "
+            raise InputError("D is not zero: the output depends directly on the input "
                              "(relative degree 0)")
         x = sp.symbols(f"x0:{A.shape[0]}")
         X = sp.Matrix(x)
@@ -409,18 +437,18 @@ class ControlAffineSystem:
         if params is None:
             return {}
         if not isinstance(params, Mapping):
-            raise TypeError(f"{where} must be a mapping of parameter -> value, got "
+            raise InputTypeError(f"{where} must be a mapping of parameter -> value, got "
                             f"{type(params).__name__}")
         by_name = {str(s): s for s in self.parameters}
         out = {}
         for key, value in params.items():
             sym = by_name.get(str(key)) if isinstance(key, (str, sp.Symbol)) else None
             if sym is None:
-                raise ValueError(f"{where}: {key!r} is not a parameter of this system "
+                raise InputError(f"{where}: {key!r} is not a parameter of this system "
                                  f"(parameters: {', '.join(by_name) or 'none'})")
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or \
                     not np.isfinite(float(value)):
-                raise ValueError(f"{where}[{key}] = {value!r} is not a finite real number")
+                raise InputError(f"{where}[{key}] = {value!r} is not a finite real number")
             out[sym] = float(value)
         return out
 
@@ -447,7 +475,7 @@ class ControlAffineSystem:
         values = {**self.params, **self._check_params(params, "params")}
         missing = [str(s) for s in self.parameters if s not in values]
         if missing:
-            raise ValueError(f"free symbols without values: {', '.join(missing)} (give them "
+            raise InputError(f"free symbols without values: {', '.join(missing)} (give them "
                              "in params=, or as defaults when building the system)")
         return values
 
@@ -457,19 +485,178 @@ class ControlAffineSystem:
             x = np.full(self.nstates, np.nan)
             for key, value in point.items():
                 if str(key) not in by_name:
-                    raise ValueError(f"point: {key!r} is not a state")
+                    raise InputError(f"point: {key!r} is not a state")
                 x[by_name[str(key)]] = float(value)
             if np.isnan(x).any():
                 missing = [str(s) for s, v in zip(self.states, x) if np.isnan(v)]
-                raise ValueError(f"point: no value for the states {', '.join(missing)}")
+                raise InputError(f"point: no value for the states {', '.join(missing)}")
             return x
         x = np.asarray(point, dtype=float).reshape(-1)
         if x.size != self.nstates:
-            raise ValueError(f"point must have {self.nstates} entries (one per state), got "
+            raise InputError(f"point must have {self.nstates} entries (one per state), got "
                              f"{x.size}")
         if not np.all(np.isfinite(x)):
-            raise ValueError(f"point has non-finite entries: {x}")
+            raise InputError(f"point has non-finite entries: {x}")
         return x
+
+    # ------------------------------------------------------------ linearisation
+    @functools.cached_property
+    def _linear_functions(self):
+        """numpy functions (x, u, p) -> (∂(f + G u)/∂x, G, ∂h/∂x, f + G u)."""
+        u = sp.symbols(f"_u0:{self.ninputs}", cls=sp.Dummy)
+        F = self.f + self.G * sp.Matrix(u)
+        exprs = [F.jacobian(self.states), self.G, self.h.jacobian(self.states), F]
+        return sp.lambdify([list(self.states), list(u), list(self.parameters)], exprs,
+                           modules="numpy", cse=True)
+
+    def _input(self, value, where: str = "input") -> np.ndarray:
+        if value is None:
+            return np.zeros(self.ninputs)
+        try:
+            u = np.asarray(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise InputError(f"{where} must be {self.ninputs} numbers, got {value!r:.60}") \
+                from None
+        if u.size != self.ninputs:
+            raise InputError(f"{where} must have {self.ninputs} entries (one per input), "
+                             f"got {u.size}")
+        if not np.all(np.isfinite(u)):
+            raise InputError(f"{where} has non-finite entries: {u}")
+        return u
+
+    def linear_matrices(self, point, *, input=None, params=None) -> tuple:
+        """A, B, C, D of the linearisation at (x0, u0) and the rate f(x0) + G(x0) u0.
+
+        Parameters
+        ----------
+        point : array_like, shape (n,), or Mapping state -> value
+            The state x0.
+        input : array_like, shape (m,), optional, keyword-only
+            The input u0 held at the point (default zeros); an equilibrium needs
+            f(x0) + G(x0) u0 = 0.
+        params : Mapping, optional, keyword-only
+            Parameter values (override the defaults); all must be known.
+
+        Returns
+        -------
+        tuple
+            A (n, n) = ∂(f + G u0)/∂x, B (n, m) = G(x0), C (p, n) = ∂h/∂x, D (p, m) = 0,
+            and the rate ẋ(x0, u0), shape (n,) (zero at an equilibrium).
+
+        Raises
+        ------
+        InputError
+            A point, input or parameter that is missing, of the wrong length or not
+            finite, or a point where the system is undefined.
+        """
+        values = self.parameter_values(params)
+        x0, u0 = self._point(point), self._input(input)
+        p = [values[s] for s in self.parameters]
+        with np.errstate(all="ignore"):
+            A, B, C, rate = (np.asarray(e, dtype=float) for e in
+                             self._linear_functions(x0, u0, p))
+        A, B = A.reshape(self.nstates, self.nstates), B.reshape(self.nstates, self.ninputs)
+        C, rate = C.reshape(self.noutputs, self.nstates), rate.reshape(-1)
+        if not all(np.all(np.isfinite(M)) for M in (A, B, C, rate)):
+            raise InputError(f"point: the system is undefined at x = {x0.tolist()} (a "
+                             "Jacobian entry is not finite there)")
+        return A, B, C, np.zeros((self.noutputs, self.ninputs)), rate
+
+    def linearize(self, point, *, input=None, params=None):
+        """The linearisation at (x0, u0) as a ``control.StateSpace`` with signal names.
+
+        Parameters
+        ----------
+        point : array_like, shape (n,), or Mapping state -> value
+            The state x0.
+        input : array_like, shape (m,), optional, keyword-only
+            The input u0 (default zeros).
+        params : Mapping, optional, keyword-only
+            Parameter values (override the defaults).
+
+        Returns
+        -------
+        control.StateSpace
+            δẋ = A δx + B δu, δy = C δx: n states named as ``states``, m inputs named
+            ``inputs``, p outputs named ``outputs`` (see :meth:`linear_matrices`).
+        """
+        import control
+
+        A, B, C, D, _ = self.linear_matrices(point, input=input, params=params)
+        return control.ss(A, B, C, D, states=[str(s) for s in self.states],
+                          inputs=list(self.inputs), outputs=list(self.outputs),
+                          name=f"{self.name} linearised")
+
+    def zeros(self, point=None, *, input=None, params=None):
+        """The zeros at a point, for every shape of system, and which route answers.
+
+        The zeros are the finite invariant zeros of the linearisation at (x0, u0)
+        (:func:`zerodyn.symbolic.zeros.linear_zeros`: the Rosenbrock system-matrix
+        pencil, reduced and deflated). Where the vector relative degree is defined at
+        the point (square systems with a nonsingular decoupling matrix), at an
+        equilibrium these are the poles of the linearised zero dynamics; where it is
+        not (non-square, singular decoupling matrix, a vanishing Lie derivative), the
+        linearisation still answers and ``cause`` says why the zero dynamics does not.
+
+        Parameters
+        ----------
+        point : array_like, shape (n,), or Mapping state -> value
+            The state x0 (usually an equilibrium).
+        input : array_like, shape (m,), optional, keyword-only
+            The input u0 held there (default zeros); an equilibrium needs
+            f(x0) + G(x0) u0 = 0.
+        params : Mapping, optional, keyword-only
+            Parameter values (override the defaults).
+
+        Returns
+        -------
+        zerodyn.symbolic.zeros.PointZeros
+            ``zeros`` (s-plane, a set), ``kinds``, ``route``, ``cause``, ``message``,
+            the named ``linearization``.
+
+        Raises
+        ------
+        InputError
+            No point, or a point, input or parameter of the wrong length, not finite or
+            where the system is undefined.
+        """
+        import control
+
+        from zerodyn.symbolic.zeros import PointZeros, linear_zeros
+
+        if point is None:
+            raise InputError("point: the zeros are those of the linearisation at a state; "
+                             f"give point (n = {self.nstates} values, e.g. an equilibrium)")
+        A, B, C, D, rate = self.linear_matrices(point, input=input, params=params)
+        x0, u0 = self._point(point), self._input(input)
+        rd = self.relative_degree(x0, params=params)
+        lin = linear_zeros((A, B, C, D))
+        residual = float(np.linalg.norm(rate))
+        scale = np.linalg.norm(A, 2) * (1.0 + np.linalg.norm(x0)) + \
+            np.linalg.norm(B, 2) * (1.0 + np.linalg.norm(u0))
+        equilibrium = residual <= 1e-9 * max(scale, 1e-300)
+        zs = ", ".join(f"{z.real:.6g}{z.imag:+.6g}j" if z.imag else f"{z.real:.6g}"
+                       for z in lin.zeros) or "none"
+        if rd.is_defined:
+            route = "zero_dynamics"
+            how = ("the relative degree is defined here: "
+                   + ("they are the poles of the linearised zero dynamics at this "
+                      "equilibrium" if equilibrium else "this is no equilibrium "
+                      f"(|ẋ| = {residual:.3g}), so they describe the linearisation only"))
+        else:
+            route = "linearisation"
+            how = (f"from the linearisation's system matrix: the relative degree is not "
+                   f"defined here ({CAUSES[rd.cause]})")
+        message = (f"zeros at this point: {zs} ({lin.zeros.size} of a system with "
+                   f"{self.nstates} states, {self.ninputs} inputs, {self.noutputs} "
+                   f"outputs), {how}")
+        names = dict(states=[str(s) for s in self.states], inputs=list(self.inputs),
+                     outputs=list(self.outputs), name=f"{self.name} linearised")
+        return PointZeros(zeros=lin.zeros, kinds=lin.kinds, error_bounds=lin.error_bounds,
+                          linear=lin, linearization=control.ss(A, B, C, D, **names),
+                          point=x0, input=u0, equilibrium_residual=residual,
+                          relative_degree=rd, route=route,
+                          cause=None if rd.is_defined else rd.cause, message=message)
 
     # ------------------------------------------------------------ structure
     @functools.cached_property
@@ -504,7 +691,7 @@ class ControlAffineSystem:
         variables = tuple(self.states) + tuple(values)
         out = nf.evaluate_at_points(list(exprs), variables, [[*x.tolist(), *values.values()]], 30)[0]
         if not np.all(np.isfinite(out)):
-            raise ValueError(f"an expression is undefined at the point {x.tolist()}")
+            raise InputError(f"an expression is undefined at the point {x.tolist()}")
         return nf.real_if_close(out)
 
     def relative_degree(self, point=None, *, params=None, tol: float = 1e-9
@@ -542,10 +729,10 @@ class ControlAffineSystem:
             values = self.parameter_values(params)
             x0 = self._point(point)
         sampler = self._sampler(values)
-        n, m = self.nstates, self.ninputs
+        n, m, q = self.nstates, self.ninputs, self.noutputs
         orders, entries, first_rows = [], [], []
         cause, detail = None, ""
-        for i in range(m):
+        for i in range(q):
             for k in range(n):
                 _, row = self._lie_g(i, k)
                 zero = all(sampler.is_zero(row))
@@ -573,7 +760,7 @@ class ControlAffineSystem:
                           f"L_G L_f^k h vanishes identically for k = 0 … {n - 1}, so it has "
                           "no relative degree (the input does not move it)")
                 break
-        orders = tuple(orders) + (0,) * (m - len(orders))
+        orders = tuple(orders) + (0,) * (q - len(orders))
         if cause == "no_input_path":
             A_sym = None
             rank = 0
@@ -581,13 +768,18 @@ class ControlAffineSystem:
             A_sym = sp.ImmutableMatrix([list(r) for r in first_rows])
             rank = sampler.rank(A_sym)
         if A_sym is None:
-            A0 = np.zeros((m, m))
+            A0 = np.zeros((q, m))
         elif x0 is None:
-            A0 = nf.real_if_close(sampler.values(list(A_sym))[0]).reshape(m, m)
+            A0 = nf.real_if_close(sampler.values(list(A_sym))[0]).reshape(q, m)
         else:
-            A0 = np.asarray(self._at(A_sym, x0, values)).reshape(m, m)
+            A0 = np.asarray(self._at(A_sym, x0, values)).reshape(q, m)
         s = np.linalg.svd(A0, compute_uv=False)
-        if A_sym is not None and rank < m:
+        if q != m and cause != "no_input_path":
+            cause = "non_square"
+            detail = (f"the system has {m} input{'s' * (m > 1)} and {q} output"
+                      f"{'s' * (q > 1)} (orders of the outputs {orders}): a vector relative "
+                      "degree and a zero dynamics need as many outputs as inputs")
+        elif A_sym is not None and rank < m:
             cause = "singular_decoupling_matrix"
             detail = (f"the decoupling matrix A(x) (row i = L_G L_f^(r_i-1) h_i, orders "
                       f"{orders}) has rank {rank} < {m} at every state: no vector relative "
@@ -601,13 +793,24 @@ class ControlAffineSystem:
         where = "at this point" if x0 is not None else "at generic states"
         if cause is None:
             message = (f"relative degree {orders} {where} (Σ r = {sum(orders)}, zero dynamics "
-                       f"of dimension {n - sum(orders)}); margin σ_min(A) = {s[-1]:.6g}")
+                       f"of dimension {n - sum(orders)}); margin σ_min(A) = {s[-1]:.6g} "
+                       f"{self._margin_units(orders)}")
         else:
-            message = "relative degree not defined: " + detail
+            message = ("relative degree not defined: " + detail + "; " + ROUTES[cause])
         return RelativeDegreeResult(
             orders=orders, is_defined=cause is None, cause=cause, message=message, point=x0,
-            margin=float(s[-1]), singular_values=s, decoupling_matrix=A0, generic_rank=rank,
-            lie_derivatives=tuple(entries))
+            margin=float(s[-1]) if s.size else 0.0, singular_values=s, decoupling_matrix=A0,
+            generic_rank=rank, lie_derivatives=tuple(entries),
+            route=None if cause is None else ROUTES[cause])
+
+    def _margin_units(self, orders) -> str:
+        """The units of σ_min(A): [y_i] / s^(r_i) per [u], in words."""
+        if len(set(orders)) == 1:
+            return (f"(units of y/s^{orders[0]} per unit of u: A maps u to the "
+                    f"{orders[0]}-th output derivatives)")
+        return ("(units of y_i/s^(r_i) per unit of u, row by row: A maps u to the "
+                "r_i-th output derivatives; with mixed orders scale the outputs before "
+                "comparing margins)")
 
     def _generic_orders(self, params) -> tuple:
         result = self.relative_degree(None, params=params)
@@ -645,7 +848,7 @@ class ControlAffineSystem:
         else:
             eta_m = _matrix(eta, "eta", column=True)
             if eta_m.rows != k:
-                raise ValueError(f"eta must have n - Σ r_i = {k} entries, got {eta_m.rows}")
+                raise InputError(f"eta must have n - Σ r_i = {k} entries, got {eta_m.rows}")
         lie = [nf.lie_row(e, self._fields, self.states) for e in eta_m]
         return NormalForm(
             states=self.states, orders=orders, xi=sp.ImmutableMatrix(len(xi), 1, xi),

@@ -58,7 +58,7 @@ import numpy as np
 
 from zerodyn.errors import ComputationError, InputError
 
-__all__ = ["LinearZeros", "ZERO_KINDS", "linear_zeros", "system_matrices"]
+__all__ = ["LinearZeros", "PointZeros", "ZERO_KINDS", "linear_zeros", "system_matrices"]
 
 #: The kinds of an invariant zero (``LinearZeros.kinds``).
 ZERO_KINDS = {
@@ -106,6 +106,72 @@ class LinearZeros:
     def transmission_zeros(self) -> np.ndarray:
         """The zeros labelled ``"transmission"``, shape (q_t,), complex."""
         return self.zeros[[k == "transmission" for k in self.kinds]]
+
+    def __str__(self) -> str:
+        return self.message
+
+
+@dataclass(frozen=True)
+class PointZeros:
+    """The zeros of a nonlinear system's linearisation at a point, and which route
+    answered.
+
+    Built by :meth:`zerodyn.symbolic.systems.ControlAffineSystem.zeros`.
+
+    Attributes
+    ----------
+    zeros : ndarray of complex, shape (q,), 1/s
+        The finite invariant zeros of the linearisation (a set: compare by matching).
+    kinds : tuple of str, length q
+        Per zero, a key of :data:`ZERO_KINDS`.
+    error_bounds : ndarray, shape (q,)
+        ε κ of each zero (see :class:`LinearZeros`).
+    linear : LinearZeros
+        The full answer for the linearisation (normal rank, tolerance, message).
+    linearization : control.StateSpace
+        δẋ = A δx + B δu, δy = C δx with the system's state, input and output names.
+    point : ndarray, shape (n,)
+        x0.
+    input : ndarray, shape (m,)
+        u0, the input held at the point.
+    equilibrium_residual : float
+        ‖f(x0) + G(x0) u0‖₂, in state units per second (zero at an equilibrium).
+    relative_degree : RelativeDegreeResult
+        The nonlinear system's relative degree at the point.
+    route : {"zero_dynamics", "linearisation"}
+        ``"zero_dynamics"``: the relative degree is defined at the point, and at an
+        equilibrium the zeros are the poles of the linearised zero dynamics
+        (``zero_dynamics().poles``); ``"linearisation"``: it is not (see ``cause``),
+        and the zeros come from the system matrix of the linearisation alone.
+    cause : str or None
+        Why the zero-dynamics route does not answer: a key of
+        :data:`zerodyn.symbolic.systems.CAUSES`, None when it does.
+    message : str
+        One line: the zeros found, the route, and the cause.
+    """
+
+    zeros: np.ndarray
+    kinds: tuple
+    error_bounds: np.ndarray
+    linear: LinearZeros
+    linearization: object
+    point: np.ndarray
+    input: np.ndarray
+    equilibrium_residual: float
+    relative_degree: object
+    route: str
+    cause: str | None
+    message: str
+
+    @property
+    def transmission_zeros(self) -> np.ndarray:
+        """The zeros labelled ``"transmission"``, shape (q_t,), complex."""
+        return self.zeros[[k == "transmission" for k in self.kinds]]
+
+    @property
+    def is_minimum_phase(self) -> bool:
+        """Every zero has a negative real part (a zero on the axis is not minimum phase)."""
+        return bool(np.all(self.zeros.real < 0))
 
     def __str__(self) -> str:
         return self.message
