@@ -219,7 +219,15 @@ class OutputChain:
 
     # ------------------------------------------------------------ evaluation
     def _state(self, x, where="point") -> np.ndarray:
-        x = np.asarray(x, float).reshape(-1)
+        try:
+            x = np.asarray(x, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"{where} must be {self.nstates} numbers (one per state), got "
+                             f"{x!r:.60}") from None
+        if x.ndim > 1:
+            raise InputError(f"{where} must be a flat sequence of {self.nstates} numbers, "
+                             f"got shape {x.shape}")
+        x = x.reshape(-1)
         if x.size != self.nstates:
             raise InputError(f"{where} must have {self.nstates} entries (one per state), "
                              f"got {x.size}")
@@ -248,7 +256,11 @@ class OutputChain:
                 raise InputError(f"the chain has {self.nexogenous} exogenous signals "
                                  f"({', '.join(self.exogenous)}): give exogenous=")
             return np.zeros(0)
-        w = np.asarray(w, float).reshape(-1)
+        try:
+            w = np.asarray(w, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise InputError(f"exogenous must be {self.nexogenous} numbers, got "
+                             f"{w!r:.60}") from None
         if w.size != self.nexogenous:
             raise InputError(f"exogenous gives {w.size} values, the chain has "
                              f"{self.nexogenous}")
@@ -296,7 +308,9 @@ class OutputChain:
         return RelativeDegreeResult(
             orders=self.orders, is_defined=cause is None, cause=cause, message=message,
             point=x0, margin=float(s[-1]), singular_values=s, decoupling_matrix=b,
-            generic_rank=rank, lie_derivatives=())
+            generic_rank=rank, lie_derivatives=(),
+            route=None if cause is None else "the chain's zero dynamics at points where b is "
+                                             "nonsingular")
 
     def zero_dynamics(self) -> ChainZeroDynamics:
         """The zero and tracking dynamics of the chain (see :class:`ChainZeroDynamics`).
@@ -603,8 +617,7 @@ class ChainZeroDynamics(_JetMixin):
         """
         xi, v = self.jet(reference)
         w = self.system._w(exogenous)
-        return self._point(xi, self._eta(eta), v, None,
-                           None if guess is None else np.asarray(guess, float), w)
+        return self._point(xi, self._eta(eta), v, None, self._guess(guess), w)
 
     def vector_field(self, eta, *, reference=None, exogenous=None, guess=None) -> np.ndarray:
         """η' = q(ξ_d, η, v, w), shape (k,) (see :meth:`at`).
@@ -623,7 +636,7 @@ class ChainZeroDynamics(_JetMixin):
         """
         xi, v = self.jet(reference)
         w = self.system._w(exogenous)
-        return self._rate(xi, self._eta(eta), v, None, guess, w)[0]
+        return self._rate(xi, self._eta(eta), v, None, self._guess(guess), w)[0]
 
     def poles(self, eta=None, *, reference=None, exogenous=None, guess=None) -> np.ndarray:
         """Eigenvalues of Z2 at η, shape (k,), sorted by imaginary then real part.

@@ -195,19 +195,52 @@ class _JetMixin:
         ----------
         reference : sequence of m sequences, or None
             Entry i holds at least r_i + 1 values (extra derivatives are ignored);
-            None is the zero dynamics (all zero).
+            None is the zero dynamics (all zero) for the ``reference`` argument only:
+            a jet from another source (``where`` names it, e.g. a trajectory function)
+            that is None is refused, since a function that forgets to return gives None.
         where : str, keyword-only
             Names the argument in error messages.
+
+        Returns
+        -------
+        xi : ndarray, shape (Σr,)
+            ξ_d, output by output.
+        v : ndarray, shape (m,)
+            The r_i-th derivatives.
+
+        Raises
+        ------
+        InputError
+            None from a named source, a wrong number of outputs, a nesting other than
+            one flat sequence of numbers per output, too few or non-finite values.
         """
+        m = self._m
         if reference is None:
-            return np.zeros(self._s), np.zeros(self._m)
-        try:
-            rows = [np.asarray(r, float).reshape(-1) for r in reference]
-        except (TypeError, ValueError):
-            raise InputError(f"{where} must give, per output, the values y, y', …, "
-                             "y^(r) as numbers") from None
-        if len(rows) != self._m:
-            raise InputError(f"{where} gives {len(rows)} outputs, the system has {self._m}")
+            if where == "reference":
+                return np.zeros(self._s), np.zeros(m)
+            raise InputError(f"{where} returned None; expected, per output, the values y, "
+                             f"y', …, y^(r) (orders {self.orders}), e.g. [[y, y', …]] for "
+                             "one output")
+        if isinstance(reference, (str, bytes)) or not hasattr(reference, "__len__"):
+            raise InputError(f"{where} must give, per output, a sequence y, y', …, y^(r) "
+                             f"of numbers (orders {self.orders}); got {reference!r:.60}")
+        rows = []
+        for i, r in enumerate(reference):
+            try:
+                row = np.asarray(r, dtype=float)
+            except (TypeError, ValueError):
+                raise InputError(f"{where}: output {i} must be a flat sequence of numbers "
+                                 f"y, y', …, got {r!r:.60}") from None
+            if row.ndim != 1:
+                hint = (" (a single output's values must be nested once: [[y, y', …]])"
+                        if row.ndim == 0 else "")
+                raise InputError(f"{where}: output {i} must be a flat sequence of numbers "
+                                 f"y, y', …, got {'a scalar' if row.ndim == 0 else 'shape ' + str(row.shape)}"
+                                 f"{hint}")
+            rows.append(row)
+        if len(rows) != m:
+            raise InputError(f"{where} gives {len(rows)} outputs, the system has {m} "
+                             f"(orders {self.orders})")
         xi, v = [], []
         for i, (row, r) in enumerate(zip(rows, self.orders)):
             if row.size < r + 1:
@@ -222,17 +255,50 @@ class _JetMixin:
             v.append(row[r])
         return np.array(xi), np.array(v)
 
-    def _eta(self, eta) -> np.ndarray:
-        e = np.zeros(self.dimension) if eta is None else np.asarray(eta, float).reshape(-1)
+    def _eta(self, eta, *, where: str = "eta") -> np.ndarray:
+        if eta is None:
+            return np.zeros(self.dimension)
+        try:
+            e = np.asarray(eta, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"{where} must be k = {self.dimension} numbers, got "
+                             f"{eta!r:.60}") from None
+        if e.ndim > 1:
+            raise InputError(f"{where} must be a flat sequence of k = {self.dimension} "
+                             f"numbers, got shape {e.shape}")
+        e = e.reshape(-1)
         if e.size != self.dimension:
-            raise InputError(f"eta must have k = {self.dimension} entries, got {e.size}")
+            raise InputError(f"{where} must have k = {self.dimension} entries, got {e.size}")
+        if not np.all(np.isfinite(e)):
+            raise InputError(f"{where} has non-finite entries {e.tolist()}: the zero dynamics "
+                             "is evaluated at finite internal coordinates only")
         return e
 
+    def _guess(self, guess) -> np.ndarray | None:
+        """A start state for Newton's search, checked (None: the default start)."""
+        if guess is None:
+            return None
+        try:
+            g = np.asarray(guess, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"guess must be n = {self._n} numbers (a state), got "
+                             f"{guess!r:.60}") from None
+        if g.ndim > 1 or g.size != self._n:
+            raise InputError(f"guess must be a state of n = {self._n} entries, got shape "
+                             f"{g.shape}")
+        if not np.all(np.isfinite(g)):
+            raise InputError(f"guess has non-finite entries {g.tolist()}")
+        return np.ascontiguousarray(g.reshape(-1))
+
     def _exogenous(self, w, *, where: str = "exogenous") -> np.ndarray:
-        """w as an array of n_w values (None: no exogenous signals, or all zero)."""
+        """w as an array of n_w values (None for the ``exogenous`` argument: no exogenous
+        signals, or all zero; None from a named source, such as a function of time that
+        forgot to return, is refused)."""
         nw = self.nexogenous
         if w is None:
-            return np.zeros(nw)
+            if where == "exogenous" or nw == 0:
+                return np.zeros(nw)
+            raise InputError(f"{where} returned None; expected the {nw} exogenous signals")
         try:
             w = np.asarray(w, float).reshape(-1)
         except (TypeError, ValueError):
@@ -412,7 +478,7 @@ class CompiledZeroDynamics(_JetMixin):
         """
         n = self._n
         target = np.concatenate([xi, eta])
-        x = np.zeros(n) if guess is None else np.array(guess, float)
+        x = np.zeros(n) if guess is None else self._guess(guess).copy()
         scale = 1.0 + np.max(np.abs(target), initial=0.0)
         for _ in range(50):
             out = self._coords(x, p)
@@ -500,7 +566,7 @@ class CompiledZeroDynamics(_JetMixin):
         """
         xi, v = self.jet(reference)
         return self._point(xi, self._eta(eta), v, self.parameter_array(params),
-                           None if guess is None else np.asarray(guess, float))
+                           self._guess(guess))
 
     def vector_field(self, eta, *, reference=None, params=None, guess=None) -> np.ndarray:
         """η' = q(ξ_d, η, v), shape (k,) (see :meth:`at`).

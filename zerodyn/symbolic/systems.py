@@ -300,6 +300,17 @@ def _names(names, default: str, count: int, where: str) -> tuple:
     return names
 
 
+def _number(value, where: str) -> float:
+    """A finite real number, or an InputError naming ``where``."""
+    if isinstance(value, bool) or not isinstance(value, (numbers.Real, np.floating,
+                                                         np.integer)):
+        raise InputError(f"{where} = {value!r:.40} is not a real number")
+    value = float(value)
+    if not np.isfinite(value):
+        raise InputError(f"{where} = {value!r} is not finite")
+    return value
+
+
 # --------------------------------------------------------------------------
 # Systems
 # --------------------------------------------------------------------------
@@ -479,24 +490,36 @@ class ControlAffineSystem:
                              "in params=, or as defaults when building the system)")
         return values
 
-    def _point(self, point) -> np.ndarray:
+    def _point(self, point, where: str = "point") -> np.ndarray:
         if isinstance(point, Mapping):
             by_name = {str(s): i for i, s in enumerate(self.states)}
             x = np.full(self.nstates, np.nan)
             for key, value in point.items():
                 if str(key) not in by_name:
-                    raise InputError(f"point: {key!r} is not a state")
-                x[by_name[str(key)]] = float(value)
+                    raise InputError(f"{where}: {key!r} is not a state (states: "
+                                     f"{', '.join(by_name)})")
+                x[by_name[str(key)]] = _number(value, f"{where}[{key}]")
             if np.isnan(x).any():
                 missing = [str(s) for s, v in zip(self.states, x) if np.isnan(v)]
-                raise InputError(f"point: no value for the states {', '.join(missing)}")
+                raise InputError(f"{where}: no value for the states {', '.join(missing)}")
             return x
-        x = np.asarray(point, dtype=float).reshape(-1)
+        if point is None or isinstance(point, (str, bytes)):
+            raise InputError(f"{where} must be {self.nstates} numbers (one per state), got "
+                             f"{point!r:.60}")
+        try:
+            x = np.asarray(point, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"{where} must be {self.nstates} numbers (one per state), got "
+                             f"{point!r:.60}") from None
+        if x.ndim > 1:
+            raise InputError(f"{where} must be a flat sequence of {self.nstates} numbers, got "
+                             f"shape {x.shape}")
+        x = x.reshape(-1)
         if x.size != self.nstates:
-            raise InputError(f"point must have {self.nstates} entries (one per state), got "
+            raise InputError(f"{where} must have {self.nstates} entries (one per state), got "
                              f"{x.size}")
         if not np.all(np.isfinite(x)):
-            raise InputError(f"point has non-finite entries: {x}")
+            raise InputError(f"{where} has non-finite entries: {x}")
         return x
 
     # ------------------------------------------------------------ linearisation
@@ -722,6 +745,10 @@ class ControlAffineSystem:
         Isidori (1995), Sec. 4.1 (SISO: a row that vanishes at x0 but not nearby leaves
         the relative degree undefined at x0) and Sec. 5.1 (vector relative degree).
         """
+        if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or \
+                not (0 < tol < 1):
+            raise InputError(f"tol must be a number between 0 and 1 (a relative threshold), "
+                             f"got {tol!r}")
         if point is None:
             values = {**self.params, **self._check_params(params, "params")}
             x0 = None
@@ -843,12 +870,19 @@ class ControlAffineSystem:
         xi = [self._chain(i, k) for i in range(m) for k in range(orders[i])]
         rows = [self._lie_g(i, orders[i] - 1) for i in range(m)]
         k = self.nstates - len(xi)
+        manifold = self._manifold_points(xi, params)
         if eta is None:
-            eta_m = self._choose_eta(xi, params)
+            eta_m = self._choose_eta(xi, params, manifold)
         else:
             eta_m = _matrix(eta, "eta", column=True)
             if eta_m.rows != k:
                 raise InputError(f"eta must have n - Σ r_i = {k} entries, got {eta_m.rows}")
+            unknown = set().union(*(e.free_symbols for e in eta_m)) - set(self.states) - \
+                set(self.parameters)
+            if unknown:
+                raise InputError(f"eta: {', '.join(sorted(map(str, unknown)))} are neither "
+                                 "states nor parameters of the system")
+            self._check_eta(xi, eta_m, params, manifold)
         lie = [nf.lie_row(e, self._fields, self.states) for e in eta_m]
         return NormalForm(
             states=self.states, orders=orders, xi=sp.ImmutableMatrix(len(xi), 1, xi),
@@ -857,20 +891,91 @@ class ControlAffineSystem:
             eta_drift=sp.ImmutableMatrix(k, 1, [row[0] for row in lie]),
             eta_input=sp.ImmutableMatrix(k, m, [e for row in lie for e in row[1:]]))
 
-    def _choose_eta(self, xi, params) -> sp.ImmutableMatrix:
+    def _values_for_checks(self, params) -> dict:
+        """Parameter values for numeric checks: given ones, the rest seeded U(0.5, 1.5)."""
         values = {**self.params, **self._check_params(params, "params")}
-        sampler = nf.GenericPoints(self.states, [*self.f, *self.G, *self.h], params=values,
-                              n_points=1, seed=3, dps=30, zero_tol=self.zero_tol)
-        jac = sp.ImmutableMatrix(xi).jacobian(self.states) if xi else sp.zeros(0, 1)
-        rows = (nf.real_if_close(sampler.values(list(jac))[0]).reshape(len(xi), -1)
-                if xi else np.zeros((0, self.nstates)))
+        rng = np.random.default_rng(17)
+        return {s: values[s] if s in values else float(rng.uniform(0.5, 1.5))
+                for s in self.parameters}
+
+    def _manifold_points(self, xi, params, count: int = 3) -> list:
+        """Up to ``count`` states on ξ(x) = 0, each the Gauss–Newton projection
+        (minimum-norm steps) of a seeded random state in [−0.5, 0.5]ⁿ."""
+        if not xi:
+            return []
+        values = self._values_for_checks(params)
+        X = sp.ImmutableMatrix(xi)
+        fn = sp.lambdify([list(self.states), list(values)], [X, X.jacobian(self.states)],
+                         modules="numpy", cse=True)
+        p = list(values.values())
+        rng = np.random.default_rng(29)
+        points = []
+        for _ in range(count):
+            x = rng.uniform(-0.5, 0.5, self.nstates)
+            with np.errstate(all="ignore"):
+                for _ in range(60):
+                    r, J = (np.asarray(a, float) for a in fn(x, p))
+                    r, J = r.reshape(-1), J.reshape(len(xi), self.nstates)
+                    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(J))):
+                        break
+                    if np.max(np.abs(r)) <= 1e-12 * (1.0 + np.max(np.abs(x))):
+                        points.append((x.copy(), J))
+                        break
+                    x = x - np.linalg.lstsq(J, r, rcond=None)[0]
+        return points
+
+    def _eta_rows(self, eta_m, params, x) -> np.ndarray:
+        values = self._values_for_checks(params)
+        jac = sp.ImmutableMatrix(eta_m).jacobian(self.states)
+        fn = sp.lambdify([list(self.states), list(values)], jac, modules="numpy")
+        with np.errstate(all="ignore"):
+            return np.asarray(fn(x, list(values.values())), float).reshape(eta_m.rows,
+                                                                               self.nstates)
+
+    @staticmethod
+    def _independent(rows) -> bool:
+        s = np.linalg.svd(rows, compute_uv=False)
+        return bool(s.size) and np.all(np.isfinite(s)) and s[-1] > 1e-9 * s[0]
+
+    def _greedy_states(self, dxi) -> list:
         chosen = []
-        for j, s in enumerate(self.states):
-            trial = np.vstack([rows, np.eye(self.nstates)[chosen + [j]]])
+        for j in range(self.nstates):
+            trial = np.vstack([dxi, np.eye(self.nstates)[chosen + [j]]])
             if np.linalg.matrix_rank(trial, tol=1e-9 * max(1.0, np.abs(trial).max())) == \
                     trial.shape[0]:
                 chosen.append(j)
+        return chosen
+
+    def _choose_eta(self, xi, params, manifold=()) -> sp.ImmutableMatrix:
+        """k states completing ξ: at a point of ξ(x) = 0 when one is found (so that η
+        parametrises the zero-dynamics manifold), else at a random state."""
+        if manifold:
+            rows = manifold[0][1]
+        else:
+            values = {**self.params, **self._check_params(params, "params")}
+            sampler = nf.GenericPoints(self.states, [*self.f, *self.G, *self.h],
+                                       params=values, n_points=1, seed=3, dps=30,
+                                       zero_tol=self.zero_tol)
+            jac = sp.ImmutableMatrix(xi).jacobian(self.states) if xi else sp.zeros(0, 1)
+            rows = (nf.real_if_close(sampler.values(list(jac))[0]).reshape(len(xi), -1)
+                    if xi else np.zeros((0, self.nstates)))
+        chosen = self._greedy_states(rows)
         return sp.ImmutableMatrix(len(chosen), 1, [self.states[j] for j in chosen])
+
+    def _check_eta(self, xi, eta_m, params, manifold) -> None:
+        """Refuse an η with which x ↦ (ξ, η) is singular at every manifold point found."""
+        if not manifold or not eta_m.rows:
+            return
+        for x, dxi in manifold:
+            if self._independent(np.vstack([dxi, self._eta_rows(eta_m, params, x)])):
+                return
+        x, dxi = manifold[0]
+        better = [str(self.states[j]) for j in self._greedy_states(dxi)]
+        raise InputError(
+            f"eta = ({', '.join(map(str, eta_m))}) does not parametrise the zero-dynamics "
+            f"manifold ξ(x) = 0: x ↦ (ξ, η) is singular at each of its {len(manifold)} "
+            f"points tried (e.g. x = {np.round(x, 6).tolist()}); states that do: "
+            f"({', '.join(better)})")
 
     def zero_dynamics(self, *, eta=None, params=None, symbolic: bool = True):
         """The zero dynamics, compiled; symbolic in η where the inverse map is linear.
