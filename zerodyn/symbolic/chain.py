@@ -664,13 +664,18 @@ class ChainZeroDynamics(_JetMixin):
         Returns
         -------
         control.StateSpace
-            k states η, m inputs v, outputs η.
+            k states η (named ``x[i]`` by their state index), m inputs v (named
+            ``<output>^(r)``), outputs η.
         """
         import control
 
         pt = self.at(eta, reference=reference, exogenous=exogenous, guess=guess)
         k = self.dimension
+        names = [f"x[{i}]" for i in self.system.eta]
         return control.ss(pt.Z2, pt.Z3, np.eye(k), np.zeros((k, self._m)),
+                          inputs=[f"{y}^({r})" for y, r in zip(self.system.outputs,
+                                                               self.orders)],
+                          outputs=names, states=names,
                           name=f"{self.system.name} zero dynamics")
 
     def closed_loop(self, point: ZeroDynamicsPoint, params=None, *, servo_poles=None

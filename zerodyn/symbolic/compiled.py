@@ -44,7 +44,45 @@ from zerodyn.errors import InputError, ZeroDynamicsError
 from zerodyn.symbolic import normal_form as nf
 from zerodyn.symbolic.codegen import KernelSpec, build_or_load
 
-__all__ = ["CompiledZeroDynamics", "ZeroDynamicsPoint", "ClosedLoop"]
+__all__ = ["BACKENDS", "CompiledZeroDynamics", "ZeroDynamicsPoint", "ClosedLoop"]
+
+#: How the kernels of a zero dynamics are evaluated (``CompiledZeroDynamics.backend``).
+BACKENDS = {
+    "auto": "C when a C compiler is found, else numpy",
+    "c": "generated C, compiled and cached on disk (needs a C compiler)",
+    "numpy": "the same expressions lambdified to numpy (no compiler; slower per call, "
+             "meant for small systems)",
+}
+
+
+class _NumpyKernels:
+    """The kernels of a list of KernelSpec evaluated by numpy (``kernel(name)(x, p)``),
+    with the argument checks of the compiled library."""
+
+    def __init__(self, specs):
+        self.specs = {spec.name: spec for spec in specs}
+        self._fns = {spec.name: sp.lambdify([list(a) for a in spec.symbols],
+                                            list(spec.exprs), modules="numpy", cse=True)
+                     for spec in specs}
+
+    def kernel(self, name):
+        spec, fn = self.specs[name], self._fns[name]
+        lengths = tuple(k for _, k in spec.args)
+        size = spec.size
+
+        def call(*arrays):
+            if len(arrays) != len(lengths) or any(a.shape != (k,) for a, k in
+                                                  zip(arrays, lengths)):
+                raise InputError(f"{name}: arguments of lengths {lengths} expected")
+            with np.errstate(all="ignore"):
+                values = fn(*arrays)
+            out = np.empty(size)
+            for i, v in enumerate(values):
+                out[i] = float(np.real(v))
+            return out
+
+        call.__name__ = name
+        return call
 
 
 @dataclass(frozen=True)
@@ -323,6 +361,8 @@ class CompiledZeroDynamics(_JetMixin):
     orders : tuple of int
     dimension : int
         k = n − Σ r_i.
+    backend : {"c", "numpy"}
+        Which evaluation runs (see :data:`BACKENDS`).
     input_law : sympy.ImmutableMatrix, shape (m, 1), or None
         u*(x) = −A⁻¹ b of the zero dynamics (None with ``symbolic=False``).
     rhs : sympy.ImmutableMatrix, shape (k, 1), or None
@@ -341,9 +381,14 @@ class CompiledZeroDynamics(_JetMixin):
     symbolic : bool, keyword-only
         Also derive ``input_law``, ``rhs``, ``eta_symbols`` and ``rhs_eta`` in sympy
         (they are None otherwise).
+    backend : {"auto", "c", "numpy"}, keyword-only
+        How the kernels run (:data:`BACKENDS`): ``"auto"`` compiles to C when a C
+        compiler is found (``CC``, ``cc`` or ``gcc``) and otherwise evaluates the same
+        expressions with numpy; the attribute ``backend`` says which ran.
     """
 
-    def __init__(self, system, normal_form, *, symbolic: bool = True):
+    def __init__(self, system, normal_form, *, symbolic: bool = True,
+                 backend: str = "auto"):
         self.system = system
         self.normal_form = normal_form
         self.orders = tuple(normal_form.orders)
@@ -352,9 +397,23 @@ class CompiledZeroDynamics(_JetMixin):
         self._n, self._m = system.nstates, system.ninputs
         self._s = sum(self.orders)
         self.input_law = self.rhs = self.eta_symbols = self.rhs_eta = None
+        if backend not in BACKENDS:
+            raise InputError(f"backend = {backend!r} is not one of {', '.join(BACKENDS)}")
+        if backend == "auto":
+            from zerodyn.symbolic.codegen import CodegenError, _compiler
+
+            try:
+                _compiler()
+                backend = "c"
+            except CodegenError:
+                backend = "numpy"
+        self.backend = backend
         if symbolic:
             self._symbolic()
-        self._lib = build_or_load(_tag(system.name), self._definition(), self._specs)
+        if backend == "c":
+            self._lib = build_or_load(_tag(system.name), self._definition(), self._specs)
+        else:
+            self._lib = _NumpyKernels(self._specs(symbolic=True))
         self._coords = self._lib.kernel("coords")
         self._terms = self._lib.kernel("terms")
         self._plant = self._lib.kernel("plant")

@@ -977,8 +977,12 @@ class ControlAffineSystem:
             f"points tried (e.g. x = {np.round(x, 6).tolist()}); states that do: "
             f"({', '.join(better)})")
 
-    def zero_dynamics(self, *, eta=None, params=None, symbolic: bool = True):
+    def zero_dynamics(self, *, eta=None, params=None, symbolic: bool = True,
+                      backend: str = "auto"):
         """The zero dynamics, compiled; symbolic in η where the inverse map is linear.
+
+        Built once per system and arguments within a process (a second call returns the
+        same object); across processes the compiled kernels come from the on-disk cache.
 
         Parameters
         ----------
@@ -989,6 +993,9 @@ class ControlAffineSystem:
         symbolic : bool, keyword-only
             Also form u* and η' = q(η) in sympy (small systems); the compiled kernels
             never need it.
+        backend : {"auto", "c", "numpy"}, keyword-only
+            C kernels (compiled and cached) or numpy; ``"auto"`` uses C when a compiler
+            is found (:data:`zerodyn.symbolic.compiled.BACKENDS`).
 
         Returns
         -------
@@ -996,5 +1003,12 @@ class ControlAffineSystem:
         """
         from zerodyn.symbolic.compiled import CompiledZeroDynamics
 
-        return CompiledZeroDynamics(self, self.normal_form(eta=eta, params=params),
-                                    symbolic=symbolic)
+        key = (None if eta is None else sp.srepr(tuple(_matrix(eta, "eta", column=True))),
+               None if params is None else tuple(sorted(
+                   (str(k), v) for k, v in self._check_params(params, "params").items())),
+               bool(symbolic), backend)
+        cache = self.__dict__.setdefault("_zero_dynamics_cache", {})
+        if key not in cache:
+            cache[key] = CompiledZeroDynamics(self, self.normal_form(eta=eta, params=params),
+                                              symbolic=symbolic, backend=backend)
+        return cache[key]
