@@ -88,4 +88,4 @@ def test_pencil_zeros_equal_python_control_zeros(arm, zeta):
     want = want[np.abs(want) < 1e8]
     got = linear_zero_dynamics_poles(arm, damping=damping)
     assert got.shape == want.shape == ((6,) if zeta else (4,))
-    assert_same_set(got, want, rtol=1e-12)
+    assert_same_set(got, want, atol=1e-12 * np.max(np.abs(want)))

@@ -40,11 +40,49 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from zerodyn.errors import ZeroDynamicsError
+from zerodyn.errors import InputError, ZeroDynamicsError
 from zerodyn.symbolic import normal_form as nf
 from zerodyn.symbolic.codegen import KernelSpec, build_or_load
 
-__all__ = ["CompiledZeroDynamics", "ZeroDynamicsPoint", "ClosedLoop"]
+__all__ = ["BACKENDS", "CompiledZeroDynamics", "ZeroDynamicsPoint", "ClosedLoop"]
+
+#: How the kernels of a zero dynamics are evaluated (``CompiledZeroDynamics.backend``).
+BACKENDS = {
+    "auto": "C when a C compiler is found, else numpy",
+    "c": "generated C, compiled and cached on disk (needs a C compiler)",
+    "numpy": "the same expressions lambdified to numpy (no compiler; slower per call, "
+             "meant for small systems)",
+}
+
+
+class _NumpyKernels:
+    """The kernels of a list of KernelSpec evaluated by numpy (``kernel(name)(x, p)``),
+    with the argument checks of the compiled library."""
+
+    def __init__(self, specs):
+        self.specs = {spec.name: spec for spec in specs}
+        self._fns = {spec.name: sp.lambdify([list(a) for a in spec.symbols],
+                                            list(spec.exprs), modules="numpy", cse=True)
+                     for spec in specs}
+
+    def kernel(self, name):
+        spec, fn = self.specs[name], self._fns[name]
+        lengths = tuple(k for _, k in spec.args)
+        size = spec.size
+
+        def call(*arrays):
+            if len(arrays) != len(lengths) or any(a.shape != (k,) for a, k in
+                                                  zip(arrays, lengths)):
+                raise InputError(f"{name}: arguments of lengths {lengths} expected")
+            with np.errstate(all="ignore"):
+                values = fn(*arrays)
+            out = np.empty(size)
+            for i, v in enumerate(values):
+                out[i] = float(np.real(v))
+            return out
+
+        call.__name__ = name
+        return call
 
 
 @dataclass(frozen=True)
@@ -164,13 +202,13 @@ def servo_coefficients(servo_poles, orders) -> np.ndarray:
         return C
     poles = np.asarray(servo_poles, complex).reshape(-1)
     if poles.size != total:
-        raise ValueError(f"servo_poles must hold Σ r_i = {total} poles (orders {orders}), "
+        raise InputError(f"servo_poles must hold Σ r_i = {total} poles (orders {orders}), "
                          f"got {poles.size}")
     start = 0
     for i, r in enumerate(orders):
         coeffs = np.poly(poles[start:start + r])
         if np.max(np.abs(coeffs.imag)) > 1e-9 * np.max(np.abs(coeffs)):
-            raise ValueError(f"servo_poles of output {i} are not closed under conjugation: "
+            raise InputError(f"servo_poles of output {i} are not closed under conjugation: "
                              f"{poles[start:start + r]}")
         C[i, start:start + r] = coeffs.real[::-1][:-1]
         start += r
@@ -195,53 +233,119 @@ class _JetMixin:
         ----------
         reference : sequence of m sequences, or None
             Entry i holds at least r_i + 1 values (extra derivatives are ignored);
-            None is the zero dynamics (all zero).
+            None is the zero dynamics (all zero) for the ``reference`` argument only:
+            a jet from another source (``where`` names it, e.g. a trajectory function)
+            that is None is refused, since a function that forgets to return gives None.
         where : str, keyword-only
             Names the argument in error messages.
+
+        Returns
+        -------
+        xi : ndarray, shape (Σr,)
+            ξ_d, output by output.
+        v : ndarray, shape (m,)
+            The r_i-th derivatives.
+
+        Raises
+        ------
+        InputError
+            None from a named source, a wrong number of outputs, a nesting other than
+            one flat sequence of numbers per output, too few or non-finite values.
         """
+        m = self._m
         if reference is None:
-            return np.zeros(self._s), np.zeros(self._m)
-        try:
-            rows = [np.asarray(r, float).reshape(-1) for r in reference]
-        except (TypeError, ValueError):
-            raise ValueError(f"{where} must give, per output, the values y, y', …, "
-                             "y^(r) as numbers") from None
-        if len(rows) != self._m:
-            raise ValueError(f"{where} gives {len(rows)} outputs, the system has {self._m}")
+            if where == "reference":
+                return np.zeros(self._s), np.zeros(m)
+            raise InputError(f"{where} returned None; expected, per output, the values y, "
+                             f"y', …, y^(r) (orders {self.orders}), e.g. [[y, y', …]] for "
+                             "one output")
+        if isinstance(reference, (str, bytes)) or not hasattr(reference, "__len__"):
+            raise InputError(f"{where} must give, per output, a sequence y, y', …, y^(r) "
+                             f"of numbers (orders {self.orders}); got {reference!r:.60}")
+        rows = []
+        for i, r in enumerate(reference):
+            try:
+                row = np.asarray(r, dtype=float)
+            except (TypeError, ValueError):
+                raise InputError(f"{where}: output {i} must be a flat sequence of numbers "
+                                 f"y, y', …, got {r!r:.60}") from None
+            if row.ndim != 1:
+                hint = (" (a single output's values must be nested once: [[y, y', …]])"
+                        if row.ndim == 0 else "")
+                raise InputError(f"{where}: output {i} must be a flat sequence of numbers "
+                                 f"y, y', …, got {'a scalar' if row.ndim == 0 else 'shape ' + str(row.shape)}"
+                                 f"{hint}")
+            rows.append(row)
+        if len(rows) != m:
+            raise InputError(f"{where} gives {len(rows)} outputs, the system has {m} "
+                             f"(orders {self.orders})")
         xi, v = [], []
         for i, (row, r) in enumerate(zip(rows, self.orders)):
             if row.size < r + 1:
-                raise ValueError(
+                raise InputError(
                     f"{where}: output {self.system.outputs[i]} gives {row.size} value"
                     f"{'s' * (row.size != 1)}, but its relative degree {r} needs y and its "
                     f"first {r} derivatives ({r + 1} values)")
             if not np.all(np.isfinite(row[:r + 1])):
-                raise ValueError(f"{where}: output {self.system.outputs[i]} has non-finite "
+                raise InputError(f"{where}: output {self.system.outputs[i]} has non-finite "
                                  f"values {row[:r + 1]}")
             xi.extend(row[:r])
             v.append(row[r])
         return np.array(xi), np.array(v)
 
-    def _eta(self, eta) -> np.ndarray:
-        e = np.zeros(self.dimension) if eta is None else np.asarray(eta, float).reshape(-1)
+    def _eta(self, eta, *, where: str = "eta") -> np.ndarray:
+        if eta is None:
+            return np.zeros(self.dimension)
+        try:
+            e = np.asarray(eta, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"{where} must be k = {self.dimension} numbers, got "
+                             f"{eta!r:.60}") from None
+        if e.ndim > 1:
+            raise InputError(f"{where} must be a flat sequence of k = {self.dimension} "
+                             f"numbers, got shape {e.shape}")
+        e = e.reshape(-1)
         if e.size != self.dimension:
-            raise ValueError(f"eta must have k = {self.dimension} entries, got {e.size}")
+            raise InputError(f"{where} must have k = {self.dimension} entries, got {e.size}")
+        if not np.all(np.isfinite(e)):
+            raise InputError(f"{where} has non-finite entries {e.tolist()}: the zero dynamics "
+                             "is evaluated at finite internal coordinates only")
         return e
 
+    def _guess(self, guess) -> np.ndarray | None:
+        """A start state for Newton's search, checked (None: the default start)."""
+        if guess is None:
+            return None
+        try:
+            g = np.asarray(guess, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"guess must be n = {self._n} numbers (a state), got "
+                             f"{guess!r:.60}") from None
+        if g.ndim > 1 or g.size != self._n:
+            raise InputError(f"guess must be a state of n = {self._n} entries, got shape "
+                             f"{g.shape}")
+        if not np.all(np.isfinite(g)):
+            raise InputError(f"guess has non-finite entries {g.tolist()}")
+        return np.ascontiguousarray(g.reshape(-1))
+
     def _exogenous(self, w, *, where: str = "exogenous") -> np.ndarray:
-        """w as an array of n_w values (None: no exogenous signals, or all zero)."""
+        """w as an array of n_w values (None for the ``exogenous`` argument: no exogenous
+        signals, or all zero; None from a named source, such as a function of time that
+        forgot to return, is refused)."""
         nw = self.nexogenous
         if w is None:
-            return np.zeros(nw)
+            if where == "exogenous" or nw == 0:
+                return np.zeros(nw)
+            raise InputError(f"{where} returned None; expected the {nw} exogenous signals")
         try:
             w = np.asarray(w, float).reshape(-1)
         except (TypeError, ValueError):
-            raise ValueError(f"{where} must be {nw} numbers") from None
+            raise InputError(f"{where} must be {nw} numbers") from None
         if w.size != nw:
-            raise ValueError(f"{where} gives {w.size} values, the system has {nw} exogenous "
+            raise InputError(f"{where} gives {w.size} values, the system has {nw} exogenous "
                              "signals" + (" (none)" if nw == 0 else ""))
         if not np.all(np.isfinite(w)):
-            raise ValueError(f"{where} has non-finite values {w}")
+            raise InputError(f"{where} has non-finite values {w}")
         return w
 
 
@@ -257,6 +361,8 @@ class CompiledZeroDynamics(_JetMixin):
     orders : tuple of int
     dimension : int
         k = n − Σ r_i.
+    backend : {"c", "numpy"}
+        Which evaluation runs (see :data:`BACKENDS`).
     input_law : sympy.ImmutableMatrix, shape (m, 1), or None
         u*(x) = −A⁻¹ b of the zero dynamics (None with ``symbolic=False``).
     rhs : sympy.ImmutableMatrix, shape (k, 1), or None
@@ -275,9 +381,14 @@ class CompiledZeroDynamics(_JetMixin):
     symbolic : bool, keyword-only
         Also derive ``input_law``, ``rhs``, ``eta_symbols`` and ``rhs_eta`` in sympy
         (they are None otherwise).
+    backend : {"auto", "c", "numpy"}, keyword-only
+        How the kernels run (:data:`BACKENDS`): ``"auto"`` compiles to C when a C
+        compiler is found (``CC``, ``cc`` or ``gcc``) and otherwise evaluates the same
+        expressions with numpy; the attribute ``backend`` says which ran.
     """
 
-    def __init__(self, system, normal_form, *, symbolic: bool = True):
+    def __init__(self, system, normal_form, *, symbolic: bool = True,
+                 backend: str = "auto"):
         self.system = system
         self.normal_form = normal_form
         self.orders = tuple(normal_form.orders)
@@ -286,9 +397,23 @@ class CompiledZeroDynamics(_JetMixin):
         self._n, self._m = system.nstates, system.ninputs
         self._s = sum(self.orders)
         self.input_law = self.rhs = self.eta_symbols = self.rhs_eta = None
+        if backend not in BACKENDS:
+            raise InputError(f"backend = {backend!r} is not one of {', '.join(BACKENDS)}")
+        if backend == "auto":
+            from zerodyn.symbolic.codegen import CodegenError, _compiler
+
+            try:
+                _compiler()
+                backend = "c"
+            except CodegenError:
+                backend = "numpy"
+        self.backend = backend
         if symbolic:
             self._symbolic()
-        self._lib = build_or_load(_tag(system.name), self._definition(), self._specs)
+        if backend == "c":
+            self._lib = build_or_load(_tag(system.name), self._definition(), self._specs)
+        else:
+            self._lib = _NumpyKernels(self._specs(symbolic=True))
         self._coords = self._lib.kernel("coords")
         self._terms = self._lib.kernel("terms")
         self._plant = self._lib.kernel("plant")
@@ -412,7 +537,7 @@ class CompiledZeroDynamics(_JetMixin):
         """
         n = self._n
         target = np.concatenate([xi, eta])
-        x = np.zeros(n) if guess is None else np.array(guess, float)
+        x = np.zeros(n) if guess is None else self._guess(guess).copy()
         scale = 1.0 + np.max(np.abs(target), initial=0.0)
         for _ in range(50):
             out = self._coords(x, p)
@@ -500,7 +625,7 @@ class CompiledZeroDynamics(_JetMixin):
         """
         xi, v = self.jet(reference)
         return self._point(xi, self._eta(eta), v, self.parameter_array(params),
-                           None if guess is None else np.asarray(guess, float))
+                           self._guess(guess))
 
     def vector_field(self, eta, *, reference=None, params=None, guess=None) -> np.ndarray:
         """η' = q(ξ_d, η, v), shape (k,) (see :meth:`at`).
