@@ -51,8 +51,8 @@ print(f"the sampled inverse is unstable for T < T* = {T_star:.4f} s")
 # The z-plane, and the modulus of each zero
 # -----------------------------------------
 # Left: the zeros for every period (colour: log10 T), the unit circle and the T → 0
-# limits (crosses). Right: |z| of each kind; the outer sampling zero is outside the
-# unit circle (the sampled inverse unstable) for every T < T*.
+# limits (crosses). Right: the modulus :math:`|z|` of each kind; the outer sampling
+# zero is outside the unit circle (the sampled inverse unstable) for every T < T*.
 fig, (ax, bx) = plt.subplots(1, 2, figsize=(9.5, 3.8))
 theta = np.linspace(0, 2 * np.pi, 200)
 ax.plot(np.cos(theta), np.sin(theta), "k", lw=0.6)
