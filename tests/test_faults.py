@@ -184,6 +184,19 @@ CASES = [
          "the start pose puts the tip at (1.2, surface_y), beyond 0.6 m of arm",
          argv=("model", "--config", "{tmp}/c.toml"),
          files={"c.toml": "[arm]\nl1 = 0.3\nl2 = 0.3\n"}),
+    Case("soft-link-poles", "parameters", "`[arm] EI1 = 1e-3` in `poles --points 81`",
+         2, "link 1 (EI1 = 0.001 N m^2: delta1 = 1.67e+03 l1", "held at the start pose "
+         "under the 10 N of the task, link 1 would bend by 1.7·10³ of its length; beyond "
+         "the small-deflection range (1/4 of a link, 1/4 rad) of the spring-mass model "
+         "the normal-form inverse has distant solutions and the verdict depended on "
+         "--points (before: a TypeError at 81 points)",
+         argv=("poles", "--points", "81", "--config", "{tmp}/c.toml"),
+         files={"c.toml": "[arm]\nEI1 = 1e-3\n"}),
+    Case("soft-arm-report", "parameters", "`[arm] EI1 = EI2 = 1e-3` in `report`", 2,
+         "arm: too soft for the task's force", "refused before the report folder is "
+         "made (it used to leave partial files)",
+         argv=("report", "--points", "21", "--config", "{tmp}/c.toml", "--out",
+               "{tmp}/r"), files={"c.toml": "[arm]\nEI1 = 1e-3\nEI2 = 1e-3\n"}),
     # ---------------------------------------------------------------- options
     Case("negative-period", "options", "`simulate --sampling-period -1`", 2,
          "'-1' must be a positive number", "checked by the argument parser",
@@ -637,3 +650,28 @@ def test_dead_scheduler_is_one_line(tmp_path, cluster):
     assert lines == [f"zerodyn: sweep stopped: {d['stopped']}; {d['n_unfinished']} cases "
                      "unfinished, re-run the same command to resume"], r.stderr
     assert len(list((tmp_path / "s" / "cases").glob("*.json"))) == d["n_ok"]
+
+
+# ------------------------------------------------- an inverse failing mid-grid
+def test_an_inverse_failing_mid_grid_is_reported_not_a_type_error(monkeypatch):
+    """The first pass of eq (34) runs Newton point by point; when it fails at a later
+    point, the points before it are checked for a singular configuration first (the
+    error path that ended in a TypeError). Here it fails at the third point of a grid
+    whose earlier points are regular: the inverse's own error comes out."""
+    from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
+    from zerodyn.errors import ZeroDynamicsError
+    from zerodyn.task import Task
+
+    zdm = ZeroDynamicsModel(Task.from_params().controller("flexible"))
+    calls = []
+    inverse = zdm._inverse
+
+    def failing(t, *args, **kw):
+        calls.append(t)
+        if len(calls) == 3:
+            raise ZeroDynamicsError(f"t = {t:g} s: injected")
+        return inverse(t, *args, **kw)
+
+    monkeypatch.setattr(zdm, "_inverse", failing)
+    with pytest.raises(ZeroDynamicsError, match="t = 0.2 s: injected"):
+        zdm.along_task(np.linspace(0.0, 0.4, 5), z_reference="zero", blocks=("Z2",))

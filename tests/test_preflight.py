@@ -123,3 +123,41 @@ def test_size_limits():
     three = estimate_run("sweep", points=81, samples=2001, cases=100, workers=2, n_links=3)
     assert three.seconds == pytest.approx(50 * (2.25 * (0.15 + 6e-4 * 81)
                                                 + 5.0625 * 1e-5 * 2001))
+
+
+# ------------------------------------------------------------ small deflections
+def test_static_deflection_is_the_beam_formula_of_each_link(arm):
+    """Joints locked at the start pose, decoupled stiffness: a tip force F deflects
+    link i by δᵢ = (F·aᵢ) lᵢ³/(3 EIᵢ) (aᵢ the normal of link i) and turns its tip body
+    by φᵢ = Mᵢ lᵢ/EIᵢ, Mᵢ the moment of F about the tip of link i (zero for the last
+    link): the cantilever formulas, computed here from the geometry alone."""
+    from zerodyn.preflight import static_deflection
+
+    F = np.array([0.7, -10.0])
+    delta, phi = static_deflection(arm, F)
+    p = arm.params
+    th = np.cumsum(arm.x0[:2])                       # absolute link angles, undeflected
+    elbow = p.l1 * np.array([np.cos(th[0]), np.sin(th[0])])
+    tip = elbow + p.l2 * np.array([np.cos(th[1]), np.sin(th[1])])
+    normals = np.array([[-np.sin(a), np.cos(a)] for a in th])
+    lever = tip - elbow
+    moment = lever[0] * F[1] - lever[1] * F[0]
+    scale = np.abs(F).max() * p.l1**3 / p.EI2        # the size of the largest term
+    assert delta == pytest.approx([normals[0] @ F * p.l1**3 / (3 * p.EI1),
+                                   normals[1] @ F * p.l2**3 / (3 * p.EI2)],
+                                  abs=1e-12 * scale)
+    assert phi == pytest.approx([moment * p.l1 / p.EI1, 0.0], abs=1e-12 * scale)
+
+
+def test_a_link_too_soft_for_the_force_is_refused_by_name():
+    from zerodyn.model import ArmModel
+    from zerodyn.preflight import SMALL_DEFLECTION, static_deflection
+
+    soft = ArmModel(Params(EI1=1e-3))
+    with pytest.raises(InfeasibleTaskError, match=r"too soft .* link 1 \(EI1 = 0.001") as e:
+        check_task(soft, position=paper_position_trajectory(),
+                   force=paper_force_trajectory(), constraint=Constraint.plane_y(-0.3),
+                   t_end=4.0)
+    assert "link 2" not in str(e.value)
+    delta, _ = static_deflection(ArmModel(Params()), [0.0, 10.0])
+    assert np.max(np.abs(delta) / [0.724, 0.725]) < SMALL_DEFLECTION / 8   # the paper's

@@ -10,7 +10,23 @@ the time and the cause, when
   s = y_Pd(0) (within :data:`START_TOLERANCE`);
 * the desired tip path leaves the workspace or comes within :data:`SINGULAR_MARGIN`
   of its boundary, where the arm is stretched straight or folded back (a singular
-  configuration).
+  configuration);
+* a link is too soft for the task's force: its static deflection under the largest
+  desired force leaves the small-deflection range of the spring-mass model
+  (:func:`static_deflection`, :data:`SMALL_DEFLECTION`).
+
+Small deflections
+-----------------
+Eqs (1)–(4) model each link as a linear (Euler–Bernoulli) beam whose tip moves by δ
+across the link and turns by φ; they neglect terms of relative size (δ/l)²/2 and
+φ²/2. Held at the start pose with the joints locked, the elastic coordinates e = (δ,
+φ) carry the largest desired contact force F along the constraint's normal as
+K_ee e = J_eᵀ F. A link with |δᵢ| > :data:`SMALL_DEFLECTION` lᵢ or |φᵢ| >
+:data:`SMALL_DEFLECTION` rad is refused: the neglected terms exceed 3 % there, and
+the normal-form inverse of the zero-dynamics analysis then has solutions far apart
+(a link of EI₁ = 1e-3 N m² on the paper's arm needs δ₁ ≈ 1.7 · 10³ l₁, and which
+solution the Newton search follows from one grid point to the next depends on the
+grid: the verdict changed with ``--points``). The paper's arm is at δ₂ = 0.030 l₂.
 
 Reach bound
 -----------
@@ -54,13 +70,16 @@ import numpy as np
 from zerodyn.errors import InfeasibleTaskError, SizeLimitError
 
 __all__ = ["reach_bounds", "check_task", "contact_loss_time", "modes_above_nyquist",
-           "RunEstimate", "estimate_run", "DENSE_SAMPLES", "SINGULAR_MARGIN",
-           "START_TOLERANCE", "TIME_LIMIT_S", "MEMORY_LIMIT_BYTES"]
+           "RunEstimate", "estimate_run", "static_deflection", "DENSE_SAMPLES",
+           "SINGULAR_MARGIN", "SMALL_DEFLECTION", "START_TOLERANCE", "TIME_LIMIT_S", "MEMORY_LIMIT_BYTES"]
 
 #: Times at which the desired path and force are checked.
 DENSE_SAMPLES = 4001
 #: Closest approach (fraction of Σ lᵢ) to the reach boundary that is accepted.
 SINGULAR_MARGIN = 0.01
+#: Largest static deflection accepted: |δᵢ| / lᵢ and |φᵢ| (rad) (see "Small
+#: deflections" above).
+SMALL_DEFLECTION = 0.25
 #: Largest mismatch between the start pose and the task's start, m.
 START_TOLERANCE = 1e-6
 #: A run estimated longer than this needs an explicit go-ahead, s.
@@ -127,6 +146,46 @@ def _on_constraint(constraint, targets, r_start):
     return points, len(targets)
 
 
+def static_deflection(arm, force) -> tuple[np.ndarray, np.ndarray]:
+    """The elastic coordinates holding a tip force at the start pose, joints locked.
+
+    Parameters
+    ----------
+    arm : ArmModel
+        Supplies K, the Jacobian and the start pose ``arm.x0``.
+    force : array_like, shape (2,), N
+        The force on the tip.
+
+    Returns
+    -------
+    delta : ndarray, shape (n,), m
+    phi : ndarray, shape (n,), rad
+        The solution e = (δ, φ) of K_ee e = J_eᵀ F (see the module docstring).
+    """
+    e = arm.coordinates["elastic"]
+    J = arm.jacobian(arm.x0)
+    x = np.linalg.solve(arm.K[np.ix_(e, e)], J[:, e].T @ np.asarray(force, float))
+    n = arm.n_links
+    return x[:n], x[n:]
+
+
+def _check_deflection(arm, force_max: float, normal) -> None:
+    delta, phi = static_deflection(arm, force_max * np.asarray(normal, float))
+    lengths = np.array(_link_lengths(arm.params))
+    ratio = np.maximum(np.abs(delta) / lengths, np.abs(phi))
+    bad = np.flatnonzero(~(ratio <= SMALL_DEFLECTION))
+    if bad.size:
+        names = ", ".join(
+            f"link {i + 1} (EI{i + 1} = {arm.params.links[i].EI:g} N m^2: delta{i + 1} = "
+            f"{abs(delta[i]) / lengths[i]:.3g} l{i + 1}, phi{i + 1} = {abs(phi[i]):.3g} rad)"
+            for i in bad)
+        raise InfeasibleTaskError(
+            f"arm: too soft for the task's force: held at the start pose under the "
+            f"largest desired force ({force_max:.4g} N), {names}; the spring-mass model "
+            f"is for small deflections (|delta_i| <= {SMALL_DEFLECTION:g} l_i, |phi_i| <= "
+            f"{SMALL_DEFLECTION:g} rad): stiffen the link or lower the force")
+
+
 def check_task(arm, *, position, force, constraint, t_end: float,
                samples: int = DENSE_SAMPLES) -> None:
     """Refuse a task that cannot be carried out (see the module docstring).
@@ -159,6 +218,8 @@ def check_task(arm, *, position, force, constraint, t_end: float,
             f"(f_Fd = {f[i]:.4g} N at {_fmt_t(times[i])}); the environment can only "
             "push (f_F >= 0)")
     tip0 = np.asarray(arm.tip_position(arm.x0), float)
+    E0 = np.asarray(constraint.E(tip0), float)
+    _check_deflection(arm, float(np.max(f)), E0[1] / np.linalg.norm(E0[1]))
     y = position.evaluate(times, 0)[0]
     s0, p0 = constraint.s(tip0), constraint.p(tip0)
     if abs(p0) > START_TOLERANCE:

@@ -987,8 +987,8 @@ class ZeroDynamicsModel:
                                                guess=guess)
             except ZeroDynamicsError:
                 if i:               # a singular configuration met earlier is reported
-                    self._accelerations_batch(times[:i], X[:i], *self._stacked(refs[:i]),
-                                              check=True)
+                    F, Fdot, u, _ = self._stacked(refs[:i])
+                    self._accelerations_batch(times[:i], X[:i], F, Fdot, u, check=True)
                 raise
             guess = X[i]
             notify(progress, done + i + 1, total)
