@@ -45,7 +45,11 @@ class Case:
     ``prepare(tmp)`` sets up more than files; ``subprocess`` runs the command in a
     fresh interpreter (for the compiled-model cache, loaded once per process). A
     folder named ``cache`` in the working folder is the compiled-model cache, not an
-    output, and is left out of the comparison.
+    output, and is left out of the comparison. In a ``subprocess`` case,
+    ``stdout_to`` names the file standard output is redirected to (as ``> FILE``
+    would), ``file_limit`` is the largest file the command may write, in bytes (as
+    ``ulimit -f``), and ``stdout_closed`` runs it with standard output a pipe nobody
+    reads (as ``| head`` once head has gone).
     """
 
     id: str
@@ -62,6 +66,9 @@ class Case:
     env: dict = field(default_factory=dict)
     prepare: object = None
     subprocess: bool = False
+    stdout_to: str | None = None
+    file_limit: int | None = None
+    stdout_closed: bool = False
 
 
 def _traj(a, b, name):
@@ -177,6 +184,24 @@ CASES = [
     Case("missing-config", "parameters", "`--config nowhere.toml`", 2,
          "cannot read config", "the file does not exist",
          argv=("model", "--config", "{tmp}/nowhere.toml")),
+    Case("latin-1-config", "parameters", "a config with a Latin-1 byte (`# café` "
+         "saved as Latin-1)", 2, "is not UTF-8 text (byte 0xe9 at offset 5)",
+         "TOML files are UTF-8 (it was an internal UnicodeDecodeError)",
+         argv=("model", "--config", "{tmp}/c.toml"), prepare=lambda tmp: (
+             tmp / "c.toml").write_bytes("# café\n[arm]\n".encode("latin-1"))),
+    Case("config-name-too-long", "parameters", "`--config` with a 300-character name",
+         2, "File name too long", "", argv=("model", "--config", "{tmp}/" + "x" * 300
+                                              + ".toml")),
+    Case("config-local-folder-named-like-shipped", "parameters", "`--config "
+         "three-link` beside a folder `three-link/` (a report written with `--out "
+         "three-link`)", 0, "zerodyn model: 3-link flexible arm", "a bare name is always "
+         "the shipped configuration; a file is named by a path with a folder or a .toml "
+         "name (`./three-link`)", argv=("model", "--config", "three-link"),
+         files={"three-link/": None}, stream="out"),
+    Case("config-unknown-name", "parameters", "`--config parer` (no such shipped name, "
+         "no folder or .toml)", 2, "config 'parer' is not a shipped configuration "
+         "(shipped: paper, three-link); a file is named by a path with a folder or a "
+         ".toml name, e.g. ./parer", "", argv=("model", "--config", "parer")),
     Case("broken-toml", "parameters", "a config that is not TOML", 2, "is not valid TOML",
          "the parser's position is given", argv=("model", "--config", "{tmp}/c.toml"),
          files={"c.toml": "[arm\nl1 = \n"}),
@@ -246,6 +271,21 @@ CASES = [
     Case("sweep-busy", "outputs", "two `sweep --out o` at once", 2,
          "is being written by another zerodyn run", "",
          api=_while_held(("sweep", "--vary", "EI2=30:50:2", "--out", "{tmp}/o"))),
+    Case("json-file-too-large", "outputs", "`poles --json > poles.json` beyond the file "
+         "size limit (`ulimit -f 4`, 4 kB of some 20 kB)", 1,
+         "cannot write standard output: File too large; the output is incomplete",
+         "Python's buffered writer let the short write pass (exit 0 with 4096 bytes of "
+         "JSON); every byte of standard output is now checked", argv=(
+             "poles", "--points", "21", "--json"), subprocess=True,
+         stdout_to="poles.json", file_limit=4096, keeps=("poles.json",)),
+    Case("closed-pipe", "outputs", "`model` into a pipe whose reader has gone "
+         "(`zerodyn model | head -1`)", 1, "standard output was closed before the "
+         "output was written (broken pipe)", "one line, no traceback",
+         argv=("model",), subprocess=True, stdout_closed=True),
+    Case("csv-name-too-long", "outputs", "`simulate --csv` with a 300-character file "
+         "name", 2, "File name too long", "the system's refusal of the name is bad "
+         "input, found before the run", argv=("simulate", "--csv", "{tmp}/" + "x" * 300
+                                              + ".csv")),
     Case("proc-file", "outputs", "`simulate --csv /proc/zerodyn.csv`", 2,
          "folder '/proc' is not writable", "a folder that refuses the write of a probe "
          "file (a read-only file system) is refused the same way",
@@ -338,6 +378,13 @@ CASES = [
          "self-test ran when the entry was built) and rebuilt", argv=("model",),
          env={"ZERODYN_CACHE_DIR": "{tmp}/cache"}, prepare=_corrupt_model_cache,
          subprocess=True),
+    Case("cache-under-file", "caches", "`ZERODYN_CACHE_DIR` under a file", 2,
+         "ZERODYN_CACHE_DIR '{tmp}/c/cache': '{tmp}/c' is a file, not a folder", "",
+         argv=("model",), env={"ZERODYN_CACHE_DIR": "{tmp}/c/cache"}, files={"c": "x"}),
+    Case("cache-in-proc", "caches", "`ZERODYN_CACHE_DIR=/proc/zerodyn`", 2,
+         "ZERODYN_CACHE_DIR '/proc/zerodyn': folder '/proc' is not writable", "a cache "
+         "folder that cannot be made is bad input (it was an internal error)",
+         argv=("model",), env={"ZERODYN_CACHE_DIR": "/proc/zerodyn"}),
     Case("cache-is-file", "caches", "`ZERODYN_CACHE_DIR` naming a file", 2,
          "ZERODYN_CACHE_DIR '{tmp}/c' is a file, not a folder", "",
          argv=("model",), env={"ZERODYN_CACHE_DIR": "{tmp}/c"}, files={"c": "x"}),
@@ -413,15 +460,40 @@ def _run(case: Case, tmp: Path, capsys):
     if case.subprocess:
         env = {**os.environ, "PYTHONPATH": str(ROOT),
                **{k: v.format(**fill) for k, v in case.env.items()}}
-        r = subprocess.run([sys.executable, "-m", "zerodyn.cli", *argv], cwd=tmp, env=env,
-                           capture_output=True, text=True, timeout=300)
-        return r.returncode, r.stdout, r.stderr
+        return _run_process(case, argv, tmp, env)
     try:
         code = main(argv)
     except SystemExit as exc:          # argparse
         code = exc.code
     out = capsys.readouterr()
     return code, out.out, out.err
+
+
+def _run_process(case: Case, argv, tmp: Path, env: dict):
+    """The command in a fresh interpreter, its standard output redirected or closed
+    and its file size limited as the case says."""
+    import resource
+
+    def limit():
+        if case.file_limit is not None:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (case.file_limit, case.file_limit))
+
+    cmd = [sys.executable, "-m", "zerodyn.cli", *argv]
+    if case.stdout_to is None and not case.stdout_closed:
+        r = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True,
+                           timeout=300, preexec_fn=limit)
+        return r.returncode, r.stdout, r.stderr
+    if case.stdout_closed:
+        read, out = os.pipe()
+        os.close(read)                        # the reader went away before any output
+    else:
+        out = os.open(tmp / case.stdout_to, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+    try:
+        r = subprocess.run(cmd, cwd=tmp, env=env, stdout=out, stderr=subprocess.PIPE,
+                           text=True, timeout=300, preexec_fn=limit)
+    finally:
+        os.close(out)
+    return r.returncode, "", r.stderr
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
@@ -451,7 +523,7 @@ def test_fault(case, tmp_path, capsys, monkeypatch):
         assert expected in lines[0]
     else:
         assert expected in text, text
-    if "--json" in case.argv:
+    if "--json" in case.argv and case.stdout_to is None:
         def refuse(name):
             raise AssertionError(f"non-standard JSON constant {name}")
 
@@ -675,3 +747,64 @@ def test_an_inverse_failing_mid_grid_is_reported_not_a_type_error(monkeypatch):
     monkeypatch.setattr(zdm, "_inverse", failing)
     with pytest.raises(ZeroDynamicsError, match="t = 0.2 s: injected"):
         zdm.along_task(np.linspace(0.0, 0.4, 5), z_reference="zero", blocks=("Z2",))
+
+
+# ------------------------------------------------ a report that stops early
+def _files(folder: Path) -> dict:
+    return {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+
+
+def test_a_report_that_stops_early_leaves_the_earlier_one_whole(tmp_path):
+    """An earlier report, then a report interrupted by SIGINT once its first step is
+    written and one that hits the file-size limit while writing report.html: each
+    time the earlier report's files are unchanged byte for byte and nothing is added
+    beside them but ``incomplete/``, which holds the stopped run marked incomplete
+    and why; a later complete report removes it."""
+    import resource
+    import signal
+
+    out = tmp_path / "r"
+    (tmp_path / "c.toml").write_text("[simulation]\nt_end = 0.5\n")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "ZERODYN_PROGRESS": "0"}
+    cmd = [sys.executable, "-m", "zerodyn.cli", "report", "--points", "11", "--config",
+           str(tmp_path / "c.toml"), "--out", str(out)]
+    first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    earlier = _files(out)
+    assert {"report.html", "summary.json", "pole_map.png"} <= set(earlier)
+
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 120
+    while not (out / ".partial" / "summary.json").exists():
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert lines == [f"zerodyn: interrupted; the report so far is in {out}/incomplete "
+                     f"(marked incomplete); an earlier report in {out} is unchanged"]
+    assert _files(out) == earlier
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["incomplete"]
+    s = json.loads((out / "incomplete" / "summary.json").read_text())
+    assert s["complete"] is False and s["incomplete"] == "interrupted"
+    assert "interrupted" in (out / "incomplete" / "report.md").read_text()
+
+    limit = len(earlier["report.html"]) // 2      # the figures fit, the page does not
+
+    def small_files():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    full = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300,
+                          preexec_fn=small_files)
+    assert full.returncode == 1, full.stderr
+    assert "File too large; the report so far is in" in full.stderr
+    assert _files(out) == earlier
+    s = json.loads((out / "incomplete" / "summary.json").read_text())
+    assert s["complete"] is False and "File too large" in s["incomplete"]
+
+    again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert set(_files(out)) == set(earlier) and not any(p.is_dir() for p in out.iterdir())
+    assert json.loads((out / "summary.json").read_text())["complete"] is True

@@ -65,10 +65,12 @@ def test_a_failing_step_keeps_what_finished(tmp_path, monkeypatch):
     monkeypatch.setattr(zerodyn.task, "simulate_task", boom)
     with pytest.raises(RuntimeError, match="simulated failure"):
         build_report(Params(), tmp_path, points=11)
-    s = json.loads((tmp_path / "summary.json").read_text())
+    assert [p.name for p in tmp_path.iterdir()] == ["incomplete"]   # nothing beside it
+    s = json.loads((tmp_path / "incomplete" / "summary.json").read_text())
     assert "zero dynamics (no_damping)" in s["completed_steps"]
     assert "zero_dynamics_no_damping" in s and s["errors"][-1].endswith("simulated failure")
-    assert "incomplete" in (tmp_path / "report.md").read_text()
+    assert s["complete"] is False and s["incomplete"].endswith("simulated failure")
+    assert "incomplete" in (tmp_path / "incomplete" / "report.md").read_text()
 
 
 def test_a_figure_that_cannot_be_drawn_is_named_and_the_report_written(tmp_path,

@@ -340,7 +340,10 @@ def _cmd_simulate(args) -> int:
     data["elastic_modes_above_nyquist_rad_s"] = modes_above_nyquist(
         ArmModel(params).locked_modes()[0], params.sampling_period)
     if args.csv:
-        result.to_pandas().to_csv(args.csv, index=False)
+        from zerodyn.outputs import atomic_file
+
+        with atomic_file(args.csv) as tmp:
+            result.to_pandas().to_csv(tmp, index=False)
         data["csv"] = args.csv
     if args.plot:
         from zerodyn.reporting.figures import save_tracking_figure
@@ -562,9 +565,29 @@ def _cmd_report(args) -> int:
                  samples=_samples(params), simulations=2,
                  n_links=params.n_links).check(allowed=args.allow_large)
     _compiled_model(params)
+    from zerodyn.reporting.report import INCOMPLETE
+
     bar = _Bar("report")
+    kept = os.path.join(args.out, INCOMPLETE)
     try:
         result = build_report(params, args.out, points=args.points, progress=bar)
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"zerodyn: interrupted; the report so far is in {kept} (marked incomplete); "
+              f"an earlier report in {args.out} is unchanged", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except (ZerodynError, OSError) as exc:
+        bar.close()
+        if not os.path.isdir(kept):
+            raise
+        code = exc.exit_code if isinstance(exc, ZerodynError) else EXIT_FAILURE
+        what = (f"cannot write {exc.filename!r}: {exc.strerror}"
+                if isinstance(exc, OSError) and not isinstance(exc, ZerodynError)
+                else _one_line(exc))
+        print(f"zerodyn: report stopped: {what}; the report so far is in {kept} (marked "
+              f"incomplete); an earlier report in {args.out} is unchanged",
+              file=sys.stderr)
+        return code
     finally:
         bar.close()
     print("\n".join(result.summary_lines()))
@@ -705,6 +728,91 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 _default_showwarning = warnings.showwarning
 
 
+class _StdoutError(Exception):
+    """A write to standard output failed (``errno`` of the OSError): the result did
+    not reach its reader."""
+
+    def __init__(self, error: OSError):
+        super().__init__(error.strerror or str(error))
+        self.error = error
+
+
+class _GuardedStdout:
+    """``sys.stdout`` for the length of a command: a failed write or flush (a closed
+    pipe, a full disk or a file-size limit behind a redirect) raises
+    :class:`_StdoutError`, so that it cannot pass for a written result.
+
+    A stream with a file descriptor is written with :func:`os.write` until every
+    byte is taken: Python's buffered writer let a write that the file-size limit cut
+    short (4096 of 20918 bytes, then EFBIG) pass without an error."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        try:
+            stream.flush()
+            self._fd = stream.fileno()
+            self._encoding = stream.encoding or "utf-8"
+        except (AttributeError, OSError, ValueError):   # a captured or in-memory stream
+            self._fd = None
+
+    def write(self, text):
+        try:
+            if self._fd is None:
+                return self._stream.write(text)
+            data = memoryview(text.encode(self._encoding, "replace"))
+            while data:
+                data = data[os.write(self._fd, data):]
+            return len(text)
+        except OSError as exc:
+            raise _StdoutError(exc) from None
+
+    def flush(self):
+        try:
+            self._stream.flush()
+        except OSError as exc:
+            raise _StdoutError(exc) from None
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _check_cache_folder(cache) -> None:
+    """Refuse a compiled-model cache folder that cannot exist or be made (bad input,
+    exit 2): a file, a path under a file, or a missing folder whose nearest existing
+    ancestor cannot be written (under /proc, a read-only file system). An existing
+    folder is accepted even when it is read-only (a shared, already built cache)."""
+    shown = f"ZERODYN_CACHE_DIR {str(cache)!r}"
+    try:
+        if cache.exists():
+            if not cache.is_dir():
+                raise InputError(f"{shown} is a file, not a folder (the compiled-model "
+                                 "cache)")
+            return
+        probe = cache.parent
+        while not probe.exists():
+            probe = probe.parent
+    except OSError as exc:
+        raise InputError(f"{shown}: {exc.strerror} (the compiled-model cache)") from None
+    if not probe.is_dir():
+        raise InputError(f"{shown}: {str(probe)!r} is a file, not a folder (the "
+                         "compiled-model cache)")
+    try:
+        check_output_folder(cache, option="ZERODYN_CACHE_DIR")
+    except InputError as exc:
+        raise InputError(f"{exc} (the compiled-model cache)") from None
+
+
+def _stdout_failed(exc: _StdoutError) -> int:
+    import errno
+
+    if exc.error.errno == errno.EPIPE:
+        text = "standard output was closed before the output was written (broken pipe)"
+    else:
+        text = f"cannot write standard output: {exc}; the output is incomplete"
+    print(f"zerodyn: {text}", file=sys.stderr)
+    return EXIT_FAILURE
+
+
 def main(argv=None) -> int:
     """Entry point of the ``zerodyn`` command.
 
@@ -722,15 +830,29 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     from zerodyn.symbolic.codegen import CodegenError, cache_dir
 
+    stdout = sys.stdout
+    sys.stdout = _GuardedStdout(stdout)
+    try:
+        return _run_command(args, cache_dir, CodegenError)
+    except _StdoutError as exc:
+        return _stdout_failed(exc)
+    finally:
+        sys.stdout = stdout
+
+
+def _run_command(args, cache_dir, CodegenError) -> int:
+    """Run the parsed command with its errors mapped to exit codes (see :func:`main`)."""
     with warnings.catch_warnings():
         warnings.simplefilter("default", ZerodynWarning)
         warnings.showwarning = _show_warning
         try:
-            cache = cache_dir()
-            if cache.exists() and not cache.is_dir():
-                raise InputError(f"ZERODYN_CACHE_DIR {str(cache)!r} is a file, not a folder "
-                                 "(the compiled-model cache)")
-            return args.func(args)
+            if args.command != "configs":
+                _check_cache_folder(cache_dir())
+            code = args.func(args)
+            sys.stdout.flush()             # a failed write is found here, not at exit
+            return code
+        except _StdoutError:
+            raise
         except ParamsError as exc:
             print(f"zerodyn: invalid parameters: {_one_line(exc)}", file=sys.stderr)
             return EXIT_BAD_INPUT
@@ -743,6 +865,11 @@ def main(argv=None) -> int:
         except KeyboardInterrupt:
             print("zerodyn: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
+        except OSError as exc:             # a write that failed while the run went on
+            where = f" {exc.filename!r}" if exc.filename else ""
+            print(f"zerodyn: cannot write{where}: {exc.strerror or _one_line(exc)}",
+                  file=sys.stderr)
+            return EXIT_FAILURE
         except Exception as exc:
             if os.environ.get("ZERODYN_DEBUG") == "1":
                 raise
@@ -765,7 +892,20 @@ def run() -> None:
     import gc
 
     gc.freeze()
-    sys.exit(main())
+    code = main()
+    try:
+        sys.stdout.flush()
+    except OSError:
+        code = code or EXIT_FAILURE
+    if code == EXIT_FAILURE and sys.stdout is sys.__stdout__:
+        # a closed or full stdout: the exit-time flush of what is left must not print
+        # a second error
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+    sys.exit(code)
 
 
 if __name__ == "__main__":

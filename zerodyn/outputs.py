@@ -1,5 +1,11 @@
 """Everything zerodyn writes: strict JSON, atomic files, checked paths, locked folders.
 
+Complete or absent
+------------------
+Every file zerodyn writes goes through :func:`atomic_file`: written to a temporary
+file in the same folder, flushed to disk and moved onto its name, so that a full
+disk or an interrupt leaves the earlier file (or none), never a truncated one.
+
 JSON and non-finite numbers
 ---------------------------
 Every JSON document zerodyn writes (``--json`` output, ``summary.json``,
@@ -34,6 +40,7 @@ behind; a folder created for a run that then wrote nothing is removed again.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -45,7 +52,7 @@ import numpy as np
 
 from zerodyn.errors import OutputBusyError, OutputPathError
 
-__all__ = ["json_safe", "dumps", "write_json", "write_text_atomic", "check_output_file",
+__all__ = ["json_safe", "dumps", "write_json", "write_text_atomic", "atomic_file", "check_output_file",
            "check_output_folder", "OutputFolder", "NON_FINITE_LISTED"]
 
 #: At most this many replaced values are listed under ``"non_finite"``.
@@ -133,9 +140,61 @@ def dumps(data, *, indent: int | None = 1) -> str:
     return json.dumps(safe, indent=indent, allow_nan=False)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def atomic_file(path):
+    """A temporary file in ``path``'s folder that becomes ``path`` when the block ends
+    without an error: a reader, and a later run, sees the old file or the whole new
+    one, never a part.
+
+    The block writes to the yielded path (which keeps ``path``'s suffix, so that a
+    writer choosing its format by the suffix, as matplotlib does, still can). When the
+    block ends normally the file is flushed to disk (:func:`os.fsync`), given the mode
+    an ordinary new file gets (0666 less the umask) and moved onto ``path`` with
+    :func:`os.replace`; when it ends by an exception (a full disk, an interrupt) the
+    temporary file is removed and an earlier ``path`` is left as it was.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file; its folder must exist.
+
+    Yields
+    ------
+    Path
+        The temporary file to write.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}",
+                               dir=path.parent)
+    os.close(fd)
+    try:
+        try:
+            yield Path(tmp)
+            fd = os.open(tmp, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, path)
+        except OSError as exc:           # named by the file meant, not the temporary
+            if exc.filename not in (None, tmp) or not exc.errno:
+                raise
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
 def write_text_atomic(path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and
-    :func:`os.replace`: a reader sees the old file or the new one, never a part.
+    """Write ``text`` to ``path`` through :func:`atomic_file`: complete or not at all,
+    and an earlier file is replaced only by a complete one.
 
     Parameters
     ----------
@@ -150,14 +209,8 @@ def write_text_atomic(path, text: str) -> Path:
         ``path``.
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_file(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
     return path
 
 
@@ -182,6 +235,14 @@ def write_json(path, data, *, indent: int | None = 1) -> Path:
 
 
 # ------------------------------------------------------------------ checked paths
+def _short(path, limit: int = 80) -> str:
+    """``repr`` of a path for a one-line message, its middle elided past ``limit``."""
+    text = str(path)
+    if len(text) > limit:
+        text = f"{text[:limit // 2]}...{text[-limit // 2:]} ({len(text)} characters)"
+    return repr(text)
+
+
 def _writable_folder(folder: Path, option: str, shown: str) -> None:
     if not os.access(folder, os.W_OK | os.X_OK) or (
             os.geteuid() == 0 and not folder.stat().st_mode
@@ -218,6 +279,13 @@ def check_output_file(path, *, option: str, suffixes: tuple[str, ...] = ()) -> P
         The folder is missing or not writable, the path is a folder, an existing file
         is not writable, or the suffix is not accepted.
     """
+    try:
+        return _check_output_file(path, option=option, suffixes=suffixes)
+    except OSError as exc:      # a name too long, a loop of links: the path is at fault
+        raise OutputPathError(f"{option} {_short(path)}: {exc.strerror}") from None
+
+
+def _check_output_file(path, *, option: str, suffixes: tuple[str, ...] = ()) -> Path:
     p = Path(path)
     shown = repr(str(path))
     if str(path).strip() == "":
@@ -260,6 +328,13 @@ def check_output_folder(path, *, option: str) -> Path:
     ------
     OutputPathError
     """
+    try:
+        return _check_output_folder(path, option=option)
+    except OSError as exc:
+        raise OutputPathError(f"{option} {_short(path)}: {exc.strerror}") from None
+
+
+def _check_output_folder(path, *, option: str) -> Path:
     p = Path(path)
     shown = repr(str(path))
     if str(path).strip() == "":

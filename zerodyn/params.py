@@ -13,7 +13,10 @@ Im, N`` (all six in every table), link 1 first. The flat keys ``l1 … N2`` of
 other. An arm of n ≥ 3 links needs n − 2 extra task outputs (``[task]
 extra_outputs``, joint angles ``theta<i>`` or absolute tip-body angles ``body<i>``).
 The configurations shipped with zerodyn (:func:`shipped_configs`) are selected by
-name (``paper``, ``three-link``) wherever a file is accepted.
+name (``paper``, ``three-link``) wherever a file is accepted; a file is named by a
+path with a folder separator or a ``.toml`` name (``./paper``, ``arm.toml``), so a
+local file or folder can never be mistaken for a shipped name
+(:func:`is_config_name`).
 
 Examples
 --------
@@ -29,13 +32,14 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from zerodyn.errors import InputError
 
 __all__ = ["Params", "ParamsError", "Link", "LINK_FIELDS", "load_params",
-           "shipped_configs", "resolve_config", "STIFFNESS_MODELS", "ELBOWS",
+           "shipped_configs", "resolve_config", "is_config_name", "STIFFNESS_MODELS", "ELBOWS",
            "EXTRA_OUTPUT_KINDS"]
 
 #: Kinds of extra task outputs of an arm of n ≥ 3 links: ``theta<i>`` is the joint
@@ -580,31 +584,65 @@ def shipped_configs() -> dict[str, Path]:
     return {p.stem: p for p in sorted(folder.glob("*.toml"))}
 
 
-def resolve_config(config: str | Path) -> Path:
-    """The file of a configuration given by name (see :func:`shipped_configs`) or path.
+def _shown(path, limit: int = 80) -> str:
+    text = str(path)
+    if len(text) > limit:
+        text = f"{text[:limit // 2]}...{text[-limit // 2:]} ({len(text)} characters)"
+    return repr(text)
+
+
+def is_config_name(config: str | Path) -> bool:
+    """Whether ``config`` is read as the name of a shipped configuration.
+
+    A name is a plain string with no folder separator that does not end in
+    ``.toml``; anything else (a :class:`~pathlib.Path`, ``./three-link``,
+    ``configs/arm.toml``, ``arm.toml``) is a file. So a local file or folder that
+    happens to be called ``paper`` or ``three-link`` can never stand in for the
+    shipped configuration of that name: write ``./paper`` to mean the file.
 
     Parameters
     ----------
     config : str or Path
-        A TOML file, or the name of a shipped configuration (``"three-link"``).
+
+    Returns
+    -------
+    bool
+    """
+    if isinstance(config, Path):
+        return False
+    text = str(config)
+    seps = {"/", os.sep} | ({os.altsep} if os.altsep else set())
+    return not any(sep in text for sep in seps) and not text.lower().endswith(".toml")
+
+
+def resolve_config(config: str | Path) -> Path:
+    """The file of a configuration given by name (see :func:`shipped_configs`) or path
+    (:func:`is_config_name` tells them apart).
+
+    Parameters
+    ----------
+    config : str or Path
+        A TOML file (a path with a folder separator or a ``.toml`` name), or the name
+        of a shipped configuration (``"three-link"``).
 
     Returns
     -------
     Path
+        The file (not checked for a path: reading it reports a missing one).
 
     Raises
     ------
     ParamsError
-        If ``config`` is neither an existing file nor a shipped name.
+        If ``config`` is a name that is not shipped.
     """
-    path = Path(config)
-    if path.is_file():
-        return path
+    if not is_config_name(config):
+        return Path(config)
     shipped = shipped_configs()
     if str(config) in shipped:
         return shipped[str(config)]
-    raise ParamsError(f"config {str(config)!r} is neither a file nor a shipped "
-                      f"configuration (shipped: {', '.join(shipped)})")
+    raise ParamsError(f"config {_shown(config)} is not a shipped configuration (shipped: "
+                      f"{', '.join(shipped)}); a file is named by a path with a folder "
+                      f"or a .toml name, e.g. ./{config}")
 
 
 def load_params(path: str | Path | None = None) -> Params:
@@ -628,15 +666,17 @@ def load_params(path: str | Path | None = None) -> Params:
     """
     if path is None:
         return Params()
-    path = Path(path)
-    if not path.exists() and str(path) in shipped_configs():
-        path = shipped_configs()[str(path)]
+    path = resolve_config(path)
     import tomllib
 
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
-        raise ParamsError(f"cannot read config {str(path)!r}: {exc.strerror}") from None
+        raise ParamsError(f"cannot read config {_shown(path)}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ParamsError(f"config {_shown(path)} is not UTF-8 text (byte "
+                          f"0x{exc.object[exc.start]:02x} at offset {exc.start}); TOML "
+                          "files are UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParamsError(f"config {str(path)!r} is not valid TOML: {exc}") from None
     return Params.from_toml_dict(data, source=str(path))

@@ -13,6 +13,8 @@ file. No module selects a backend: the user's backend is left as it is.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -92,8 +94,15 @@ def save_figure(fig, path) -> str:
     str
         ``path``.
     """
+    from zerodyn.outputs import atomic_file
+
     laid_out = fig.get_layout_engine() is not None
-    fig.savefig(path, dpi=120, bbox_inches=None if laid_out else "tight")
+    bbox = None if laid_out else "tight"
+    if isinstance(path, (str, os.PathLike)):
+        with atomic_file(path) as tmp:       # a full disk leaves no truncated image
+            fig.savefig(tmp, dpi=120, bbox_inches=bbox)
+    else:                                    # a file object of the caller's
+        fig.savefig(path, dpi=120, bbox_inches=bbox)
     if getattr(fig.canvas, "manager", None) is not None:
         import matplotlib.pyplot as plt
 

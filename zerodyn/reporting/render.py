@@ -295,8 +295,11 @@ def _reproducibility(rep) -> list[str]:
 
 def _incomplete(rep) -> str:
     done = ", ".join(rep.completed_steps) or "none"
+    why = ("The run was interrupted before the report was finished."
+           if rep.incomplete == "interrupted" else
+           f"A step failed: {rep.errors[-1] if rep.errors else 'unknown'}")
     return ("# zerodyn stability report (incomplete)\n\n"
-            f"A step failed: {rep.errors[-1] if rep.errors else 'unknown'}\n\n"
+            f"{why}\n\n"
             f"Finished steps, kept in summary.json: {done}.\n")
 
 
@@ -314,7 +317,7 @@ def markdown(rep) -> str:
         The full report when :attr:`~StabilityReport.complete`; otherwise a short page
         naming the failed step and the finished ones.
     """
-    if not rep.complete:
+    if not rep.complete or rep.incomplete is not None:
         return _incomplete(rep)
     lines = []
     for section in (_header, _verdict, _against_the_paper, _zero_dynamics, _tracking,

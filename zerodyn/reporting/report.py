@@ -16,17 +16,25 @@ simulation. Each study is one small function that fills its own part of a
   (:meth:`~zerodyn.reporting.stability_report.StabilityReport.to_dict`; the keys are
   described in :mod:`zerodyn.reporting.stability_report`).
 
-Work already written to the folder is not deleted when a later step fails: after
-each step ``summary.json`` is rewritten with the steps finished so far; a failed
-cross-check is recorded under ``"errors"`` and the rest of the report is written, a
-failure of any other step is recorded, an incomplete report written, and the error
-raised.
+Complete or marked incomplete
+-----------------------------
+The report is built in a hidden folder ``DIR/.partial`` (``summary.json`` rewritten
+there after each step, every file written atomically) and moved into ``DIR`` only
+when it is complete: its files replace those of an earlier report, and an earlier
+report's files that this one does not write (a figure it could not draw) are
+removed, so ``DIR`` never mixes two runs. A report that stops early (an interrupt,
+a failed step; a failed cross-check is recorded under ``"errors"`` and the report
+goes on) is written as far as it got to ``DIR/incomplete/``, its ``summary.json``
+saying ``"complete": false`` and why under ``"incomplete"``, and an earlier report
+in ``DIR`` is left as it was. A later complete report removes ``incomplete/``.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import platform
+import shutil
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -34,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from zerodyn import __version__
-from zerodyn.outputs import OutputFolder, write_json
+from zerodyn.outputs import OutputFolder, write_json, write_text_atomic
 from zerodyn.params import Params
 from zerodyn.progress import notify, stage
 from zerodyn.reporting.render import symbol
@@ -138,7 +146,61 @@ def build_report(params: Params | None = None, out_dir="report", *, points: int 
     params = params or Params()
     _check_inputs(params)
     with OutputFolder(out_dir, option="out_dir"):
-        return _build_report(params, Path(out_dir), points=points, progress=progress)
+        out = Path(out_dir)
+        stage = out / STAGE
+        shutil.rmtree(stage, ignore_errors=True)     # a run killed outright left it
+        stage.mkdir()
+        try:
+            result = _build_report(params, stage, points=points, progress=progress)
+        except BaseException:
+            _keep_incomplete(out, stage)
+            raise
+        return _publish(out, stage, result)
+
+
+#: The hidden folder a report is built in, inside its output folder.
+STAGE = ".partial"
+#: The folder an incomplete report is left in, inside its output folder.
+INCOMPLETE = "incomplete"
+#: Every file a report writes (so that an earlier report's leftovers are known).
+REPORT_FILES = ("report.html", "report.md", "summary.json", "crosscheck.png",
+                "pole_map.png", "poles_vs_time.png", "transition_growth.png",
+                "flexible_errors.png", "rigid_errors.png")
+
+
+def _keep_incomplete(out: Path, stage: Path) -> None:
+    """Move the stage of a report that stopped early to ``out/incomplete``."""
+    target = out / INCOMPLETE
+    shutil.rmtree(target, ignore_errors=True)
+    if any(stage.iterdir()):
+        os.replace(stage, target)
+    else:
+        stage.rmdir()
+
+
+def _publish(out: Path, stage: Path, result) -> "ReportResult":
+    """Move a complete report from its stage into ``out`` (Ctrl-C held off meanwhile,
+    so that the folder never holds half of it)."""
+    import signal
+    import threading
+
+    main = threading.current_thread() is threading.main_thread()
+    if main:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        written = {p.name for p in stage.iterdir()}
+        for name in sorted(written):
+            os.replace(stage / name, out / name)
+        for name in REPORT_FILES:
+            if name not in written and (out / name).is_file():
+                (out / name).unlink()
+        shutil.rmtree(out / INCOMPLETE, ignore_errors=True)
+        stage.rmdir()
+    finally:
+        if main:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    return ReportResult(out, out / "report.html", out / "report.md", out / "summary.json",
+                        result.report)
 
 
 def _check_inputs(params) -> None:
@@ -190,33 +252,39 @@ class _Run:
 
     def write_documents(self) -> None:
         self.write_summary()
-        (self.out / "report.md").write_text(self.report.to_markdown())
-        (self.out / "report.html").write_text(self.report.to_html(self.out))
+        write_text_atomic(self.out / "report.md", self.report.to_markdown())
+        write_text_atomic(self.out / "report.html", self.report.to_html(self.out))
 
 
 def _build_report(params, out, *, points, progress) -> ReportResult:
     from zerodyn.reporting.drawing import FigureQueue
 
-    with FigureQueue() as queue:
-        run = _Run(params, out, points, progress)
-        try:
+    run = _Run(params, out, points, progress)
+    try:
+        with FigureQueue() as queue:
             for k, (key, where, damped) in enumerate(CASES):
                 _zero_dynamics_step(run, k, key, where, damped)
             _queue_study_figures(run, queue)
             _at_rest_step(run)
             _tracking_step(run)
             _queue_tracking_figures(run, queue)
-        except Exception as exc:
-            run.report = replace(run.report, errors=(*run.report.errors,
-                                                     f"{type(exc).__name__}: {exc}"),
-                                 wall_time_s=time.perf_counter() - run.start)
+            _crosscheck_step(run, queue)
+            run.progress.at(0.88, "drawing figures")
+            _collect_figures(run, queue)
+        run.report = replace(run.report, wall_time_s=time.perf_counter() - run.start)
+        run.write_documents()
+    except BaseException as exc:
+        interrupted = isinstance(exc, KeyboardInterrupt)
+        reason = "interrupted" if interrupted else f"failed: {type(exc).__name__}: {exc}"
+        errors = run.report.errors if interrupted else (*run.report.errors,
+                                                        f"{type(exc).__name__}: {exc}")
+        run.report = replace(run.report, errors=errors, incomplete=reason,
+                             wall_time_s=time.perf_counter() - run.start)
+        try:
             run.write_documents()
-            raise
-        _crosscheck_step(run, queue)
-        run.progress.at(0.88, "drawing figures")
-        _collect_figures(run, queue)
-    run.report = replace(run.report, wall_time_s=time.perf_counter() - run.start)
-    run.write_documents()
+        except Exception:        # noqa: BLE001 — the first error is the one to report
+            pass
+        raise
     run.progress.at(1.0, "done")
     return ReportResult(out, out / "report.html", out / "report.md", out / "summary.json",
                         run.report)

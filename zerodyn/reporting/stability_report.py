@@ -603,6 +603,10 @@ class StabilityReport:
         Wall time of each finished step, s.
     wall_time_s : float or None
         Wall time of the whole report, s.
+    incomplete : str or None
+        Why the report stopped before its end (``"interrupted"``, ``"failed: …"``),
+        ``None`` while it runs to its end; a report with a reason is written to the
+        folder ``incomplete/`` of its output folder, never over a finished report.
     """
 
     configuration: Configuration
@@ -616,6 +620,7 @@ class StabilityReport:
     figures: dict | None = None
     timings_s: dict = field(default_factory=dict)
     wall_time_s: float | None = None
+    incomplete: str | None = None
 
     @property
     def params(self) -> Params:
@@ -704,7 +709,9 @@ class StabilityReport:
             The parts studied so far; ``figures`` and ``comparison`` once complete.
         """
         out = {"zerodyn_version": self.versions.get("zerodyn"), "versions": self.versions,
-               **self.configuration.to_dict(), "errors": list(self.errors)}
+               **self.configuration.to_dict(), "errors": list(self.errors),
+               "complete": self.complete and self.incomplete is None,
+               "incomplete": self.incomplete}
         for key, case in self.zero_dynamics.items():
             out[f"zero_dynamics_{key}"] = case.to_dict()
         if self.completed_steps:
@@ -762,7 +769,8 @@ class StabilityReport:
                                     (figures or {}).get("crosscheck"))
         return cls(config, data["versions"], cases, at_rest, tracking, crosscheck,
                    tuple(data["errors"]), tuple(data.get("completed_steps", ())),
-                   figures, dict(data.get("timings_s", {})), data.get("wall_time_s"))
+                   figures, dict(data.get("timings_s", {})), data.get("wall_time_s"),
+                   data.get("incomplete"))
 
     def to_pandas(self):
         """Every number of :meth:`to_dict` in one long table.

@@ -18,13 +18,12 @@ keeps); a damaged record is computed again, with a warning.
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from zerodyn.errors import ZerodynWarning
-from zerodyn.outputs import dumps, write_text_atomic
+from zerodyn.outputs import atomic_file, dumps, write_text_atomic
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -68,13 +67,8 @@ def read_table(path) -> pd.DataFrame:
 
 
 def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    with atomic_file(path) as tmp:
         write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 class Store:
