@@ -49,7 +49,9 @@ class Case:
     ``stdout_to`` names the file standard output is redirected to (as ``> FILE``
     would), ``file_limit`` is the largest file the command may write, in bytes (as
     ``ulimit -f``), and ``stdout_closed`` runs it with standard output a pipe nobody
-    reads (as ``| head`` once head has gone).
+    reads (as ``| head`` once head has gone). ``server`` starts a TCP server on
+    ``{port}`` for the run that greets every connection with those bytes (``b""``:
+    it says nothing, as an HTTP server does).
     """
 
     id: str
@@ -69,6 +71,7 @@ class Case:
     stdout_to: str | None = None
     file_limit: int | None = None
     stdout_closed: bool = False
+    server: bytes | None = None
 
 
 def _traj(a, b, name):
@@ -148,6 +151,8 @@ def _corrupt_sweep_record(tmp: Path) -> None:
     cases = tmp / "s" / "cases"
     cases.mkdir(parents=True)
     (cases / f"{Params(t_end=0.2, EI2=30.0).digest()}.json").write_text('{"digest": ')
+
+SSH_BANNER = b"SSH-2.0-OpenSSH_9.2p1 Debian-2\r\n"
 
 CASES = [
     # ------------------------------------------------------------- parameters
@@ -420,6 +425,19 @@ CASES = [
          "a second; no sweep.json or empty table is left",
          argv=("sweep", "--vary", "EI2=30:50:2", "--scheduler", "tcp://127.0.0.1:{port}",
                "--out", "{tmp}/s")),
+    Case("scheduler-says-nothing", "clusters", "`--scheduler` naming an HTTP server "
+         "(the dashboard port: it waits to be asked)", 2, "does not answer as a Dask "
+         "scheduler: no handshake within 5 s", "a Dask listener sends its handshake on "
+         "accepting; this hung with no output and left an empty folder",
+         argv=("sweep", "--vary", "EI2=30:50:2", "--scheduler", "tcp://127.0.0.1:{port}",
+               "--out", "{tmp}/s"), server=b""),
+    Case("scheduler-other-service", "clusters", "`--scheduler` naming another service "
+         "that greets first (an SSH banner)", 2, "its first message announces "
+         f"{int.from_bytes(SSH_BANNER[:8], 'little')} bytes, not a handshake",
+         "the banner read as a frame length had the client allocate 3 EiB "
+         "(MemoryError)", argv=("sweep", "--vary", "EI2=30:50:2", "--scheduler",
+                                "tcp://127.0.0.1:{port}", "--out", "{tmp}/s"),
+         server=SSH_BANNER),
 ]
 
 
@@ -447,8 +465,28 @@ def _setup(tmp: Path, files: dict) -> None:
             path.write_text(text)
 
 
+def _greeting_server(greeting: bytes) -> int:
+    """A TCP server on 127.0.0.1 (a daemon thread) that sends ``greeting`` to each
+    connection and then holds it open; returns its port."""
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    held = []
+
+    def serve():
+        while True:
+            conn, _ = server.accept()
+            if greeting:
+                conn.sendall(greeting)
+            held.append(conn)
+
+    threading.Thread(target=serve, daemon=True).start()
+    return server.getsockname()[1]
+
+
 def _run(case: Case, tmp: Path, capsys):
-    fill = {"tmp": str(tmp), "port": _closed_port()}
+    port = _closed_port() if case.server is None else _greeting_server(case.server)
+    fill = {"tmp": str(tmp), "port": port}
     if case.api is not None:
         try:
             code = case.api(tmp)
@@ -533,6 +571,10 @@ def test_fault(case, tmp_path, capsys, monkeypatch):
     assert _snapshot(tmp_path) == before | set(case.keeps)
     if case.id == "dead-scheduler":
         assert time.monotonic() - start < 5.0
+    if case.server is not None:                  # the probe's bound, plus start-up
+        from zerodyn.studies.backends import PROBE_TIMEOUT_S
+
+        assert time.monotonic() - start < PROBE_TIMEOUT_S + 5.0
 
 
 def test_there_are_at_least_forty_cases():

@@ -49,7 +49,8 @@ from zerodyn.studies.grid import SweepError
 
 __all__ = ["Job", "Outcome", "Backend", "SerialBackend", "LokyBackend", "DaskBackend",
            "make_backend", "check_workers", "available_cores", "warm_worker",
-           "describe_error", "HEARTBEAT_S", "WORKER_TIMEOUT_S", "FIRST_WORKER_TIMEOUT_S"]
+           "describe_error", "HEARTBEAT_S", "WORKER_TIMEOUT_S", "FIRST_WORKER_TIMEOUT_S",
+           "PROBE_TIMEOUT_S"]
 
 #: Seconds between checks that a Dask cluster still has workers and a scheduler.
 HEARTBEAT_S = 2.0
@@ -347,6 +348,55 @@ class _quiet_dask:
             lg.disabled = disabled
 
 
+#: Seconds a scheduler address has to connect and to send its handshake.
+PROBE_TIMEOUT_S = 5.0
+#: Largest first message accepted as a Dask handshake, bytes (one is about 300).
+_HANDSHAKE_MAX_BYTES = 1 << 20
+
+
+def _probe(address: str, scheme: str, host: str, port: int) -> None:
+    """Refuse, within :data:`PROBE_TIMEOUT_S` each for connecting and answering, an
+    address where nothing listens (:class:`ClusterError`, a failure) or where
+    something else than a Dask scheduler listens (:class:`SweepError`, bad input).
+
+    A Dask TCP listener writes its handshake as soon as it accepts a connection
+    (``distributed.comm.core.Listener.on_connection``), one message framed as every
+    message of ``distributed.comm.tcp``: an unsigned 64-bit little-endian length,
+    then that many bytes. An HTTP server (the dashboard port) says nothing until it
+    is asked; another service's greeting read as that length is absurd (an SSH
+    banner gave the client 3 EiB to allocate). TLS speaks first from the client, so
+    a ``tls://`` address is only connected to.
+    """
+    import struct
+
+    try:   # a dead address fails here in well under a second instead of 20 s
+        sock = socket.create_connection((host, port), timeout=PROBE_TIMEOUT_S)
+    except OSError as exc:
+        raise ClusterError(f"cannot connect to the Dask scheduler at {address}: "
+                           f"{exc.strerror or describe_error(exc)}") from None
+    with sock:
+        if scheme != "tcp":
+            return
+        head = b""
+        try:
+            while len(head) < 8:
+                chunk = sock.recv(8 - len(head))
+                if not chunk:
+                    break
+                head += chunk
+        except OSError:                  # socket.timeout included
+            pass
+    not_dask = (f"scheduler = {address!r} does not answer as a Dask scheduler")
+    if len(head) < 8:
+        raise SweepError(f"{not_dask}: no handshake within {PROBE_TIMEOUT_S:g} s (an "
+                         "HTTP server such as the dashboard port says nothing until "
+                         "asked); give the scheduler's tcp:// address")
+    (size,) = struct.unpack("<Q", head)
+    if not 0 < size <= _HANDSHAKE_MAX_BYTES:
+        raise SweepError(f"{not_dask}: its first message announces {size} bytes, not "
+                         "a handshake; give the scheduler's tcp:// address")
+
+
 def _connect(address: str):
     """A ``distributed.Client`` on a scheduler that answers and has a worker; raises
     :class:`ClusterError` fast (before any file is written) otherwise."""
@@ -360,11 +410,7 @@ def _connect(address: str):
     if parts.scheme not in ("tcp", "tls") or not host or not port:
         raise SweepError(f"scheduler = {address!r} must be an address like "
                          "tcp://host:port")
-    try:   # a dead address fails here in well under a second instead of 20 s
-        socket.create_connection((host, port), timeout=3.0).close()
-    except OSError as exc:
-        raise ClusterError(f"cannot connect to the Dask scheduler at {address}: "
-                           f"{exc.strerror or describe_error(exc)}") from None
+    _probe(address, parts.scheme, host, port)
     from distributed import Client
 
     with _quiet_dask():
