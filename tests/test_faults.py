@@ -234,6 +234,24 @@ CASES = [
     Case("nan-duration", "options", "`simulate --t-end nan`", 2,
          "'nan' must be a positive number", "non-finite numbers are refused everywhere",
          argv=("simulate", "--t-end", "nan")),
+    Case("poles-period-past-task", "options", "`poles --sampling-period 5` (the task "
+         "is 4 s)", 2, "--sampling-period 5: sampling_period = 5.0 must be shorter than "
+         "t_end = 4.0", "it answered 'sampled at 5000 ms: marginal' (2 ms is unstable): "
+         "ln|lambda|/T of a loop that never samples along the task is no answer",
+         argv=("poles", "--sampling-period", "5")),
+    Case("poles-period-huge", "options", "`poles --sampling-period 1e6`", 2,
+         "--sampling-period 1e+06: sampling_period = 1000000.0 must be shorter",
+         "it ended in an internal LinAlgError (the one-sample map overflowed)",
+         argv=("poles", "--sampling-period", "1e6")),
+    Case("simulate-endless", "sizes", "`simulate --t-end 1e308`", 2,
+         "t_end / sampling_period = 1e+308 / 0.002 s = inf samples: more than any run "
+         "can hold", "refused before the estimate (an internal OverflowError)",
+         argv=("simulate", "--t-end", "1e308")),
+    Case("period-short-of-task", "options", "`simulate --sampling-period 0.3 --t-end "
+         "0.4`", 2, "t_end = 0.4 holds 1 whole sampling period of 0.3 s: a run ends at "
+         "the last sample, 0.3 s, 25 % short of the task", "the run stopped at 0.3 s and "
+         "said completed; whole periods must cover the task to 1 % (4 s at 3 ms: "
+         "0.025 % short)", argv=("simulate", "--sampling-period", "0.3", "--t-end", "0.4")),
     Case("one-point", "options", "`poles --points 1`", 2, "'1' must be at least 2",
          "a time grid needs two points", argv=("poles", "--points", "1")),
     Case("damping-one", "options", "`poles --damping 1`", 2,

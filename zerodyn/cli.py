@@ -176,8 +176,19 @@ def _cmd_configs(args) -> int:
 
     _emit({"configs": rows}, args.json, table)
     return 0
+#: More controller samples than any run is estimated for (refused before estimating).
+_MAX_SAMPLES_ESTIMATED = 1e15
+
+
 def _samples(params) -> int:
-    return int(params.t_end / params.sampling_period) + 1
+    n = params.t_end / params.sampling_period
+    if not n <= _MAX_SAMPLES_ESTIMATED:
+        from zerodyn.errors import SizeLimitError
+
+        raise SizeLimitError(f"t_end / sampling_period = {params.t_end:g} / "
+                             f"{params.sampling_period:g} s = {n:.3g} samples: more than "
+                             "any run can hold, refused even with --allow-large")
+    return int(n) + 1
 
 
 def _aliasing_line(modes: list[float], period: float, what: str) -> None:
@@ -247,6 +258,13 @@ def _cmd_poles(args) -> int:
     params = load_params(args.config)
     if args.damping is not None:
         params = params.replace(damping_ratio=args.damping)
+    if args.sampling_period is not None:
+        try:
+            params.replace(sampling_period=args.sampling_period)
+        except ParamsError as exc:
+            raise InputError(f"--sampling-period {args.sampling_period:g}: {exc}; the "
+                             "sampled-data poles describe the controller sampling along "
+                             "the task, which a period past it never does") from None
     if args.plot:
         check_output_file(args.plot, option="--plot", suffixes=PLOT_SUFFIXES)
     estimate_run(f"poles --points {args.points}", points=args.points,

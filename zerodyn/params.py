@@ -54,6 +54,11 @@ ELBOWS = ("negative", "positive")
 DAMPING_PLACES = ("plant", "both")
 
 
+#: The whole sampling periods of a run must cover the task to this fraction: a run
+#: ends at its last sample not after t_end.
+TASK_COVERAGE = 0.01
+
+
 class ParamsError(InputError):
     """An invalid parameter value; the message names the field and the value."""
 
@@ -219,6 +224,16 @@ class Params:
         if self.sampling_period >= self.t_end:
             raise ParamsError(f"sampling_period = {self.sampling_period!r} must be "
                               f"shorter than t_end = {self.t_end!r}")
+        ratio = self.t_end / self.sampling_period
+        whole = math.floor(ratio * (1 + 1e-12)) if ratio < 1e15 else ratio  # sizes: later
+        covered = whole * self.sampling_period
+        if self.t_end - covered > TASK_COVERAGE * self.t_end:
+            raise ParamsError(
+                f"t_end = {self.t_end!r} holds {whole} whole sampling period"
+                f"{'s' if whole != 1 else ''} of {self.sampling_period!r} s: a run ends "
+                f"at the last sample, {covered:.6g} s, {100 * (1 - covered / self.t_end):.3g} "
+                f"% short of the task (more than {100 * TASK_COVERAGE:g} %); choose t_end "
+                f"near a multiple of the period")
         self._check_task()
 
     def _check_task(self):
