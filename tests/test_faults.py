@@ -868,3 +868,27 @@ def test_a_report_that_stops_early_leaves_the_earlier_one_whole(tmp_path):
     assert again.returncode == 0, again.stderr
     assert set(_files(out)) == set(earlier) and not any(p.is_dir() for p in out.iterdir())
     assert json.loads((out / "summary.json").read_text())["complete"] is True
+
+
+def test_interrupted_local_sweep_is_one_line(tmp_path):
+    """SIGINT while two loky workers run: exit 130 and the one line, no traceback of
+    loky's manager thread (before: InvalidStateError CANCELLED in 8 of 8 runs, then a
+    KeyError in 6 of 8 once the futures were no longer cancelled by hand)."""
+    import signal
+
+    out = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "zerodyn.cli", "sweep", "--vary",
+                             "EI2=20:60:200", "--points", "41", "--workers", "2", "--out",
+                             str(out)], env={**os.environ, "PYTHONPATH": str(ROOT),
+                                             "ZERODYN_PROGRESS": "0"},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not ((out / "cases").is_dir() and any((out / "cases").glob("*.json"))):
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert lines == [f"zerodyn: interrupted; finished cases are kept in {out}; re-run the "
+                     "same command to resume"]

@@ -544,13 +544,15 @@ def run_sweep_command(params, grid, *, out, workers: int | None,
     except ZerodynError as exc:
         print(f"zerodyn: {exc}", file=sys.stderr)
         return exc.exit_code
-    except (OSError, RuntimeError) as exc:
-        print(f"zerodyn: sweep stopped: {describe_error(exc)}", file=sys.stderr)
-        return EXIT_FAILURE
-    except KeyboardInterrupt:
-        print(f"zerodyn: interrupted; finished cases are kept in {out}; re-run the same "
-              "command to resume", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except BaseException as exc:
+        if _interrupted(exc):
+            print(f"zerodyn: interrupted; finished cases are kept in {out}; re-run the "
+                  "same command to resume", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        if isinstance(exc, (OSError, RuntimeError)):
+            print(f"zerodyn: sweep stopped: {describe_error(exc)}", file=sys.stderr)
+            return EXIT_FAILURE
+        raise
     plots, plot_error = [], None
     if result.out is not None:
         try:
@@ -820,6 +822,19 @@ def _check_cache_folder(cache) -> None:
         raise InputError(f"{exc} (the compiled-model cache)") from None
 
 
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or was raised while handling, a Ctrl-C: an interrupt that
+    lands inside an import comes out as the ImportError of the module being imported
+    (numpy's "multiarray failed to import"), and it is still the interrupt."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def _stdout_failed(exc: _StdoutError) -> int:
     import errno
 
@@ -889,6 +904,9 @@ def _run_command(args, cache_dir, CodegenError) -> int:
                   file=sys.stderr)
             return EXIT_FAILURE
         except Exception as exc:
+            if _interrupted(exc):
+                print("zerodyn: interrupted", file=sys.stderr)
+                return EXIT_INTERRUPTED
             if os.environ.get("ZERODYN_DEBUG") == "1":
                 raise
             print(f"zerodyn: internal error: {type(exc).__name__}: {_one_line(exc)} "

@@ -319,10 +319,32 @@ class LokyBackend(Backend):
                     else:
                         yield Outcome(futures[fut], result, None)
         except BaseException:
-            for fut in pending:
-                fut.cancel()
+            # the shutdown fails the pending futures itself (cancelling them first made
+            # its manager thread raise InvalidStateError: CANCELLED), and that thread
+            # can still trip over the work items being dropped (KeyError) while the
+            # pool is killed: its errors after an abandoned pool are no news
+            _silence_loky_manager()
             executor.shutdown(wait=False, kill_workers=True)
             raise
+
+
+def _silence_loky_manager() -> None:
+    """From now on, drop the uncaught errors of loky's executor manager thread (the
+    thread of a pool this process has given up; every other thread's go to the
+    previous :func:`threading.excepthook`)."""
+    import threading
+
+    previous = threading.excepthook
+    if getattr(previous, "_zerodyn_loky", False):
+        return
+
+    def hook(args):
+        if args.thread is not None and args.thread.name == "ExecutorManagerThread":
+            return
+        previous(args)
+
+    hook._zerodyn_loky = True
+    threading.excepthook = hook
 
 
 class _quiet_dask:
