@@ -389,6 +389,11 @@ CASES = [
          argv=("simulate", "--t-end", "0.2", "--fail-on-divergence", "--csv",
                "{tmp}/s.csv", "--config", "{tmp}/c.toml"), files={"c.toml": UNSTABLE},
          keeps=("s.csv",), stream="out"),
+    Case("negative-effective-inertia", "results", "`[arm] Im2 = 3e-4` in `model`", 0,
+         "warning: negative effective inertia (tip body 1: I1 - (N2 - 1) Im2 = 0.0173 - "
+         "(75 - 1) 0.0003 = -0.0049 kg m^2)", "the design pitfall of the n-link closed "
+         "form, named before any run (it ran without a hint)",
+         argv=("model", "--config", "{tmp}/c.toml"), files={"c.toml": UNSTABLE}),
     Case("stiff-aliasing", "results", "`simulate --t-end 0.1` with stiff links "
          "(EI1 = 40000, EI2 = 6000)", 0, "elastic modes above the Nyquist frequency pi/T",
          "the sampled controller cannot resolve them",

@@ -129,3 +129,35 @@ def test_model_json_keeps_its_keys_for_the_paper(capsys):
         assert key in d
     assert d["outputs"] == ["tip_tangent", "tip_normal"] and d["relative_degrees"] == [4, 4]
     assert d["parameters"]["EI2"] == 41.4 and len(d["parameters"]["links"]) == 2
+
+
+def test_rows_list_every_link_and_the_task_and_mark_only_assumptions_in_force():
+    """A 4-link arm whose config changes Im1 and N2: every link's six keys and the
+    [task] lists are rows; Im1 and N2 are the config's, so only Im2 and N1 (still
+    zerodyn's assumed defaults) are marked."""
+    from zerodyn.params import LINK_FIELDS, Link, Params
+
+    base = Params()
+    links = [Link(l=0.5, m=2.0, EI=300.0, I=0.01, Im=2e-4, N=75.0),
+             Link(l=0.5, m=1.5, EI=120.0, I=0.01, Im=1e-4, N=60.0),
+             Link(l=0.35, m=0.8, EI=80.0, I=0.002, Im=1e-4, N=50.0),
+             Link(l=0.3, m=0.5, EI=60.0, I=0.002, Im=1e-4, N=50.0)]
+    p = Params.with_links(links, extra_outputs=("theta2", "theta3"))
+    rows = {r["name"]: r for r in p.rows()}
+    for i in (3, 4):
+        for key in LINK_FIELDS:
+            assert rows[f"links.{i}.{key}"]["value"] == getattr(links[i - 1], key)
+    assert rows["Im1"]["value"] == 2e-4 and not rows["Im1"]["assumed"]
+    assert rows["N2"]["value"] == 60.0 and not rows["N2"]["assumed"]
+    assert rows["Im2"]["assumed"] and rows["N1"]["assumed"]
+    assert rows["Im2"]["value"] == base.Im2 and rows["N1"]["value"] == base.N1
+    assert rows["extra_outputs"]["value"] == ["theta2", "theta3"]
+    assert len([r for r in p.rows() if r["name"].startswith("links.")]) == 12
+
+
+def test_model_text_names_every_link(capsys):
+    from zerodyn.cli import main
+
+    assert main(["model", "--config", "three-link"]) == 0
+    text = capsys.readouterr().out
+    assert "links.3.EI       =       41.4" in text and "extra_outputs    = ['theta2']" in text

@@ -147,6 +147,11 @@ def _add_run_options(p: argparse.ArgumentParser, *, divergence: str) -> None:
                    "(30 min, 2 GB)")
 
 
+#: What ``completed`` says of a run (printed with it in ``--json``).
+COMPLETED_MEANS = ("every controller sample of the task ran, to the last one not after "
+                   "t_end, without the integration failing or the state leaving its "
+                   "bounds; a contact loss does not stop a run (see contact_lost_s)")
+
 #: Image formats of ``--plot`` (matplotlib picks the format from the file name).
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -180,6 +185,31 @@ def _cmd_configs(args) -> int:
 _MAX_SAMPLES_ESTIMATED = 1e15
 
 
+def _load_params(config):
+    """:func:`~zerodyn.params.load_params`, with a warning for every tip body whose
+    effective inertia I_i* = I_i - (N_{i+1} - 1) Im_{i+1} is not positive (the rotor
+    of the next motor outweighs it): that link's zero-dynamics pair is then real, one
+    pole in the right half-plane (docs: the closed form for n links)."""
+    from zerodyn.analysis.closed_form import effective_tip_inertia
+
+    params = load_params(config)
+    inertia = effective_tip_inertia(params)
+    bad = [i for i in range(params.n_links - 1) if not inertia[i] > 0]
+    if bad:
+        links = params.links
+        terms = "; ".join(
+            f"tip body {i + 1}: I{i + 1} - (N{i + 2} - 1) Im{i + 2} = {links[i].I:g} - "
+            f"({links[i + 1].N:g} - 1) {links[i + 1].Im:g} = {inertia[i]:.3g} kg m^2"
+            for i in bad)
+        warnings.warn(f"negative effective inertia ({terms}): the per-link pair "
+                      "omega_i^2 = k_i / I_i* of link"
+                      f"{'s' if len(bad) > 1 else ''} {', '.join(str(i + 1) for i in bad)} "
+                      "is real, an unstable zero dynamics wherever it is a zero-dynamics "
+                      "pair (always for 2 links); raise the tip-body inertia or lower the "
+                      "next motor's ratio or rotor inertia", ZerodynWarning)
+    return params
+
+
 def _samples(params) -> int:
     n = params.t_end / params.sampling_period
     if not n <= _MAX_SAMPLES_ESTIMATED:
@@ -203,7 +233,7 @@ def _cmd_model(args) -> int:
     from zerodyn.control.outputs import extra_outputs, output_structure
     from zerodyn.model import ArmModel
 
-    params = load_params(args.config)
+    params = _load_params(args.config)
     if args.elbow is not None:
         params = params.replace(elbow=args.elbow)
     arm = ArmModel(params, progress=_log)
@@ -211,7 +241,7 @@ def _cmd_model(args) -> int:
     omega, _ = arm.locked_modes()
     data = {
         "parameters": params.to_dict(),
-        "assumed_parameters": [r["name"] for r in params.describe() if r["assumed"]],
+        "assumed_parameters": [r["name"] for r in params.rows() if r["assumed"]],
         "state_names": list(arm.state_names),
         "x0": x0.tolist(),
         "elbow_position_m": arm.elbow_position(x0).tolist(),
@@ -241,10 +271,11 @@ def _cmd_model(args) -> int:
             print(f"  {title}:")
             for row in d[key]:
                 print("    " + " ".join(f"{v:11.4e}" for v in row))
-        print("  parameters (* assumed, not in the paper):")
-        for r in params.describe():
+        print("  parameters (* zerodyn's assumption, not in the paper; a value the config "
+              "changed is not marked):")
+        for r in params.rows():
             mark = "*" if r["assumed"] else " "
-            print(f"   {mark} {r['name']:16s} = {getattr(params, r['name'])!s:>10} {r['unit']}")
+            print(f"   {mark} {r['name']:16s} = {r['value']!s:>10} {r['unit']}")
 
     _emit(data, args.json, table)
     return 0
@@ -255,7 +286,7 @@ def _cmd_poles(args) -> int:
     from zerodyn.model import ArmModel
     from zerodyn.preflight import estimate_run, modes_above_nyquist
 
-    params = load_params(args.config)
+    params = _load_params(args.config)
     if args.damping is not None:
         params = params.replace(damping_ratio=args.damping)
     if args.sampling_period is not None:
@@ -292,6 +323,8 @@ def _cmd_poles(args) -> int:
         data["plot"] = args.plot
 
     def table(d):
+        from zerodyn.reporting.format import format_number
+
         print(f"zerodyn poles: zero dynamics of eq (34) along the task "
               f"({d['stiffness_model']} stiffness, damping ratio {d['damping_ratio']:g} "
               f"in {d['damping_in']})")
@@ -301,7 +334,7 @@ def _cmd_poles(args) -> int:
             print(f"    range along the task: {lo:.3f} .. {hi:.3f} rad/s")
         print(f"  largest frozen-time real part : {d['max_real_part']:+.4e} 1/s")
         print(f"  FTLE of the transition matrix : {d['ftle_per_s']:+.4e} 1/s "
-              f"(max ||Phi|| = {d['transition_max_norm']:.4f})")
+              f"(max ||Phi|| = {format_number(d['transition_max_norm'])})")
         for T, v in d["sampled_max_real_part_by_period"].items():
             print(f"  sampled-data (T = {float(T) * 1e3:g} ms) largest real part: {v:+.4e} 1/s")
         print(f"  verdict (transition matrix, eq 34): {d['verdict']}; frozen-time poles: "
@@ -324,7 +357,7 @@ def _cmd_simulate(args) -> int:
     from zerodyn.preflight import estimate_run, modes_above_nyquist
     from zerodyn.task import simulate_task
 
-    params = load_params(args.config)
+    params = _load_params(args.config)
     changes = {}
     if args.damping is not None:
         changes["damping_ratio"] = args.damping
@@ -354,6 +387,7 @@ def _cmd_simulate(args) -> int:
     finally:
         bar.close()
     data = result.summary()
+    data["completed_means"] = COMPLETED_MEANS
     data["nyquist_rad_s"] = math.pi / params.sampling_period
     data["elastic_modes_above_nyquist_rad_s"] = modes_above_nyquist(
         ArmModel(params).locked_modes()[0], params.sampling_period)
@@ -374,7 +408,11 @@ def _cmd_simulate(args) -> int:
 
         print(f"zerodyn simulate: {d['controller']} controller, T = "
               f"{d['sampling_period_s'] * 1e3:g} ms, force rate {d['force_rate']}")
-        print(f"  completed           : {d['completed']} (stopped at {d['t_end_s']:.4f} s)")
+        if d["completed"]:
+            print(f"  completed           : yes, every sample ran to t = {d['t_end_s']:.4f} s "
+                  "without the state leaving its bounds")
+        else:
+            print(f"  completed           : no, stopped at t = {d['t_end_s']:.4f} s")
         if d["diverged_reason"]:
             print(f"  reason              : {d['diverged_reason']}")
         print(f"  max |position error|: {format_number(d['max_position_error_m'])} m "
@@ -394,7 +432,7 @@ def _cmd_simulate(args) -> int:
 def _cmd_sweep(args) -> int:
     from zerodyn.studies.grid import parse_vary
 
-    params = load_params(args.config)
+    params = _load_params(args.config)
     grid = [parse_vary(text) for text in args.vary]
     check_output_folder(args.out, option="--out")
     _compiled_model(params)
@@ -434,6 +472,7 @@ def _sweep_summary(result, plots: list, plot_error: str | None,
         "plot_error": plot_error,
         "stopped": result.stopped,
         "n_diverged": _n_diverged(t),
+        **_simulation_counts(t),
         "n_warned": n_warned,
         "wall_time_s": result.wall_time,
     }
@@ -453,6 +492,17 @@ def _n_warned(result) -> int:
     return n
 
 
+def _simulation_counts(t) -> dict:
+    """Cases whose simulation completed, stopped early, or was not run (failed or
+    ``--no-simulation``), and cases with an unstable zero-dynamics verdict."""
+    ok = t["status"] == "ok"
+    done = t["completed"].eq(True) & ok if "completed" in t else ok & False
+    stopped = t["completed"].eq(False) & ok if "completed" in t else ok & False
+    return {"n_simulations_completed": int(done.sum()),
+            "n_simulations_stopped": int(stopped.sum()),
+            "n_unstable_verdicts": int((t["verdict"] == "unstable").sum())}
+
+
 def _n_diverged(t) -> int:
     """Cases with an unstable verdict or a simulation that did not complete."""
     bad = t["verdict"] == "unstable"
@@ -467,7 +517,12 @@ def _print_sweep_summary(d: dict) -> None:
     print(f"zerodyn sweep: {d['n_cases']} cases over {axes}; {d['backend']}")
     print(f"  computed {d['n_computed']}, resumed {d['n_skipped']}, "
           f"unfinished {d['n_unfinished']}")
-    print(f"  ok {d['n_ok']}, failed {d['n_failed']}")
+    print(f"  ok {d['n_ok']}, failed {d['n_failed']} (ok: the case was computed; its "
+          "results follow)")
+    if d["settings"].get("simulate", True):
+        print(f"  simulations    : completed {d['n_simulations_completed']}, stopped early "
+              f"(diverged) {d['n_simulations_stopped']}")
+    print(f"  diverged       : {d['n_diverged']} (unstable verdict or stopped simulation)")
     if d["verdicts"]:
         print("  verdict        : " + ", ".join(f"{k} {v}" for k, v in
                                                 sorted(d["verdicts"].items())))
@@ -579,7 +634,7 @@ def _cmd_report(args) -> int:
     from zerodyn.preflight import estimate_run
     from zerodyn.reporting.report import build_report
 
-    params = load_params(args.config)
+    params = _load_params(args.config)
     check_output_folder(args.out, option="--out")
     estimate_run(f"report --points {args.points}", points=args.points, studies=4,
                  samples=_samples(params), simulations=2,

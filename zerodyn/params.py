@@ -453,6 +453,55 @@ class Params:
                      assumed=f.metadata["assumed"]) for f in dataclasses.fields(cls)
                 if f.name not in _TUPLE_FIELDS]
 
+    def rows(self) -> list[dict]:
+        """Every value of these parameters, one row each, for tables: every link's
+        keys (``l1`` … ``N2`` for links 1 and 2, ``links.<i>.<key>`` beyond), the other
+        fields in :meth:`describe`'s order, and the ``[task]`` lists of an n-link arm.
+
+        ``assumed`` marks a value that is zerodyn's documented assumption (not in the
+        paper) and in force: the field is one of the assumed ones and its value is
+        the default; a value a configuration changed is the configuration's, not
+        marked.
+
+        Returns
+        -------
+        list of dict
+            ``name``, ``value``, ``unit``, ``doc``, ``assumed``.
+        """
+        rows = []
+        meta = {r["name"]: r for r in self.describe()}
+        link_names = {f"{key}{i}" for key in LINK_FIELDS for i in (1, 2)}
+        for r in self.describe():
+            name = r["name"]
+            if name == "l1":                  # every link's keys, where the arm's start
+                for i, link in enumerate(self.links, start=1):
+                    for key, (unit, doc) in LINK_FIELDS.items():
+                        flat = f"{key}{i}"
+                        m = meta.get(flat)
+                        value = getattr(link, key)
+                        rows.append(dict(
+                            name=flat if m else f"links.{i}.{key}", value=value,
+                            unit=unit, doc=m["doc"] if m else f"{doc} of link {i}",
+                            assumed=bool(m and m["assumed"] and value == m["default"])))
+                continue
+            if name in link_names:
+                continue
+            value = getattr(self, name)
+            rows.append(dict(name=name, value=value, unit=r["unit"], doc=r["doc"],
+                             assumed=bool(r["assumed"] and value == r["default"])))
+        if self.n_links > 2:
+            fields_ = {f.name: f for f in dataclasses.fields(self)}
+            for name in _TUPLE_FIELDS[1:]:
+                value = list(getattr(self, name))
+                if name == "extra_gains" and not value:
+                    value = f"default {list(DEFAULT_EXTRA_GAINS)}"
+                elif not value:
+                    value = "default"
+                md = fields_[name].metadata
+                rows.append(dict(name=name, value=value, unit=md["unit"], doc=md["doc"],
+                                 assumed=False))
+        return rows
+
     @classmethod
     def with_links(cls, links, **values) -> "Params":
         """Parameters of the arm ``links`` and the other values by name.

@@ -278,10 +278,11 @@ def _failures(rep) -> list[str]:
 
 def _parameters(rep) -> list[str]:
     p = rep.params
-    rows = [(row["name"] + ("*" if row["assumed"] else ""), getattr(p, row["name"]),
-             row["unit"], row["doc"]) for row in Params.describe()]
+    rows = [(row["name"] + ("*" if row["assumed"] else ""), row["value"], row["unit"],
+             row["doc"]) for row in p.rows()]
     return _paragraphs("## Parameters",
-                       "Values marked * are not in the paper (assumptions of zerodyn).",
+                       "Values marked * are zerodyn's assumptions, not in the paper (a "
+                       "value the configuration changed is not marked).",
                        table(("parameter", "value", "unit", "meaning"), rows).rstrip("\n"))
 
 

@@ -85,7 +85,7 @@ class Configuration:
         """
         return {"parameters": self.params.to_dict(),
                 "parameters_digest": self.params.digest(),
-                "assumed_parameters": [r["name"] for r in Params.describe() if r["assumed"]],
+                "assumed_parameters": [r["name"] for r in self.params.rows() if r["assumed"]],
                 "study_damping_ratio": self.study_damping_ratio}
 
     @classmethod
