@@ -252,6 +252,14 @@ CASES = [
          "the last sample, 0.3 s, 25 % short of the task", "the run stopped at 0.3 s and "
          "said completed; whole periods must cover the task to 1 % (4 s at 3 ms: "
          "0.025 % short)", argv=("simulate", "--sampling-period", "0.3", "--t-end", "0.4")),
+    Case("singular-extra-output", "parameters", "a three-link arm with `[task] "
+         "extra_outputs = [\"body3\"]`", 2, "); zerodyn outputs --config {tmp}/c.toml "
+         "lists the extra outputs that work", "body3 makes the decoupling matrix singular "
+         "at t = 0 s; the refusal ends with the command that lists the choices that work "
+         "(`zerodyn outputs --config FILE`)", argv=("poles", "--config", "{tmp}/c.toml"),
+         prepare=lambda tmp: (tmp / "c.toml").write_text(
+             (ROOT / "zerodyn" / "configs" / "three-link.toml").read_text().replace(
+                 'extra_outputs = ["theta2"]', 'extra_outputs = ["body3"]'))),
     Case("one-point", "options", "`poles --points 1`", 2, "'1' must be at least 2",
          "a time grid needs two points", argv=("poles", "--points", "1")),
     Case("damping-one", "options", "`poles --damping 1`", 2,

@@ -281,6 +281,48 @@ def _cmd_model(args) -> int:
     return 0
 
 
+def _cmd_outputs(args) -> int:
+    from zerodyn.analysis.output_choices import output_choices
+
+    params = _load_params(args.config)
+    if params.n_links < 3:
+        raise InputError(f"outputs: the arm has {params.n_links} links; only an arm of "
+                         "3 or more links has extra outputs to choose (the tip position "
+                         "and the normal force are the 2-link arm's two)")
+    _compiled_model(params)
+    bar = _Bar("outputs", unit="choice")
+    try:
+        choices = output_choices(params, points=args.points, progress=bar)
+    finally:
+        bar.close()
+    data = {"n_links": params.n_links, "configured": list(params.extra_outputs),
+            "growth_threshold_per_s": 1.0 / (10.0 * params.t_end),
+            "choices": [c.to_dict() for c in choices]}
+
+    def table(d):
+        from zerodyn.reporting.format import format_number
+
+        print(f"zerodyn outputs: the {d['n_links'] - 2} extra output"
+              f"{'s' if d['n_links'] > 3 else ''} of a {d['n_links']}-link arm "
+              f"(configured: {', '.join(d['configured']) or 'none'})")
+        print("  sigma_min: smallest singular value of the row-normalised decoupling "
+              "matrix along the task (singular below 1e-3)")
+        print(f"  {'outputs':22s} {'sigma_min':>10s}  at rest (Z2, t = 0)")
+        for c in d["choices"]:
+            name = ", ".join(c["outputs"])
+            sigma = format_number(c["sigma_min"]) if c["sigma_min"] is not None else "-"
+            if c["regular"]:
+                w = ", ".join(f"{x:.1f}" for x in c["frequencies_at_rest_rad_s"])
+                print(f"  {name:22s} {sigma:>10s}  {c['verdict_at_rest']} (max Re "
+                      f"{format_number(c['max_real_part_at_rest_per_s'])} 1/s; "
+                      f"{w} rad/s)")
+            else:
+                print(f"  {name:22s} {sigma:>10s}  refused: {c['reason']}")
+
+    _emit(data, args.json, table)
+    return 0
+
+
 def _cmd_poles(args) -> int:
     from zerodyn.analysis.stability import zero_dynamics_study
     from zerodyn.model import ArmModel
@@ -706,6 +748,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_model)
 
+    p = sub.add_parser("outputs", help="the extra-output choices of an arm of 3 or "
+                       "more links: regular along the task?, verdict at rest",
+                       description="List every choice of the n - 2 extra outputs "
+                       "(theta<i>, body<i>) of an n-link arm with the smallest singular "
+                       "value of the decoupling matrix along the task and the "
+                       "zero-dynamics verdict at rest; a choice that is singular or "
+                       "unreachable is shown with the reason it is refused.")
+    _add_config(p)
+    p.add_argument("--points", type=_count, default=81, metavar="N",
+                   help="times of the check along the task (default 81)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_outputs)
+
     p = sub.add_parser("poles", help="zero-dynamics poles along the task (Fig. 6), "
                        "transition-matrix growth, sampled-data poles, verdict",
                        description="Linearise the zero dynamics along the precisely "
@@ -944,6 +999,15 @@ def _run_command(args, cache_dir, CodegenError) -> int:
         except ParamsError as exc:
             print(f"zerodyn: invalid parameters: {_one_line(exc)}", file=sys.stderr)
             return EXIT_BAD_INPUT
+        except InputError as exc:
+            from zerodyn.control.outputs import SingularTaskError
+
+            hint = ""
+            if isinstance(exc, SingularTaskError) and getattr(args, "config", None):
+                hint = (f"; zerodyn outputs --config {args.config} lists the extra "
+                        "outputs that work")
+            print(f"zerodyn: {_one_line(exc)}{hint}", file=sys.stderr)
+            return exc.exit_code
         except CodegenError as exc:      # the compiled model cannot be built or loaded
             print(f"zerodyn: compiled model: {_one_line(exc)}", file=sys.stderr)
             return EXIT_FAILURE

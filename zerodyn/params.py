@@ -667,6 +667,7 @@ def is_config_name(config: str | Path) -> bool:
     Parameters
     ----------
     config : str or Path
+        What ``--config`` was given.
 
     Returns
     -------

@@ -1,0 +1,64 @@
+"""zerodyn outputs: the extra-output choices of an n-link arm."""
+
+import json
+
+import numpy as np
+import pytest
+
+from zerodyn.analysis.output_choices import choice_names, output_choices
+from zerodyn.params import load_params
+
+
+@pytest.fixture(scope="module")
+def choices():
+    return {c.outputs: c for c in output_choices(load_params("three-link"), points=41)}
+
+
+def test_every_choice_is_listed_once():
+    assert choice_names(3) == [(n,) for n in ("theta1", "theta2", "theta3", "body1",
+                                              "body2", "body3")]
+    assert len(choice_names(4)) == 28                  # 8 names, 2 of them: C(8, 2)
+
+
+def test_the_shoulder_choice_has_the_per_link_pairs_of_the_closed_form(choices):
+    """With θ1 held and the decoupled stiffness model the three per-link pairs
+    ω_i² = k_i / I_i* are zero-dynamics poles exactly (docs: the closed form for n
+    links); the closed form here is computed from the link data alone."""
+    from zerodyn.analysis.closed_form import link_mode_omega_squared
+
+    c = choices[("theta1",)]
+    assert c.regular and c.verdict_at_rest == "marginal"
+    w = np.array(c.frequencies_at_rest)
+    for v in np.sqrt(link_mode_omega_squared(load_params("three-link"))):
+        assert np.min(np.abs(w - v)) < 1e-7 * v
+
+
+def test_refused_and_accepted_choices_agree_with_the_task_itself(choices):
+    """A choice listed as refused is refused by Task.from_params with the same reason;
+    one listed as regular builds its task."""
+    from zerodyn.control.outputs import SingularTaskError
+    from zerodyn.task import Task
+
+    p = load_params("three-link")
+    for names, c in choices.items():
+        if c.regular:
+            assert c.sigma_min > 1e-3
+            Task.from_params(p.replace(extra_outputs=names))
+        else:
+            with pytest.raises(SingularTaskError) as e:
+                Task.from_params(p.replace(extra_outputs=names))
+            assert e.value.reason in c.reason
+    ordered = [c for c in output_choices(p, points=41)]
+    regular = [c.sigma_min for c in ordered if c.regular]
+    assert regular == sorted(regular, reverse=True)
+    assert [c.regular for c in ordered] == sorted((c.regular for c in ordered),
+                                                  reverse=True)
+
+
+def test_the_command_prints_json(capsys):
+    from zerodyn.cli import main
+
+    assert main(["outputs", "--config", "three-link", "--points", "21", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["n_links"] == 3 and d["configured"] == ["theta2"]
+    assert {tuple(c["outputs"]) for c in d["choices"]} == set(choice_names(3))
