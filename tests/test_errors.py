@@ -49,6 +49,11 @@ def test_warnings_are_one_line_on_the_command(tmp_path, capsys, monkeypatch, pro
     assert main(["poles", "--points", "5", "--config", str(tmp_path / "c.toml")]) == 0
     err = [line for line in capsys.readouterr().err.splitlines()
            if line.strip() and not line.startswith("zero dynamics:")]
-    assert err == ["zerodyn: warning: the zero dynamics runs away from the task (integrating "
+    assert err == ["zerodyn: warning: negative effective inertia (tip body 1: I1 - (N2 - 1) "
+                   "Im2 = 0.0173 - (75 - 1) 0.0003 = -0.0049 kg m^2): the per-link pair "
+                   "omega_i^2 = k_i / I_i* of link 1 is real, an unstable zero dynamics "
+                   "wherever it is a zero-dynamics pair (always for 2 links); raise the "
+                   "tip-body inertia or lower the next motor's ratio or rotor inertia",
+                   "zerodyn: warning: the zero dynamics runs away from the task (integrating "
                    "the zero dynamics failed: z is not finite at t = 3 s); linearised "
                    "about z = 0 instead of z*(t)"]
