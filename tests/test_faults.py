@@ -45,7 +45,13 @@ class Case:
     ``prepare(tmp)`` sets up more than files; ``subprocess`` runs the command in a
     fresh interpreter (for the compiled-model cache, loaded once per process). A
     folder named ``cache`` in the working folder is the compiled-model cache, not an
-    output, and is left out of the comparison.
+    output, and is left out of the comparison. In a ``subprocess`` case,
+    ``stdout_to`` names the file standard output is redirected to (as ``> FILE``
+    would), ``file_limit`` is the largest file the command may write, in bytes (as
+    ``ulimit -f``), and ``stdout_closed`` runs it with standard output a pipe nobody
+    reads (as ``| head`` once head has gone). ``server`` starts a TCP server on
+    ``{port}`` for the run that greets every connection with those bytes (``b""``:
+    it says nothing, as an HTTP server does).
     """
 
     id: str
@@ -62,6 +68,10 @@ class Case:
     env: dict = field(default_factory=dict)
     prepare: object = None
     subprocess: bool = False
+    stdout_to: str | None = None
+    file_limit: int | None = None
+    stdout_closed: bool = False
+    server: bytes | None = None
 
 
 def _traj(a, b, name):
@@ -142,6 +152,8 @@ def _corrupt_sweep_record(tmp: Path) -> None:
     cases.mkdir(parents=True)
     (cases / f"{Params(t_end=0.2, EI2=30.0).digest()}.json").write_text('{"digest": ')
 
+SSH_BANNER = b"SSH-2.0-OpenSSH_9.2p1 Debian-2\r\n"
+
 CASES = [
     # ------------------------------------------------------------- parameters
     Case("negative-stiffness", "parameters", "`[arm] EI2 = -3`", 2,
@@ -177,6 +189,24 @@ CASES = [
     Case("missing-config", "parameters", "`--config nowhere.toml`", 2,
          "cannot read config", "the file does not exist",
          argv=("model", "--config", "{tmp}/nowhere.toml")),
+    Case("latin-1-config", "parameters", "a config with a Latin-1 byte (`# café` "
+         "saved as Latin-1)", 2, "is not UTF-8 text (byte 0xe9 at offset 5)",
+         "TOML files are UTF-8 (it was an internal UnicodeDecodeError)",
+         argv=("model", "--config", "{tmp}/c.toml"), prepare=lambda tmp: (
+             tmp / "c.toml").write_bytes("# café\n[arm]\n".encode("latin-1"))),
+    Case("config-name-too-long", "parameters", "`--config` with a 300-character name",
+         2, "File name too long", "", argv=("model", "--config", "{tmp}/" + "x" * 300
+                                              + ".toml")),
+    Case("config-local-folder-named-like-shipped", "parameters", "`--config "
+         "three-link` beside a folder `three-link/` (a report written with `--out "
+         "three-link`)", 0, "zerodyn model: 3-link flexible arm", "a bare name is always "
+         "the shipped configuration; a file is named by a path with a folder or a .toml "
+         "name (`./three-link`)", argv=("model", "--config", "three-link"),
+         files={"three-link/": None}, stream="out"),
+    Case("config-unknown-name", "parameters", "`--config parer` (no such shipped name, "
+         "no folder or .toml)", 2, "config 'parer' is not a shipped configuration "
+         "(shipped: paper, three-link); a file is named by a path with a folder or a "
+         ".toml name, e.g. ./parer", "", argv=("model", "--config", "parer")),
     Case("broken-toml", "parameters", "a config that is not TOML", 2, "is not valid TOML",
          "the parser's position is given", argv=("model", "--config", "{tmp}/c.toml"),
          files={"c.toml": "[arm\nl1 = \n"}),
@@ -184,6 +214,19 @@ CASES = [
          "the start pose puts the tip at (1.2, surface_y), beyond 0.6 m of arm",
          argv=("model", "--config", "{tmp}/c.toml"),
          files={"c.toml": "[arm]\nl1 = 0.3\nl2 = 0.3\n"}),
+    Case("soft-link-poles", "parameters", "`[arm] EI1 = 1e-3` in `poles --points 81`",
+         2, "link 1 (EI1 = 0.001 N m^2: delta1 = 1.67e+03 l1", "held at the start pose "
+         "under the 10 N of the task, link 1 would bend by 1.7·10³ of its length; beyond "
+         "the small-deflection range (1/4 of a link, 1/4 rad) of the spring-mass model "
+         "the normal-form inverse has distant solutions and the verdict depended on "
+         "--points (before: a TypeError at 81 points)",
+         argv=("poles", "--points", "81", "--config", "{tmp}/c.toml"),
+         files={"c.toml": "[arm]\nEI1 = 1e-3\n"}),
+    Case("soft-arm-report", "parameters", "`[arm] EI1 = EI2 = 1e-3` in `report`", 2,
+         "arm: too soft for the task's force", "refused before the report folder is "
+         "made (it used to leave partial files)",
+         argv=("report", "--points", "21", "--config", "{tmp}/c.toml", "--out",
+               "{tmp}/r"), files={"c.toml": "[arm]\nEI1 = 1e-3\nEI2 = 1e-3\n"}),
     # ---------------------------------------------------------------- options
     Case("negative-period", "options", "`simulate --sampling-period -1`", 2,
          "'-1' must be a positive number", "checked by the argument parser",
@@ -191,6 +234,32 @@ CASES = [
     Case("nan-duration", "options", "`simulate --t-end nan`", 2,
          "'nan' must be a positive number", "non-finite numbers are refused everywhere",
          argv=("simulate", "--t-end", "nan")),
+    Case("poles-period-past-task", "options", "`poles --sampling-period 5` (the task "
+         "is 4 s)", 2, "--sampling-period 5: sampling_period = 5.0 must be shorter than "
+         "t_end = 4.0", "it answered 'sampled at 5000 ms: marginal' (2 ms is unstable): "
+         "ln|lambda|/T of a loop that never samples along the task is no answer",
+         argv=("poles", "--sampling-period", "5")),
+    Case("poles-period-huge", "options", "`poles --sampling-period 1e6`", 2,
+         "--sampling-period 1e+06: sampling_period = 1000000.0 must be shorter",
+         "it ended in an internal LinAlgError (the one-sample map overflowed)",
+         argv=("poles", "--sampling-period", "1e6")),
+    Case("simulate-endless", "sizes", "`simulate --t-end 1e308`", 2,
+         "t_end / sampling_period = 1e+308 / 0.002 s = inf samples: more than any run "
+         "can hold", "refused before the estimate (an internal OverflowError)",
+         argv=("simulate", "--t-end", "1e308")),
+    Case("period-short-of-task", "options", "`simulate --sampling-period 0.3 --t-end "
+         "0.4`", 2, "t_end = 0.4 holds 1 whole sampling period of 0.3 s: a run ends at "
+         "the last sample, 0.3 s, 25 % short of the task", "the run stopped at 0.3 s and "
+         "said completed; whole periods must cover the task to 1 % (4 s at 3 ms: "
+         "0.025 % short)", argv=("simulate", "--sampling-period", "0.3", "--t-end", "0.4")),
+    Case("singular-extra-output", "parameters", "a three-link arm with `[task] "
+         "extra_outputs = [\"body3\"]`", 2, "); zerodyn outputs --config {tmp}/c.toml "
+         "lists the extra outputs that work", "body3 makes the decoupling matrix singular "
+         "at t = 0 s; the refusal ends with the command that lists the choices that work "
+         "(`zerodyn outputs --config FILE`)", argv=("poles", "--config", "{tmp}/c.toml"),
+         prepare=lambda tmp: (tmp / "c.toml").write_text(
+             (ROOT / "zerodyn" / "configs" / "three-link.toml").read_text().replace(
+                 'extra_outputs = ["theta2"]', 'extra_outputs = ["body3"]'))),
     Case("one-point", "options", "`poles --points 1`", 2, "'1' must be at least 2",
          "a time grid needs two points", argv=("poles", "--points", "1")),
     Case("damping-one", "options", "`poles --damping 1`", 2,
@@ -233,6 +302,21 @@ CASES = [
     Case("sweep-busy", "outputs", "two `sweep --out o` at once", 2,
          "is being written by another zerodyn run", "",
          api=_while_held(("sweep", "--vary", "EI2=30:50:2", "--out", "{tmp}/o"))),
+    Case("json-file-too-large", "outputs", "`poles --json > poles.json` beyond the file "
+         "size limit (`ulimit -f 4`, 4 kB of some 20 kB)", 1,
+         "cannot write standard output: File too large; the output is incomplete",
+         "Python's buffered writer let the short write pass (exit 0 with 4096 bytes of "
+         "JSON); every byte of standard output is now checked", argv=(
+             "poles", "--points", "21", "--json"), subprocess=True,
+         stdout_to="poles.json", file_limit=4096, keeps=("poles.json",)),
+    Case("closed-pipe", "outputs", "`model` into a pipe whose reader has gone "
+         "(`zerodyn model | head -1`)", 1, "standard output was closed before the "
+         "output was written (broken pipe)", "one line, no traceback",
+         argv=("model",), subprocess=True, stdout_closed=True),
+    Case("csv-name-too-long", "outputs", "`simulate --csv` with a 300-character file "
+         "name", 2, "File name too long", "the system's refusal of the name is bad "
+         "input, found before the run", argv=("simulate", "--csv", "{tmp}/" + "x" * 300
+                                              + ".csv")),
     Case("proc-file", "outputs", "`simulate --csv /proc/zerodyn.csv`", 2,
          "folder '/proc' is not writable", "a folder that refuses the write of a probe "
          "file (a read-only file system) is refused the same way",
@@ -313,6 +397,11 @@ CASES = [
          argv=("simulate", "--t-end", "0.2", "--fail-on-divergence", "--csv",
                "{tmp}/s.csv", "--config", "{tmp}/c.toml"), files={"c.toml": UNSTABLE},
          keeps=("s.csv",), stream="out"),
+    Case("negative-effective-inertia", "results", "`[arm] Im2 = 3e-4` in `model`", 0,
+         "warning: negative effective inertia (tip body 1: I1 - (N2 - 1) Im2 = 0.0173 - "
+         "(75 - 1) 0.0003 = -0.0049 kg m^2)", "the design pitfall of the n-link closed "
+         "form, named before any run (it ran without a hint)",
+         argv=("model", "--config", "{tmp}/c.toml"), files={"c.toml": UNSTABLE}),
     Case("stiff-aliasing", "results", "`simulate --t-end 0.1` with stiff links "
          "(EI1 = 40000, EI2 = 6000)", 0, "elastic modes above the Nyquist frequency pi/T",
          "the sampled controller cannot resolve them",
@@ -325,6 +414,13 @@ CASES = [
          "self-test ran when the entry was built) and rebuilt", argv=("model",),
          env={"ZERODYN_CACHE_DIR": "{tmp}/cache"}, prepare=_corrupt_model_cache,
          subprocess=True),
+    Case("cache-under-file", "caches", "`ZERODYN_CACHE_DIR` under a file", 2,
+         "ZERODYN_CACHE_DIR '{tmp}/c/cache': '{tmp}/c' is a file, not a folder", "",
+         argv=("model",), env={"ZERODYN_CACHE_DIR": "{tmp}/c/cache"}, files={"c": "x"}),
+    Case("cache-in-proc", "caches", "`ZERODYN_CACHE_DIR=/proc/zerodyn`", 2,
+         "ZERODYN_CACHE_DIR '/proc/zerodyn': folder '/proc' is not writable", "a cache "
+         "folder that cannot be made is bad input (it was an internal error)",
+         argv=("model",), env={"ZERODYN_CACHE_DIR": "/proc/zerodyn"}),
     Case("cache-is-file", "caches", "`ZERODYN_CACHE_DIR` naming a file", 2,
          "ZERODYN_CACHE_DIR '{tmp}/c' is a file, not a folder", "",
          argv=("model",), env={"ZERODYN_CACHE_DIR": "{tmp}/c"}, files={"c": "x"}),
@@ -360,6 +456,19 @@ CASES = [
          "a second; no sweep.json or empty table is left",
          argv=("sweep", "--vary", "EI2=30:50:2", "--scheduler", "tcp://127.0.0.1:{port}",
                "--out", "{tmp}/s")),
+    Case("scheduler-says-nothing", "clusters", "`--scheduler` naming an HTTP server "
+         "(the dashboard port: it waits to be asked)", 2, "does not answer as a Dask "
+         "scheduler: no handshake within 5 s", "a Dask listener sends its handshake on "
+         "accepting; this hung with no output and left an empty folder",
+         argv=("sweep", "--vary", "EI2=30:50:2", "--scheduler", "tcp://127.0.0.1:{port}",
+               "--out", "{tmp}/s"), server=b""),
+    Case("scheduler-other-service", "clusters", "`--scheduler` naming another service "
+         "that greets first (an SSH banner)", 2, "its first message announces "
+         f"{int.from_bytes(SSH_BANNER[:8], 'little')} bytes, not a handshake",
+         "the banner read as a frame length had the client allocate 3 EiB "
+         "(MemoryError)", argv=("sweep", "--vary", "EI2=30:50:2", "--scheduler",
+                                "tcp://127.0.0.1:{port}", "--out", "{tmp}/s"),
+         server=SSH_BANNER),
 ]
 
 
@@ -387,8 +496,28 @@ def _setup(tmp: Path, files: dict) -> None:
             path.write_text(text)
 
 
+def _greeting_server(greeting: bytes) -> int:
+    """A TCP server on 127.0.0.1 (a daemon thread) that sends ``greeting`` to each
+    connection and then holds it open; returns its port."""
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    held = []
+
+    def serve():
+        while True:
+            conn, _ = server.accept()
+            if greeting:
+                conn.sendall(greeting)
+            held.append(conn)
+
+    threading.Thread(target=serve, daemon=True).start()
+    return server.getsockname()[1]
+
+
 def _run(case: Case, tmp: Path, capsys):
-    fill = {"tmp": str(tmp), "port": _closed_port()}
+    port = _closed_port() if case.server is None else _greeting_server(case.server)
+    fill = {"tmp": str(tmp), "port": port}
     if case.api is not None:
         try:
             code = case.api(tmp)
@@ -400,15 +529,40 @@ def _run(case: Case, tmp: Path, capsys):
     if case.subprocess:
         env = {**os.environ, "PYTHONPATH": str(ROOT),
                **{k: v.format(**fill) for k, v in case.env.items()}}
-        r = subprocess.run([sys.executable, "-m", "zerodyn.cli", *argv], cwd=tmp, env=env,
-                           capture_output=True, text=True, timeout=300)
-        return r.returncode, r.stdout, r.stderr
+        return _run_process(case, argv, tmp, env)
     try:
         code = main(argv)
     except SystemExit as exc:          # argparse
         code = exc.code
     out = capsys.readouterr()
     return code, out.out, out.err
+
+
+def _run_process(case: Case, argv, tmp: Path, env: dict):
+    """The command in a fresh interpreter, its standard output redirected or closed
+    and its file size limited as the case says."""
+    import resource
+
+    def limit():
+        if case.file_limit is not None:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (case.file_limit, case.file_limit))
+
+    cmd = [sys.executable, "-m", "zerodyn.cli", *argv]
+    if case.stdout_to is None and not case.stdout_closed:
+        r = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True,
+                           timeout=300, preexec_fn=limit)
+        return r.returncode, r.stdout, r.stderr
+    if case.stdout_closed:
+        read, out = os.pipe()
+        os.close(read)                        # the reader went away before any output
+    else:
+        out = os.open(tmp / case.stdout_to, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+    try:
+        r = subprocess.run(cmd, cwd=tmp, env=env, stdout=out, stderr=subprocess.PIPE,
+                           text=True, timeout=300, preexec_fn=limit)
+    finally:
+        os.close(out)
+    return r.returncode, "", r.stderr
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
@@ -438,7 +592,7 @@ def test_fault(case, tmp_path, capsys, monkeypatch):
         assert expected in lines[0]
     else:
         assert expected in text, text
-    if "--json" in case.argv:
+    if "--json" in case.argv and case.stdout_to is None:
         def refuse(name):
             raise AssertionError(f"non-standard JSON constant {name}")
 
@@ -448,6 +602,10 @@ def test_fault(case, tmp_path, capsys, monkeypatch):
     assert _snapshot(tmp_path) == before | set(case.keeps)
     if case.id == "dead-scheduler":
         assert time.monotonic() - start < 5.0
+    if case.server is not None:                  # the probe's bound, plus start-up
+        from zerodyn.studies.backends import PROBE_TIMEOUT_S
+
+        assert time.monotonic() - start < PROBE_TIMEOUT_S + 5.0
 
 
 def test_there_are_at_least_forty_cases():
@@ -637,3 +795,113 @@ def test_dead_scheduler_is_one_line(tmp_path, cluster):
     assert lines == [f"zerodyn: sweep stopped: {d['stopped']}; {d['n_unfinished']} cases "
                      "unfinished, re-run the same command to resume"], r.stderr
     assert len(list((tmp_path / "s" / "cases").glob("*.json"))) == d["n_ok"]
+
+
+# ------------------------------------------------- an inverse failing mid-grid
+def test_an_inverse_failing_mid_grid_is_reported_not_a_type_error(monkeypatch):
+    """The first pass of eq (34) runs Newton point by point; when it fails at a later
+    point, the points before it are checked for a singular configuration first (the
+    error path that ended in a TypeError). Here it fails at the third point of a grid
+    whose earlier points are regular: the inverse's own error comes out."""
+    from zerodyn.analysis.zero_dynamics import ZeroDynamicsModel
+    from zerodyn.errors import ZeroDynamicsError
+    from zerodyn.task import Task
+
+    zdm = ZeroDynamicsModel(Task.from_params().controller("flexible"))
+    calls = []
+    inverse = zdm._inverse
+
+    def failing(t, *args, **kw):
+        calls.append(t)
+        if len(calls) == 3:
+            raise ZeroDynamicsError(f"t = {t:g} s: injected")
+        return inverse(t, *args, **kw)
+
+    monkeypatch.setattr(zdm, "_inverse", failing)
+    with pytest.raises(ZeroDynamicsError, match="t = 0.2 s: injected"):
+        zdm.along_task(np.linspace(0.0, 0.4, 5), z_reference="zero", blocks=("Z2",))
+
+
+# ------------------------------------------------ a report that stops early
+def _files(folder: Path) -> dict:
+    return {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+
+
+def test_a_report_that_stops_early_leaves_the_earlier_one_whole(tmp_path):
+    """An earlier report, then a report interrupted by SIGINT once its first step is
+    written and one that hits the file-size limit while writing report.html: each
+    time the earlier report's files are unchanged byte for byte and nothing is added
+    beside them but ``incomplete/``, which holds the stopped run marked incomplete
+    and why; a later complete report removes it."""
+    import resource
+    import signal
+
+    out = tmp_path / "r"
+    (tmp_path / "c.toml").write_text("[simulation]\nt_end = 0.5\n")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "ZERODYN_PROGRESS": "0"}
+    cmd = [sys.executable, "-m", "zerodyn.cli", "report", "--points", "11", "--config",
+           str(tmp_path / "c.toml"), "--out", str(out)]
+    first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    earlier = _files(out)
+    assert {"report.html", "summary.json", "pole_map.png"} <= set(earlier)
+
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 120
+    while not (out / ".partial" / "summary.json").exists():
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert lines == [f"zerodyn: interrupted; the report so far is in {out}/incomplete "
+                     f"(marked incomplete); an earlier report in {out} is unchanged"]
+    assert _files(out) == earlier
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["incomplete"]
+    s = json.loads((out / "incomplete" / "summary.json").read_text())
+    assert s["complete"] is False and s["incomplete"] == "interrupted"
+    assert "interrupted" in (out / "incomplete" / "report.md").read_text()
+
+    limit = len(earlier["report.html"]) // 2      # the figures fit, the page does not
+
+    def small_files():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    full = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300,
+                          preexec_fn=small_files)
+    assert full.returncode == 1, full.stderr
+    assert "File too large; the report so far is in" in full.stderr
+    assert _files(out) == earlier
+    s = json.loads((out / "incomplete" / "summary.json").read_text())
+    assert s["complete"] is False and "File too large" in s["incomplete"]
+
+    again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert set(_files(out)) == set(earlier) and not any(p.is_dir() for p in out.iterdir())
+    assert json.loads((out / "summary.json").read_text())["complete"] is True
+
+
+def test_interrupted_local_sweep_is_one_line(tmp_path):
+    """SIGINT while two loky workers run: exit 130 and the one line, no traceback of
+    loky's manager thread (before: InvalidStateError CANCELLED in 8 of 8 runs, then a
+    KeyError in 6 of 8 once the futures were no longer cancelled by hand)."""
+    import signal
+
+    out = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "zerodyn.cli", "sweep", "--vary",
+                             "EI2=20:60:200", "--points", "41", "--workers", "2", "--out",
+                             str(out)], env={**os.environ, "PYTHONPATH": str(ROOT),
+                                             "ZERODYN_PROGRESS": "0"},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not ((out / "cases").is_dir() and any((out / "cases").glob("*.json"))):
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert lines == [f"zerodyn: interrupted; finished cases are kept in {out}; re-run the "
+                     "same command to resume"]

@@ -147,6 +147,11 @@ def _add_run_options(p: argparse.ArgumentParser, *, divergence: str) -> None:
                    "(30 min, 2 GB)")
 
 
+#: What ``completed`` says of a run (printed with it in ``--json``).
+COMPLETED_MEANS = ("every controller sample of the task ran, to the last one not after "
+                   "t_end, without the integration failing or the state leaving its "
+                   "bounds; a contact loss does not stop a run (see contact_lost_s)")
+
 #: Image formats of ``--plot`` (matplotlib picks the format from the file name).
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -176,8 +181,44 @@ def _cmd_configs(args) -> int:
 
     _emit({"configs": rows}, args.json, table)
     return 0
+#: More controller samples than any run is estimated for (refused before estimating).
+_MAX_SAMPLES_ESTIMATED = 1e15
+
+
+def _load_params(config):
+    """:func:`~zerodyn.params.load_params`, with a warning for every tip body whose
+    effective inertia I_i* = I_i - (N_{i+1} - 1) Im_{i+1} is not positive (the rotor
+    of the next motor outweighs it): that link's zero-dynamics pair is then real, one
+    pole in the right half-plane (docs: the closed form for n links)."""
+    from zerodyn.analysis.closed_form import effective_tip_inertia
+
+    params = load_params(config)
+    inertia = effective_tip_inertia(params)
+    bad = [i for i in range(params.n_links - 1) if not inertia[i] > 0]
+    if bad:
+        links = params.links
+        terms = "; ".join(
+            f"tip body {i + 1}: I{i + 1} - (N{i + 2} - 1) Im{i + 2} = {links[i].I:g} - "
+            f"({links[i + 1].N:g} - 1) {links[i + 1].Im:g} = {inertia[i]:.3g} kg m^2"
+            for i in bad)
+        warnings.warn(f"negative effective inertia ({terms}): the per-link pair "
+                      "omega_i^2 = k_i / I_i* of link"
+                      f"{'s' if len(bad) > 1 else ''} {', '.join(str(i + 1) for i in bad)} "
+                      "is real, an unstable zero dynamics wherever it is a zero-dynamics "
+                      "pair (always for 2 links); raise the tip-body inertia or lower the "
+                      "next motor's ratio or rotor inertia", ZerodynWarning)
+    return params
+
+
 def _samples(params) -> int:
-    return int(params.t_end / params.sampling_period) + 1
+    n = params.t_end / params.sampling_period
+    if not n <= _MAX_SAMPLES_ESTIMATED:
+        from zerodyn.errors import SizeLimitError
+
+        raise SizeLimitError(f"t_end / sampling_period = {params.t_end:g} / "
+                             f"{params.sampling_period:g} s = {n:.3g} samples: more than "
+                             "any run can hold, refused even with --allow-large")
+    return int(n) + 1
 
 
 def _aliasing_line(modes: list[float], period: float, what: str) -> None:
@@ -192,7 +233,7 @@ def _cmd_model(args) -> int:
     from zerodyn.control.outputs import extra_outputs, output_structure
     from zerodyn.model import ArmModel
 
-    params = load_params(args.config)
+    params = _load_params(args.config)
     if args.elbow is not None:
         params = params.replace(elbow=args.elbow)
     arm = ArmModel(params, progress=_log)
@@ -200,7 +241,7 @@ def _cmd_model(args) -> int:
     omega, _ = arm.locked_modes()
     data = {
         "parameters": params.to_dict(),
-        "assumed_parameters": [r["name"] for r in params.describe() if r["assumed"]],
+        "assumed_parameters": [r["name"] for r in params.rows() if r["assumed"]],
         "state_names": list(arm.state_names),
         "x0": x0.tolist(),
         "elbow_position_m": arm.elbow_position(x0).tolist(),
@@ -230,10 +271,53 @@ def _cmd_model(args) -> int:
             print(f"  {title}:")
             for row in d[key]:
                 print("    " + " ".join(f"{v:11.4e}" for v in row))
-        print("  parameters (* assumed, not in the paper):")
-        for r in params.describe():
+        print("  parameters (* zerodyn's assumption, not in the paper; a value the config "
+              "changed is not marked):")
+        for r in params.rows():
             mark = "*" if r["assumed"] else " "
-            print(f"   {mark} {r['name']:16s} = {getattr(params, r['name'])!s:>10} {r['unit']}")
+            print(f"   {mark} {r['name']:16s} = {r['value']!s:>10} {r['unit']}")
+
+    _emit(data, args.json, table)
+    return 0
+
+
+def _cmd_outputs(args) -> int:
+    from zerodyn.analysis.output_choices import output_choices
+
+    params = _load_params(args.config)
+    if params.n_links < 3:
+        raise InputError(f"outputs: the arm has {params.n_links} links; only an arm of "
+                         "3 or more links has extra outputs to choose (the tip position "
+                         "and the normal force are the 2-link arm's two)")
+    _compiled_model(params)
+    bar = _Bar("outputs", unit="choice")
+    try:
+        choices = output_choices(params, points=args.points, progress=bar)
+    finally:
+        bar.close()
+    data = {"n_links": params.n_links, "configured": list(params.extra_outputs),
+            "growth_threshold_per_s": 1.0 / (10.0 * params.t_end),
+            "choices": [c.to_dict() for c in choices]}
+
+    def table(d):
+        from zerodyn.reporting.format import format_number
+
+        print(f"zerodyn outputs: the {d['n_links'] - 2} extra output"
+              f"{'s' if d['n_links'] > 3 else ''} of a {d['n_links']}-link arm "
+              f"(configured: {', '.join(d['configured']) or 'none'})")
+        print("  sigma_min: smallest singular value of the row-normalised decoupling "
+              "matrix along the task (singular below 1e-3)")
+        print(f"  {'outputs':22s} {'sigma_min':>10s}  at rest (Z2, t = 0)")
+        for c in d["choices"]:
+            name = ", ".join(c["outputs"])
+            sigma = format_number(c["sigma_min"]) if c["sigma_min"] is not None else "-"
+            if c["regular"]:
+                w = ", ".join(f"{x:.1f}" for x in c["frequencies_at_rest_rad_s"])
+                print(f"  {name:22s} {sigma:>10s}  {c['verdict_at_rest']} (max Re "
+                      f"{format_number(c['max_real_part_at_rest_per_s'])} 1/s; "
+                      f"{w} rad/s)")
+            else:
+                print(f"  {name:22s} {sigma:>10s}  refused: {c['reason']}")
 
     _emit(data, args.json, table)
     return 0
@@ -244,9 +328,16 @@ def _cmd_poles(args) -> int:
     from zerodyn.model import ArmModel
     from zerodyn.preflight import estimate_run, modes_above_nyquist
 
-    params = load_params(args.config)
+    params = _load_params(args.config)
     if args.damping is not None:
         params = params.replace(damping_ratio=args.damping)
+    if args.sampling_period is not None:
+        try:
+            params.replace(sampling_period=args.sampling_period)
+        except ParamsError as exc:
+            raise InputError(f"--sampling-period {args.sampling_period:g}: {exc}; the "
+                             "sampled-data poles describe the controller sampling along "
+                             "the task, which a period past it never does") from None
     if args.plot:
         check_output_file(args.plot, option="--plot", suffixes=PLOT_SUFFIXES)
     estimate_run(f"poles --points {args.points}", points=args.points,
@@ -274,6 +365,8 @@ def _cmd_poles(args) -> int:
         data["plot"] = args.plot
 
     def table(d):
+        from zerodyn.reporting.format import format_number
+
         print(f"zerodyn poles: zero dynamics of eq (34) along the task "
               f"({d['stiffness_model']} stiffness, damping ratio {d['damping_ratio']:g} "
               f"in {d['damping_in']})")
@@ -283,7 +376,7 @@ def _cmd_poles(args) -> int:
             print(f"    range along the task: {lo:.3f} .. {hi:.3f} rad/s")
         print(f"  largest frozen-time real part : {d['max_real_part']:+.4e} 1/s")
         print(f"  FTLE of the transition matrix : {d['ftle_per_s']:+.4e} 1/s "
-              f"(max ||Phi|| = {d['transition_max_norm']:.4f})")
+              f"(max ||Phi|| = {format_number(d['transition_max_norm'])})")
         for T, v in d["sampled_max_real_part_by_period"].items():
             print(f"  sampled-data (T = {float(T) * 1e3:g} ms) largest real part: {v:+.4e} 1/s")
         print(f"  verdict (transition matrix, eq 34): {d['verdict']}; frozen-time poles: "
@@ -306,7 +399,7 @@ def _cmd_simulate(args) -> int:
     from zerodyn.preflight import estimate_run, modes_above_nyquist
     from zerodyn.task import simulate_task
 
-    params = load_params(args.config)
+    params = _load_params(args.config)
     changes = {}
     if args.damping is not None:
         changes["damping_ratio"] = args.damping
@@ -336,11 +429,15 @@ def _cmd_simulate(args) -> int:
     finally:
         bar.close()
     data = result.summary()
+    data["completed_means"] = COMPLETED_MEANS
     data["nyquist_rad_s"] = math.pi / params.sampling_period
     data["elastic_modes_above_nyquist_rad_s"] = modes_above_nyquist(
         ArmModel(params).locked_modes()[0], params.sampling_period)
     if args.csv:
-        result.to_pandas().to_csv(args.csv, index=False)
+        from zerodyn.outputs import atomic_file
+
+        with atomic_file(args.csv) as tmp:
+            result.to_pandas().to_csv(tmp, index=False)
         data["csv"] = args.csv
     if args.plot:
         from zerodyn.reporting.figures import save_tracking_figure
@@ -353,7 +450,11 @@ def _cmd_simulate(args) -> int:
 
         print(f"zerodyn simulate: {d['controller']} controller, T = "
               f"{d['sampling_period_s'] * 1e3:g} ms, force rate {d['force_rate']}")
-        print(f"  completed           : {d['completed']} (stopped at {d['t_end_s']:.4f} s)")
+        if d["completed"]:
+            print(f"  completed           : yes, every sample ran to t = {d['t_end_s']:.4f} s "
+                  "without the state leaving its bounds")
+        else:
+            print(f"  completed           : no, stopped at t = {d['t_end_s']:.4f} s")
         if d["diverged_reason"]:
             print(f"  reason              : {d['diverged_reason']}")
         print(f"  max |position error|: {format_number(d['max_position_error_m'])} m "
@@ -373,7 +474,7 @@ def _cmd_simulate(args) -> int:
 def _cmd_sweep(args) -> int:
     from zerodyn.studies.grid import parse_vary
 
-    params = load_params(args.config)
+    params = _load_params(args.config)
     grid = [parse_vary(text) for text in args.vary]
     check_output_folder(args.out, option="--out")
     _compiled_model(params)
@@ -413,6 +514,7 @@ def _sweep_summary(result, plots: list, plot_error: str | None,
         "plot_error": plot_error,
         "stopped": result.stopped,
         "n_diverged": _n_diverged(t),
+        **_simulation_counts(t),
         "n_warned": n_warned,
         "wall_time_s": result.wall_time,
     }
@@ -432,6 +534,17 @@ def _n_warned(result) -> int:
     return n
 
 
+def _simulation_counts(t) -> dict:
+    """Cases whose simulation completed, stopped early, or was not run (failed or
+    ``--no-simulation``), and cases with an unstable zero-dynamics verdict."""
+    ok = t["status"] == "ok"
+    done = t["completed"].eq(True) & ok if "completed" in t else ok & False
+    stopped = t["completed"].eq(False) & ok if "completed" in t else ok & False
+    return {"n_simulations_completed": int(done.sum()),
+            "n_simulations_stopped": int(stopped.sum()),
+            "n_unstable_verdicts": int((t["verdict"] == "unstable").sum())}
+
+
 def _n_diverged(t) -> int:
     """Cases with an unstable verdict or a simulation that did not complete."""
     bad = t["verdict"] == "unstable"
@@ -446,7 +559,12 @@ def _print_sweep_summary(d: dict) -> None:
     print(f"zerodyn sweep: {d['n_cases']} cases over {axes}; {d['backend']}")
     print(f"  computed {d['n_computed']}, resumed {d['n_skipped']}, "
           f"unfinished {d['n_unfinished']}")
-    print(f"  ok {d['n_ok']}, failed {d['n_failed']}")
+    print(f"  ok {d['n_ok']}, failed {d['n_failed']} (ok: the case was computed; its "
+          "results follow)")
+    if d["settings"].get("simulate", True):
+        print(f"  simulations    : completed {d['n_simulations_completed']}, stopped early "
+              f"(diverged) {d['n_simulations_stopped']}")
+    print(f"  diverged       : {d['n_diverged']} (unstable verdict or stopped simulation)")
     if d["verdicts"]:
         print("  verdict        : " + ", ".join(f"{k} {v}" for k, v in
                                                 sorted(d["verdicts"].items())))
@@ -523,13 +641,15 @@ def run_sweep_command(params, grid, *, out, workers: int | None,
     except ZerodynError as exc:
         print(f"zerodyn: {exc}", file=sys.stderr)
         return exc.exit_code
-    except (OSError, RuntimeError) as exc:
-        print(f"zerodyn: sweep stopped: {describe_error(exc)}", file=sys.stderr)
-        return EXIT_FAILURE
-    except KeyboardInterrupt:
-        print(f"zerodyn: interrupted; finished cases are kept in {out}; re-run the same "
-              "command to resume", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except BaseException as exc:
+        if _interrupted(exc):
+            print(f"zerodyn: interrupted; finished cases are kept in {out}; re-run the "
+                  "same command to resume", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        if isinstance(exc, (OSError, RuntimeError)):
+            print(f"zerodyn: sweep stopped: {describe_error(exc)}", file=sys.stderr)
+            return EXIT_FAILURE
+        raise
     plots, plot_error = [], None
     if result.out is not None:
         try:
@@ -556,15 +676,35 @@ def _cmd_report(args) -> int:
     from zerodyn.preflight import estimate_run
     from zerodyn.reporting.report import build_report
 
-    params = load_params(args.config)
+    params = _load_params(args.config)
     check_output_folder(args.out, option="--out")
     estimate_run(f"report --points {args.points}", points=args.points, studies=4,
                  samples=_samples(params), simulations=2,
                  n_links=params.n_links).check(allowed=args.allow_large)
     _compiled_model(params)
+    from zerodyn.reporting.report import INCOMPLETE
+
     bar = _Bar("report")
+    kept = os.path.join(args.out, INCOMPLETE)
     try:
         result = build_report(params, args.out, points=args.points, progress=bar)
+    except KeyboardInterrupt:
+        bar.close()
+        print(f"zerodyn: interrupted; the report so far is in {kept} (marked incomplete); "
+              f"an earlier report in {args.out} is unchanged", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except (ZerodynError, OSError) as exc:
+        bar.close()
+        if not os.path.isdir(kept):
+            raise
+        code = exc.exit_code if isinstance(exc, ZerodynError) else EXIT_FAILURE
+        what = (f"cannot write {exc.filename!r}: {exc.strerror}"
+                if isinstance(exc, OSError) and not isinstance(exc, ZerodynError)
+                else _one_line(exc))
+        print(f"zerodyn: report stopped: {what}; the report so far is in {kept} (marked "
+              f"incomplete); an earlier report in {args.out} is unchanged",
+              file=sys.stderr)
+        return code
     finally:
         bar.close()
     print("\n".join(result.summary_lines()))
@@ -607,6 +747,19 @@ def build_parser() -> argparse.ArgumentParser:
                    "config's, normally negative: elbow above the surface)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("outputs", help="the extra-output choices of an arm of 3 or "
+                       "more links: regular along the task?, verdict at rest",
+                       description="List every choice of the n - 2 extra outputs "
+                       "(theta<i>, body<i>) of an n-link arm with the smallest singular "
+                       "value of the decoupling matrix along the task and the "
+                       "zero-dynamics verdict at rest; a choice that is singular or "
+                       "unreachable is shown with the reason it is refused.")
+    _add_config(p)
+    p.add_argument("--points", type=_count, default=81, metavar="N",
+                   help="times of the check along the task (default 81)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_outputs)
 
     p = sub.add_parser("poles", help="zero-dynamics poles along the task (Fig. 6), "
                        "transition-matrix growth, sampled-data poles, verdict",
@@ -705,6 +858,104 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 _default_showwarning = warnings.showwarning
 
 
+class _StdoutError(Exception):
+    """A write to standard output failed (``errno`` of the OSError): the result did
+    not reach its reader."""
+
+    def __init__(self, error: OSError):
+        super().__init__(error.strerror or str(error))
+        self.error = error
+
+
+class _GuardedStdout:
+    """``sys.stdout`` for the length of a command: a failed write or flush (a closed
+    pipe, a full disk or a file-size limit behind a redirect) raises
+    :class:`_StdoutError`, so that it cannot pass for a written result.
+
+    A stream with a file descriptor is written with :func:`os.write` until every
+    byte is taken: Python's buffered writer let a write that the file-size limit cut
+    short (4096 of 20918 bytes, then EFBIG) pass without an error."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        try:
+            stream.flush()
+            self._fd = stream.fileno()
+            self._encoding = stream.encoding or "utf-8"
+        except (AttributeError, OSError, ValueError):   # a captured or in-memory stream
+            self._fd = None
+
+    def write(self, text):
+        try:
+            if self._fd is None:
+                return self._stream.write(text)
+            data = memoryview(text.encode(self._encoding, "replace"))
+            while data:
+                data = data[os.write(self._fd, data):]
+            return len(text)
+        except OSError as exc:
+            raise _StdoutError(exc) from None
+
+    def flush(self):
+        try:
+            self._stream.flush()
+        except OSError as exc:
+            raise _StdoutError(exc) from None
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _check_cache_folder(cache) -> None:
+    """Refuse a compiled-model cache folder that cannot exist or be made (bad input,
+    exit 2): a file, a path under a file, or a missing folder whose nearest existing
+    ancestor cannot be written (under /proc, a read-only file system). An existing
+    folder is accepted even when it is read-only (a shared, already built cache)."""
+    shown = f"ZERODYN_CACHE_DIR {str(cache)!r}"
+    try:
+        if cache.exists():
+            if not cache.is_dir():
+                raise InputError(f"{shown} is a file, not a folder (the compiled-model "
+                                 "cache)")
+            return
+        probe = cache.parent
+        while not probe.exists():
+            probe = probe.parent
+    except OSError as exc:
+        raise InputError(f"{shown}: {exc.strerror} (the compiled-model cache)") from None
+    if not probe.is_dir():
+        raise InputError(f"{shown}: {str(probe)!r} is a file, not a folder (the "
+                         "compiled-model cache)")
+    try:
+        check_output_folder(cache, option="ZERODYN_CACHE_DIR")
+    except InputError as exc:
+        raise InputError(f"{exc} (the compiled-model cache)") from None
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or was raised while handling, a Ctrl-C: an interrupt that
+    lands inside an import comes out as the ImportError of the module being imported
+    (numpy's "multiarray failed to import"), and it is still the interrupt."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _stdout_failed(exc: _StdoutError) -> int:
+    import errno
+
+    if exc.error.errno == errno.EPIPE:
+        text = "standard output was closed before the output was written (broken pipe)"
+    else:
+        text = f"cannot write standard output: {exc}; the output is incomplete"
+    print(f"zerodyn: {text}", file=sys.stderr)
+    return EXIT_FAILURE
+
+
 def main(argv=None) -> int:
     """Entry point of the ``zerodyn`` command.
 
@@ -722,18 +973,41 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     from zerodyn.symbolic.codegen import CodegenError, cache_dir
 
+    stdout = sys.stdout
+    sys.stdout = _GuardedStdout(stdout)
+    try:
+        return _run_command(args, cache_dir, CodegenError)
+    except _StdoutError as exc:
+        return _stdout_failed(exc)
+    finally:
+        sys.stdout = stdout
+
+
+def _run_command(args, cache_dir, CodegenError) -> int:
+    """Run the parsed command with its errors mapped to exit codes (see :func:`main`)."""
     with warnings.catch_warnings():
         warnings.simplefilter("default", ZerodynWarning)
         warnings.showwarning = _show_warning
         try:
-            cache = cache_dir()
-            if cache.exists() and not cache.is_dir():
-                raise InputError(f"ZERODYN_CACHE_DIR {str(cache)!r} is a file, not a folder "
-                                 "(the compiled-model cache)")
-            return args.func(args)
+            if args.command != "configs":
+                _check_cache_folder(cache_dir())
+            code = args.func(args)
+            sys.stdout.flush()             # a failed write is found here, not at exit
+            return code
+        except _StdoutError:
+            raise
         except ParamsError as exc:
             print(f"zerodyn: invalid parameters: {_one_line(exc)}", file=sys.stderr)
             return EXIT_BAD_INPUT
+        except InputError as exc:
+            from zerodyn.control.outputs import SingularTaskError
+
+            hint = ""
+            if isinstance(exc, SingularTaskError) and getattr(args, "config", None):
+                hint = (f"; zerodyn outputs --config {args.config} lists the extra "
+                        "outputs that work")
+            print(f"zerodyn: {_one_line(exc)}{hint}", file=sys.stderr)
+            return exc.exit_code
         except CodegenError as exc:      # the compiled model cannot be built or loaded
             print(f"zerodyn: compiled model: {_one_line(exc)}", file=sys.stderr)
             return EXIT_FAILURE
@@ -743,7 +1017,15 @@ def main(argv=None) -> int:
         except KeyboardInterrupt:
             print("zerodyn: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
+        except OSError as exc:             # a write that failed while the run went on
+            where = f" {exc.filename!r}" if exc.filename else ""
+            print(f"zerodyn: cannot write{where}: {exc.strerror or _one_line(exc)}",
+                  file=sys.stderr)
+            return EXIT_FAILURE
         except Exception as exc:
+            if _interrupted(exc):
+                print("zerodyn: interrupted", file=sys.stderr)
+                return EXIT_INTERRUPTED
             if os.environ.get("ZERODYN_DEBUG") == "1":
                 raise
             print(f"zerodyn: internal error: {type(exc).__name__}: {_one_line(exc)} "
@@ -765,7 +1047,20 @@ def run() -> None:
     import gc
 
     gc.freeze()
-    sys.exit(main())
+    code = main()
+    try:
+        sys.stdout.flush()
+    except OSError:
+        code = code or EXIT_FAILURE
+    if code == EXIT_FAILURE and sys.stdout is sys.__stdout__:
+        # a closed or full stdout: the exit-time flush of what is left must not print
+        # a second error
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+    sys.exit(code)
 
 
 if __name__ == "__main__":
