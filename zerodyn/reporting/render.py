@@ -278,10 +278,11 @@ def _failures(rep) -> list[str]:
 
 def _parameters(rep) -> list[str]:
     p = rep.params
-    rows = [(row["name"] + ("*" if row["assumed"] else ""), getattr(p, row["name"]),
-             row["unit"], row["doc"]) for row in Params.describe()]
+    rows = [(row["name"] + ("*" if row["assumed"] else ""), row["value"], row["unit"],
+             row["doc"]) for row in p.rows()]
     return _paragraphs("## Parameters",
-                       "Values marked * are not in the paper (assumptions of zerodyn).",
+                       "Values marked * are zerodyn's assumptions, not in the paper (a "
+                       "value the configuration changed is not marked).",
                        table(("parameter", "value", "unit", "meaning"), rows).rstrip("\n"))
 
 
@@ -295,8 +296,11 @@ def _reproducibility(rep) -> list[str]:
 
 def _incomplete(rep) -> str:
     done = ", ".join(rep.completed_steps) or "none"
+    why = ("The run was interrupted before the report was finished."
+           if rep.incomplete == "interrupted" else
+           f"A step failed: {rep.errors[-1] if rep.errors else 'unknown'}")
     return ("# zerodyn stability report (incomplete)\n\n"
-            f"A step failed: {rep.errors[-1] if rep.errors else 'unknown'}\n\n"
+            f"{why}\n\n"
             f"Finished steps, kept in summary.json: {done}.\n")
 
 
@@ -314,7 +318,7 @@ def markdown(rep) -> str:
         The full report when :attr:`~StabilityReport.complete`; otherwise a short page
         naming the failed step and the finished ones.
     """
-    if not rep.complete:
+    if not rep.complete or rep.incomplete is not None:
         return _incomplete(rep)
     lines = []
     for section in (_header, _verdict, _against_the_paper, _zero_dynamics, _tracking,
