@@ -1,6 +1,7 @@
 """Outputs: strict JSON, atomic writes, checked paths, locked folders."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -91,3 +92,33 @@ def test_output_folder_is_exclusive(tmp_path):
                 pass
     with OutputFolder(tmp_path / "o"):     # free again
         pass
+
+
+def test_atomic_file_flushes_before_it_renames(tmp_path, monkeypatch):
+    """write, fsync, rename: the data reach the disk before the new name points at them."""
+    from zerodyn import outputs
+
+    calls = []
+    real_fsync, real_replace = os.fsync, os.replace
+    monkeypatch.setattr(os, "fsync", lambda fd: (calls.append("fsync"), real_fsync(fd))[1])
+    monkeypatch.setattr(os, "replace",
+                        lambda a, b: (calls.append("replace"), real_replace(a, b))[1])
+    target = tmp_path / "out.json"
+    outputs.write_text_atomic(target, "{}")
+    assert calls == ["fsync", "replace"]
+    assert target.read_text() == "{}"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.json"]
+
+
+def test_model_cache_lives_in_the_platform_cache_folder(tmp_path, monkeypatch):
+    """Without ZERODYN_CACHE_DIR the cache is the XDG user cache folder on Linux."""
+    import sys
+
+    from zerodyn.symbolic.codegen import cache_dir
+
+    monkeypatch.delenv("ZERODYN_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    if sys.platform.startswith("linux"):
+        assert cache_dir() == tmp_path / "zerodyn"
+    monkeypatch.setenv("ZERODYN_CACHE_DIR", str(tmp_path / "mine"))
+    assert cache_dir() == tmp_path / "mine"

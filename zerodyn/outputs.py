@@ -146,6 +146,27 @@ def _umask() -> int:
     return mask
 
 
+def flush_to_disk(path) -> None:
+    """Flush a written file, or every file directly in a folder, to disk (:func:`os.fsync`).
+
+    The step :func:`atomic_file` takes before its rename; a folder that is renamed into
+    place as a whole (a compiled-model cache entry) is flushed file by file first.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file, or a folder whose files are flushed.
+    """
+    path = Path(path)
+    files = [f for f in path.iterdir() if f.is_file()] if path.is_dir() else [path]
+    for f in files:
+        fd = os.open(f, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
 @contextlib.contextmanager
 def atomic_file(path):
     """A temporary file in ``path``'s folder that becomes ``path`` when the block ends
@@ -176,11 +197,7 @@ def atomic_file(path):
     try:
         try:
             yield Path(tmp)
-            fd = os.open(tmp, os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
+            flush_to_disk(tmp)
             os.chmod(tmp, 0o666 & ~_umask())
             os.replace(tmp, path)
         except OSError as exc:           # named by the file meant, not the temporary

@@ -12,7 +12,7 @@ N × N matrix costs O(N²) lines of C instead of O(N³). Every block, and the ou
 reduced by common-subexpression elimination (:func:`sympy.cse`) and compiled with the
 system C compiler into one shared library, loaded with :mod:`ctypes`.
 
-The cache lives in ``$ZERODYN_CACHE_DIR`` (default ``~/.cache/zerodyn``), in a folder
+The cache lives in ``$ZERODYN_CACHE_DIR`` (default: the platform's user cache folder, ``~/.cache/zerodyn`` on Linux), in a folder
 named by a key that hashes the model's source text, the text of this module (which
 writes the C and the manifest), the versions of Python, sympy and numpy, and the
 compiler. A new entry is moved into place only after every kernel reproduces, at
@@ -43,7 +43,6 @@ Paper eq (7): the kernels of :mod:`zerodyn.model` evaluate its terms.
 from __future__ import annotations
 
 import ctypes
-import fcntl
 import functools
 import hashlib
 import json
@@ -56,8 +55,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import platformdirs
+from filelock import FileLock, Timeout
 
 from zerodyn.errors import ComputationError
+from zerodyn.outputs import flush_to_disk, write_text_atomic
 from zerodyn.progress import notify, stage
 
 __all__ = ["KernelSpec", "ArrayOp", "ARRAY_OPS", "CompiledLibrary", "cache_dir", "build_or_load",
@@ -171,10 +173,12 @@ def cache_dir() -> Path:
     Returns
     -------
     pathlib.Path
-        ``$ZERODYN_CACHE_DIR`` when set, else ``~/.cache/zerodyn``.
+        ``$ZERODYN_CACHE_DIR`` when set, else the platform's user cache folder
+        (:func:`platformdirs.user_cache_dir`: ``~/.cache/zerodyn`` on Linux, or under
+        ``$XDG_CACHE_HOME``).
     """
     root = os.environ.get("ZERODYN_CACHE_DIR")
-    return Path(root) if root else Path.home() / ".cache" / "zerodyn"
+    return Path(root) if root else Path(platformdirs.user_cache_dir("zerodyn"))
 
 
 def _compiler() -> str:
@@ -214,9 +218,7 @@ def _remembered(kind: str, path: str | None, ask):
     known[ident] = answer
     try:
         store.parent.mkdir(parents=True, exist_ok=True)
-        tmp = store.with_name(f".versions-{os.getpid()}.json")
-        tmp.write_text(json.dumps(known, indent=1))
-        os.replace(tmp, store)
+        write_text_atomic(store, json.dumps(known, indent=1))
     except OSError:
         pass
     return answer
@@ -1023,17 +1025,20 @@ def build_or_load(tag: str, definition: str, make_specs, *, progress=None,
     if lib is not None:
         return lib
     layout = make_specs(symbolic=False)
-    with open(root / f"{tag}.lock", "w") as lock:
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            notify(progress, 0, 100, "waiting for another process that builds the same "
-                                     "compiled model")
-            fcntl.flock(lock, fcntl.LOCK_EX)
+    lock = FileLock(root / f"{tag}.lock")
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        notify(progress, 0, 100, "waiting for another process that builds the same "
+                                 "compiled model")
+        lock.acquire()
+    try:
         lib = _valid(entry, key, layout, selftest=False) if entry.exists() else None
         if lib is not None:
             return lib
         return _build(tag, key, entry, cc, make_specs, layout, progress, estimate)
+    finally:
+        lock.release()
 
 
 def _build(tag, key, entry, cc, make_specs, layout, progress, estimate):
@@ -1064,6 +1069,7 @@ def _build(tag, key, entry, cc, make_specs, layout, progress, estimate):
                     layout=[_layout_record(s) for s in specs], selftest=selftest)
     manifest["seal"] = _seal(manifest)
     (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1))
+    flush_to_disk(tmp)
     failure = _selftest_failure(CompiledLibrary(tmp / "kernels.so", layout), manifest,
                                 layout, tmp)
     if failure is not None:
