@@ -1,9 +1,11 @@
-"""The rooms of zerodyn import only rooms to their left (module-level imports).
+"""The rooms of zerodyn import only rooms to their left, at module level and inside
+functions alike.
 
 errors → progress → outputs → params → symbolic → model → trajectories → plant → preflight →
-control → simulation → task → iosys → analysis → studies → reporting → cli. Imports inside functions are allowed to the right only
-for the documented convenience methods (``TaskResult.plot`` draws through
-``zerodyn.reporting``), so that analysis code never pulls in matplotlib at import.
+control → simulation → task → iosys → analysis → studies → reporting → cli. An import
+inside a function may reach to the right only for the plotting conveniences listed in
+:data:`TO_THE_RIGHT` (``TaskResult.plot`` draws through ``zerodyn.reporting``), so that
+analysis code never pulls in matplotlib at import.
 """
 
 import ast
@@ -13,6 +15,13 @@ ORDER = ["errors", "progress", "outputs", "params", "symbolic", "model", "trajec
          "task", "iosys", "analysis", "studies", "reporting", "cli"]
 ROOT = Path(__file__).resolve().parents[1] / "zerodyn"
 
+#: The documented imports to the right, (module, function, imported module): each a
+#: ``plot`` convenience of a result object that draws with the reporting room.
+TO_THE_RIGHT = {
+    ("zerodyn.task", "plot", "zerodyn.reporting.figures"),
+    ("zerodyn.analysis.along", "plot", "zerodyn.reporting.engine_figures"),
+}
+
 
 def room(module: str) -> str | None:
     parts = module.split(".")
@@ -21,30 +30,54 @@ def room(module: str) -> str | None:
     return parts[1]
 
 
-def module_level_imports(path: Path):
-    tree = ast.parse(path.read_text())
-    for node in tree.body:
-        if isinstance(node, ast.ImportFrom) and node.module:
-            yield node.module
-        elif isinstance(node, ast.Import):
-            for a in node.names:
-                yield a.name
+def imports(path: Path):
+    """``(function, module)`` for every import of the file: ``function`` is the name of
+    the innermost function around it, or None at module level (an ``if`` or ``try``
+    at module level included)."""
+    def visit(node, function):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.ImportFrom) and child.module and not child.level:
+                yield function, child.module
+            elif isinstance(child, ast.Import):
+                for a in child.names:
+                    yield function, a.name
+            inner = (child.name if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef))
+                     else function)
+            yield from visit(child, inner)
+
+    yield from visit(ast.parse(path.read_text(encoding="utf-8")), None)
+
+
+def modules():
+    """``(dotted name, room)`` of every module of the package (``__init__`` left out)."""
+    for path in sorted(ROOT.rglob("*.py")):
+        rel = path.relative_to(ROOT.parent).with_suffix("")
+        name = ".".join(rel.parts)
+        own = room(name)
+        if own is not None and own != "__init__":
+            yield path, name, own
+
+
+def test_every_room_has_its_place():
+    unplaced = sorted({own for _, _, own in modules()} - set(ORDER))
+    assert not unplaced, f"rooms missing from ORDER: {unplaced}"
 
 
 def test_rooms_import_only_to_their_left():
-    bad = []
-    for path in ROOT.rglob("*.py"):
-        rel = path.relative_to(ROOT.parent).with_suffix("")
-        own = room(".".join(rel.parts))
-        if own is None or own == "__init__":
-            continue
-        for mod in module_level_imports(path):
+    bad, used = [], set()
+    for path, name, own in modules():
+        for function, mod in imports(path):
             other = room(mod)
             if other is None or other == own or other == "__init__":
                 continue
             if ORDER.index(other) > ORDER.index(own):
-                bad.append(f"{rel}: imports {mod}")
+                if function is not None and (name, function, mod) in TO_THE_RIGHT:
+                    used.add((name, function, mod))
+                    continue
+                where = f"in {function}()" if function else "at module level"
+                bad.append(f"{name}: imports {mod} {where}")
     assert not bad, "\n".join(bad)
+    assert used == TO_THE_RIGHT, f"allowed but no longer used: {TO_THE_RIGHT - used}"
 
 
 def test_importing_zerodyn_is_light():
