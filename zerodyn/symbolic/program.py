@@ -204,6 +204,7 @@ class Program:
         Parameters
         ----------
         mapping : dict of sympy.Symbol -> sympy.Expr
+            Each symbol and the expression that replaces it.
         """
         blocks = []
         for block in self.blocks:
