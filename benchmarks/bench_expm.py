@@ -1,4 +1,4 @@
-"""Matrix exponentials of a stack: ``ltv.expm_batch`` against ``scipy.linalg.expm``.
+"""Matrix exponentials of a stack: ``numerics.expm_batch`` against ``scipy.linalg.expm``.
 
 The zero-dynamics study exponentiates thousands of small matrices at once (the
 transition steps of :func:`zerodyn.analysis.ltv.transition_growth`, the sampled-data
@@ -20,7 +20,7 @@ import time
 import numpy as np
 import scipy.linalg
 
-from zerodyn.analysis.ltv import expm_batch
+from zerodyn.analysis.numerics import expm_batch
 
 #: (n, scale): the zero dynamics of two links (4 states) and of four (12), at the
 #: norms of the study's steps (about 0.5) and of a stiff arm's (about 5).

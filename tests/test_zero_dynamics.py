@@ -211,7 +211,7 @@ def test_affine_reference_motion_integrator_against_dop853(zdm):
     # max |z*| with the default steps, h·ρ(Z2) ≤ 1/2; fourth order on halving them)
     from scipy.interpolate import CubicSpline
 
-    from zerodyn.analysis.zero_dynamics import _integrate_affine
+    from zerodyn.analysis.numerics import integrate_affine
 
     times = np.linspace(0.0, 4.0, 101)
     A, b = [], []
@@ -227,51 +227,10 @@ def test_affine_reference_motion_integrator_against_dop853(zdm):
     ref = solve_ivp(lambda t, z: As(t) @ z + bs(t), (0.0, 4.0), np.zeros(4),
                     method="DOP853", rtol=1e-12, atol=1e-16, t_eval=times).y.T
     scale = np.max(np.abs(ref))
-    errs = [np.max(np.abs(_integrate_affine(times, A, b, substeps=s) - ref)) / scale
+    errs = [np.max(np.abs(integrate_affine(times, A, b, substeps=s) - ref)) / scale
             for s in (8, 16)]
     assert 10.0 < errs[0] / errs[1] < 25.0, errs           # fourth order
-    default = np.max(np.abs(_integrate_affine(times, A, b) - ref)) / scale
+    default = np.max(np.abs(integrate_affine(times, A, b) - ref)) / scale
     assert default < 5e-6, default
 
 
-@pytest.mark.parametrize("n", [2, 3, 4, 7, 60])
-def test_not_a_knot_spline_equals_scipy_cubic_spline(n):
-    # the study's own spline (it avoids importing scipy.interpolate) against
-    # scipy.interpolate.CubicSpline with its default not-a-knot condition, on an uneven
-    # grid and matrix-valued data: values and derivatives 0-3 inside, at the knots and
-    # at the ends, to 1e-12 of the data's size (round-off of the two solves)
-    from scipy.interpolate import CubicSpline
-
-    from zerodyn.analysis.zero_dynamics import _NotAKnotSpline
-
-    rng = np.random.default_rng(n)
-    x = np.cumsum(rng.uniform(0.5, 1.5, n))
-    y = rng.normal(size=(n, 3, 2)) * 10.0
-    t = np.concatenate([x, rng.uniform(x[0], x[-1], 50)])
-    ours, theirs = _NotAKnotSpline(x, y), CubicSpline(x, y, axis=0)
-    for nu in range(4):
-        want = theirs(t, nu)
-        assert ours(t, nu).shape == want.shape
-        assert np.max(np.abs(ours(t, nu) - want)) <= 1e-12 * np.max(np.abs(y)) * 10 ** nu, nu
-
-
-def test_batched_matrix_exponential_equals_scipy():
-    from scipy.linalg import expm
-
-    from zerodyn.analysis.ltv import expm_batch
-
-    rng = np.random.default_rng(3)
-    A = rng.normal(size=(40, 5, 5)) * np.logspace(-3, 1.5, 40)[:, None, None]
-    A[0] = 0.0
-    E = expm_batch(A.reshape(4, 10, 5, 5)).reshape(40, 5, 5)
-    for a, e in zip(A, E):
-        # rounding of the squarings grows with the norm, for scipy's Padé form too
-        ref, norm = expm(a), np.abs(a).sum(axis=0).max()
-        assert np.max(np.abs(e - ref)) <= 1e-13 * max(1.0, norm) * np.max(np.abs(ref)), norm
-    # an undamped oscillator over an eighth of its period
-    w, h = 200.0, np.pi / 800.0
-    E = expm_batch(np.array([[0.0, 1.0], [-w * w, 0.0]]) * h)
-    exact = np.array([[np.cos(w * h), np.sin(w * h) / w], [-w * np.sin(w * h), np.cos(w * h)]])
-    assert np.max(np.abs(E - exact) / np.abs(exact)) < 1e-13
-    with pytest.raises(ValueError, match="square"):
-        expm_batch(np.zeros((3, 2)))

@@ -121,7 +121,7 @@ def predict_internal_motion(lin, result, controller, *, zdm=None,
     # controller saw); integrate exactly over each sample with the matrix exponential,
     # all samples' exponentials in one batched call; the blocks are interpolated
     # linearly in time at each sample's midpoint (LinearizedZeroDynamics.at)
-    from zerodyn.analysis.ltv import expm_batch
+    from zerodyn.analysis.numerics import expm_batch
 
     dt = np.diff(time)
     tm = 0.5 * (time[:-1] + time[1:])

@@ -24,60 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from zerodyn.analysis.numerics import expm_batch
 from zerodyn.errors import ZerodynWarning
 
-__all__ = ["TransitionGrowth", "transition_growth", "modal_basis", "expm_batch"]
-
-
-#: Taylor degree and norm bound of :func:`expm_batch`: after scaling every matrix to
-#: ‖X‖₁ ≤ 1/2 the truncated series has relative error below 0.5¹⁴/14! ≈ 7e-16.
-_TAYLOR_DEGREE, _TAYLOR_NORM = 13, 0.5
-
-
-def expm_batch(A) -> np.ndarray:
-    """exp(A) of a stack of small matrices in one vectorised computation.
-
-    Scaling and squaring with a Taylor polynomial: each matrix is divided by 2^s so
-    that ‖A/2^s‖₁ ≤ 1/2, the degree-13 Taylor polynomial is evaluated by Horner's
-    rule for the whole stack at once, and each result is squared s times (its own
-    s). The truncation error is below the rounding of double precision; the result
-    agrees with ``scipy.linalg.expm`` to rounding (a test compares them). Meant for
-    the many small exponentials of the zero-dynamics study, where one call per
-    matrix would cost far more than the arithmetic.
-
-    Parameters
-    ----------
-    A : array_like, shape (..., n, n)
-        A stack of square matrices.
-
-    Returns
-    -------
-    ndarray, shape (..., n, n)
-        exp of each matrix of the stack.
-
-    Raises
-    ------
-    ValueError
-        If ``A`` is not a stack of square matrices.
-    """
-    A = np.asarray(A, float)
-    shape = A.shape
-    if A.ndim < 2 or shape[-1] != shape[-2]:
-        raise ValueError(f"A must be a stack of square matrices, got shape {shape}")
-    X = A.reshape((-1,) + shape[-2:])
-    norms = np.abs(X).sum(axis=-2).max(axis=-1)
-    with np.errstate(divide="ignore"):
-        s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / _TAYLOR_NORM)))
-    s = np.where(np.isfinite(s), s, 0).astype(int)
-    X = X / np.exp2(s)[:, None, None]
-    eye = np.eye(shape[-1])
-    E = eye + X / _TAYLOR_DEGREE
-    for k in range(_TAYLOR_DEGREE - 1, 0, -1):
-        E = eye + (X @ E) / k
-    for level in range(int(s.max(initial=0))):
-        square = s > level
-        E[square] = E[square] @ E[square]
-    return E.reshape(shape)
+__all__ = ["TransitionGrowth", "transition_growth", "modal_basis"]
 
 
 def modal_basis(A) -> np.ndarray:

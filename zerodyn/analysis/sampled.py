@@ -77,7 +77,7 @@ def zoh(A, B, period: float) -> tuple[np.ndarray, np.ndarray]:
     Ad : ndarray, shape (nx, nx)
     Bd : ndarray, shape (nx, nu)
     """
-    from zerodyn.analysis.ltv import expm_batch
+    from zerodyn.analysis.numerics import expm_batch
 
     A, B = np.asarray(A, float), np.asarray(B, float)
     nx, nu = B.shape
@@ -279,7 +279,7 @@ def sampled_zero_dynamics_poles(zdm, lin, frozen, periods, *, indices=None,
         At ``lin.times[indices]``: the closed-loop poles nearest the Z2 poles,
         continuous and per period, and all closed-loop poles.
     """
-    from zerodyn.analysis.ltv import expm_batch
+    from zerodyn.analysis.numerics import expm_batch
 
     idx = np.arange(len(lin.times)) if indices is None else np.asarray(indices)
     periods = [float(T) for T in periods]

@@ -55,6 +55,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from zerodyn.analysis.numerics import integrate_affine
 from zerodyn.control.flexible import (FlexibleHybridController, SingularConfigurationError,
                                       hybrid_terms, hybrid_terms_batch)
 from zerodyn.control.outputs import ZERO_ROW_RTOL, extra_rows
@@ -1299,7 +1300,7 @@ class ZeroDynamicsModel:
             first = sweep(zeros, ("Z2",))
             why = None
             try:
-                zs = _integrate_affine(times, np.array(first["Z2"]), np.array(first["f0"]))
+                zs = integrate_affine(times, np.array(first["Z2"]), np.array(first["f0"]))
                 # a run-away z*(t) (an unstable case) is no tracked motion of z to
                 # linearise about: then the linearisation stays at z = 0
                 used = ("integrated" if np.max(np.abs(zs[:, :self.nz // 2])) <= _Z_LIMIT
@@ -1338,173 +1339,3 @@ def _repeat(a, shape):
 
 #: Largest |φ| (rad) of an integrated z*(t) accepted as a tracked motion.
 _Z_LIMIT = 0.5
-
-
-def _integrate_affine(times, A, b, *, substeps: int | None = None):
-    """z(t) on the grid of ż = A(t) z + b(t), z(t0) = 0, with A, b cubic-interpolated.
-
-    Exponential steps, ``substeps`` per grid interval (default: enough that
-    h·ρ ≤ 1/2 with ρ the largest spectral radius of A on the grid, i.e. a step of
-    at most 1/(4π) of the fastest mode's period). On a step of length h from
-    t_k, A is replaced by the fourth-order Magnus average
-    Ā = (A₁ + A₂)/2 + √3 h/12 [A₂, A₁] (A₁, A₂ at the two Gauss points), and the
-    forcing — a cubic polynomial b(t_k + τ) = Σ c_j τʲ on each interval of the spline
-    — is integrated exactly: with y = [z; 1; τ; τ²/2; τ³/6], ẏ = M y and
-    M = [[Ā, c₀, c₁, 2c₂, 6c₃], [0, shift]], so y(t_k + h) = exp(M h) y(t_k) (Van
-    Loan's construction). A frozen oscillation is propagated exactly whatever its
-    frequency and a fast-oscillating response to the forcing costs no accuracy; the
-    error comes from how A varies within a step, fourth order in h (a test compares
-    the result with DOP853 at rtol 1e-12 on the same interpolants: 1e-6 of max |z|
-    for the paper's arm with the default steps). The exponentials of all steps
-    are one batched call (:func:`zerodyn.analysis.ltv.expm_batch`).
-
-    Parameters
-    ----------
-    times : ndarray, shape (N,), s
-    A : ndarray, shape (N, nz, nz)
-    b : ndarray, shape (N, nz)
-    substeps : int, optional, keyword-only
-
-    Returns
-    -------
-    ndarray, shape (N, nz)
-
-    Raises
-    ------
-    ZeroDynamicsError
-        If z leaves the floating-point range (a run-away zero dynamics).
-    """
-    from zerodyn.analysis.ltv import expm_batch
-
-    nz = b.shape[1]
-    if substeps is None:
-        with np.errstate(invalid="ignore"):
-            rho = np.max(np.abs(np.linalg.eigvals(A)), initial=0.0)
-        substeps = int(np.clip(np.ceil(2.0 * rho * np.max(np.diff(times))), 1, 10_000)
-                       ) if np.isfinite(rho) else 1
-    As = _NotAKnotSpline(times, A)
-    bs = _NotAKnotSpline(times, b)
-    starts = (times[:-1, None] + np.diff(times)[:, None]
-              * (np.arange(substeps) / substeps)[None, :]).reshape(-1)
-    h = np.repeat(np.diff(times) / substeps, substeps)
-    g = np.sqrt(3.0) / 6.0
-    A1, A2 = As(starts + (0.5 - g) * h), As(starts + (0.5 + g) * h)
-    hh = h[:, None, None]
-    M = np.zeros((starts.size, nz + 4, nz + 4))
-    M[:, :nz, :nz] = 0.5 * (A1 + A2) + (np.sqrt(3.0) / 12.0) * hh * (A2 @ A1 - A1 @ A2)
-    for j in range(4):                      # b's Taylor coefficients at the step start
-        M[:, :nz, nz + j] = bs(starts, j)
-    M[:, nz + np.arange(1, 4), nz + np.arange(3)] = 1.0
-    with np.errstate(over="ignore", invalid="ignore"):   # a run-away case is reported
-        steps = expm_batch(M * hh)[:, :nz + 1, :nz + 1]
-        z = np.zeros((times.size, nz))
-        y = np.zeros(nz + 1)
-        y[nz] = 1.0
-        for i in range(times.size - 1):
-            for k in range(substeps):
-                y = steps[i * substeps + k] @ y
-            z[i + 1] = y[:nz]
-            if not np.all(np.isfinite(y)):
-                raise ZeroDynamicsError(f"integrating the zero dynamics failed: z is not "
-                                        f"finite at t = {times[i + 1]:.6g} s")
-    return z
-
-
-def _solve_tridiagonal(lower, diag, upper, rhs):
-    """x with T x = rhs for the tridiagonal T (Thomas algorithm, no pivoting).
-
-    Parameters
-    ----------
-    lower, upper : ndarray, shape (n − 1,)
-        T[i + 1, i] and T[i, i + 1].
-    diag : ndarray, shape (n,)
-    rhs : ndarray, shape (n, k)
-    """
-    n = diag.size
-    c = np.empty(n - 1)
-    d = np.empty_like(rhs)
-    c[0] = upper[0] / diag[0]
-    d[0] = rhs[0] / diag[0]
-    for i in range(1, n):
-        denom = diag[i] - lower[i - 1] * c[i - 1]
-        if i < n - 1:
-            c[i] = upper[i] / denom
-        d[i] = (rhs[i] - lower[i - 1] * d[i - 1]) / denom
-    for i in range(n - 2, -1, -1):
-        d[i] -= c[i] * d[i + 1]
-    return d
-
-
-class _NotAKnotSpline:
-    """The cubic interpolating spline with not-a-knot end conditions on a grid.
-
-    The same spline as ``scipy.interpolate.CubicSpline(x, y, axis=0)`` (its default
-    boundary condition; a test compares the two), written here so that the study does
-    not import :mod:`scipy.interpolate` (about 0.4 s of import, mostly scipy.special and
-    scipy.optimize, that the rest of the warm path does not need). The first
-    derivatives s at the knots solve the tridiagonal system of C² continuity, closed by
-    continuity of the third derivative at the second and the second-to-last knot
-    (de Boor, *A Practical Guide to Splines*, ch. IV), solved by elimination without
-    pivoting (:func:`_solve_tridiagonal`: the inner rows are diagonally dominant, and
-    eliminating the first row leaves the second one so); two knots give the line and
-    three the parabola through them.
-
-    Parameters
-    ----------
-    x : ndarray, shape (N,), increasing
-    y : ndarray, shape (N, ...)
-
-    Calling ``spline(t, nu=0)`` gives the ``nu``-th derivative (0–3) at t (shape (M,)),
-    shape (M, ...).
-    """
-
-    def __init__(self, x, y):
-        x = np.asarray(x, float)
-        y = np.asarray(y, float)
-        n = x.size
-        shape = y.shape[1:]
-        y2 = y.reshape(n, -1)
-        dx = np.diff(x)[:, None]
-        slope = np.diff(y2, axis=0) / dx
-        if n == 2:
-            s = np.vstack([slope, slope])
-        elif n == 3:                       # the parabola through the three points
-            curv = (slope[1] - slope[0]) / (x[2] - x[0])
-            s = np.vstack([slope[0] - curv * dx[0], slope[0] + curv * dx[0],
-                           slope[1] + curv * dx[1]])
-        else:
-            d = dx[:, 0]
-            A = np.zeros((3, n))            # banded: upper, main, lower diagonal
-            rhs = np.empty((n, y2.shape[1]))
-            A[1, 1:-1] = 2.0 * (d[:-1] + d[1:])
-            A[0, 2:] = d[:-1]
-            A[2, :-2] = d[1:]
-            rhs[1:-1] = 3.0 * (dx[1:] * slope[:-1] + dx[:-1] * slope[1:])
-            first, last = x[2] - x[0], x[-1] - x[-3]
-            A[1, 0], A[0, 1] = d[1], first
-            rhs[0] = ((d[0] + 2.0 * first) * d[1] * slope[0] + d[0] ** 2 * slope[1]) / first
-            A[1, -1], A[2, -2] = d[-2], last
-            rhs[-1] = (d[-1] ** 2 * slope[-2] + (2.0 * last + d[-1]) * d[-2] * slope[-1]
-                       ) / last
-            s = _solve_tridiagonal(A[2, :-1], A[1], A[0, 1:], rhs)
-        t = (s[:-1] + s[1:] - 2.0 * slope) / dx
-        # on [x_i, x_i+1]: y = c0 + c1 τ + c2 τ² + c3 τ³ with τ = t − x_i
-        self._c = (y2[:-1], s[:-1], (slope - s[:-1]) / dx - t, t / dx)
-        self._x, self._shape = x, shape
-
-    def __call__(self, t, nu: int = 0):
-        t = np.asarray(t, float)
-        i = np.clip(np.searchsorted(self._x, t, side="right") - 1, 0, self._x.size - 2)
-        tau = (t - self._x[i])[:, None]
-        c0, c1, c2, c3 = (c[i] for c in self._c)
-        if nu == 0:
-            v = c0 + tau * (c1 + tau * (c2 + tau * c3))
-        elif nu == 1:
-            v = c1 + tau * (2.0 * c2 + 3.0 * tau * c3)
-        elif nu == 2:
-            v = 2.0 * c2 + 6.0 * tau * c3
-        elif nu == 3:
-            v = 6.0 * c3 + 0.0 * tau
-        else:
-            raise ValueError(f"nu = {nu} is not one of 0, 1, 2, 3")
-        return v.reshape((t.size, *self._shape))
