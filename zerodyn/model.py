@@ -86,7 +86,9 @@ def load_kernels(progress=None, *, n_links: int = 2):
     ----------
     progress : callable, optional
         ``progress(done, total, message=None)`` (:mod:`zerodyn.progress`) over the
-        steps of a cold build (derivation, C code, compile, self-check).
+        steps of a cold build (derivation, C code, compile, self-check); its first
+        message is the expected time and memory of the build
+        (:func:`zerodyn.symbolic.kernels.build_cost`).
     n_links : int
         Number of links n (one library per n, kept for the process).
 
@@ -102,12 +104,15 @@ def load_kernels(progress=None, *, n_links: int = 2):
 
         description = f"planar flexible arm, n_links = {n_links}"
         definition = "\n".join([description] + [_source(f"zerodyn.symbolic.{name}")
-                                                for name in ("model", "kernels", "codegen",
-                                                             "loop", "dop853")])
+                                                for name in ("model", "kernels", "program",
+                                                             "codegen", "loop", "dop853")])
+        seconds, peak = kernels.build_cost(n_links)
+        estimate = (f"about {seconds:.0f} s and {peak / 1e6:.0f} MB for {n_links} links "
+                    "(measured on a 2-core machine)")
         lib = codegen.build_or_load(f"arm{n_links}", definition,
                                     functools.partial(kernels.kernel_specs,
                                                       n_links=n_links),
-                                    progress=progress)
+                                    progress=progress, estimate=estimate)
         _LIBRARIES[n_links] = lib
     return lib
 
@@ -480,9 +485,7 @@ class ArmModel:
         HybridModel
             Each field stacked along a leading axis of length count.
         """
-        q = _stack(q, self.nq, "q")
-        return HybridModel(*unpack_batch(self.kernels["hybrid"],
-                                         self._hybrid_batch(q, self.p)).values())
+        return self._hybrid_model(_stack(q, self.nq, "q"))
 
     def hybrid_terms(self, q) -> HybridModel:
         """The controller's model at zero deflection (approximation 5), see
@@ -498,8 +501,40 @@ class ArmModel:
         HybridModel
             M0, J0 and their θ derivatives at q.
         """
-        return HybridModel(*self.kernels["hybrid"].unpack(
-            self._hybrid(self._vec(q, "q"), self.p)).values())
+        return HybridModel(*(v[0] for v in self._hybrid_model(self._vec(q, "q")[None])))
+
+    def _hybrid_model(self, q) -> HybridModel:
+        """M0, J0 and their first θ derivatives from the ``hybrid`` kernel; the second
+        derivatives from the first ones at shifted angles.
+
+        At zero deflection every entry of M0 and J0 is a sum of terms in cos and sin
+        of γ_k (for J0) or of γ_k − γ_l (for M0), γ_k = θ1 + … + θk, so along any one
+        θj it has the form A + B cos θj + C sin θj, and so have its derivatives. For
+        such f, f' = f(θj + π/2) − (f(θj) + f(θj + π))/2 exactly (A is the mean of f
+        and its half-turn). Applied to ∂M0/∂θl and ∂J0/∂θl it gives ∂²/∂θj∂θl with
+        2n + 1 evaluations of the first-derivative kernel (one batched call) and no
+        truncation error: an n-link arm no longer compiles n²·N² second-derivative
+        expressions that only this method returns.
+        """
+        n, k = self.n_links, q.shape[0]
+        shifts = [np.zeros(self.nq)]
+        for amount in (np.pi / 2, np.pi):
+            for j in range(n):
+                e = np.zeros(self.nq)
+                e[j] = amount
+                shifts.append(e)
+        points = np.ascontiguousarray((q[None, :, :] + np.array(shifts)[:, None, :])
+                                      .reshape(-1, self.nq))
+        out = unpack_batch(self.kernels["hybrid"], self._hybrid_batch(points, self.p))
+        parts = {name: v.reshape((2 * n + 1, k) + v.shape[1:]) for name, v in out.items()}
+
+        def second(d):                   # d: (2n + 1, k, n, ...) first derivatives
+            dd = d[1:n + 1] - (d[0][None] + d[n + 1:]) / 2        # (j, k, l, ...)
+            dd = np.moveaxis(dd, 0, 1)                            # (k, j, l, ...)
+            return (dd + np.swapaxes(dd, 1, 2)) / 2
+
+        return HybridModel(parts["M0"][0], parts["dM0"][0], second(parts["dM0"]),
+                           parts["J0"][0], parts["dJ0"][0], second(parts["dJ0"]))
 
     def rigid_terms(self, q, qd) -> RigidModel:
         """The rigid model (θ only), see :class:`RigidModel`.
