@@ -324,12 +324,15 @@ class SingularTaskError(InfeasibleTaskError):
     reason : str
     t : float, s
     sigma_min : float
-        Smallest singular value of the row-normalised decoupling matrix there.
+        Smallest singular value of the row-normalised decoupling matrix there (or of
+        the matrix the message names, ``matrix``: the pose Jacobian when the
+        undeflected pose cannot be found).
     """
 
-    def __init__(self, reason: str, t: float, sigma_min: float):
+    def __init__(self, reason: str, t: float, sigma_min: float, *,
+                 matrix: str = "decoupling matrix"):
         super().__init__(f"{reason} at t = {t:.4g} s (smallest singular value of the "
-                         f"row-normalised decoupling matrix: {sigma_min:.3e})")
+                         f"row-normalised {matrix}: {sigma_min:.3e})")
         self.reason = reason
         self.t = t
         self.sigma_min = sigma_min
@@ -417,15 +420,37 @@ def task_poses(arm: ArmModel, outputs, position, extra, constraint, times, *, th
             _, _, Jr, _, tip = arm.rigid_terms(q, np.zeros(N))
             E = constraint.E(tip)
             res = np.r_[constraint.s(tip), constraint.p(tip), C @ theta] - target
-            step = np.linalg.solve(np.vstack([E @ Jr, C]), -res)
+            A = np.vstack([E @ Jr, C])
+            try:
+                step = np.linalg.solve(A, -res)
+            except np.linalg.LinAlgError:      # exactly singular: no Newton step
+                step = np.full(n, np.nan)
+            if not np.all(np.isfinite(step)):
+                raise SingularTaskError("the undeflected pose along the task cannot be "
+                                        "found (its Jacobian is singular)", t,
+                                        _row_normalised_sigma_min(A), matrix=_POSE_JACOBIAN)
             theta = theta + step
             if np.max(np.abs(step)) < 1e-13:
                 break
         else:
             raise SingularTaskError("the undeflected pose along the task cannot be found "
-                                    "(Newton did not converge)", t, float("nan"))
+                                    "(Newton did not converge)", t,
+                                    _row_normalised_sigma_min(A), matrix=_POSE_JACOBIAN)
         out[k] = theta
     return out
+
+
+#: The matrix named when the undeflected pose cannot be found: the Jacobian of
+#: (s, p, c·θ) with respect to the joint angles.
+_POSE_JACOBIAN = "pose Jacobian [E J_r; c]"
+
+
+def _row_normalised_sigma_min(A) -> float:
+    """Smallest singular value of ``A`` with its rows scaled to unit norm."""
+    if not np.all(np.isfinite(A)):
+        return float("nan")
+    norms = np.linalg.norm(A, axis=1, keepdims=True)
+    return float(np.linalg.svd(A / np.where(norms > 0, norms, 1.0), compute_uv=False)[-1])
 
 
 def check_task(arm: ArmModel, outputs, position, force, extra, constraint, *,
