@@ -62,3 +62,27 @@ def test_the_command_prints_json(capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["n_links"] == 3 and d["configured"] == ["theta2"]
     assert {tuple(c["outputs"]) for c in d["choices"]} == set(choice_names(3))
+
+
+def test_a_choice_with_dependent_rows_is_refused_naming_the_pose_jacobian(tmp_path):
+    """Holding theta1 and body1 (= theta1) gives the pose Jacobian [E J_r; c] two equal
+    rows: Newton has no step, and the refusal says so with the row-normalised smallest
+    singular value (0 up to rounding) instead of an internal LinAlgError."""
+    from zerodyn.control.outputs import SingularTaskError
+    from zerodyn.params import shipped_configs
+    from zerodyn.task import Task
+
+    text = shipped_configs()["three-link"].read_text()
+    tool = text[text.index("[[arm.links]]        # link 3"):text.index("[simulation]")]
+    text = (text.replace(tool, tool + tool.replace("# link 3", "# link 4"))
+            .replace('extra_outputs = ["theta2"]', 'extra_outputs = ["theta1", "body1"]')
+            .replace("extra_changes = [0.0]", "extra_changes = [0.0, 0.0]")
+            .replace("initial_joints = [0.6]", "initial_joints = [-0.15, 0.6]"))
+    path = tmp_path / "four.toml"
+    path.write_text(text)
+    params = load_params(str(path))
+    assert params.n_links == 4
+    with pytest.raises(SingularTaskError, match="its Jacobian is singular") as info:
+        Task.from_params(params)
+    assert "pose Jacobian" in str(info.value)
+    assert info.value.t == 0.0 and info.value.sigma_min < 1e-12
