@@ -11,8 +11,8 @@ eqs (31)–(32), sampled every T with zero-order hold — written the way a CasA
 would write it:
 
 * M, h, J and the tip position are the project's sympy expressions
-  (:func:`zerodyn.symbolic.model.derive`) turned into CasADi SX by ``sympy.lambdify``
-  with a CasADi namespace; J̇ẋ and every derivative the controller's model needs
+  (:func:`zerodyn.symbolic.model.derive`) turned into CasADi SX by
+  ``sympy.lambdify`` with a CasADi namespace; J̇ẋ and every derivative the controller's model needs
   (J̃_P = ∂g/∂x, r⃛2, v1 = d²g/dt² at ẍ = 0, F̈ = 0) come from CasADi's algorithmic
   differentiation of g(x, F) = −J0 M0⁻¹ (J0ᵀF + Kx), M0 and J0 at zero deflection;
 * one sample (measure, τ*, then ``--steps`` fixed RK4 steps of the held-torque plant
@@ -30,7 +30,8 @@ It checks that the CasADi loop gives the same max |e_P| and max |e_F| as
 ``simulate_task(params)`` to 4 significant digits (relative difference < 5e-5), then
 times both in this process, alternately, ``--runs`` times each (warm: zerodyn's cache
 is loaded and CasADi's library is compiled before the first timed run) and prints the
-best and the median of each and the ratio ``simulate_task / CasADi`` (issue 19's
+best and the median of each, in wall-clock and in CPU time (``time.process_time``,
+steadier on a shared machine), and the ratios ``simulate_task / CasADi`` (issue 19's
 target: at most 1.5). To state the compiled loop's share of ``simulate_task``, every
 round also runs ``simulate_task`` once more with the calls of
 ``zerodyn.simulation.CompiledLoop.run`` (the generated C loop and its ctypes call)
@@ -359,19 +360,20 @@ class LoopTimer:
 
         self.cls = getattr(sim, "CompiledLoop", None)
         self.available = self.cls is not None and hasattr(self.cls, "run")
-        self.spent = 0.0
+        self.spent = self.spent_cpu = 0.0
 
     def __enter__(self):
-        self.spent = 0.0
+        self.spent = self.spent_cpu = 0.0
         if self.available:
             original = self.original = self.cls.run
 
             def timed(loop, *a, **kw):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 try:
                     return original(loop, *a, **kw)
                 finally:
                     self.spent += time.perf_counter() - t0
+                    self.spent_cpu += time.process_time() - c0
 
             self.cls.run = timed
         return self
@@ -380,6 +382,20 @@ class LoopTimer:
         if self.available:
             self.cls.run = self.original
         return False
+
+
+def _timed(fn, *args):
+    """(wall, CPU) seconds of one call."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    fn(*args)
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
+def _stats(pairs) -> dict:
+    walls, cpus = [w for w, _ in pairs], [c for _, c in pairs]
+    return {"best_wall_s": min(walls), "median_wall_s": statistics.median(walls),
+            "best_cpu_s": min(cpus), "median_cpu_s": statistics.median(cpus),
+            "wall_s": walls, "cpu_s": cpus}
 
 
 def _sig(x: float, digits: int = 4) -> str:
@@ -460,35 +476,31 @@ def main() -> int:
         t_z, inside, whole = [], [], []
         timer = LoopTimer()
         for _ in range(args.runs):                          # alternate them all
-            t0 = time.perf_counter()
-            zerodyn_run(params)
-            t_z.append(time.perf_counter() - t0)
+            t_z.append(_timed(zerodyn_run, params))
             for v in variants:
-                t0 = time.perf_counter()
-                casadi_run(v["function"], built["args"])
-                v["times"].append(time.perf_counter() - t0)
+                v["times"].append(_timed(casadi_run, v["function"], built["args"]))
             with timer:                                     # and once with the timer
-                t0 = time.perf_counter()
-                zerodyn_run(params)
-                whole.append(time.perf_counter() - t0)
-            inside.append(timer.spent)
-    share = ((statistics.median(inside), statistics.median(whole))
-             if timer.available and any(inside) else None)
-    z_best, z_med = min(t_z), statistics.median(t_z)
-    out.update({"simulate_task_best_s": z_best, "simulate_task_median_s": z_med,
-                "simulate_task_times_s": t_z})
+                whole.append(_timed(zerodyn_run, params))
+            inside.append((timer.spent, timer.spent_cpu))
+        for v in variants:
+            del v["function"]
+    share = None
+    if timer.available and any(w for w, _ in inside):
+        share = {k: (statistics.median(r[j] for r in inside),
+                     statistics.median(r[j] for r in whole))
+                 for j, k in enumerate(("wall", "cpu"))}
+    z = _stats(t_z)
+    out.update({"simulate_task": z})
     for v in variants:
-        f = v.pop("function")
-        del f
-        v.update({"best_s": min(v["times"]), "median_s": statistics.median(v["times"]),
-                  "times_s": v.pop("times")})
-        v.update({"ratio_best": z_best / v["best_s"], "ratio_median": z_med / v["median_s"],
-                  "target_met": z_med / v["median_s"] <= TARGET_RATIO})
+        v.update(_stats(v.pop("times")))
+        for k in ("wall", "cpu"):
+            v[f"ratio_best_{k}"] = z[f"best_{k}_s"] / v[f"best_{k}_s"]
+            v[f"ratio_median_{k}"] = z[f"median_{k}_s"] / v[f"median_{k}_s"]
+            v[f"target_met_{k}"] = v[f"ratio_median_{k}"] <= TARGET_RATIO
     out.update({
         "casadi": variants, "target_ratio": TARGET_RATIO,
-        "compiled_loop_s": share[0] if share else None,
-        "compiled_loop_whole_s": share[1] if share else None,
-        "compiled_loop_share": share[0] / share[1] if share else None,
+        "compiled_loop": ({k: {"in_loop_s": a, "whole_s": b, "share": a / b}
+                           for k, (a, b) in share.items()} if share else None),
         "runs": args.runs, "load_average_before": load_before,
         "load_average_after": machine()["load_average"], "machine": machine()})
     if args.json:
@@ -502,8 +514,8 @@ def main() -> int:
               f"({v['rel_diff_eP']:+.1e})   max |e_F| {_sig(v['max_eF_n'], 6)} N "
               f"({v['rel_diff_eF']:+.1e})   4 digits: "
               f"{'agree' if v['agree_4_digits'] else 'DISAGREE'}")
-    print(f"final states differ by {v0['X_end_diff_x']:.1e} (x) and {v0['X_end_diff_xd']:.1e} "
-          f"(xd) at most")
+    print(f"final states differ by {v0['X_end_diff_x']:.1e} (x) and "
+          f"{v0['X_end_diff_xd']:.1e} (xd) at most")
     if args.convergence:
         print("RK4 steps/sample  max|e_P| rel.diff  max|e_F| rel.diff  |x_end diff|  "
               "|xd_end diff|")
@@ -517,18 +529,30 @@ def main() -> int:
     for v in variants:
         print(f"  {v['cflags']:<18}: code generation {v['codegen_s']:.2f} s, "
               f"compile {v['compile_s']:.2f} s")
-    print(f"4 s loop, {args.runs} runs of each, alternately (best / median):")
-    print(f"  simulate_task(params)       {z_best * 1e3:7.2f} / {z_med * 1e3:7.2f} ms")
+    print(f"4 s loop, {args.runs} runs of each, alternately (best / median, wall and "
+          f"CPU):")
+
+    def row(name, d):
+        return (f"  {name:<26}{d['best_wall_s'] * 1e3:7.2f} / "
+                f"{d['median_wall_s'] * 1e3:7.2f} ms wall   {d['best_cpu_s'] * 1e3:7.2f} / "
+                f"{d['median_cpu_s'] * 1e3:7.2f} ms CPU")
+
+    print(row("simulate_task(params)", z))
     for v in variants:
-        print(f"  CasADi {v['cflags']:<18}  {v['best_s'] * 1e3:7.2f} / "
-              f"{v['median_s'] * 1e3:7.2f} ms   simulate_task / CasADi "
-              f"{v['ratio_best']:.2f} / {v['ratio_median']:.2f} (target <= "
-              f"{TARGET_RATIO}: {'met' if v['target_met'] else 'missed'})")
+        print(row(f"CasADi {v['cflags']}", v))
+    for v in variants:
+        verdict = {k: "met" if v[f"target_met_{k}"] else "missed" for k in ("wall", "cpu")}
+        print(f"  simulate_task / CasADi {v['cflags']:<18}: wall "
+              f"{v['ratio_best_wall']:.2f} / {v['ratio_median_wall']:.2f}, CPU "
+              f"{v['ratio_best_cpu']:.2f} / {v['ratio_median_cpu']:.2f} (target <= "
+              f"{TARGET_RATIO} on the medians: {verdict['wall']} (wall), "
+              f"{verdict['cpu']} (CPU))")
     if share:
-        print(f"  of simulate_task: {share[0] * 1e3:.2f} ms in the compiled loop "
-              f"(CompiledLoop.run) of {share[1] * 1e3:.2f} ms "
-              f"({100 * share[0] / share[1]:.0f} %; medians of {args.runs} more runs, "
-              f"interleaved, with CompiledLoop.run timed)")
+        (a, b), (c, d) = share["wall"], share["cpu"]
+        print(f"  of simulate_task: {a * 1e3:.2f} of {b * 1e3:.2f} ms wall "
+              f"({100 * a / b:.0f} %), {c * 1e3:.2f} of {d * 1e3:.2f} ms CPU "
+              f"({100 * c / d:.0f} %) in the compiled loop (CompiledLoop.run; medians of "
+              f"{args.runs} more runs, interleaved)")
     else:
         print("  compiled loop's share of simulate_task: not measurable here")
     print(f"load average before {_load(load_before)}, after "
