@@ -12,9 +12,10 @@ would write it:
 
 * M, h, J and the tip position are the project's sympy expressions
   (:func:`zerodyn.symbolic.model.derive`) turned into CasADi SX by
-  ``sympy.lambdify`` with a CasADi namespace; J̇ẋ and every derivative the controller's model needs
-  (J̃_P = ∂g/∂x, r⃛2, v1 = d²g/dt² at ẍ = 0, F̈ = 0) come from CasADi's algorithmic
-  differentiation of g(x, F) = −J0 M0⁻¹ (J0ᵀF + Kx), M0 and J0 at zero deflection;
+  ``sympy.lambdify`` with a CasADi namespace; J̇ẋ and every derivative the
+  controller's model needs (J̃_P = ∂g/∂x, r⃛2, v1 = d²g/dt² at ẍ = 0, F̈ = 0) come
+  from CasADi's algorithmic differentiation of g(x, F) = −J0 M0⁻¹ (J0ᵀF + Kx), M0 and
+  J0 at zero deflection (linear solves ``casadi.solve``, no symbolic inverse);
 * one sample (measure, τ*, then ``--steps`` fixed RK4 steps of the held-torque plant
   over [tₖ, tₖ + T]) is one SX function; ``Function.mapaccum`` runs it over the
   ⌊t_end/T⌋ samples, and a last measurement at t_end closes the record, so the whole
@@ -38,6 +39,9 @@ round also runs ``simulate_task`` once more with the calls of
 timed; where that public class is absent (the loop's internals are being rewritten)
 the share is reported as unavailable.
 
+``--breakdown`` also compiles and times the CasADi loop with 0 RK4 steps per sample
+(the measurement and τ* alone; CasADi's ``if_else`` evaluates both branches, so the
+cost does not depend on the state) to split its time into controller and integrator.
 ``--convergence`` also runs the CasADi loop with 1, 2, 4, 8, 16 RK4 steps per sample
 (in-process CasADi virtual machine, no compilation) to show how its errors converge
 to zerodyn's adaptive DOP853 (rtol 1e-8) result.
@@ -45,7 +49,7 @@ to zerodyn's adaptive DOP853 (rtol 1e-8) result.
 How to run
 ----------
 ``python benchmarks/bench_casadi.py [--runs N] [--steps M] [--config NAME|FILE]
-[--cflags FLAGS ...] [--bake] [--no-cse] [--convergence] [--json]`` from the
+[--cflags FLAGS ...] [--bake] [--no-cse] [--convergence] [--breakdown] [--json]`` from the
 repository (or with it on ``PYTHONPATH``); about 30 s with the defaults (20 runs, two
 compiled variants of about 5 s of compilation each). ``--no-cse`` leaves out the
 ``cse`` option of the SX functions (CasADi ≥ 3.6). ``--bake`` builds the functions
@@ -80,6 +84,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # run from anywhere
+sys.path.insert(0, str(Path(__file__).resolve().parent))       # bench_control
 
 #: Relative agreement of the max errors required ("4 significant digits").
 AGREE_RTOL = 5e-5
@@ -275,7 +280,7 @@ def build_loop(params, *, steps: int = 2, bake: bool = False, cse: bool = True,
     X, u_held = S[:2 * N], S[2 * N:]
     tip, v, F, Fdot = measure(X, u_held)
     tau, err = controller_function()(X, t, tip, v, F, Fdot, p_use)
-    h = T / steps
+    h = T / max(steps, 1)          # steps = 0: no integration (for cost studies)
     Xk = X
     for _ in range(steps):                 # RK4 under the held torque
         k1 = plant(Xk, tau)[0]
@@ -347,6 +352,28 @@ def zerodyn_run(params):
     r = simulate_task(params)
     return (float(np.max(np.abs(r.position_error))), float(np.max(np.abs(r.force_error))),
             r.states[-1])
+
+
+def zerodyn_breakdown(params) -> dict:
+    """Right-hand-side calls per sample of zerodyn's loop (``SampledRun.n_rhs``) and µs
+    per τ* inside its generated C (``bench_control.compiled_controller_step_us``;
+    None where that is not available)."""
+    from zerodyn.simulation import simulate_sampled
+    from zerodyn.task import Task
+
+    task = Task.from_params(params)
+    T = params.sampling_period
+    run = simulate_sampled(task.plant(), task.controller("flexible"), t_end=params.t_end,
+                           period=T)
+    samples = len(run.time) - 1
+    try:
+        from bench_control import compiled_controller_step_us
+
+        tau_us = compiled_controller_step_us(params)
+    except Exception:                           # the loop's internals are changing
+        tau_us = None
+    return {"method": run.method, "rhs_per_sample": run.n_rhs / samples,
+            "tau_step_us": tau_us, "samples": samples}
 
 
 class LoopTimer:
@@ -430,6 +457,9 @@ def main() -> int:
                     help="without CasADi's common-subexpression elimination")
     ap.add_argument("--convergence", action="store_true",
                     help="errors with 1, 2, 4, 8, 16 RK4 steps per sample (no timing)")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also time the loop without integration (measurement and tau* "
+                         "alone) per compiled variant")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     import casadi as ca
@@ -482,6 +512,16 @@ def main() -> int:
             with timer:                                     # and once with the timer
                 whole.append(_timed(zerodyn_run, params))
             inside.append((timer.spent, timer.spent_cpu))
+        if args.breakdown:                  # the same loop with 0 RK4 steps per sample
+            b0 = build_loop(params, steps=0, bake=args.bake, cse=not args.no_cse)
+            for j, v in enumerate(variants):
+                d = Path(tmp) / f"b{j}"
+                d.mkdir()
+                f0, _, _ = compile_loop(b0["loop"], d, v["cflags"])
+                v["no_integration"] = _stats([_timed(casadi_run, f0, b0["args"])
+                                              for _ in range(args.runs)])
+                v["no_integration_instructions"] = b0["instructions"]
+            out["zerodyn_breakdown"] = zerodyn_breakdown(params)
         for v in variants:
             del v["function"]
     share = None
@@ -555,6 +595,20 @@ def main() -> int:
               f"{args.runs} more runs, interleaved)")
     else:
         print("  compiled loop's share of simulate_task: not measurable here")
+    zb = out.get("zerodyn_breakdown")
+    if zb:
+        tau = (f"tau* {zb['tau_step_us']:.2f} us per step in its C "
+               f"({zb['tau_step_us'] * (zb['samples'] + 1) * 1e-3:.2f} ms per run)"
+               if zb["tau_step_us"] else "tau* per step not measurable")
+        print(f"  zerodyn's loop ({zb['method']}): {zb['rhs_per_sample']:.1f} plant "
+              f"right-hand sides per sample (adaptive DOP853), {tau}")
+    for v in variants:
+        if "no_integration" in v:
+            a, b = v["no_integration"]["median_cpu_s"], v["median_cpu_s"]
+            print(f"  CasADi {v['cflags']}: measurement + tau* alone (0 RK4 steps, "
+                  f"{v['no_integration_instructions']} instructions per sample) "
+                  f"{a * 1e3:.2f} ms CPU of {b * 1e3:.2f} ms; {args.steps} RK4 steps "
+                  f"per sample {(b - a) * 1e3:.2f} ms (medians)")
     print(f"load average before {_load(load_before)}, after "
           f"{_load(out['load_average_after'])}; {out['machine']['cores']} usable cores")
     return 0
