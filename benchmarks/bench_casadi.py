@@ -15,17 +15,23 @@ would write it:
   ``sympy.lambdify`` with a CasADi namespace; J̇ẋ and every derivative the
   controller's model needs (J̃_P = ∂g/∂x, r⃛2, v1 = d²g/dt² at ẍ = 0, F̈ = 0) come
   from CasADi's algorithmic differentiation of g(x, F) = −J0 M0⁻¹ (J0ᵀF + Kx), M0 and
-  J0 at zero deflection (linear solves ``casadi.solve``, no symbolic inverse);
+  J0 at zero deflection (through the linear solves; no symbolic inverse);
 * one sample (measure, τ*, then ``--steps`` fixed RK4 steps of the held-torque plant
   over [tₖ, tₖ + T]) is one SX function; ``Function.mapaccum`` runs it over the
   ⌊t_end/T⌋ samples, and a last measurement at t_end closes the record, so the whole
   loop is one CasADi function (inputs: initial state, sample times, parameters);
+* the linear solves with M (plant) and M0 (controller) are built twice
+  (``--solver``): ``qr``, the plain ``casadi.solve`` (a symbolic QR), and ``ldl``,
+  the symbolic LDLᵀ of the symmetric positive definite mass matrix
+  (``casadi.ldl``/``casadi.ldl_solve``, which also skips M's structural zeros) — half
+  the SX instructions per sample, and the same errors to about 1e-12;
 * that function is written out as C by CasADi's code generator, compiled and loaded
   with ``casadi.external``, once per ``--cflags`` variant (default two: ``-O2``, the
   flags of zerodyn's own generated kernels, and ``-O3 -march=native``, what one would
-  use for speed). Generation and compilation are timed once and reported apart; the
-  loop time is the call of the loaded function with its numeric inputs (initial
-  state, sample times, parameters) plus the max of |e_P|, |e_F| over its record.
+  use for speed), so four variants by default. Generation and compilation are timed
+  once and reported apart; the loop time is the call of the loaded function with its
+  numeric inputs (initial state, sample times, parameters) plus the max of |e_P|,
+  |e_F| over its record.
 
 It checks that the CasADi loop gives the same max |e_P| and max |e_F| as
 ``simulate_task(params)`` to 4 significant digits (relative difference < 5e-5), then
@@ -49,13 +55,13 @@ to zerodyn's adaptive DOP853 (rtol 1e-8) result.
 How to run
 ----------
 ``python benchmarks/bench_casadi.py [--runs N] [--steps M] [--config NAME|FILE]
-[--cflags FLAGS ...] [--bake] [--no-cse] [--convergence] [--breakdown] [--json]`` from the
-repository (or with it on ``PYTHONPATH``); about 30 s with the defaults (20 runs, two
-compiled variants of about 5 s of compilation each). ``--no-cse`` leaves out the
-``cse`` option of the SX functions (CasADi ≥ 3.6). ``--bake`` builds the functions
-with the parameter values as constants instead of an input vector (CasADi folds the
-zeros and ones; zerodyn's loop reads them at run time, so the default keeps them an
-input).
+[--cflags FLAGS ...] [--solver qr|ldl ...] [--bake] [--no-cse] [--convergence]
+[--breakdown] [--json]`` from the repository (or with it on ``PYTHONPATH``); about a
+minute with the defaults (20 runs, four compiled variants of 2–8 s of compilation
+each). ``--no-cse`` leaves out the ``cse`` option of the SX functions (CasADi ≥ 3.6).
+``--bake`` builds the functions with the parameter values as constants instead of an
+input vector (CasADi folds the zeros and ones; zerodyn's loop reads them at run time,
+so the default keeps them an input).
 
 What it needs
 -------------
@@ -92,6 +98,8 @@ AGREE_RTOL = 5e-5
 TARGET_RATIO = 1.5
 #: Compiled variants timed by default: zerodyn's own flags, and the usual flags for speed.
 DEFAULT_CFLAGS = ("-O2", "-O3 -march=native")
+#: How the CasADi expressions solve with M and M0 (see :func:`build_loop`).
+SOLVERS = ("qr", "ldl")
 
 
 # --------------------------------------------------------------------- the model
@@ -163,7 +171,7 @@ def _polynomial(tr, t, nder: int):
 
 
 def build_loop(params, *, steps: int = 2, bake: bool = False, cse: bool = True,
-               t_end: float | None = None):
+               solver: str = "qr", t_end: float | None = None):
     """The whole sampled loop of the paper's task as one CasADi function.
 
     Parameters
@@ -174,6 +182,12 @@ def build_loop(params, *, steps: int = 2, bake: bool = False, cse: bool = True,
         Fixed RK4 steps per sample.
     bake : bool
         Parameter values as constants of the expressions instead of an input.
+    cse : bool
+        CasADi's common-subexpression elimination on the SX functions.
+    solver : {'qr', 'ldl'}
+        How M and M0 are solved: ``casadi.solve`` (symbolic QR) or the symbolic
+        LDLᵀ of the symmetric positive definite mass matrix (``casadi.ldl``,
+        ``casadi.ldl_solve``).
     t_end : float, optional
         Duration (default ``params.t_end``).
 
@@ -212,6 +226,15 @@ def build_loop(params, *, steps: int = 2, bake: bool = False, cse: bool = True,
     gains = (params.K_Pt, params.K_Pa, params.K_Pv, params.K_Pp, params.K_Fv,
              params.K_Fp)
 
+    if solver not in ("qr", "ldl"):
+        raise ValueError(f"solver = {solver!r} is not one of qr, ldl")
+
+    def solve_spd(A, b):
+        if solver == "qr":
+            return ca.solve(A, b)
+        Dl, LT, perm = ca.ldl(A)
+        return ca.ldl_solve(b, Dl, LT, perm)
+
     p_sym = ca.SX.sym("p", len(arm.p))
     p_use = ca.SX(ca.DM(arm.p)) if bake else p_sym
 
@@ -227,7 +250,7 @@ def build_loop(params, *, steps: int = 2, bake: bool = False, cse: bool = True,
         rhs = D @ u - h - K @ q - J.T @ F
         if np.any(Cd):
             rhs = rhs - Cd @ qd
-        qdd = ca.solve(M, rhs)
+        qdd = solve_spd(M, rhs)
         return ca.vertcat(qd, qdd), tip, v, F, fn, rate, qdd, J
 
     def measure(X, u):
@@ -248,14 +271,14 @@ def build_loop(params, *, steps: int = 2, bake: bool = False, cse: bool = True,
         x, xd = X[:N], X[N:]
         x0 = ca.vertcat(x[:n], ca.SX.zeros(N - n))           # approximation 5
         M0, _, J0, _, K = dyn(x0, ca.SX.zeros(N), p_sym)
-        w = ca.solve(M0, J0.T @ F + K @ x)
+        w = solve_spd(M0, J0.T @ F + K @ x)
         g = -J0 @ w                                        # eq (11)
         z, zd = ca.vertcat(x, F), ca.vertcat(xd, Fdot)
         J_t = ca.jacobian(g, x)                            # J̃_P
         J_F = ca.jacobian(g, F)
         r3 = ca.jtimes(g, z, zd)                           # eq (12)
         v1 = ca.jtimes(r3, z, zd)                          # eq (14) at ẍ = 0, F̈ = 0
-        dec = J_t @ ca.solve(M0, ca.DM(D))
+        dec = J_t @ solve_spd(M0, ca.SX(ca.DM(D)))
         yd = _polynomial(task.position, t, 4)
         fd = _polynomial(task.force, t, 2)
         e = E[0]
@@ -451,6 +474,9 @@ def main() -> int:
     ap.add_argument("--cflags", action="append", default=None,
                     help="compiler flags of one compiled variant; repeat for several "
                          f"(default: {' and '.join(repr(f) for f in DEFAULT_CFLAGS)})")
+    ap.add_argument("--solver", action="append", default=None, choices=SOLVERS,
+                    help="how M and M0 are solved in the CasADi expressions; repeat for "
+                         "several (default: both, qr = casadi.solve, ldl = casadi.ldl)")
     ap.add_argument("--bake", action="store_true",
                     help="parameter values as constants, not an input")
     ap.add_argument("--no-cse", action="store_true",
@@ -468,6 +494,8 @@ def main() -> int:
 
     params = load_params(args.config)
     cflags = args.cflags or list(DEFAULT_CFLAGS)
+    solvers = args.solver or list(SOLVERS)
+    opts = dict(bake=args.bake, cse=not args.no_cse)
     load_before = machine()["load_average"]
 
     ref_P, ref_F, ref_X = zerodyn_run(params)          # warms zerodyn's cache
@@ -487,43 +515,47 @@ def main() -> int:
     if args.convergence:
         rows = []
         for m in (1, 2, 4, 8, 16):
-            b = build_loop(params, steps=m, bake=args.bake, cse=not args.no_cse)
+            b = build_loop(params, steps=m, solver=solvers[0], **opts)
             rows.append({"steps": m, **compare(*casadi_run(b["loop"], b["args"]))})
         out["convergence"] = rows
 
-    built = build_loop(params, steps=args.steps, bake=args.bake, cse=not args.no_cse)
-    out.update({"casadi_build_s": built["build_s"],
-                "casadi_sample_instructions": built["instructions"]})
+    builds = {sv: build_loop(params, steps=args.steps, solver=sv, **opts) for sv in solvers}
+    out["casadi_builds"] = {sv: {"build_s": b["build_s"], "instructions": b["instructions"]}
+                            for sv, b in builds.items()}
     variants = []
     with tempfile.TemporaryDirectory(prefix="zd-casadi-") as tmp:
-        for j, flags in enumerate(cflags):
-            d = Path(tmp) / f"v{j}"
-            d.mkdir()
-            f, gen_s, comp_s = compile_loop(built["loop"], d, flags)
-            variants.append({"cflags": flags, "function": f, "codegen_s": gen_s,
-                             "compile_s": comp_s,
-                             **compare(*casadi_run(f, built["args"])), "times": []})
+        for sv in solvers:
+            for flags in cflags:
+                d = Path(tmp) / f"v{len(variants)}"
+                d.mkdir()
+                f, gen_s, comp_s = compile_loop(builds[sv]["loop"], d, flags)
+                variants.append({"solver": sv, "cflags": flags,
+                                 "name": f"{sv}, {flags}", "function": f,
+                                 "args": builds[sv]["args"], "codegen_s": gen_s,
+                                 "compile_s": comp_s, "times": [],
+                                 **compare(*casadi_run(f, builds[sv]["args"]))})
         t_z, inside, whole = [], [], []
         timer = LoopTimer()
         for _ in range(args.runs):                          # alternate them all
             t_z.append(_timed(zerodyn_run, params))
             for v in variants:
-                v["times"].append(_timed(casadi_run, v["function"], built["args"]))
+                v["times"].append(_timed(casadi_run, v["function"], v["args"]))
             with timer:                                     # and once with the timer
                 whole.append(_timed(zerodyn_run, params))
             inside.append((timer.spent, timer.spent_cpu))
         if args.breakdown:                  # the same loop with 0 RK4 steps per sample
-            b0 = build_loop(params, steps=0, bake=args.bake, cse=not args.no_cse)
+            b0s = {sv: build_loop(params, steps=0, solver=sv, **opts) for sv in solvers}
             for j, v in enumerate(variants):
                 d = Path(tmp) / f"b{j}"
                 d.mkdir()
+                b0 = b0s[v["solver"]]
                 f0, _, _ = compile_loop(b0["loop"], d, v["cflags"])
                 v["no_integration"] = _stats([_timed(casadi_run, f0, b0["args"])
                                               for _ in range(args.runs)])
                 v["no_integration_instructions"] = b0["instructions"]
             out["zerodyn_breakdown"] = zerodyn_breakdown(params)
         for v in variants:
-            del v["function"]
+            del v["function"], v["args"]
     share = None
     if timer.available and any(w for w, _ in inside):
         share = {k: (statistics.median(r[j] for r in inside),
@@ -546,43 +578,45 @@ def main() -> int:
     if args.json:
         print(json.dumps(out, indent=1))
         return 0
-    print(f"simulate_task(params):  max |e_P| {_sig(ref_P, 6)} m   max |e_F| "
+    print(f"simulate_task(params):      max |e_P| {_sig(ref_P, 6)} m            max |e_F| "
           f"{_sig(ref_F, 6)} N")
-    v0 = variants[0]
     for v in variants:
-        print(f"CasADi, {v['cflags']:<18}: max |e_P| {_sig(v['max_eP_m'], 6)} m "
-              f"({v['rel_diff_eP']:+.1e})   max |e_F| {_sig(v['max_eF_n'], 6)} N "
-              f"({v['rel_diff_eF']:+.1e})   4 digits: "
+        print(f"CasADi {v['name']:<20}: max |e_P| {_sig(v['max_eP_m'], 6)} m "
+              f"({v['rel_diff_eP']:+.1e})  max |e_F| {_sig(v['max_eF_n'], 6)} N "
+              f"({v['rel_diff_eF']:+.1e})  4 digits: "
               f"{'agree' if v['agree_4_digits'] else 'DISAGREE'}")
+    v0 = variants[0]
     print(f"final states differ by {v0['X_end_diff_x']:.1e} (x) and "
-          f"{v0['X_end_diff_xd']:.1e} (xd) at most")
+          f"{v0['X_end_diff_xd']:.1e} (xd) at most ({v0['name']})")
     if args.convergence:
-        print("RK4 steps/sample  max|e_P| rel.diff  max|e_F| rel.diff  |x_end diff|  "
-              "|xd_end diff|")
+        print(f"RK4 steps/sample ({solvers[0]})  max|e_P| rel.diff  max|e_F| rel.diff  "
+              f"|x_end diff|  |xd_end diff|")
         for r in out["convergence"]:
-            print(f"  {r['steps']:3d}              {r['rel_diff_eP']:+.2e}         "
+            print(f"  {r['steps']:3d}                   {r['rel_diff_eP']:+.2e}         "
                   f"{r['rel_diff_eF']:+.2e}         {r['X_end_diff_x']:.1e}       "
                   f"{r['X_end_diff_xd']:.1e}")
-    print(f"CasADi: {args.steps} RK4 steps per sample, {built['instructions']} SX "
-          f"instructions per sample, built in {built['build_s']:.2f} s (derivation, "
-          f"lambdify, graph); per variant, not in the loop time:")
+    for sv, b in out["casadi_builds"].items():
+        print(f"CasADi {sv}: {args.steps} RK4 steps per sample, {b['instructions']} SX "
+              f"instructions per sample, built in {b['build_s']:.2f} s (task, derivation, "
+              f"lambdify, graph)")
+    print("per variant, not in the loop time:")
     for v in variants:
-        print(f"  {v['cflags']:<18}: code generation {v['codegen_s']:.2f} s, "
+        print(f"  {v['name']:<20}: code generation {v['codegen_s']:.2f} s, "
               f"compile {v['compile_s']:.2f} s")
     print(f"4 s loop, {args.runs} runs of each, alternately (best / median, wall and "
           f"CPU):")
 
     def row(name, d):
-        return (f"  {name:<26}{d['best_wall_s'] * 1e3:7.2f} / "
+        return (f"  {name:<30}{d['best_wall_s'] * 1e3:7.2f} / "
                 f"{d['median_wall_s'] * 1e3:7.2f} ms wall   {d['best_cpu_s'] * 1e3:7.2f} / "
                 f"{d['median_cpu_s'] * 1e3:7.2f} ms CPU")
 
     print(row("simulate_task(params)", z))
     for v in variants:
-        print(row(f"CasADi {v['cflags']}", v))
+        print(row(f"CasADi {v['name']}", v))
     for v in variants:
         verdict = {k: "met" if v[f"target_met_{k}"] else "missed" for k in ("wall", "cpu")}
-        print(f"  simulate_task / CasADi {v['cflags']:<18}: wall "
+        print(f"  simulate_task / CasADi {v['name']:<20}: wall "
               f"{v['ratio_best_wall']:.2f} / {v['ratio_median_wall']:.2f}, CPU "
               f"{v['ratio_best_cpu']:.2f} / {v['ratio_median_cpu']:.2f} (target <= "
               f"{TARGET_RATIO} on the medians: {verdict['wall']} (wall), "
@@ -605,7 +639,7 @@ def main() -> int:
     for v in variants:
         if "no_integration" in v:
             a, b = v["no_integration"]["median_cpu_s"], v["median_cpu_s"]
-            print(f"  CasADi {v['cflags']}: measurement + tau* alone (0 RK4 steps, "
+            print(f"  CasADi {v['name']}: measurement + tau* alone (0 RK4 steps, "
                   f"{v['no_integration_instructions']} instructions per sample) "
                   f"{a * 1e3:.2f} ms CPU of {b * 1e3:.2f} ms; {args.steps} RK4 steps "
                   f"per sample {(b - a) * 1e3:.2f} ms (medians)")
