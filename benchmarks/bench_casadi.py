@@ -58,7 +58,7 @@ How to run
 [--cflags FLAGS ...] [--solver qr|ldl ...] [--bake] [--no-cse] [--convergence]
 [--breakdown] [--json]`` from the repository (or with it on ``PYTHONPATH``); about a
 minute with the defaults (20 runs, four compiled variants of 2–8 s of compilation
-each). ``--no-cse`` leaves out the ``cse`` option of the SX functions (CasADi ≥ 3.6).
+each); give flags that start with a dash as ``--cflags=-O2``. ``--no-cse`` leaves out the ``cse`` option of the SX functions (CasADi ≥ 3.6).
 ``--bake`` builds the functions with the parameter values as constants instead of an
 input vector (CasADi folds the zeros and ones; zerodyn's loop reads them at run time,
 so the default keeps them an input).
@@ -578,8 +578,8 @@ def main() -> int:
     if args.json:
         print(json.dumps(out, indent=1))
         return 0
-    print(f"simulate_task(params):      max |e_P| {_sig(ref_P, 6)} m            max |e_F| "
-          f"{_sig(ref_F, 6)} N")
+    print(f"simulate_task(params):      max |e_P| {_sig(ref_P, 6)} m            "
+          f"max |e_F| {_sig(ref_F, 6)} N")
     for v in variants:
         print(f"CasADi {v['name']:<20}: max |e_P| {_sig(v['max_eP_m'], 6)} m "
               f"({v['rel_diff_eP']:+.1e})  max |e_F| {_sig(v['max_eF_n'], 6)} N "
