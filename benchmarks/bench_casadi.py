@@ -58,10 +58,11 @@ How to run
 [--cflags FLAGS ...] [--solver qr|ldl ...] [--bake] [--no-cse] [--convergence]
 [--breakdown] [--json]`` from the repository (or with it on ``PYTHONPATH``); about a
 minute with the defaults (20 runs, four compiled variants of 2–8 s of compilation
-each); give flags that start with a dash as ``--cflags=-O2``. ``--no-cse`` leaves out the ``cse`` option of the SX functions (CasADi ≥ 3.6).
-``--bake`` builds the functions with the parameter values as constants instead of an
-input vector (CasADi folds the zeros and ones; zerodyn's loop reads them at run time,
-so the default keeps them an input).
+each); give flags that start with a dash as ``--cflags=-O2``. ``--no-cse`` leaves
+out the ``cse`` option of the SX functions (CasADi ≥ 3.6). ``--bake`` builds the
+functions with the parameter values as constants instead of an input vector (CasADi
+folds the zeros and ones; zerodyn's loop reads them at run time, so the default keeps
+them an input).
 
 What it needs
 -------------
