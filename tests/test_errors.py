@@ -54,6 +54,6 @@ def test_warnings_are_one_line_on_the_command(tmp_path, capsys, monkeypatch, pro
                    "omega_i^2 = k_i / I_i* of link 1 is real, an unstable zero dynamics "
                    "wherever it is a zero-dynamics pair (always for 2 links); raise the "
                    "tip-body inertia or lower the next motor's ratio or rotor inertia",
-                   "zerodyn: warning: the zero dynamics runs away from the task (integrating "
-                   "the zero dynamics failed: z is not finite at t = 3 s); linearised "
-                   "about z = 0 instead of z*(t)"]
+                   "zerodyn: warning: the zero dynamics runs away from the task (an "
+                   "internal coordinate of z* exceeds 0.5 in magnitude at t = 1 s); "
+                   "linearised about z = 0 instead of z*(t)"]

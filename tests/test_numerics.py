@@ -93,3 +93,21 @@ def test_affine_integrator_against_dop853_on_a_varying_oscillator():
     err = [np.max(np.abs(integrate_affine(times, A, b, substeps=s) - ref)) / scale
            for s in (k - 1, None, k + 1)]
     assert err[0] > err[1] > err[2], err
+
+
+def test_affine_integrator_stops_at_its_bound_and_batches_do_not_change_it(monkeypatch):
+    # z' = z + 1, z(0) = 0: z = e^t - 1 first exceeds 0.5 after t = ln 1.5 = 0.405, so
+    # on a grid of 0.05 s the bound stops it at t = 0.45 s; below the bound the result
+    # is that of one batch whatever the batch size (the same steps, in the same order)
+    from zerodyn import analysis
+    from zerodyn.errors import ZeroDynamicsError
+
+    times = np.linspace(0.0, 1.0, 21)
+    A = np.ones((times.size, 1, 1))
+    b = np.ones((times.size, 1))
+    with pytest.raises(ZeroDynamicsError, match=r"exceeds 0.5 in magnitude at t = 0.45 s"):
+        integrate_affine(times, A, b, bound=0.5)
+    whole = integrate_affine(times, A, b)
+    assert np.max(np.abs(whole[:, 0] - np.expm1(times))) < 1e-12 * np.expm1(1.0)
+    monkeypatch.setattr(analysis.numerics, "_CHUNK_STEPS", 3)
+    assert np.max(np.abs(integrate_affine(times, A, b) - whole)) <= 1e-13 * np.max(whole)

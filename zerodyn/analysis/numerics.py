@@ -74,7 +74,13 @@ def expm_batch(A) -> np.ndarray:
     return E.reshape(shape)
 
 
-def integrate_affine(times, A, b, *, substeps: int | None = None):
+#: Exponential steps computed in one batch by :func:`integrate_affine` (a batch is
+#: integrated before the next is computed, so a run-away stops early).
+_CHUNK_STEPS = 4096
+
+
+def integrate_affine(times, A, b, *, substeps: int | None = None,
+                     bound: float | None = None, bounded: int | None = None):
     """z(t) on the grid of ż = A(t) z + b(t), z(t0) = 0, with A, b cubic-interpolated.
 
     Exponential steps, ``substeps`` per grid interval (default: enough that
@@ -89,8 +95,10 @@ def integrate_affine(times, A, b, *, substeps: int | None = None):
     frequency and a fast-oscillating response to the forcing costs no accuracy; the
     error comes from how A varies within a step, fourth order in h (a test compares
     the result with DOP853 at rtol 1e-12 on the same interpolants: 1e-6 of max |z|
-    for the paper's arm with the default steps). The exponentials of all steps
-    are one batched call (:func:`expm_batch`).
+    for the paper's arm with the default steps). The exponentials are computed in
+    batches of about 4,096 steps (:func:`expm_batch`), each batch integrated before
+    the next is computed, so that a ``bound`` stops a run-away without the cost of
+    the rest of the grid.
 
     Parameters
     ----------
@@ -102,6 +110,11 @@ def integrate_affine(times, A, b, *, substeps: int | None = None):
         b(t) on the grid.
     substeps : int, optional, keyword-only
         Exponential steps per grid interval (default: ⌈2 ρ h⌉, at least 1).
+    bound : float, optional, keyword-only
+        Stop, with :class:`~zerodyn.errors.ZeroDynamicsError`, at the first grid time
+        where a component of ``z[:bounded]`` exceeds ``bound`` in magnitude.
+    bounded : int, optional, keyword-only
+        How many leading components ``bound`` applies to (default all).
 
     Returns
     -------
@@ -111,7 +124,8 @@ def integrate_affine(times, A, b, *, substeps: int | None = None):
     Raises
     ------
     ZeroDynamicsError
-        If z leaves the floating-point range (a run-away zero dynamics).
+        If z leaves the floating-point range (a run-away zero dynamics), or exceeds
+        ``bound``.
     """
     nz = b.shape[1]
     if substeps is None:
@@ -121,29 +135,38 @@ def integrate_affine(times, A, b, *, substeps: int | None = None):
                        ) if np.isfinite(rho) else 1
     As = NotAKnotSpline(times, A)
     bs = NotAKnotSpline(times, b)
-    starts = (times[:-1, None] + np.diff(times)[:, None]
-              * (np.arange(substeps) / substeps)[None, :]).reshape(-1)
-    h = np.repeat(np.diff(times) / substeps, substeps)
     g = np.sqrt(3.0) / 6.0
-    A1, A2 = As(starts + (0.5 - g) * h), As(starts + (0.5 + g) * h)
-    hh = h[:, None, None]
-    M = np.zeros((starts.size, nz + 4, nz + 4))
-    M[:, :nz, :nz] = 0.5 * (A1 + A2) + (np.sqrt(3.0) / 12.0) * hh * (A2 @ A1 - A1 @ A2)
-    for j in range(4):                      # b's Taylor coefficients at the step start
-        M[:, :nz, nz + j] = bs(starts, j)
-    M[:, nz + np.arange(1, 4), nz + np.arange(3)] = 1.0
-    with np.errstate(over="ignore", invalid="ignore"):   # a run-away case is reported
-        steps = expm_batch(M * hh)[:, :nz + 1, :nz + 1]
-        z = np.zeros((times.size, nz))
-        y = np.zeros(nz + 1)
-        y[nz] = 1.0
-        for i in range(times.size - 1):
-            for k in range(substeps):
-                y = steps[i * substeps + k] @ y
-            z[i + 1] = y[:nz]
-            if not np.all(np.isfinite(y)):
-                raise ZeroDynamicsError(f"integrating the zero dynamics failed: z is not "
-                                        f"finite at t = {times[i + 1]:.6g} s")
+    z = np.zeros((times.size, nz))
+    y = np.zeros(nz + 1)
+    y[nz] = 1.0
+    per_chunk = max(1, _CHUNK_STEPS // substeps)     # grid intervals per batch
+    watched = nz if bounded is None else bounded
+    for first in range(0, times.size - 1, per_chunk):
+        grid = times[first:min(first + per_chunk, times.size - 1) + 1]
+        starts = (grid[:-1, None] + np.diff(grid)[:, None]
+                  * (np.arange(substeps) / substeps)[None, :]).reshape(-1)
+        h = np.repeat(np.diff(grid) / substeps, substeps)
+        A1, A2 = As(starts + (0.5 - g) * h), As(starts + (0.5 + g) * h)
+        hh = h[:, None, None]
+        M = np.zeros((starts.size, nz + 4, nz + 4))
+        M[:, :nz, :nz] = 0.5 * (A1 + A2) + (np.sqrt(3.0) / 12.0) * hh * (A2 @ A1 - A1 @ A2)
+        for j in range(4):                  # b's Taylor coefficients at the step start
+            M[:, :nz, nz + j] = bs(starts, j)
+        M[:, nz + np.arange(1, 4), nz + np.arange(3)] = 1.0
+        with np.errstate(over="ignore", invalid="ignore"):   # a run-away is reported
+            steps = expm_batch(M * hh)[:, :nz + 1, :nz + 1]
+            for i in range(grid.size - 1):
+                for k in range(substeps):
+                    y = steps[i * substeps + k] @ y
+                t = grid[i + 1]
+                z[first + i + 1] = y[:nz]
+                if not np.all(np.isfinite(y)):
+                    raise ZeroDynamicsError(f"integrating the zero dynamics failed: z is "
+                                            f"not finite at t = {t:.6g} s")
+                if bound is not None and np.max(np.abs(y[:watched])) > bound:
+                    raise ZeroDynamicsError(
+                        f"an internal coordinate of z* exceeds {bound:g} in magnitude at "
+                        f"t = {t:.6g} s")
     return z
 
 

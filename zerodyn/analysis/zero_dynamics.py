@@ -1300,12 +1300,11 @@ class ZeroDynamicsModel:
             first = sweep(zeros, ("Z2",))
             why = None
             try:
-                zs = integrate_affine(times, np.array(first["Z2"]), np.array(first["f0"]))
                 # a run-away z*(t) (an unstable case) is no tracked motion of z to
                 # linearise about: then the linearisation stays at z = 0
-                used = ("integrated" if np.max(np.abs(zs[:, :self.nz // 2])) <= _Z_LIMIT
-                        else "zero")
-                why = f"an internal coordinate of z* exceeds {_Z_LIMIT} in magnitude"
+                zs = integrate_affine(times, np.array(first["Z2"]), np.array(first["f0"]),
+                                      bound=_Z_LIMIT, bounded=self.nz // 2)
+                used = "integrated"
             except ZeroDynamicsError as exc:
                 why = str(exc)
             if used == "zero":
