@@ -319,14 +319,23 @@ class SingularTaskError(InfeasibleTaskError):
     """The task's decoupling matrix is singular (or its relative degrees change) along
     the task; raised before anything runs.
 
+    Parameters
+    ----------
+    reason : str
+        What is singular.
+    t : float, s
+        Where along the task.
+    sigma_min : float
+        Smallest singular value of the row-normalised ``matrix`` there.
+    matrix : str, optional, keyword-only
+        The matrix the message names: the decoupling matrix (default) or, when the
+        undeflected pose cannot be found, the pose Jacobian.
+
     Attributes
     ----------
     reason : str
     t : float, s
     sigma_min : float
-        Smallest singular value of the row-normalised decoupling matrix there (or of
-        the matrix the message names, ``matrix``: the pose Jacobian when the
-        undeflected pose cannot be found).
     """
 
     def __init__(self, reason: str, t: float, sigma_min: float, *,
