@@ -152,6 +152,15 @@ def _corrupt_sweep_record(tmp: Path) -> None:
     cases.mkdir(parents=True)
     (cases / f"{Params(t_end=0.2, EI2=30.0).digest()}.json").write_text('{"digest": ')
 
+#: A four-link arm (its links from the shipped three-link arm's, a fourth added);
+#: ``EXTRA`` stands for its two extra outputs.
+FOUR_LINKS = "[arm]\n" + "".join(
+    f"[[arm.links]]\nl = {l}\nm = {m}\nEI = {EI}\nI = {I}\nIm = 1e-4\nN = {N}\n"
+    for l, m, EI, I, N in ((0.5, 3.0, 288.8, 1.2e-2, 75), (0.45, 2.0, 150.0, 1e-2, 75),
+                           (0.35, 1.2, 80.0, 1e-2, 50), (0.25, 0.8, 41.4, 2.22e-3, 50))
+) + ("[simulation]\nelbow = \"negative\"\n[task]\nextra_outputs = [EXTRA]\n"
+     "extra_changes = [0.0, 0.0]\ninitial_joints = [0.6, 0.4]\n")
+
 SSH_BANNER = b"SSH-2.0-OpenSSH_9.2p1 Debian-2\r\n"
 
 CASES = [
@@ -260,6 +269,25 @@ CASES = [
          prepare=lambda tmp: (tmp / "c.toml").write_text(
              (ROOT / "zerodyn" / "configs" / "three-link.toml").read_text().replace(
                  'extra_outputs = ["theta2"]', 'extra_outputs = ["body3"]'))),
+    Case("unreachable-extra-output", "parameters", "a three-link arm whose elbow is "
+         "to turn by 3 rad over the task (`[task] extra_changes = [3.0]`)", 2,
+         "the undeflected pose along the task cannot be found (Newton did not converge) "
+         "at t = 3.18 s; zerodyn outputs --config {tmp}/c.toml lists the extra outputs "
+         "that work", "no pose puts the tip on its path with the elbow there; the "
+         "message gave the smallest singular value as nan (no matrix was formed) and "
+         "did not point to the command", argv=("poles", "--config", "{tmp}/c.toml"),
+         prepare=lambda tmp: (tmp / "c.toml").write_text(
+             (ROOT / "zerodyn" / "configs" / "three-link.toml").read_text().replace(
+                 "extra_changes = [0.0]", "extra_changes = [3.0]"))),
+    Case("dependent-extra-outputs", "parameters", "a four-link arm with `[task] "
+         "extra_outputs = [\"theta1\", \"body1\"]`", 2, "do not fix a pose: on the "
+         "undeflected arm (delta = phi = 0), from which the task starts and along which "
+         "it is checked, body1 = theta1; zerodyn outputs --config {tmp}/c.toml lists",
+         "body1 = θ1 + φ1 is θ1 where φ = 0, so the undeflected poses have no unique "
+         "solution (an internal LinAlgError in `poles` and in `zerodyn outputs`); "
+         "refused when the configuration is read", argv=("poles", "--config",
+                                                          "{tmp}/c.toml"),
+         files={"c.toml": FOUR_LINKS.replace("EXTRA", '"theta1", "body1"')}),
     Case("one-point", "options", "`poles --points 1`", 2, "'1' must be at least 2",
          "a time grid needs two points", argv=("poles", "--points", "1")),
     Case("damping-one", "options", "`poles --damping 1`", 2,

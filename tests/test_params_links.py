@@ -161,3 +161,40 @@ def test_model_text_names_every_link(capsys):
     assert main(["model", "--config", "three-link"]) == 0
     text = capsys.readouterr().out
     assert "links.3.EI       =       41.4" in text and "extra_outputs    = ['theta2']" in text
+
+
+def test_extra_outputs_that_do_not_fix_an_undeflected_pose_are_refused_with_the_relation():
+    """Every choice of three extra outputs of a 5-link arm (C(10, 3) = 120): refused
+    exactly when the rows of the names over θ1 … θ5 at δ = φ = 0 (numpy's rank of the
+    0/1 matrix, exact for it) are dependent, and the relation the message states holds
+    on those rows."""
+    import itertools
+    import re
+
+    from zerodyn.params import ExtraOutputsError
+
+    def row(name):
+        i = int(name[-1])
+        return np.array([float(j == i) if name.startswith("theta") else float(j <= i)
+                         for j in range(1, 6)])
+
+    links = [Link(l=0.3, m=1.0, EI=100.0, I=0.01, Im=1e-4, N=50.0)] * 5
+    names = [f"{k}{i}" for k in ("theta", "body") for i in range(1, 6)]
+    refused = 0
+    for choice in itertools.combinations(names, 3):
+        dependent = np.linalg.matrix_rank(np.array([row(n) for n in choice])) < 3
+        try:
+            Params.with_links(links, extra_outputs=choice, initial_joints=(0.3, 0.2, 0.1))
+        except ExtraOutputsError as exc:
+            assert dependent, choice
+            refused += 1
+            lhs, rhs = re.search(r"checked, (\w+) = (.+)$", str(exc)).groups()
+            total = np.zeros(5)
+            for sign, name in re.findall(r"([+-]?)\s*(\w+)", rhs):
+                total += -row(name) if sign == "-" else row(name)
+            np.testing.assert_array_equal(total, row(lhs))
+        else:
+            assert not dependent, choice
+    # theta1 with body1 and any third name (8), body_{i-1} body_i theta_i for
+    # i = 2 … 5 (4), and theta1 theta2 body2 (body2 = theta1 + theta2): 13
+    assert refused == 13

@@ -983,6 +983,21 @@ def main(argv=None) -> int:
         sys.stdout = stdout
 
 
+def _outputs_hint(args, exc) -> str:
+    """The pointer to ``zerodyn outputs`` that ends a refused choice of extra outputs
+    (a singular or unreachable one, or one that does not fix a pose) of an arm given
+    by ``--config``; empty otherwise (``zerodyn outputs`` itself refers to no other
+    command)."""
+    from zerodyn.control.outputs import SingularTaskError
+    from zerodyn.params import ExtraOutputsError
+
+    config = getattr(args, "config", None)
+    if (not isinstance(exc, (SingularTaskError, ExtraOutputsError)) or not config
+            or args.command == "outputs"):
+        return ""
+    return f"; zerodyn outputs --config {config} lists the extra outputs that work"
+
+
 def _run_command(args, cache_dir, CodegenError) -> int:
     """Run the parsed command with its errors mapped to exit codes (see :func:`main`)."""
     with warnings.catch_warnings():
@@ -997,16 +1012,15 @@ def _run_command(args, cache_dir, CodegenError) -> int:
         except _StdoutError:
             raise
         except ParamsError as exc:
-            print(f"zerodyn: invalid parameters: {_one_line(exc)}", file=sys.stderr)
+            print(f"zerodyn: invalid parameters: {_one_line(exc)}{_outputs_hint(args, exc)}",
+                  file=sys.stderr)
             return EXIT_BAD_INPUT
         except InputError as exc:
-            from zerodyn.control.outputs import SingularTaskError
-
-            hint = ""
-            if isinstance(exc, SingularTaskError) and getattr(args, "config", None):
-                hint = (f"; zerodyn outputs --config {args.config} lists the extra "
-                        "outputs that work")
-            print(f"zerodyn: {_one_line(exc)}{hint}", file=sys.stderr)
+            text = _one_line(exc)
+            if not math.isfinite(getattr(exc, "sigma_min", 0.0)):
+                # no decoupling matrix was formed (the pose was not found): no value
+                text = f"{exc.reason} at t = {exc.t:.4g} s"
+            print(f"zerodyn: {text}{_outputs_hint(args, exc)}", file=sys.stderr)
             return exc.exit_code
         except CodegenError as exc:      # the compiled model cannot be built or loaded
             print(f"zerodyn: compiled model: {_one_line(exc)}", file=sys.stderr)

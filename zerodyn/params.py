@@ -38,7 +38,7 @@ from pathlib import Path
 
 from zerodyn.errors import InputError
 
-__all__ = ["Params", "ParamsError", "Link", "LINK_FIELDS", "load_params",
+__all__ = ["Params", "ParamsError", "ExtraOutputsError", "Link", "LINK_FIELDS", "load_params",
            "shipped_configs", "resolve_config", "is_config_name", "STIFFNESS_MODELS", "ELBOWS",
            "EXTRA_OUTPUT_KINDS"]
 
@@ -61,6 +61,12 @@ TASK_COVERAGE = 0.01
 
 class ParamsError(InputError):
     """An invalid parameter value; the message names the field and the value."""
+
+
+class ExtraOutputsError(ParamsError):
+    """An invalid ``[task] extra_outputs`` (a wrong count, an unknown or repeated name,
+    or names that are not independent); ``zerodyn outputs`` lists the choices that
+    work."""
 
 
 #: Keys of one link of an ``[[arm.links]]`` table, with their units and meaning.
@@ -117,6 +123,47 @@ class Link:
         dict of str to float
         """
         return {key: getattr(self, key) for key in LINK_FIELDS}
+
+
+def _dependent_output(names, n: int) -> str | None:
+    """The first extra output that is, on the undeflected arm, a combination of the
+    ones before it, written as that combination (``"body1 = theta1"``), or None.
+
+    ``theta<i>`` is the joint angle θi and ``body<i>`` the absolute angle Σ_{j≤i}(θj +
+    φj) of tip body i: Σ_{j≤i} θj where δ = φ = 0. The undeflected poses along the
+    task (:func:`zerodyn.control.outputs.task_poses`) solve for θ with the extra
+    outputs at their desired values, which dependent names cannot fix (the Newton
+    matrix is singular there, although the decoupling matrix of the deflected arm may
+    be regular). Each name is a row of 0s and 1s over θ1 … θn; exact elimination over
+    the rationals decides the rank.
+    """
+    from fractions import Fraction
+
+    def row(name):
+        kind = name.rstrip("0123456789")
+        i = int(name[len(kind):])
+        return [Fraction(int(j == i) if kind == "theta" else int(j <= i))
+                for j in range(1, n + 1)]
+
+    basis = []                 # (reduced row, its pivot, its combination of the names)
+    for k, name in enumerate(names):
+        r = row(name)
+        combo = [Fraction(int(j == k)) for j in range(len(names))]
+        for b, pivot, bc in basis:
+            f = r[pivot]
+            if f:
+                r = [x - f * y for x, y in zip(r, b)]
+                combo = [x - f * y for x, y in zip(combo, bc)]
+        pivot = next((j for j, x in enumerate(r) if x), None)
+        if pivot is None:      # sum_j combo_j names_j = 0 with combo_k = 1
+            terms = sorted(((-c, names[j]) for j, c in enumerate(combo[:k]) if c),
+                           key=lambda term: term[0] < 0)
+            text = " ".join(("+ " if c > 0 else "- ") + ("" if abs(c) == 1 else f"{abs(c)} ")
+                            + m for c, m in terms)
+            return f"{name} = {text[2:] if text.startswith('+ ') else text}"
+        lead = r[pivot]
+        basis.append(([x / lead for x in r], pivot, [x / lead for x in combo]))
+    return None
 
 
 def _f(default, section, doc, *, positive=True, assumed=False, unit="", minimum=None):
@@ -246,22 +293,28 @@ class Params:
             extra = tuple(extra)
             object.__setattr__(self, "extra_outputs", extra)
         if not isinstance(extra, tuple) or not all(isinstance(v, str) for v in extra):
-            raise ParamsError(f"extra_outputs = {extra!r} must be a list of names")
+            raise ExtraOutputsError(f"extra_outputs = {extra!r} must be a list of names")
         choices = ", ".join(f"{k}{i}" for k in EXTRA_OUTPUT_KINDS for i in range(1, n + 1))
         if len(extra) != n - 2:
             if n == 2:
-                raise ParamsError(f"extra_outputs = {list(extra)!r}: a 2-link arm has no "
-                                  "extra outputs (the tip position and the normal force "
-                                  "are its two)")
-            raise ParamsError(f"[task] extra_outputs: an arm of {n} links needs {n - 2} "
-                              f"extra output{'s' if n > 3 else ''} beside the tip position "
-                              f"and the normal force, got {len(extra)} (choose from "
-                              f"{choices})")
+                raise ExtraOutputsError(f"extra_outputs = {list(extra)!r}: a 2-link arm has "
+                                        "no extra outputs (the tip position and the normal "
+                                        "force are its two)")
+            raise ExtraOutputsError(f"[task] extra_outputs: an arm of {n} links needs "
+                                    f"{n - 2} extra output{'s' if n > 3 else ''} beside the "
+                                    "tip position and the normal force, got "
+                                    f"{len(extra)} (choose from {choices})")
         for name in extra:
             if name not in choices.split(", "):
-                raise ParamsError(f"extra_outputs: {name!r} is not one of {choices}")
+                raise ExtraOutputsError(f"extra_outputs: {name!r} is not one of {choices}")
         if len(set(extra)) != len(extra):
-            raise ParamsError(f"extra_outputs = {list(extra)!r} names an output twice")
+            raise ExtraOutputsError(f"extra_outputs = {list(extra)!r} names an output twice")
+        dependent = _dependent_output(extra, n)
+        if dependent:
+            raise ExtraOutputsError(
+                f"extra_outputs = {list(extra)!r} do not fix a pose: on the undeflected "
+                f"arm (delta = phi = 0), from which the task starts and along which it is "
+                f"checked, {dependent}")
         for name in ("extra_changes", "initial_joints", "extra_gains"):
             value = getattr(self, name)
             if isinstance(value, list):
@@ -589,7 +642,7 @@ class Params:
                                   "both given: describe the links one way")
             return cls.with_links(_links_from_toml(values.pop("links")), **values)
         except ParamsError as exc:
-            raise ParamsError(f"{source}: {exc}") from None
+            raise type(exc)(f"{source}: {exc}") from None
 
 
 def _attributes_section(cls) -> str:

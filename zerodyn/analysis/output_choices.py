@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.errors import ZerodynError
-from zerodyn.params import EXTRA_OUTPUT_KINDS, Params
+from zerodyn.params import EXTRA_OUTPUT_KINDS, ExtraOutputsError, Params
 
 __all__ = ["OutputChoice", "output_choices", "choice_names"]
 
@@ -143,7 +143,12 @@ def output_choices(params: Params, *, points: int = 81, progress=None
     out = []
     choices = choice_names(n)
     for k, names in enumerate(choices):
-        p = params.replace(extra_outputs=names)
+        try:
+            p = params.replace(extra_outputs=names)
+        except ExtraOutputsError as exc:      # names that do not fix a pose
+            out.append(OutputChoice(tuple(names), False, None, str(exc).split("] ", 1)[-1]))
+            notify(progress, k + 1, len(choices))
+            continue
         extra = extra_outputs(names, n)
         try:
             trajectories = extra_trajectories(extra, arm.x0, p.extra_changes,
