@@ -27,6 +27,7 @@ import pytest
 
 from zerodyn.cli import main
 from zerodyn.errors import exit_code
+from zerodyn.reporting.report import REPORT_FILES
 
 ROOT = Path(__file__).resolve().parents[1]
 UNSTABLE = "[arm]\nIm2 = 3e-4\n"          # (N2 - 1) Im2 > I1: a real zero-dynamics pair
@@ -425,6 +426,16 @@ CASES = [
          argv=("simulate", "--t-end", "0.2", "--fail-on-divergence", "--csv",
                "{tmp}/s.csv", "--config", "{tmp}/c.toml"), files={"c.toml": UNSTABLE},
          keeps=("s.csv",), stream="out"),
+    Case("unstable-report", "results", "`report` of the unstable arm (`[arm] Im2 = "
+         "3e-4`, `t_end = 0.5`)", 0, "flexible controller: completed False (stopped at "
+         "0.070 s)", "the summary and the report's verdict give the stop time and reason "
+         "(contact lost at 0.026 s, then the state left its bound); the report no "
+         "longer measures a 'last second' oscillation of a run that stopped, nor says "
+         "the sampled pole is one the continuous analysis does not see when the "
+         "continuous zero dynamics is unstable already",
+         argv=("report", "--points", "11", "--config", "{tmp}/c.toml", "--out",
+               "{tmp}/r"), files={"c.toml": UNSTABLE + "[simulation]\nt_end = 0.5\n"},
+         keeps=("r", *(f"r/{name}" for name in REPORT_FILES)), stream="out"),
     Case("negative-effective-inertia", "results", "`[arm] Im2 = 3e-4` in `model`", 0,
          "warning: negative effective inertia (tip body 1: I1 - (N2 - 1) Im2 = 0.0173 - "
          "(75 - 1) 0.0003 = -0.0049 kg m^2)", "the design pitfall of the n-link closed "

@@ -216,7 +216,8 @@ CASE_KEYS = {"max_real_part", "frequencies_rad_s_at_t0", "frequency_ranges_rad_s
              "ftle_per_s", "transition_max_norm", "sampled_max_real_part_by_period",
              "continuous_closed_loop_max_real_part", "transform_min_singular_value",
              "verdict", "frozen_verdict", "sampled_verdict", "damping_ratio", "damping_in",
-             "growth_threshold_per_s", "servo_poles", "wall_time_s", "internal_coordinates"}
+             "growth_threshold_per_s", "servo_poles", "wall_time_s", "internal_coordinates",
+             "poles_at_t0"}
 
 
 def _json(d):
@@ -328,3 +329,74 @@ def test_console_summary_is_the_reports(report, three_link):
     assert any(f"max |e_P| {s['flexible']['max_position_error_m']:.3e} m" in line
                for line in lines)
     assert any("(frozen, t = 0)" in line for line in three_link[0].summary_lines())
+
+
+# ------------------------------------------------ sentences computed for the arm
+def test_per_link_law_is_the_closed_form_of_the_paper_arm_and_named_as_such(report):
+    """For two links the per-link law ω_i² = k_i/I_i* is the closed form (both pairs
+    flagged as zero-dynamics poles at rest); the bending estimate without the rotor
+    of motor 2 equals link 2's pair only (I2* = I2), as the report says."""
+    import numpy as np
+
+    from zerodyn.analysis.closed_form import zero_dynamics_frequencies
+
+    s = report.summary
+    law = np.sqrt(s["per_link_law_omega_squared"])
+    np.testing.assert_allclose(np.sort(law), zero_dynamics_frequencies(Params()),
+                               rtol=1e-12)
+    assert s["per_link_law_at_rest"] == [True, True]
+    md = report.markdown.read_text()
+    assert "Each is a zero-dynamics pole pair at rest" in md
+    assert "it equals the law for link 2 (I_i* = I_i)" in md
+    assert "the same number in the decoupled stiffness model" in md
+
+
+def test_three_link_report_keeps_no_paper_comparison_and_lists_poles_by_rank(three_link):
+    """The n-link report's summary.json keeps no comparison with the paper (the report
+    shows none); the list of frequencies at t = 0 lines up with the ranges, pair by
+    pair; the per-link law is computed and, with θ2 held, none of its pairs is a
+    zero-dynamics pole (docs/theory_n_links.rst), which the report says."""
+    _, s, md = three_link
+    assert s["comparison"] == []
+    nd = s["zero_dynamics_no_damping"]
+    assert len(nd["frequencies_rad_s_at_t0"]) == len(nd["frequency_ranges_rad_s"])
+    for w, (lo, hi) in zip(nd["frequencies_rad_s_at_t0"], nd["frequency_ranges_rad_s"]):
+        assert lo <= w <= hi
+    assert len(s["per_link_law_omega_squared"]) == 3
+    assert s["per_link_law_at_rest"] == [False, False, False]
+    assert "None of them is a zero-dynamics pole at rest" in md
+    assert "2-link closed form does not apply" not in md
+
+
+def test_a_stopped_run_is_reported_with_its_stop_and_no_last_second(tmp_path):
+    """The unstable arm ((N2 - 1) Im2 > I1) over 0.5 s: the flexible run stops; the
+    verdict gives the stop time and reason and measures no 'last second'; the
+    sampled-data sentence does not claim a pole the continuous analysis misses; the
+    cross-check's large error is read with the run's facts."""
+    from zerodyn.reporting.stability_report import COMPLETED_MEANS
+
+    r = build_report(Params(Im2=3e-4, t_end=0.5), tmp_path / "r", points=11)
+    s, md = r.summary, r.markdown.read_text()
+    f = s["flexible"]
+    assert not f["completed"] and f["t_end_s"] < 0.5
+    assert "late_oscillation_rad_s" not in f and f["oscillation_span_s"][1] == pytest.approx(
+        f["contact_lost_s"])
+    assert f["completed_means"] == COMPLETED_MEANS and f"Completed means: {COMPLETED_MEANS}" in md
+    line = next(x for x in md.splitlines() if x.startswith("* Flexible controller"))
+    assert f"stopped at {f['t_end_s']:.3g} s: {f['diverged_reason']}" in line
+    assert "last second" not in line
+    assert "does not see" not in md and "the zero-order hold is not the cause" in md
+    assert "The prediction does not follow the run" in md and "it stopped at" in md
+    assert f"(stopped at {f['t_end_s']:.3f} s)" in "\n".join(r.summary_lines())
+
+
+def test_pole_pairs_writes_each_kind_of_pair():
+    """Real pairs, imaginary pairs, quartets and lone poles, by modulus (the 4-link
+    arm's frozen poles at rest: a real pair ±21.409 and a quartet ±10.258 ± 276.446i
+    that the list of |Im p| alone showed as ±0i and ±276.4i)."""
+    from zerodyn.reporting.render import pole_pairs
+
+    re = [0.0, -10.258, 10.258, 0.0, -21.409, 21.409, 0.0, 10.258, -10.258, 1e-14]
+    im = [-421.046, -276.446, -276.446, -52.928, 0.0, 0.0, 52.928, 276.446, 276.446, 421.046]
+    assert pole_pairs(re, im) == "±21.409, ±52.928i, ±10.258 ± 276.446i, ±421.046i"
+    assert pole_pairs([0.4, 0.4, -2.0], [-200.7, 200.7, 0.0]) == "-2.000, 0.400 ± 200.700i"

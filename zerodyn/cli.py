@@ -147,11 +147,6 @@ def _add_run_options(p: argparse.ArgumentParser, *, divergence: str) -> None:
                    "(30 min, 2 GB)")
 
 
-#: What ``completed`` says of a run (printed with it in ``--json``).
-COMPLETED_MEANS = ("every controller sample of the task ran, to the last one not after "
-                   "t_end, without the integration failing or the state leaving its "
-                   "bounds; a contact loss does not stop a run (see contact_lost_s)")
-
 #: Image formats of ``--plot`` (matplotlib picks the format from the file name).
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -397,6 +392,7 @@ def _divergence_status(args, diverged: bool) -> int:
 def _cmd_simulate(args) -> int:
     from zerodyn.model import ArmModel
     from zerodyn.preflight import estimate_run, modes_above_nyquist
+    from zerodyn.reporting.stability_report import COMPLETED_MEANS
     from zerodyn.task import simulate_task
 
     params = _load_params(args.config)

@@ -82,8 +82,13 @@ class FrozenPoles:
 
     @property
     def frequencies_at_t0(self) -> np.ndarray:
-        """Distinct |imag| at the first time, ascending, rad/s."""
-        return distinct_frequencies(self.poles[0])
+        """|imag| at the first time, one per pair by rank, ascending, rad/s.
+
+        The first row of :meth:`frequency_range`'s ranking (|Im p| sorted, every
+        second kept), so the two line up entry by entry: a pair repeated at t = 0 is
+        listed twice, a real pair as 0.
+        """
+        return np.sort(np.abs(self.poles[0].imag))[::2]
 
     def frequency_range(self) -> np.ndarray:
         """(min, max) over time of each oscillation frequency.

@@ -155,6 +155,8 @@ class ZeroDynamicsStudy:
             "poles_imag": fp.poles.imag.tolist(),
             "max_real_part": fp.max_real_part,
             "frequencies_rad_s_at_t0": fp.frequencies_at_t0.tolist(),
+            "poles_at_t0": {"real": fp.poles[0].real.tolist(),
+                            "imag": fp.poles[0].imag.tolist()},
             "frequency_ranges_rad_s": ranges.tolist(),
             "ftle_per_s": self.growth.ftle,
             "transition_max_norm": self.growth.max_norm,

@@ -18,8 +18,10 @@ from pathlib import Path
 from zerodyn.params import Params
 from zerodyn.reporting.format import format_number as _fmt
 from zerodyn.reporting.format import table
+from zerodyn.reporting.stability_report import COMPLETED_MEANS
 
-__all__ = ["markdown", "html_page", "summary_lines", "symbol", "tracking_labels"]
+__all__ = ["markdown", "html_page", "summary_lines", "symbol", "tracking_labels",
+           "pole_pairs"]
 
 _GREEK = {"phi": "φ", "delta": "δ", "theta": "θ"}
 
@@ -47,6 +49,57 @@ def _values(values) -> str:
     """The distinct values of a rank over the states, plainly: '1', or '1–2'."""
     values = sorted(int(v) for v in values)
     return str(values[0]) if values[0] == values[-1] else f"{values[0]}–{values[-1]}"
+
+
+def pole_pairs(real, imag, *, digits: int = 3) -> str:
+    """Poles written by pairs: ``±21.409`` (a real pair), ``±52.928i``, ``±10.258 ±
+    276.446i`` (a quartet), ``0.427 ± 431.017i``; a pole alone as its value.
+
+    A real or imaginary part below 1e-8 of the pole's modulus (rounding of a pole on
+    an axis) counts as zero; two parts within 1e-6 relative count as equal.
+
+    Parameters
+    ----------
+    real, imag : sequence of float
+        The poles' real parts (1/s) and imaginary parts (rad/s).
+    digits : int
+        Decimals.
+
+    Returns
+    -------
+    str
+        The pairs by increasing modulus, comma-separated.
+    """
+    poles = [complex(r, i) for r, i in zip(real, imag)]
+    scale = max([abs(p) for p in poles] + [1.0])
+    clean = [complex(0.0 if abs(p.real) <= 1e-8 * max(abs(p), 1.0) else p.real,
+                     0.0 if abs(p.imag) <= 1e-8 * max(abs(p), 1.0) else p.imag)
+             for p in poles]
+    same = lambda a, b: abs(a - b) <= 1e-6 * max(abs(a), abs(b), 1e-6 * scale)  # noqa: E731
+    f = lambda x: f"{x:.{digits}f}"  # noqa: E731
+    items = []
+    upper = sorted((p for p in clean if p.imag > 0), key=lambda p: (p.imag, p.real))
+    reals = sorted((p.real for p in clean if p.imag == 0), key=abs)
+    while upper:
+        p = upper.pop(0)
+        mirror = next((q for q in upper if same(q.imag, p.imag) and p.real != 0
+                       and same(q.real, -p.real)), None)
+        if mirror is not None:
+            upper.remove(mirror)
+            items.append((abs(p), f"±{f(abs(p.real))} ± {f(p.imag)}i"))
+        elif p.real == 0:
+            items.append((abs(p), f"±{f(p.imag)}i"))
+        else:
+            items.append((abs(p), f"{f(p.real)} ± {f(p.imag)}i"))
+    while reals:
+        r = reals.pop(0)
+        mirror = next((x for x in reals if r != 0 and same(x, -r)), None)
+        if mirror is not None:
+            reals.remove(mirror)
+            items.append((abs(r), f"±{f(abs(r))}"))
+        else:
+            items.append((abs(r), f(r)))
+    return ", ".join(text for _, text in sorted(items, key=lambda item: item[0]))
 
 
 def _figure(alt: str, name: str | None) -> str | None:
@@ -93,7 +146,6 @@ def _verdict(rep) -> list[str]:
         out += _paragraphs(f"**Aliasing**: {note}.")
     T = p.sampling_period
     samp = nd.sampled_max_real_part_by_period
-    late = f.late_oscillation
     out += [
         f"* **Zero dynamics of eq (34), no damping: {nd.verdict}** — finite-time "
         f"Lyapunov exponent of the transition matrix {_fmt(nd.ftle_per_s)} 1/s; "
@@ -106,16 +158,50 @@ def _verdict(rep) -> list[str]:
         f"* With damping ratio {zeta:g} in the plant: **{dp.verdict}** (sampled: "
         f"{dp.sampled_verdict}); in the plant and the controller's model: "
         f"**{db.verdict}** (sampled: {db.sampled_verdict}).",
-        f"* Flexible controller on the task: completed **{_fmt(f.completed)}**, max "
-        f"|e_P| = {_fmt(f.run['max_position_error_m'])} m, max |e_F| = "
-        f"{_fmt(f.run['max_force_error_n'])} N; in the last second the force error "
-        f"oscillates at {_fmt(late.frequency_rad_s if late else None)} rad/s, growing "
-        f"at {_fmt(late.growth_per_s if late else None)} 1/s.",
-        f"* Rigid controller: completed **{_fmt(r.completed)}**"
-        + (f", stopped at {_fmt(r.run['t_end_s'])} s: {r.run['diverged_reason']}"
-           if not r.completed else "") + ".",
+        _run_line("Flexible controller on the task", f),
+        _run_line("Rigid controller", r),
+        "",
+        f"Completed means: {COMPLETED_MEANS}.",
         ""]
     return out
+
+
+def _mode_phrase(t) -> str:
+    """How the force error of a run oscillates: in its last second (a completed run)
+    or in the second before it stopped or lost the contact."""
+    if t.completed:
+        late = t.late_oscillation
+        if late is None:
+            return ""
+        return (f"; in the last second the force error oscillates at "
+                f"{_fmt(late.frequency_rad_s)} rad/s, growing at "
+                f"{_fmt(late.growth_per_s)} 1/s")
+    osc = t.oscillation
+    if osc is None:
+        return ""
+    before = ("the contact was lost" if t.contact_lost_s is not None
+              and t.contact_lost_s < t.run["t_end_s"] else "it stopped")
+    span = (f" ({osc.span_s[0]:.3g}–{osc.span_s[1]:.3g} s)" if osc.span_s else "")
+    if osc.frequency_rad_s is None:
+        return f"; in the second before {before}{span} no oscillation was fitted"
+    return (f"; in the second before {before}{span} the force error's largest mode "
+            f"oscillates at {_fmt(osc.frequency_rad_s)} rad/s, growing at "
+            f"{_fmt(osc.growth_per_s)} 1/s")
+
+
+def _run_line(name: str, t) -> str:
+    """The verdict's bullet of one controller's run: completed or where and why it
+    stopped, its largest errors and how its force error oscillates."""
+    d = t.run
+    errors = (f"max |e_P| = {_fmt(d['max_position_error_m'])} m, max |e_F| = "
+              f"{_fmt(d['max_force_error_n'])} N")
+    if t.completed:
+        lost = d.get("contact_lost_s")
+        return (f"* {name}: completed **yes**, {errors}"
+                + (f"; the contact was lost at {_fmt(lost, 4)} s" if lost is not None
+                   else "") + _mode_phrase(t) + ".")
+    return (f"* {name}: completed **no**, stopped at {_fmt(d['t_end_s'], 4)} s: "
+            f"{d['diverged_reason']}; until then {errors}{_mode_phrase(t)}.")
 
 
 def _against_the_paper(rep) -> list[str]:
@@ -150,17 +236,35 @@ def _against_the_paper(rep) -> list[str]:
             "accelerations, −J̃_P(M⁻¹Jᵀ − M0⁻¹J0ᵀ)F — and by the term J M⁻¹ D τ dropped "
             "from eq (10).")
     if nd.sampled_verdict == "unstable":
-        seen_by = ("the paper's continuous analysis" if rep.configuration.is_paper_arm
-                   else "the continuous frozen-time analysis")
-        late = rep.tracking.flexible.late_oscillation
-        out += ["", f"Sampled every {p.sampling_period * 1e3:g} ms the zero dynamics has a "
-                "pole in the right half-plane that "
-                f"{seen_by} does not see: it comes from the zero-order hold. In this run "
-                f"the force error oscillates at "
-                f"{_fmt(late.frequency_rad_s if late else None)} rad/s in the last second, "
-                f"growing at {_fmt(late.growth_per_s if late else None)} 1/s."]
+        out += ["", _sampled_sentence(rep)]
     out.append("")
     return out
+
+
+def _sampled_sentence(rep) -> str:
+    """What the unstable sampled-data verdict adds to the continuous analysis: a pole
+    from the zero-order hold where the continuous zero dynamics is not unstable,
+    nothing new where it is."""
+    p, nd = rep.params, rep.zero_dynamics.no_damping
+    f = rep.tracking.flexible
+    T = f"{p.sampling_period * 1e3:g} ms"
+    sampled = nd.sampled_max_real_part_by_period.get(f"{p.sampling_period:g}")
+    continuous = "unstable" in (nd.frozen_verdict, nd.verdict) or (
+        nd.continuous_closed_loop_max_real_part > nd.growth_threshold_per_s)
+    if continuous:
+        text = (f"Sampled every {T} the zero dynamics is unstable as the continuous one "
+                f"is already (largest real part {_fmt(sampled)} 1/s sampled, "
+                f"{_fmt(nd.continuous_closed_loop_max_real_part)} 1/s in the continuous "
+                "closed loop): the zero-order hold is not the cause.")
+    else:
+        seen_by = ("the paper's continuous analysis" if rep.configuration.is_paper_arm
+                   else "the continuous frozen-time analysis")
+        text = (f"Sampled every {T} the zero dynamics has a pole in the right half-plane "
+                f"that {seen_by} does not see: it comes from the zero-order hold.")
+    phrase = _mode_phrase(f)
+    if phrase:
+        text += " In this run," + phrase[1:] + "."
+    return text
 
 
 def _zero_dynamics(rep) -> list[str]:
@@ -171,14 +275,21 @@ def _zero_dynamics(rep) -> list[str]:
     out = ["## Zero dynamics (Fig. 6)" if paper_arm else "## Zero dynamics", ""]
     w = nd.frequencies_rad_s_at_t0
     ranges = "; ".join(f"{lo:.3f}–{hi:.3f}" for lo, hi in nd.frequency_ranges_rad_s)
-    if rest.closed_form is None:
-        out.append("Undamped pole frequencies at t = 0: " + ", ".join(f"±{x:.3f}i" for x in w)
-                   + f" rad/s; along the task {ranges} rad/s. The 2-link closed form does "
-                   "not apply to this arm (see zerodyn.analysis.closed_form).")
+    if nd.poles_at_t0 is not None:
+        re, im = nd.poles_at_t0["real"], nd.poles_at_t0["imag"]
+        axis = all(abs(x) <= 1e-8 * max(abs(complex(x, y)), 1.0) for x, y in zip(re, im))
+        at_t0 = (f"Undamped frozen-time poles at t = 0: {pole_pairs(re, im)} "
+                 + ("rad/s" if axis else "(real parts 1/s, imaginary parts rad/s)"))
     else:
-        out.append("Undamped pole frequencies at t = 0: "
-                   + " and ".join(f"±{x:.3f}i" for x in w) + f" rad/s; along the task "
-                   f"{ranges} rad/s. Closed form (ω₁² = (EI₁/l₁)/(I₁ − (N₂−1)I_m2), "
+        at_t0 = ("Undamped pole frequencies at t = 0: "
+                 + ", ".join(f"±{x:.3f}i" for x in w) + " rad/s")
+    along = (f"; along the task the frequency |Im p| of each pair (pairs ranked by "
+             f"frequency at each time, a real pair counting as 0) ranges over {ranges} "
+             "rad/s." if not paper_arm else f"; along the task {ranges} rad/s.")
+    if rest.closed_form is None:
+        out.append(at_t0 + along)
+    else:
+        out.append(at_t0 + along + " Closed form (ω₁² = (EI₁/l₁)/(I₁ − (N₂−1)I_m2), "
                    "ω₂² = (EI₂/l₂)/I₂ for the decoupled stiffness): "
                    f"{rest.closed_form.pairs()} rad/s. With the "
                    f"{rest.other_stiffness_model.stiffness_model} stiffness model: "
@@ -197,11 +308,9 @@ def _zero_dynamics(rep) -> list[str]:
             f"{_fmt(st.min_decoupling_singular_value)}): relative degree{tip} "
             f"{tuple(st.relative_degree)}; with damping in eq (11) it would be "
             f"{tuple(st.relative_degree_with_model_damping)}{task}. Invariant zeros "
-            "of the linearised model at rest (independent check): ±"
-            + "i, ±".join(f"{x:.3f}" for x in st.invariant_zeros_at_rest_rad_s) + "i rad/s."]
-    out += ["", "Per-link estimates: " + "; ".join(
-        f"{k}: " + ", ".join(f"{x:.2f}" for x in v)
-        for k, v in rest.per_link_estimates_rad_s.items()) + " rad/s.", ""]
+            "of the linearised model at rest (independent check): "
+            + _invariant_zeros(st) + "."]
+    out += ["", *_per_link(rep), ""]
     names = {"no_damping": "no damping", "damping_plant": f"ζ = {zeta:g}, plant",
              "damping_both": f"ζ = {zeta:g}, plant + controller"}
     rows = []
@@ -220,6 +329,68 @@ def _zero_dynamics(rep) -> list[str]:
                        _figure("poles against time", figs.get("poles_vs_time")),
                        _figure("transition growth", figs.get("transition")))
     return out
+
+
+def _invariant_zeros(st) -> str:
+    if st.invariant_zeros_at_rest is not None:
+        z = st.invariant_zeros_at_rest
+        return pole_pairs(z["real"], z["imag"])
+    return "±" + "i, ±".join(f"{x:.3f}" for x in st.invariant_zeros_at_rest_rad_s) + "i rad/s"
+
+
+def _links(indices) -> str:
+    names = [str(i + 1) for i in indices]
+    return ("link " if len(names) == 1 else "links ") + (
+        names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1])
+
+
+def _per_link(rep) -> list[str]:
+    """The per-link law of the n-link closed form against the zero-dynamics poles at
+    rest, and the per-link estimates that leave the next motor's rotor out."""
+    p, rest = rep.params, rep.at_rest
+    est = rest.per_link_estimates_rad_s
+    bending, spring = est["bending"], est["rotational_spring"]
+    naive = ("Without the next motor's rotor (I_i in place of I_i*) the bending estimate "
+             "√(EI_i/(l_i I_i)) gives " + ", ".join(f"{x:.2f}" for x in bending))
+    if all(abs(a - b) <= 1e-12 * abs(a) for a, b in zip(bending, spring)):
+        naive += (" rad/s; the rotational-spring estimate √(K_id/I_i) is the same number "
+                  f"in the {p.stiffness_model} stiffness model (K_d = EI/l there)")
+    else:
+        naive += (" rad/s and the rotational-spring estimate √(K_id/I_i) (the diagonal "
+                  "spring of eq (4) alone) " + ", ".join(f"{x:.2f}" for x in spring)
+                  + " rad/s")
+    law, among = rest.per_link_law_omega_squared, rest.per_link_law_at_rest
+    if law is None:                # a summary written before the law was kept
+        return ["Per-link estimates: " + "; ".join(
+            f"{k}: " + ", ".join(f"{x:.2f}" for x in v) for k, v in est.items())
+            + " rad/s."]
+    pairs = ", ".join("— (I* = 0)" if w2 is None else
+                      f"±{w2 ** 0.5:.2f}i" if w2 > 0 else f"±{(-w2) ** 0.5:.2f}"
+                      for w2 in law)
+    yes = [i for i, a in enumerate(among) if a]
+    no = [i for i, a in enumerate(among) if not a]
+    text = ("Per-link law (the n-link closed form, ω_i² = k_i/I_i* with k_i the "
+            "rotational stiffness of link i and I_i* = I_i − (N_{i+1} − 1)·I_m,i+1 "
+            "carrying the next motor's rotor), "
+            + ("links 1 and 2" if p.n_links == 2 else f"links 1 … {p.n_links}")
+            + f": {pairs} rad/s. ")
+    if not no:
+        text += ("Each is a zero-dynamics pole pair at rest (equal to a frozen pole at "
+                 "t = 0 to 1e-6).")
+    elif not yes:
+        text += ("None of them is a zero-dynamics pole at rest (no frozen pole at t = 0 "
+                 f"within 1e-6) with the extra outputs {', '.join(p.extra_outputs)}: "
+                 "whether they are depends on the choice of extra outputs (docs: the "
+                 "theory page on n links).")
+    else:
+        text += (f"Those of {_links(yes)} are zero-dynamics pole pairs at rest (equal to "
+                 f"a frozen pole at t = 0 to 1e-6), those of {_links(no)} are not (with "
+                 f"the extra outputs {', '.join(p.extra_outputs)}).")
+    matched_naive = [i for i, (x, w2) in enumerate(zip(bending, law))
+                     if w2 is not None and w2 > 0 and abs(x - w2 ** 0.5) <= 1e-9 * x]
+    return [text + " " + naive + (
+        f"; it equals the law for {_links(matched_naive)} (I_i* = I_i)" if matched_naive
+        else "") + "."]
 
 
 def tracking_labels(paper_arm: bool) -> tuple[str, str]:
@@ -266,8 +437,41 @@ def _crosscheck(rep) -> list[str]:
         "eq (34) driven by the run's output jet, servo inputs and force error: "
         + ", ".join(_fmt(x) for x in c.relative_error_first_75_percent)
         + " over the first 75 % of the task, "
-        + ", ".join(_fmt(x) for x in c.relative_error) + " over all of it.",
+        + ", ".join(_fmt(x) for x in c.relative_error) + " over all of it. "
+        + _crosscheck_reading(rep),
         _figure("cross-check", c.figure))
+
+
+#: A cross-check whose relative error stays below this follows the run.
+CROSSCHECK_AGREES = 0.1
+
+
+def _crosscheck_reading(rep) -> str:
+    """What the cross-check's errors say, with the facts of this run that a
+    linearisation about the task cannot follow."""
+    c, f, nd = rep.crosscheck, rep.tracking.flexible, rep.zero_dynamics.no_damping
+    early, whole = max(c.relative_error_first_75_percent), max(c.relative_error)
+    causes = []
+    if not f.completed:
+        causes.append(f"it stopped at {_fmt(f.run['t_end_s'], 4)} s")
+    if f.contact_lost_s is not None:
+        causes.append(f"the contact was lost at {_fmt(f.contact_lost_s, 4)} s (eq (34) "
+                      "holds in contact)")
+    if nd.verdict == "unstable":
+        causes.append(f"the zero dynamics is unstable (FTLE {_fmt(nd.ftle_per_s)} 1/s), "
+                      "so a small difference grows")
+    if c.z_reference == "zero":
+        causes.append("z*(t) ran away and eq (34) was linearised about z = 0 instead")
+    why = ("; in this run " + ", ".join(causes)) if causes else (
+        "; no cause is identified here")
+    limit = f"{100 * CROSSCHECK_AGREES:g} %"
+    if whole <= CROSSCHECK_AGREES:
+        return f"The prediction follows the run to within {limit} over the whole task."
+    if early <= CROSSCHECK_AGREES:
+        return (f"The prediction follows the run to within {limit} over the first 75 % "
+                f"and departs from it later{why}.")
+    return (f"The prediction does not follow the run (errors above {limit} already in the "
+            f"first 75 % of the task){why}.")
 
 
 def _failures(rep) -> list[str]:
@@ -426,15 +630,21 @@ def summary_lines(rep) -> list[str]:
     nd = rep.zero_dynamics.no_damping
     if nd is not None and rep.at_rest is not None:
         closed = rep.at_rest.closed_form
-        at_rest = (f"{closed.pairs()} rad/s (closed form)" if closed is not None else
-                   ", ".join(f"±{w:.1f}i" for w in nd.frequencies_rad_s_at_t0)
-                   + " rad/s (frozen, t = 0)")
+        if closed is not None:
+            at_rest = f"{closed.pairs()} rad/s (closed form)"
+        elif nd.poles_at_t0 is not None:
+            at_rest = (pole_pairs(nd.poles_at_t0["real"], nd.poles_at_t0["imag"], digits=1)
+                       + " (frozen, t = 0)")
+        else:
+            at_rest = (", ".join(f"±{w:.1f}i" for w in nd.frequencies_rad_s_at_t0)
+                       + " rad/s (frozen, t = 0)")
         out.append(f"  zero dynamics (no damping): {nd.verdict}, poles at rest {at_rest}; "
                    f"sampled at {p.sampling_period * 1e3:g} ms: {nd.sampled_verdict}")
     if rep.tracking is not None:
         f, r = rep.tracking.flexible, rep.tracking.rigid
-        out.append(f"  flexible controller: completed {f.completed}, max |e_P| "
-                   f"{_fmt(f.run['max_position_error_m'])} m, max |e_F| "
+        out.append(f"  flexible controller: completed {f.completed}"
+                   + (f" (stopped at {f.run['t_end_s']:.3f} s)" if not f.completed else "")
+                   + f", max |e_P| {_fmt(f.run['max_position_error_m'])} m, max |e_F| "
                    f"{_fmt(f.run['max_force_error_n'])} N")
         out.append(f"  rigid controller: completed {r.completed}"
                    + (f" (stopped at {r.run['t_end_s']:.3f} s)" if not r.completed else ""))

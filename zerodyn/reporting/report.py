@@ -46,10 +46,10 @@ from zerodyn.outputs import OutputFolder, write_json, write_text_atomic
 from zerodyn.params import Params
 from zerodyn.progress import notify, stage
 from zerodyn.reporting.render import symbol
-from zerodyn.reporting.stability_report import (CASES, AtRest, Aliasing, ClosedForm,
-                                                Configuration, CrossCheck, Oscillation,
-                                                StabilityReport, Structure, Tracking,
-                                                TrackingResult, ZeroDynamicsCase)
+from zerodyn.reporting.stability_report import (CASES, PER_LINK_RTOL, AtRest, Aliasing,
+                                                ClosedForm, Configuration, CrossCheck,
+                                                Oscillation, StabilityReport, Structure,
+                                                Tracking, TrackingResult, ZeroDynamicsCase)
 
 __all__ = ["build_report", "ReportResult", "versions", "DEFAULT_STUDY_DAMPING"]
 
@@ -338,28 +338,32 @@ def _aliasing(params, arm, study) -> Aliasing:
 
 
 def _at_rest_step(run) -> None:
-    """Closed form (2 links), per-link estimates, structure and aliasing at rest."""
-    from zerodyn.analysis.closed_form import per_link_estimates
+    """Closed form (2 links), the per-link law of the n-link closed form and the
+    per-link estimates, structure and aliasing at rest."""
+    from zerodyn.analysis.closed_form import link_mode_omega_squared, per_link_estimates
     from zerodyn.analysis.structure import input_output_structure, linear_zero_dynamics_poles
     from zerodyn.control.outputs import extra_outputs, output_structure
     from zerodyn.model import ArmModel
 
     started = time.perf_counter()
     params, undamped = run.report.params, run.undamped
-    two_links = params.n_links == 2          # the closed form is the 2-link arm's
+    two_links = params.n_links == 2          # the full closed form is the 2-link arm's
     arm0 = ArmModel(undamped)
     facts = input_output_structure(arm0).to_dict()
     task = output_structure(arm0, extra_outputs(undamped.extra_outputs, arm0.n_links),
                             arm0.x0)
+    zeros = linear_zero_dynamics_poles(arm0)
     structure = Structure(
         **{k: facts[k] for k in ("rank_JMinvD", "max_norm_JMinvD", "max_norm_J0M0invD",
                                  "min_decoupling_singular_value", "rank_decoupling",
                                  "rank_damped_third_derivative", "relative_degree",
                                  "relative_degree_with_model_damping")},
         outputs=list(task.names), relative_degrees=list(task.relative_degrees),
-        invariant_zeros_at_rest_rad_s=sorted(
-            {round(abs(z.imag), 6) for z in linear_zero_dynamics_poles(arm0)}))
+        invariant_zeros_at_rest_rad_s=sorted({round(abs(z.imag), 6) for z in zeros}),
+        invariant_zeros_at_rest={"real": zeros.real.tolist(), "imag": zeros.imag.tolist()})
     other = "cantilever" if params.stiffness_model == "decoupled" else "decoupled"
+    law = link_mode_omega_squared(undamped)
+    at_t0 = run.studies["no_damping"].frozen.poles[0]
     at_rest = AtRest(
         closed_form=_closed_form(undamped) if two_links else None,
         other_stiffness_model=(_closed_form(undamped.replace(stiffness_model=other))
@@ -367,18 +371,47 @@ def _at_rest_step(run) -> None:
         per_link_estimates_rad_s={k: [float(x) for x in v]
                                   for k, v in per_link_estimates(undamped).items()},
         structure=structure,
-        aliasing=_aliasing(params, arm0, run.studies["no_damping"]))
+        aliasing=_aliasing(params, arm0, run.studies["no_damping"]),
+        per_link_law_omega_squared=[float(w2) if math.isfinite(w2) else None for w2 in law],
+        per_link_law_at_rest=[_among(w2, at_t0) for w2 in law])
     run.finish("closed form and structure", replace(run.report, at_rest=at_rest), started)
+
+
+def _among(omega_squared, poles) -> bool:
+    """The per-link pair ±sqrt(−ω²) is among ``poles`` (to :data:`PER_LINK_RTOL`)."""
+    if not math.isfinite(omega_squared):
+        return False
+    pair = np.sqrt(complex(-omega_squared))
+    scale = max(abs(pair), 1.0)
+    return bool(min(abs(poles - pair)) <= PER_LINK_RTOL * scale
+                and min(abs(poles + pair)) <= PER_LINK_RTOL * scale)
 
 
 def _finite_or_none(v):
     return float(v) if v is not None and math.isfinite(v) else None
 
 
+def _before_the_stop(result):
+    """The largest mode of the force error in the second before a run that did not
+    complete stopped, or lost the contact if it did so first (None for a completed
+    run; frequency and rate None when no mode is found)."""
+    from zerodyn.analysis.signals import contact_loss_time, exponential_modes
+
+    if result.completed:
+        return None
+    t_lost = contact_loss_time(result)
+    t_lin = result.t_end if math.isnan(t_lost) else t_lost
+    span = (max(0.0, t_lin - 1.0), t_lin)
+    modes = exponential_modes(result.time, result.force_error, span=span)
+    if not modes:
+        return Oscillation(None, None, [float(x) for x in span])
+    return Oscillation(_finite_or_none(modes[0].frequency),
+                       _finite_or_none(modes[0].growth_rate), [float(x) for x in span])
+
+
 def _tracking_step(run) -> None:
     """Both controllers on the task, with the oscillations the report measures."""
-    from zerodyn.analysis.signals import (contact_loss_time, dominant_oscillation,
-                                          exponential_modes)
+    from zerodyn.analysis.signals import contact_loss_time, dominant_oscillation
     from zerodyn.task import simulate_task
 
     started = time.perf_counter()
@@ -390,23 +423,17 @@ def _tracking_step(run) -> None:
     rigid = simulate_task(params, controller="rigid",
                           progress=run.progress.share(0.65, 0.7, "rigid controller"))
     run.flex, run.rigid = flex, rigid
-    late = dominant_oscillation(flex.time, flex.force_error)
+    flex_run = flex.summary()
+    late = None
+    if flex.completed:
+        fit = dominant_oscillation(flex.time, flex.force_error)
+        late = Oscillation(_finite_or_none(fit.frequency), _finite_or_none(fit.growth_rate))
     flexible = TrackingResult(
-        flex.summary(), contact_lost_s=_finite_or_none(contact_loss_time(flex)),
-        late_oscillation=Oscillation(_finite_or_none(late.frequency),
-                                     _finite_or_none(late.growth_rate)))
-    oscillation = None
-    if not rigid.completed:
-        t_lost = contact_loss_time(rigid)
-        t_lin = rigid.t_end if math.isnan(t_lost) else t_lost
-        modes = exponential_modes(rigid.time, rigid.force_error,
-                                  span=(max(0.0, t_lin - 1.0), t_lin))
-        if modes:
-            oscillation = Oscillation(_finite_or_none(modes[0].frequency),
-                                      _finite_or_none(modes[0].growth_rate))
+        flex_run, contact_lost_s=_finite_or_none(contact_loss_time(flex)),
+        late_oscillation=late, oscillation=_before_the_stop(flex))
     rigid_run = rigid.summary()
     rigid_result = TrackingResult(rigid_run, contact_lost_s=rigid_run["contact_lost_s"],
-                                  oscillation=oscillation)
+                                  oscillation=_before_the_stop(rigid))
     run.finish("simulations", replace(run.report, tracking=Tracking(flexible, rigid_result)),
                started)
 
@@ -443,7 +470,7 @@ def _crosscheck_step(run, queue) -> None:
             relative_error=check.relative_error.tolist(),
             relative_error_first_75_percent=(
                 np.max(err[window], axis=0) / np.where(scale > 0, scale, 1)).tolist(),
-            max_simulated_rad=scale.tolist(), figure=figure))
+            max_simulated_rad=scale.tolist(), figure=figure, z_reference=lin.z_reference))
     except Exception as exc:  # the rest of the report is still worth writing
         report = replace(report, errors=(*report.errors,
                                          f"cross-check: {type(exc).__name__}: {exc}"))

@@ -24,7 +24,7 @@ for the 2-link arm, e.g. δ2, φ1 for three links); ``"relative_error_phi"``,
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 
 from zerodyn.params import Params
@@ -33,7 +33,20 @@ from zerodyn.reporting.format import format_number
 
 __all__ = ["StabilityReport", "Configuration", "ZeroDynamicsCase", "ZeroDynamicsCases",
            "ClosedForm", "Structure", "Aliasing", "AtRest", "Oscillation",
-           "TrackingResult", "Tracking", "CrossCheck", "ComparisonRow", "CASES", "STEPS"]
+           "TrackingResult", "Tracking", "CrossCheck", "ComparisonRow", "CASES", "STEPS",
+           "COMPLETED_MEANS"]
+
+#: What ``completed`` says of a run (the report, ``summary.json`` and
+#: ``zerodyn simulate`` state it beside the value).
+COMPLETED_MEANS = ("every controller sample of the task ran, to the last one not after "
+                   "t_end, without the integration failing or the state leaving its "
+                   "bounds; a contact loss does not stop a run (see contact_lost_s)")
+
+#: Relative tolerance within which a per-link pair of the n-link closed form counts
+#: as a frozen zero-dynamics pole at t = 0 (both are eigenvalues of well-conditioned
+#: matrices of the arm at rest, equal to about 1e-12 when they are the same pole; the
+#: nearest other pole of the shipped arms is more than 1 % away).
+PER_LINK_RTOL = 1e-6
 
 #: The zero-dynamics study cases: key, where the damping is, and whether it is damped.
 CASES = (("no_damping", "plant", False), ("damping_plant", "plant", True),
@@ -45,8 +58,10 @@ STEPS = ("zero dynamics (no_damping)", "zero dynamics (damping_plant)",
 
 
 def _pick(cls, data: dict):
-    """An instance of the dataclass ``cls`` from the entries of ``data`` it names."""
-    return cls(**{f.name: data[f.name] for f in fields(cls)})
+    """An instance of the dataclass ``cls`` from the entries of ``data`` it names (a
+    field with a default may be missing: a summary written before it existed)."""
+    return cls(**{f.name: data[f.name] for f in fields(cls)
+                  if f.name in data or f.default is MISSING})
 
 
 def _flat(obj) -> dict:
@@ -160,6 +175,9 @@ class ZeroDynamicsCase:
         Time the study took, s.
     internal_coordinates : list of str
         Names of the internal coordinates of the zero dynamics.
+    poles_at_t0 : dict or None
+        The frozen-time poles at t = 0, ``{"real": [...], "imag": [...]}`` (1/s, rad/s;
+        None in a summary written before it was kept).
     """
 
     max_real_part: float
@@ -179,6 +197,7 @@ class ZeroDynamicsCase:
     servo_poles: dict
     wall_time_s: float
     internal_coordinates: list
+    poles_at_t0: dict | None = None
 
     @classmethod
     def from_study(cls, study) -> "ZeroDynamicsCase":
@@ -295,7 +314,10 @@ class Structure:
     relative_degrees : list of int
         Relative degree of each task output at rest.
     invariant_zeros_at_rest_rad_s : list of float
-        Frequencies of the invariant zeros of the linearised model at rest, rad/s.
+        Distinct |Im| of the invariant zeros of the linearised model at rest, rad/s.
+    invariant_zeros_at_rest : dict or None
+        Those zeros, ``{"real": [...], "imag": [...]}`` (1/s, rad/s; None in a
+        summary written before they were kept).
     """
 
     rank_JMinvD: list
@@ -309,6 +331,7 @@ class Structure:
     outputs: list
     relative_degrees: list
     invariant_zeros_at_rest_rad_s: list
+    invariant_zeros_at_rest: dict | None = None
 
     def to_dict(self) -> dict:
         """The ``summary.json`` entry ``structure``.
@@ -363,9 +386,17 @@ class AtRest:
     other_stiffness_model : ClosedForm or None
         The closed form with the other reading of eq (4) (2 links only).
     per_link_estimates_rad_s : dict of str to list of float
-        Per-link frequency estimates by estimate, rad/s.
+        Per-link frequency estimates without the next motor's rotor
+        (:func:`zerodyn.analysis.closed_form.per_link_estimates`), rad/s.
     structure : Structure
     aliasing : Aliasing
+    per_link_law_omega_squared : list of float or None
+        ω_i² = k_i / I_i* of each link, the n-link closed form
+        (:func:`zerodyn.analysis.closed_form.link_mode_omega_squared`), rad²/s²
+        (negative: a real pair ±sqrt(−ω_i²); None: I_i* = 0).
+    per_link_law_at_rest : list of bool or None
+        Whether each link's pair is a zero-dynamics pole at rest: equal to a frozen
+        pole at t = 0 to :data:`PER_LINK_RTOL`.
     """
 
     closed_form: ClosedForm | None
@@ -373,6 +404,8 @@ class AtRest:
     per_link_estimates_rad_s: dict
     structure: Structure
     aliasing: Aliasing
+    per_link_law_omega_squared: list | None = None
+    per_link_law_at_rest: list | None = None
 
     def to_dict(self) -> dict:
         """The ``summary.json`` entries of the step.
@@ -386,6 +419,8 @@ class AtRest:
                    "closed_form_real_poles_per_s": None})
         other = self.other_stiffness_model
         return {**closed, "per_link_estimates_rad_s": self.per_link_estimates_rad_s,
+                "per_link_law_omega_squared": self.per_link_law_omega_squared,
+                "per_link_law_at_rest": self.per_link_law_at_rest,
                 "structure": self.structure.to_dict(),
                 "other_stiffness_model": (None if other is None else
                                           {"stiffness_model": other.stiffness_model,
@@ -416,7 +451,8 @@ class AtRest:
             o["stiffness_model"], o["closed_form_frequencies_rad_s"],
             o["closed_form_real_poles_per_s"])
         return cls(closed, other, data["per_link_estimates_rad_s"],
-                   _pick(Structure, data["structure"]), _pick(Aliasing, data["aliasing"]))
+                   _pick(Structure, data["structure"]), _pick(Aliasing, data["aliasing"]),
+                   data.get("per_link_law_omega_squared"), data.get("per_link_law_at_rest"))
 
 
 @dataclass(frozen=True)
@@ -426,13 +462,16 @@ class Oscillation:
     Attributes
     ----------
     frequency_rad_s : float or None
-        rad/s (``None``: not finite).
+        rad/s (``None``: not finite, or no mode was found).
     growth_per_s : float or None
-        Exponential growth rate, 1/s (``None``: not finite).
+        Exponential growth rate, 1/s (``None``: not finite, or no mode was found).
+    span_s : list of float or None
+        The time span [start, end] the oscillation was measured in, s.
     """
 
     frequency_rad_s: float | None
     growth_per_s: float | None
+    span_s: list | None = None
 
 
 @dataclass(frozen=True)
@@ -448,10 +487,11 @@ class TrackingResult:
         paper's controller, which must keep the contact).
     late_oscillation : Oscillation or None
         The dominant oscillation of the force error in the last second (measured for
-        the paper's controller).
+        the paper's controller when its run completed).
     oscillation : Oscillation or None
-        The growing mode of the force error before a run stopped (measured for a run
-        that did not complete).
+        The largest mode of the force error in the second before a run stopped or,
+        when it lost the contact first, before the contact was lost (measured for a
+        run that did not complete; :func:`zerodyn.analysis.signals.exponential_modes`).
     """
 
     run: dict
@@ -472,6 +512,7 @@ class TrackingResult:
         dict
         """
         out = dict(self.run)
+        out["completed_means"] = COMPLETED_MEANS
         if self.late_oscillation is not None:
             out["contact_lost_s"] = self.contact_lost_s
             out["late_oscillation_rad_s"] = self.late_oscillation.frequency_rad_s
@@ -479,6 +520,7 @@ class TrackingResult:
         if self.oscillation is not None:
             out["oscillation_rad_s"] = self.oscillation.frequency_rad_s
             out["oscillation_growth_per_s"] = self.oscillation.growth_per_s
+            out["oscillation_span_s"] = self.oscillation.span_s
         return out
 
     @classmethod
@@ -495,14 +537,16 @@ class TrackingResult:
         TrackingResult
         """
         extra = ("late_oscillation_rad_s", "late_oscillation_growth_per_s",
-                 "oscillation_rad_s", "oscillation_growth_per_s")
+                 "oscillation_rad_s", "oscillation_growth_per_s", "oscillation_span_s",
+                 "completed_means")
         run = {k: v for k, v in data.items() if k not in extra}
         late = osc = None
         if "late_oscillation_rad_s" in data:
             late = Oscillation(data["late_oscillation_rad_s"],
                                data["late_oscillation_growth_per_s"])
         if "oscillation_rad_s" in data:
-            osc = Oscillation(data["oscillation_rad_s"], data["oscillation_growth_per_s"])
+            osc = Oscillation(data["oscillation_rad_s"], data["oscillation_growth_per_s"],
+                              data.get("oscillation_span_s"))
         return cls(run, data.get("contact_lost_s"), late, osc)
 
 
@@ -535,6 +579,10 @@ class CrossCheck:
         Largest simulated value of each, rad or m.
     figure : str or None
         File name of its figure.
+    z_reference : str or None
+        About which z eq (34) was linearised: ``"integrated"`` (z*(t)) or ``"zero"``
+        (z*(t) ran away; see
+        :attr:`zerodyn.analysis.zero_dynamics.LinearizedZeroDynamics.z_reference`).
     """
 
     coordinates: list
@@ -542,6 +590,7 @@ class CrossCheck:
     relative_error_first_75_percent: list
     max_simulated_rad: list
     figure: str | None = None
+    z_reference: str | None = None
 
     def to_dict(self) -> dict:
         """The ``summary.json`` entry ``crosscheck`` (2-link key names, see the
@@ -555,7 +604,8 @@ class CrossCheck:
                 "relative_error_phi": list(self.relative_error),
                 "relative_error_phi_first_75_percent": list(
                     self.relative_error_first_75_percent),
-                "max_phi_simulated_rad": list(self.max_simulated_rad)}
+                "max_phi_simulated_rad": list(self.max_simulated_rad),
+                "z_reference": self.z_reference}
 
 
 @dataclass(frozen=True)
@@ -706,7 +756,9 @@ class StabilityReport:
         Returns
         -------
         dict
-            The parts studied so far; ``figures`` and ``comparison`` once complete.
+            The parts studied so far; ``figures`` and ``comparison`` once complete
+            (``comparison`` is empty for an arm other than the paper's 2-link arm,
+            whose report compares nothing with the paper).
         """
         out = {"zerodyn_version": self.versions.get("zerodyn"), "versions": self.versions,
                **self.configuration.to_dict(), "errors": list(self.errors),
@@ -725,7 +777,8 @@ class StabilityReport:
             out["crosscheck"] = self.crosscheck.to_dict()
         if self.figures is not None:
             out["figures"] = dict(self.figures)
-            out["comparison"] = [_flat(row) for row in self.comparison()]
+            out["comparison"] = ([_flat(row) for row in self.comparison()]
+                                 if self.configuration.is_paper_arm else [])
         if self.timings_s:
             out["timings_s"] = dict(self.timings_s)
         if self.wall_time_s is not None:
@@ -766,7 +819,7 @@ class StabilityReport:
             crosscheck = CrossCheck(c["coordinates"], c["relative_error_phi"],
                                     c["relative_error_phi_first_75_percent"],
                                     c["max_phi_simulated_rad"],
-                                    (figures or {}).get("crosscheck"))
+                                    (figures or {}).get("crosscheck"), c.get("z_reference"))
         return cls(config, data["versions"], cases, at_rest, tracking, crosscheck,
                    tuple(data["errors"]), tuple(data.get("completed_steps", ())),
                    figures, dict(data.get("timings_s", {})), data.get("wall_time_s"),
