@@ -96,3 +96,48 @@ def test_lines_follow_the_axis_order_and_mark_the_incomplete_case():
     assert np.allclose(line.get_ydata(), [e * 10 + 1.3 + 0.015 for e in EI2.values],
                        rtol=0, atol=1e-12)
     assert np.array_equal(cross.get_xdata(), [80.0])
+
+
+def test_axes_name_the_swept_parameter_with_its_unit():
+    """EI2 in N m^2, m2 in kg, a per-link rigidity in N m^2, a ratio without a unit;
+    a log axis on evenly drawn cells says so."""
+    from zerodyn.reporting.sweep_report import axis_label
+
+    assert axis_label(EI2) == "EI2 [N m^2]" and axis_label(M2) == "m2 [kg]"
+    assert axis_label(VaryAxis("links.3.EI", (5.0, 20.0))) == "links.3.EI [N m^2]"
+    assert axis_label(VaryAxis("N2", (50.0, 75.0))) == "N2"
+    assert axis_label(K, grid=True) == "env_stiffness [N/m] (log grid)"
+    rows, _ = sweep_slice(_table(), (EI2, M2, K))
+    _, ax = new_subplots(figsize=(4, 3))
+    plot_sweep_heatmap(rows, EI2, M2, "value", ax=ax, colorbar=False)
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("EI2 [N m^2]", "m2 [kg]")
+    _, ax = new_subplots(figsize=(4, 3))
+    plot_sweep_lines(rows[rows["m2"] == 0.5], EI2, ["value"], ax=ax)
+    assert ax.get_xlabel() == "EI2 [N m^2]"
+
+
+@pytest.mark.parametrize("axes", [(EI2,), (EI2, M2)], ids=["one axis", "two axes"])
+def test_verdict_figure_keeps_its_legend_clear_of_the_title(axes, tmp_path):
+    """The saved verdict.png: the colour key's box and the title's box (in the saved
+    figure's pixels) do not overlap (the key sat over the title's end)."""
+    rows, _ = sweep_slice(_table(), (EI2, M2, K))
+    rows = rows[rows["m2"] == 0.5] if len(axes) == 1 else rows
+    captured = {}
+    import zerodyn.reporting.sweep_report as sr
+
+    real_save = sr.save_figure
+
+    def save(fig, path):
+        if path.name == "verdict.png":
+            fig.draw_without_rendering()          # lays the figure out as saved
+            captured["legend"] = fig.legends[0].get_window_extent()
+            captured["title"] = fig._suptitle.get_window_extent()
+        return real_save(fig, path)
+
+    sr.save_figure = save
+    try:
+        sr._save_verdicts(rows, axes, "", tmp_path / "verdict.png")
+    finally:
+        sr.save_figure = real_save
+    legend, title = captured["legend"], captured["title"]
+    assert not legend.overlaps(title), (legend, title)

@@ -365,7 +365,13 @@ def _cmd_poles(args) -> int:
         print(f"zerodyn poles: zero dynamics of eq (34) along the task "
               f"({d['stiffness_model']} stiffness, damping ratio {d['damping_ratio']:g} "
               f"in {d['damping_in']})")
-        print("  frozen-time pole frequencies at t = 0 (rad/s): "
+        from zerodyn.reporting.render import pole_pairs
+
+        print("  frozen-time poles at t = 0: "
+              + pole_pairs(d["poles_at_t0"]["real"], d["poles_at_t0"]["imag"])
+              + " (real parts 1/s, imaginary parts rad/s)")
+        print("  frequency |Im p| of each pair at t = 0 (rad/s; pairs ranked by frequency, "
+              "a real pair counting as 0): "
               + ", ".join(f"{w:.3f}" for w in d["frequencies_rad_s_at_t0"]))
         for (lo, hi) in d["frequency_ranges_rad_s"]:
             print(f"    range along the task: {lo:.3f} .. {hi:.3f} rad/s")

@@ -26,7 +26,7 @@ from matplotlib.patches import Rectangle
 from zerodyn.reporting.figures import _pyplot_subplots, new_subplots, save_figure
 from zerodyn.reporting.format import format_number
 
-__all__ = ["plot_sweep_lines", "plot_sweep_heatmap", "plot_verdict_map",
+__all__ = ["plot_sweep_lines", "plot_sweep_heatmap", "plot_verdict_map", "axis_label",
            "save_sweep_plots", "VERDICT_COLORS", "sweep_slice"]
 
 #: Colours of the verdict map; ``failed`` is a case without a verdict.
@@ -80,6 +80,31 @@ def sweep_slice(table, axes):
     return table, note
 
 
+def axis_label(axis, *, grid: bool = False) -> str:
+    """The label of a swept parameter's axis: its name and unit (``EI2 [N m^2]``,
+    ``links.3.EI [N m^2]``; none for a ratio), and ``(log grid)`` for a log axis
+    drawn on evenly spaced cells (``grid``).
+
+    Parameters
+    ----------
+    axis : VaryAxis
+    grid : bool, keyword-only
+        The values are drawn as evenly spaced cells (heat maps, verdict maps).
+
+    Returns
+    -------
+    str
+    """
+    from zerodyn.params import LINK_FIELDS, Params
+
+    units = {r["name"]: r["unit"] for r in Params.describe()}
+    parts = axis.name.split(".")
+    unit = (LINK_FIELDS[parts[2]][0] if len(parts) == 3 and parts[2] in LINK_FIELDS
+            else units.get(axis.name, ""))
+    label = axis.name + (f" [{unit}]" if unit and unit != "-" else "")
+    return label + (" (log grid)" if grid and axis.scale == "log" else "")
+
+
 def _grid(table, x_axis, y_axis, column):
     """Values of ``column`` on the (y, x) grid, NaN where there is no row."""
     out = np.full((len(y_axis.values), len(x_axis.values)), np.nan, dtype=object)
@@ -102,8 +127,8 @@ def _ticks(ax, x_axis, y_axis):
     iy, ly = labels(y_axis)
     ax.set_xticks(ix, lx, rotation=45 if len(lx) > 5 else 0)
     ax.set_yticks(iy, ly)
-    ax.set_xlabel(x_axis.name + (" (log grid)" if x_axis.scale == "log" else ""))
-    ax.set_ylabel(y_axis.name + (" (log grid)" if y_axis.scale == "log" else ""))
+    ax.set_xlabel(axis_label(x_axis, grid=True))
+    ax.set_ylabel(axis_label(y_axis, grid=True))
 
 
 def plot_sweep_lines(table, axis, columns, ax=None, *, labels=None, logy=False,
@@ -152,7 +177,7 @@ def plot_sweep_lines(table, axis, columns, ax=None, *, labels=None, logy=False,
         ax.set_xscale("log")
     if logy:
         ax.set_yscale("log")
-    ax.set_xlabel(axis.name)
+    ax.set_xlabel(axis_label(axis))
     if ylabel:
         ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
@@ -266,7 +291,7 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
         ax.set_xticks(idx, [format_number(axis.values[i]) for i in idx],
                       rotation=45 if len(idx) > 5 else 0)
         ax.set_yticks(range(len(columns)), [c.replace("_", " ") for c in columns])
-        ax.set_xlabel(axis.name + (" (log grid)" if axis.scale == "log" else ""))
+        ax.set_xlabel(axis_label(axis, grid=True))
     else:
         x_axis, y_axis = axes[0], axes[1]
         ax.imshow(codes(_grid(table, x_axis, y_axis, columns[0])), origin="lower",
@@ -333,7 +358,7 @@ def _save_verdicts(t, axes, note, path):
         fig, axs = new_subplots(1, 2, figsize=(11, 4.5))
         for a, col in zip(axs, ("verdict", "sampled_verdict")):
             plot_verdict_map(t, axes[:2], ax=a, columns=(col,), legend=False)
-    fig.legend(_verdict_handles(), _VERDICTS, loc="outside right upper", fontsize=8)
+    fig.legend(_verdict_handles(), _VERDICTS, loc="outside lower center", ncols=4, fontsize=8)
     fig.suptitle("Zero-dynamics verdict (continuous eq 34; sampled-data loop)" + note)
     return save_figure(fig, path)
 
