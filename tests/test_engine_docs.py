@@ -21,11 +21,12 @@ def test_own_system_script_is_short_and_right():
     code = [line for line in SCRIPT.read_text().splitlines()
             if line.strip() and not line.lstrip().startswith("#")]
     assert len(code) <= 20, len(code)
-    env = dict(os.environ, MPLBACKEND="Agg",
-               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT),
+    env = dict(os.environ, MPLBACKEND="module://recording_backend",
+               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), str(ROOT / "tests"),
                                                         os.environ.get("PYTHONPATH")])))
     out = subprocess.run([sys.executable, str(SCRIPT)], capture_output=True, text=True,
                          env=env, check=True, cwd=ROOT).stdout
+    assert re.search(r"shown: 1 figure\(s\), [3-9] axes", out), out   # it shows its figure
     assert "relative degree (2,) at this point" in out
     assert "-k*x/(M + m)" in out
     w = float(re.search(r"\[0\.-(\d+\.\d+)j", out).group(1))

@@ -34,7 +34,10 @@ def test_ci_runs_the_readme_test_command_after_the_system_packages():
 
 
 def test_own_system_example_runs(tmp_path):
-    """The README's 'Your own system' code runs as written (plot drawn off screen)."""
+    """The README's 'Your own system' code runs as written and, run as a script, shows
+    its figure (drawn off screen by tests/recording_backend.py, which prints what
+    pyplot.show() would show; without the show() call a script ends with nothing on
+    screen)."""
     import os
     import subprocess
     import sys
@@ -43,9 +46,11 @@ def test_own_system_example_runs(tmp_path):
     code = re.search(r"## Your own system\n\n```python\n(.*?)```", text, re.DOTALL).group(1)
     script = tmp_path / "own.py"
     script.write_text(code + "print(f'FTLE {res.ftle:+.3f}')\n")
-    env = dict(os.environ, MPLBACKEND="Agg",
-               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
+    env = dict(os.environ, MPLBACKEND="module://recording_backend",
+               PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), str(ROOT / "tests"),
+                                                        os.environ.get("PYTHONPATH")])))
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                          env=env, cwd=tmp_path, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "relative degree (2,)" in out.stdout and "FTLE" in out.stdout
+    assert re.search(r"shown: 1 figure\(s\), [3-9] axes", out.stdout), out.stdout

@@ -1,3 +1,4 @@
+import matplotlib.pyplot as plt
 import numpy as np
 import sympy as sp
 
@@ -14,9 +15,10 @@ tora = MechanicalSystem(mass, forces, sp.Matrix([0, 1]), [x, th], [th],
 print(tora.relative_degree([0.0, 0.0, 0.0, 0.0]))       # (2,), with its margin
 zd = tora.zero_dynamics()                                # compiled, cached
 print(zd.rhs_eta.T, zd.poles())                          # the cart oscillator
-spin = lambda t: [[2.0 * t**2, 4.0 * t, 4.0]]            # rotor angle and derivatives
-res = zero_dynamics_along(zd, spin, np.linspace(0.0, 2.0, 200),
+# the rotor's spin-up θ_d = 2 t² with the derivatives its relative degree needs
+res = zero_dynamics_along(zd, lambda t: [[2 * t**2, 4 * t, 4.0]], np.linspace(0, 2, 200),
                           sampling_period=0.005, servo_poles=[-40.0, -40.0])
 print(f"FTLE {res.ftle:+.3f} 1/s")
 print(res.to_pandas().head())
 res.plot()
+plt.show()                                  # a script draws nothing until this call
