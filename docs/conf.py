@@ -123,8 +123,8 @@ def _find_mathjax() -> Path:
     raise ConfigError(
         "MathJax 2 was not found (looked for MathJax.js and config/TeX-AMS_CHTML.js in "
         f"{tried}). The site serves MathJax itself so that it works offline: install "
-        "it with `apt-get install libjs-mathjax`, or point ZERODYN_MATHJAX_DIR at an "
-        "unpacked MathJax 2.7 folder.")
+        "it with `apt-get update && apt-get install libjs-mathjax`, or point "
+        "ZERODYN_MATHJAX_DIR at an unpacked MathJax 2.7 folder.")
 
 
 zerodyn_mathjax_dir = str(_find_mathjax())
