@@ -436,6 +436,13 @@ CASES = [
          argv=("report", "--points", "11", "--config", "{tmp}/c.toml", "--out",
                "{tmp}/r"), files={"c.toml": UNSTABLE + "[simulation]\nt_end = 0.5\n"},
          keeps=("r", *(f"r/{name}" for name in REPORT_FILES)), stream="out"),
+    Case("n-link-rotors-not-assumed", "results", "`model --config three-link` (its "
+         "links give Im = 1e-4, N = 75 as the paper arm's assumptions do)", 0,
+         "     Im1              =     0.0001 kg m^2", "a link table gives every key, so "
+         "an n-link arm's rotor inertias and ratios are the configuration's and are not "
+         "marked * (zerodyn's assumption); they were marked because their values equal "
+         "the paper arm's assumed defaults", argv=("model", "--config", "three-link"),
+         stream="out"),
     Case("negative-effective-inertia", "results", "`[arm] Im2 = 3e-4` in `model`", 0,
          "warning: negative effective inertia (tip body 1: I1 - (N2 - 1) Im2 = 0.0173 - "
          "(75 - 1) 0.0003 = -0.0049 kg m^2)", "the design pitfall of the n-link closed "

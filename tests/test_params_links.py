@@ -132,9 +132,10 @@ def test_model_json_keeps_its_keys_for_the_paper(capsys):
 
 
 def test_rows_list_every_link_and_the_task_and_mark_only_assumptions_in_force():
-    """A 4-link arm whose config changes Im1 and N2: every link's six keys and the
-    [task] lists are rows; Im1 and N2 are the config's, so only Im2 and N1 (still
-    zerodyn's assumed defaults) are marked."""
+    """A 4-link arm: every link's six keys and the [task] lists are rows; no link key
+    is marked, not even Im2 and N1 at the paper arm's assumed values (a link table
+    gives all six keys, so they are the description's); the paper's own arm keeps
+    its marks."""
     from zerodyn.params import LINK_FIELDS, Link, Params
 
     base = Params()
@@ -149,8 +150,11 @@ def test_rows_list_every_link_and_the_task_and_mark_only_assumptions_in_force():
             assert rows[f"links.{i}.{key}"]["value"] == getattr(links[i - 1], key)
     assert rows["Im1"]["value"] == 2e-4 and not rows["Im1"]["assumed"]
     assert rows["N2"]["value"] == 60.0 and not rows["N2"]["assumed"]
-    assert rows["Im2"]["assumed"] and rows["N1"]["assumed"]
     assert rows["Im2"]["value"] == base.Im2 and rows["N1"]["value"] == base.N1
+    assert not any(r["assumed"] for name, r in rows.items()
+                   if name.startswith("links.") or name[:-1] in LINK_FIELDS)
+    paper = {r["name"]: r["assumed"] for r in base.rows()}
+    assert paper["Im1"] and paper["Im2"] and paper["N1"] and paper["N2"]
     assert rows["extra_outputs"]["value"] == ["theta2", "theta3"]
     assert len([r for r in p.rows() if r["name"].startswith("links.")]) == 12
 

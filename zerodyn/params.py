@@ -514,7 +514,10 @@ class Params:
         ``assumed`` marks a value that is zerodyn's documented assumption (not in the
         paper) and in force: the field is one of the assumed ones and its value is
         the default; a value a configuration changed is the configuration's, not
-        marked.
+        marked. The link keys of an arm of n ≥ 3 links are never marked: such an arm
+        is described link by link (``[[arm.links]]`` tables, :meth:`with_links`),
+        and every link gives all of :data:`LINK_FIELDS`, so its rotor inertias and
+        reduction ratios are the description's, not zerodyn's paper-arm assumptions.
 
         Returns
         -------
@@ -535,7 +538,8 @@ class Params:
                         rows.append(dict(
                             name=flat if m else f"links.{i}.{key}", value=value,
                             unit=unit, doc=m["doc"] if m else f"{doc} of link {i}",
-                            assumed=bool(m and m["assumed"] and value == m["default"])))
+                            assumed=bool(m and m["assumed"] and value == m["default"]
+                                         and self.n_links == 2)))
                 continue
             if name in link_names:
                 continue
