@@ -537,7 +537,9 @@ class Params:
                         value = getattr(link, key)
                         rows.append(dict(
                             name=flat if m else f"links.{i}.{key}", value=value,
-                            unit=unit, doc=m["doc"] if m else f"{doc} of link {i}",
+                            unit=unit, doc=m["doc"] if m else (
+                                doc[:-len("the link")] + f"link {i}"
+                                if doc.endswith("the link") else f"{doc} of link {i}"),
                             assumed=bool(m and m["assumed"] and value == m["default"]
                                          and self.n_links == 2)))
                 continue
