@@ -400,3 +400,17 @@ def test_pole_pairs_writes_each_kind_of_pair():
     im = [-421.046, -276.446, -276.446, -52.928, 0.0, 0.0, 52.928, 276.446, 276.446, 421.046]
     assert pole_pairs(re, im) == "±21.409, ±52.928i, ±10.258 ± 276.446i, ±421.046i"
     assert pole_pairs([0.4, 0.4, -2.0], [-200.7, 200.7, 0.0]) == "-2.000, 0.400 ± 200.700i"
+
+
+def test_report_files_get_the_permissions_of_any_new_file(report):
+    """Every file of the report folder has mode 0666 masked by the umask, as a file
+    made by open() would (summary.json was 0600, the mode of the temporary file it is
+    written through)."""
+    import os
+    import stat
+
+    mask = os.umask(0)
+    os.umask(mask)
+    for path in report.out_dir.iterdir():
+        if path.is_file():
+            assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask, path.name

@@ -286,6 +286,15 @@ def test_resume_computes_only_what_is_missing(tmp_path, capsys):
     code, third = _json_run(capsys, SHORT, grid, **{**kw, "simulate": False})
     assert (third["n_computed"], third["n_skipped"]) == (2, 0)
     assert third["plots"] and not any(p.endswith("errors.png") for p in third["plots"])
+    # every file the sweep wrote has the mode of a new file (sweep.json was 0600)
+    import os
+    import stat
+
+    mask = os.umask(0)
+    os.umask(mask)
+    for path in [tmp_path / "sweep.json", *tmp_path.glob("*.png"), Path(third["table"]),
+                 *(tmp_path / "cases").glob("*.json")]:
+        assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask, path.name
 
 
 def test_failing_case_records_its_message_and_others_finish(tmp_path, capsys):
