@@ -359,6 +359,10 @@ def test_three_link_report_keeps_no_paper_comparison_and_lists_poles_by_rank(thr
     _, s, md = three_link
     assert s["comparison"] == []
     nd = s["zero_dynamics_no_damping"]
+    # unstable continuous zero dynamics; the sampled loop grows faster, and says so
+    if nd["verdict"] == "unstable" and nd["sampled_max_real_part_by_period"]["0.002"] > (
+            nd["continuous_closed_loop_max_real_part"] + nd["growth_threshold_per_s"]):
+        assert "sampled every 2 ms it grows faster" in md and "does not see" not in md
     assert len(nd["frequencies_rad_s_at_t0"]) == len(nd["frequency_ranges_rad_s"])
     for w, (lo, hi) in zip(nd["frequencies_rad_s_at_t0"], nd["frequency_ranges_rad_s"]):
         assert lo <= w <= hi
@@ -385,7 +389,7 @@ def test_a_stopped_run_is_reported_with_its_stop_and_no_last_second(tmp_path):
     line = next(x for x in md.splitlines() if x.startswith("* Flexible controller"))
     assert f"stopped at {f['t_end_s']:.3g} s: {f['diverged_reason']}" in line
     assert "last second" not in line
-    assert "does not see" not in md and "the zero-order hold is not the cause" in md
+    assert "does not see" not in md and "the zero-order hold adds no faster growth" in md
     assert "The prediction does not follow the run" in md and "it stopped at" in md
     assert f"(stopped at {f['t_end_s']:.3f} s)" in "\n".join(r.summary_lines())
 

@@ -251,11 +251,17 @@ def _sampled_sentence(rep) -> str:
     sampled = nd.sampled_max_real_part_by_period.get(f"{p.sampling_period:g}")
     continuous = "unstable" in (nd.frozen_verdict, nd.verdict) or (
         nd.continuous_closed_loop_max_real_part > nd.growth_threshold_per_s)
-    if continuous:
+    cont = nd.continuous_closed_loop_max_real_part
+    if continuous and sampled is not None and sampled > cont + nd.growth_threshold_per_s:
+        text = (f"The continuous zero dynamics is unstable already; sampled every {T} it "
+                f"grows faster: largest real part {_fmt(sampled)} 1/s sampled against "
+                f"{_fmt(cont)} 1/s in the continuous closed loop, the difference coming "
+                "from the zero-order hold.")
+    elif continuous:
         text = (f"Sampled every {T} the zero dynamics is unstable as the continuous one "
                 f"is already (largest real part {_fmt(sampled)} 1/s sampled, "
-                f"{_fmt(nd.continuous_closed_loop_max_real_part)} 1/s in the continuous "
-                "closed loop): the zero-order hold is not the cause.")
+                f"{_fmt(cont)} 1/s in the continuous closed loop): the zero-order hold "
+                "adds no faster growth.")
     else:
         seen_by = ("the paper's continuous analysis" if rep.configuration.is_paper_arm
                    else "the continuous frozen-time analysis")
