@@ -62,3 +62,18 @@ def test_the_command_prints_json(capsys):
     d = json.loads(capsys.readouterr().out)
     assert d["n_links"] == 3 and d["configured"] == ["theta2"]
     assert {tuple(c["outputs"]) for c in d["choices"]} == set(choice_names(3))
+
+
+def test_a_choice_the_configuration_refuses_is_listed_as_refused(monkeypatch):
+    """A choice that Params refuses (on a 4-link arm theta1 with body1, which do not fix
+    the undeflected pose; here, to keep to the three-link model, a pair of names on a
+    three-link arm, refused for its count) is listed as refused with the reason
+    instead of ending the command (the 4-link arm's theta1/body1 was a LinAlgError)."""
+    import zerodyn.analysis.output_choices as oc
+
+    monkeypatch.setattr(oc, "choice_names", lambda n: [("theta2",), ("theta1", "body1")])
+    out = {c.outputs: c for c in oc.output_choices(load_params("three-link"), points=11)}
+    refused = out[("theta1", "body1")]
+    assert not refused.regular and refused.sigma_min is None
+    assert "needs 1 extra output" in refused.reason
+    assert out[("theta2",)].regular
