@@ -82,11 +82,12 @@ class FrozenPoles:
 
     @property
     def frequencies_at_t0(self) -> np.ndarray:
-        """|imag| at the first time, one per pair by rank, ascending, rad/s.
+        """Absolute imaginary parts at the first time, one per pair by rank, ascending,
+        rad/s.
 
-        The first row of :meth:`frequency_range`'s ranking (|Im p| sorted, every
-        second kept), so the two line up entry by entry: a pair repeated at t = 0 is
-        listed twice, a real pair as 0.
+        The first row of :meth:`frequency_range`'s ranking (absolute imaginary parts
+        sorted, every second kept), so the two line up entry by entry: a pair repeated
+        at t = 0 is listed twice, a real pair as 0.
         """
         return np.sort(np.abs(self.poles[0].imag))[::2]
 

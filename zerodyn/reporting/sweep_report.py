@@ -88,6 +88,7 @@ def axis_label(axis, *, grid: bool = False) -> str:
     Parameters
     ----------
     axis : VaryAxis
+        The swept parameter (its ``name`` and ``scale``).
     grid : bool, keyword-only
         The values are drawn as evenly spaced cells (heat maps, verdict maps).
 
