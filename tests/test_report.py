@@ -418,3 +418,24 @@ def test_report_files_get_the_permissions_of_any_new_file(report):
     for path in report.out_dir.iterdir():
         if path.is_file():
             assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask, path.name
+
+
+def test_an_n_link_arm_unstable_at_rest_says_so_first(three_link):
+    """The verdict of an n-link arm opens with the frozen poles at t = 0 that grow (the
+    2-link arm's opens with its closed form): the three-link summary with its slowest
+    pair replaced by the real pair ±21.409 1/s and a quartet, as the 4-link arm of
+    issue 21 has at rest."""
+    import copy
+
+    from zerodyn.reporting.stability_report import StabilityReport
+
+    _, s, md = three_link
+    assert "unstable already at rest" not in md
+    s = copy.deepcopy(s)
+    s["zero_dynamics_no_damping"]["poles_at_t0"] = {
+        "real": [21.409, -21.409, 10.258, -10.258, 10.258, -10.258, 0.0, 0.0],
+        "imag": [0.0, 0.0, 276.446, 276.446, -276.446, -276.446, 52.9, -52.9]}
+    text = StabilityReport.from_dict(s).to_markdown()
+    assert ("**The zero dynamics is unstable already at rest**: among its frozen poles "
+            "at t = 0 are ±21.409, ±10.258 ± 276.446i (largest real part 21.4 1/s); a "
+            "motion of the internal coordinates grows by a factor e every 46.7 ms.") in text

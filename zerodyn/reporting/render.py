@@ -142,6 +142,20 @@ def _verdict(rep) -> list[str]:
             f"I₁ = {p.I1:.3g} kg m², so the link-1 pair leaves the imaginary "
             "axis); a motion of the internal coordinates grows by a factor e every "
             f"{1e3 / max(closed.real_poles_per_s):.3g} ms.")
+    elif closed is None and nd.poles_at_t0 is not None:
+        re, im = nd.poles_at_t0["real"], nd.poles_at_t0["imag"]
+        grow = [(x, y) for x, y in zip(re, im) if x > nd.growth_threshold_per_s]
+        if grow:
+            rate = max(x for x, _ in grow)
+            mirrored = [(x, y) for x, y in zip(re, im)
+                        if any(abs(abs(x) - a) <= 1e-6 * max(abs(a), 1.0)
+                               and abs(abs(y) - abs(b)) <= 1e-6 * max(abs(b), 1.0)
+                               for a, b in grow)]
+            out += _paragraphs(
+                "**The zero dynamics is unstable already at rest**: among its frozen "
+                f"poles at t = 0 are {pole_pairs(*zip(*mirrored))} (largest real part "
+                f"{_fmt(rate)} 1/s); a motion of the internal coordinates grows by a "
+                f"factor e every {_fmt(1e3 / rate)} ms.")
     for note in rep.at_rest.aliasing.notes:
         out += _paragraphs(f"**Aliasing**: {note}.")
     T = p.sampling_period
