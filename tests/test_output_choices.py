@@ -77,3 +77,24 @@ def test_a_choice_the_configuration_refuses_is_listed_as_refused(monkeypatch):
     assert not refused.regular and refused.sigma_min is None
     assert "needs 1 extra output" in refused.reason
     assert out[("theta2",)].regular
+
+
+def test_a_singular_newton_step_lists_the_choice_as_refused(monkeypatch):
+    """Where the undeflected poses meet a singular Newton matrix (numpy's LinAlgError,
+    as theta1 with body1 did before the configuration refused them), the choice is
+    listed as refused and the other choices are still checked."""
+    import zerodyn.analysis.output_choices as oc
+    import zerodyn.control.outputs as co
+
+    real = co.check_task
+
+    def check(arm, extra, *args, **kwargs):
+        if extra[0].name == "theta3":
+            raise np.linalg.LinAlgError("Singular matrix")
+        return real(arm, extra, *args, **kwargs)
+
+    monkeypatch.setattr(co, "check_task", check)
+    monkeypatch.setattr(oc, "choice_names", lambda n: [("theta2",), ("theta3",)])
+    out = {c.outputs: c for c in oc.output_choices(load_params("three-link"), points=11)}
+    assert out[("theta2",)].regular
+    assert not out[("theta3",)].regular and "singular Newton step" in out[("theta3",)].reason

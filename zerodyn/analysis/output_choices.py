@@ -161,6 +161,14 @@ def output_choices(params: Params, *, points: int = 81, progress=None
                                     f"{exc.reason} at t = {exc.t:.4g} s"))
             notify(progress, k + 1, len(choices))
             continue
+        except np.linalg.LinAlgError:
+            # the Newton step of the undeflected poses met a singular matrix: the
+            # names do not fix the pose there (the task itself would fail the same way)
+            out.append(OutputChoice(tuple(names), False, None, "the undeflected pose "
+                                    "along the task cannot be found (a singular Newton "
+                                    "step)"))
+            notify(progress, k + 1, len(choices))
+            continue
         try:
             task = Task.from_params(p)
             rate, freqs = _at_rest(task)
