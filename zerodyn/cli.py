@@ -147,11 +147,6 @@ def _add_run_options(p: argparse.ArgumentParser, *, divergence: str) -> None:
                    "(30 min, 2 GB)")
 
 
-#: What ``completed`` says of a run (printed with it in ``--json``).
-COMPLETED_MEANS = ("every controller sample of the task ran, to the last one not after "
-                   "t_end, without the integration failing or the state leaving its "
-                   "bounds; a contact loss does not stop a run (see contact_lost_s)")
-
 #: Image formats of ``--plot`` (matplotlib picks the format from the file name).
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -370,7 +365,13 @@ def _cmd_poles(args) -> int:
         print(f"zerodyn poles: zero dynamics of eq (34) along the task "
               f"({d['stiffness_model']} stiffness, damping ratio {d['damping_ratio']:g} "
               f"in {d['damping_in']})")
-        print("  frozen-time pole frequencies at t = 0 (rad/s): "
+        from zerodyn.reporting.render import pole_pairs
+
+        print("  frozen-time poles at t = 0: "
+              + pole_pairs(d["poles_at_t0"]["real"], d["poles_at_t0"]["imag"])
+              + " (real parts 1/s, imaginary parts rad/s)")
+        print("  frequency |Im p| of each pair at t = 0 (rad/s; pairs ranked by frequency, "
+              "a real pair counting as 0): "
               + ", ".join(f"{w:.3f}" for w in d["frequencies_rad_s_at_t0"]))
         for (lo, hi) in d["frequency_ranges_rad_s"]:
             print(f"    range along the task: {lo:.3f} .. {hi:.3f} rad/s")
@@ -397,6 +398,7 @@ def _divergence_status(args, diverged: bool) -> int:
 def _cmd_simulate(args) -> int:
     from zerodyn.model import ArmModel
     from zerodyn.preflight import estimate_run, modes_above_nyquist
+    from zerodyn.reporting.stability_report import COMPLETED_MEANS
     from zerodyn.task import simulate_task
 
     params = _load_params(args.config)
@@ -983,6 +985,21 @@ def main(argv=None) -> int:
         sys.stdout = stdout
 
 
+def _outputs_hint(args, exc) -> str:
+    """The pointer to ``zerodyn outputs`` that ends a refused choice of extra outputs
+    (a singular or unreachable one, or one that does not fix a pose) of an arm given
+    by ``--config``; empty otherwise (``zerodyn outputs`` itself refers to no other
+    command)."""
+    from zerodyn.control.outputs import SingularTaskError
+    from zerodyn.params import ExtraOutputsError
+
+    config = getattr(args, "config", None)
+    if (not isinstance(exc, (SingularTaskError, ExtraOutputsError)) or not config
+            or args.command == "outputs"):
+        return ""
+    return f"; zerodyn outputs --config {config} lists the extra outputs that work"
+
+
 def _run_command(args, cache_dir, CodegenError) -> int:
     """Run the parsed command with its errors mapped to exit codes (see :func:`main`)."""
     with warnings.catch_warnings():
@@ -997,16 +1014,15 @@ def _run_command(args, cache_dir, CodegenError) -> int:
         except _StdoutError:
             raise
         except ParamsError as exc:
-            print(f"zerodyn: invalid parameters: {_one_line(exc)}", file=sys.stderr)
+            print(f"zerodyn: invalid parameters: {_one_line(exc)}{_outputs_hint(args, exc)}",
+                  file=sys.stderr)
             return EXIT_BAD_INPUT
         except InputError as exc:
-            from zerodyn.control.outputs import SingularTaskError
-
-            hint = ""
-            if isinstance(exc, SingularTaskError) and getattr(args, "config", None):
-                hint = (f"; zerodyn outputs --config {args.config} lists the extra "
-                        "outputs that work")
-            print(f"zerodyn: {_one_line(exc)}{hint}", file=sys.stderr)
+            text = _one_line(exc)
+            if not math.isfinite(getattr(exc, "sigma_min", 0.0)):
+                # no decoupling matrix was formed (the pose was not found): no value
+                text = f"{exc.reason} at t = {exc.t:.4g} s"
+            print(f"zerodyn: {text}{_outputs_hint(args, exc)}", file=sys.stderr)
             return exc.exit_code
         except CodegenError as exc:      # the compiled model cannot be built or loaded
             print(f"zerodyn: compiled model: {_one_line(exc)}", file=sys.stderr)
