@@ -273,10 +273,11 @@ CASES = [
     Case("unreachable-extra-output", "parameters", "a three-link arm whose elbow is "
          "to turn by 3 rad over the task (`[task] extra_changes = [3.0]`)", 2,
          "the undeflected pose along the task cannot be found (Newton did not converge) "
-         "at t = 3.18 s; zerodyn outputs --config {tmp}/c.toml lists the extra outputs "
-         "that work", "no pose puts the tip on its path with the elbow there; the "
-         "message gave the smallest singular value as nan (no matrix was formed) and "
-         "did not point to the command", argv=("poles", "--config", "{tmp}/c.toml"),
+         "at t = 3.18 s (smallest singular value of the row-normalised pose Jacobian "
+         "[E J_r; c]:", "no pose puts the tip on its path with the elbow there (the "
+         "pose Jacobian is regular where Newton stops, 0.023: no pose, not a "
+         "singularity); the message gave the smallest singular value as nan and did not "
+         "point to zerodyn outputs, which it now does", argv=("poles", "--config", "{tmp}/c.toml"),
          prepare=lambda tmp: (tmp / "c.toml").write_text(
              (ROOT / "zerodyn" / "configs" / "three-link.toml").read_text().replace(
                  "extra_changes = [0.0]", "extra_changes = [3.0]"))),
