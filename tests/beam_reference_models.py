@@ -49,3 +49,65 @@ def element_frequencies(l, rho, EI, m_t, j_t, elements):
     M[-1, -1] += j_t
     M, K = M[2:, 2:], K[2:, 2:]
     return np.sqrt(scipy.linalg.eigh(K, M, eigvals_only=True))
+
+
+def chain_frequencies(links, elements, *, hinged):
+    """Finite-element frequencies (rad/s, ascending) of a straight chain of beam links
+    (:class:`~zerodyn.symbolic.beam_modes.BeamLink`), the linearisation at the
+    straight pose written without the assumed modes.
+
+    ``hinged=False``: every joint locked (link 1 clamped at the base, the slopes
+    continuous at each joint). ``hinged=True``: zero torque, each joint a hinge that
+    carries its hub's inertia on the outer link's slope (the base hinge turns
+    freely); the n rigid-body modes (at 0) are dropped. Tip masses sit on the
+    joint's displacement, tip inertias on the inner link's slope.
+    """
+    h_elems = [lk.l / elements for lk in links]
+    # dofs: displacement of every node (shared at joints), slopes per link node
+    n_links = len(links)
+    disp = 0
+    slopes = []
+    index_w = []
+    count = 0
+    for i, lk in enumerate(links):
+        w_ids = list(range(count - 1 if i else 0, count - 1 + elements + 1 if i else elements + 1))
+        if i == 0:
+            count = elements + 1
+        else:
+            count += elements
+        index_w.append(w_ids)
+    nw = count
+    s_count = nw
+    for i, lk in enumerate(links):
+        ids = list(range(s_count, s_count + elements + 1))
+        if i and not hinged:
+            ids = [slopes[-1][-1]] + ids[:-1]
+            s_count += elements
+        else:
+            s_count += elements + 1
+        slopes.append(ids)
+    n = s_count
+    M, K = np.zeros((n, n)), np.zeros((n, n))
+    for i, lk in enumerate(links):
+        h = h_elems[i]
+        me = lk.rho * h / 420 * np.array([[156, 22 * h, 54, -13 * h],
+                                          [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+                                          [54, 13 * h, 156, -22 * h],
+                                          [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
+        ke = lk.EI / h ** 3 * np.array([[12, 6 * h, -12, 6 * h],
+                                        [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                                        [-12, -6 * h, 12, -6 * h],
+                                        [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
+        for e in range(elements):
+            d = [index_w[i][e], slopes[i][e], index_w[i][e + 1], slopes[i][e + 1]]
+            M[np.ix_(d, d)] += me
+            K[np.ix_(d, d)] += ke
+        M[index_w[i][-1], index_w[i][-1]] += lk.m
+        M[slopes[i][-1], slopes[i][-1]] += lk.I
+        M[slopes[i][0], slopes[i][0]] += lk.hub_inertia
+    keep = [d for d in range(n) if d != 0 and (hinged or d != slopes[0][0])]
+    M, K = M[np.ix_(keep, keep)], K[np.ix_(keep, keep)]
+    lam = scipy.linalg.eigh(K, M, eigvals_only=True)
+    if hinged:
+        lam = lam[n_links:]
+    return np.sqrt(np.clip(lam, 0, None))
