@@ -197,3 +197,33 @@ def test_bad_input_is_refused(ds_arm):
         BeamArm.from_modes([link], [clamped_modes(0.6, 0.2, 1.0, 2)])
     with pytest.raises(InputError, match="modes"):
         parameter_names((2, 0))
+
+
+def test_small_motions_follow_the_linearisation(ds_arm):
+    # the nonlinear and the linearised arm from the same small start (rest at a bent
+    # pose, deflected): their difference is second order in the amplitude ε, so the
+    # relative difference grows like ε (doubling ε doubles it, ±25 %), and at
+    # ε = 1e-3 it is below 1e-2
+    from zerodyn.analysis.beam import linearise
+    arm = ds_arm
+    theta = np.array([0.3, -0.8])
+    A, Bm = linearise(arm, theta).state_matrices()
+    shape = np.array([0.0, 0.0, 1.0, -0.3, 0.5, 0.1])
+    t = np.linspace(0.0, 0.5, 26)
+
+    def rel_error(eps):
+        x0 = np.concatenate([eps * shape, np.zeros(6)])
+        base = np.concatenate([theta, np.zeros(10)])
+
+        def rhs(_, x):
+            return np.concatenate([x[6:], arm.acceleration(x[:6], x[6:], np.zeros(2))])
+
+        nl = solve_ivp(rhs, (0, 0.5), base + x0, method="DOP853", rtol=1e-11, atol=1e-13,
+                       t_eval=t).y - base[:, None]
+        lin = solve_ivp(lambda _, x: A @ x, (0, 0.5), x0, method="DOP853", rtol=1e-11,
+                        atol=1e-13, t_eval=t).y
+        return np.abs(nl - lin).max() / np.abs(lin).max()
+
+    e1, e2 = rel_error(1e-3), rel_error(2e-3)
+    assert e1 <= 1e-2
+    assert 1.5 <= e2 / e1 <= 2.5, (e1, e2)

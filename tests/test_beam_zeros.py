@@ -58,6 +58,16 @@ def test_single_link_locked_frequencies_are_the_clamped_ones():
                                arm.link_mode_frequencies_rad_s[0], rtol=1e-12)
 
 
+def test_uniform_beam_locked_frequencies_are_the_quoted_cantilever_ones():
+    # the hub clamped (joint locked), no tip load: ω = (βl)² √(EI/(ρl⁴)) with the
+    # quoted (βl)², to half a unit of their last digit
+    import json
+    ref = json.loads((Path(__file__).parent / "reference" / "beam.json").read_text())
+    got = natural_frequencies_rad_s(uniform_beam(4)) / math.sqrt(1.0 / (0.2 * 0.5 ** 4))
+    want = ref["cantilever_beta_l_squared"]["values"]
+    assert np.all(np.abs(got - want) <= [5e-5, 5e-5, 5e-5, 5e-4]), got
+
+
 def test_any_shapes_can_be_assumed():
     # the cantilever's own shapes on a link with a tip mass: a valid assumed-mode
     # model whose locked frequencies are Ritz upper bounds of the tip-loaded ones
@@ -135,6 +145,15 @@ def test_joint_output_zeros_are_the_clamped_frequencies(hub, load):
     want = np.concatenate([1j * w, -1j * w])
     assert_same_set(control.zeros(linear_system(arm, "joint")), want, 1e-9)
     assert_same_set(output_zeros(arm, "joint"), want, 1e-9)
+
+
+@pytest.mark.parametrize("output", ["tip", "alpha=0.5", "alpha=-1"])
+def test_zeros_do_not_depend_on_the_hub(output):
+    # τ acts on the joint row only: with y ≡ 0 that row only fixes τ, so the hub
+    # inertia (and N² Im) cannot move a zero; equal as sets to the zeros' accuracy
+    a, b = uniform_beam(3, hub=0.0), uniform_beam(3, hub=10.0)
+    assert_same_set(control.zeros(linear_system(a, output)),
+                    control.zeros(linear_system(b, output)), 1e-8)
 
 
 @pytest.mark.parametrize("k", [1, 2, 3, 4])
