@@ -242,3 +242,11 @@ def test_linear_system_names():
     sys_ = linear_system(uniform_beam(2), "alpha=0.5")
     assert sys_.input_labels == ["tau1"] and sys_.output_labels == ["y1"]
     assert sys_.state_labels[:3] == ["theta1", "delta1_1", "delta1_2"]
+
+
+@pytest.mark.parametrize("kwargs, field", [(dict(alpha_max=0.0), "alpha_max"),
+                                           (dict(alpha_max=float("inf")), "alpha_max"),
+                                           (dict(grid=1), "grid"), (dict(link=2), "link")])
+def test_critical_alpha_refuses_bad_options(kwargs, field):
+    with pytest.raises(InputError, match=rf"^{field} = "):
+        critical_alpha(uniform_beam(1), **kwargs)

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zerodyn.errors import InputError, InputTypeError
+from zerodyn.errors import ComputationError, InputError, InputTypeError
 from zerodyn.symbolic.beam import BeamArm
 
 __all__ = ["LinearBeamArm", "linearise", "natural_frequencies_rad_s",
@@ -330,8 +330,9 @@ class AlphaStar:
     Attributes
     ----------
     alpha_star : float
-        Largest α of ``[0, alpha_max]`` with no zero in the open right half-plane
-        (``alpha_max`` itself if none is lost there; then ``mechanism`` is
+        The end of the interval ``[0, α*]`` of α on which no zero lies in the open
+        right half-plane: the largest α up to which every y_α is minimum phase
+        (``alpha_max`` itself if the scan finds none lost; then ``mechanism`` is
         ``"none"``).
     mechanism : str
         How the minimum phase is lost just above α*: ``"infinity"`` (a zero pair
@@ -364,9 +365,12 @@ def critical_alpha(arm: BeamArm, *, link=None, theta=None, alpha_max=4.0,
     """The critical α* of the redefined outputs ``θ + α w(l)/l``.
 
     Scans ``α`` over ``[0, alpha_max]`` (``grid`` points) for the first α with a
-    zero in the open right half-plane, then bisects to 1e-12 relative. α = 0 (the
-    joint output) is minimum phase (its zeros are the locked-joint frequencies, on
-    the imaginary axis).
+    zero in the open right half-plane, then bisects between it and the grid point
+    before to 1e-12 relative (an excursion into the right half-plane shorter than
+    the grid step would be missed). α = 0 (the joint output) is minimum phase: its
+    zeros are ±j times the locked-joint frequencies. The zeros, hence α*, do not
+    depend on the hub inertias: τ enters the joint rows only, which y ≡ 0 leaves
+    to fix τ.
 
     Parameters
     ----------
@@ -384,6 +388,12 @@ def critical_alpha(arm: BeamArm, *, link=None, theta=None, alpha_max=4.0,
     Returns
     -------
     AlphaStar
+
+    Raises
+    ------
+    zerodyn.errors.InputError
+        ``alpha_max`` not positive and finite, ``grid`` below 2, a bad ``link`` or
+        ``theta``.
     """
     if not (isinstance(alpha_max, numbers.Real) and math.isfinite(alpha_max) and alpha_max > 0):
         raise InputError(f"alpha_max = {alpha_max!r} must be positive and finite")
@@ -411,7 +421,8 @@ def critical_alpha(arm: BeamArm, *, link=None, theta=None, alpha_max=4.0,
     else:
         a_inf = float("nan")
     if bad(0.0):
-        raise InputError("the joint output (α = 0) already has a zero in the right half-plane")
+        raise ComputationError("critical_alpha: the joint output (α = 0) has a zero off the "
+                               "imaginary axis; the linearisation is not that of a beam arm")
     lo, hi = 0.0, None
     for a in alphas[1:]:
         if bad(a):
