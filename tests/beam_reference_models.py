@@ -62,34 +62,24 @@ def chain_frequencies(links, elements, *, hinged):
     freely); the n rigid-body modes (at 0) are dropped. Tip masses sit on the
     joint's displacement, tip inertias on the inner link's slope.
     """
-    h_elems = [lk.l / elements for lk in links]
-    # dofs: displacement of every node (shared at joints), slopes per link node
     n_links = len(links)
-    disp = 0
+    # displacement dofs: one per node, the joints shared; slope dofs: one per node,
+    # the joints shared when locked and doubled when hinged
+    index_w = [list(range(i * elements, (i + 1) * elements + 1)) for i in range(n_links)]
+    s_count = n_links * elements + 1
     slopes = []
-    index_w = []
-    count = 0
-    for i, lk in enumerate(links):
-        w_ids = list(range(count - 1 if i else 0, count - 1 + elements + 1 if i else elements + 1))
-        if i == 0:
-            count = elements + 1
-        else:
-            count += elements
-        index_w.append(w_ids)
-    nw = count
-    s_count = nw
-    for i, lk in enumerate(links):
-        ids = list(range(s_count, s_count + elements + 1))
+    for i in range(n_links):
         if i and not hinged:
-            ids = [slopes[-1][-1]] + ids[:-1]
+            ids = [slopes[-1][-1]] + list(range(s_count, s_count + elements))
             s_count += elements
         else:
+            ids = list(range(s_count, s_count + elements + 1))
             s_count += elements + 1
         slopes.append(ids)
     n = s_count
     M, K = np.zeros((n, n)), np.zeros((n, n))
     for i, lk in enumerate(links):
-        h = h_elems[i]
+        h = lk.l / elements
         me = lk.rho * h / 420 * np.array([[156, 22 * h, 54, -13 * h],
                                           [22 * h, 4 * h * h, 13 * h, -3 * h * h],
                                           [54, 13 * h, 156, -22 * h],

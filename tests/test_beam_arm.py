@@ -135,7 +135,8 @@ def test_coriolis_against_the_reference_lagrangian(ds_arm):
     for _ in range(3):
         q = random_pose(arm, rng)
         qd = rng.normal(0.0, 1.0, arm.n_coordinates)
-        dB = [(reference_mass_matrix(arm, q + h * e) - reference_mass_matrix(arm, q - h * e)) / (2 * h)
+        dB = [(reference_mass_matrix(arm, q + h * e)
+               - reference_mass_matrix(arm, q - h * e)) / (2 * h)
               for e in np.eye(arm.n_coordinates)]
         Bdot = sum(qd[k] * dB[k] for k in range(arm.n_coordinates))
         ref = Bdot @ qd - 0.5 * np.array([qd @ dBk @ qd for dBk in dB])

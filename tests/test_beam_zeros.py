@@ -8,7 +8,6 @@ arm, and the closed form of α* with one mode. Sets of zeros are compared by a
 matching, never by sort order.
 """
 
-import dataclasses
 import math
 import sys
 from pathlib import Path

@@ -209,7 +209,6 @@ def derive_beam_arm(modes: tuple) -> SymbolicBeamArm:
     r = sp.zeros(2, 1)
     alpha = sp.Integer(0)
     joints, angles, deflections = [r], [], []
-    S = sp.Matrix([[0, -1], [1, 0]])
     for i in range(n):
         s = {key: P[f"{key}{i + 1}"] for key in LINK_SCALARS}
         E = sel(i)

@@ -354,8 +354,8 @@ def _boundary_matrix(b, mu, iota):
 
 
 def _determinant(b, mu, iota):
-    return np.linalg.det(_boundary_matrix(np.atleast_1d(b), np.full(np.shape(np.atleast_1d(b)), mu),
-                                          np.full(np.shape(np.atleast_1d(b)), iota)))
+    b = np.atleast_1d(np.asarray(b, float))
+    return np.linalg.det(_boundary_matrix(b, np.full(b.shape, mu), np.full(b.shape, iota)))
 
 
 def clamped_modes(l, rho, EI, modes, *, tip_mass=0.0, tip_inertia=0.0) -> ClampedModes:
@@ -410,7 +410,8 @@ def clamped_modes(l, rho, EI, modes, *, tip_mass=0.0, tip_inertia=0.0) -> Clampe
                          f"mass {rho * l!r} kg: its first root would fall below the scan")
     if iota > _LOAD_LIMIT:
         raise InputError(f"tip_inertia = {j_t!r} is over {_LOAD_LIMIT:.0e} times the beam's "
-                         f"ρl³ = {rho * l ** 3!r} kg m²: its first root would fall below the scan")
+                         f"ρl³ = {rho * l ** 3!r} kg m²: its first root would fall below "
+                         "the scan")
 
     # roots: a tip load only lowers them, so the k-th lies below the cantilever's
     # (k − 1/2)π + 0.31; scan to (k + 1)π.
