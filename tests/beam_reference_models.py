@@ -101,3 +101,45 @@ def chain_frequencies(links, elements, *, hinged):
     if hinged:
         lam = lam[n_links:]
     return np.sqrt(np.clip(lam, 0, None))
+
+
+def _pde_output_alpha(b, mu):
+    """The α at which s = jω (b = βl, β⁴ = ρω²/EI) is a zero of y = θ + α w(l)/l, for
+    the beam equation itself on its hub, with a free end carrying a point mass μρl.
+
+    The total displacement u = A sin βx + B cos βx + C sinh βx + D cosh βx satisfies
+    u(0) = 0, the free-end conditions and the output constraint
+    (1 − α) u'(0) + α u(l)/l = 0. Only that last row depends on α, linearly, so the
+    determinant is d0 + α d1 and the zero sits at α = −d0/d1. The hub inertia does
+    not enter: the hub's equation only fixes the torque.
+    """
+    s, c, sh, ch = np.sin(b), np.cos(b), np.sinh(b), np.cosh(b)
+    rows = [[0, 1, 0, 1],
+            [-s, -c, sh, ch],
+            [-c + b * mu * s, s + b * mu * c, ch + b * mu * sh, sh + b * mu * ch]]
+    d0 = np.linalg.det(np.array(rows + [[1, 0, 1, 0]]))
+    d1 = np.linalg.det(np.array(rows + [[s / b - 1, c / b, sh / b - 1, ch / b]]))
+    return -d0 / d1
+
+
+def beam_equation_alpha_star(l, rho, EI, payload=0.0):
+    """α* of y = θ + α w(l)/l for the beam equation itself (no modal truncation).
+
+    As α grows from 0 the two lowest imaginary zero pairs move toward each other
+    (from the first two clamped frequencies) and meet at α*: the maximum of the
+    zero locus α(ω) between them. Returns ``(alpha_star, omega)`` (rad/s), the
+    maximum found by a bounded scalar search to 1e-12 in b (α is stationary there,
+    so α* is accurate to rounding).
+    """
+    from scipy.optimize import minimize_scalar
+    mu = payload / (rho * l)
+    b1, b2 = (np.sqrt(w / np.sqrt(EI / (rho * l ** 4)))
+              for w in _clamped_pair(l, rho, EI, payload))
+    res = minimize_scalar(lambda b: -_pde_output_alpha(b, mu), bounds=(b1, b2),
+                          method="bounded", options={"xatol": 1e-12})
+    return float(-res.fun), float(res.x ** 2 * np.sqrt(EI / (rho * l ** 4)))
+
+
+def _clamped_pair(l, rho, EI, payload):
+    from zerodyn.symbolic.beam_modes import clamped_modes
+    return clamped_modes(l, rho, EI, 2, tip_mass=payload).frequencies_rad_s

@@ -25,7 +25,7 @@ from zerodyn.symbolic.beam import BeamArm
 from zerodyn.symbolic.beam_modes import BeamLink, clamped_modes
 
 sys.path.insert(0, str(Path(__file__).parent))
-from beam_reference_models import chain_frequencies  # noqa: E402
+from beam_reference_models import beam_equation_alpha_star, chain_frequencies  # noqa: E402
 
 EPS = np.finfo(float).eps
 
@@ -192,6 +192,20 @@ def test_alpha_star_separates_minimum_from_non_minimum_phase(k):
     assert np.all(np.abs(below.real) <= 1e-7 * np.abs(below)), below
     assert np.any(above.real > 1e-4 * np.abs(above)), above
     assert a.mechanism in ("infinity", "collision", "origin")
+
+
+@pytest.mark.parametrize("payload", [0.0, 0.05, 0.5])
+def test_alpha_star_converges_to_the_beam_equations(payload):
+    # The beam equation's own α* (the double root of its output-constrained frequency
+    # equation, no modes at all) against the assumed-mode α* with 3 and 4 modes: the
+    # error at 4 modes is below the last change (3 → 4 modes, the truncation still
+    # being made) and below 1e-4; the zeros collide at the beam equation's frequency
+    # to the same order.
+    exact, omega = beam_equation_alpha_star(0.5, 0.2, 1.0, payload)
+    a3, a4 = (critical_alpha(uniform_beam(k, m=payload)) for k in (3, 4))
+    assert abs(a4.alpha_star - exact) <= min(abs(a4.alpha_star - a3.alpha_star), 1e-4)
+    assert a4.mechanism == "collision"
+    assert np.abs(a4.zeros_above.imag).max() == pytest.approx(omega, rel=1e-3)
 
 
 def test_alpha_star_table_of_the_uniform_beam():
