@@ -18,8 +18,8 @@ import pytest
 from scipy.optimize import brentq, linear_sum_assignment
 
 from zerodyn.analysis.beam import (alpha_star_by_modes, critical_alpha, free_frequencies_rad_s,
-                                   linear_system, natural_frequencies_rad_s, output_alpha,
-                                   output_matrix, output_zeros)
+                                   frequencies, linear_system, natural_frequencies_rad_s,
+                                   output_alpha, output_matrix, output_zeros)
 from zerodyn.errors import InputError, InputTypeError
 from zerodyn.symbolic.beam import BeamArm
 from zerodyn.symbolic.beam_modes import BeamLink, clamped_modes
@@ -263,3 +263,15 @@ def test_linear_system_names():
 def test_critical_alpha_refuses_bad_options(kwargs, field):
     with pytest.raises(InputError, match=rf"^{field} = "):
         critical_alpha(uniform_beam(1), **kwargs)
+
+
+def test_frequency_summary_is_plain_data(ds_arms):
+    import json
+    out = frequencies(ds_arms[2], theta=[0.0, 0.5])
+    data = json.loads(json.dumps(out.to_dict()))
+    assert data["theta"] == [0.0, 0.5]
+    assert len(data["link_mode_frequencies_rad_s"]) == 2
+    np.testing.assert_array_equal(data["natural_frequencies_rad_s"],
+                                  natural_frequencies_rad_s(ds_arms[2], theta=[0.0, 0.5]))
+    np.testing.assert_array_equal(data["free_frequencies_rad_s"],
+                                  free_frequencies_rad_s(ds_arms[2], theta=[0.0, 0.5]))

@@ -41,7 +41,7 @@ from zerodyn.errors import ComputationError, InputError, InputTypeError
 from zerodyn.symbolic.beam import BeamArm
 
 __all__ = ["LinearBeamArm", "linearise", "natural_frequencies_rad_s",
-           "free_frequencies_rad_s", "output_alpha", "output_matrix", "output_zeros",
+           "free_frequencies_rad_s", "BeamFrequencies", "frequencies", "output_alpha", "output_matrix", "output_zeros",
            "linear_system", "AlphaStar", "critical_alpha", "alpha_star_by_modes"]
 
 #: A zero ``λ = s²`` counts as real (imaginary or real pair of s) when
@@ -171,6 +171,61 @@ def free_frequencies_rad_s(arm: BeamArm, theta=None) -> np.ndarray:
     n, M = lin.n_links, lin.M
     Ms = M[n:, n:] - M[n:, :n] @ np.linalg.solve(M[:n, :n], M[:n, n:])
     return _sqrt_eig(lin.K[n:, n:], (Ms + Ms.T) / 2)
+
+
+@dataclass(frozen=True, eq=False)
+class BeamFrequencies:
+    """The frequencies of a beam arm at a rest pose, rad/s.
+
+    Attributes
+    ----------
+    link_mode_frequencies_rad_s : tuple of ndarray, shape (k_i,) each
+        Per link, its clamped modes with its tip load.
+    natural_frequencies_rad_s : ndarray, shape (Σ k_i,)
+        Joints locked.
+    free_frequencies_rad_s : ndarray, shape (Σ k_i,)
+        Zero torque (rigid-body modes removed).
+    theta : ndarray, shape (n,), rad
+        The pose.
+    """
+
+    link_mode_frequencies_rad_s: tuple
+    natural_frequencies_rad_s: np.ndarray
+    free_frequencies_rad_s: np.ndarray
+    theta: np.ndarray
+
+    def to_dict(self) -> dict:
+        """Plain lists under the names of the attributes (for JSON).
+
+        Returns
+        -------
+        dict
+        """
+        return {"link_mode_frequencies_rad_s": [list(map(float, f))
+                                                for f in self.link_mode_frequencies_rad_s],
+                "natural_frequencies_rad_s": list(map(float, self.natural_frequencies_rad_s)),
+                "free_frequencies_rad_s": list(map(float, self.free_frequencies_rad_s)),
+                "theta": list(map(float, self.theta))}
+
+
+def frequencies(arm: BeamArm, theta=None) -> BeamFrequencies:
+    """Per-link, locked-joint and zero-torque frequencies at the rest pose ``theta``.
+
+    Parameters
+    ----------
+    arm : BeamArm
+        The arm (:class:`~zerodyn.symbolic.beam.BeamArm`).
+    theta : array_like, shape (n,), rad, optional
+        Joint angles (default zero).
+
+    Returns
+    -------
+    BeamFrequencies
+    """
+    q = _pose(arm, theta)
+    return BeamFrequencies(arm.link_mode_frequencies_rad_s,
+                           natural_frequencies_rad_s(arm, theta),
+                           free_frequencies_rad_s(arm, theta), q[:arm.n_links].copy())
 
 
 _ALPHA = re.compile(r"^alpha=([-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?)$")
