@@ -228,3 +228,50 @@ def test_small_motions_follow_the_linearisation(ds_arm):
     e1, e2 = rel_error(1e-3), rel_error(2e-3)
     assert e1 <= 1e-2
     assert 1.5 <= e2 / e1 <= 2.5, (e1, e2)
+
+
+def test_a_spring_mass_link_is_a_special_case_of_the_parameters():
+    # The paper's spring-mass link (zerodyn.symbolic.model, eqs 1-7) is the assumed-
+    # mode link with no beam mass, two "modes" (δ, φ) whose tip values are (1, 0) and
+    # tip slopes (0, 1), and the springs of eq (4) as K. With the rotors removed
+    # (Im = 0: the paper's rotor turns with the previous body plus N θ̇, zerodyn's
+    # beam hub with its own link) the two derivations must give the same M, h and K
+    # at any state: exact expressions, compared at random points to rounding.
+    import sympy as sp
+
+    from zerodyn.symbolic.beam import derive_beam_arm
+    from zerodyn.symbolic.model import derive
+    from zerodyn.symbolic.model import parameter_names as paper_names
+
+    rng = np.random.default_rng(11)
+    paper = derive(2)
+    beam = derive_beam_arm((2, 2))
+    l, m, I = [0.6, 0.4], [3.0, 1.0], [1.2e-2, 5e-3]  # noqa: E741
+    springs = [(300.0, -40.0, 90.0), (200.0, -25.0, 60.0)]     # (Kb, Ke, Kd) of eq (4)
+    pv = dict(zip(paper_names(2), l + m + I + [0.0, 0.0] + [1.0, 1.0]
+                  + list(springs[0]) + list(springs[1])))
+    bv = {}
+    for i in range(2):
+        j = i + 1
+        bv |= {f"l{j}": l[i], f"mass{j}": 0.0, f"d{j}": 0.0, f"J{j}": 0.0, f"hub{j}": 0.0,
+               f"m{j}": m[i], f"I{j}": I[i], f"v{j}_1": 0.0, f"v{j}_2": 0.0, f"w{j}_1": 0.0,
+               f"w{j}_2": 0.0, f"phi{j}_1": 1.0, f"phi{j}_2": 0.0, f"dphi{j}_1": 0.0,
+               f"dphi{j}_2": 1.0, f"M{j}_11": 0.0, f"M{j}_12": 0.0, f"M{j}_22": 0.0,
+               f"K{j}_11": springs[i][0], f"K{j}_12": springs[i][1], f"K{j}_22": springs[i][2]}
+    pvec = [pv[s.name] for s in paper.params]
+    bvec = [bv[s.name] for s in beam.params]
+    # eq (6): the (δ, φ) block is [[Kb, Ke], [Ke, Kd]]; paper order
+    # [θ1 θ2 δ1 δ2 φ1 φ2], beam order [θ1 θ2 δ1 φ1 δ2 φ2]
+    perm = [0, 1, 2, 4, 3, 5]
+    fp = sp.lambdify([list(paper.q), list(paper.qd), list(paper.params)],
+                     [paper.M, paper.h, paper.K], cse=True)
+    fb = sp.lambdify([list(beam.q), list(beam.qd), list(beam.params)],
+                     [beam.B, beam.c, beam.K], cse=True)
+    for _ in range(3):
+        x, xd = rng.normal(0, 0.3, 6), rng.normal(0, 1.0, 6)
+        Mp, hp, Kp = (np.asarray(a, float) for a in fp(x, xd, pvec))
+        Mb, cb, Kb = (np.asarray(a, float) for a in fb(x[perm], xd[perm], bvec))
+        P = np.eye(6)[perm]
+        np.testing.assert_allclose(P @ Mp @ P.T, Mb, atol=1e-13 * np.abs(Mp).max())
+        np.testing.assert_allclose((P @ hp).ravel(), cb.ravel(), atol=1e-12 * np.abs(hp).max())
+        np.testing.assert_allclose(P @ Kp @ P.T, Kb, atol=0)
