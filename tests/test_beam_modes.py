@@ -114,6 +114,19 @@ def test_tip_loaded_frequencies_against_finite_elements(m_t, j_t):
     assert np.all((e16[big] / e32[big] > 12) & (e16[big] / e32[big] < 20)), e16 / e32
 
 
+def test_no_root_is_missed_for_random_loads():
+    # 40 loads log-uniform over μ = m_t/(ρl) in [1e-4, 1e6] and ι = J_t/(ρl³) in
+    # [1e-5, 1e6]: the first four roots are the first four frequencies of a
+    # 40-element model (a missed or spurious root would be off by far more than
+    # the elements' truncation, ≤ 1e-5 as above)
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        mu, iota = 10 ** rng.uniform(-4, 6), 10 ** rng.uniform(-5, 6)
+        got = clamped_modes(1.0, 1.0, 1.0, 4, tip_mass=mu, tip_inertia=iota).frequencies_rad_s
+        ref = element_frequencies(1.0, 1.0, 1.0, mu, iota, 40)[:4]
+        np.testing.assert_allclose(got, ref, rtol=1e-5)
+
+
 def test_a_heavier_tip_load_lowers_every_frequency():
     light = clamped_modes(0.5, 0.2, 1.0, 4, tip_mass=0.1, tip_inertia=1e-4).frequencies_rad_s
     heavy = clamped_modes(0.5, 0.2, 1.0, 4, tip_mass=0.2, tip_inertia=2e-4).frequencies_rad_s
