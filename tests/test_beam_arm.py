@@ -198,6 +198,10 @@ def test_bad_input_is_refused(ds_arm):
         BeamArm.from_modes([link], [clamped_modes(0.6, 0.2, 1.0, 2)])
     with pytest.raises(InputError, match="modes"):
         parameter_names((2, 0))
+    from zerodyn.symbolic.beam import derive_beam_arm
+    assert derive_beam_arm([1]) is derive_beam_arm((1,))
+    with pytest.raises(InputTypeError, match="modes"):
+        derive_beam_arm(2)
 
 
 def test_small_motions_follow_the_linearisation(ds_arm):

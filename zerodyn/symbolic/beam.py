@@ -165,21 +165,31 @@ class SymbolicBeamArm:
     tip_deflections: tuple
 
 
-@functools.lru_cache(maxsize=16)
-def derive_beam_arm(modes: tuple) -> SymbolicBeamArm:
+def derive_beam_arm(modes) -> SymbolicBeamArm:
     """Derive the model of an arm whose link i has ``modes[i-1]`` assumed modes.
 
     Parameters
     ----------
-    modes : tuple of int
+    modes : sequence of int
         Modes per link (each ≥ 1); ``(2, 2)`` is De Luca & Siciliano's arm.
 
     Returns
     -------
     SymbolicBeamArm
-        Cached: one derivation per structure.
+        Cached: one derivation per structure and process.
+
+    Raises
+    ------
+    zerodyn.errors.InputError
+        An empty structure or a link with fewer than one mode.
+    zerodyn.errors.InputTypeError
+        ``modes`` is not a sequence.
     """
-    modes = _check_structure(modes)
+    return _derive(_check_structure(modes))
+
+
+@functools.lru_cache(maxsize=16)
+def _derive(modes: tuple) -> SymbolicBeamArm:
     n, N = len(modes), len(modes) + sum(modes)
     q = sp.Matrix(sp.symbols(list(coordinate_names(modes)), real=True))
     qd = sp.Matrix(sp.symbols([f"{s}_d" for s in coordinate_names(modes)], real=True))
