@@ -143,3 +143,34 @@ def beam_equation_alpha_star(l, rho, EI, payload=0.0):
 def _clamped_pair(l, rho, EI, payload):
     from zerodyn.symbolic.beam_modes import clamped_modes
     return clamped_modes(l, rho, EI, 2, tip_mass=payload).frequencies_rad_s
+
+
+def beam_equation_tip_zeros(l, rho, EI, count):
+    """The real zeros σ > 0 (rad/s) of the tip output y = θ + w(l)/l = u(l)/l of the
+    beam equation itself on its hub, free end, no payload.
+
+    With y ≡ 0 and s = σ real, EI u'''' = −ρσ² u: u is a combination of
+    Re, Im e^{κ(±1 + j)x} with 4κ⁴ = ρσ²/EI, and u(0) = u(l) = u''(l) = u'''(l) = 0
+    (the hub inertia does not enter). The determinant, scaled by e^{2κl} κ⁵, is
+    bracketed on a grid and refined with brentq.
+    """
+    from scipy.optimize import brentq
+
+    def det(k):
+        lams = (k * (1 + 1j), k * (-1 + 1j))
+
+        def row(x, n):
+            out = []
+            for lam in lams:
+                v = lam ** n * np.exp(lam * x)
+                out += [v.real, v.imag]
+            return out
+
+        A = np.array([row(0.0, 0), row(l, 0), row(l, 2), row(l, 3)])
+        return np.linalg.det(A) / np.exp(2 * k * l) / k ** 5
+
+    grid = np.linspace(0.1 / l, (count + 2) * np.pi / l, 400 * (count + 2))
+    vals = [det(k) for k in grid]
+    roots = [brentq(det, a, b, xtol=1e-14) for a, b, fa, fb
+             in zip(grid[:-1], grid[1:], vals[:-1], vals[1:]) if fa * fb < 0]
+    return np.array([2 * k * k * np.sqrt(EI / rho) for k in roots[:count]])

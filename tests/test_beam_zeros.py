@@ -25,7 +25,8 @@ from zerodyn.symbolic.beam import BeamArm
 from zerodyn.symbolic.beam_modes import BeamLink, clamped_modes
 
 sys.path.insert(0, str(Path(__file__).parent))
-from beam_reference_models import beam_equation_alpha_star, chain_frequencies  # noqa: E402
+from beam_reference_models import (beam_equation_alpha_star, beam_equation_tip_zeros,  # noqa: E402
+                                   chain_frequencies)
 
 EPS = np.finfo(float).eps
 
@@ -162,6 +163,21 @@ def test_tip_output_has_a_real_zero_pair(k):
     real = z[np.abs(z.imag) <= 1e-9 * np.abs(z)]
     assert np.any(real.real > 0) and np.any(real.real < 0), z
     assert_same_set(output_zeros(arm, "tip"), z, 1e-9)
+
+
+def test_tip_output_real_zero_converges_to_the_beam_equations():
+    # the beam equation's tip output has only real zero pairs (the lowest at
+    # ±100.056 rad/s here); the lowest real zero of the assumed-mode arm approaches
+    # it: at 4 modes its error is below the 3 → 4 change (the truncation still
+    # being made) and below 1e-3 relative
+    exact = beam_equation_tip_zeros(0.5, 0.2, 1.0, 1)[0]
+
+    def lowest_real(k):
+        z = output_zeros(uniform_beam(k), "tip")
+        return np.min(z.real[(z.real > 0) & (np.abs(z.imag) <= 1e-9 * np.abs(z))])
+
+    z3, z4 = lowest_real(3), lowest_real(4)
+    assert abs(z4 - exact) <= min(abs(z4 - z3), 1e-3 * exact), (z3, z4, exact)
 
 
 def test_one_mode_alpha_star_has_a_closed_form():
