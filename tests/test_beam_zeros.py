@@ -180,6 +180,17 @@ def test_tip_output_real_zero_converges_to_the_beam_equations():
     assert abs(z4 - exact) <= min(abs(z4 - z3), 1e-3 * exact), (z3, z4, exact)
 
 
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_reflected_tip_and_beyond_are_minimum_phase(k):
+    # α = −1 (Wang & Vidyasagar's reflected tip) and further: every zero on the
+    # imaginary axis (control.zeros, to 1e-7 of its size as above)
+    arm = uniform_beam(k)
+    for alpha in (-1.0, -5.0, -50.0):
+        z = control.zeros(linear_system(arm, alpha))
+        assert len(z) == 2 * k
+        assert np.all(np.abs(z.real) <= 1e-7 * np.abs(z)), (alpha, z)
+
+
 def test_one_mode_alpha_star_has_a_closed_form():
     # one mode: y = θ + α φ(l) δ / l has the zero s² = −ω²/(1 − α φ(l) M_θδ / l),
     # with M_θδ = ∫ρxφ + m l φ(l) + I φ'(l) (mass-normalised shape); it passes
