@@ -215,8 +215,8 @@ CASES = [
          files={"three-link/": None}, stream="out"),
     Case("config-unknown-name", "parameters", "`--config parer` (no such shipped name, "
          "no folder or .toml)", 2, "config 'parer' is not a shipped configuration "
-         "(shipped: paper, three-link); a file is named by a path with a folder or a "
-         ".toml name, e.g. ./parer", "", argv=("model", "--config", "parer")),
+         "(shipped: deluca-siciliano, paper, three-link, uniform-beam); a file is named "
+         "by a path with a folder or a .toml name, e.g. ./parer", "", argv=("model", "--config", "parer")),
     Case("broken-toml", "parameters", "a config that is not TOML", 2, "is not valid TOML",
          "the parser's position is given", argv=("model", "--config", "{tmp}/c.toml"),
          files={"c.toml": "[arm\nl1 = \n"}),

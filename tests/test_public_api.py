@@ -27,7 +27,7 @@ def test_the_usual_workflow_needs_no_deep_import():
             "assert 'sympy' not in sys.modules and 'zerodyn.task' not in sys.modules\n"
             "t = zerodyn.Task.from_params(p)\n"
             "assert isinstance(t.arm, zerodyn.ArmModel)\n"
-            "assert sorted(zerodyn.shipped_configs()) == ['paper', 'three-link']\n"
+            "assert sorted(zerodyn.shipped_configs()) == ['deluca-siciliano', 'paper', 'three-link', 'uniform-beam']\n"
             "assert issubclass(zerodyn.ParamsError, zerodyn.InputError)\n"
             "assert issubclass(zerodyn.InputError, zerodyn.ZerodynError)\n"
             "print('ok')\n")

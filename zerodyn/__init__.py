@@ -6,7 +6,7 @@ rooms that need them (``zerodyn.symbolic`` and ``zerodyn.reporting``). The main 
 points are re-exported lazily and import their modules on first use:
 
 * an arm and its task: ``load_params``, ``shipped_configs``, ``Params``, ``ArmModel``,
-  ``Task``, ``simulate_task``;
+  ``Task``, ``simulate_task``; an arm of beam links: ``load_config``, ``BeamParams``;
 * its zero dynamics and studies: ``zero_dynamics_study``, ``run_sweep``,
   ``build_report``;
 * the engine for any system: ``ControlAffineSystem``, ``MechanicalSystem``,
@@ -25,7 +25,7 @@ Examples
 
 __version__ = "0.1.0"
 
-from zerodyn.params import Params, ParamsError, load_params  # noqa: E402
+from zerodyn.params import BeamParams, Params, ParamsError, load_config, load_params  # noqa: E402
 
 #: Lazily imported names -> defining module.
 _LAZY = {
@@ -49,7 +49,7 @@ _LAZY = {
     "ZerodynWarning": "zerodyn.errors",
 }
 
-__all__ = ["Params", "ParamsError", "load_params", "__version__", *_LAZY]
+__all__ = ["Params", "ParamsError", "load_params", "BeamParams", "load_config", "__version__", *_LAZY]
 
 
 def __getattr__(name):

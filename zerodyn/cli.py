@@ -21,7 +21,7 @@ from zerodyn.control.force_rate import FORCE_RATE_METHODS
 from zerodyn.errors import (EXIT_BAD_INPUT, EXIT_COMPLETED, EXIT_DIVERGED, EXIT_FAILURE,
                             EXIT_INTERRUPTED, InputError, ZerodynError, ZerodynWarning)
 from zerodyn.outputs import check_output_file, check_output_folder, dumps
-from zerodyn.params import DAMPING_PLACES, ELBOWS, ParamsError, load_params
+from zerodyn.params import DAMPING_PLACES, ELBOWS, BeamArmError, ParamsError, load_params
 
 __all__ = ["main", "run"]
 
@@ -161,18 +161,24 @@ def _emit(data: dict, as_json: bool, table) -> None:
 def _cmd_configs(args) -> int:
     from zerodyn.params import shipped_configs
 
+    from zerodyn.params import BeamParams, load_config
+
     rows = []
     for name, path in shipped_configs().items():
-        params = load_params(path)
+        params = load_config(path)
         first = next((line.lstrip("# ").strip() for line in path.read_text().splitlines()
                       if line.startswith("#")), "")
+        beam = isinstance(params, BeamParams)
         rows.append({"name": name, "path": str(path), "n_links": params.n_links,
-                     "extra_outputs": list(params.extra_outputs), "description": first})
+                     "link_kind": "beam" if beam else "spring-mass",
+                     "extra_outputs": [] if beam else list(params.extra_outputs),
+                     "description": first})
 
     def table(d):
         for r in d["configs"]:
-            print(f"{r['name']:12s} {r['n_links']} links  {r['description']}")
-            print(f"{'':12s} {r['path']}")
+            links = f"{r['n_links']} link{'s' if r['n_links'] > 1 else ''}"
+            print(f"{r['name']:17s} {links:8s} {r['link_kind']:12s}{r['description']}")
+            print(f"{'':17s} {r['path']}")
 
     _emit({"configs": rows}, args.json, table)
     return 0
@@ -1013,6 +1019,9 @@ def _run_command(args, cache_dir, CodegenError) -> int:
             return code
         except _StdoutError:
             raise
+        except BeamArmError as exc:
+            print(f"zerodyn: {exc.refusal(args.command)}", file=sys.stderr)
+            return exc.exit_code
         except ParamsError as exc:
             print(f"zerodyn: invalid parameters: {_one_line(exc)}{_outputs_hint(args, exc)}",
                   file=sys.stderr)

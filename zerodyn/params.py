@@ -12,8 +12,13 @@ Im, N`` (all six in every table), link 1 first. The flat keys ``l1 … N2`` of
 ``[arm]`` are the shorthand of the paper's 2-link arm; a file gives one form or the
 other. An arm of n ≥ 3 links needs n − 2 extra task outputs (``[task]
 extra_outputs``, joint angles ``theta<i>`` or absolute tip-body angles ``body<i>``).
+A link table may name its kind: ``kind = "spring-mass"`` (the default, the paper's
+lumped link) or ``kind = "beam"`` (an Euler–Bernoulli link with several assumed
+modes, keys :data:`BEAM_LINK_FIELDS`); an arm of beam links is a :class:`BeamParams`
+(:func:`load_config` reads either kind, :func:`load_params` the spring-mass arm only).
 The configurations shipped with zerodyn (:func:`shipped_configs`) are selected by
-name (``paper``, ``three-link``) wherever a file is accepted; a file is named by a
+name (``paper``, ``three-link``, ``deluca-siciliano``, ``uniform-beam``) wherever a
+file is accepted; a file is named by a
 path with a folder separator or a ``.toml`` name (``./paper``, ``arm.toml``), so a
 local file or folder can never be mistaken for a shipped name
 (:func:`is_config_name`).
@@ -39,6 +44,8 @@ from pathlib import Path
 from zerodyn.errors import InputError
 
 __all__ = ["Params", "ParamsError", "ExtraOutputsError", "Link", "LINK_FIELDS", "load_params",
+           "LINK_KINDS", "BEAM_LINK_FIELDS", "BeamLinkParams", "BeamParams", "BeamArmError",
+           "BEAM_TASK_MOTIONS", "load_config", "load_beam_params", "BEAM_COMMANDS",
            "shipped_configs", "resolve_config", "is_config_name", "STIFFNESS_MODELS", "ELBOWS",
            "EXTRA_OUTPUT_KINDS"]
 
@@ -680,10 +687,15 @@ def _links_from_toml(tables) -> tuple[Link, ...]:
     links = []
     keys = ", ".join(LINK_FIELDS)
     for i, table in enumerate(tables, start=1):
+        table = dict(table)
+        kind = table.pop("kind", "spring-mass")
+        if kind != "spring-mass":
+            raise ParamsError(f"links.{i}.kind = {kind!r} is not one of "
+                              f"{', '.join(LINK_KINDS)}")
         unknown = sorted(set(table) - set(LINK_FIELDS))
         if unknown:
             raise ParamsError(f"[[arm.links]] link {i}: unknown key {unknown[0]!r} "
-                              f"(known: {keys})")
+                              f"(known: {keys}, kind)")
         missing = [k for k in LINK_FIELDS if k not in table]
         if missing:
             raise ParamsError(f"[[arm.links]] link {i}: missing key {missing[0]!r} "
@@ -769,6 +781,24 @@ def resolve_config(config: str | Path) -> Path:
                       f"or a .toml name, e.g. ./{config}")
 
 
+def _read_config(path) -> tuple[dict, str]:
+    """The TOML mapping of a configuration file or shipped name, and its source."""
+    path = resolve_config(path)
+    import tomllib
+
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ParamsError(f"cannot read config {_shown(path)}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ParamsError(f"config {_shown(path)} is not UTF-8 text (byte "
+                          f"0x{exc.object[exc.start]:02x} at offset {exc.start}); TOML "
+                          "files are UTF-8") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParamsError(f"config {str(path)!r} is not valid TOML: {exc}") from None
+    return data, str(path)
+
+
 def load_params(path: str | Path | None = None) -> Params:
     """Parameters from a TOML file or a shipped configuration's name, or the defaults
     when ``path`` is None.
@@ -787,20 +817,419 @@ def load_params(path: str | Path | None = None) -> Params:
     ------
     ParamsError
         If the file cannot be read or parsed, or holds an unknown key or a bad value.
+    BeamArmError
+        If the file describes an arm of beam links (read it with
+        :func:`load_beam_params` or :func:`load_config`).
     """
     if path is None:
         return Params()
-    path = resolve_config(path)
-    import tomllib
+    data, source = _read_config(path)
+    if _is_beam(data):
+        raise BeamArmError(str(path))
+    return Params.from_toml_dict(data, source=source)
 
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ParamsError(f"cannot read config {_shown(path)}: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        raise ParamsError(f"config {_shown(path)} is not UTF-8 text (byte "
-                          f"0x{exc.object[exc.start]:02x} at offset {exc.start}); TOML "
-                          "files are UTF-8") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParamsError(f"config {str(path)!r} is not valid TOML: {exc}") from None
-    return Params.from_toml_dict(data, source=str(path))
+
+# ---------------------------------------------------------------- beam arms
+#: Kinds of ``[[arm.links]]`` tables.
+LINK_KINDS = ("spring-mass", "beam")
+
+#: Keys of a ``kind = "beam"`` link: unit, meaning, default (None: required).
+BEAM_LINK_FIELDS = {
+    "l": ("m", "length", None),
+    "rho": ("kg/m", "mass per unit length", None),
+    "EI": ("N m^2", "bending rigidity", None),
+    "modes": ("-", "number of assumed modes (clamped with the tip load)", None),
+    "hub": ("kg m^2", "hub inertia about the joint axis, turning with the link", 0.0),
+    "m": ("kg", "mass carried at the tip (the next hub, or the payload)", 0.0),
+    "I": ("kg m^2", "inertia carried at the tip", 0.0),
+    "Im": ("kg m^2", "rotor inertia of the joint's motor (N^2 Im adds to the hub)", 0.0),
+    "N": ("-", "reduction ratio of the joint", 1.0),
+}
+
+#: Desired motions of a beam arm's output (``[task] motion``).
+BEAM_TASK_MOTIONS = ("rest-to-rest",)
+
+#: The commands that take a beam arm (the others need the closed loop).
+BEAM_COMMANDS = ("zerodyn model", "zerodyn redefine",
+                 "zerodyn poles --output joint|tip|alpha=A (zeros at rest)")
+
+
+class BeamArmError(InputError):
+    """An arm of beam links given where only the spring-mass arm is modelled: the
+    closed loop (the hybrid position/force controller, ``zerodyn simulate``,
+    ``report``, ``sweep``, ``outputs`` and the poles along the task) does not take
+    beam links yet. :meth:`refusal` words it for a command.
+
+    Parameters
+    ----------
+    config : str
+        The configuration as it was given (a name or a file).
+    """
+
+    def __init__(self, config: str):
+        self.config = config
+        super().__init__(self.refusal(None))
+
+    def refusal(self, command: str | None) -> str:
+        """The one-line refusal of ``command`` (``"simulate"``), or of the library's
+        :func:`load_params` when None.
+
+        Parameters
+        ----------
+        command : str or None
+
+        Returns
+        -------
+        str
+        """
+        what = (f"zerodyn {command} needs the closed loop, which takes spring-mass "
+                "links only until it is rebuilt for any arm (issue 19)" if command else
+                "load_params reads the spring-mass arm only; read it with "
+                "load_beam_params or load_config")
+        return (f"config {_shown(self.config)} is an arm of beam links (kind = \"beam\"): "
+                f"{what}; for a beam arm use {', '.join(BEAM_COMMANDS)}")
+
+
+def _is_beam(data: dict) -> bool:
+    links = data.get("arm", {}).get("links") if isinstance(data.get("arm"), dict) else None
+    return isinstance(links, list) and any(isinstance(t, dict) and t.get("kind") == "beam"
+                                           for t in links)
+
+
+def _number(name: str, value, *, positive: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParamsError(f"{name} = {value!r} must be a number")
+    if not math.isfinite(value):
+        raise ParamsError(f"{name} = {value!r} must be finite")
+    if value < 0 or (positive and value == 0):
+        raise ParamsError(f"{name} = {value!r} must be {'positive' if positive else 'non-negative'}")
+    return float(value)
+
+
+def _real(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParamsError(f"{name} = {value!r} must be a number")
+    if not math.isfinite(value):
+        raise ParamsError(f"{name} = {value!r} must be finite")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class BeamLinkParams:
+    """One ``kind = "beam"`` link (SI units): the keys of :data:`BEAM_LINK_FIELDS`.
+
+    Attributes
+    ----------
+    l : float, m
+    rho : float, kg/m
+    EI : float, N m²
+    modes : int
+        Assumed modes (≥ 1).
+    hub : float, kg m²
+    m : float, kg
+        Mass at the tip.
+    I : float, kg m²
+        Inertia at the tip.
+    Im : float, kg m²
+    N : float
+
+    Raises
+    ------
+    ParamsError
+        A value out of range; the message names the key.
+    """
+
+    l: float  # noqa: E741 - the usual symbol
+    rho: float
+    EI: float
+    modes: int
+    hub: float = 0.0
+    m: float = 0.0
+    I: float = 0.0  # noqa: E741 - the usual symbol
+    Im: float = 0.0
+    N: float = 1.0
+
+    def __post_init__(self):
+        for key in BEAM_LINK_FIELDS:
+            value = getattr(self, key)
+            if key == "modes":
+                if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                    raise ParamsError(f"modes = {value!r} must be an integer ≥ 1")
+                continue
+            object.__setattr__(self, key, _number(key, value,
+                                                  positive=key in ("l", "rho", "EI", "N")))
+
+    def to_dict(self) -> dict:
+        """The keys of :data:`BEAM_LINK_FIELDS` and ``kind``.
+
+        Returns
+        -------
+        dict
+        """
+        return {"kind": "beam", **{key: getattr(self, key) for key in BEAM_LINK_FIELDS}}
+
+
+#: ``[task]`` and ``[simulation]`` keys of a beam arm, with their meaning.
+BEAM_SECTIONS = {
+    "arm": ("links",),
+    "simulation": ("sampling_period", "t_end"),
+    "task": ("initial_pose", "output", "motion", "amplitude", "duration"),
+}
+
+
+@dataclass(frozen=True)
+class BeamParams:
+    """A planar arm of beam links and its task (SI units).
+
+    Attributes
+    ----------
+    links : tuple of BeamLinkParams
+        Link 1 (at the base) first; one link or more.
+    initial_pose : tuple of float, shape (n,), rad
+        ``[task] initial_pose``: the joint angles of the rest pose (default all 0,
+        the straight arm).
+    output : str or None
+        ``[task] output``: ``"joint"``, ``"tip"`` or ``"alpha=A"`` (y_i = θ_i +
+        A w_i(l_i)/l_i), None if the task names none.
+    motion : str or None
+        ``[task] motion``: one of :data:`BEAM_TASK_MOTIONS`, None without a task.
+    amplitude : tuple of float, shape (n,), rad
+        ``[task] amplitude``: the change of each output over the motion (a number
+        is the same for every link).
+    duration : float or None, s
+        ``[task] duration`` of the motion.
+    sampling_period : float, s
+        ``[simulation] sampling_period`` of the controller (default 2 ms).
+    t_end : float, s
+        ``[simulation] t_end`` (default: the motion's duration plus 1 s, else 4 s);
+        the growth threshold of a verdict is ``1 / (10 t_end)``.
+
+    Notes
+    -----
+    The task is parsed and checked now; the inversion controller that tracks it
+    comes with the closed loop for any arm (issue 19).
+    """
+
+    links: tuple
+    initial_pose: tuple = ()
+    output: str | None = None
+    motion: str | None = None
+    amplitude: tuple = ()
+    duration: float | None = None
+    sampling_period: float = 2.0e-3
+    t_end: float | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.links, tuple) or not self.links or not all(
+                isinstance(v, BeamLinkParams) for v in self.links):
+            raise ParamsError(f"links = {self.links!r} must be a tuple of at least one "
+                              "BeamLinkParams")
+        n = len(self.links)
+        pose = tuple(self.initial_pose) or (0.0,) * n
+        if len(pose) != n:
+            raise ParamsError(f"initial_pose = {list(pose)!r} must give {n} joint "
+                              f"angle{'s' if n > 1 else ''} (θ1 … θ{n})")
+        object.__setattr__(self, "initial_pose", tuple(
+            _real(f"initial_pose.{i}", v) for i, v in enumerate(pose, start=1)))
+        if self.output is not None:
+            if not isinstance(self.output, str):
+                raise ParamsError(f"output = {self.output!r} must be 'joint', 'tip' or "
+                                  "'alpha=A'")
+            _check_output(self.output, "output")
+        task = {k: getattr(self, k) for k in ("motion", "duration")}
+        given = [k for k, v in task.items() if v is not None] + (["amplitude"]
+                                                                  if self.amplitude else [])
+        if given:
+            missing = [k for k in ("output", "motion", "amplitude", "duration")
+                       if not (getattr(self, k) if k == "amplitude" else
+                               getattr(self, k) is not None)]
+            if missing:
+                raise ParamsError(f"[task] {', '.join(given)} given without "
+                                  f"{', '.join(missing)}: a motion of the output needs "
+                                  "output, motion, amplitude and duration")
+            if self.motion not in BEAM_TASK_MOTIONS:
+                raise ParamsError(f"motion = {self.motion!r} is not one of "
+                                  f"{', '.join(BEAM_TASK_MOTIONS)}")
+            object.__setattr__(self, "duration", _number("duration", self.duration,
+                                                         positive=True))
+            amp = self.amplitude
+            amp = (amp,) * n if isinstance(amp, (int, float)) else tuple(amp)
+            if len(amp) != n:
+                raise ParamsError(f"amplitude = {list(amp)!r} must give {n} value"
+                                  f"{'s' if n > 1 else ''} (one per output) or one number")
+            amp = tuple(_real(f"amplitude.{i}", v) for i, v in enumerate(amp, start=1))
+            object.__setattr__(self, "amplitude", amp)
+        object.__setattr__(self, "sampling_period", _number(
+            "sampling_period", self.sampling_period, positive=True))
+        t_end = self.t_end
+        if t_end is None:
+            t_end = self.duration + 1.0 if self.duration is not None else 4.0
+        t_end = _number("t_end", t_end, positive=True)
+        if self.duration is not None and self.duration > t_end:
+            raise ParamsError(f"duration = {self.duration!r} must not exceed t_end = "
+                              f"{t_end!r}")
+        if self.sampling_period >= t_end:
+            raise ParamsError(f"sampling_period = {self.sampling_period!r} must be shorter "
+                              f"than t_end = {t_end!r}")
+        object.__setattr__(self, "t_end", t_end)
+
+    @property
+    def n_links(self) -> int:
+        """Number of links."""
+        return len(self.links)
+
+    @property
+    def modes(self) -> tuple[int, ...]:
+        """Modes per link."""
+        return tuple(link.modes for link in self.links)
+
+    def to_dict(self) -> dict:
+        """Every value by name (SI units), links as dicts.
+
+        Returns
+        -------
+        dict
+        """
+        return {"links": [link.to_dict() for link in self.links],
+                "initial_pose": list(self.initial_pose), "output": self.output,
+                "motion": self.motion, "amplitude": list(self.amplitude),
+                "duration": self.duration, "sampling_period": self.sampling_period,
+                "t_end": self.t_end}
+
+    @classmethod
+    def from_toml_dict(cls, data: dict, *, source: str = "config") -> "BeamParams":
+        """Build from a TOML mapping whose ``[[arm.links]]`` are ``kind = "beam"``.
+
+        Parameters
+        ----------
+        data : dict
+            The TOML document (:func:`tomllib.load`).
+        source : str
+            The origin named by the messages.
+
+        Returns
+        -------
+        BeamParams
+
+        Raises
+        ------
+        ParamsError
+            An unknown section or key, a spring-mass link beside beam links, or a bad
+            value, named as ``links.<i>.<key>`` or by its key; the message starts with
+            ``source``.
+        """
+        try:
+            return cls._from_toml(data)
+        except ParamsError as exc:
+            raise type(exc)(f"{source}: {exc}") from None
+
+    @classmethod
+    def _from_toml(cls, data: dict) -> "BeamParams":
+        for section, entries in data.items():
+            if section not in BEAM_SECTIONS:
+                raise ParamsError(f"[{section}] does not apply to an arm of beam links "
+                                  f"(its sections: {', '.join(BEAM_SECTIONS)})")
+            if not isinstance(entries, dict):
+                raise ParamsError(f"[{section}] must be a table")
+            for key in entries:
+                if key not in BEAM_SECTIONS[section]:
+                    raise ParamsError(f"unknown key {key!r} in [{section}] of an arm of "
+                                      f"beam links (known: "
+                                      f"{', '.join(BEAM_SECTIONS[section])})")
+        tables = data["arm"]["links"]
+        links = []
+        for i, table in enumerate(tables, start=1):
+            if not isinstance(table, dict):
+                raise ParamsError("[arm] links must be a list of [[arm.links]] tables")
+            kind = table.get("kind", "spring-mass")
+            if kind not in LINK_KINDS:
+                raise ParamsError(f"links.{i}.kind = {kind!r} is not one of "
+                                  f"{', '.join(LINK_KINDS)}")
+            if kind != "beam":
+                raise ParamsError(f"links.{i}.kind = {kind!r} beside beam links: an arm "
+                                  "that mixes spring-mass and beam links is not modelled "
+                                  "yet (the two rotor models differ); give every link "
+                                  "kind = \"beam\"")
+            values = {}
+            for key, value in table.items():
+                if key == "kind":
+                    continue
+                if key not in BEAM_LINK_FIELDS:
+                    raise ParamsError(f"links.{i}: unknown key {key!r} of a beam link "
+                                      f"(known: kind, {', '.join(BEAM_LINK_FIELDS)})")
+                values[key] = value
+            for key, (_, _, default) in BEAM_LINK_FIELDS.items():
+                if default is None and key not in values:
+                    raise ParamsError(f"links.{i}: missing key {key!r} (a beam link gives "
+                                      "l, rho, EI and modes)")
+            try:
+                links.append(BeamLinkParams(**values))
+            except ParamsError as exc:
+                raise ParamsError(f"links.{i}.{exc}") from None
+        values = {**data.get("simulation", {}), **data.get("task", {})}
+        if "amplitude" in values and isinstance(values["amplitude"], list):
+            values["amplitude"] = tuple(values["amplitude"])
+        if "initial_pose" in values:
+            pose = values["initial_pose"]
+            if not isinstance(pose, list):
+                raise ParamsError(f"initial_pose = {pose!r} must be a list of joint angles")
+            values["initial_pose"] = tuple(pose)
+        return cls(links=tuple(links), **values)
+
+
+def _check_output(text: str, name: str) -> None:
+    import re
+
+    if text in ("joint", "tip"):
+        return
+    match = re.fullmatch(r"alpha=([-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?)", text.strip())
+    if not match or not math.isfinite(float(match.group(1))):
+        raise ParamsError(f"{name} = {text!r} must be 'joint', 'tip' or 'alpha=A' (A a "
+                          "finite number)")
+
+
+def load_beam_params(path: str | Path) -> BeamParams:
+    """An arm of beam links from a TOML file or a shipped name.
+
+    Parameters
+    ----------
+    path : str or Path
+        A TOML file or a shipped configuration (``"deluca-siciliano"``,
+        ``"uniform-beam"``).
+
+    Returns
+    -------
+    BeamParams
+
+    Raises
+    ------
+    ParamsError
+        The file cannot be read, is not an arm of beam links, or holds a bad value
+        (named, e.g. ``links.2.modes``).
+    """
+    data, source = _read_config(path)
+    if not _is_beam(data):
+        raise ParamsError(f"{source}: not an arm of beam links (no [[arm.links]] table "
+                          "with kind = \"beam\")")
+    return BeamParams.from_toml_dict(data, source=source)
+
+
+def load_config(path: str | Path | None = None) -> Params | BeamParams:
+    """Either kind of arm: :class:`BeamParams` for a file of beam links, else
+    :class:`Params` (:func:`load_params`).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A TOML file or a shipped configuration's name (None: the paper's defaults).
+
+    Returns
+    -------
+    Params or BeamParams
+    """
+    if path is None:
+        return Params()
+    data, source = _read_config(path)
+    if _is_beam(data):
+        return BeamParams.from_toml_dict(data, source=source)
+    return Params.from_toml_dict(data, source=source)
