@@ -230,10 +230,33 @@ def _aliasing_line(modes: list[float], period: float, what: str) -> None:
                       "controller cannot resolve them (aliasing dominates)", ZerodynWarning)
 
 
+def _beam_params(args):
+    """The :class:`~zerodyn.params.BeamParams` of ``--config``, or None for a
+    spring-mass arm."""
+    from zerodyn.params import BeamParams, load_config
+
+    params = load_config(args.config) if args.config else None
+    return params if isinstance(params, BeamParams) else None
+
+
+def _cmd_beam_model(args, params) -> int:
+    from zerodyn.analysis.beam_study import beam_model
+    from zerodyn.reporting.beam_report import model_lines
+
+    if args.elbow is not None:
+        raise InputError("--elbow chooses the spring-mass arm's initial pose; an arm of "
+                         "beam links rests at [task] initial_pose")
+    _emit(beam_model(params).to_dict(), args.json, lambda d: print("\n".join(model_lines(d))))
+    return 0
+
+
 def _cmd_model(args) -> int:
     from zerodyn.control.outputs import extra_outputs, output_structure
     from zerodyn.model import ArmModel
 
+    beam = _beam_params(args)
+    if beam is not None:
+        return _cmd_beam_model(args, beam)
     params = _load_params(args.config)
     if args.elbow is not None:
         params = params.replace(elbow=args.elbow)
@@ -324,11 +347,37 @@ def _cmd_outputs(args) -> int:
     return 0
 
 
+def _cmd_beam_poles(args, params) -> int:
+    from zerodyn.analysis.beam_study import output_poles_at_rest
+    from zerodyn.reporting.beam_report import poles_lines
+
+    given = [o for o, v in (("--damping", args.damping), ("--damping-in", args.damping_in),
+                            ("--sampling-period", args.sampling_period),
+                            ("--points", args.points), ("--plot", args.plot)) if v is not None]
+    if given:
+        raise InputError(f"{given[0]} applies along the task, which needs the closed loop "
+                         "of a beam arm (not built yet); poles of a beam arm are its "
+                         "zero-dynamics poles at rest (zerodyn redefine --plot draws its "
+                         "zeros against alpha)")
+    data = output_poles_at_rest(params, args.output, link=args.link).to_dict()
+    _emit(data, args.json, lambda d: print("\n".join(poles_lines(d))))
+    return _divergence_status(args, data["verdict"] == "unstable")
+
+
 def _cmd_poles(args) -> int:
     from zerodyn.analysis.stability import zero_dynamics_study
     from zerodyn.model import ArmModel
     from zerodyn.preflight import estimate_run, modes_above_nyquist
 
+    beam = _beam_params(args)
+    if beam is not None:
+        return _cmd_beam_poles(args, beam)
+    if args.output is not None or args.link is not None:
+        raise InputError(f"{'--output' if args.output is not None else '--link'} chooses "
+                         "the output of an arm of beam links (kind = \"beam\"); the "
+                         "spring-mass arm's outputs are its task's (tip position, normal "
+                         "force, extra outputs)")
+    args.points = 201 if args.points is None else args.points
     params = _load_params(args.config)
     if args.damping is not None:
         params = params.replace(damping_ratio=args.damping)
@@ -395,6 +444,38 @@ def _cmd_poles(args) -> int:
     _aliasing_line(data["elastic_modes_above_nyquist_rad_s"], T, "elastic modes")
     _emit(data, args.json, table)
     return _divergence_status(args, data["verdict"] == "unstable")
+
+
+def _cmd_redefine(args) -> int:
+    from zerodyn.analysis.beam_study import redefine_study
+
+    params = _beam_params(args)
+    if params is None:
+        raise InputError(f"redefine: config {args.config!r} is a spring-mass arm; the "
+                         "redefined outputs theta + alpha w(l)/l are those of beam links "
+                         "(kind = \"beam\"; e.g. --config uniform-beam)")
+    if args.plot:
+        check_output_file(args.plot, option="--plot", suffixes=PLOT_SUFFIXES)
+    bar = _Bar("redefine")
+    try:
+        study = redefine_study(params, link=args.link, points=args.points, progress=bar)
+    finally:
+        bar.close()
+    data = study.to_dict()
+    if args.plot:
+        from zerodyn.reporting.beam_report import save_redefine_figure
+
+        data["plot"] = save_redefine_figure(study, args.plot)
+
+    def table(d):
+        from zerodyn.reporting.beam_report import redefine_lines
+
+        print("\n".join(redefine_lines(d)))
+        if d.get("plot"):
+            print(f"  plot: {d['plot']}")
+
+    _emit(data, args.json, table)
+    return 0
 
 
 def _divergence_status(args, diverged: bool) -> int:
@@ -776,13 +857,39 @@ def build_parser() -> argparse.ArgumentParser:
                        "transition matrix, the sampled-data poles and a verdict.")
     _add_config(p)
     _add_damping(p, sampling="sampling period for sampled_max_real_part")
-    p.add_argument("--points", type=_count, default=201, metavar="N",
+    p.add_argument("--points", type=_count, default=None, metavar="N",
                    help="time grid points over the task (default 201)")
+    p.add_argument("--output", metavar="joint|tip|alpha=A", default=None,
+                   help="for an arm of beam links: the output y = theta + A w(l)/l per "
+                   "link (joint: A = 0, tip: A = 1; default the config's [task] output, "
+                   "else joint), whose zero-dynamics poles at rest are reported")
+    p.add_argument("--link", type=int, default=None, metavar="I",
+                   help="with --output: redefine link I's output only (the others stay "
+                   "joint angles)")
     p.add_argument("--plot", metavar="FILE.png", help="write the pole map and poles "
                    "against time (.png, .pdf or .svg)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     _add_run_options(p, divergence="the verdict is unstable")
     p.set_defaults(func=_cmd_poles)
+
+    p = sub.add_parser("redefine", help="an arm of beam links: zeros of y = theta + "
+                       "alpha w(l)/l against alpha, the critical alpha*, its convergence "
+                       "with modes",
+                       description="The output-redefinition study of an arm of beam "
+                       "links at its rest pose: the zeros of y = theta + alpha w(l)/l for "
+                       "alpha in [-1, 1], the largest alpha* up to which no zero lies in "
+                       "the right half-plane, how it is lost (zeros that collide or pass "
+                       "through infinity) and alpha* with 1 ... modes assumed modes.")
+    p.add_argument("--config", metavar="FILE|NAME", required=True, help="an arm of beam "
+                   "links (kind = \"beam\"), e.g. uniform-beam or deluca-siciliano")
+    p.add_argument("--link", type=int, default=None, metavar="I",
+                   help="redefine link I's output only (default: every link's)")
+    p.add_argument("--points", type=_count, default=201, metavar="N",
+                   help="alpha values of the scan of [-1, 1] (default 201)")
+    p.add_argument("--plot", metavar="FILE.png", help="write the zeros against alpha "
+                   "(.png, .pdf or .svg)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_redefine)
 
     p = sub.add_parser("simulate", help="run the task with the nonlinear arm and a "
                        "sampled controller (Fig. 7-10)",
