@@ -22,6 +22,7 @@ PAGE = ROOT / "docs" / "refusals.md"
 TOPICS = {
     "parameters": "Parameters and configuration files",
     "options": "Command-line options",
+    "beams": "Arms of beam links (until the closed loop takes them)",
     "outputs": "Output paths",
     "sizes": "Sizes",
     "trajectories": "Desired trajectories",

@@ -32,6 +32,9 @@ from zerodyn.reporting.report import REPORT_FILES
 ROOT = Path(__file__).resolve().parents[1]
 UNSTABLE = "[arm]\nIm2 = 3e-4\n"          # (N2 - 1) Im2 > I1: a real zero-dynamics pair
 STIFF = "[arm]\nEI1 = 40000.0\nEI2 = 6000.0\n"   # elastic modes above pi/T at 2 ms
+#: two links, the first a beam; KIND and MODES of the second are filled in by a case
+BEAM_TWO = ("[[arm.links]]\nkind = \"beam\"\nl = 0.5\nrho = 0.2\nEI = 1.0\nmodes = 2\n"
+            "[[arm.links]]\nKIND\nl = 0.5\nrho = 0.2\nEI = 1.0\nMODES\n")
 
 
 @dataclass(frozen=True)
@@ -237,6 +240,57 @@ CASES = [
          "made (it used to leave partial files)",
          argv=("report", "--points", "21", "--config", "{tmp}/c.toml", "--out",
                "{tmp}/r"), files={"c.toml": "[arm]\nEI1 = 1e-3\nEI2 = 1e-3\n"}),
+    # ---------------------------------------------------------- arms of beam links
+    Case("beam-simulate", "beams", "`simulate --config uniform-beam`", 2,
+         "zerodyn simulate needs the closed loop, which takes spring-mass links only",
+         "the controllers and the sampled loop are the spring-mass arm's until the closed "
+         "loop is rebuilt for any arm (issue 19); the message names what works for a beam "
+         "arm (model, redefine, poles --output)",
+         argv=("simulate", "--config", "uniform-beam")),
+    Case("beam-report", "beams", "`report --config deluca-siciliano`", 2,
+         "zerodyn report needs the closed loop", "the report runs the contact task; "
+         "refused before its folder is made", argv=("report", "--config",
+                                                    "deluca-siciliano", "--out", "{tmp}/r")),
+    Case("beam-sweep", "beams", "`sweep --vary links.1.m=0:0.2:3 --config uniform-beam`", 2,
+         "zerodyn sweep needs the closed loop", "each case is a study along the task "
+         "(and a simulation); alpha* against a parameter is for later",
+         argv=("sweep", "--vary", "links.1.m=0:0.2:3", "--config", "uniform-beam", "--out",
+               "{tmp}/s")),
+    Case("beam-outputs", "beams", "`outputs --config deluca-siciliano`", 2,
+         "zerodyn outputs needs the closed loop", "the extra outputs are those of the "
+         "spring-mass contact task", argv=("outputs", "--config", "deluca-siciliano")),
+    Case("beam-poles-damping", "beams", "`poles --config uniform-beam --damping 0.01`", 2,
+         "--damping applies along the task, which needs the closed loop of a beam arm",
+         "a beam arm's poles are those at rest (no damping model); it would be ignored",
+         argv=("poles", "--config", "uniform-beam", "--output", "tip", "--damping", "0.01")),
+    Case("beam-poles-bad-output", "beams", "`poles --config uniform-beam --output alpha=x`",
+         2, "output = 'alpha=x' must be 'joint', 'tip' or 'alpha=A'", "",
+         argv=("poles", "--config", "uniform-beam", "--output", "alpha=x")),
+    Case("spring-mass-output", "beams", "`poles --output tip` (the paper's arm)", 2,
+         "--output chooses the output of an arm of beam links",
+         "the spring-mass arm's outputs are its task's", argv=("poles", "--output", "tip")),
+    Case("redefine-spring-mass", "beams", "`redefine --config paper`", 2,
+         "redefine: config 'paper' is a spring-mass arm", "theta + alpha w(l)/l is defined "
+         "for beam links", argv=("redefine", "--config", "paper")),
+    Case("redefine-link-out-of-range", "beams", "`redefine --config deluca-siciliano "
+         "--link 3`", 2, "--link 3: the arm has 2 links (choose 1 … 2)", "",
+         argv=("redefine", "--config", "deluca-siciliano", "--link", "3",
+               "--plot", "{tmp}/z.png")),
+    Case("beam-elbow", "beams", "`model --config uniform-beam --elbow positive`", 2,
+         "--elbow chooses the spring-mass arm's initial pose", "a beam arm rests at "
+         "[task] initial_pose", argv=("model", "--config", "uniform-beam", "--elbow",
+                                      "positive")),
+    Case("beam-modes-zero", "beams", "`modes = 0` in link 2 of a beam arm", 2,
+         "links.2.modes = 0 must be an integer ≥ 1", "a link needs at least one assumed "
+         "mode; the field is named", argv=("model", "--config", "{tmp}/c.toml"),
+         files={"c.toml": BEAM_TWO.replace("KIND", "kind = \"beam\"").replace(
+             "MODES", "modes = 0")}),
+    Case("beam-mixed-arm", "beams", "a spring-mass link beside a beam link", 2,
+         "links.2.kind = 'spring-mass' beside beam links", "the beam model's rotor turns "
+         "with its own link, the paper's with the previous body: a mixed arm needs that "
+         "term first", argv=("model", "--config", "{tmp}/c.toml"),
+         files={"c.toml": BEAM_TWO.replace("KIND", "kind = \"spring-mass\"").replace(
+             "MODES", "modes = 2")}),
     # ---------------------------------------------------------------- options
     Case("negative-period", "options", "`simulate --sampling-period -1`", 2,
          "'-1' must be a positive number", "checked by the argument parser",
