@@ -235,3 +235,20 @@ def test_the_engine_at_rest_agrees_with_the_full_nonlinear_model():
                             velocities=list(sym.qd)).zeros(np.zeros(2 * arm.n_coordinates))
     err, size = matched(output_poles_at_rest(params, "tip").poles, full.zeros)
     assert np.all(err <= 1e-8 * size)
+
+
+def test_deluca_siciliano_is_minimum_phase_again_above_alpha_star(capsys):
+    """Both links redefined: the quartet born at alpha* = 0.454 returns to the
+    imaginary axis near 0.81, and the arm stays minimum phase until a pair passes
+    through infinity near 0.997; control.zeros of the arm with 2 and with 3 modes
+    per link agrees at alpha = 0.7 (a zero off the axis) and 0.9 (none)."""
+    d = run_json(capsys, "redefine", "--config", "deluca-siciliano")
+    runs = d["minimum_phase_intervals"]
+    assert len(runs) == 2 and runs[0][0] == -1.0
+    assert runs[0][1] < d["alpha_star"] < runs[0][1] + 0.01
+    assert 0.80 <= runs[1][0] <= 0.83 and runs[1][1] <= d["alpha_infinity"] < 1.0
+    for modes in (2, 3):
+        arm = beam_arm(load_config("deluca-siciliano"), modes=modes)
+        for alpha, off_axis in ((0.7, True), (0.9, False)):
+            z = control.zeros(linear_system(arm, alpha))
+            assert (np.max(z.real) > 1e-6 * np.max(np.abs(z))) == off_axis, (modes, alpha)

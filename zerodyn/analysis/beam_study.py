@@ -241,6 +241,31 @@ class RedefineStudy:
         scale = np.nanmax(np.abs(z)) if np.isfinite(z).any() else 1.0
         return np.sum(np.nan_to_num(z.real, nan=-1.0) > 1e-9 * scale, axis=1)
 
+    def minimum_phase_intervals(self) -> list[tuple[float, float]]:
+        """The runs of the scan with no zero in the open right half-plane, as
+        ``(first α, last α)`` of each run (to the grid step: α* itself comes from the
+        refined search). Above α* minimum phase may return: for De Luca & Siciliano's
+        arm with both links redefined the quartet born at α* comes back to the
+        imaginary axis near α = 0.81 (``control.zeros`` agrees).
+
+        Returns
+        -------
+        list of (float, float)
+        """
+        ok = self.right_half_plane() == 0
+        runs, start = [], None
+        for a, good in zip(self.alphas, ok):
+            if good and start is None:
+                start = a
+            if good:
+                last = a
+            elif start is not None:
+                runs.append((float(start), float(last)))
+                start = None
+        if start is not None:
+            runs.append((float(start), float(last)))
+        return runs
+
     def to_dict(self) -> dict:
         """Plain values for JSON (zeros as ``real`` and ``imag`` lists, nan as null).
 
@@ -274,6 +299,7 @@ class RedefineStudy:
             "alphas": list(map(float, self.alphas)),
             "zeros": {"real": part(self.zeros.real), "imag": part(self.zeros.imag)},
             "right_half_plane_zeros": list(map(int, self.right_half_plane())),
+            "minimum_phase_intervals": [list(r) for r in self.minimum_phase_intervals()],
         }
 
 

@@ -77,12 +77,11 @@ def redefine_lines(d: dict) -> list[str]:
     if d["alpha_infinity"] is not None and d["mechanism"] != "infinity":
         lines.append(f"  a zero pair passes through infinity at alpha = "
                      f"{d['alpha_infinity']:.6g} (C M^-1 D singular)")
-    rhp = np.asarray(d["right_half_plane_zeros"])
     alphas = np.asarray(d["alphas"])
-    lines.append(f"  scan of [{lo:g}, {hi:g}] ({len(alphas)} values): zeros in the right "
-                 f"half-plane for "
-                 + (f"{int((rhp > 0).sum())} of them, from alpha = {alphas[rhp > 0].min():.4g}"
-                    if (rhp > 0).any() else "none"))
+    step = (hi - lo) / max(len(alphas) - 1, 1)
+    runs = ", ".join(f"[{a:.4g}, {b:.4g}]" for a, b in d["minimum_phase_intervals"])
+    lines.append(f"  scan of [{lo:g}, {hi:g}] (step {step:.3g}): minimum phase for alpha in "
+                 + (runs or "none of it"))
     lines.append("  alpha* against the number of modes per link:")
     lines.append(f"    {'modes':>5s}  {'alpha*':>9s}  how it is lost")
     for r in d["alpha_star_by_modes"]:
