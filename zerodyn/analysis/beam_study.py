@@ -186,13 +186,11 @@ def mechanism_text(star: AlphaStar) -> str:
     if star.mechanism == "none":
         return "no zero enters the right half-plane in the scan"
     if star.mechanism == "infinity":
-        return ("a zero pair passes through infinity (the high-frequency gain C M^-1 D "
-                f"vanishes at alpha = {star.alpha_infinity:.6g}) and comes back as a real "
-                "pair")
+        return (f"a zero pair through infinity (C M^-1 D singular at alpha = "
+                f"{star.alpha_infinity:.6g}), back as a real pair")
     if star.mechanism == "collision":
         w = float(np.abs(above).min()) if above.size else float("nan")
-        return (f"two imaginary zero pairs collide near {w:.4g} rad/s and leave the "
-                "axis as a complex quartet")
+        return f"two imaginary pairs collide near {w:.4g} rad/s and leave the axis"
     return "a zero pair passes through the origin onto the real axis"
 
 
