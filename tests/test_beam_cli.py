@@ -252,3 +252,20 @@ def test_deluca_siciliano_is_minimum_phase_again_above_alpha_star(capsys):
         for alpha, off_axis in ((0.7, True), (0.9, False)):
             z = control.zeros(linear_system(arm, alpha))
             assert (np.max(z.real) > 1e-6 * np.max(np.abs(z))) == off_axis, (modes, alpha)
+
+
+def test_configs_lists_the_link_kind(capsys):
+    rows = {r["name"]: r for r in run_json(capsys, "configs")["configs"]}
+    assert rows["uniform-beam"]["link_kind"] == "beam" and rows["uniform-beam"]["n_links"] == 1
+    assert rows["deluca-siciliano"]["link_kind"] == "beam"
+    assert rows["paper"]["link_kind"] == "spring-mass"
+
+
+def test_the_beam_studies_import_no_matplotlib():
+    import subprocess
+
+    code = ("import sys, zerodyn.analysis.beam_study; "
+            "print('matplotlib' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False"]

@@ -259,7 +259,8 @@ CASES = [
     Case("beam-outputs", "beams", "`outputs --config deluca-siciliano`", 2,
          "zerodyn outputs needs the closed loop", "the extra outputs are those of the "
          "spring-mass contact task", argv=("outputs", "--config", "deluca-siciliano")),
-    Case("beam-poles-damping", "beams", "`poles --config uniform-beam --damping 0.01`", 2,
+    Case("beam-poles-damping", "beams", "`poles --config uniform-beam --output tip "
+         "--damping 0.01`", 2,
          "--damping applies along the task, which needs the closed loop of a beam arm",
          "a beam arm's poles are those at rest (no damping model); it would be ignored",
          argv=("poles", "--config", "uniform-beam", "--output", "tip", "--damping", "0.01")),

@@ -125,3 +125,11 @@ def test_beam_arm_refusal_names_the_command_and_what_works():
     assert "zerodyn simulate needs the closed loop" in text
     assert "zerodyn redefine" in text and "zerodyn poles --output" in text
     assert exc.exit_code == 2 and "\n" not in text
+
+
+def test_a_motion_of_zero_amplitude_is_a_task_given(tmp_path):
+    text = BEAM.replace("MODES", "2") + ("[task]\noutput = \"joint\"\nmotion = "
+                                         "\"rest-to-rest\"\namplitude = 0\nduration = 1.0\n")
+    p = load_config(_write(tmp_path, text))
+    assert p.amplitude == (0.0, 0.0) and p.to_dict()["amplitude"] == [0.0, 0.0]
+    assert load_config("deluca-siciliano").amplitude is None

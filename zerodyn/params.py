@@ -38,6 +38,7 @@ import hashlib
 import json
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,6 +47,7 @@ from zerodyn.errors import InputError
 __all__ = ["Params", "ParamsError", "ExtraOutputsError", "Link", "LINK_FIELDS", "load_params",
            "LINK_KINDS", "BEAM_LINK_FIELDS", "BeamLinkParams", "BeamParams", "BeamArmError",
            "BEAM_TASK_MOTIONS", "load_config", "load_beam_params", "BEAM_COMMANDS",
+           "OUTPUT_ALPHA",
            "shipped_configs", "resolve_config", "is_config_name", "STIFFNESS_MODELS", "ELBOWS",
            "EXTRA_OUTPUT_KINDS"]
 
@@ -993,9 +995,9 @@ class BeamParams:
         A w_i(l_i)/l_i), None if the task names none.
     motion : str or None
         ``[task] motion``: one of :data:`BEAM_TASK_MOTIONS`, None without a task.
-    amplitude : tuple of float, shape (n,), rad
+    amplitude : tuple of float, shape (n,), rad, or None
         ``[task] amplitude``: the change of each output over the motion (a number
-        is the same for every link).
+        is the same for every link); None without a task.
     duration : float or None, s
         ``[task] duration`` of the motion.
     sampling_period : float, s
@@ -1014,7 +1016,7 @@ class BeamParams:
     initial_pose: tuple = ()
     output: str | None = None
     motion: str | None = None
-    amplitude: tuple = ()
+    amplitude: tuple | None = None
     duration: float | None = None
     sampling_period: float = 2.0e-3
     t_end: float | None = None
@@ -1036,13 +1038,10 @@ class BeamParams:
                 raise ParamsError(f"output = {self.output!r} must be 'joint', 'tip' or "
                                   "'alpha=A'")
             _check_output(self.output, "output")
-        task = {k: getattr(self, k) for k in ("motion", "duration")}
-        given = [k for k, v in task.items() if v is not None] + (["amplitude"]
-                                                                  if self.amplitude else [])
+        given = [k for k in ("motion", "amplitude", "duration") if getattr(self, k) is not None]
         if given:
             missing = [k for k in ("output", "motion", "amplitude", "duration")
-                       if not (getattr(self, k) if k == "amplitude" else
-                               getattr(self, k) is not None)]
+                       if getattr(self, k) is None]
             if missing:
                 raise ParamsError(f"[task] {', '.join(given)} given without "
                                   f"{', '.join(missing)}: a motion of the output needs "
@@ -1092,7 +1091,8 @@ class BeamParams:
         """
         return {"links": [link.to_dict() for link in self.links],
                 "initial_pose": list(self.initial_pose), "output": self.output,
-                "motion": self.motion, "amplitude": list(self.amplitude),
+                "motion": self.motion,
+                "amplitude": None if self.amplitude is None else list(self.amplitude),
                 "duration": self.duration, "sampling_period": self.sampling_period,
                 "t_end": self.t_end}
 
@@ -1177,12 +1177,15 @@ class BeamParams:
         return cls(links=tuple(links), **values)
 
 
-def _check_output(text: str, name: str) -> None:
-    import re
+#: ``alpha=A`` of an output choice (A a decimal number); with ``joint`` (α = 0) and
+#: ``tip`` (α = 1) the outputs ``y = θ + α w(l)/l`` of a beam link.
+OUTPUT_ALPHA = re.compile(r"^alpha=([-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?)$")
 
+
+def _check_output(text: str, name: str) -> None:
     if text in ("joint", "tip"):
         return
-    match = re.fullmatch(r"alpha=([-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?)", text.strip())
+    match = OUTPUT_ALPHA.match(text.strip())
     if not match or not math.isfinite(float(match.group(1))):
         raise ParamsError(f"{name} = {text!r} must be 'joint', 'tip' or 'alpha=A' (A a "
                           "finite number)")

@@ -32,12 +32,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
-import re
 from dataclasses import dataclass
 
 import numpy as np
 
 from zerodyn.errors import ComputationError, InputError, InputTypeError
+from zerodyn.params import OUTPUT_ALPHA
 from zerodyn.symbolic.beam import BeamArm
 
 __all__ = ["LinearBeamArm", "linearise", "natural_frequencies_rad_s",
@@ -228,9 +228,6 @@ def frequencies(arm: BeamArm, theta=None) -> BeamFrequencies:
                            free_frequencies_rad_s(arm, theta), q[:arm.n_links].copy())
 
 
-_ALPHA = re.compile(r"^alpha=([-+]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?)$")
-
-
 def output_alpha(output) -> float:
     """The α of an output choice: ``"joint"`` (0), ``"tip"`` (1), ``"alpha=A"`` or a
     number.
@@ -256,7 +253,7 @@ def output_alpha(output) -> float:
             return 0.0
         if output == "tip":
             return 1.0
-        match = _ALPHA.match(output.strip())
+        match = OUTPUT_ALPHA.match(output.strip())
         if not match:
             raise InputError(f"output = {output!r} must be 'joint', 'tip' or 'alpha=A'")
         value = float(match.group(1))
