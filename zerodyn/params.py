@@ -879,6 +879,7 @@ class BeamArmError(InputError):
         Parameters
         ----------
         command : str or None
+            The subcommand (``"simulate"``), or None for the library's refusal.
 
         Returns
         -------

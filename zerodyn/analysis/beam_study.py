@@ -65,6 +65,7 @@ def beam_arm(params: BeamParams, *, modes: int | None = None) -> BeamArm:
     Parameters
     ----------
     params : BeamParams
+        The configuration.
     modes : int, optional
         See :func:`beam_links`.
 
@@ -152,6 +153,7 @@ def beam_model(params: BeamParams) -> BeamModel:
     Parameters
     ----------
     params : BeamParams
+        The configuration.
 
     Returns
     -------
@@ -177,6 +179,7 @@ def mechanism_text(star: AlphaStar) -> str:
     Parameters
     ----------
     star : AlphaStar
+        The result of :func:`zerodyn.analysis.beam.critical_alpha`.
 
     Returns
     -------
@@ -453,6 +456,7 @@ def output_poles_at_rest(params: BeamParams, output=None, *, link: int | None = 
     Parameters
     ----------
     params : BeamParams
+        The configuration, at its rest pose ``initial_pose``.
     output : str or float, optional
         ``"joint"``, ``"tip"``, ``"alpha=A"`` or α (default: the config's
         ``[task] output``, else ``"joint"``).

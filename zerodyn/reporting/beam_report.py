@@ -25,6 +25,7 @@ def model_lines(d: dict) -> list[str]:
     Parameters
     ----------
     d : dict
+        The result's ``to_dict()``.
 
     Returns
     -------
@@ -60,6 +61,7 @@ def redefine_lines(d: dict) -> list[str]:
     Parameters
     ----------
     d : dict
+        The result's ``to_dict()``.
 
     Returns
     -------
@@ -95,6 +97,7 @@ def poles_lines(d: dict) -> list[str]:
     Parameters
     ----------
     d : dict
+        The result's ``to_dict()``.
 
     Returns
     -------
@@ -134,6 +137,7 @@ def plot_zeros_against_alpha(study, ax=None):
     Parameters
     ----------
     study : zerodyn.analysis.beam_study.RedefineStudy
+        The output-redefinition study.
     ax : sequence of two Axes, optional
         Where to draw (default: a new figure of two panels).
 
@@ -181,6 +185,7 @@ def save_redefine_figure(study, path) -> str:
     Parameters
     ----------
     study : zerodyn.analysis.beam_study.RedefineStudy
+        The output-redefinition study.
     path : str or Path
         .png, .pdf or .svg.
 
