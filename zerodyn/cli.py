@@ -829,7 +829,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("model", help="the arm model at the initial state (M, K, "
                        "natural frequencies)",
-                       description="Print the spring-mass model at the initial state x0.")
+                       description="Print the spring-mass model at the initial state x0; "
+                       "for an arm of beam links (kind = \"beam\"), its assumed-mode model "
+                       "at the rest pose with the per-link, locked-joint and zero-torque "
+                       "frequencies.")
     _add_config(p)
     p.add_argument("--elbow", choices=ELBOWS, default=None,
                    help="elbow of the initial pose, by the sign of θ2 (default: the "
@@ -854,7 +857,10 @@ def build_parser() -> argparse.ArgumentParser:
                        "transition-matrix growth, sampled-data poles, verdict",
                        description="Linearise the zero dynamics along the precisely "
                        "tracked task (eq 34) and report frozen-time poles, the FTLE of the "
-                       "transition matrix, the sampled-data poles and a verdict.")
+                       "transition matrix, the sampled-data poles and a verdict. For an arm "
+                       "of beam links: the zero-dynamics poles at rest of the --output "
+                       "chosen, and their verdict (along a task needs the closed loop, not "
+                       "built for beam links yet).")
     _add_config(p)
     _add_damping(p, sampling="sampling period for sampled_max_real_part")
     p.add_argument("--points", type=_count, default=None, metavar="N",

@@ -131,6 +131,7 @@ class BeamModel:
         return {
             "link_kind": "beam",
             "parameters": self.params.to_dict(),
+            "assumed_parameters": [],     # a beam arm's every value is its config's
             "modes": list(self.params.modes),
             "coordinates": list(self.coordinates),
             "state_names": list(self.coordinates) + [f"{c}_d" for c in self.coordinates],
