@@ -269,3 +269,18 @@ def test_the_beam_studies_import_no_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ["False"]
+
+
+def test_poles_text_shows_pairs_once_and_lone_real_poles_signed():
+    from zerodyn.reporting.beam_report import poles_lines
+
+    poles = [(2.0, 0.0), (-2.0, 0.0), (-3.0, 0.0), (0.0, 5.0), (0.0, -5.0), (1.0, 7.0),
+             (1.0, -7.0), (-1.0, 7.0), (-1.0, -7.0)]
+    d = {"output": "tip", "alpha": 1.0, "link": None, "route": "zero_dynamics",
+         "relative_degrees": [2], "poles_at_rest": {"real": [p[0] for p in poles],
+                                                    "imag": [p[1] for p in poles]},
+         "max_real_part": 2.0, "error_bound": 1e-9, "growth_threshold_per_s": 0.05,
+         "verdict": "unstable", "minimum_phase": False}
+    line = poles_lines(d)[1]
+    assert line.startswith("  poles at rest: ±2, -3, ±5j, ")
+    assert "-1±7j" in line and "+1±7j" in line and line.count("7j") == 2

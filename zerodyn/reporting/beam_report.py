@@ -109,14 +109,16 @@ def poles_lines(d: dict) -> list[str]:
     tol = d["error_bound"]
     shown = []
     for re_, im in poles:
-        if abs(im) <= tol:                      # a real pole; a ± pair is shown once
-            if abs(re_) <= tol:
-                shown.append("0")
-            elif re_ > 0 or not any(abs(r + re_) <= tol and abs(i) <= tol for r, i in poles):
-                both = any(abs(r + re_) <= tol and abs(i) <= tol for r, i in poles)
-                shown.append(f"±{abs(re_):.6g}" if both else f"{re_:+.6g}")
-        elif im > 0:                            # a conjugate pair, shown by its upper pole
+        if im < -tol:                           # the conjugate of a pole shown
+            continue
+        if im > tol:
             shown.append(f"±{im:.6g}j" if abs(re_) <= tol else f"{re_:+.6g}±{im:.6g}j")
+            continue
+        mirrored = abs(re_) > tol and any(abs(r + re_) <= tol and abs(i) <= tol
+                                          for r, i in poles)
+        if mirrored and re_ < 0:                # a real pair ±σ is shown once
+            continue
+        shown.append(f"±{abs(re_):.6g}" if mirrored else f"{re_:+.6g}")
     return [f"zerodyn poles: zero dynamics of the output {d['output']} (alpha = "
             f"{d['alpha']:g}){which} at rest, through the engine (route {d['route']}, "
             f"relative degrees {', '.join(map(str, d['relative_degrees']))})",
