@@ -10,7 +10,7 @@ import pytest
 
 from zerodyn.cli import build_parser, main
 
-SUBCOMMANDS = ("model", "poles", "simulate", "sweep", "report", "outputs")
+SUBCOMMANDS = ("model", "poles", "simulate", "sweep", "report", "outputs", "redefine", "configs")
 
 
 def run(*args):
