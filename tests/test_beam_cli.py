@@ -284,3 +284,23 @@ def test_poles_text_shows_pairs_once_and_lone_real_poles_signed():
     line = poles_lines(d)[1]
     assert line.startswith("  poles at rest: ±2, -3, ±5j, ")
     assert "-1±7j" in line and "+1±7j" in line and line.count("7j") == 2
+
+
+def test_theory_page_shows_what_the_commands_print(tmp_path, monkeypatch, capsys):
+    """Every ``zerodyn`` command of docs/theory_beam.rst followed by a text block prints
+    those lines (a block ending in ``...`` is the start of the output)."""
+    import re
+    import shlex
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "theory_beam.rst").read_text()
+    pairs = re.findall(r"\.\. code-block:: bash\n\n   (zerodyn [^\n]+)\n\n"
+                       r"\.\. code-block:: text\n\n((?:   .*\n|\n)+)", text)
+    assert len(pairs) >= 3
+    monkeypatch.chdir(tmp_path)
+    for command, block in pairs:
+        want = [line[3:] for line in block.rstrip().splitlines()]
+        assert main(shlex.split(command)[1:]) == 0
+        got = capsys.readouterr().out.splitlines()
+        if want[-1].strip() == "...":
+            want, got = want[:-1], got[:len(want) - 1]
+        assert got == want, command
