@@ -159,9 +159,7 @@ def _emit(data: dict, as_json: bool, table) -> None:
 
 
 def _cmd_configs(args) -> int:
-    from zerodyn.params import shipped_configs
-
-    from zerodyn.params import BeamParams, load_config
+    from zerodyn.params import BeamParams, load_config, shipped_configs
 
     rows = []
     for name, path in shipped_configs().items():
@@ -467,14 +465,9 @@ def _cmd_redefine(args) -> int:
 
         data["plot"] = save_redefine_figure(study, args.plot)
 
-    def table(d):
-        from zerodyn.reporting.beam_report import redefine_lines
+    from zerodyn.reporting.beam_report import redefine_lines
 
-        print("\n".join(redefine_lines(d)))
-        if d.get("plot"):
-            print(f"  plot: {d['plot']}")
-
-    _emit(data, args.json, table)
+    _emit(data, args.json, lambda d: print("\n".join(redefine_lines(d))))
     return 0
 
 

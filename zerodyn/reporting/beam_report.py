@@ -88,6 +88,8 @@ def redefine_lines(d: dict) -> list[str]:
     lines.append(f"    {'modes':>5s}  {'alpha*':>9s}  how it is lost")
     for r in d["alpha_star_by_modes"]:
         lines.append(f"    {str(r['modes']):>5s}  {r['alpha_star']:9.6f}  {r['description']}")
+    if d.get("plot"):
+        lines.append(f"  plot: {d['plot']}")
     return lines
 
 
