@@ -133,3 +133,14 @@ def test_a_motion_of_zero_amplitude_is_a_task_given(tmp_path):
     p = load_config(_write(tmp_path, text))
     assert p.amplitude == (0.0, 0.0) and p.to_dict()["amplitude"] == [0.0, 0.0]
     assert load_config("deluca-siciliano").amplitude is None
+
+
+def test_beam_params_from_python_refuse_a_wrong_type():
+    link = BeamLinkParams(0.5, 0.2, 1.0, 2)
+    with pytest.raises(ParamsError, match="initial_pose = 0.0 must be a list"):
+        BeamParams((link,), initial_pose=0.0)
+    with pytest.raises(ParamsError, match="amplitude = 'big' must be a number or a list"):
+        BeamParams((link,), output="tip", motion="rest-to-rest", amplitude="big",
+                   duration=1.0)
+    with pytest.raises(ParamsError, match="must be a tuple of at least one BeamLinkParams"):
+        BeamParams([link])

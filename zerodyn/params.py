@@ -1028,6 +1028,9 @@ class BeamParams:
             raise ParamsError(f"links = {self.links!r} must be a tuple of at least one "
                               "BeamLinkParams")
         n = len(self.links)
+        if not isinstance(self.initial_pose, (tuple, list)):
+            raise ParamsError(f"initial_pose = {self.initial_pose!r} must be a list of "
+                              "joint angles")
         pose = tuple(self.initial_pose) or (0.0,) * n
         if len(pose) != n:
             raise ParamsError(f"initial_pose = {list(pose)!r} must give {n} joint "
@@ -1053,6 +1056,8 @@ class BeamParams:
             object.__setattr__(self, "duration", _number("duration", self.duration,
                                                          positive=True))
             amp = self.amplitude
+            if not isinstance(amp, (int, float, tuple, list)):
+                raise ParamsError(f"amplitude = {amp!r} must be a number or a list")
             amp = (amp,) * n if isinstance(amp, (int, float)) else tuple(amp)
             if len(amp) != n:
                 raise ParamsError(f"amplitude = {list(amp)!r} must give {n} value"
