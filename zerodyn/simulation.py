@@ -314,6 +314,7 @@ def compiled_loop_unavailable(plant, controller) -> str | None:
     from zerodyn.control.flexible import FlexibleHybridController
     from zerodyn.control.rigid import RigidHybridController
     from zerodyn.plant import ArmPlant
+    from zerodyn.symbolic.loop import NCOEF
     from zerodyn.trajectories import PolynomialTrajectory
 
     if type(plant) is not ArmPlant:
@@ -332,24 +333,52 @@ def compiled_loop_unavailable(plant, controller) -> str | None:
                                                        controller.extra_trajectories)]):
         if type(tr) is not PolynomialTrajectory:
             return f"the {name} trajectory is a {type(tr).__name__}, not a polynomial"
+        if len(tr.coeffs) > NCOEF:
+            return (f"the {name} trajectory has {len(tr.coeffs)} coefficients, more than "
+                    f"the compiled loop's {NCOEF}")
     return None
 
 
-def _trajectory_record(tr, nder: int) -> list:
-    coeffs = tr._derivative_coeffs(nder)
-    width = len(coeffs[0])
+def trajectory_data(tr, nder: int) -> dict:
+    """The blocks of a polynomial desired motion in the compiled loop's data
+    (:func:`zerodyn.symbolic.loop.trajectory_layout`).
+
+    Parameters
+    ----------
+    tr : PolynomialTrajectory
+        The desired motion.
+    nder : int
+        Highest derivative the controller evaluates.
+
+    Returns
+    -------
+    dict
+        ``hold``, ``t_start``, ``t_end``, ``offset``, ``scale`` and ``coeffs``
+        (nder + 1, NCOEF), the coefficients of each derivative zero-padded.
+
+    Raises
+    ------
+    ValueError
+        If the polynomial has more coefficients than the loop's ``NCOEF``.
+    """
+    from zerodyn.symbolic.loop import NCOEF
+
+    rows = tr._derivative_coeffs(nder)
+    if len(rows[0]) > NCOEF:
+        raise ValueError(f"the trajectory {tr.name!r} has {len(rows[0])} coefficients, "
+                         f"more than the compiled loop's {NCOEF}")
+    coeffs = np.zeros((nder + 1, NCOEF))
+    for k, c in enumerate(rows):
+        coeffs[k, :len(c)] = c
     offset, scale = tr._affine()
-    out = [float(tr.hold), tr.t_start, tr.t_end, offset, scale, nder, width]
-    out += [len(c) for c in coeffs]
-    for c in coeffs:
-        out += list(c) + [0.0] * (width - len(c))
-    return out
+    return dict(hold=float(tr.hold), t_start=tr.t_start, t_end=tr.t_end, offset=offset,
+                scale=scale, coeffs=coeffs)
 
 
 def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: float,
                        bounds, fixed_steps: int = 0) -> np.ndarray:
-    """The data vector of the compiled loop, in the order :mod:`zerodyn.symbolic.loop`
-    reads it (plant, controller, gains, desired motions, extra outputs).
+    """The data vector of the compiled loop, packed by the names of its layout
+    (:func:`zerodyn.symbolic.loop.data_layout`).
 
     Parameters
     ----------
@@ -373,42 +402,43 @@ def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: f
     """
     from zerodyn.control.force_rate import FORCE_RATE_METHODS
     from zerodyn.control.outputs import ZERO_ROW_RTOL
-
     from zerodyn.control.rigid import RigidHybridController
+    from zerodyn.symbolic.loop import LOOP_CONTROLLERS, data_layout
 
     c, arm = controller, controller.arm
     N = plant.arm.nq
     zero = np.zeros(2)
     E = c.constraint.E(zero)
-    Eit = np.linalg.inv(E).T
-    rigid = type(c) is RigidHybridController
-    damped = not rigid and c.damping_matrix is not None
-    if rigid:
-        fr = (0, 0.0, 0.0, 1.0)
-    else:
-        f = c.force_rate
-        fr = (FORCE_RATE_METHODS.index(f.method), f.cutoff,
-              1.0 - math.exp(-f.cutoff * f.period), f.period)
-    data = [period, rtol, atol, c.max_condition, ZERO_ROW_RTOL, fr[0], fr[1], fr[2],
-            fixed_steps, float(damped), fr[3], float(rigid)]
-    data += list(bounds) + list(plant._p) + list(arm.p) + list(plant._env)
-    data += list(arm.K_flat)
-    data += list(c.damping_matrix.ravel()) if damped else [0.0] * (N * N)
-    data += list(np.ravel(E)) + list(np.ravel(Eit)) + [c.constraint.s(zero)]
-    if rigid:
+    name = "rigid" if type(c) is RigidHybridController else "flexible"
+    layout = data_layout(plant.arm.n_links, len(plant._p), name)
+    loop = dict(T=period, rtol=rtol, atol=atol, fixed=fixed_steps,
+                controller=LOOP_CONTROLLERS.index(name), bounds=bounds, p=plant._p,
+                env=plant._env)
+    if name == "rigid":
         k = c.gains
-        data += [k.K_v, k.K_p, k.K_nv, k.K_f, k.K_fi, float(c.use_measured_tip), c.period]
-        data += _trajectory_record(c.position, 2) + _trajectory_record(c.force, 0)
-        data += [len(c.extra)]
-        for row, tr in zip(c._extra_rows, c.extra_trajectories):
-            data += list(row) + _trajectory_record(tr, 2)
-        return np.ascontiguousarray(data, dtype=float)
-    data += list(c.gains) + list(c.extra_gains)
-    data += _trajectory_record(c.position, 4) + _trajectory_record(c.force, 2)
-    data += [len(c.extra)]
-    for e, tr, degree in zip(c.extra, c.extra_trajectories, c.extra_degrees):
-        data += [degree] + list(np.asarray(e.c, float)) + _trajectory_record(tr, degree)
-    return np.ascontiguousarray(data, dtype=float)
+        ctl = dict(max_condition=c.max_condition,
+                   gains=[k.K_v, k.K_p, k.K_nv, k.K_f, k.K_fi],
+                   use_tip=float(c.use_measured_tip), period=c.period, p=arm.p, E=E,
+                   s_off=c.constraint.s(zero), position=trajectory_data(c.position, 2),
+                   force=trajectory_data(c.force, 0))
+        for j, (row, tr) in enumerate(zip(c._extra_rows, c.extra_trajectories)):
+            ctl[f"extra{j}"] = dict(row=row, trajectory=trajectory_data(tr, 2))
+        return layout.pack(dict(loop=loop, controller=ctl))
+    f = c.force_rate
+    damped = c.damping_matrix is not None
+    ctl = dict(max_condition=c.max_condition, zero_rtol=ZERO_ROW_RTOL,
+               fr_method=FORCE_RATE_METHODS.index(f.method), cutoff=f.cutoff,
+               alpha=1.0 - math.exp(-f.cutoff * f.period), fr_period=f.period,
+               damped=float(damped), p=arm.p, K=arm.K,
+               Cd=c.damping_matrix if damped else np.zeros((N, N)), E=E,
+               Eit=np.linalg.inv(E).T, s_off=c.constraint.s(zero), gains=c.gains,
+               egains=c.extra_gains, position=trajectory_data(c.position, 4),
+               force=trajectory_data(c.force, 2))
+    for j, (e, tr, degree) in enumerate(zip(c.extra, c.extra_trajectories,
+                                            c.extra_degrees)):
+        ctl[f"extra{j}"] = dict(degree=degree, c=np.asarray(e.c, float),
+                                trajectory=trajectory_data(tr, 4))
+    return layout.pack(dict(loop=loop, controller=ctl))
 
 
 def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,

@@ -18,11 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zerodyn.control.flexible import FlexibleHybridController
-from zerodyn.control import CONTROLLERS, controller_class
-from zerodyn.control.force_rate import FORCE_RATE_METHODS, ForceRateEstimator
+from zerodyn.control import CONTROLLERS, ControllerOptions, controller_class
 from zerodyn.control.outputs import check_task, extra_outputs, extra_trajectories
-from zerodyn.control.rigid import RigidHybridController
 from zerodyn.model import ArmModel
 from zerodyn.params import Params
 from zerodyn.plant import ArmPlant
@@ -122,8 +119,11 @@ class Task:
 
         Parameters
         ----------
-        name : {'flexible', 'rigid'}
-            The paper's controller or the rigid comparison.
+        name : str
+            A registered controller (:func:`~zerodyn.control.controller_names`): the
+            paper's ``'flexible'``, the rigid comparison ``'rigid'``, or one added by
+            :func:`~zerodyn.control.register_controller`; it is built by its class's
+            ``from_task`` with the options below (each reads those it uses).
         force_rate : {'ideal', 'difference', 'filtered'}, keyword-only
             How the flexible controller obtains Ḟ (:mod:`zerodyn.control.force_rate`).
         force_rate_cutoff : float, rad/s, optional, keyword-only
@@ -137,7 +137,7 @@ class Task:
 
         Returns
         -------
-        FlexibleHybridController or RigidHybridController
+        Controller
             Built on this task's arm, desired motions, constraint and extra outputs.
 
         Raises
@@ -145,25 +145,12 @@ class Task:
         ValueError
             Naming an unknown controller, ``force_rate`` or ``damping_in``.
         """
-        controller_class(name)
-        damping_in = self.params.damping_in if damping_in is None else damping_in
-        if damping_in not in ("plant", "both"):
-            raise ValueError(f"damping_in = {damping_in!r} is not one of plant, both")
-        if name == "rigid":
-            return RigidHybridController(self.arm, self.position, self.force,
-                                         self.constraint, gains=rigid_gains,
-                                         extra=self.extra,
-                                         extra_trajectories=self.extra_trajectories)
-        if force_rate not in FORCE_RATE_METHODS:
-            raise ValueError(f"force_rate = {force_rate!r} is not one of "
-                             f"{', '.join(FORCE_RATE_METHODS)}")
-        T = self.params.sampling_period
-        estimator = ForceRateEstimator(force_rate, T, force_rate_cutoff)
-        damped = damping_in == "both" and self.params.damping_ratio > 0
-        return FlexibleHybridController(
-            self.arm, self.position, self.force, self.constraint, force_rate=estimator,
-            damping_matrix=self.arm.damping_matrix if damped else None, extra=self.extra,
-            extra_trajectories=self.extra_trajectories)
+        cls = controller_class(name)
+        options = ControllerOptions(
+            force_rate=force_rate, force_rate_cutoff=force_rate_cutoff,
+            rigid_gains=rigid_gains,
+            damping_in=self.params.damping_in if damping_in is None else damping_in)
+        return cls.from_task(self, options)
 
 
 @dataclass(frozen=True)
@@ -349,8 +336,10 @@ def simulate_task(params: "Params | Task | None" = None, *, controller: str = "f
     params : Params or Task, optional
         The configuration, or its :class:`Task` already built (then ``position``,
         ``force`` and ``constraint`` come from it).
-    controller : {'flexible', 'rigid'}
-        The paper's controller (eqs 8–24) or the rigid comparison (ref [2]).
+    controller : str
+        A registered controller (:meth:`Task.controller`): the paper's ``'flexible'``
+        (eqs 8–24), the rigid comparison ``'rigid'`` (ref [2]), or one added by
+        :func:`~zerodyn.control.register_controller`.
     force_rate : {'ideal', 'difference', 'filtered'}
         How the flexible controller obtains Ḟ (see :mod:`zerodyn.control.force_rate`).
     force_rate_cutoff : float, optional
@@ -393,11 +382,8 @@ def simulate_task(params: "Params | Task | None" = None, *, controller: str = "f
     else:
         task = None
     controller_class(controller)                 # refuses an unknown name
-    if force_rate not in FORCE_RATE_METHODS:
-        raise ValueError(f"force_rate = {force_rate!r} is not one of "
-                         f"{', '.join(FORCE_RATE_METHODS)}")
-    if damping_in not in ("plant", "both"):
-        raise ValueError(f"damping_in = {damping_in!r} is not one of plant, both")
+    ControllerOptions(force_rate=force_rate, force_rate_cutoff=force_rate_cutoff,
+                      damping_in=damping_in)     # refuses an unknown option up front
     if task is None:
         task = Task.from_params(params, position=position, force=force,
                                 constraint=constraint)
@@ -438,5 +424,6 @@ def simulate_task(params: "Params | Task | None" = None, *, controller: str = "f
                       normal_force=fF, force_desired=fd, force_error=fd - fF,
                       completed=run.completed, message=message,
                       wall_time=run.wall_time,
-                      force_rate=force_rate if controller == "flexible" else "none",
+                      force_rate=getattr(getattr(ctl, "force_rate", None), "method",
+                                         "none"),
                       measurements=y, contact_lost=lost)

@@ -14,17 +14,28 @@ the task and the studies use nothing else):
 ``period``
     Its sampling period, s.
 
-:data:`CONTROLLERS` maps the names used by the task, the CLI and the reports to the
-classes; :func:`controller_class` refuses an unknown name with the known ones.
+:data:`CONTROLLERS` names the controllers shipped with zerodyn (the task, the CLI and
+the reports list them); :func:`controller_class` finds the class registered under a
+name and refuses an unknown one with the known ones. Every registered class builds
+itself for a task, ``cls.from_task(task, options)`` with the
+:class:`ControllerOptions` of the run: :meth:`zerodyn.task.Task.controller` does
+nothing else. :func:`register_controller` adds a controller defined elsewhere (a
+module of its own, or a test).
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Controller", "CONTROLLERS", "controller_class"]
+__all__ = ["Controller", "CONTROLLERS", "ControllerOptions", "controller_class",
+           "controller_names", "register_controller", "unregister_controller"]
+
+#: Where the controller's model takes the structural damping from.
+DAMPING_IN = ("plant", "both")
 
 
 @runtime_checkable
@@ -82,30 +93,126 @@ class Controller(Protocol):
         """
 
 
-#: The registry: name → (module, class), in the order the CLI and the reports list
-#: them. The classes are imported when first asked for, so that importing this
-#: module stays light; a new controller is one line here.
+@dataclass(frozen=True)
+class ControllerOptions:
+    """The options of a run that a controller's builder (``from_task``) may read.
+
+    Attributes
+    ----------
+    force_rate : {'ideal', 'difference', 'filtered'}
+        How a controller that needs Ḟ obtains it (:mod:`zerodyn.control.force_rate`).
+    force_rate_cutoff : float or None, rad/s
+        Cutoff of the ``filtered`` estimator (None: its default).
+    rigid_gains : RigidGains or None
+        Gains of the rigid comparison controller (None: its defaults).
+    damping_in : {'plant', 'both'}
+        ``'both'``: a controller with a model of the arm includes the structural
+        damping in it.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``force_rate`` or ``damping_in``, or a cutoff that is not positive.
+    """
+
+    force_rate: str = "ideal"
+    force_rate_cutoff: float | None = None
+    rigid_gains: object = None
+    damping_in: str = "plant"
+
+    def __post_init__(self):
+        from zerodyn.control.force_rate import FORCE_RATE_METHODS
+
+        if self.force_rate not in FORCE_RATE_METHODS:
+            raise ValueError(f"force_rate = {self.force_rate!r} is not one of "
+                             f"{', '.join(FORCE_RATE_METHODS)}")
+        if self.damping_in not in DAMPING_IN:
+            raise ValueError(f"damping_in = {self.damping_in!r} is not one of "
+                             f"{', '.join(DAMPING_IN)}")
+        cutoff = self.force_rate_cutoff
+        if cutoff is not None and not (cutoff > 0 and math.isfinite(cutoff)):
+            raise ValueError(f"force-rate cutoff = {cutoff!r} must be positive")
+
+
+#: The registry: name → (module, class) or the class itself, in the order the CLI and
+#: the reports list them. Shipped classes are imported when first asked for, so that
+#: importing this module stays light; a new controller is one line here (or one call
+#: of :func:`register_controller`).
 _REGISTRY = {
     "flexible": ("zerodyn.control.flexible", "FlexibleHybridController"),
     "rigid": ("zerodyn.control.rigid", "RigidHybridController"),
 }
 
-#: Names of the controllers, in the order the CLI and the reports list them.
+#: Names of the controllers shipped with zerodyn, in the order the CLI and the reports
+#: list them.
 CONTROLLERS = tuple(_REGISTRY)
 
 
-def controller_class(name: str):
-    """The controller class registered under ``name`` (one of :data:`CONTROLLERS`).
+def controller_names() -> tuple:
+    """The names registered now: :data:`CONTROLLERS` and any added by
+    :func:`register_controller`.
+
+    Returns
+    -------
+    tuple of str
+    """
+    return tuple(_REGISTRY)
+
+
+def register_controller(name: str, cls) -> None:
+    """Register the controller class ``cls`` under ``name``.
 
     Parameters
     ----------
     name : str
-        One of :data:`CONTROLLERS`.
+        A name not registered yet.
+    cls : type
+        A class fulfilling :class:`Controller` with a ``from_task(task, options)``
+        classmethod (its builder).
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is taken or ``cls`` has no builder.
+    """
+    if name in _REGISTRY:
+        raise ValueError(f"a controller named {name!r} is already registered")
+    if not callable(getattr(cls, "from_task", None)):
+        raise ValueError(f"{cls.__name__} has no from_task(task, options) builder")
+    _REGISTRY[name] = cls
+
+
+def unregister_controller(name: str) -> None:
+    """Remove a controller added by :func:`register_controller`.
+
+    Parameters
+    ----------
+    name : str
+        A registered name that is not one of :data:`CONTROLLERS`.
+
+    Raises
+    ------
+    ValueError
+        For a shipped or unknown name.
+    """
+    if name in CONTROLLERS or name not in _REGISTRY:
+        raise ValueError(f"{name!r} is not a controller added by register_controller")
+    del _REGISTRY[name]
+
+
+def controller_class(name: str):
+    """The controller class registered under ``name``.
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`controller_names`.
 
     Returns
     -------
     type
-        The class (``FlexibleHybridController``, ``RigidHybridController``).
+        The class (``FlexibleHybridController``, ``RigidHybridController``, or one
+        registered by :func:`register_controller`).
 
     Raises
     ------
@@ -115,6 +222,10 @@ def controller_class(name: str):
     import importlib
 
     if name not in _REGISTRY:
-        raise ValueError(f"controller = {name!r} is not one of {', '.join(CONTROLLERS)}")
-    module, cls = _REGISTRY[name]
-    return getattr(importlib.import_module(module), cls)
+        raise ValueError(f"controller = {name!r} is not one of "
+                         f"{', '.join(controller_names())}")
+    entry = _REGISTRY[name]
+    if isinstance(entry, tuple):
+        module, cls = entry
+        return getattr(importlib.import_module(module), cls)
+    return entry

@@ -288,6 +288,30 @@ class FlexibleHybridController:
             raise ValueError("damping in the controller's model is not available with an "
                              "extra output of relative degree 4")
 
+    @classmethod
+    def from_task(cls, task, options) -> "FlexibleHybridController":
+        """The paper's controller of ``task`` (its builder in the registry).
+
+        Parameters
+        ----------
+        task : Task
+            Arm, desired motions, constraint and extra outputs.
+        options : ControllerOptions
+            Reads ``force_rate``, ``force_rate_cutoff`` and ``damping_in`` (``'both'``
+            with a nonzero damping ratio puts the structural damping in the model).
+
+        Returns
+        -------
+        FlexibleHybridController
+        """
+        estimator = ForceRateEstimator(options.force_rate, task.params.sampling_period,
+                                       options.force_rate_cutoff)
+        damped = options.damping_in == "both" and task.params.damping_ratio > 0
+        return cls(task.arm, task.position, task.force, task.constraint,
+                   force_rate=estimator,
+                   damping_matrix=task.arm.damping_matrix if damped else None,
+                   extra=task.extra, extra_trajectories=task.extra_trajectories)
+
     @property
     def nstates(self) -> int:
         return self.force_rate.nstates

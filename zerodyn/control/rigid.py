@@ -300,6 +300,25 @@ class RigidHybridController:
             raise ValueError(f"period = {period!r} must be positive")
         self.max_condition = float(max_condition)
 
+    @classmethod
+    def from_task(cls, task, options) -> "RigidHybridController":
+        """The rigid comparison controller of ``task`` (its builder in the registry).
+
+        Parameters
+        ----------
+        task : Task
+            Arm, desired motions, constraint and extra outputs.
+        options : ControllerOptions
+            Reads ``rigid_gains`` (None: :func:`default_rigid_gains`).
+
+        Returns
+        -------
+        RigidHybridController
+        """
+        return cls(task.arm, task.position, task.force, task.constraint,
+                   gains=options.rigid_gains, extra=task.extra,
+                   extra_trajectories=task.extra_trajectories)
+
     def initial_state(self, y0) -> np.ndarray:
         """Controller state before the first sample: the force-error integral, 0 N s.
 

@@ -40,15 +40,92 @@ the sizes and output offsets come from :func:`zerodyn.symbolic.kernels.layout`.
     measurement ``y`` and controller state ``xc[0:2]``: ``out = [τ (n), next state
     (2), status, condition number]``.
 
-The layout of ``data`` is written by :func:`zerodyn.simulation.compiled_loop_data`
-and read here in the same order.
+The layout of ``data`` is :func:`data_layout` (one :class:`~zerodyn.symbolic.layout.Layout`
+per controller): :func:`zerodyn.simulation.compiled_loop_data` packs it by name and the C
+reads it through the offset macros generated from the same layout.
 """
 
 from __future__ import annotations
 
 from zerodyn.symbolic.codegen import KernelSpec
+from zerodyn.symbolic.layout import Layout
 
-__all__ = ["native_specs", "loop_source"]
+__all__ = ["native_specs", "loop_source", "data_layout", "trajectory_layout", "NCOEF",
+           "LOOP_CONTROLLERS"]
+
+#: Most coefficients of a polynomial desired motion the compiled loop evaluates.
+NCOEF = 16
+#: The controllers the compiled loop serves, by their index in ``data``.
+LOOP_CONTROLLERS = ("flexible", "rigid")
+
+
+def trajectory_layout(nder: int) -> Layout:
+    """A polynomial desired motion with ``nder`` derivatives in the loop's data.
+
+    Parameters
+    ----------
+    nder : int
+        Highest derivative evaluated.
+
+    Returns
+    -------
+    Layout
+        ``hold`` (1 or 0), ``t_start``, ``t_end``, ``offset``, ``scale`` (u = (t −
+        offset)/scale) and ``coeffs`` (nder + 1, :data:`NCOEF`): row k the coefficients
+        of the k-th derivative in ascending powers of u, zero-padded.
+    """
+    return Layout(f"trajectory{nder}", (("hold", ()), ("t_start", ()), ("t_end", ()),
+                                        ("offset", ()), ("scale", ()),
+                                        ("coeffs", (nder + 1, NCOEF))))
+
+
+def data_layout(n_links: int, n_params: int, controller: str) -> Layout:
+    """The layout of the compiled loop's ``data`` for one controller.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n (N = 3n coordinates).
+    n_params : int
+        Length of the model's parameter vector.
+    controller : {'flexible', 'rigid'}
+        One of :data:`LOOP_CONTROLLERS`.
+
+    Returns
+    -------
+    Layout
+        ``loop`` (the sampling period, tolerances, fixed steps, state bounds, the
+        controller's index and the plant's parameters and environment) and
+        ``controller`` (its model parameters, gains, constraint frame and desired
+        motions; the n − 2 extra outputs as ``extra0`` …).
+    """
+    n, N = n_links, 3 * n_links
+    loop = Layout("loop", (("T", ()), ("rtol", ()), ("atol", ()), ("fixed", ()),
+                           ("controller", ()), ("bounds", (2 * N,)), ("p", (n_params,)),
+                           ("env", (2 * N * N + 5,))))
+    if controller == "flexible":
+        extra = tuple((f"extra{j}", Layout("extra", (("degree", ()), ("c", (N,)),
+                                                     ("trajectory", trajectory_layout(4)))))
+                      for j in range(n - 2))
+        ctl = Layout("flexible", (("max_condition", ()), ("zero_rtol", ()),
+                                  ("fr_method", ()), ("cutoff", ()), ("alpha", ()),
+                                  ("fr_period", ()), ("damped", ()), ("p", (n_params,)),
+                                  ("K", (N, N)), ("Cd", (N, N)), ("E", (2, 2)),
+                                  ("Eit", (2, 2)), ("s_off", ()), ("gains", (6,)),
+                                  ("egains", (2,)), ("position", trajectory_layout(4)),
+                                  ("force", trajectory_layout(2))) + extra)
+    elif controller == "rigid":
+        extra = tuple((f"extra{j}", Layout("extra", (("row", (n,)),
+                                                     ("trajectory", trajectory_layout(2)))))
+                      for j in range(n - 2))
+        ctl = Layout("rigid", (("max_condition", ()), ("gains", (5,)), ("use_tip", ()),
+                               ("period", ()), ("p", (n_params,)), ("E", (2, 2)),
+                               ("s_off", ()), ("position", trajectory_layout(2)),
+                               ("force", trajectory_layout(0))) + extra)
+    else:
+        raise ValueError(f"controller = {controller!r} is not one of "
+                         f"{', '.join(LOOP_CONTROLLERS)}")
+    return Layout("data", (("loop", loop), ("controller", ctl)))
 
 STATUS = {0: "chunk", 1: "controller", 2: "integrator", 3: "bounds", 4: "last",
           5: "nonfinite"}
@@ -125,6 +202,15 @@ def loop_source(lay: dict, n_links: int) -> str:
     defs += [f"#define HF_{k.upper()} {v}" for k, v in hf.items() if k != "_size"]
     defs += [f"#define RG_{k.upper()} {v}" for k, v in rg.items() if k != "_size"]
     defs += [f"#define RG_SIZE {rg['_size']}"]
+    defs += [f"#define NCOEF {NCOEF}"]
+    for prefix, name in (("DF", "flexible"), ("DR", "rigid")):
+        lay_d = data_layout(n, args["p"], name)
+        defs += lay_d.c_defines(prefix)
+        extras = [str(lay_d.offset(f"controller.extra{j}")) for j in range(n - 2)]
+        defs.append(f"static const int {prefix}_EXTRA[] = {{{', '.join(extras) or '0'}}};")
+        if n > 2:
+            defs += lay_d.block("controller.extra0").c_defines(prefix + "X")
+    defs += trajectory_layout(0).c_defines("TR")
     defs += [f"#define PL_SIZE {pl['_size']}", f"#define HF_SIZE {hf['_size']}",
              f"#define DY_SIZE {dy['_size']}", f"#define DY_J {dy['J']}"]
 
@@ -153,12 +239,10 @@ void hybrid_full(const double *restrict q, const double *restrict qd,
                  const double *restrict p, const double *restrict K,
                  double *restrict out);
 
-#define MAXCOEF 64
 typedef struct {
-  int hold, nder, ncoef;
+  int hold;
   double t0, t1, off, scale;
-  int len[8];
-  const double *c;          /* (nder + 1) rows of ncoef */
+  const double *c;          /* rows of NCOEF: the coefficients of each derivative */
 } traj_t;
 
 typedef struct {
@@ -173,54 +257,52 @@ typedef struct {
   traj_t ext[NL];
 } loop_t;
 
-static const double *read_traj(const double *d, traj_t *tr) {
-  tr->hold = (int)d[0]; tr->t0 = d[1]; tr->t1 = d[2]; tr->off = d[3]; tr->scale = d[4];
-  tr->nder = (int)d[5]; tr->ncoef = (int)d[6];
-  d += 7;
-  for (int k = 0; k <= tr->nder; k++) tr->len[k] = (int)d[k];
-  d += tr->nder + 1;
-  tr->c = d;
-  return d + (tr->nder + 1) * tr->ncoef;
+/* a block of trajectory_layout (its fields sit at the same offsets for any nder) */
+static void read_traj(const double *d, traj_t *tr) {
+  tr->hold = (int)d[TR_HOLD]; tr->t0 = d[TR_T_START]; tr->t1 = d[TR_T_END];
+  tr->off = d[TR_OFFSET]; tr->scale = d[TR_SCALE]; tr->c = d + TR_COEFFS;
 }
 
 static void parse(const double *d, loop_t *L) {
-  L->T = d[0]; L->rtol = d[1]; L->atol = d[2]; L->maxcond = d[3]; L->zero_rtol = d[4];
-  L->fr_method = (int)d[5]; L->cutoff = d[6]; L->alpha = d[7]; L->fixed = (int)d[8];
-  L->damped = (int)d[9]; L->fr_period = d[10]; L->rigid = (int)d[11];
-  d += 12;
-  L->bounds = d; d += NX;
-  L->p = d; d += NP;
-  L->pc = d; d += NP;
-  L->env = d; d += NENV;
-  L->K = d; d += NQ * NQ;
-  L->Cd = d; d += NQ * NQ;
-  L->E = d; d += 4;
-  L->Eit = d; d += 4;
-  L->s_off = d[0]; d += 1;
+  L->T = d[DF_LOOP_T]; L->rtol = d[DF_LOOP_RTOL]; L->atol = d[DF_LOOP_ATOL];
+  L->fixed = (int)d[DF_LOOP_FIXED]; L->rigid = (int)d[DF_LOOP_CONTROLLER];
+  L->bounds = d + DF_LOOP_BOUNDS; L->p = d + DF_LOOP_P; L->env = d + DF_LOOP_ENV;
+  L->nextra = NL - 2;
   if (L->rigid) {
-    for (int i = 0; i < 5; i++) L->rg[i] = d[i];
-    L->use_tip = (int)d[5]; L->rg_period = d[6];
-    d += 7;
-    d = read_traj(d, &L->pos);
-    d = read_traj(d, &L->frc);
-    L->nextra = (int)d[0]; d += 1;
+    L->maxcond = d[DR_CONTROLLER_MAX_CONDITION];
+    for (int i = 0; i < 5; i++) L->rg[i] = d[DR_CONTROLLER_GAINS + i];
+    L->use_tip = (int)d[DR_CONTROLLER_USE_TIP]; L->rg_period = d[DR_CONTROLLER_PERIOD];
+    L->pc = d + DR_CONTROLLER_P; L->E = d + DR_CONTROLLER_E; L->s_off = d[DR_CONTROLLER_S_OFF];
+    read_traj(d + DR_CONTROLLER_POSITION, &L->pos);
+    read_traj(d + DR_CONTROLLER_FORCE, &L->frc);
+#if NL > 2
     for (int j = 0; j < L->nextra; j++) {
+      const double *e = d + DR_EXTRA[j];
       L->edeg[j] = 2;
-      L->ec[j] = d; d += NL;
-      d = read_traj(d, &L->ext[j]);
+      L->ec[j] = e + DRX_ROW;
+      read_traj(e + DRX_TRAJECTORY, &L->ext[j]);
     }
+#endif
     return;
   }
-  L->gains = d; d += 6;
-  L->egains = d; d += 2;
-  d = read_traj(d, &L->pos);
-  d = read_traj(d, &L->frc);
-  L->nextra = (int)d[0]; d += 1;
+  L->maxcond = d[DF_CONTROLLER_MAX_CONDITION]; L->zero_rtol = d[DF_CONTROLLER_ZERO_RTOL];
+  L->fr_method = (int)d[DF_CONTROLLER_FR_METHOD]; L->cutoff = d[DF_CONTROLLER_CUTOFF];
+  L->alpha = d[DF_CONTROLLER_ALPHA]; L->fr_period = d[DF_CONTROLLER_FR_PERIOD];
+  L->damped = (int)d[DF_CONTROLLER_DAMPED];
+  L->pc = d + DF_CONTROLLER_P; L->K = d + DF_CONTROLLER_K; L->Cd = d + DF_CONTROLLER_CD;
+  L->E = d + DF_CONTROLLER_E; L->Eit = d + DF_CONTROLLER_EIT;
+  L->s_off = d[DF_CONTROLLER_S_OFF];
+  L->gains = d + DF_CONTROLLER_GAINS; L->egains = d + DF_CONTROLLER_EGAINS;
+  read_traj(d + DF_CONTROLLER_POSITION, &L->pos);
+  read_traj(d + DF_CONTROLLER_FORCE, &L->frc);
+#if NL > 2
   for (int j = 0; j < L->nextra; j++) {
-    L->edeg[j] = (int)d[0]; d += 1;
-    L->ec[j] = d; d += NQ;
-    d = read_traj(d, &L->ext[j]);
+    const double *e = d + DF_EXTRA[j];
+    L->edeg[j] = (int)e[DFX_DEGREE];
+    L->ec[j] = e + DFX_C;
+    read_traj(e + DFX_TRAJECTORY, &L->ext[j]);
   }
+#endif
 }
 
 /* value and n derivatives, as PolynomialTrajectory._derivatives computes them */
@@ -236,9 +318,9 @@ static void traj_eval(const traj_t *tr, double t, int n, double *out) {
   }
   double u = (t - tr->off) / tr->scale;
   for (int k = 0; k <= n; k++) {
-    const double *c = tr->c + k * tr->ncoef;
+    const double *c = tr->c + k * NCOEF;
     double acc = 0.0;
-    for (int i = tr->len[k] - 1; i >= 0; i--) acc = acc * u + c[i];
+    for (int i = NCOEF - 1; i >= 0; i--) acc = acc * u + c[i];
     out[k] = acc / pow(tr->scale, (double)k);
   }
 }
