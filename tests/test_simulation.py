@@ -311,3 +311,18 @@ def test_damped_controller_model_in_c():
     a, b = run.summary(), ref.summary()
     assert a["max_position_error_m"] == pytest.approx(b["max_position_error_m"], rel=1e-5)
     assert a["max_force_error_n"] == pytest.approx(b["max_force_error_n"], rel=1e-5)
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=["paper", "three-link"])
+def test_rigid_python_step_replays_the_compiled_run_sample_by_sample(config):
+    """The compiled loop and the controller's Python step run the one generated sample
+    (:func:`zerodyn.control.rigid.sample_program`): fed the compiled run's own
+    measurements, the Python step returns its torques bit for bit at every sample,
+    carrying its own force integral from the initial state."""
+    task = Task.from_params(load_params(config))
+    run = simulate_task(task, controller="rigid", method="compiled", t_end=1.0)
+    ctl = task.controller("rigid")
+    xc = ctl.initial_state(run.measurements[0])
+    for k in range(run.time.size):
+        tau, xc = ctl.step(run.time[k], xc, run.measurements[k])
+        assert np.array_equal(tau, run.torques[k]), k

@@ -69,6 +69,16 @@ class MeasurementLayout:
     names: tuple
     size: int
 
+    @property
+    def vector(self):
+        """The same layout as a named :class:`~zerodyn.symbolic.layout.Layout` (blocks
+        ``x``, ``xd``, ``tip``, ``tip_velocity``, ``force``, ``force_rate``)."""
+        from zerodyn.symbolic.layout import Layout
+
+        N = 3 * self.n_links
+        return Layout("y", (("x", (N,)), ("xd", (N,)), ("tip", (2,)),
+                            ("tip_velocity", (2,)), ("force", (2,)), ("force_rate", (2,))))
+
 
 @functools.lru_cache(maxsize=None)
 def measurement_layout(n_links: int) -> MeasurementLayout:

@@ -134,12 +134,12 @@ class CompiledLoop:
         why = compiled_loop_unavailable(plant, controller)
         if why:
             raise ValueError(f"method = 'compiled' is not available: {why}")
-        from zerodyn.model import load_kernels
+        from zerodyn.control.library import loop_library
 
         self.plant, self.controller = plant, controller
         self.n_links = plant.arm.n_links
         self.nstates = plant.nstates
-        self.library = load_kernels(n_links=self.n_links)
+        self.library = loop_library(type(controller), self.n_links)
         bounds = np.full(self.nstates, np.inf) if bounds is None else np.asarray(
             bounds, float)
         if bounds.shape != (self.nstates,):
@@ -285,13 +285,7 @@ class CompiledLoop:
         SingularConfigurationError
             The exception (not raised).
         """
-        from zerodyn.control.rigid import RigidHybridController, _singular
-
-        if type(self.controller) is RigidHybridController:
-            return _singular(t, condition, self.controller.max_condition)
-        from zerodyn.control.flexible import SingularConfigurationError
-
-        return SingularConfigurationError(t, condition, self.controller.max_condition)
+        return self.controller.singular_error(t, condition)
 
 
 def compiled_loop_unavailable(plant, controller) -> str | None:
@@ -324,6 +318,8 @@ def compiled_loop_unavailable(plant, controller) -> str | None:
     if type(controller) not in (FlexibleHybridController, RigidHybridController):
         return (f"the controller is a {type(controller).__name__}, not the "
                 "FlexibleHybridController or the RigidHybridController")
+    if not hasattr(controller, "loop_name"):
+        return f"the controller {type(controller).__name__} has no compiled sample"
     if not controller.constraint.is_line:
         return "the controller's constraint is not a straight line"
     if controller.arm.n_links != plant.arm.n_links:
@@ -337,42 +333,6 @@ def compiled_loop_unavailable(plant, controller) -> str | None:
             return (f"the {name} trajectory has {len(tr.coeffs)} coefficients, more than "
                     f"the compiled loop's {NCOEF}")
     return None
-
-
-def trajectory_data(tr, nder: int) -> dict:
-    """The blocks of a polynomial desired motion in the compiled loop's data
-    (:func:`zerodyn.symbolic.loop.trajectory_layout`).
-
-    Parameters
-    ----------
-    tr : PolynomialTrajectory
-        The desired motion.
-    nder : int
-        Highest derivative the controller evaluates.
-
-    Returns
-    -------
-    dict
-        ``hold``, ``t_start``, ``t_end``, ``offset``, ``scale`` and ``coeffs``
-        (nder + 1, NCOEF), the coefficients of each derivative zero-padded.
-
-    Raises
-    ------
-    ValueError
-        If the polynomial has more coefficients than the loop's ``NCOEF``.
-    """
-    from zerodyn.symbolic.loop import NCOEF
-
-    rows = tr._derivative_coeffs(nder)
-    if len(rows[0]) > NCOEF:
-        raise ValueError(f"the trajectory {tr.name!r} has {len(rows[0])} coefficients, "
-                         f"more than the compiled loop's {NCOEF}")
-    coeffs = np.zeros((nder + 1, NCOEF))
-    for k, c in enumerate(rows):
-        coeffs[k, :len(c)] = c
-    offset, scale = tr._affine()
-    return dict(hold=float(tr.hold), t_start=tr.t_start, t_end=tr.t_end, offset=offset,
-                scale=scale, coeffs=coeffs)
 
 
 def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: float,
@@ -400,45 +360,13 @@ def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: f
     ndarray, float64, C-contiguous
         The flat data vector.
     """
-    from zerodyn.control.force_rate import FORCE_RATE_METHODS
-    from zerodyn.control.outputs import ZERO_ROW_RTOL
-    from zerodyn.control.rigid import RigidHybridController
-    from zerodyn.symbolic.loop import LOOP_CONTROLLERS, data_layout
+    from zerodyn.symbolic.loop import data_layout
 
-    c, arm = controller, controller.arm
-    N = plant.arm.nq
-    zero = np.zeros(2)
-    E = c.constraint.E(zero)
-    name = "rigid" if type(c) is RigidHybridController else "flexible"
+    name = controller.loop_name
     layout = data_layout(plant.arm.n_links, len(plant._p), name)
-    loop = dict(T=period, rtol=rtol, atol=atol, fixed=fixed_steps,
-                controller=LOOP_CONTROLLERS.index(name), bounds=bounds, p=plant._p,
-                env=plant._env)
-    if name == "rigid":
-        k = c.gains
-        ctl = dict(max_condition=c.max_condition,
-                   gains=[k.K_v, k.K_p, k.K_nv, k.K_f, k.K_fi],
-                   use_tip=float(c.use_measured_tip), period=c.period, p=arm.p, E=E,
-                   s_off=c.constraint.s(zero), position=trajectory_data(c.position, 2),
-                   force=trajectory_data(c.force, 0))
-        for j, (row, tr) in enumerate(zip(c._extra_rows, c.extra_trajectories)):
-            ctl[f"extra{j}"] = dict(row=row, trajectory=trajectory_data(tr, 2))
-        return layout.pack(dict(loop=loop, controller=ctl))
-    f = c.force_rate
-    damped = c.damping_matrix is not None
-    ctl = dict(max_condition=c.max_condition, zero_rtol=ZERO_ROW_RTOL,
-               fr_method=FORCE_RATE_METHODS.index(f.method), cutoff=f.cutoff,
-               alpha=1.0 - math.exp(-f.cutoff * f.period), fr_period=f.period,
-               damped=float(damped), p=arm.p, K=arm.K,
-               Cd=c.damping_matrix if damped else np.zeros((N, N)), E=E,
-               Eit=np.linalg.inv(E).T, s_off=c.constraint.s(zero), gains=c.gains,
-               egains=c.extra_gains, position=trajectory_data(c.position, 4),
-               force=trajectory_data(c.force, 2))
-    for j, (e, tr, degree) in enumerate(zip(c.extra, c.extra_trajectories,
-                                            c.extra_degrees)):
-        ctl[f"extra{j}"] = dict(degree=degree, c=np.asarray(e.c, float),
-                                trajectory=trajectory_data(tr, 4))
-    return layout.pack(dict(loop=loop, controller=ctl))
+    loop = dict(T=period, rtol=rtol, atol=atol, fixed=fixed_steps, bounds=bounds,
+                p=plant._p, env=plant._env)
+    return layout.pack(dict(loop=loop, controller=controller.loop_data()))
 
 
 def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,

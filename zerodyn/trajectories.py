@@ -43,7 +43,15 @@ __all__ = [
     "Trajectory",
     "inv_T_derivatives",
     "paper_force_trajectory",
+    "FRAME_KERNEL",
+    "frame_callback",
+    "polynomial_program",
+    "trajectory_callback",
+    "trajectory_data",
+    "trajectory_kernel",
+    "line_frame_program",
     "paper_position_trajectory",
+    "polynomial_expressions",
     "require_order",
 ]
 
@@ -347,6 +355,40 @@ class PolynomialTrajectory(Trajectory):
             out[k] = acc / scale**k
         return out
 
+    def loop_data(self, nder: int) -> dict:
+        """The blocks of this desired motion in a generated loop's data
+        (:func:`zerodyn.symbolic.loop.trajectory_layout`, read by
+        :func:`polynomial_expressions`).
+
+        Parameters
+        ----------
+        nder : int
+            Highest derivative the controller evaluates.
+
+        Returns
+        -------
+        dict
+            ``hold``, ``t_start``, ``t_end``, ``offset``, ``scale`` and ``coeffs``
+            (nder + 1, NCOEF): the coefficients of each derivative, zero-padded.
+
+        Raises
+        ------
+        ValueError
+            If the polynomial has more coefficients than the loop's ``NCOEF``.
+        """
+        from zerodyn.symbolic.loop import NCOEF
+
+        rows = self._derivative_coeffs(nder)
+        if len(rows[0]) > NCOEF:
+            raise ValueError(f"the trajectory {self.name!r} has {len(rows[0])} "
+                             f"coefficients, more than the compiled loop's {NCOEF}")
+        coeffs = np.zeros((nder + 1, NCOEF))
+        for k, c in enumerate(rows):
+            coeffs[k, :len(c)] = c
+        offset, scale = self._affine()
+        return dict(hold=float(self.hold), t_start=self.t_start, t_end=self.t_end,
+                    offset=offset, scale=scale, coeffs=coeffs)
+
     def _derivative_coeffs(self, n: int) -> tuple:
         cache = self.__dict__.setdefault("_dcoeffs", [tuple(self.coeffs)])
         while len(cache) <= n:
@@ -394,6 +436,213 @@ class PolynomialTrajectory(Trajectory):
             outside = (times < self.t_start) | (times > self.t_end)
             out[1:, outside] = 0.0
         return out
+
+
+def polynomial_expressions(block: dict, t, n: int, *, let=None) -> list:
+    """The value and ``n`` derivatives of a polynomial desired motion as sympy
+    expressions of its data block: the one definition the generated loop evaluates
+    (:meth:`PolynomialTrajectory._derivatives` step by step: the held value outside the
+    window, Horner on each derivative's coefficients, divided by scale^k).
+
+    Parameters
+    ----------
+    block : dict of str -> sympy.Matrix
+        The symbols of a ``trajectory_layout`` block (``hold``, ``t_start``, ``t_end``,
+        ``offset``, ``scale``, ``coeffs``), as :meth:`Layout.symbols` names them
+        relative to the block.
+    t : sympy.Expr
+        Time, s.
+    n : int
+        Highest derivative.
+    let : callable, optional, keyword-only
+        ``let(name, expr) -> Matrix`` of the program the expressions go into: the
+        argument u is named there once, so that it is rounded once, as in Python.
+
+    Returns
+    -------
+    list of sympy.Expr, length n + 1
+    """
+    import sympy as sp
+
+    hold, t0, t1 = block["hold"][0], block["t_start"][0], block["t_end"][0]
+    offset, scale = block["offset"][0], block["scale"][0]
+    coeffs = block["coeffs"]
+    with sp.evaluate(False):
+        held = sp.And(hold > 0.5, sp.Or(t < t0, t > t1))
+        tc = sp.Piecewise((sp.Min(sp.Max(t, t0), t1), held), (t, True))
+        u = (tc - offset) / scale
+    if let is not None:
+        u = let("u", u, exact=True)[0]
+    out = []
+    for k in range(n + 1):
+        with sp.evaluate(False):
+            acc = coeffs[k, coeffs.cols - 1]
+            for i in reversed(range(coeffs.cols - 1)):
+                acc = acc * u + coeffs[k, i]
+            value = acc if k == 0 else acc / scale if k == 1 else acc / sp.Pow(scale, k)
+            out.append(value if k == 0 else sp.Piecewise((0, held), (value, True)))
+    if let is not None:
+        out = list(let("traj", out, exact=True))
+    return out
+
+
+def trajectory_kernel(nder: int) -> tuple:
+    """The layout of a desired-motion kernel ``traj<nder>_<role>`` a generated
+    controller calls: ``(t (1), block (trajectory_layout(nder))) -> d (nder + 1)``, the
+    value and derivatives at t.
+
+    Parameters
+    ----------
+    nder : int
+        Highest derivative.
+
+    Returns
+    -------
+    tuple
+        (args, outputs) as :func:`zerodyn.symbolic.kernels.layout` gives kernels.
+    """
+    from zerodyn.symbolic.loop import trajectory_layout
+
+    return ((("t", 1), ("block", trajectory_layout(nder).size)), (("d", (nder + 1,)),))
+
+
+def polynomial_program(nder: int):
+    """A polynomial desired motion as the generated kernel ``poly<nder>``
+    (:func:`trajectory_kernel`; the arithmetic of :func:`polynomial_expressions`).
+
+    Parameters
+    ----------
+    nder : int
+        Highest derivative.
+
+    Returns
+    -------
+    SampleProgram
+    """
+    from zerodyn.symbolic.layout import Layout
+    from zerodyn.symbolic.loop import trajectory_layout
+    from zerodyn.symbolic.program import SampleProgram
+
+    block = trajectory_layout(nder)
+    prog = SampleProgram(f"poly{nder}", [("t", Layout("t", (("t", ()),))),
+                                         ("block", block)],
+                         Layout("d", (("d", (nder + 1,)),)), {})
+    d = polynomial_expressions(prog.inputs["block"], prog.inputs["t"]["t"][0], nder,
+                               let=prog.let)
+    prog.output({"d": d})
+    return prog
+
+
+def trajectory_data(tr: Trajectory, nder: int) -> dict:
+    """The data block of desired motion ``tr`` for a generated controller: its
+    :meth:`PolynomialTrajectory.loop_data`, zeros for another kind of trajectory
+    (which the Python step evaluates through :func:`trajectory_callback`).
+
+    Parameters
+    ----------
+    tr : Trajectory
+        The desired motion.
+    nder : int
+        Highest derivative the controller evaluates.
+
+    Returns
+    -------
+    dict
+    """
+    if type(tr) is PolynomialTrajectory:
+        return tr.loop_data(nder)
+    from zerodyn.symbolic.loop import trajectory_layout
+
+    return trajectory_layout(nder).unpack(np.zeros(trajectory_layout(nder).size))
+
+
+def trajectory_callback(tr: Trajectory, nder: int):
+    """Desired motion ``tr`` as a C-callable kernel of :func:`trajectory_kernel` (the
+    Python step of a generated controller on a trajectory that is not a polynomial).
+
+    Parameters
+    ----------
+    tr : Trajectory
+        The desired motion.
+    nder : int
+        Highest derivative.
+
+    Returns
+    -------
+    ctypes function
+        Keep a reference while it may be called.
+    """
+    import ctypes
+
+    ptr = ctypes.POINTER(ctypes.c_double)
+
+    def kernel(t, block, out):
+        for k, value in enumerate(tr.derivatives(float(t[0]), nder)):
+            out[k] = float(value)
+
+    return ctypes.CFUNCTYPE(None, ptr, ptr, ptr)(kernel)
+
+
+#: The ``frame`` kernel a generated controller calls (args, outputs as
+#: :func:`zerodyn.symbolic.kernels.layout` gives kernels): the along-surface coordinate
+#: s, E and Ė at the tip position r and velocity ṙ; ``line`` = [E (row-major), s
+#: offset] describes a straight line (ignored by the frame of another constraint).
+FRAME_KERNEL = ((("r", 2), ("rd", 2), ("line", 5)),
+                (("s", (1,)), ("E", (2, 2)), ("E_dot", (2, 2))))
+
+
+def line_frame_program():
+    """The frame of a straight line as a generated kernel ``line_frame``: s = E₀·r +
+    s_offset, E constant, Ė = 0 (:data:`FRAME_KERNEL`).
+
+    Returns
+    -------
+    SampleProgram
+    """
+    import sympy as sp
+
+    from zerodyn.symbolic.layout import Layout
+    from zerodyn.symbolic.program import SampleProgram
+
+    args, outs = FRAME_KERNEL
+    prog = SampleProgram("line_frame", [(a, Layout(a, ((a, (k,)),))) for a, k in args],
+                         Layout("frame", outs), {})
+    r, line = prog.inputs["r"]["r"], prog.inputs["line"]["line"]
+    prog.output({"s": [line[0] * r[0] + line[1] * r[1] + line[4]],
+                 "E": sp.Matrix(2, 2, list(line[:4])), "E_dot": sp.zeros(2, 2)})
+    return prog
+
+
+def frame_callback(constraint: "Constraint"):
+    """The ``frame`` kernel of any constraint as a C-callable Python function (for the
+    Python step on a curved constraint; the compiled loop serves lines only).
+
+    Parameters
+    ----------
+    constraint : Constraint
+        The tip constraint.
+
+    Returns
+    -------
+    ctypes function
+        ``frame(r, rd, line, out)`` writing s, E and Ė = (∂E/∂r) ṙ; keep a reference
+        while it may be called.
+    """
+    import ctypes
+
+    ptr = ctypes.POINTER(ctypes.c_double)
+
+    def frame(r, rd, line, out):
+        rv = np.array([r[0], r[1]])
+        v = np.array([rd[0], rd[1]])
+        zero = np.zeros(2)
+        E = constraint.E(rv)
+        E_dot = constraint.E_derivatives(rv, v, zero, zero).E_dot
+        values = np.concatenate([[constraint.s(rv)], E.ravel(), E_dot.ravel()])
+        for i, value in enumerate(values):
+            out[i] = float(value)
+
+    return ctypes.CFUNCTYPE(None, ptr, ptr, ptr, ptr)(frame)
 
 
 def paper_position_trajectory() -> PolynomialTrajectory:

@@ -316,6 +316,56 @@ class FlexibleHybridController:
     def nstates(self) -> int:
         return self.force_rate.nstates
 
+    #: The compiled loop's name for this controller (its data layout and library).
+    loop_name = "flexible"
+    #: The modules whose text defines its compiled sample (part of the cache key).
+    loop_modules = ("zerodyn.control.flexible", "zerodyn.control.outputs",
+                    "zerodyn.control.force_rate")
+
+    def singular_error(self, t: float, condition: float) -> "SingularConfigurationError":
+        """The error of a singular sample at ``t`` (not raised), naming the matrix.
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample.
+        condition : float
+            Its condition number.
+
+        Returns
+        -------
+        SingularConfigurationError
+        """
+        return SingularConfigurationError(t, condition, self.max_condition)
+
+    def loop_data(self) -> dict:
+        """The controller's block of the compiled loop's data, by name
+        (:func:`zerodyn.symbolic.loop.data_layout`).
+
+        Returns
+        -------
+        dict
+        """
+        N = self.arm.nq
+        E = self.constraint.E(np.zeros(2))
+        f = self.force_rate
+        damped = self.damping_matrix is not None
+        from zerodyn.control.force_rate import FORCE_RATE_METHODS
+
+        out = dict(max_condition=self.max_condition, zero_rtol=outputs.ZERO_ROW_RTOL,
+                   fr_method=FORCE_RATE_METHODS.index(f.method), cutoff=f.cutoff,
+                   alpha=1.0 - math.exp(-f.cutoff * f.period), fr_period=f.period,
+                   damped=float(damped), p=self.arm.p, K=self.arm.K,
+                   Cd=self.damping_matrix if damped else np.zeros((N, N)), E=E,
+                   Eit=np.linalg.inv(E).T, s_off=self.constraint.s(np.zeros(2)),
+                   gains=self.gains, egains=self.extra_gains,
+                   position=self.position.loop_data(4), force=self.force.loop_data(2))
+        for j, (e, tr, degree) in enumerate(zip(self.extra, self.extra_trajectories,
+                                                self.extra_degrees)):
+            out[f"extra{j}"] = dict(degree=degree, c=np.asarray(e.c, float),
+                                    trajectory=tr.loop_data(4))
+        return out
+
     def initial_state(self, y0) -> np.ndarray:
         """Controller state before the first sample (the force-rate estimator's).
 

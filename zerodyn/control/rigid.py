@@ -48,7 +48,8 @@ from zerodyn.control.flexible import SingularConfigurationError
 from zerodyn.model import ArmModel
 from zerodyn.plant import measurement_layout
 from zerodyn.params import Params
-from zerodyn.trajectories import REQUIRED_ORDERS, Constraint, Trajectory, require_order
+from zerodyn.trajectories import (REQUIRED_ORDERS, Constraint, Trajectory, frame_callback,
+                                  require_order, trajectory_data)
 
 __all__ = ["GAIN_PLACEMENTS", "RigidGains", "RigidHybridController", "RigidSignals",
            "default_rigid_gains"]
@@ -208,6 +209,186 @@ class RigidSignals:
     E_dot: np.ndarray
 
 
+def _block(d: dict, prefix: str) -> list:
+    """The symbols of the nested block ``prefix`` of ``d``, in vector order."""
+    return [s for k, v in d.items() if k.startswith(prefix + ".") for s in v]
+
+
+def loop_calls(n_links: int) -> tuple:
+    """The kernels the rigid controller's sample calls, in the order of its table.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    tuple of str
+        The arm's ``rigid``, the constraint's ``frame`` and one desired-motion kernel
+        per role (``traj2_position``, ``traj0_force``, ``traj2_extra<j>``).
+    """
+    return (("rigid", "frame", "traj2_position", "traj0_force")
+            + tuple(f"traj2_extra{j}" for j in range(n_links - 2)))
+
+
+def initial_program(n_links: int, n_params: int):
+    """The rigid controller's initial state as a program: the force-error integral
+    starts at 0 N s.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    n_params : int
+        Length of the model's parameter vector.
+
+    Returns
+    -------
+    SampleProgram
+        ``ctl_rigid_init(y, d, xc)``.
+    """
+    from zerodyn.plant import measurement_layout
+    from zerodyn.symbolic.layout import Layout
+    from zerodyn.symbolic.loop import data_layout
+    from zerodyn.symbolic.program import SampleProgram
+
+    data = data_layout(n_links, n_params, "rigid").block("controller")
+    prog = SampleProgram("ctl_rigid_init", [("y", measurement_layout(n_links).vector),
+                                            ("d", data)],
+                         Layout("xc", (("xi", ()),)), {})
+    prog.output({"xi": 0})
+    return prog
+
+
+def output_layout(n_links: int):
+    """What the rigid controller's sample writes.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    Layout
+        ``tau`` (n), ``xc_next`` (1), ``status`` (0; 1: E Jr singular; 2: a non-finite
+        τ), ``cond`` (of E Jr) and ``signals``, the fields of :class:`RigidSignals`.
+    """
+    from zerodyn.symbolic.layout import Layout
+
+    signals = Layout("signals", (("r", (2,)), ("r_dot", (2,)), ("y_P", (2,)),
+                                 ("y_Pd", (3,)), ("y_n_dot", ()), ("accel_command", (2,)),
+                                 ("f_F", ()), ("f_Fd", ()), ("f_cmd", ()), ("F_cmd", (2,)),
+                                 ("E", (2, 2)), ("E_dot", (2, 2))))
+    return Layout("out", (("tau", (n_links,)), ("xc_next", (1,)), ("status", ()),
+                          ("cond", ()), ("signals", signals)))
+
+
+def sample_program(n_links: int, n_params: int, kernels: dict):
+    """The rigid controller's sample, written once
+    (:class:`~zerodyn.symbolic.program.SampleProgram`).
+
+    Inputs ``t`` (1), ``y`` (the measurement), ``xc`` (the force-error integral ξ) and
+    ``d`` (the controller block of :func:`zerodyn.symbolic.loop.data_layout`); it
+    calls the arm's ``rigid`` kernel and the constraint's ``frame``
+    (:data:`zerodyn.trajectories.FRAME_KERNEL`) and writes :func:`output_layout`. The
+    compiled loop and :meth:`RigidHybridController.step` both run it.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    n_params : int
+        Length of the model's parameter vector.
+    kernels : dict
+        The kernels it may call (name -> (args, outputs)): the arm library's and
+        ``frame``.
+
+    Returns
+    -------
+    SampleProgram
+    """
+    import sympy as sp
+
+    from zerodyn.plant import measurement_layout
+    from zerodyn.symbolic.layout import Layout
+    from zerodyn.symbolic.loop import data_layout
+    from zerodyn.symbolic.program import SampleProgram, dot, isfinite, not_le
+    from zerodyn.trajectories import trajectory_kernel
+
+    n, N = n_links, 3 * n_links
+    data = data_layout(n, n_params, "rigid").block("controller")
+    prog = SampleProgram("ctl_rigid", [("t", Layout("t", (("t", ()),))),
+                                       ("y", measurement_layout(n).vector),
+                                       ("xc", Layout("xc", (("xi", ()),))), ("d", data)],
+                         output_layout(n), kernels, loop_calls(n))
+    t = prog.inputs["t"]["t"][0]
+    y, d = prog.inputs["y"], prog.inputs["d"]
+    xi = prog.inputs["xc"]["xi"][0]
+    th, thd = list(y["x"][:n, 0]), list(y["xd"][:n, 0])
+    zeros = [0] * (N - n)
+    R = prog.call("rigid", th + zeros, thd + zeros, d["p"])
+    Mr, hr, Jr, Jdq, tip_r = R["Mr"], R["hr"], R["Jr"], R["Jr_dot_qd"], R["tip_r"]
+    Kv, Kp, Knv, Kf, Kfi = d["gains"]
+    F = y["force"]
+    with sp.evaluate(False):
+        # the tip: rigid kinematics of θ, or the measured one (a tip sensor)
+        use_tip = d["use_tip"][0] > 0.5
+        r = prog.let("r", [sp.Piecewise((y["tip"][k], use_tip), (tip_r[k], True))
+                           for k in range(2)], exact=True)
+        rd = prog.let("rd", [sp.Piecewise((y["tip_velocity"][k], use_tip),
+                                          (dot(Jr[k, :], thd), True)) for k in range(2)],
+                      exact=True)
+    fr = prog.call("frame", r, rd, list(d["E"]) + [d["s_off"][0]])
+    s, E, E_dot = fr["s"][0], fr["E"], fr["E_dot"]
+    prog.kernels.update(traj2_position=trajectory_kernel(2), traj0_force=trajectory_kernel(0),
+                        **{f"traj2_extra{e}": trajectory_kernel(2) for e in range(n - 2)})
+    yd = prog.call("traj2_position", [t], _block(d, "position"))["d"]
+    with sp.evaluate(False):
+        yP = prog.let("yP", [s, dot(E[0, :], rd)], exact=True)
+        yn_dot = prog.let("yn", [dot(E[1, :], rd)], exact=True)[0]
+        acc = prog.let("acc", [yd[2] + Kv * (yd[1] - yP[1]) + Kp * (yd[0] - yP[0]),
+                               (-Knv) * yn_dot], exact=True)
+        # f_F = (E⁻ᵀ F)[1] by Cramer's rule on Eᵀ
+        f1 = prog.let("fF", [(E[0, 0] * F[1] - E[0, 1] * F[0])
+                             / (E[0, 0] * E[1, 1] - E[1, 0] * E[0, 1])], exact=True)[0]
+    fd = prog.call("traj0_force", [t], _block(d, "force"))["d"][0]
+    with sp.evaluate(False):
+        f_cmd = prog.let("fcmd", [fd + Kf * (fd - f1) + Kfi * xi], exact=True)[0]
+        Fc = prog.let("Fc", [E[1, 0] * f_cmd, E[1, 1] * f_cmd], exact=True)
+    A = [[None] * n for _ in range(n)]
+    b = [None] * n
+    with sp.evaluate(False):
+        for row in range(2):
+            for j in range(n):
+                A[row][j] = E[row, 0] * Jr[0, j] + E[row, 1] * Jr[1, j]
+            b[row] = (acc[row] - (E[row, 0] * Jdq[0] + E[row, 1] * Jdq[1])
+                      - (E_dot[row, 0] * rd[0] + E_dot[row, 1] * rd[1]))
+    for e in range(n - 2):
+        # extra output c·θ on the rigid model: ë = ë_d + K_v ė~ + K_p e~
+        c = list(d[f"extra{e}.row"])
+        ud = prog.call(f"traj2_extra{e}", [t], _block(d, f"extra{e}.trajectory"))["d"]
+        with sp.evaluate(False):
+            A[2 + e] = c
+            b[2 + e] = ud[2] + Kv * (ud[1] - dot(c, thd)) + Kp * (ud[0] - dot(c, th))
+    thdd, cond = prog.solve("thdd", sp.Matrix(A), sp.Matrix(b), exact=True)
+    with sp.evaluate(False):
+        tau = prog.let("tau", [dot(Mr[i, :], thdd) + hr[i] + (Jr[0, i] * Fc[0]
+                                                            + Jr[1, i] * Fc[1])
+                               for i in range(n)], exact=True)
+        xc_next = prog.let("xi", [xi + d["period"][0] * (fd - f1)], exact=True)
+    status = sp.Piecewise((1, not_le(cond, d["max_condition"][0])),
+                          (2, sp.Not(sp.And(*[isfinite(v) for v in tau]))), (0, True))
+    prog.output({"tau": tau, "xc_next": xc_next, "status": status, "cond": cond,
+                 "signals.r": r, "signals.r_dot": rd, "signals.y_P": yP,
+                 "signals.y_Pd": yd, "signals.y_n_dot": yn_dot,
+                 "signals.accel_command": acc, "signals.f_F": f1, "signals.f_Fd": fd,
+                 "signals.f_cmd": f_cmd, "signals.F_cmd": Fc, "signals.E": E,
+                 "signals.E_dot": E_dot})
+    return prog
+
+
 class RigidHybridController:
     """Yoshikawa's dynamic hybrid position/force controller on the rigid arm model.
 
@@ -319,6 +500,62 @@ class RigidHybridController:
                    gains=options.rigid_gains, extra=task.extra,
                    extra_trajectories=task.extra_trajectories)
 
+    #: The compiled loop's name for this controller (its data layout and library).
+    loop_name = "rigid"
+    #: The modules whose text defines its sample (part of the library's cache key).
+    loop_modules = ("zerodyn.control.rigid", "zerodyn.trajectories", "zerodyn.plant")
+    #: Length of the state of its sample.
+    loop_states = 1
+    def loop_trajectories(self) -> dict:
+        """Its desired motions by the role its sample calls them under.
+
+        Returns
+        -------
+        dict of str -> Trajectory
+        """
+        out = dict(position=self.position, force=self.force)
+        out.update({f"extra{j}": tr for j, tr in enumerate(self.extra_trajectories)})
+        return out
+    sample_program = staticmethod(sample_program)
+    initial_program = staticmethod(initial_program)
+    loop_calls = staticmethod(loop_calls)
+
+    def singular_error(self, t: float, condition: float) -> "SingularConfigurationError":
+        """The error of a singular sample at ``t`` (not raised), naming the matrix.
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample.
+        condition : float
+            Its condition number.
+
+        Returns
+        -------
+        SingularConfigurationError
+        """
+        return _singular(t, condition, self.max_condition)
+
+    def loop_data(self) -> dict:
+        """The controller's data block of its sample, by name
+        (:func:`zerodyn.symbolic.loop.data_layout`).
+
+        Returns
+        -------
+        dict
+        """
+        k = self.gains
+        zero = np.zeros(2)
+        out = dict(max_condition=self.max_condition,
+                   gains=[k.K_v, k.K_p, k.K_nv, k.K_f, k.K_fi],
+                   use_tip=float(self.use_measured_tip), period=self.period, p=self.arm.p,
+                   E=self.constraint.E(zero), s_off=self.constraint.s(zero),
+                   position=trajectory_data(self.position, 2),
+                   force=trajectory_data(self.force, 0))
+        for j, (row, tr) in enumerate(zip(self._extra_rows, self.extra_trajectories)):
+            out[f"extra{j}"] = dict(row=row, trajectory=trajectory_data(tr, 2))
+        return out
+
     def initial_state(self, y0) -> np.ndarray:
         """Controller state before the first sample: the force-error integral, 0 N s.
 
@@ -334,7 +571,8 @@ class RigidHybridController:
         return np.zeros(1)
 
     def step(self, t, xc, y):
-        """One sample.
+        """One sample: the generated sample of :func:`sample_program`, the one the
+        compiled loop runs.
 
         Parameters
         ----------
@@ -347,12 +585,16 @@ class RigidHybridController:
 
         Returns
         -------
-        tau : ndarray, shape (2,), N m
+        tau : ndarray, shape (n,), N m
         xc_next : ndarray, shape (1,)
+
+        Raises
+        ------
+        SingularConfigurationError
+            If E Jr (with the extra rows) is (near) singular.
         """
-        tau, sig = self._solve(t, xc, y)
-        xi = np.asarray(xc, dtype=float).reshape(1)
-        return tau, xi + self.period * (sig.f_Fd - sig.f_F)
+        v = self._sample(t, xc, y)
+        return v["tau"].copy(), v["xc_next"].copy()
 
     def torque(self, t, xc, y) -> np.ndarray:
         """τ = Mr θ̈* + hr + Jrᵀ F_cmd of one sample.
@@ -368,7 +610,7 @@ class RigidHybridController:
 
         Returns
         -------
-        ndarray, shape (2,), N m
+        ndarray, shape (n,), N m
             The joint torques.
 
         Raises
@@ -376,7 +618,7 @@ class RigidHybridController:
         SingularConfigurationError
             If E Jr is (near) singular.
         """
-        return self._solve(t, xc, y)[0]
+        return self._sample(t, xc, y)["tau"].copy()
 
     def servo_signals(self, t, xc, y) -> RigidSignals:
         """The constraint-frame signals and commands of one sample.
@@ -394,65 +636,37 @@ class RigidHybridController:
         -------
         RigidSignals
         """
-        return self._signals(t, xc, *self._rigid(y))
+        v = self._sample(t, xc, y, check=False)
+        g = {k[len("signals."):]: np.array(a) for k, a in v.items()
+             if k.startswith("signals.")}
+        for name in ("y_n_dot", "f_F", "f_Fd", "f_cmd"):
+            g[name] = float(g[name])
+        return RigidSignals(**g)
 
     # ---------------------------------------------------------------- internals
-    def _rigid(self, y):
+    def _sample(self, t, xc, y, *, check: bool = True) -> dict:
+        from zerodyn.control.library import kernel_table, loop_library, run_sample
+        from zerodyn.symbolic.loop import data_layout
+
         L = self.layout
-        y = np.asarray(y, dtype=float)
+        y = np.ascontiguousarray(y, dtype=float)
         if y.shape != (L.size,):
             raise ValueError(f"measurement y must have shape ({L.size},), got {y.shape}")
-        q = np.zeros(self.arm.nq)
-        qd = np.zeros(self.arm.nq)
-        q[L.theta] = y[L.theta]
-        qd[L.theta] = y[L.theta_dot]
-        Mr, hr, Jr, Jr_dot_qd, r2r = self.arm.rigid_terms(q, qd)
-        if self.use_measured_tip:
-            r, r_dot = y[L.tip].copy(), y[L.tip_velocity].copy()
-        else:
-            r, r_dot = r2r, Jr @ qd[L.theta]
-        return y, Mr, hr, Jr, Jr_dot_qd, r, r_dot
-
-    def _signals(self, t, xc, y, Mr, hr, Jr, Jr_dot_qd, r, r_dot) -> RigidSignals:
-        c = self.constraint
-        E = c.E(r)
-        if c.is_line:
-            E_dot = np.zeros((2, 2))
-        else:
-            zero = np.zeros(2)
-            E_dot = c.E_derivatives(r, r_dot, zero, zero).E_dot
-        k = self.gains
-        y_P = np.array([c.s(r), E[0] @ r_dot])
-        yd = self.position.derivatives(t, 2)
-        y_n_dot = float(E[1] @ r_dot)
-        accel = np.array([yd[2] + k.K_v * (yd[1] - y_P[1]) + k.K_p * (yd[0] - y_P[0]),
-                          -k.K_nv * y_n_dot])
-        f_F = float(np.linalg.solve(E.T, y[self.layout.force])[1])
-        f_Fd = float(self.force.derivatives(t, 0)[0])
-        xi = float(np.asarray(xc, dtype=float).reshape(-1)[0])
-        f_cmd = f_Fd + k.K_f * (f_Fd - f_F) + k.K_fi * xi
-        F_cmd = E.T @ np.array([0.0, f_cmd])
-        return RigidSignals(r=r, r_dot=r_dot, y_P=y_P, y_Pd=yd, y_n_dot=y_n_dot,
-                            accel_command=accel, f_F=f_F, f_Fd=f_Fd, f_cmd=f_cmd,
-                            F_cmd=F_cmd, E=E, E_dot=E_dot)
-
-    def _solve(self, t, xc, y):
-        y, Mr, hr, Jr, Jr_dot_qd, r, r_dot = self._rigid(y)
-        sig = self._signals(t, xc, y, Mr, hr, Jr, Jr_dot_qd, r, r_dot)
-        A = sig.E @ Jr
-        rhs = sig.accel_command - sig.E @ Jr_dot_qd - sig.E_dot @ r_dot
-        if self.extra:
-            # extra outputs e = c·θ on the rigid model: ë = c·θ̈ = ë_d + K_v ė~ + K_p e~
-            L = self.layout
-            th, thd = y[L.theta], y[L.theta_dot]
-            k = self.gains
-            u = [tr.derivatives(float(t), 2) for tr in self.extra_trajectories]
-            u = np.array([ud[2] + k.K_v * (ud[1] - c @ thd) + k.K_p * (ud[0] - c @ th)
-                          for c, ud in zip(self._extra_rows, u)])
-            A, rhs = np.vstack([A, self._extra_rows]), np.concatenate([rhs, u])
-        cond = float(np.linalg.cond(A))
-        if not cond <= self.max_condition:
-            raise _singular(t, cond, self.max_condition)
-        theta_ddot = np.linalg.solve(A, rhs)
-        tau = Mr @ theta_ddot + hr + Jr.T @ sig.F_cmd
-        return tau, sig
+        xi = np.ascontiguousarray(np.asarray(xc, dtype=float).reshape(1))
+        n = self.arm.n_links
+        lib = loop_library(type(self), n)
+        key = (self.max_condition, self.gains, self.use_measured_tip, self.period)
+        cache = self.__dict__.get("_loop_cache")
+        if cache is None or cache[0] != key:
+            block = data_layout(n, self.arm.p.size, "rigid").block("controller")
+            frame = None if self.constraint.is_line else frame_callback(self.constraint)
+            table, keep = kernel_table(lib, self.loop_calls(n), frame=frame,
+                                       trajectories=self.loop_trajectories())
+            cache = (key, block.pack(self.loop_data()), table, keep)
+            self.__dict__["_loop_cache"] = cache
+        out_layout = output_layout(n)
+        v = out_layout.unpack(run_sample(lib, cache[2], float(t), y, xi, cache[1],
+                                         out_layout.size))
+        if check and v["status"] == 1:
+            raise _singular(t, float(v["cond"]), self.max_condition)
+        return v

@@ -1,31 +1,39 @@
-"""The whole sampled-data closed loop as generated C: controller, plant and integrator.
+"""The sampled-data closed loop in C: generic loop machinery around generated samples.
 
-:func:`native_specs` adds three functions to the compiled library of an n-link arm
-(:mod:`zerodyn.symbolic.kernels`). They are written once for any ``n``: every
-model-specific number is computed by the generated kernels ``plant_line`` (eq 7 with
-the line contact), ``dynamics`` (the tip Jacobian for the force rate),
-``hybrid_full`` (eqs 11–15 under approximations 5 and 6) and ``rigid`` (the rigid
-model of the comparison controller) of the same library, and
-the sizes and output offsets come from :func:`zerodyn.symbolic.kernels.layout`.
+Every controller has a loop library of its own per number of links
+(:func:`load_loop`, cached by :func:`zerodyn.symbolic.codegen.build_or_load`; the arm's
+library holds no loop, :func:`native_specs`). It holds the generic machinery, written
+once for any ``n`` and any controller: the measurement under the held torque, the
+zero-order hold, DOP853 restarted every sample (:mod:`zerodyn.symbolic.dop853`) on
+the arm's generated kernel ``plant_line`` (eq 7 with the line contact), the chunks
+with their status and state bounds. The controller's sample is generated from its
+one definition (a :class:`~zerodyn.symbolic.program.SampleProgram`, e.g.
+:func:`zerodyn.control.rigid.sample_program`), and so are its initial state, the
+polynomial desired motions (``poly0``, ``poly2``, ``poly4`` of
+:func:`zerodyn.trajectories.polynomial_program`) and a straight line's frame
+(``line_frame``); it calls the arm's kernels (``rigid``, ``hybrid_full``) through
+its kernel table, bound when the library is loaded (``loop_bind``). A controller not
+yet written as a program (the flexible hybrid controller) still has its sample
+written here by hand. Sizes and offsets come from the arm's kernel layouts and the
+named layouts of :func:`data_layout` and of the program's output.
 
 ``run_samples(data, state, span, records, info)``
     Advances the loop of :func:`zerodyn.simulation.simulate_sampled` over the samples
     ``k = span[0] … span[0] + span[1] − 1`` (``span[2]`` is the last sample of the
     run, recorded but not integrated past). Per sample tₖ = kT: measure the plant
-    under the held torque, run the controller — the flexible hybrid controller
-    (force-rate estimate, the 4th-order position servo and 2nd-order force servo of
-    eq 24 on polynomial desired motions, eqs 17–19 for a line, the servos and rows of
-    the extra outputs of an arm of n ≥ 3 links; ``hybrid_full``) or the rigid
-    comparison controller (Yoshikawa's law on the ``rigid`` kernel, with its force
-    integral) — record, hold the torque and integrate the plant over
+    under the held torque, run the controller's sample (its generated program, or the
+    hand-written flexible hybrid controller: force-rate estimate, the 4th-order
+    position servo and 2nd-order force servo of eq 24, eqs 17–19 for a line, the
+    servos and rows of the extra outputs of an arm of n ≥ 3 links on ``hybrid_full``)
+    — record, hold the torque and integrate the plant over
     [tₖ, tₖ + T] by DOP853 (:mod:`zerodyn.symbolic.dop853`) restarted at tₖ exactly
     as ``scipy.integrate.solve_ivp`` restarts it: the same initial step selection,
     error norm, step-size control and smallest step; then compare ``abs(X)`` with the
     state bounds. ``state = [X (2N), controller state (2), held torque (n)]`` is
     updated in place; ``records`` receives one row ``[t, X, τ, y]`` per sample;
     ``info = [rows written, status, t, condition number, right-hand-side calls]``.
-    Status 0: the chunk completed; 1: the controller found J̃_P M0⁻¹ D (or the
-    n×n matrix with the extra rows) singular, its row holds the previous torque;
+    Status 0: the chunk completed; 1: the controller found its matrix (J̃_P M0⁻¹ D,
+    E Jr, with the extra rows) singular, its row holds the previous torque;
     2: the integrator's step fell below 10 ulp of t; 3: the state left its bounds
     after the sample (the state returned is that one); 4: the run's last sample
     was recorded; 5: the controller returned a non-finite torque (its row holds the
@@ -39,6 +47,9 @@ the sizes and output offsets come from :func:`zerodyn.symbolic.kernels.layout`.
     One controller step ``xc[2]`` times (for timing) at ``t = xc[3]`` from the
     measurement ``y`` and controller state ``xc[0:2]``: ``out = [τ (n), next state
     (2), status, condition number]``.
+``ctl_step(kt, t, y, xc, d, out)``
+    The controller's generated sample alone, with the kernel table ``kt`` and its data
+    block ``d``: the Python ``step`` of the controller (:mod:`zerodyn.control.library`).
 
 The layout of ``data`` is :func:`data_layout` (one :class:`~zerodyn.symbolic.layout.Layout`
 per controller): :func:`zerodyn.simulation.compiled_loop_data` packs it by name and the C
@@ -50,13 +61,11 @@ from __future__ import annotations
 from zerodyn.symbolic.codegen import KernelSpec
 from zerodyn.symbolic.layout import Layout
 
-__all__ = ["native_specs", "loop_source", "data_layout", "trajectory_layout", "NCOEF",
-           "LOOP_CONTROLLERS"]
+__all__ = ["native_specs", "loop_specs", "load_loop", "loop_source", "data_layout",
+           "trajectory_layout", "NCOEF", "ARM_KERNELS", "NCMAX", "POLY_ORDERS"]
 
 #: Most coefficients of a polynomial desired motion the compiled loop evaluates.
 NCOEF = 16
-#: The controllers the compiled loop serves, by their index in ``data``.
-LOOP_CONTROLLERS = ("flexible", "rigid")
 
 
 def trajectory_layout(nder: int) -> Layout:
@@ -89,19 +98,19 @@ def data_layout(n_links: int, n_params: int, controller: str) -> Layout:
     n_params : int
         Length of the model's parameter vector.
     controller : {'flexible', 'rigid'}
-        One of :data:`LOOP_CONTROLLERS`.
+        The controller's name.
 
     Returns
     -------
     Layout
-        ``loop`` (the sampling period, tolerances, fixed steps, state bounds, the
-        controller's index and the plant's parameters and environment) and
+        ``loop`` (the sampling period, tolerances, fixed steps, state bounds and the
+        plant's parameters and environment) and
         ``controller`` (its model parameters, gains, constraint frame and desired
         motions; the n − 2 extra outputs as ``extra0`` …).
     """
     n, N = n_links, 3 * n_links
     loop = Layout("loop", (("T", ()), ("rtol", ()), ("atol", ()), ("fixed", ()),
-                           ("controller", ()), ("bounds", (2 * N,)), ("p", (n_params,)),
+                           ("bounds", (2 * N,)), ("p", (n_params,)),
                            ("env", (2 * N * N + 5,))))
     if controller == "flexible":
         extra = tuple((f"extra{j}", Layout("extra", (("degree", ()), ("c", (N,)),
@@ -123,8 +132,7 @@ def data_layout(n_links: int, n_params: int, controller: str) -> Layout:
                                ("s_off", ()), ("position", trajectory_layout(2)),
                                ("force", trajectory_layout(0))) + extra)
     else:
-        raise ValueError(f"controller = {controller!r} is not one of "
-                         f"{', '.join(LOOP_CONTROLLERS)}")
+        raise ValueError(f"controller = {controller!r} is not one of flexible, rigid")
     return Layout("data", (("loop", loop), ("controller", ctl)))
 
 STATUS = {0: "chunk", 1: "controller", 2: "integrator", 3: "bounds", 4: "last",
@@ -132,7 +140,8 @@ STATUS = {0: "chunk", 1: "controller", 2: "integrator", 3: "bounds", 4: "last",
 
 
 def native_specs(lay: dict, n_links: int, *, symbolic: bool) -> list[KernelSpec]:
-    """The native loop functions of an ``n_links`` arm (C source only if ``symbolic``).
+    """The loop functions the arm's library holds: none (the loop has a library of its
+    own per controller, :func:`load_loop`).
 
     Parameters
     ----------
@@ -141,24 +150,124 @@ def native_specs(lay: dict, n_links: int, *, symbolic: bool) -> list[KernelSpec]
     n_links : int
         Number of links n.
     symbolic : bool, keyword-only
-        Generate the C source (for a build); False gives the layout only (for a
-        cached load).
+        Whether the arm's library is being built.
 
     Returns
     -------
     list of KernelSpec
-        ``run_samples`` (holding the source of all three), ``loop_integrate`` and
-        ``loop_controller``, all native.
+        Empty.
     """
-    source = loop_source(lay, n_links) if symbolic else ""
-    return [KernelSpec("run_samples", (("data", 0), ("state", 0), ("span", 3),
-                                       ("records", 0)), (("info", (5,)),),
-                       source=source, native=True),
-            KernelSpec("loop_integrate", (("data", 0), ("u", n_links), ("span", 4)),
-                       (("X", (6 * n_links,)),), native=True),
-            KernelSpec("loop_controller", (("data", 0), ("y", 6 * n_links + 8),
-                                           ("xc", 4)), (("out", (n_links + 4,)),),
-                       native=True)]
+    return []
+
+
+#: The arm library's kernels the loop calls, in the order ``loop_bind`` takes them.
+ARM_KERNELS = ("plant_line", "dynamics", "rigid", "hybrid_full")
+#: Largest controller state the loop holds (``state = [X, xc (NCMAX), u]``).
+NCMAX = 2
+#: Derivative counts of the generated polynomial kernels ``poly<k>``.
+POLY_ORDERS = (0, 2, 4)
+
+
+def loop_specs(lay: dict, n_links: int, controller: str, program=None, init=None, *,
+               symbolic: bool, n_states: int = 2) -> list[KernelSpec]:
+    """The functions of the loop library of one controller.
+
+    Parameters
+    ----------
+    lay : dict
+        The arm library's kernel layouts (name -> (args, outputs)).
+    n_links : int
+        Number of links n.
+    controller : str
+        The controller's name (its data layout, :func:`data_layout`).
+    program, init : callable, optional
+        ``program(kernels) -> SampleProgram`` of its sample and ``init() ->
+        SampleProgram`` of its initial state (None: the controller's hand-written C,
+        for a controller not yet defined as a program).
+    symbolic : bool, keyword-only
+        Generate the C source (for a build); False gives the layout only.
+    n_states : int, keyword-only
+        Length of the controller's state.
+
+    Returns
+    -------
+    list of KernelSpec
+        All native: ``run_samples`` (holding the source), ``loop_integrate``,
+        ``loop_controller``, ``loop_bind(arm kernels)``, and with a program
+        ``ctl_step(kt, t, y, xc, d, out)`` (its sample with the kernel table ``kt``)
+        and ``line_frame``.
+    """
+    n = n_links
+    source = loop_source(lay, n, controller, program, init) if symbolic else ""
+    specs = [KernelSpec("run_samples", (("data", 0), ("state", 0), ("span", 3),
+                                        ("records", 0)), (("info", (5,)),),
+                        source=source, native=True),
+             KernelSpec("loop_integrate", (("data", 0), ("u", n), ("span", 4)),
+                        (("X", (6 * n,)),), native=True),
+             KernelSpec("loop_controller", (("data", 0), ("y", 6 * n + 8), ("xc", 4)),
+                        (("out", (n + 4,)),), native=True),
+             KernelSpec("loop_bind", (), (("arm", (len(ARM_KERNELS),)),), native=True)]
+    if program is not None:
+        specs += [KernelSpec("ctl_step", (("kt", 0), ("t", 1), ("y", 6 * n + 8),
+                                          ("xc", n_states), ("d", 0)), (("out", (0,)),),
+                             native=True),
+                  KernelSpec("line_frame", (("r", 2), ("rd", 2), ("line", 5)),
+                             (("frame", (9,)),), native=True)]
+        specs += [KernelSpec(f"poly{k}", (("t", 1), ("block", 0)), (("d", (k + 1,)),),
+                             native=True) for k in POLY_ORDERS]
+    return specs
+
+
+def load_loop(n_links: int, arm_library, controller: str, *, sources: str, program=None,
+              init=None, n_states: int = 2, progress=None):
+    """The compiled loop library of one controller, built on first use and cached
+    (:func:`zerodyn.symbolic.codegen.build_or_load`), its kernels bound to the arm's.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    arm_library : CompiledLibrary
+        The arm's kernels (:func:`zerodyn.model.load_kernels`).
+    controller : str
+        The controller's name (tag of the cache entry, its data layout).
+    sources : str, keyword-only
+        The text of every module that defines the controller's sample; part of the
+        cache key with this module's, the generator's and the arm's kernel layouts.
+    program, init : callable, optional, keyword-only
+        As :func:`loop_specs`.
+    n_states : int, keyword-only
+        Length of the controller's state.
+    progress : callable, optional, keyword-only
+        ``progress(done, total, message=None)`` of a cold build.
+
+    Returns
+    -------
+    CompiledLibrary
+    """
+    import ctypes
+    import functools
+    import importlib.util
+    from pathlib import Path
+
+    from zerodyn.symbolic import codegen
+
+    lay = {name: (spec.args, spec.outputs) for name, spec in arm_library.specs.items()}
+    own = [Path(importlib.util.find_spec(f"zerodyn.symbolic.{m}").origin).read_text(
+        encoding="utf-8") for m in ("loop", "dop853", "program", "layout")]
+    definition = "\n".join([f"sampled-data loop, n_links = {n_links}, {controller}",
+                             repr(sorted(lay.items())), sources] + own)
+    lib = codegen.build_or_load(
+        f"loop{n_links}-{controller}", definition,
+        functools.partial(loop_specs, lay, n_links, controller, program, init,
+                          n_states=n_states), progress=progress)
+    table = (ctypes.c_void_p * len(ARM_KERNELS))(*[
+        ctypes.cast(arm_library.function(k), ctypes.c_void_p).value for k in ARM_KERNELS])
+    bind = lib.function("loop_bind")
+    bind.argtypes = [ctypes.c_void_p]
+    bind(table)
+    lib.bound = table               # the pointers stay valid with the arm's library
+    return lib
 
 
 def _offsets(outputs) -> dict:
@@ -173,23 +282,31 @@ def _offsets(outputs) -> dict:
     return out
 
 
-def loop_source(lay: dict, n_links: int) -> str:
-    """The C source of the loop functions for an ``n_links``-link arm.
+def loop_source(lay: dict, n_links: int, controller: str = "flexible", program=None,
+                init=None) -> str:
+    """The C source of the loop library of one controller for an ``n_links``-link arm.
 
     Parameters
     ----------
     lay : dict
-        :func:`zerodyn.symbolic.kernels.layout` of the arm (sizes and offsets of the
-        kernels the loop calls).
+        The arm library's kernel layouts (sizes and offsets of the kernels the loop
+        calls), name -> (args, outputs).
     n_links : int
         Number of links n.
+    controller : str
+        The controller's name.
+    program, init : callable, optional
+        As :func:`loop_specs`.
 
     Returns
     -------
     str
-        C: the size and offset macros, the DOP853 tables and the loop's body.
+        C: the size and offset macros, the DOP853 tables, the numeric helper, the
+        generated programs and the loop's body.
     """
     from zerodyn.symbolic import dop853
+    from zerodyn.symbolic.program import HELPERS
+    from zerodyn.trajectories import FRAME_KERNEL, line_frame_program, polynomial_program
 
     n, N = n_links, 3 * n_links
     pl, hf, dy, rg = (_offsets(lay[k][1])
@@ -197,22 +314,22 @@ def loop_source(lay: dict, n_links: int) -> str:
     args = {name: length for name, length in lay["plant_line"][0]}
     defs = [f"#define NL {n}", f"#define NQ {N}", f"#define NX {2 * N}",
             f"#define NY {2 * N + 8}", f"#define NP {args['p']}",
-            f"#define NENV {args['env']}"]
+            f"#define NENV {args['env']}", f"#define NCMAX {NCMAX}"]
     defs += [f"#define PL_{k.upper()} {v}" for k, v in pl.items() if k != "_size"]
     defs += [f"#define HF_{k.upper()} {v}" for k, v in hf.items() if k != "_size"]
     defs += [f"#define RG_{k.upper()} {v}" for k, v in rg.items() if k != "_size"]
     defs += [f"#define RG_SIZE {rg['_size']}"]
-    defs += [f"#define NCOEF {NCOEF}"]
-    for prefix, name in (("DF", "flexible"), ("DR", "rigid")):
-        lay_d = data_layout(n, args["p"], name)
-        defs += lay_d.c_defines(prefix)
-        extras = [str(lay_d.offset(f"controller.extra{j}")) for j in range(n - 2)]
-        defs.append(f"static const int {prefix}_EXTRA[] = {{{', '.join(extras) or '0'}}};")
-        if n > 2:
-            defs += lay_d.block("controller.extra0").c_defines(prefix + "X")
-    defs += trajectory_layout(0).c_defines("TR")
     defs += [f"#define PL_SIZE {pl['_size']}", f"#define HF_SIZE {hf['_size']}",
              f"#define DY_SIZE {dy['_size']}", f"#define DY_J {dy['J']}"]
+    defs += [f"#define NCOEF {NCOEF}"]
+    # the hand-written flexible controller reads its data through these macros
+    lay_d = data_layout(n, args["p"], "flexible")
+    defs += lay_d.c_defines("DF")
+    extras = [str(lay_d.offset(f"controller.extra{j}")) for j in range(n - 2)]
+    defs.append(f"static const int DF_EXTRA[] = {{{', '.join(extras) or '0'}}};")
+    if n > 2:
+        defs += lay_d.block("controller.extra0").c_defines("DFX")
+    defs += trajectory_layout(0).c_defines("TR")
 
     def table(name, rows):
         if isinstance(rows[0], tuple):
@@ -222,23 +339,46 @@ def loop_source(lay: dict, n_links: int) -> str:
 
     tables = [table("RK_A", dop853.A), table("RK_B", dop853.B), table("RK_C", dop853.C),
               table("RK_E3", dop853.E3), table("RK_E5", dop853.E5)]
+    generated, bind = [], []
+    if program is not None:
+        kernels = dict(lay, frame=FRAME_KERNEL)
+        prog, first = program(kernels), init()
+        out = prog.output_layout
+        generated = ([HELPERS, line_frame_program().c_source()]
+                     + [polynomial_program(k).c_source() for k in POLY_ORDERS]
+                     + [prog.c_source(), first.c_source()])
+        defs += out.c_defines("ZD_OUT")
+        defs += [f"#define ZD_PROGRAM {prog.name}", f"#define ZD_INIT {first.name}",
+                 f"#define ZD_NC {first.output_layout.size}",
+                 f"#define ZD_DATA {data_layout(n, args['p'], controller).offset('controller')}",
+                 f"static const void *ZD_KT[{max(len(prog.calls), 1)}];"]
+        for i, k in enumerate(prog.calls):
+            fn = ("line_frame" if k == "frame" else f"poly{k[4:].split('_')[0]}"
+                  if k.startswith("traj") else k)
+            bind.append(f"  ZD_KT[{i}] = (const void *){fn};")
+        generated.append(f"""void ctl_step(const void *const *kt, const double *t, const double *y,
+              const double *xc, const double *d, double *out) {{
+  {prog.name}(kt, t, y, xc, d, out);
+}}""")
+    binder = ["void loop_bind(const void **arm) {"]
+    binder += [f"  *(const void **)&{k} = arm[{i}];" for i, k in enumerate(ARM_KERNELS)]
+    binder += bind + ["}"]
     return "\n".join(["/* ---- the sampled-data closed loop (zerodyn.symbolic.loop) ---- */",
-                      "#include <string.h>"] + defs + tables + [_BODY])
+                      "#include <string.h>"] + defs + tables + [_BODY_HEAD] + generated
+                     + [_BODY] + binder)
 
+
+_BODY_HEAD = r"""
+/* the arm library's kernels, bound by loop_bind */
+static void (*plant_line)(const double *, const double *, const double *, const double *,
+                          const double *, double *);
+static void (*dynamics)(const double *, const double *, const double *, double *);
+static void (*rigid)(const double *, const double *, const double *, double *);
+static void (*hybrid_full)(const double *, const double *, const double *, const double *,
+                           const double *, const double *, double *);
+"""
 
 _BODY = r"""
-void plant_line(const double *restrict q, const double *restrict qd,
-                const double *restrict tau, const double *restrict p,
-                const double *restrict env, double *restrict out);
-void dynamics(const double *restrict q, const double *restrict qd,
-              const double *restrict p, double *restrict out);
-void rigid(const double *restrict q, const double *restrict qd,
-           const double *restrict p, double *restrict out);
-void hybrid_full(const double *restrict q, const double *restrict qd,
-                 const double *restrict F, const double *restrict Fdot,
-                 const double *restrict p, const double *restrict K,
-                 double *restrict out);
-
 typedef struct {
   int hold;
   double t0, t1, off, scale;
@@ -247,8 +387,7 @@ typedef struct {
 
 typedef struct {
   double T, rtol, atol, maxcond, zero_rtol, cutoff, alpha;
-  int fr_method, fixed, damped, nextra, rigid, use_tip;
-  double rg[5], rg_period;          /* K_v, K_p, K_nv, K_f, K_fi; the integral's T */
+  int fr_method, fixed, damped, nextra;
   const double *bounds, *p, *pc, *env, *K, *Cd, *E, *Eit, *gains, *egains;
   double s_off, fr_period;
   traj_t pos, frc;
@@ -265,26 +404,12 @@ static void read_traj(const double *d, traj_t *tr) {
 
 static void parse(const double *d, loop_t *L) {
   L->T = d[DF_LOOP_T]; L->rtol = d[DF_LOOP_RTOL]; L->atol = d[DF_LOOP_ATOL];
-  L->fixed = (int)d[DF_LOOP_FIXED]; L->rigid = (int)d[DF_LOOP_CONTROLLER];
+  L->fixed = (int)d[DF_LOOP_FIXED];
   L->bounds = d + DF_LOOP_BOUNDS; L->p = d + DF_LOOP_P; L->env = d + DF_LOOP_ENV;
   L->nextra = NL - 2;
-  if (L->rigid) {
-    L->maxcond = d[DR_CONTROLLER_MAX_CONDITION];
-    for (int i = 0; i < 5; i++) L->rg[i] = d[DR_CONTROLLER_GAINS + i];
-    L->use_tip = (int)d[DR_CONTROLLER_USE_TIP]; L->rg_period = d[DR_CONTROLLER_PERIOD];
-    L->pc = d + DR_CONTROLLER_P; L->E = d + DR_CONTROLLER_E; L->s_off = d[DR_CONTROLLER_S_OFF];
-    read_traj(d + DR_CONTROLLER_POSITION, &L->pos);
-    read_traj(d + DR_CONTROLLER_FORCE, &L->frc);
-#if NL > 2
-    for (int j = 0; j < L->nextra; j++) {
-      const double *e = d + DR_EXTRA[j];
-      L->edeg[j] = 2;
-      L->ec[j] = e + DRX_ROW;
-      read_traj(e + DRX_TRAJECTORY, &L->ext[j]);
-    }
+#ifdef ZD_PROGRAM
+  return;                       /* the generated sample reads its own block */
 #endif
-    return;
-  }
   L->maxcond = d[DF_CONTROLLER_MAX_CONDITION]; L->zero_rtol = d[DF_CONTROLLER_ZERO_RTOL];
   L->fr_method = (int)d[DF_CONTROLLER_FR_METHOD]; L->cutoff = d[DF_CONTROLLER_CUTOFF];
   L->alpha = d[DF_CONTROLLER_ALPHA]; L->fr_period = d[DF_CONTROLLER_FR_PERIOD];
@@ -675,61 +800,20 @@ static int flexible_controller(const loop_t *L, double t, const double *y, const
   return 0;
 }
 
-/* RigidHybridController.step for a line: 0, 1 (singular; *cond set) or 2 (a
-   non-finite torque) */
-static int rigid_controller(const loop_t *L, double t, const double *y, const double *xc,
-                            double *xc_next, double *tau, double *cond) {
-  double q[NQ], qd[NQ], o[RG_SIZE];
-  for (int i = 0; i < NQ; i++) { q[i] = 0.0; qd[i] = 0.0; }
-  for (int i = 0; i < NL; i++) { q[i] = y[i]; qd[i] = y[NQ + i]; }
-  rigid(q, qd, L->pc, o);
-  const double *Mr = o + RG_MR, *hr = o + RG_HR, *Jr = o + RG_JR, *Jdq = o + RG_JR_DOT_QD;
-  const double *E = L->E, *F = y + NX + 4;
-  double r[2], rd[2];
-  for (int k = 0; k < 2; k++) {
-    if (L->use_tip) { r[k] = y[NX + k]; rd[k] = y[NX + 2 + k]; }
-    else { r[k] = o[RG_TIP_R + k]; rd[k] = dot(Jr + k * NL, qd, NL); }
-  }
-  double Kv = L->rg[0], Kp = L->rg[1], Knv = L->rg[2], Kf = L->rg[3], Kfi = L->rg[4];
-  double yP0 = E[0] * r[0] + E[1] * r[1] + L->s_off, yP1 = E[0] * rd[0] + E[1] * rd[1];
-  double yd[3], fd;
-  traj_eval(&L->pos, t, 2, yd);
-  double yn_dot = E[2] * rd[0] + E[3] * rd[1];
-  double acc[2] = {yd[2] + Kv * (yd[1] - yP1) + Kp * (yd[0] - yP0), -Knv * yn_dot};
-  double ET[4] = {E[0], E[2], E[1], E[3]}, f[2];
-  solve_2x2(ET, F, f);
-  traj_eval(&L->frc, t, 0, &fd);
-  double xi = xc[0];
-  double f_cmd = fd + Kf * (fd - f[1]) + Kfi * xi;
-  double Fc[2] = {E[2] * f_cmd, E[3] * f_cmd};
-  double A[NL * NL], An[NL * NL], b[NL], thdd[NL];
-  for (int rr = 0; rr < 2; rr++) {
-    for (int j = 0; j < NL; j++) A[rr * NL + j] = E[2 * rr] * Jr[j] + E[2 * rr + 1] * Jr[NL + j];
-    b[rr] = acc[rr] - (E[2 * rr] * Jdq[0] + E[2 * rr + 1] * Jdq[1]);
-  }
-  for (int e = 0; e < L->nextra; e++) {
-    const double *c = L->ec[e];
-    double ud[3];
-    traj_eval(&L->ext[e], t, 2, ud);
-    for (int j = 0; j < NL; j++) A[(2 + e) * NL + j] = c[j];
-    b[2 + e] = ud[2] + Kv * (ud[1] - dot(c, qd, NL)) + Kp * (ud[0] - dot(c, q, NL));
-  }
-  memcpy(An, A, sizeof A);
-  *cond = cond_nxn(An);
-  if (!(*cond <= L->maxcond)) return 1;
-  solve_nxn(A, b, thdd);
-  for (int i = 0; i < NL; i++)
-    tau[i] = dot(Mr + i * NL, thdd, NL) + hr[i] + (Jr[i] * Fc[0] + Jr[NL + i] * Fc[1]);
-  xc_next[0] = xi + L->rg_period * (fd - f[1]);
-  xc_next[1] = 0.0;
-  for (int i = 0; i < NL; i++) if (!isfinite(tau[i])) return 2;
-  return 0;
-}
-
-static int controller(const loop_t *L, double t, const double *y, const double *xc,
-                      double *xc_next, double *tau, double *cond) {
-  return L->rigid ? rigid_controller(L, t, y, xc, xc_next, tau, cond)
-                  : flexible_controller(L, t, y, xc, xc_next, tau, cond);
+static int controller(const loop_t *L, const double *data, double t, const double *y,
+                      const double *xc, double *xc_next, double *tau, double *cond) {
+#ifdef ZD_PROGRAM
+  /* the controller's generated sample (its SampleProgram) */
+  double out[ZD_OUT_SIZE], tv[1] = {t};
+  ZD_PROGRAM(ZD_KT, tv, y, xc, data + ZD_DATA, out);
+  for (int i = 0; i < NL; i++) tau[i] = out[ZD_OUT_TAU + i];
+  for (int i = 0; i < ZD_NC; i++) xc_next[i] = out[ZD_OUT_XC_NEXT + i];
+  *cond = out[ZD_OUT_COND];
+  return (int)out[ZD_OUT_STATUS];
+#else
+  (void)data;
+  return flexible_controller(L, t, y, xc, xc_next, tau, cond);
+#endif
 }
 
 /* ------------------------------------------------------------- entry points */
@@ -744,13 +828,17 @@ void run_samples(const double *data, double *state, const double *span, double *
   long written = 0;
   double t_fail = 0.0, cond = 0.0;
   for (long k = k0; k < k0 + count; k++) {
-    double t = k * L.T, y[NY], tau[NL], xc_next[2];
+    double t = k * L.T, y[NY], tau[NL], xc_next[NCMAX] = {0.0};
     double *out = rec + written * row;
     measure(&L, X, u_held, y);
-    if (k == 0) {               /* initial_state: the force (flexible), 0 N s (rigid) */
-      xc[0] = L.rigid ? 0.0 : y[NX + 4]; xc[1] = L.rigid ? 0.0 : y[NX + 5];
+    if (k == 0) {               /* the controller's initial state */
+#ifdef ZD_PROGRAM
+      ZD_INIT(y, data + ZD_DATA, xc);
+#else
+      xc[0] = y[NX + 4]; xc[1] = y[NX + 5];     /* the force */
+#endif
     }
-    int bad = controller(&L, t, y, xc, xc_next, tau, &cond);
+    int bad = controller(&L, data, t, y, xc, xc_next, tau, &cond);
     out[0] = t;
     memcpy(out + 1, X, NX * sizeof(double));
     memcpy(out + 1 + NX, bad ? u_held : tau, NL * sizeof(double));
@@ -758,7 +846,7 @@ void run_samples(const double *data, double *state, const double *span, double *
     written++;
     if (bad) { status = bad == 1 ? 1 : 5; t_fail = t; break; }
     if (k == last) { status = 4; break; }
-    xc[0] = xc_next[0]; xc[1] = xc_next[1];
+    for (int i = 0; i < NCMAX; i++) xc[i] = xc_next[i];
     memcpy(u_held, tau, NL * sizeof(double));
     double Xn[NX];
     memcpy(Xn, X, sizeof Xn);
@@ -789,7 +877,7 @@ void loop_controller(const double *data, const double *y, const double *xc, doub
   double cond = 0.0;
   int bad = 0;
   for (long i = 0; i < reps; i++)
-    bad = controller(&L, xc[3], y, xc, out + NL, out, &cond);
+    bad = controller(&L, data, xc[3], y, xc, out + NL, out, &cond);
   out[NL + 2] = bad;
   out[NL + 3] = cond;
 }
