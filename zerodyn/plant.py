@@ -73,11 +73,16 @@ class MeasurementLayout:
     def vector(self):
         """The same layout as a named :class:`~zerodyn.symbolic.layout.Layout` (blocks
         ``x``, ``xd``, ``tip``, ``tip_velocity``, ``force``, ``force_rate``)."""
-        from zerodyn.symbolic.layout import Layout
+        return _vector_layout(self.n_links)
 
-        N = 3 * self.n_links
-        return Layout("y", (("x", (N,)), ("xd", (N,)), ("tip", (2,)),
-                            ("tip_velocity", (2,)), ("force", (2,)), ("force_rate", (2,))))
+
+@functools.lru_cache(maxsize=None)
+def _vector_layout(n_links: int):
+    from zerodyn.symbolic.layout import Layout
+
+    N = 3 * n_links
+    return Layout("y", (("x", (N,)), ("xd", (N,)), ("tip", (2,)),
+                        ("tip_velocity", (2,)), ("force", (2,)), ("force_rate", (2,))))
 
 
 @functools.lru_cache(maxsize=None)

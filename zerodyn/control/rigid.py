@@ -38,6 +38,7 @@ Robotics and Automation, RA-3(5), 1987.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -261,6 +262,7 @@ def initial_program(n_links: int, n_params: int):
     return prog
 
 
+@functools.lru_cache(maxsize=None)
 def output_layout(n_links: int):
     """What the rigid controller's sample writes.
 

@@ -174,18 +174,22 @@ class Layout:
         flat = _flatten(values)
         out = np.empty(self.size)
         leaves = self.leaves
-        unknown = sorted(set(flat) - set(leaves))
-        missing = [k for k in leaves if k not in flat]
-        if unknown or missing:
+        if len(flat) != len(leaves) or not all(k in leaves for k in flat):
+            unknown = sorted(set(flat) - set(leaves))
+            missing = [k for k in leaves if k not in flat]
             raise ValueError(f"layout {self.name!r}: " + "; ".join(
                 filter(None, [unknown and f"unknown blocks {', '.join(unknown)}",
                               missing and f"missing blocks {', '.join(missing)}"])))
         for key, (start, shape) in leaves.items():
-            v = np.asarray(flat[key], dtype=float)
+            v = flat[key]
+            if not shape and isinstance(v, (int, float)):
+                out[start] = v
+                continue
+            v = np.asarray(v, dtype=float)
             if v.shape != shape:
                 raise ValueError(f"layout {self.name!r}: block {key!r} must have shape "
                                  f"{shape}, got {v.shape}")
-            out[start:start + _size(shape)] = v.ravel()
+            out[start:start + v.size] = v.ravel()
         return out
 
     def unpack(self, vector) -> dict:

@@ -58,6 +58,8 @@ reads it through the offset macros generated from the same layout.
 
 from __future__ import annotations
 
+import functools
+
 from zerodyn.symbolic.codegen import KernelSpec
 from zerodyn.symbolic.layout import Layout
 
@@ -68,6 +70,7 @@ __all__ = ["native_specs", "loop_specs", "load_loop", "loop_source", "data_layou
 NCOEF = 16
 
 
+@functools.lru_cache(maxsize=None)
 def trajectory_layout(nder: int) -> Layout:
     """A polynomial desired motion with ``nder`` derivatives in the loop's data.
 
@@ -88,6 +91,7 @@ def trajectory_layout(nder: int) -> Layout:
                                         ("coeffs", (nder + 1, NCOEF))))
 
 
+@functools.lru_cache(maxsize=None)
 def data_layout(n_links: int, n_params: int, controller: str) -> Layout:
     """The layout of the compiled loop's ``data`` for one controller.
 
