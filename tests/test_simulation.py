@@ -1,11 +1,13 @@
 """The compiled closed loop against the Python loop and scipy's DOP853.
 
-The compiled loop (:mod:`zerodyn.symbolic.loop`) reimplements three things: the
-measurement and the flexible hybrid controller, and DOP853 with solve_ivp's step-size
-control. Each is checked against the independent Python implementation: the tableau
-against scipy's, one integration sample against ``solve_ivp`` (same steps, same
+The compiled loop (:mod:`zerodyn.symbolic.loop`) runs the controllers' generated
+samples (the same functions their Python ``step`` calls), the generated measurement
+and its own DOP853 with solve_ivp's step-size control. Checked: the tableau against
+scipy's, one integration sample against ``solve_ivp`` (same steps, same
 right-hand-side count), the integrator's order by step halving, the controller at
-measured states, whole runs sample by sample, and the 4 s task errors against
+measured states, whole runs sample by sample against the Python loop (the Python
+measurement of :class:`~zerodyn.plant.ArmPlant` and ``solve_ivp``), the Python step
+replaying the compiled runs bit for bit, and the 4 s task errors against
 ``solve_ivp`` DOP853 at rtol 1e-10.
 """
 
@@ -322,6 +324,26 @@ def test_rigid_python_step_replays_the_compiled_run_sample_by_sample(config):
     task = Task.from_params(load_params(config))
     run = simulate_task(task, controller="rigid", method="compiled", t_end=1.0)
     ctl = task.controller("rigid")
+    xc = ctl.initial_state(run.measurements[0])
+    for k in range(run.time.size):
+        tau, xc = ctl.step(run.time[k], xc, run.measurements[k])
+        assert np.array_equal(tau, run.torques[k]), k
+
+
+@pytest.mark.parametrize("config, options", [
+    (None, {}), (None, {"force_rate": "difference"}), (None, {"force_rate": "filtered"}),
+    ("three-link", {}), ("damped", {"damping_in": "both"})],
+    ids=["paper", "difference", "filtered", "three-link", "damped"])
+def test_flexible_python_step_replays_the_compiled_run_sample_by_sample(config, options):
+    """The compiled loop and FlexibleHybridController.step run the one generated sample
+    (:func:`zerodyn.control.flexible.sample_program`, every force-rate estimator, the
+    extra outputs, damping in the model): fed the compiled run's measurements, the
+    Python step returns its torques bit for bit, carrying its own estimator state."""
+    params = (load_params(None).replace(damping_ratio=0.02) if config == "damped"
+              else load_params(config))
+    task = Task.from_params(params)
+    run = simulate_task(task, method="compiled", t_end=0.5, **options)
+    ctl = task.controller("flexible", **options)
     xc = ctl.initial_state(run.measurements[0])
     for k in range(run.time.size):
         tau, xc = ctl.step(run.time[k], xc, run.measurements[k])

@@ -27,7 +27,7 @@ from zerodyn.model import ArmModel
 from zerodyn.trajectories import Constraint
 
 __all__ = ["ArmPlant", "PlantState", "MeasurementLayout", "measurement_layout",
-           "MEASUREMENT_NAMES"]
+           "measurement_program", "MEASUREMENT_NAMES"]
 
 
 @dataclass(frozen=True)
@@ -107,6 +107,61 @@ def measurement_layout(n_links: int) -> MeasurementLayout:
         theta_dot=slice(N, N + n_links), state=slice(0, 2 * N), tip=slice(b, b + 2),
         tip_velocity=slice(b + 2, b + 4), force=slice(b + 4, b + 6),
         force_rate=slice(b + 6, b + 8), names=names, size=b + 8)
+
+
+def measurement_program(n_links: int, n_params: int, kernels: dict):
+    """The sampled measurement of the arm against a straight line, written once
+    (:class:`~zerodyn.symbolic.program.SampleProgram` ``measure``): what
+    :meth:`ArmPlant.measure` returns for a line, and what the compiled loop measures.
+
+    ``y = [X, r (tip), ṙ, F, Ḟ]`` under the held torque: the contact force of the
+    ``plant_line`` kernel and, in contact, its exact rate Ḟ = (k ṗ + c p̈) n with
+    p̈ = n·(J ẍ + J̇ ẋ) (n constant on a line).
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    n_params : int
+        Length of the model's parameter vector.
+    kernels : dict
+        The arm library's kernel layouts (it calls ``plant_line`` and ``dynamics``).
+
+    Returns
+    -------
+    SampleProgram
+        Inputs ``X`` (6n), ``u`` (n), ``plant`` (the model's parameters ``p`` and the
+        line's environment ``env`` of ``plant_line``).
+    """
+    import sympy as sp
+
+    from zerodyn.symbolic.layout import Layout
+    from zerodyn.symbolic.program import SampleProgram, dot
+
+    n, N = n_links, 3 * n_links
+    n_env = dict(kernels["plant_line"][0])["env"]
+    prog = SampleProgram("zd_measure", [("X", Layout("X", (("x", (N,)), ("xd", (N,))))),
+                                     ("u", Layout("u", (("tau", (n,)),))),
+                                     ("plant", Layout("plant", (("p", (n_params,)),
+                                                                ("env", (n_env,)))))],
+                         measurement_layout(n).vector, kernels, ("plant_line", "dynamics"))
+    X, tau, plant = prog.inputs["X"], prog.inputs["u"]["tau"], prog.inputs["plant"]
+    x, xd, env = list(X["x"]), list(X["xd"]), list(plant["env"])
+    o = prog.call("plant_line", x, xd, tau, plant["p"], env)
+    dyn = prog.call("dynamics", x, xd, plant["p"])
+    g, kenv, cenv = env[2 * N * N:2 * N * N + 2], env[2 * N * N + 3], env[2 * N * N + 4]
+    v, qdd, J = o["tip_velocity"], list(o["qdd"]), dyn["J"]
+    with sp.evaluate(False):
+        a = [dot(J[r, :], qdd) + o["Jdot_qd"][r] for r in range(2)]
+        acc = g[0] * a[0] + g[1] * a[1]
+        rate = g[0] * v[0] + g[1] * v[1]
+        fn_dot = prog.let("fndot", [kenv * rate + cenv * acc], exact=True)[0]
+        contact = o["fn"][0] > 0
+        Fdot = [sp.Piecewise((fn_dot * g[i], contact), (sp.Float(0.0), True))
+                for i in range(2)]
+    prog.output({"x": x, "xd": xd, "tip": o["tip"], "tip_velocity": v, "force": o["F"],
+                 "force_rate": Fdot})
+    return prog
 
 
 #: Labels of the sampled measurement vector of the paper's 2-link arm.

@@ -44,7 +44,10 @@ __all__ = [
     "inv_T_derivatives",
     "paper_force_trajectory",
     "FRAME_KERNEL",
+    "FRAME4_KERNEL",
     "frame_callback",
+    "frame4_callback",
+    "line_frame4_program",
     "polynomial_program",
     "trajectory_callback",
     "trajectory_data",
@@ -611,6 +614,72 @@ def line_frame_program():
     prog.output({"s": [line[0] * r[0] + line[1] * r[1] + line[4]],
                  "E": sp.Matrix(2, 2, list(line[:4])), "E_dot": sp.zeros(2, 2)})
     return prog
+
+
+#: The ``frame4`` kernel of the flexible controller: s and E with its first three time
+#: derivatives along (ṙ, r̈, r⃛), and E⁻ᵀ with its first two; ``line`` = [E, E⁻ᵀ
+#: (row-major), s offset] describes a straight line.
+FRAME4_KERNEL = ((("r", 2), ("rd", 2), ("rdd", 2), ("rddd", 2), ("line", 9)),
+                 (("s", (1,)), ("E", (2, 2)), ("E1", (2, 2)), ("E2", (2, 2)),
+                  ("E3", (2, 2)), ("Eit", (2, 2)), ("Eit1", (2, 2)), ("Eit2", (2, 2))))
+
+
+def line_frame4_program():
+    """The ``frame4`` kernel of a straight line, generated as ``line_frame4``: s = E₀·r
+    + s_offset, E and E⁻ᵀ constant, their derivatives zero (:data:`FRAME4_KERNEL`).
+
+    Returns
+    -------
+    SampleProgram
+    """
+    import sympy as sp
+
+    from zerodyn.symbolic.layout import Layout
+    from zerodyn.symbolic.program import SampleProgram
+
+    args, outs = FRAME4_KERNEL
+    prog = SampleProgram("line_frame4", [(a, Layout(a, ((a, (k,)),))) for a, k in args],
+                         Layout("frame4", outs), {})
+    r, line = prog.inputs["r"]["r"], prog.inputs["line"]["line"]
+    with sp.evaluate(False):
+        s = line[0] * r[0] + line[1] * r[1] + line[8]
+    s = prog.let("s", [s], exact=True)[0]
+    zero = sp.zeros(2, 2)
+    prog.output({"s": s, "E": sp.Matrix(2, 2, list(line[:4])),
+                 "E1": zero, "E2": zero, "E3": zero,
+                 "Eit": sp.Matrix(2, 2, list(line[4:8])), "Eit1": zero, "Eit2": zero})
+    return prog
+
+
+def frame4_callback(constraint: "Constraint"):
+    """The ``frame4`` kernel of any constraint as a C-callable Python function (the
+    Python step of the flexible controller on a curved constraint).
+
+    Parameters
+    ----------
+    constraint : Constraint
+        The tip constraint.
+
+    Returns
+    -------
+    ctypes function
+        ``frame4(r, rd, rdd, rddd, line, out)``; keep a reference while it may be called.
+    """
+    import ctypes
+
+    ptr = ctypes.POINTER(ctypes.c_double)
+
+    def frame4(r, rd, rdd, rddd, line, out):
+        vec = [np.array([v[0], v[1]]) for v in (r, rd, rdd, rddd)]
+        Ed = constraint.E_derivatives(*vec)
+        Ei = inv_T_derivatives(Ed.E, Ed.E_dot, Ed.E_ddot)
+        values = np.concatenate([[constraint.s(vec[0])]] + [np.ravel(m) for m in Ed]
+                                + [np.ravel(Ei.E_inv_T), np.ravel(Ei.E_inv_T_dot),
+                                   np.ravel(Ei.E_inv_T_ddot)])
+        for i, value in enumerate(values):
+            out[i] = float(value)
+
+    return ctypes.CFUNCTYPE(None, ptr, ptr, ptr, ptr, ptr, ptr)(frame4)
 
 
 def frame_callback(constraint: "Constraint"):

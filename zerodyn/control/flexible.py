@@ -25,17 +25,19 @@ Paper eqs (8)–(24); ERRATA.md.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from zerodyn.control import outputs
-from zerodyn.control.force_rate import ForceRateEstimator
+from zerodyn.control.force_rate import ForceRateEstimator, estimator_expressions
 from zerodyn.errors import ComputationError
 from zerodyn.model import ArmModel
 from zerodyn.plant import measurement_layout
-from zerodyn.trajectories import (Constraint, EDerivatives, Trajectory, inv_T_derivatives,
+from zerodyn.trajectories import (Constraint, EDerivatives, InverseTransposeDerivatives,
+                                  Trajectory, frame4_callback, trajectory_data,
                                   require_order)
 
 __all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationError", "hybrid_terms",
@@ -185,25 +187,285 @@ def hybrid_terms_batch(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
                        v["dw_dx"])
 
 
-def _condition_2x2(A) -> float:
-    """2-norm condition number of a 2×2 matrix in closed form (inf if singular).
+def loop_calls(n_links: int) -> tuple:
+    """The kernels the flexible controller's sample calls, in the order of its table.
 
-    With f = ‖A‖_F² and r = √(f² − 4 det²), σ_max² = (f + r)/2 and σ_min² = 2det²/(f + r),
-    so cond = (f + r)/(2|det|): no cancellation, accurate to about eps·cond.
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    tuple of str
+        The arm's ``hybrid_full``, the constraint's ``frame4`` and the desired-motion
+        kernels ``traj4_position``, ``traj2_force``, ``traj4_extra<j>``.
     """
-    fro2 = A[0, 0] ** 2 + A[0, 1] ** 2 + A[1, 0] ** 2 + A[1, 1] ** 2
-    det = abs(A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])
-    if det == 0.0 or not np.isfinite(fro2):
-        return float("inf")
-    root = np.sqrt(max(fro2 * fro2 - 4.0 * det * det, 0.0))
-    return float((fro2 + root) / (2.0 * det))
+    return (("hybrid_full", "frame4", "traj4_position", "traj2_force")
+            + tuple(f"traj4_extra{j}" for j in range(n_links - 2)))
 
 
-def _solve2(A, b):
-    """x = A⁻¹ b for a 2×2 A by Cramer's rule (A is checked nonsingular by the caller)."""
-    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-    return np.array([(A[1, 1] * b[0] - A[0, 1] * b[1]) / det,
-                     (A[0, 0] * b[1] - A[1, 0] * b[0]) / det])
+@functools.lru_cache(maxsize=None)
+def input_layout(n_links: int):
+    """The ``ext`` input of the flexible controller's sample: what a caller may impose.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    Layout
+        ``use_Fdot`` (1: take ``Fdot`` instead of the estimator's, which then keeps its
+        state), ``Fdot`` (2), ``use_servo`` (1: take ``servo`` = (u_P, u_F, one per
+        extra output) instead of the servos of eq (24)) and ``servo`` (n).
+    """
+    from zerodyn.symbolic.layout import Layout
+
+    return Layout("ext", (("use_Fdot", ()), ("Fdot", (2,)), ("use_servo", ()),
+                          ("servo", (n_links,))))
+
+
+@functools.lru_cache(maxsize=None)
+def output_layout(n_links: int):
+    """What the flexible controller's sample writes.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    Layout
+        ``tau`` (n), ``xc_next`` (2), ``status`` (0; 1: the decoupling matrix is
+        singular or τ not finite), ``cond`` and ``signals``: the servo signals of
+        :meth:`FlexibleHybridController.servo_signals` and, per extra output, its
+        measured derivatives ``e`` (4, the first ``degree`` used), desired ``e_d`` (5),
+        servo input ``u`` and ``degree``.
+    """
+    from zerodyn.symbolic.layout import Layout
+
+    m = n_links - 2
+    sig = Layout("signals", (("y_P", (4,)), ("y_Pd", (5,)), ("f_F", (2,)), ("f_Fd", (3,)),
+                             ("u_P", ()), ("u_F", ()), ("Fdot", (2,)), ("r", (2,)),
+                             ("rd", (2,)), ("rdd", (2,)), ("rddd", (2,)), ("E", (2, 2)),
+                             ("E1", (2, 2)), ("E2", (2, 2)), ("E3", (2, 2)),
+                             ("Eit", (2, 2)), ("Eit1", (2, 2)), ("Eit2", (2, 2)),
+                             ("e", (m, 4)), ("e_d", (m, 5)), ("u", (m,)),
+                             ("degree", (m,))))
+    return Layout("out", (("tau", (n_links,)), ("xc_next", (2,)), ("status", ()),
+                          ("cond", ()), ("signals", sig)))
+
+
+def initial_program(n_links: int, n_params: int):
+    """The flexible controller's initial state as a program: the force-rate
+    estimator's (the first force sample; unused by the ``ideal`` estimator).
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    n_params : int
+        Length of the model's parameter vector.
+
+    Returns
+    -------
+    SampleProgram
+        ``ctl_flexible_init(y, d, xc)``.
+    """
+    from zerodyn.symbolic.layout import Layout
+    from zerodyn.symbolic.loop import data_layout
+    from zerodyn.symbolic.program import SampleProgram
+
+    data = data_layout(n_links, n_params, "flexible").block("controller")
+    prog = SampleProgram("ctl_flexible_init", [("y", measurement_layout(n_links).vector),
+                                               ("d", data)],
+                         Layout("xc", (("xe", (2,)),)), {})
+    prog.output({"xe": prog.inputs["y"]["force"]})
+    return prog
+
+
+def _block(d: dict, prefix: str) -> list:
+    return [s for k, v in d.items() if k.startswith(prefix + ".") for s in v]
+
+
+def sample_program(n_links: int, n_params: int, kernels: dict):
+    """The flexible hybrid controller's sample, written once
+    (:class:`~zerodyn.symbolic.program.SampleProgram`): eqs (11)–(24) under
+    approximations 5 and 6 as :class:`FlexibleHybridController` documents them.
+
+    Inputs ``t``, ``y`` (the measurement), ``xc`` (the force-rate estimator's state),
+    ``d`` (the controller block of :func:`zerodyn.symbolic.loop.data_layout`) and
+    ``ext`` (:func:`input_layout`); it calls ``hybrid_full``, the constraint's
+    ``frame4`` and the desired motions, and writes :func:`output_layout`. Every
+    expression is evaluated in the order it is written here (``exact``), which is the
+    order of the controller's earlier hand-written C.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    n_params : int
+        Length of the model's parameter vector.
+    kernels : dict
+        The kernels it may call (name -> (args, outputs)).
+
+    Returns
+    -------
+    SampleProgram
+    """
+    import sympy as sp
+
+    from zerodyn.symbolic.layout import Layout
+    from zerodyn.symbolic.loop import data_layout
+    from zerodyn.symbolic.program import SampleProgram, dot, isfinite, not_le
+    from zerodyn.trajectories import FRAME4_KERNEL, trajectory_kernel
+
+    n, N = n_links, 3 * n_links
+    m = n - 2
+    data = data_layout(n, n_params, "flexible").block("controller")
+    kernels = dict(kernels, frame4=FRAME4_KERNEL, traj4_position=trajectory_kernel(4),
+                   traj2_force=trajectory_kernel(2),
+                   **{f"traj4_extra{j}": trajectory_kernel(4) for j in range(m)})
+    prog = SampleProgram("ctl_flexible",
+                         [("t", Layout("t", (("t", ()),))),
+                          ("y", measurement_layout(n).vector),
+                          ("xc", Layout("xc", (("xe", (2,)),))), ("d", data),
+                          ("ext", input_layout(n))],
+                         output_layout(n), kernels, loop_calls(n))
+    t = prog.inputs["t"]["t"][0]
+    y, d, ext = prog.inputs["y"], prog.inputs["d"], prog.inputs["ext"]
+    xe = prog.inputs["xc"]["xe"]
+    x, xd, r, rd, F = (list(y[k]) for k in ("x", "xd", "tip", "tip_velocity", "force"))
+    G, Ge = list(d["gains"]), list(d["egains"])
+    method = d["fr_method"][0]
+    # the force-rate estimator (zerodyn.control.force_rate); a given Fdot (ext) leaves
+    # its state alone
+    est, est_next = estimator_expressions(method, F, list(y["force_rate"]), list(xe),
+                                          d["fr_period"][0], d["cutoff"][0], d["alpha"][0])
+    with sp.evaluate(False):
+        given = ext["use_Fdot"][0] > 0.5
+        Fdot = prog.let("Fdot", [sp.Piecewise((ext["Fdot"][i], given), (est[i], True))
+                                 for i in range(2)], exact=True)
+        xc_next = prog.let("xcn", [sp.Piecewise((xe[i], given), (est_next[i], True))
+                                   for i in range(2)], exact=True)
+    o = prog.call("hybrid_full", x, xd, F, list(Fdot), d["p"], d["K"])
+    JF, Jt, v1, dec, w0 = o["J_F"], o["J_tilde"], o["v1"], o["decoupling"], o["w"]
+    g, r3, Mi, J0, wd, wdd, dw = (o["g"], o["r3"], o["M0_inv"], o["J0"], o["w_dot"],
+                                  o["w_ddot"], o["dw_dx"])
+    fr = prog.call("frame4", r, rd, list(g), list(r3),
+                   list(d["E"]) + list(d["Eit"]) + [d["s_off"][0]])
+    s, E, E1, E2, E3 = fr["s"][0], fr["E"], fr["E1"], fr["E2"], fr["E3"]
+    Ei, Ei1, Ei2 = fr["Eit"], fr["Eit1"], fr["Eit2"]
+    yd = prog.call("traj4_position", [t], _block(d, "position"))["d"]
+    fd = prog.call("traj2_force", [t], _block(d, "force"))["d"]
+    use_servo = ext["use_servo"][0] > 0.5
+    with sp.evaluate(False):
+        yv = prog.let("yv", [
+            s, dot(E[0, :], rd), dot(E[0, :], g) + dot(E1[0, :], rd),
+            dot(E[0, :], r3) + (2 * dot(E1[0, :], g) + dot(E2[0, :], rd))], exact=True)
+        u_P = yd[4] + G[0] * (yd[3] - yv[3]) + G[1] * (yd[2] - yv[2]) \
+            + G[2] * (yd[1] - yv[1]) + G[3] * (yd[0] - yv[0])
+        f1 = dot(Ei[1, :], F)
+        fdot1 = dot(Ei1[1, :], F) + dot(Ei[1, :], Fdot)
+        f = prog.let("f", [f1, fdot1], exact=True)
+        u_F = fd[2] + G[4] * (fd[1] - f[1]) + G[5] * (fd[0] - f[0])
+        u = prog.let("u", [sp.Piecewise((ext["servo"][0], use_servo), (u_P, True)),
+                           sp.Piecewise((ext["servo"][1], use_servo), (u_F, True))],
+                     exact=True)
+        # eqs (18)-(19): r2d⁽⁴⁾ from E r⁽⁴⁾ + 3Ė r⃛ + 3Ë r̈ + E⃛ ṙ = [u_P, 0], and F̈_d
+        c = [u[0] - (3 * dot(E1[0, :], r3) + (3 * dot(E2[0, :], g) + dot(E3[0, :], rd))),
+             sp.Float(0.0) - (3 * dot(E1[1, :], r3) + (3 * dot(E2[1, :], g)
+                                                       + dot(E3[1, :], rd)))]
+        det = E[0, 0] * E[1, 1] - E[0, 1] * E[1, 0]
+        r4d = prog.let("r4d", [(E[1, 1] * c[0] - E[0, 1] * c[1]) / det,
+                               (E[0, 0] * c[1] - E[1, 0] * c[0]) / det], exact=True)
+        h = [sp.Float(0.0) - (dot(Ei2[0, :], F) + 2 * dot(Ei1[0, :], Fdot)),
+             u[1] - (dot(Ei2[1, :], F) + 2 * dot(Ei1[1, :], Fdot))]
+        Fdd = prog.let("Fdd", [dot(E[:, 0], h), dot(E[:, 1], h)], exact=True)
+        damped = d["damped"][0] > 0.5
+        cx = [dot(d["Cd"][i, :], xd) for i in range(N)]
+        w = prog.let("w", [sp.Piecewise((w0[i] + dot(Mi[i, :], cx), damped), (w0[i], True))
+                           for i in range(N)], exact=True)
+        b = [r4d[rr] - dot(JF[rr, :], Fdd) + dot(Jt[rr, :], w) - v1[rr] for rr in range(2)]
+    rows, extra = [list(dec[0, :]), list(dec[1, :])], {"e": [], "e_d": [], "u": [],
+                                                       "degree": []}
+    bad_degree = []
+    if m:
+        with sp.evaluate(False):
+            scale = prog.let("scale", [sp.sqrt(dot([Mi[i, j] for i in range(N)
+                                                    for j in range(n)],
+                                                   [Mi[i, j] for i in range(N)
+                                                    for j in range(n)]))], exact=True)[0]
+    for e in range(m):
+        ce = list(d[f"extra{e}.c"])
+        deg = d[f"extra{e}.degree"][0]
+        ed = prog.call(f"traj4_extra{e}", [t], _block(d, f"extra{e}.trajectory"))["d"]
+        with sp.evaluate(False):
+            ev = prog.let(f"ev{e}", [dot(ce, x), dot(ce, xd), -dot(ce, w0), -dot(ce, wd)],
+                          exact=True)
+            u2 = ed[2] + Ge[0] * (ed[1] - ev[1]) + Ge[1] * (ed[0] - ev[0])
+            u4 = ed[4] + G[0] * (ed[3] - ev[3]) + G[1] * (ed[2] - ev[2]) \
+                + G[2] * (ed[1] - ev[1]) + G[3] * (ed[0] - ev[0])
+            ue = prog.let(f"ue{e}", [sp.Piecewise((ext["servo"][2 + e], use_servo),
+                                                  (u2, deg < 3), (u4, True))],
+                          exact=True)[0]
+            row2 = prog.let(f"rowa{e}", [dot(ce, Mi[:, j]) for j in range(n)], exact=True)
+            nc = sp.sqrt(dot(ce, ce))
+            measured2 = prog.let(f"deg{e}", [sp.Piecewise(
+                (1, sp.sqrt(dot(row2, row2)) > d["zero_rtol"][0] * nc * scale),
+                (0, True))], exact=True)[0]
+            dG = prog.let(f"dG{e}", [-dot(ce, dw[:, j]) for j in range(N)], exact=True)
+            cMi = [dot(ce, Mi[:, j]) for j in range(N)]
+            row4 = [dot(dG, Mi[:, j]) for j in range(n)]
+            two = measured2 > 0.5
+            rows.append([sp.Piecewise((row2[j], two), (row4[j], True)) for j in range(n)])
+            drift = sp.Piecewise((-dot(ce, w), two),
+                                 (-dot(dG, w0) - dot(ce, wdd), True))
+            Fr = [sp.Piecewise((0, two), (-dot(cMi, J0[k, :]), True)) for k in range(2)]
+            b.append(ue - drift - (Fr[0] * Fdd[0] + Fr[1] * Fdd[1]))
+            bad_degree.append(sp.Or(sp.And(two, deg > 3), sp.And(sp.Not(two), deg < 3)))
+        extra["e"].append(list(ev))
+        extra["e_d"].append(list(ed))
+        extra["u"].append(ue)
+        extra["degree"].append(sp.Piecewise((2, measured2 > 0.5), (4, True)))
+    if m == 0:
+        A = dec
+        with sp.evaluate(False):
+            fro2 = A[0, 0] * A[0, 0] + A[0, 1] * A[0, 1] + A[1, 0] * A[1, 0] \
+                + A[1, 1] * A[1, 1]
+            detA = sp.Abs(A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])
+            fr2 = prog.let("fro", [fro2, detA], exact=True)
+            xq = fr2[0] * fr2[0] - sp.Float(4.0) * fr2[1] * fr2[1]
+            cond = prog.let("cond", [sp.Piecewise(
+                (sp.oo, sp.Or(sp.Eq(fr2[1], 0), sp.Not(isfinite(fr2[0])))),
+                ((fr2[0] + sp.sqrt(sp.Piecewise((xq, xq > 0), (sp.Float(0.0), True))))
+                 / (sp.Float(2.0) * fr2[1]), True))], exact=True)[0]
+            bb = prog.let("b", b, exact=True)
+            dd = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+            tau = prog.let("tau", [(A[1, 1] * bb[0] - A[0, 1] * bb[1]) / dd,
+                                   (A[0, 0] * bb[1] - A[1, 0] * bb[0]) / dd], exact=True)
+        singular = not_le(cond, d["max_condition"][0])
+    else:
+        with sp.evaluate(False):
+            tau, cond = prog.solve("tau", sp.Matrix(rows), sp.Matrix(b), scale_rows=True,
+                                   exact=True)
+        singular = sp.Or(not_le(cond, d["max_condition"][0]), *bad_degree)
+        cond = sp.Piecewise((sp.oo, sp.Or(*bad_degree)), (cond, True))
+    status = sp.Piecewise((1, singular), (1, sp.Not(sp.And(*[isfinite(v) for v in tau]))),
+                          (0, True))
+    out = {"tau": tau, "xc_next": xc_next, "status": status, "cond": cond,
+           "signals.y_P": yv, "signals.y_Pd": yd, "signals.f_F": f, "signals.f_Fd": fd,
+           "signals.u_P": u[0], "signals.u_F": u[1], "signals.Fdot": Fdot,
+           "signals.r": r, "signals.rd": rd, "signals.rdd": g, "signals.rddd": r3,
+           "signals.E": E, "signals.E1": E1, "signals.E2": E2, "signals.E3": E3,
+           "signals.Eit": Ei, "signals.Eit1": Ei1, "signals.Eit2": Ei2}
+    for key in ("e", "e_d", "u", "degree"):
+        out[f"signals.{key}"] = extra[key] if m else []
+    prog.output(out)
+    return prog
 
 
 class FlexibleHybridController:
@@ -273,12 +535,6 @@ class FlexibleHybridController:
         self.max_condition = max_condition
         self.damping_matrix = None if damping_matrix is None else np.asarray(
             damping_matrix, float)
-        self._frame = None
-        if self.constraint.is_line:
-            E = self.constraint.E(arm.x0[:2] * 0.0)
-            Z = np.zeros((2, 2))
-            self._frame = (EDerivatives(E, Z, Z, Z), inv_T_derivatives(E, Z, Z))
-            self._s_offset = self.constraint.s(np.zeros(2))
         p = arm.params
         self.gains = (p.K_Pt, p.K_Pa, p.K_Pv, p.K_Pp, p.K_Fv, p.K_Fp)
         self.extra_gains = p.extra_servo_gains
@@ -318,9 +574,40 @@ class FlexibleHybridController:
 
     #: The compiled loop's name for this controller (its data layout and library).
     loop_name = "flexible"
-    #: The modules whose text defines its compiled sample (part of the cache key).
-    loop_modules = ("zerodyn.control.flexible", "zerodyn.control.outputs",
-                    "zerodyn.control.force_rate")
+    #: The modules whose text defines its sample (part of the library's cache key).
+    loop_modules = ("zerodyn.control.flexible", "zerodyn.control.force_rate",
+                    "zerodyn.trajectories", "zerodyn.plant")
+    #: Length of the state of its sample (the estimator's, also for ``ideal``).
+    loop_states = 2
+    sample_program = staticmethod(sample_program)
+    initial_program = staticmethod(initial_program)
+    loop_calls = staticmethod(loop_calls)
+
+    @staticmethod
+    def loop_ext(n_links: int) -> int:
+        """Length of the sample's ``ext`` input (:func:`input_layout`).
+
+        Parameters
+        ----------
+        n_links : int
+            Number of links n.
+
+        Returns
+        -------
+        int
+        """
+        return input_layout(n_links).size
+
+    def loop_trajectories(self) -> dict:
+        """Its desired motions by the role its sample calls them under.
+
+        Returns
+        -------
+        dict of str -> Trajectory
+        """
+        out = dict(position=self.position, force=self.force)
+        out.update({f"extra{j}": tr for j, tr in enumerate(self.extra_trajectories)})
+        return out
 
     def singular_error(self, t: float, condition: float) -> "SingularConfigurationError":
         """The error of a singular sample at ``t`` (not raised), naming the matrix.
@@ -359,11 +646,12 @@ class FlexibleHybridController:
                    Cd=self.damping_matrix if damped else np.zeros((N, N)), E=E,
                    Eit=np.linalg.inv(E).T, s_off=self.constraint.s(np.zeros(2)),
                    gains=self.gains, egains=self.extra_gains,
-                   position=self.position.loop_data(4), force=self.force.loop_data(2))
+                   position=trajectory_data(self.position, 4),
+                   force=trajectory_data(self.force, 2))
         for j, (e, tr, degree) in enumerate(zip(self.extra, self.extra_trajectories,
                                                 self.extra_degrees)):
             out[f"extra{j}"] = dict(degree=degree, c=np.asarray(e.c, float),
-                                    trajectory=tr.loop_data(4))
+                                    trajectory=trajectory_data(tr, 4))
         return out
 
     def initial_state(self, y0) -> np.ndarray:
@@ -381,7 +669,8 @@ class FlexibleHybridController:
         return self.force_rate.initial_state(y0[self.layout.force])
 
     def step(self, t, xc, y):
-        """One sample: (τ, next controller state).
+        """One sample: (τ, next controller state), by the generated sample of
+        :func:`sample_program` (the one the compiled loop runs).
 
         Parameters
         ----------
@@ -402,13 +691,12 @@ class FlexibleHybridController:
         Raises
         ------
         SingularConfigurationError
-            If J̃_P M0⁻¹ D is (near) singular.
+            If J̃_P M0⁻¹ D (with the extra rows) is (near) singular.
         """
-        L = self.layout
-        Fdot, xc_next = self.force_rate.step(xc, y[L.force], y[L.force_rate])
-        return self.torque(t, y, Fdot), xc_next
+        v = self._sample(t, xc, y)
+        return v["tau"].copy(), v["xc_next"][:self.nstates].copy()
 
-    def servo_signals(self, t, y, Fdot, terms: HybridTerms):
+    def servo_signals(self, t, y, Fdot, terms: HybridTerms | None = None):
         """Measured and desired constraint-frame signals and the servo inputs (eq 24).
 
         Parameters
@@ -419,8 +707,9 @@ class FlexibleHybridController:
             Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
         Fdot : ndarray, shape (2,), N/s
             Force-rate estimate.
-        terms : HybridTerms
-            The controller's model at the measured state (:func:`hybrid_terms`).
+        terms : HybridTerms, optional
+            Not needed: the sample evaluates the controller's model at ``y`` and
+            ``Fdot`` itself (accepted from callers that hold them).
 
         Returns
         -------
@@ -429,31 +718,12 @@ class FlexibleHybridController:
             [f_F, ḟ_F], ``f_Fd`` (3,), ``u_P``, ``u_F``, the E derivatives and the
             tip derivatives r2, ṙ2, r̈2, r⃛2.
         """
-        L = self.layout
-        r, rd, F = y[L.tip], y[L.tip_velocity], y[L.force]
-        rdd, rddd = terms.r2_ddot, terms.r2_dddot
-        if self._frame is None:
-            Ed = self.constraint.E_derivatives(r, rd, rdd, rddd)
-            Ei = inv_T_derivatives(Ed.E, Ed.E_dot, Ed.E_ddot)
-        else:
-            Ed, Ei = self._frame
-        E, E1, E2, E3 = Ed
-        if self._frame is None:
-            yv = np.array([self.constraint.s(r), E[0] @ rd, E[0] @ rdd + E1[0] @ rd,
-                           E[0] @ rddd + 2 * E1[0] @ rdd + E2[0] @ rd])
-        else:                           # a line: E is constant, its derivatives vanish
-            e = E[0]
-            yv = np.array([e @ r + self._s_offset, e @ rd, e @ rdd, e @ rddd])
-        yd = self.position.derivatives(t, 4)
-        K_Pt, K_Pa, K_Pv, K_Pp, K_Fv, K_Fp = self.gains
-        u_P = (yd[4] + K_Pt * (yd[3] - yv[3]) + K_Pa * (yd[2] - yv[2])
-               + K_Pv * (yd[1] - yv[1]) + K_Pp * (yd[0] - yv[0]))
-        f = Ei.E_inv_T @ F
-        fdot = Ei.E_inv_T_dot @ F + Ei.E_inv_T @ Fdot
-        fd = self.force.derivatives(t, 2)
-        u_F = fd[2] + K_Fv * (fd[1] - fdot[1]) + K_Fp * (fd[0] - f[1])
-        return dict(r=r, rd=rd, rdd=rdd, rddd=rddd, E=Ed, E_inv_T=Ei, y_P=yv, y_Pd=yd,
-                    f_F=np.array([f[1], fdot[1]]), f_Fd=fd, u_P=u_P, u_F=u_F)
+        g = self._signals(self._sample(t, None, y, Fdot=Fdot, check=False))
+        return dict(r=g["r"], rd=g["rd"], rdd=g["rdd"], rddd=g["rddd"],
+                    E=EDerivatives(g["E"], g["E1"], g["E2"], g["E3"]),
+                    E_inv_T=InverseTransposeDerivatives(g["Eit"], g["Eit1"], g["Eit2"]),
+                    y_P=g["y_P"], y_Pd=g["y_Pd"], f_F=g["f_F"], f_Fd=g["f_Fd"],
+                    u_P=float(g["u_P"]), u_F=float(g["u_F"]))
 
     def torque(self, t, y, Fdot, *, servo_inputs=None) -> np.ndarray:
         """τ* of eq (17) at time t for the measurement ``y`` and force rate ``Fdot``.
@@ -481,46 +751,12 @@ class FlexibleHybridController:
         SingularConfigurationError
             If J̃_P M0⁻¹ D is (near) singular.
         """
-        L = self.layout
-        F = y[L.force]
-        terms = hybrid_terms(self.arm, y[L.x], y[L.xd], F, Fdot)
-        if not self.extra:
-            cond = _condition_2x2(terms.decoupling)
-            if not cond <= self.max_condition:
-                raise SingularConfigurationError(t, cond, self.max_condition)
-        sig = self.servo_signals(t, y, Fdot, terms)
-        E, E1, E2, E3 = sig["E"]
-        Ei = sig["E_inv_T"]
         if servo_inputs is not None and len(servo_inputs) != self.arm.n_links:
             raise ValueError(f"servo_inputs must give {self.arm.n_links} values "
                              "(u_P, u_F and one per extra output)")
-        u_P, u_F = ((sig["u_P"], sig["u_F"]) if servo_inputs is None
-                    else (servo_inputs[0], servo_inputs[1]))
-        if self._frame is None:
-            r4d = _solve2(E, np.array([u_P, 0.0]) - 3 * E1 @ sig["rddd"]
-                          - 3 * E2 @ sig["rdd"] - E3 @ sig["rd"])
-            Fdd_d = E.T @ (np.array([0.0, u_F]) - Ei.E_inv_T_ddot @ F
-                           - 2 * Ei.E_inv_T_dot @ Fdot)
-        else:                           # a line: eqs (18)-(19) without E derivatives
-            r4d = _solve2(E, np.array([u_P, 0.0]))
-            Fdd_d = E[1] * u_F
-        w = terms.w if self.damping_matrix is None else (
-            terms.w + terms.M0_inv @ (self.damping_matrix @ y[L.xd]))
-        rhs = r4d - terms.J_F @ Fdd_d + terms.J_tilde @ w - terms.v1
-        if not self.extra:
-            tau = _solve2(terms.decoupling, rhs)
-        else:
-            A, b = self._extra_rows(t, y, terms, w, Fdd_d, servo_inputs)
-            A, rhs = np.vstack([terms.decoupling, A]), np.concatenate([rhs, b])
-            cond = float(np.linalg.cond(A / np.linalg.norm(A, axis=1, keepdims=True)))
-            if not cond <= self.max_condition:
-                raise SingularConfigurationError(t, cond, self.max_condition)
-            tau = np.linalg.solve(A, rhs)
-        if not np.all(np.isfinite(tau)):
-            raise SingularConfigurationError(t, float(cond), self.max_condition)
-        return tau
+        return self._sample(t, None, y, Fdot=Fdot, servo=servo_inputs)["tau"].copy()
 
-    def extra_signals(self, t, y, terms: HybridTerms):
+    def extra_signals(self, t, y, terms: HybridTerms | None = None, *, Fdot=None):
         """Measured and desired derivatives of each extra output and its servo input.
 
         Parameters
@@ -529,8 +765,10 @@ class FlexibleHybridController:
             Time of the sample.
         y : ndarray, shape (6n + 8,)
             Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
-        terms : HybridTerms
-            The controller's model at the measured state (:func:`hybrid_terms`).
+        terms : HybridTerms, optional
+            Not needed (as for :meth:`servo_signals`).
+        Fdot : ndarray, shape (2,), N/s, optional, keyword-only
+            Force rate of the controller's model (default the measured one of ``y``).
 
         Returns
         -------
@@ -539,35 +777,52 @@ class FlexibleHybridController:
             to degree − 1, the higher ones from the controller's model), ``e_d``
             (degree + 1 values) and ``u``.
         """
-        L = self.layout
-        x, xd = y[L.x], y[L.xd]
+        Fdot = y[self.layout.force_rate] if Fdot is None else Fdot
+        g = self._signals(self._sample(t, None, y, Fdot=Fdot, check=False))
         out = []
-        K_Pt, K_Pa, K_Pv, K_Pp = self.gains[:4]
-        K_Ev, K_Ep = self.extra_gains
-        for e, tr, degree in zip(self.extra, self.extra_trajectories, self.extra_degrees):
-            ed = tr.derivatives(float(t), degree)
-            if degree == 2:
-                ev = np.array([e.c @ x, e.c @ xd])
-                u = ed[2] + K_Ev * (ed[1] - ev[1]) + K_Ep * (ed[0] - ev[0])
-            else:
-                ev = np.array([e.c @ x, e.c @ xd, -e.c @ terms.w, -e.c @ terms.w_dot])
-                u = (ed[4] + K_Pt * (ed[3] - ev[3]) + K_Pa * (ed[2] - ev[2])
-                     + K_Pv * (ed[1] - ev[1]) + K_Pp * (ed[0] - ev[0]))
-            out.append(dict(degree=degree, e=ev, e_d=ed, u=u))
+        for k in range(len(self.extra)):
+            degree = int(g["degree"][k])
+            out.append(dict(degree=degree, e=g["e"][k][:degree].copy(),
+                            e_d=g["e_d"][k][:degree + 1].copy(), u=float(g["u"][k])))
         return out
 
-    def _extra_rows(self, t, y, terms, w, Fdd_d, servo_inputs):
-        rows = outputs.extra_rows(self.extra, terms, self.arm.n_links)
-        if servo_inputs is None:
-            u = [s["u"] for s in self.extra_signals(t, y, terms)]
-        else:
-            u = list(servo_inputs[2:])
-        A, b = [], []
-        for (degree, row, drift, Frow), ui, expected in zip(rows, u, self.extra_degrees):
-            if degree != expected:
-                raise SingularConfigurationError(t, float("inf"), self.max_condition)
-            if degree == 2:
-                drift = -self.extra[len(A)].c @ w
-            A.append(row)
-            b.append(ui - drift - Frow @ Fdd_d)
-        return np.array(A), np.array(b)
+    # ---------------------------------------------------------------- internals
+    @staticmethod
+    def _signals(v: dict) -> dict:
+        return {k[len("signals."):]: np.array(a) for k, a in v.items()
+                if k.startswith("signals.")}
+
+    def _sample(self, t, xc, y, *, Fdot=None, servo=None, check: bool = True) -> dict:
+        from zerodyn.control.library import kernel_table, loop_library, run_sample
+        from zerodyn.symbolic.loop import data_layout
+
+        L = self.layout
+        y = np.ascontiguousarray(y, dtype=float)
+        if y.shape != (L.size,):
+            raise ValueError(f"measurement y must have shape ({L.size},), got {y.shape}")
+        n = self.arm.n_links
+        state = np.zeros(2)
+        if xc is not None and self.nstates:
+            state[:] = np.asarray(xc, dtype=float).reshape(2)
+        lib = loop_library(type(self), n)
+        key = (self.max_condition, self.force_rate, self.gains, self.extra_gains,
+               None if self.damping_matrix is None else self.damping_matrix.tobytes())
+        cache = self.__dict__.get("_loop_cache")
+        if cache is None or cache[0] != key:
+            block = data_layout(n, self.arm.p.size, "flexible").block("controller")
+            frame = None if self.constraint.is_line else frame4_callback(self.constraint)
+            table, keep = kernel_table(lib, self.loop_calls(n), frame=frame,
+                                       trajectories=self.loop_trajectories())
+            cache = (key, block.pack(self.loop_data()), table, keep)
+            self.__dict__["_loop_cache"] = cache
+        ext = np.zeros(input_layout(n).size)
+        if Fdot is not None:
+            ext[0], ext[1:3] = 1.0, np.asarray(Fdot, dtype=float)
+        if servo is not None:
+            ext[3], ext[4:] = 1.0, np.asarray(servo, dtype=float)
+        out_layout = output_layout(n)
+        v = out_layout.unpack(run_sample(lib, cache[2], float(t), y, state, cache[1],
+                                         out_layout.size, ext))
+        if check and v["status"] == 1:
+            raise SingularConfigurationError(t, float(v["cond"]), self.max_condition)
+        return v

@@ -21,17 +21,59 @@ from. Three estimators are offered, chosen by name:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FORCE_RATE_METHODS", "DEFAULT_CUTOFF", "ForceRateEstimator"]
+__all__ = ["FORCE_RATE_METHODS", "DEFAULT_CUTOFF", "ForceRateEstimator",
+           "estimator_expressions"]
 
 FORCE_RATE_METHODS = ("ideal", "difference", "filtered")
 
 #: Cutoff ω_c of the ``filtered`` method when none is given, rad/s (2π·50 Hz).
 DEFAULT_CUTOFF = 2 * math.pi * 50.0
+
+
+def estimator_expressions(method, F, Fdot_true, xe, period, cutoff, alpha):
+    """The three estimators as expressions: the one definition the generated controller
+    evaluates (:func:`zerodyn.control.flexible.sample_program`) and
+    :meth:`ForceRateEstimator.step` lambdifies.
+
+    Parameters
+    ----------
+    method : sympy.Expr or int
+        Index of the method in :data:`FORCE_RATE_METHODS`.
+    F, Fdot_true, xe : sequence of sympy.Expr, length 2
+        Sampled force, the plant's true rate and the estimator state.
+    period, cutoff, alpha : sympy.Expr or float
+        T, ω_c and 1 − e^{−ω_c T}.
+
+    Returns
+    -------
+    Fdot, xe_next : list of sympy.Expr, length 2
+        Built unevaluated (``sympy.evaluate(False)``): each is computed as written.
+    """
+    import sympy as sp
+
+    with sp.evaluate(False):
+        Fdot = [sp.Piecewise((Fdot_true[i], method < 0.5), ((F[i] - xe[i]) / period,
+                                                            method < 1.5),
+                             (cutoff * (F[i] - xe[i]), True)) for i in range(2)]
+        xe_next = [sp.Piecewise((xe[i], method < 0.5), (F[i], method < 1.5),
+                                (xe[i] + alpha * (F[i] - xe[i]), True)) for i in range(2)]
+    return Fdot, xe_next
+
+
+@functools.lru_cache(maxsize=None)
+def _lambdified(method: str, period: float, cutoff: float):
+    import sympy as sp
+
+    F, Fd, xe = (sp.symbols(f"{k}0:2", real=True) for k in ("F", "Fd", "xe"))
+    Fdot, nxt = estimator_expressions(FORCE_RATE_METHODS.index(method), F, Fd, xe, period,
+                                      cutoff, 1.0 - math.exp(-cutoff * period))
+    return sp.lambdify((F, Fd, xe), (Fdot, nxt), modules="math")
 
 
 @dataclass(frozen=True)
@@ -85,7 +127,9 @@ class ForceRateEstimator:
         return np.array(F0, dtype=float) if self.nstates else np.zeros(0)
 
     def step(self, xe, F, Fdot_true):
-        """One sample: returns (Ḟ estimate, next state).
+        """One sample: returns (Ḟ estimate, next state), by the expressions of
+        :func:`estimator_expressions` (imports sympy on first use: the controller's
+        compiled sample evaluates the same expressions).
 
         Parameters
         ----------
@@ -102,9 +146,8 @@ class ForceRateEstimator:
         xe_next : ndarray, shape (nstates,)
             The state for the next sample.
         """
-        if self.method == "ideal":
-            return np.asarray(Fdot_true, float), xe
-        if self.method == "difference":
-            return (F - xe) / self.period, np.array(F, float)
-        alpha = 1.0 - math.exp(-self.cutoff * self.period)
-        return self.cutoff * (F - xe), xe + alpha * (F - xe)
+        Fd = np.zeros(2) if Fdot_true is None else np.asarray(Fdot_true, float)
+        state = np.zeros(2) if not self.nstates else np.asarray(xe, float)
+        Fdot, nxt = _lambdified(self.method, float(self.period), float(self.cutoff))(
+            tuple(np.asarray(F, float)), tuple(Fd), tuple(state))
+        return np.array(Fdot, dtype=float), np.array(nxt, dtype=float)[:self.nstates]

@@ -52,20 +52,51 @@ def loop_library(controller_class, n_links: int, *, progress=None):
     lib = _LIBRARIES.get(key)
     if lib is None:
         from zerodyn.model import load_kernels
-        from zerodyn.symbolic.loop import load_loop
+        from zerodyn.plant import measurement_program
+        from zerodyn.symbolic.loop import LoopParts, data_layout, load_loop
+        from zerodyn.trajectories import (FRAME4_KERNEL, FRAME_KERNEL, line_frame4_program,
+                                          line_frame_program, polynomial_program,
+                                          trajectory_kernel)
 
         arm = load_kernels(n_links=n_links)
+        lay = {name: (spec.args, spec.outputs) for name, spec in arm.specs.items()}
         n_params = dict(arm.specs["dynamics"].args)["p"]
-        sources = "\n".join(_source(m) for m in cls.loop_modules)
-        program = init = None
-        if getattr(cls, "sample_program", None) is not None:
-            program = functools.partial(cls.sample_program, n_links, n_params)
-            init = functools.partial(cls.initial_program, n_links, n_params)
-        lib = load_loop(n_links, arm, cls.loop_name, sources=sources, program=program,
-                        init=init, n_states=getattr(cls, "loop_states", 2),
+        modules = tuple(cls.loop_modules) + tuple(m for m in _PARTS
+                                                  if m not in cls.loop_modules)
+        sources = "\n".join(_source(m) for m in modules)
+        calls = cls.loop_calls(n_links)
+        bind = tuple((k, _binding(k)) for k in calls)
+        ext = getattr(cls, "loop_ext", None)
+        parts = LoopParts(
+            name=cls.loop_name, data=data_layout(n_links, n_params, cls.loop_name),
+            n_states=cls.loop_states, n_ext=ext(n_links) if ext is not None else 0,
+            program=functools.partial(cls.sample_program, n_links, n_params, lay),
+            init=functools.partial(cls.initial_program, n_links, n_params),
+            measure=functools.partial(measurement_program, n_links, n_params, lay),
+            kernels=lambda: [line_frame_program(), line_frame4_program()]
+            + [polynomial_program(k) for k in POLY_ORDERS], bind=bind)
+        exported = [("line_frame",) + FRAME_KERNEL, ("line_frame4",) + FRAME4_KERNEL]
+        exported += [(f"poly{k}",) + trajectory_kernel(k) for k in POLY_ORDERS]
+        lib = load_loop(n_links, arm, parts, sources=sources, exported=exported,
                         progress=progress)
         _LIBRARIES[key] = lib
     return lib
+
+
+#: The modules that define the loop's other generated parts (the measurement, a
+#: line's frames, the polynomial desired motions), in every library's cache key.
+_PARTS = ("zerodyn.plant", "zerodyn.trajectories")
+#: Derivative counts of the generated polynomial kernels ``poly<k>``.
+POLY_ORDERS = (0, 2, 4)
+
+
+def _binding(call: str) -> str:
+    """The function the compiled loop binds for kernel ``call`` of a sample's table."""
+    if call in ("frame", "frame4"):
+        return f"line_{call}"
+    if call.startswith("traj"):
+        return f"poly{call[4:].split('_', 1)[0]}"
+    return call
 
 
 def kernel_table(lib, calls, *, frame=None, trajectories=None):
@@ -80,8 +111,9 @@ def kernel_table(lib, calls, *, frame=None, trajectories=None):
         The kernels, in the order of the program's table: the arm library's by name,
         ``frame``, and ``traj<k>_<role>`` for a desired motion.
     frame : ctypes function, optional, keyword-only
-        The ``frame`` kernel (default the library's ``line_frame``; a curved
-        constraint's :func:`zerodyn.trajectories.frame_callback`).
+        The ``frame`` or ``frame4`` kernel (default the library's ``line_frame`` /
+        ``line_frame4``; a curved constraint's
+        :func:`zerodyn.trajectories.frame_callback` / ``frame4_callback``).
     trajectories : dict of str -> Trajectory, optional, keyword-only
         The desired motion of each role: a polynomial is evaluated by the library's
         generated ``poly<k>``, any other through
@@ -100,8 +132,8 @@ def kernel_table(lib, calls, *, frame=None, trajectories=None):
     arm = load_kernels(n_links=n_links)
     ptrs, keep = [], []
     for k in calls:
-        if k == "frame":
-            fn = frame if frame is not None else lib.function("line_frame")
+        if k in ("frame", "frame4"):
+            fn = frame if frame is not None else lib.function(f"line_{k}")
         elif k.startswith("traj"):
             nder, role = k[4:].split("_", 1)
             tr = (trajectories or {}).get(role)
@@ -116,7 +148,7 @@ def kernel_table(lib, calls, *, frame=None, trajectories=None):
     return (ctypes.c_void_p * len(ptrs))(*ptrs), keep
 
 
-def run_sample(lib, table, t: float, y, xc, data, size: int) -> np.ndarray:
+def run_sample(lib, table, t: float, y, xc, data, size: int, ext=None) -> np.ndarray:
     """One generated sample through ctypes: the output vector of its program.
 
     Parameters
@@ -132,6 +164,9 @@ def run_sample(lib, table, t: float, y, xc, data, size: int) -> np.ndarray:
         float64).
     size : int
         Length of the program's output.
+    ext : ndarray, optional
+        The program's further input (the flexible controller's imposed force rate
+        and servo inputs), for a sample that takes one.
 
     Returns
     -------
@@ -139,6 +174,9 @@ def run_sample(lib, table, t: float, y, xc, data, size: int) -> np.ndarray:
     """
     out = np.empty(size)
     tv = np.array([t], dtype=float)
-    lib.function("ctl_step")(ctypes.addressof(table), tv.ctypes.data, y.ctypes.data,
-                             xc.ctypes.data, data.ctypes.data, out.ctypes.data)
+    args = [ctypes.addressof(table), tv.ctypes.data, y.ctypes.data, xc.ctypes.data,
+            data.ctypes.data]
+    if ext is not None:
+        args.append(ext.ctypes.data)
+    lib.function("ctl_step")(*args, out.ctypes.data)
     return out

@@ -317,10 +317,13 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     from zerodyn.symbolic.layout import Layout
     from zerodyn.symbolic.loop import data_layout
     from zerodyn.symbolic.program import SampleProgram, dot, isfinite, not_le
-    from zerodyn.trajectories import trajectory_kernel
+    from zerodyn.trajectories import FRAME_KERNEL, trajectory_kernel
 
     n, N = n_links, 3 * n_links
     data = data_layout(n, n_params, "rigid").block("controller")
+    kernels = dict(kernels, frame=FRAME_KERNEL, traj2_position=trajectory_kernel(2),
+                   traj0_force=trajectory_kernel(0),
+                   **{f"traj2_extra{e}": trajectory_kernel(2) for e in range(n - 2)})
     prog = SampleProgram("ctl_rigid", [("t", Layout("t", (("t", ()),))),
                                        ("y", measurement_layout(n).vector),
                                        ("xc", Layout("xc", (("xi", ()),))), ("d", data)],
@@ -344,8 +347,6 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
                       exact=True)
     fr = prog.call("frame", r, rd, list(d["E"]) + [d["s_off"][0]])
     s, E, E_dot = fr["s"][0], fr["E"], fr["E_dot"]
-    prog.kernels.update(traj2_position=trajectory_kernel(2), traj0_force=trajectory_kernel(0),
-                        **{f"traj2_extra{e}": trajectory_kernel(2) for e in range(n - 2)})
     yd = prog.call("traj2_position", [t], _block(d, "position"))["d"]
     with sp.evaluate(False):
         yP = prog.let("yP", [s, dot(E[0, :], rd)], exact=True)

@@ -3,29 +3,27 @@
 Every controller has a loop library of its own per number of links
 (:func:`load_loop`, cached by :func:`zerodyn.symbolic.codegen.build_or_load`; the arm's
 library holds no loop, :func:`native_specs`). It holds the generic machinery, written
-once for any ``n`` and any controller: the measurement under the held torque, the
-zero-order hold, DOP853 restarted every sample (:mod:`zerodyn.symbolic.dop853`) on
+once for any ``n`` and any controller: the zero-order hold, DOP853 restarted every sample (:mod:`zerodyn.symbolic.dop853`) on
 the arm's generated kernel ``plant_line`` (eq 7 with the line contact), the chunks
-with their status and state bounds. The controller's sample is generated from its
-one definition (a :class:`~zerodyn.symbolic.program.SampleProgram`, e.g.
-:func:`zerodyn.control.rigid.sample_program`), and so are its initial state, the
-polynomial desired motions (``poly0``, ``poly2``, ``poly4`` of
-:func:`zerodyn.trajectories.polynomial_program`) and a straight line's frame
-(``line_frame``); it calls the arm's kernels (``rigid``, ``hybrid_full``) through
-its kernel table, bound when the library is loaded (``loop_bind``). A controller not
-yet written as a program (the flexible hybrid controller) still has its sample
-written here by hand. Sizes and offsets come from the arm's kernel layouts and the
-named layouts of :func:`data_layout` and of the program's output.
+with their status and state bounds. Every part of the loop that is not
+this machinery is generated from its one definition (a
+:class:`~zerodyn.symbolic.program.SampleProgram`): the controller's sample and its
+initial state (e.g. :func:`zerodyn.control.flexible.sample_program`,
+:func:`zerodyn.control.rigid.sample_program`), the measurement
+(:func:`zerodyn.plant.measurement_program`), the polynomial desired motions (``poly0``,
+``poly2``, ``poly4`` of :func:`zerodyn.trajectories.polynomial_program`) and a straight
+line's frames (``line_frame``, ``line_frame4``). They call the arm's kernels
+(``plant_line``, ``dynamics``, ``rigid``, ``hybrid_full``) through kernel tables bound
+when the library is loaded (``loop_bind``). Sizes and offsets come from the arm's
+kernel layouts and the named layouts of :func:`data_layout` and of the programs'
+inputs and outputs.
 
 ``run_samples(data, state, span, records, info)``
     Advances the loop of :func:`zerodyn.simulation.simulate_sampled` over the samples
     ``k = span[0] … span[0] + span[1] − 1`` (``span[2]`` is the last sample of the
     run, recorded but not integrated past). Per sample tₖ = kT: measure the plant
-    under the held torque, run the controller's sample (its generated program, or the
-    hand-written flexible hybrid controller: force-rate estimate, the 4th-order
-    position servo and 2nd-order force servo of eq 24, eqs 17–19 for a line, the
-    servos and rows of the extra outputs of an arm of n ≥ 3 links on ``hybrid_full``)
-    — record, hold the torque and integrate the plant over
+    under the held torque, run the controller's generated sample, record, hold the
+    torque and integrate the plant over
     [tₖ, tₖ + T] by DOP853 (:mod:`zerodyn.symbolic.dop853`) restarted at tₖ exactly
     as ``scipy.integrate.solve_ivp`` restarts it: the same initial step selection,
     error norm, step-size control and smallest step; then compare ``abs(X)`` with the
@@ -59,12 +57,14 @@ reads it through the offset macros generated from the same layout.
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 
 from zerodyn.symbolic.codegen import KernelSpec
 from zerodyn.symbolic.layout import Layout
 
-__all__ = ["native_specs", "loop_specs", "load_loop", "loop_source", "data_layout",
-           "trajectory_layout", "NCOEF", "ARM_KERNELS", "NCMAX", "POLY_ORDERS"]
+__all__ = ["native_specs", "LoopParts", "loop_layout", "loop_specs", "load_loop",
+           "loop_source", "data_layout", "trajectory_layout", "NCOEF", "ARM_KERNELS",
+           "NCMAX"]
 
 #: Most coefficients of a polynomial desired motion the compiled loop evaluates.
 NCOEF = 16
@@ -113,9 +113,7 @@ def data_layout(n_links: int, n_params: int, controller: str) -> Layout:
         motions; the n − 2 extra outputs as ``extra0`` …).
     """
     n, N = n_links, 3 * n_links
-    loop = Layout("loop", (("T", ()), ("rtol", ()), ("atol", ()), ("fixed", ()),
-                           ("bounds", (2 * N,)), ("p", (n_params,)),
-                           ("env", (2 * N * N + 5,))))
+    loop = loop_layout(n_links, n_params)
     if controller == "flexible":
         extra = tuple((f"extra{j}", Layout("extra", (("degree", ()), ("c", (N,)),
                                                      ("trajectory", trajectory_layout(4)))))
@@ -168,12 +166,76 @@ def native_specs(lay: dict, n_links: int, *, symbolic: bool) -> list[KernelSpec]
 ARM_KERNELS = ("plant_line", "dynamics", "rigid", "hybrid_full")
 #: Largest controller state the loop holds (``state = [X, xc (NCMAX), u]``).
 NCMAX = 2
-#: Derivative counts of the generated polynomial kernels ``poly<k>``.
-POLY_ORDERS = (0, 2, 4)
 
 
-def loop_specs(lay: dict, n_links: int, controller: str, program=None, init=None, *,
-               symbolic: bool, n_states: int = 2) -> list[KernelSpec]:
+@dataclass(frozen=True)
+class LoopParts:
+    """What the generic loop is compiled with: the generated parts of one closed loop.
+
+    Attributes
+    ----------
+    name : str
+        The controller's name (tag of its cache entry).
+    data : Layout
+        The loop's ``data``: a ``loop`` block (:func:`loop_layout`) then the
+        controller's block ``controller``.
+    n_states : int
+        Length of the controller's state (at most :data:`NCMAX`).
+    n_ext : int
+        Length of the sample's further input ``ext`` (0: none; the loop passes zeros).
+    program : callable
+        ``program() -> SampleProgram`` of the controller's sample: inputs ``t``, ``y``,
+        ``xc``, ``d`` (its data block) and, with ``n_ext``, ``ext``; its output layout
+        has ``tau``, ``xc_next``, ``status`` (0; 1: singular; 2: a non-finite torque)
+        and ``cond``.
+    init : callable
+        ``init() -> SampleProgram`` of its initial state from ``y`` and ``d``.
+    measure : callable
+        ``measure() -> SampleProgram`` of the measurement from ``X``, ``u`` and the
+        plant's ``p`` and ``env`` (the loop block's, consecutive).
+    kernels : callable
+        ``kernels() -> list of SampleProgram``: the generated kernels the sample's
+        table may hold (a line's frame, the polynomial desired motions), exported.
+    bind : dict of str -> str
+        Per kernel of the sample's table (in its order) the function the loop binds:
+        an arm kernel's name or one of ``kernels``.
+    """
+
+    name: str
+    data: Layout
+    n_states: int
+    n_ext: int
+    program: object
+    init: object
+    measure: object
+    kernels: object
+    bind: tuple
+
+
+def loop_layout(n_links: int, n_params: int) -> Layout:
+    """The loop's own block of ``data``.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    n_params : int
+        Length of the model's parameter vector.
+
+    Returns
+    -------
+    Layout
+        ``T``, ``rtol``, ``atol``, ``fixed``, ``bounds`` (6n) and the plant's ``p`` and
+        ``env`` (of ``plant_line``).
+    """
+    N = 3 * n_links
+    return Layout("loop", (("T", ()), ("rtol", ()), ("atol", ()), ("fixed", ()),
+                           ("bounds", (2 * N,)), ("p", (n_params,)),
+                           ("env", (2 * N * N + 5,))))
+
+
+def loop_specs(lay: dict, n_links: int, parts: LoopParts, *, symbolic: bool,
+               exported=()) -> list[KernelSpec]:
     """The functions of the loop library of one controller.
 
     Parameters
@@ -182,48 +244,40 @@ def loop_specs(lay: dict, n_links: int, controller: str, program=None, init=None
         The arm library's kernel layouts (name -> (args, outputs)).
     n_links : int
         Number of links n.
-    controller : str
-        The controller's name (its data layout, :func:`data_layout`).
-    program, init : callable, optional
-        ``program(kernels) -> SampleProgram`` of its sample and ``init() ->
-        SampleProgram`` of its initial state (None: the controller's hand-written C,
-        for a controller not yet defined as a program).
+    parts : LoopParts
+        The generated parts.
     symbolic : bool, keyword-only
         Generate the C source (for a build); False gives the layout only.
-    n_states : int, keyword-only
-        Length of the controller's state.
+    exported : sequence of (str, tuple, tuple), keyword-only
+        The generated kernels' names and layouts (known without building them).
 
     Returns
     -------
     list of KernelSpec
         All native: ``run_samples`` (holding the source), ``loop_integrate``,
-        ``loop_controller``, ``loop_bind(arm kernels)``, and with a program
-        ``ctl_step(kt, t, y, xc, d, out)`` (its sample with the kernel table ``kt``)
-        and ``line_frame``.
+        ``loop_controller``, ``loop_bind(arm kernels)``, ``ctl_step(kt, t, y, xc, d[,
+        ext], out)`` (the sample with the kernel table ``kt``) and the exported
+        kernels.
     """
     n = n_links
-    source = loop_source(lay, n, controller, program, init) if symbolic else ""
-    specs = [KernelSpec("run_samples", (("data", 0), ("state", 0), ("span", 3),
+    source = loop_source(lay, n, parts) if symbolic else ""
+    ext = (("ext", parts.n_ext),) if parts.n_ext else ()
+    return ([KernelSpec("run_samples", (("data", 0), ("state", 0), ("span", 3),
                                         ("records", 0)), (("info", (5,)),),
                         source=source, native=True),
              KernelSpec("loop_integrate", (("data", 0), ("u", n), ("span", 4)),
                         (("X", (6 * n,)),), native=True),
              KernelSpec("loop_controller", (("data", 0), ("y", 6 * n + 8), ("xc", 4)),
                         (("out", (n + 4,)),), native=True),
-             KernelSpec("loop_bind", (), (("arm", (len(ARM_KERNELS),)),), native=True)]
-    if program is not None:
-        specs += [KernelSpec("ctl_step", (("kt", 0), ("t", 1), ("y", 6 * n + 8),
-                                          ("xc", n_states), ("d", 0)), (("out", (0,)),),
-                             native=True),
-                  KernelSpec("line_frame", (("r", 2), ("rd", 2), ("line", 5)),
-                             (("frame", (9,)),), native=True)]
-        specs += [KernelSpec(f"poly{k}", (("t", 1), ("block", 0)), (("d", (k + 1,)),),
-                             native=True) for k in POLY_ORDERS]
-    return specs
+             KernelSpec("loop_bind", (), (("arm", (len(ARM_KERNELS),)),), native=True),
+             KernelSpec("ctl_step", (("kt", 0), ("t", 1), ("y", 6 * n + 8),
+                                     ("xc", parts.n_states), ("d", 0)) + ext,
+                        (("out", (0,)),), native=True)]
+            + [KernelSpec(name, args, outs, native=True) for name, args, outs in exported])
 
 
-def load_loop(n_links: int, arm_library, controller: str, *, sources: str, program=None,
-              init=None, n_states: int = 2, progress=None):
+def load_loop(n_links: int, arm_library, parts: LoopParts, *, sources: str, exported=(),
+              progress=None):
     """The compiled loop library of one controller, built on first use and cached
     (:func:`zerodyn.symbolic.codegen.build_or_load`), its kernels bound to the arm's.
 
@@ -233,15 +287,13 @@ def load_loop(n_links: int, arm_library, controller: str, *, sources: str, progr
         Number of links n.
     arm_library : CompiledLibrary
         The arm's kernels (:func:`zerodyn.model.load_kernels`).
-    controller : str
-        The controller's name (tag of the cache entry, its data layout).
+    parts : LoopParts
+        The generated parts.
     sources : str, keyword-only
-        The text of every module that defines the controller's sample; part of the
-        cache key with this module's, the generator's and the arm's kernel layouts.
-    program, init : callable, optional, keyword-only
+        The text of every module that defines the parts; part of the cache key with
+        this module's, the generator's and the arm's kernel layouts.
+    exported : sequence of (str, tuple, tuple), keyword-only
         As :func:`loop_specs`.
-    n_states : int, keyword-only
-        Length of the controller's state.
     progress : callable, optional, keyword-only
         ``progress(done, total, message=None)`` of a cold build.
 
@@ -259,12 +311,13 @@ def load_loop(n_links: int, arm_library, controller: str, *, sources: str, progr
     lay = {name: (spec.args, spec.outputs) for name, spec in arm_library.specs.items()}
     own = [Path(importlib.util.find_spec(f"zerodyn.symbolic.{m}").origin).read_text(
         encoding="utf-8") for m in ("loop", "dop853", "program", "layout")]
-    definition = "\n".join([f"sampled-data loop, n_links = {n_links}, {controller}",
-                             repr(sorted(lay.items())), sources] + own)
+    definition = "\n".join([f"sampled-data loop, n_links = {n_links}, {parts.name}",
+                             repr(sorted(lay.items())), repr(parts.bind),
+                             parts.data.describe(), sources] + own)
     lib = codegen.build_or_load(
-        f"loop{n_links}-{controller}", definition,
-        functools.partial(loop_specs, lay, n_links, controller, program, init,
-                          n_states=n_states), progress=progress)
+        f"loop{n_links}-{parts.name}", definition,
+        functools.partial(loop_specs, lay, n_links, parts, exported=tuple(exported)),
+        progress=progress)
     table = (ctypes.c_void_p * len(ARM_KERNELS))(*[
         ctypes.cast(arm_library.function(k), ctypes.c_void_p).value for k in ARM_KERNELS])
     bind = lib.function("loop_bind")
@@ -286,8 +339,7 @@ def _offsets(outputs) -> dict:
     return out
 
 
-def loop_source(lay: dict, n_links: int, controller: str = "flexible", program=None,
-                init=None) -> str:
+def loop_source(lay: dict, n_links: int, parts: LoopParts) -> str:
     """The C source of the loop library of one controller for an ``n_links``-link arm.
 
     Parameters
@@ -297,43 +349,28 @@ def loop_source(lay: dict, n_links: int, controller: str = "flexible", program=N
         calls), name -> (args, outputs).
     n_links : int
         Number of links n.
-    controller : str
-        The controller's name.
-    program, init : callable, optional
-        As :func:`loop_specs`.
+    parts : LoopParts
+        The generated parts.
 
     Returns
     -------
     str
         C: the size and offset macros, the DOP853 tables, the numeric helper, the
-        generated programs and the loop's body.
+        generated programs and the loop's generic body.
     """
     from zerodyn.symbolic import dop853
     from zerodyn.symbolic.program import HELPERS
-    from zerodyn.trajectories import FRAME_KERNEL, line_frame_program, polynomial_program
 
     n, N = n_links, 3 * n_links
-    pl, hf, dy, rg = (_offsets(lay[k][1])
-                      for k in ("plant_line", "hybrid_full", "dynamics", "rigid"))
+    pl = _offsets(lay["plant_line"][1])
     args = {name: length for name, length in lay["plant_line"][0]}
     defs = [f"#define NL {n}", f"#define NQ {N}", f"#define NX {2 * N}",
-            f"#define NY {2 * N + 8}", f"#define NP {args['p']}",
-            f"#define NENV {args['env']}", f"#define NCMAX {NCMAX}"]
-    defs += [f"#define PL_{k.upper()} {v}" for k, v in pl.items() if k != "_size"]
-    defs += [f"#define HF_{k.upper()} {v}" for k, v in hf.items() if k != "_size"]
-    defs += [f"#define RG_{k.upper()} {v}" for k, v in rg.items() if k != "_size"]
-    defs += [f"#define RG_SIZE {rg['_size']}"]
-    defs += [f"#define PL_SIZE {pl['_size']}", f"#define HF_SIZE {hf['_size']}",
-             f"#define DY_SIZE {dy['_size']}", f"#define DY_J {dy['J']}"]
-    defs += [f"#define NCOEF {NCOEF}"]
-    # the hand-written flexible controller reads its data through these macros
-    lay_d = data_layout(n, args["p"], "flexible")
-    defs += lay_d.c_defines("DF")
-    extras = [str(lay_d.offset(f"controller.extra{j}")) for j in range(n - 2)]
-    defs.append(f"static const int DF_EXTRA[] = {{{', '.join(extras) or '0'}}};")
-    if n > 2:
-        defs += lay_d.block("controller.extra0").c_defines("DFX")
-    defs += trajectory_layout(0).c_defines("TR")
+            f"#define NY {2 * N + 8}", f"#define NCMAX {NCMAX}",
+            f"#define PL_QDD {pl['qdd']}", f"#define PL_SIZE {pl['_size']}"]
+    defs += parts.data.block("loop").c_defines("DL")
+    if parts.data.block("loop").size != parts.data.offset("controller") or \
+            dict(parts.data.block("loop").leaves)["env"][1] != (args["env"],):
+        raise ValueError("the loop's data must start with loop_layout")
 
     def table(name, rows):
         if isinstance(rows[0], tuple):
@@ -343,26 +380,32 @@ def loop_source(lay: dict, n_links: int, controller: str = "flexible", program=N
 
     tables = [table("RK_A", dop853.A), table("RK_B", dop853.B), table("RK_C", dop853.C),
               table("RK_E3", dop853.E3), table("RK_E5", dop853.E5)]
-    generated, bind = [], []
-    if program is not None:
-        kernels = dict(lay, frame=FRAME_KERNEL)
-        prog, first = program(kernels), init()
-        out = prog.output_layout
-        generated = ([HELPERS, line_frame_program().c_source()]
-                     + [polynomial_program(k).c_source() for k in POLY_ORDERS]
-                     + [prog.c_source(), first.c_source()])
-        defs += out.c_defines("ZD_OUT")
-        defs += [f"#define ZD_PROGRAM {prog.name}", f"#define ZD_INIT {first.name}",
-                 f"#define ZD_NC {first.output_layout.size}",
-                 f"#define ZD_DATA {data_layout(n, args['p'], controller).offset('controller')}",
-                 f"static const void *ZD_KT[{max(len(prog.calls), 1)}];"]
-        for i, k in enumerate(prog.calls):
-            fn = ("line_frame" if k == "frame" else f"poly{k[4:].split('_')[0]}"
-                  if k.startswith("traj") else k)
-            bind.append(f"  ZD_KT[{i}] = (const void *){fn};")
-        generated.append(f"""void ctl_step(const void *const *kt, const double *t, const double *y,
-              const double *xc, const double *d, double *out) {{
-  {prog.name}(kt, t, y, xc, d, out);
+    meas, prog, first = parts.measure(), parts.program(), parts.init()
+    if first.output_layout.size != parts.n_states or parts.n_states > NCMAX:
+        raise ValueError(f"{parts.name}: the initial state has {first.output_layout.size} "
+                         f"entries, the controller's state {parts.n_states} (at most {NCMAX})")
+    if tuple(prog.calls) != tuple(k for k, _ in parts.bind):
+        raise ValueError(f"{parts.name}: the sample's kernel table {prog.calls} is not the "
+                         f"declared {[k for k, _ in parts.bind]}")
+    n_ext = parts.n_ext
+    generated = [HELPERS] + [k.c_source() for k in parts.kernels()] + [
+        meas.c_source(), prog.c_source(), first.c_source()]
+    defs += prog.output_layout.c_defines("ZD_OUT")
+    ext_arg = ", ext" if n_ext else ""
+    defs += [f"#define ZD_INIT {first.name}", f"#define ZD_NC {parts.n_states}",
+             f"#define ZD_NEXT {max(n_ext, 1)}",
+             f"#define ZD_DATA {parts.data.offset('controller')}",
+             f"#define ZD_MEASURE {meas.name}",
+             f"#define ZD_CALL(kt, t, y, xc, d, ext, out) {prog.name}(kt, t, y, xc, d"
+             f"{ext_arg}, out)",
+             f"static const void *ZD_KT[{max(len(prog.calls), 1)}];",
+             f"static const void *ZD_KT_MEASURE[{max(len(meas.calls), 1)}];"]
+    bind = [f"  ZD_KT[{i}] = (const void *){fn};" for i, (_, fn) in enumerate(parts.bind)]
+    bind += [f"  ZD_KT_MEASURE[{i}] = (const void *){k};" for i, k in enumerate(meas.calls)]
+    generated.append(f"""void ctl_step(const void *const *kt, const double *t, const double *y,
+              const double *xc, const double *d{', const double *ext' if n_ext else ''},
+              double *out) {{
+  {prog.name}(kt, t, y, xc, d{ext_arg}, out);
 }}""")
     binder = ["void loop_bind(const void **arm) {"]
     binder += [f"  *(const void **)&{k} = arm[{i}];" for i, k in enumerate(ARM_KERNELS)]
@@ -384,74 +427,14 @@ static void (*hybrid_full)(const double *, const double *, const double *, const
 
 _BODY = r"""
 typedef struct {
-  int hold;
-  double t0, t1, off, scale;
-  const double *c;          /* rows of NCOEF: the coefficients of each derivative */
-} traj_t;
-
-typedef struct {
-  double T, rtol, atol, maxcond, zero_rtol, cutoff, alpha;
-  int fr_method, fixed, damped, nextra;
-  const double *bounds, *p, *pc, *env, *K, *Cd, *E, *Eit, *gains, *egains;
-  double s_off, fr_period;
-  traj_t pos, frc;
-  int edeg[NL];
-  const double *ec[NL];
-  traj_t ext[NL];
+  double T, rtol, atol;
+  int fixed;
+  const double *bounds, *p, *env, *plant;
 } loop_t;
 
-/* a block of trajectory_layout (its fields sit at the same offsets for any nder) */
-static void read_traj(const double *d, traj_t *tr) {
-  tr->hold = (int)d[TR_HOLD]; tr->t0 = d[TR_T_START]; tr->t1 = d[TR_T_END];
-  tr->off = d[TR_OFFSET]; tr->scale = d[TR_SCALE]; tr->c = d + TR_COEFFS;
-}
-
 static void parse(const double *d, loop_t *L) {
-  L->T = d[DF_LOOP_T]; L->rtol = d[DF_LOOP_RTOL]; L->atol = d[DF_LOOP_ATOL];
-  L->fixed = (int)d[DF_LOOP_FIXED];
-  L->bounds = d + DF_LOOP_BOUNDS; L->p = d + DF_LOOP_P; L->env = d + DF_LOOP_ENV;
-  L->nextra = NL - 2;
-#ifdef ZD_PROGRAM
-  return;                       /* the generated sample reads its own block */
-#endif
-  L->maxcond = d[DF_CONTROLLER_MAX_CONDITION]; L->zero_rtol = d[DF_CONTROLLER_ZERO_RTOL];
-  L->fr_method = (int)d[DF_CONTROLLER_FR_METHOD]; L->cutoff = d[DF_CONTROLLER_CUTOFF];
-  L->alpha = d[DF_CONTROLLER_ALPHA]; L->fr_period = d[DF_CONTROLLER_FR_PERIOD];
-  L->damped = (int)d[DF_CONTROLLER_DAMPED];
-  L->pc = d + DF_CONTROLLER_P; L->K = d + DF_CONTROLLER_K; L->Cd = d + DF_CONTROLLER_CD;
-  L->E = d + DF_CONTROLLER_E; L->Eit = d + DF_CONTROLLER_EIT;
-  L->s_off = d[DF_CONTROLLER_S_OFF];
-  L->gains = d + DF_CONTROLLER_GAINS; L->egains = d + DF_CONTROLLER_EGAINS;
-  read_traj(d + DF_CONTROLLER_POSITION, &L->pos);
-  read_traj(d + DF_CONTROLLER_FORCE, &L->frc);
-#if NL > 2
-  for (int j = 0; j < L->nextra; j++) {
-    const double *e = d + DF_EXTRA[j];
-    L->edeg[j] = (int)e[DFX_DEGREE];
-    L->ec[j] = e + DFX_C;
-    read_traj(e + DFX_TRAJECTORY, &L->ext[j]);
-  }
-#endif
-}
-
-/* value and n derivatives, as PolynomialTrajectory._derivatives computes them */
-static void traj_eval(const traj_t *tr, double t, int n, double *out) {
-  if (tr->hold && (t < tr->t0 || t > tr->t1)) {
-    double tc = t > tr->t0 ? t : tr->t0;
-    tc = tc < tr->t1 ? tc : tr->t1;
-    double v;
-    traj_eval(tr, tc, 0, &v);
-    for (int k = 0; k <= n; k++) out[k] = 0.0;
-    out[0] = v;
-    return;
-  }
-  double u = (t - tr->off) / tr->scale;
-  for (int k = 0; k <= n; k++) {
-    const double *c = tr->c + k * NCOEF;
-    double acc = 0.0;
-    for (int i = NCOEF - 1; i >= 0; i--) acc = acc * u + c[i];
-    out[k] = acc / pow(tr->scale, (double)k);
-  }
+  L->T = d[DL_T]; L->rtol = d[DL_RTOL]; L->atol = d[DL_ATOL]; L->fixed = (int)d[DL_FIXED];
+  L->bounds = d + DL_BOUNDS; L->p = d + DL_P; L->env = d + DL_ENV; L->plant = d + DL_P;
 }
 
 /* ------------------------------------------------------------------ plant */
@@ -461,34 +444,9 @@ static void rhs(const loop_t *L, const double *X, const double *u, double *dX) {
   for (int i = 0; i < NQ; i++) { dX[i] = X[NQ + i]; dX[NQ + i] = o[PL_QDD + i]; }
 }
 
-/* y = [X, tip, tip velocity, F, Fdot] under the held torque (ArmPlant.measure) */
+/* y under the held torque: the generated measurement (plant.measurement_program) */
 static void measure(const loop_t *L, const double *X, const double *u, double *y) {
-  double o[PL_SIZE];
-  plant_line(X, X + NQ, u, L->p, L->env, o);
-  for (int i = 0; i < NX; i++) y[i] = X[i];
-  const double *g = L->env + 2 * NQ * NQ;
-  double kenv = L->env[2 * NQ * NQ + 3], cenv = L->env[2 * NQ * NQ + 4];
-  for (int i = 0; i < 2; i++) {
-    y[NX + i] = o[PL_TIP + i]; y[NX + 2 + i] = o[PL_TIP_VELOCITY + i];
-    y[NX + 4 + i] = o[PL_F + i]; y[NX + 6 + i] = 0.0;
-  }
-  double fn = o[PL_FN];
-  if (fn > 0.0) {
-    double d[DY_SIZE];
-    dynamics(X, X + NQ, L->p, d);
-    const double *J = d + DY_J, *qdd = o + PL_QDD, *v = o + PL_TIP_VELOCITY;
-    double a[2];
-    for (int r = 0; r < 2; r++) {
-      double s = 0.0;
-      for (int i = 0; i < NQ; i++) s += J[r * NQ + i] * qdd[i];
-      a[r] = s + o[PL_JDOT_QD + r];
-    }
-    double acc = g[0] * a[0] + g[1] * a[1];
-    double rate = g[0] * v[0] + g[1] * v[1];
-    double fn_dot = kenv * rate + cenv * acc;
-    y[NX + 6] = fn_dot * g[0];
-    y[NX + 7] = fn_dot * g[1];
-  }
+  ZD_MEASURE(ZD_KT_MEASURE, X, u, L->plant, y);
 }
 
 /* ------------------------------------------------------------- DOP853 */
@@ -606,218 +564,17 @@ static int integrate(const loop_t *L, double t0, double t1, double *y, const dou
 }
 
 /* ------------------------------------------------------------- controller */
-static double cond_2x2(const double *A) {
-  double fro2 = A[0] * A[0] + A[1] * A[1] + A[2] * A[2] + A[3] * A[3];
-  double det = fabs(A[0] * A[3] - A[1] * A[2]);
-  if (det == 0.0 || !isfinite(fro2)) return INFINITY;
-  double x = fro2 * fro2 - 4.0 * det * det;
-  double root = sqrt(x > 0.0 ? x : 0.0);
-  return (fro2 + root) / (2.0 * det);
-}
-
-static void solve_2x2(const double *A, const double *b, double *x) {
-  double det = A[0] * A[3] - A[1] * A[2];
-  x[0] = (A[3] * b[0] - A[1] * b[1]) / det;
-  x[1] = (A[0] * b[1] - A[2] * b[0]) / det;
-}
-
-/* 2-norm condition number of an n x n matrix (one-sided Jacobi SVD; A destroyed) */
-static double cond_nxn(double *A) {
-  for (int i = 0; i < NL * NL; i++) if (!isfinite(A[i])) return NAN;
-  for (int sweep = 0; sweep < 60; sweep++) {
-    int rotated = 0;
-    for (int p = 0; p < NL - 1; p++)
-      for (int q = p + 1; q < NL; q++) {
-        double al = 0, be = 0, ga = 0;
-        for (int i = 0; i < NL; i++) {
-          al += A[i * NL + p] * A[i * NL + p]; be += A[i * NL + q] * A[i * NL + q];
-          ga += A[i * NL + p] * A[i * NL + q];
-        }
-        if (ga == 0.0 || fabs(ga) <= 1e-17 * sqrt(al * be)) continue;
-        rotated = 1;
-        double zeta = (be - al) / (2 * ga);
-        double tt = (zeta >= 0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1 + zeta * zeta));
-        double c = 1 / sqrt(1 + tt * tt), s = c * tt;
-        for (int i = 0; i < NL; i++) {
-          double ap = A[i * NL + p], aq = A[i * NL + q];
-          A[i * NL + p] = c * ap - s * aq; A[i * NL + q] = s * ap + c * aq;
-        }
-      }
-    if (!rotated) break;
-  }
-  double smax = 0, smin = INFINITY;
-  for (int j = 0; j < NL; j++) {
-    double s = 0;
-    for (int i = 0; i < NL; i++) s += A[i * NL + j] * A[i * NL + j];
-    s = sqrt(s);
-    if (s > smax) smax = s;
-    if (s < smin) smin = s;
-  }
-  return smin == 0.0 ? INFINITY : smax / smin;
-}
-
-/* x = A^-1 b by LU with partial pivoting (A, b destroyed) */
-static void solve_nxn(double *A, double *b, double *x) {
-  for (int k = 0; k < NL; k++) {
-    int piv = k;
-    for (int i = k + 1; i < NL; i++) if (fabs(A[i * NL + k]) > fabs(A[piv * NL + k])) piv = i;
-    if (piv != k) {
-      for (int j = 0; j < NL; j++) {
-        double tmp = A[k * NL + j]; A[k * NL + j] = A[piv * NL + j]; A[piv * NL + j] = tmp;
-      }
-      double tmp = b[k]; b[k] = b[piv]; b[piv] = tmp;
-    }
-    for (int i = k + 1; i < NL; i++) {
-      double m = A[i * NL + k] / A[k * NL + k];
-      for (int j = k; j < NL; j++) A[i * NL + j] -= m * A[k * NL + j];
-      b[i] -= m * b[k];
-    }
-  }
-  for (int i = NL - 1; i >= 0; i--) {
-    double s = b[i];
-    for (int j = i + 1; j < NL; j++) s -= A[i * NL + j] * x[j];
-    x[i] = s / A[i * NL + i];
-  }
-}
-
-static double dot(const double *a, const double *b, int n) {
-  double s = 0.0;
-  for (int i = 0; i < n; i++) s += a[i] * b[i];
-  return s;
-}
-
-/* FlexibleHybridController.step for a line: returns 0, or 1 (singular; *cond set) */
-static int flexible_controller(const loop_t *L, double t, const double *y, const double *xc,
-                      double *xc_next, double *tau, double *cond) {
-  const double *x = y, *xd = y + NQ, *r = y + NX, *rd = y + NX + 2, *F = y + NX + 4;
-  double Fdot[2];
-  xc_next[0] = xc[0]; xc_next[1] = xc[1];
-  if (L->fr_method == 0) { Fdot[0] = y[NX + 6]; Fdot[1] = y[NX + 7]; }
-  else if (L->fr_method == 1) {
-    for (int i = 0; i < 2; i++) { Fdot[i] = (F[i] - xc[i]) / L->fr_period; xc_next[i] = F[i]; }
-  } else {
-    for (int i = 0; i < 2; i++) {
-      Fdot[i] = L->cutoff * (F[i] - xc[i]); xc_next[i] = xc[i] + L->alpha * (F[i] - xc[i]);
-    }
-  }
-  double o[HF_SIZE];
-  hybrid_full(x, xd, F, Fdot, L->pc, L->K, o);
-  const double *JF = o + HF_J_F, *Jt = o + HF_J_TILDE, *v1 = o + HF_V1,
-               *dec = o + HF_DECOUPLING, *w0 = o + HF_W, *g = o + HF_G, *r3 = o + HF_R3,
-               *Mi = o + HF_M0_INV, *J0 = o + HF_J0, *wd = o + HF_W_DOT,
-               *wdd = o + HF_W_DDOT, *dw = o + HF_DW_DX;
-  *cond = 0.0;
-  if (L->nextra == 0) {
-    *cond = cond_2x2(dec);
-    if (!(*cond <= L->maxcond)) return 1;
-  }
-  const double *E = L->E, *Ei = L->Eit, *G = L->gains;
-  double yv[4] = {E[0] * r[0] + E[1] * r[1] + L->s_off, E[0] * rd[0] + E[1] * rd[1],
-                  E[0] * g[0] + E[1] * g[1], E[0] * r3[0] + E[1] * r3[1]};
-  double yd[5], fd[3];
-  traj_eval(&L->pos, t, 4, yd);
-  double u_P = (yd[4] + G[0] * (yd[3] - yv[3]) + G[1] * (yd[2] - yv[2])
-                + G[2] * (yd[1] - yv[1]) + G[3] * (yd[0] - yv[0]));
-  double f1 = Ei[2] * F[0] + Ei[3] * F[1];
-  double fdot1 = Ei[2] * Fdot[0] + Ei[3] * Fdot[1];
-  traj_eval(&L->frc, t, 2, fd);
-  double u_F = fd[2] + G[4] * (fd[1] - fdot1) + G[5] * (fd[0] - f1);
-  double r4d[2], bP[2] = {u_P, 0.0};
-  solve_2x2(E, bP, r4d);
-  double Fdd[2] = {E[2] * u_F, E[3] * u_F};
-  double w[NQ];
-  for (int i = 0; i < NQ; i++) w[i] = w0[i];
-  if (L->damped) {
-    double cx[NQ];
-    for (int i = 0; i < NQ; i++) cx[i] = dot(L->Cd + i * NQ, xd, NQ);
-    for (int i = 0; i < NQ; i++) w[i] = w0[i] + dot(Mi + i * NQ, cx, NQ);
-  }
-  double b[NL];
-  for (int rr = 0; rr < 2; rr++)
-    b[rr] = r4d[rr] - (JF[2 * rr] * Fdd[0] + JF[2 * rr + 1] * Fdd[1])
-            + dot(Jt + rr * NQ, w, NQ) - v1[rr];
-  if (L->nextra == 0) {
-    solve_2x2(dec, b, tau);
-  } else {
-    double A[NL * NL], An[NL * NL];
-    for (int j = 0; j < 2 * NL; j++) A[j] = dec[j];
-    double scale = 0.0;
-    for (int i = 0; i < NQ; i++)
-      for (int j = 0; j < NL; j++) scale += Mi[i * NQ + j] * Mi[i * NQ + j];
-    scale = sqrt(scale);
-    const double *Ge = L->egains;
-    for (int e = 0; e < L->nextra; e++) {
-      const double *c = L->ec[e];
-      int deg = L->edeg[e];
-      double ed[5], u;
-      traj_eval(&L->ext[e], t, deg, ed);
-      if (deg == 2) {
-        double ev0 = dot(c, x, NQ), ev1 = dot(c, xd, NQ);
-        u = ed[2] + Ge[0] * (ed[1] - ev1) + Ge[1] * (ed[0] - ev0);
-      } else {
-        double ev[4] = {dot(c, x, NQ), dot(c, xd, NQ), -dot(c, w0, NQ), -dot(c, wd, NQ)};
-        u = (ed[4] + G[0] * (ed[3] - ev[3]) + G[1] * (ed[2] - ev[2])
-             + G[2] * (ed[1] - ev[1]) + G[3] * (ed[0] - ev[0]));
-      }
-      double row2[NL], n2 = 0.0, nc = sqrt(dot(c, c, NQ));
-      for (int j = 0; j < NL; j++) {
-        double s = 0.0;
-        for (int i = 0; i < NQ; i++) s += c[i] * Mi[i * NQ + j];
-        row2[j] = s; n2 += s * s;
-      }
-      double *row = A + (2 + e) * NL, drift, Fr[2] = {0.0, 0.0};
-      int degree;
-      if (sqrt(n2) > L->zero_rtol * nc * scale) {
-        degree = 2;
-        for (int j = 0; j < NL; j++) row[j] = row2[j];
-      } else {
-        degree = 4;
-        double dG[NQ], cMi[NQ];
-        for (int j = 0; j < NQ; j++) {
-          double s = 0.0, s2 = 0.0;
-          for (int i = 0; i < NQ; i++) { s += c[i] * dw[i * NQ + j]; s2 += c[i] * Mi[i * NQ + j]; }
-          dG[j] = -s; cMi[j] = s2;
-        }
-        for (int j = 0; j < NL; j++) {
-          double s = 0.0;
-          for (int i = 0; i < NQ; i++) s += dG[i] * Mi[i * NQ + j];
-          row[j] = s;
-        }
-        drift = -dot(dG, w0, NQ) - dot(c, wdd, NQ);
-        for (int k = 0; k < 2; k++) Fr[k] = -dot(cMi, J0 + k * NQ, NQ);
-      }
-      if (degree != deg) { *cond = INFINITY; return 1; }
-      if (degree == 2) drift = -dot(c, w, NQ);
-      b[2 + e] = u - drift - (Fr[0] * Fdd[0] + Fr[1] * Fdd[1]);
-    }
-    for (int i = 0; i < NL; i++) {
-      double s = 0.0;
-      for (int j = 0; j < NL; j++) s += A[i * NL + j] * A[i * NL + j];
-      s = sqrt(s);
-      for (int j = 0; j < NL; j++) An[i * NL + j] = A[i * NL + j] / s;
-    }
-    *cond = cond_nxn(An);
-    if (!(*cond <= L->maxcond)) return 1;
-    solve_nxn(A, b, tau);
-  }
-  for (int i = 0; i < NL; i++) if (!isfinite(tau[i])) return 1;
-  return 0;
-}
-
+/* the controller's generated sample (its SampleProgram): 0, 1 (singular; *cond set)
+   or 2 (a non-finite torque) */
 static int controller(const loop_t *L, const double *data, double t, const double *y,
                       const double *xc, double *xc_next, double *tau, double *cond) {
-#ifdef ZD_PROGRAM
-  /* the controller's generated sample (its SampleProgram) */
-  double out[ZD_OUT_SIZE], tv[1] = {t};
-  ZD_PROGRAM(ZD_KT, tv, y, xc, data + ZD_DATA, out);
+  (void)L;
+  double out[ZD_OUT_SIZE], tv[1] = {t}, ext[ZD_NEXT] = {0.0};
+  ZD_CALL(ZD_KT, tv, y, xc, data + ZD_DATA, ext, out);
   for (int i = 0; i < NL; i++) tau[i] = out[ZD_OUT_TAU + i];
   for (int i = 0; i < ZD_NC; i++) xc_next[i] = out[ZD_OUT_XC_NEXT + i];
   *cond = out[ZD_OUT_COND];
   return (int)out[ZD_OUT_STATUS];
-#else
-  (void)data;
-  return flexible_controller(L, t, y, xc, xc_next, tau, cond);
-#endif
 }
 
 /* ------------------------------------------------------------- entry points */
@@ -835,13 +592,7 @@ void run_samples(const double *data, double *state, const double *span, double *
     double t = k * L.T, y[NY], tau[NL], xc_next[NCMAX] = {0.0};
     double *out = rec + written * row;
     measure(&L, X, u_held, y);
-    if (k == 0) {               /* the controller's initial state */
-#ifdef ZD_PROGRAM
-      ZD_INIT(y, data + ZD_DATA, xc);
-#else
-      xc[0] = y[NX + 4]; xc[1] = y[NX + 5];     /* the force */
-#endif
-    }
+    if (k == 0) ZD_INIT(y, data + ZD_DATA, xc);    /* the controller's initial state */
     int bad = controller(&L, data, t, y, xc, xc_next, tau, &cond);
     out[0] = t;
     memcpy(out + 1, X, NX * sizeof(double));

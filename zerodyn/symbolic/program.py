@@ -295,7 +295,10 @@ class SampleProgram:
                              f"{unknown}")
         for key, (start, shape) in leaves.items():
             v = values[key]
-            entries = list(sp.Matrix(v)) if shape else [sp.sympify(v)]
+            if not shape or (isinstance(v, sp.Basic) and not isinstance(v, sp.MatrixBase)):
+                entries = [sp.sympify(v)]
+            else:
+                entries = list(sp.Matrix(v)) if len(v) else []
             size = self.output_layout.slice(key).stop - start
             if len(entries) != size:
                 raise ValueError(f"{self.name}: output {key!r} needs {size} entries, got "
