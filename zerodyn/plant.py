@@ -111,7 +111,7 @@ def measurement_layout(n_links: int) -> MeasurementLayout:
 
 def measurement_program(n_links: int, n_params: int, kernels: dict):
     """The sampled measurement of the arm against a straight line, written once
-    (:class:`~zerodyn.symbolic.program.SampleProgram` ``measure``): what
+    (:class:`~zerodyn.symbolic.sample_program.SampleProgram` ``measure``): what
     :meth:`ArmPlant.measure` returns for a line, and what the compiled loop measures.
 
     ``y = [X, r (tip), ṙ, F, Ḟ]`` under the held torque: the contact force of the
@@ -136,7 +136,7 @@ def measurement_program(n_links: int, n_params: int, kernels: dict):
     import sympy as sp
 
     from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.program import SampleProgram, dot
+    from zerodyn.symbolic.sample_program import SampleProgram, dot
 
     n, N = n_links, 3 * n_links
     n_env = dict(kernels["plant_line"][0])["env"]

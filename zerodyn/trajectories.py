@@ -524,7 +524,7 @@ def polynomial_program(nder: int):
     """
     from zerodyn.symbolic.layout import Layout
     from zerodyn.symbolic.loop import trajectory_layout
-    from zerodyn.symbolic.program import SampleProgram
+    from zerodyn.symbolic.sample_program import SampleProgram
 
     block = trajectory_layout(nder)
     prog = SampleProgram(f"poly{nder}", [("t", Layout("t", (("t", ()),))),
@@ -605,7 +605,7 @@ def line_frame_program():
     import sympy as sp
 
     from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.program import SampleProgram
+    from zerodyn.symbolic.sample_program import SampleProgram
 
     args, outs = FRAME_KERNEL
     prog = SampleProgram("line_frame", [(a, Layout(a, ((a, (k,)),))) for a, k in args],
@@ -635,7 +635,7 @@ def line_frame4_program():
     import sympy as sp
 
     from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.program import SampleProgram
+    from zerodyn.symbolic.sample_program import SampleProgram
 
     args, outs = FRAME4_KERNEL
     prog = SampleProgram("line_frame4", [(a, Layout(a, ((a, (k,)),))) for a, k in args],

@@ -277,7 +277,7 @@ def initial_program(n_links: int, n_params: int):
     """
     from zerodyn.symbolic.layout import Layout
     from zerodyn.symbolic.loop import data_layout
-    from zerodyn.symbolic.program import SampleProgram
+    from zerodyn.symbolic.sample_program import SampleProgram
 
     data = data_layout(n_links, n_params, "flexible").block("controller")
     prog = SampleProgram("ctl_flexible_init", [("y", measurement_layout(n_links).vector),
@@ -293,7 +293,7 @@ def _block(d: dict, prefix: str) -> list:
 
 def sample_program(n_links: int, n_params: int, kernels: dict):
     """The flexible hybrid controller's sample, written once
-    (:class:`~zerodyn.symbolic.program.SampleProgram`): eqs (11)–(24) under
+    (:class:`~zerodyn.symbolic.sample_program.SampleProgram`): eqs (11)–(24) under
     approximations 5 and 6 as :class:`FlexibleHybridController` documents them.
 
     Inputs ``t``, ``y`` (the measurement), ``xc`` (the force-rate estimator's state),
@@ -320,7 +320,7 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
 
     from zerodyn.symbolic.layout import Layout
     from zerodyn.symbolic.loop import data_layout
-    from zerodyn.symbolic.program import SampleProgram, dot, isfinite, not_le
+    from zerodyn.symbolic.sample_program import SampleProgram, dot, isfinite, not_le
     from zerodyn.trajectories import FRAME4_KERNEL, trajectory_kernel
 
     n, N = n_links, 3 * n_links

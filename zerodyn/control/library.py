@@ -1,7 +1,7 @@
 """The compiled loop library of a controller class: built from its one definition.
 
 A controller that defines its sample as a program (``sample_program`` and
-``initial_program``, :mod:`zerodyn.symbolic.program`) gets a library of its own per
+``initial_program``, :mod:`zerodyn.symbolic.sample_program`) gets a library of its own per
 number of links (:func:`zerodyn.symbolic.loop.load_loop`): the generic sampled-data
 loop compiled with its generated sample, and ``ctl_step``, the same sample for its
 Python ``step``. The cache key holds the text of the modules the class names in

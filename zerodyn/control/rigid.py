@@ -252,7 +252,7 @@ def initial_program(n_links: int, n_params: int):
     from zerodyn.plant import measurement_layout
     from zerodyn.symbolic.layout import Layout
     from zerodyn.symbolic.loop import data_layout
-    from zerodyn.symbolic.program import SampleProgram
+    from zerodyn.symbolic.sample_program import SampleProgram
 
     data = data_layout(n_links, n_params, "rigid").block("controller")
     prog = SampleProgram("ctl_rigid_init", [("y", measurement_layout(n_links).vector),
@@ -289,7 +289,7 @@ def output_layout(n_links: int):
 
 def sample_program(n_links: int, n_params: int, kernels: dict):
     """The rigid controller's sample, written once
-    (:class:`~zerodyn.symbolic.program.SampleProgram`).
+    (:class:`~zerodyn.symbolic.sample_program.SampleProgram`).
 
     Inputs ``t`` (1), ``y`` (the measurement), ``xc`` (the force-error integral ξ) and
     ``d`` (the controller block of :func:`zerodyn.symbolic.loop.data_layout`); it
@@ -316,7 +316,7 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     from zerodyn.plant import measurement_layout
     from zerodyn.symbolic.layout import Layout
     from zerodyn.symbolic.loop import data_layout
-    from zerodyn.symbolic.program import SampleProgram, dot, isfinite, not_le
+    from zerodyn.symbolic.sample_program import SampleProgram, dot, isfinite, not_le
     from zerodyn.trajectories import FRAME_KERNEL, trajectory_kernel
 
     n, N = n_links, 3 * n_links

@@ -3,8 +3,9 @@
 A :class:`Layout` is written once and read by every side that touches the vector: the
 Python that packs it (:meth:`Layout.pack`), the Python that reads it
 (:meth:`Layout.unpack`, :meth:`Layout.slice`), the generated C (:meth:`Layout.c_defines`,
-offsets as macros) and the symbolic programs of :mod:`zerodyn.symbolic.program` (one
-sympy symbol per entry, :meth:`Layout.symbols`). A block is either an array of a
+offsets as macros) and the symbolic programs of
+:mod:`zerodyn.symbolic.sample_program` (one sympy symbol per entry,
+:meth:`Layout.symbols`). A block is either an array of a
 fixed shape or a nested layout; nested names are joined with a dot
 (``"position.coeffs"``).
 

@@ -7,7 +7,7 @@ once for any ``n`` and any controller: the zero-order hold, DOP853 restarted eve
 the arm's generated kernel ``plant_line`` (eq 7 with the line contact), the chunks
 with their status and state bounds. Every part of the loop that is not
 this machinery is generated from its one definition (a
-:class:`~zerodyn.symbolic.program.SampleProgram`): the controller's sample and its
+:class:`~zerodyn.symbolic.sample_program.SampleProgram`): the controller's sample and its
 initial state (e.g. :func:`zerodyn.control.flexible.sample_program`,
 :func:`zerodyn.control.rigid.sample_program`), the measurement
 (:func:`zerodyn.plant.measurement_program`), the polynomial desired motions (``poly0``,
@@ -310,7 +310,7 @@ def load_loop(n_links: int, arm_library, parts: LoopParts, *, sources: str, expo
 
     lay = {name: (spec.args, spec.outputs) for name, spec in arm_library.specs.items()}
     own = [Path(importlib.util.find_spec(f"zerodyn.symbolic.{m}").origin).read_text(
-        encoding="utf-8") for m in ("loop", "dop853", "program", "layout")]
+        encoding="utf-8") for m in ("loop", "dop853", "sample_program", "layout")]
     definition = "\n".join([f"sampled-data loop, n_links = {n_links}, {parts.name}",
                              repr(sorted(lay.items())), repr(parts.bind),
                              parts.data.describe(), sources] + own)
@@ -359,7 +359,7 @@ def loop_source(lay: dict, n_links: int, parts: LoopParts) -> str:
         generated programs and the loop's generic body.
     """
     from zerodyn.symbolic import dop853
-    from zerodyn.symbolic.program import HELPERS
+    from zerodyn.symbolic.sample_program import HELPERS
 
     n, N = n_links, 3 * n_links
     pl = _offsets(lay["plant_line"][1])

@@ -339,7 +339,7 @@ class SampleProgram:
         table = ", ".join(f"kt[{i}] {k}" for i, k in enumerate(self.calls)) or "none"
         head = "static void" if self.calls else "void"
         lines = [f"/* {self.name}: generated from its SampleProgram "
-                 f"(zerodyn.symbolic.program); kernel table: {table} */",
+                 f"(zerodyn.symbolic.sample_program); kernel table: {table} */",
                  f"{head} {self.name}(const void *const *kt, {decl}, double *restrict out) {{"
                  if self.calls else f"{head} {self.name}({decl}, double *restrict out) {{"]
         for k, (kind, body) in enumerate(self.steps):

@@ -1,10 +1,10 @@
-"""The sample programs of :mod:`zerodyn.symbolic.program`: what their C says."""
+"""The sample programs of :mod:`zerodyn.symbolic.sample_program`: what their C says."""
 
 import pytest
 import sympy as sp
 
 from zerodyn.symbolic.layout import Layout
-from zerodyn.symbolic.program import SampleProgram, dot, not_le
+from zerodyn.symbolic.sample_program import SampleProgram, dot, not_le
 
 
 def _program(calls=()):
