@@ -69,7 +69,7 @@ def test_loop_data_is_packed_by_name(name):
     bounds = np.arange(plant.nstates, dtype=float) + 1.0
     data = compiled_loop_data(plant, ctl, period=0.002, rtol=1e-8, atol=1e-10,
                               bounds=bounds)
-    v = data_layout(3, len(plant._p), name).unpack(data)
+    v = data_layout(3, len(plant._p), type(ctl).data_block(3, len(plant._p))).unpack(data)
     assert v["loop.T"] == 0.002 and np.array_equal(v["loop.bounds"], bounds)
     assert np.array_equal(v["loop.env"], plant._env)
     assert np.array_equal(v["controller.p"], task.arm.p)

@@ -6,9 +6,10 @@ and its own DOP853 with solve_ivp's step-size control. Checked: the tableau agai
 scipy's, one integration sample against ``solve_ivp`` (same steps, same
 right-hand-side count), the integrator's order by step halving, the controller at
 measured states, whole runs sample by sample against the Python loop (the Python
-measurement of :class:`~zerodyn.plant.ArmPlant` and ``solve_ivp``), the Python step
-replaying the compiled runs bit for bit, and the 4 s task errors against
-``solve_ivp`` DOP853 at rtol 1e-10.
+measurement of :class:`~zerodyn.plant.ArmPlant` and ``solve_ivp``) and the 4 s task
+errors against ``solve_ivp`` DOP853 at rtol 1e-10. Every registered controller on
+both loops, and the Python step replaying the compiled runs bit for bit:
+``tests/test_generated_controllers.py``.
 """
 
 import math
@@ -313,38 +314,3 @@ def test_damped_controller_model_in_c():
     a, b = run.summary(), ref.summary()
     assert a["max_position_error_m"] == pytest.approx(b["max_position_error_m"], rel=1e-5)
     assert a["max_force_error_n"] == pytest.approx(b["max_force_error_n"], rel=1e-5)
-
-
-@pytest.mark.parametrize("config", CONFIGS, ids=["paper", "three-link"])
-def test_rigid_python_step_replays_the_compiled_run_sample_by_sample(config):
-    """The compiled loop and the controller's Python step run the one generated sample
-    (:func:`zerodyn.control.rigid.sample_program`): fed the compiled run's own
-    measurements, the Python step returns its torques bit for bit at every sample,
-    carrying its own force integral from the initial state."""
-    task = Task.from_params(load_params(config))
-    run = simulate_task(task, controller="rigid", method="compiled", t_end=1.0)
-    ctl = task.controller("rigid")
-    xc = ctl.initial_state(run.measurements[0])
-    for k in range(run.time.size):
-        tau, xc = ctl.step(run.time[k], xc, run.measurements[k])
-        assert np.array_equal(tau, run.torques[k]), k
-
-
-@pytest.mark.parametrize("config, options", [
-    (None, {}), (None, {"force_rate": "difference"}), (None, {"force_rate": "filtered"}),
-    ("three-link", {}), ("damped", {"damping_in": "both"})],
-    ids=["paper", "difference", "filtered", "three-link", "damped"])
-def test_flexible_python_step_replays_the_compiled_run_sample_by_sample(config, options):
-    """The compiled loop and FlexibleHybridController.step run the one generated sample
-    (:func:`zerodyn.control.flexible.sample_program`, every force-rate estimator, the
-    extra outputs, damping in the model): fed the compiled run's measurements, the
-    Python step returns its torques bit for bit, carrying its own estimator state."""
-    params = (load_params(None).replace(damping_ratio=0.02) if config == "damped"
-              else load_params(config))
-    task = Task.from_params(params)
-    run = simulate_task(task, method="compiled", t_end=0.5, **options)
-    ctl = task.controller("flexible", **options)
-    xc = ctl.initial_state(run.measurements[0])
-    for k in range(run.time.size):
-        tau, xc = ctl.step(run.time[k], xc, run.measurements[k])
-        assert np.array_equal(tau, run.torques[k]), k

@@ -27,7 +27,7 @@ from zerodyn.model import ArmModel
 from zerodyn.trajectories import Constraint
 
 __all__ = ["ArmPlant", "PlantState", "MeasurementLayout", "measurement_layout",
-           "measurement_program", "MEASUREMENT_NAMES"]
+           "measurement_program", "MEASUREMENT_CALLS", "MEASUREMENT_NAMES"]
 
 
 @dataclass(frozen=True)
@@ -109,6 +109,10 @@ def measurement_layout(n_links: int) -> MeasurementLayout:
         force_rate=slice(b + 6, b + 8), names=names, size=b + 8)
 
 
+#: The arm's kernels :func:`measurement_program` calls, in the order of its table.
+MEASUREMENT_CALLS = ("plant_line", "dynamics")
+
+
 def measurement_program(n_links: int, n_params: int, kernels: dict):
     """The sampled measurement of the arm against a straight line, written once
     (:class:`~zerodyn.symbolic.sample_program.SampleProgram` ``measure``): what
@@ -144,7 +148,7 @@ def measurement_program(n_links: int, n_params: int, kernels: dict):
                                      ("u", Layout("u", (("tau", (n,)),))),
                                      ("plant", Layout("plant", (("p", (n_params,)),
                                                                 ("env", (n_env,)))))],
-                         measurement_layout(n).vector, kernels, ("plant_line", "dynamics"))
+                         measurement_layout(n).vector, kernels, MEASUREMENT_CALLS)
     X, tau, plant = prog.inputs["X"], prog.inputs["u"]["tau"], prog.inputs["plant"]
     x, xd, env = list(X["x"]), list(X["xd"]), list(plant["env"])
     o = prog.call("plant_line", x, xd, tau, plant["p"], env)

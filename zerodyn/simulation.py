@@ -23,13 +23,15 @@ low at tight tolerance.
 ``method`` chooses how the loop runs (:data:`INTEGRATORS`):
 
 ``"compiled"``
-    The whole loop in the generated C of :mod:`zerodyn.symbolic.loop`: measurement,
-    the flexible hybrid controller, zero-order hold and an embedded DOP853 restarted
-    every sample exactly as ``solve_ivp`` restarts it (the same initial step, error
-    norm and step-size control), in chunks of :data:`CHUNK` samples between which
-    Python checks progress. It serves the :class:`~zerodyn.plant.ArmPlant` against a
-    straight line with the :class:`~zerodyn.control.FlexibleHybridController` or the
-    :class:`~zerodyn.control.RigidHybridController` on polynomial desired motions
+    The whole loop in C (:mod:`zerodyn.symbolic.loop`): the generated measurement and
+    controller sample, zero-order hold and an embedded DOP853 restarted every sample
+    exactly as ``solve_ivp`` restarts it (the same initial step, error norm and
+    step-size control), in chunks of :data:`CHUNK` samples between which Python checks
+    progress. It serves the :class:`~zerodyn.plant.ArmPlant` against a straight line
+    with any controller whose sample is generated
+    (:class:`~zerodyn.control.library.GeneratedSample`: the flexible hybrid and rigid
+    controllers, or one registered by
+    :func:`~zerodyn.control.register_controller`) on polynomial desired motions
     (:func:`compiled_loop_unavailable` says why another pair is not served).
 ``"DOP853"``, ``"RK45"``, ``"Radau"``, ``"BDF"``, ``"LSODA"``
     The Python loop: ``controller.step`` in Python and ``scipy.integrate.solve_ivp``
@@ -111,7 +113,7 @@ class CompiledLoop:
     ----------
     plant : ArmPlant
         The plant (straight-line contact surface).
-    controller : FlexibleHybridController or RigidHybridController
+    controller : GeneratedSample
         The controller (straight-line constraint, polynomial desired motions).
     period : float, s
         Sampling period of the controller (zero-order hold).
@@ -135,6 +137,7 @@ class CompiledLoop:
         if why:
             raise ValueError(f"method = 'compiled' is not available: {why}")
         from zerodyn.control.library import loop_library
+        from zerodyn.symbolic.loop import record_layout, state_layout
 
         self.plant, self.controller = plant, controller
         self.n_links = plant.arm.n_links
@@ -147,7 +150,9 @@ class CompiledLoop:
         self.data = compiled_loop_data(plant, controller, period=period, rtol=rtol,
                                        atol=atol, bounds=bounds, fixed_steps=fixed_steps)
         self.period = float(period)
-        self.row = 1 + self.nstates + self.n_links + plant.layout.size
+        #: What ``run`` advances and what it records per sample (named layouts).
+        self.state_layout = state_layout(self.n_links)
+        self.record_layout = record_layout(self.n_links, plant.layout.vector)
         self._run = self.library.function("run_samples")
         self._integrate = self.library.function("loop_integrate")
         self._controller = self.library.function("loop_controller")
@@ -157,8 +162,9 @@ class CompiledLoop:
 
         Parameters
         ----------
-        state : ndarray, shape (nstates + 2 + n,)
-            [X, controller state, held torque], updated in place.
+        state : ndarray, shape (state_layout.size,)
+            :func:`~zerodyn.symbolic.loop.state_layout` (the plant's state, the
+            controller's, the held torque), updated in place.
         k0 : int
             First sample to run.
         count : int
@@ -168,8 +174,8 @@ class CompiledLoop:
 
         Returns
         -------
-        records : ndarray, shape (rows, 1 + nstates + n + ny)
-            ``[t, X, τ, y]`` per sample written.
+        records : ndarray, shape (rows, record_layout.size)
+            One row of :func:`~zerodyn.symbolic.loop.record_layout` per sample written.
         status : str
             ``chunk``, ``controller``, ``integrator``, ``bounds`` or ``last`` (see
             :mod:`zerodyn.symbolic.loop`).
@@ -185,10 +191,13 @@ class CompiledLoop:
         """
         from zerodyn.symbolic.loop import STATUS
 
-        if state.dtype != np.float64 or state.shape != (self.nstates + 2 + self.n_links,) \
+        if state.dtype != np.float64 or state.shape != (self.state_layout.size,) \
                 or not state.flags.c_contiguous:
-            raise ValueError("state must be a contiguous float64 array [X, xc (2), u (n)]")
-        records = np.empty((count, self.row))
+            blocks = ", ".join(f"{k} {shape}" for k, (_, shape)
+                               in self.state_layout.leaves.items())
+            raise ValueError(f"state must be a contiguous float64 array of shape "
+                             f"({self.state_layout.size},): {blocks}")
+        records = np.empty((count, self.record_layout.size))
         span = np.array([k0, count, last], dtype=float)
         info = np.zeros(5)
         self._run(self.data.ctypes.data, state.ctypes.data, span.ctypes.data,
@@ -296,17 +305,16 @@ def compiled_loop_unavailable(plant, controller) -> str | None:
     plant : object
         The plant; served: an :class:`~zerodyn.plant.ArmPlant` on a straight line.
     controller : object
-        The controller; served: a :class:`~zerodyn.control.flexible.FlexibleHybridController`
-        or :class:`~zerodyn.control.rigid.RigidHybridController` on a straight line,
-        on an arm of the plant's number of links, with polynomial desired motions.
+        The controller; served: a
+        :class:`~zerodyn.control.library.GeneratedSample` on a straight line, on an
+        arm of the plant's number of links, with polynomial desired motions.
 
     Returns
     -------
     str or None
         The first reason found, or None.
     """
-    from zerodyn.control.flexible import FlexibleHybridController
-    from zerodyn.control.rigid import RigidHybridController
+    from zerodyn.control.library import GeneratedSample
     from zerodyn.plant import ArmPlant
     from zerodyn.symbolic.loop import NCOEF
     from zerodyn.trajectories import PolynomialTrajectory
@@ -315,18 +323,16 @@ def compiled_loop_unavailable(plant, controller) -> str | None:
         return f"the plant is a {type(plant).__name__}, not an ArmPlant"
     if plant._env is None:
         return "the contact surface is not a straight line"
-    if type(controller) not in (FlexibleHybridController, RigidHybridController):
-        return (f"the controller is a {type(controller).__name__}, not the "
-                "FlexibleHybridController or the RigidHybridController")
-    if not hasattr(controller, "loop_name"):
-        return f"the controller {type(controller).__name__} has no compiled sample"
+    if not isinstance(controller, GeneratedSample):
+        return (f"the controller {type(controller).__name__} has no generated sample "
+                "(zerodyn.control.library.GeneratedSample)")
     if not controller.constraint.is_line:
         return "the controller's constraint is not a straight line"
     if controller.arm.n_links != plant.arm.n_links:
         return "the controller's arm and the plant's arm differ in the number of links"
-    for name, tr in ([("position", controller.position), ("force", controller.force)]
-                     + [(e.name, tr) for e, tr in zip(controller.extra,
-                                                       controller.extra_trajectories)]):
+    names = {f"extra{j}": e.name for j, e in enumerate(getattr(controller, "extra", ()))}
+    for role, tr in controller.loop_trajectories().items():
+        name = names.get(role, role)
         if type(tr) is not PolynomialTrajectory:
             return f"the {name} trajectory is a {type(tr).__name__}, not a polynomial"
         if len(tr.coeffs) > NCOEF:
@@ -344,8 +350,8 @@ def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: f
     ----------
     plant : ArmPlant
         The plant (parameters and contact surface).
-    controller : FlexibleHybridController or RigidHybridController
-        The controller (model, gains, desired motions, force-rate estimator).
+    controller : GeneratedSample
+        The controller (its :meth:`loop_data`).
     period : float, s, keyword-only
         Sampling period.
     rtol, atol : float, keyword-only
@@ -362,8 +368,8 @@ def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: f
     """
     from zerodyn.symbolic.loop import data_layout
 
-    name = controller.loop_name
-    layout = data_layout(plant.arm.n_links, len(plant._p), name)
+    n, P = plant.arm.n_links, len(plant._p)
+    layout = data_layout(n, P, type(controller).data_block(n, P))
     loop = dict(T=period, rtol=rtol, atol=atol, fixed=fixed_steps, bounds=bounds,
                 p=plant._p, env=plant._env)
     return layout.pack(dict(loop=loop, controller=controller.loop_data()))
@@ -442,9 +448,9 @@ def _simulate_compiled(plant, controller, X, *, n_steps, period, rtol, atol, sta
     start = _time.perf_counter()
     loop = CompiledLoop(plant, controller, period=period, rtol=rtol, atol=atol,
                         bounds=bounds)
-    n, ns = loop.n_links, plant.nstates
-    state = np.zeros(ns + 2 + n)
-    state[:ns] = X
+    sl, rl = loop.state_layout, loop.record_layout
+    state = np.zeros(sl.size)
+    state[sl.slice("X")] = X
     chunks, message, n_rhs, k = [], None, 0, 0
     while k <= n_steps:
         count = min(CHUNK, n_steps + 1 - k)
@@ -463,7 +469,7 @@ def _simulate_compiled(plant, controller, X, *, n_steps, period, rtol, atol, sta
                        "size is less than spacing between numbers.")
             break
         if status == "bounds":
-            Xn = state[:ns]
+            Xn = state[sl.slice("X")]
             why = _check_divergence(Xn, state_limit) or (guard(t + period, Xn)
                                                          if guard else None)
             if why is None:
@@ -477,9 +483,9 @@ def _simulate_compiled(plant, controller, X, *, n_steps, period, rtol, atol, sta
         notify(progress, k, n_steps)
     notify(progress, n_steps, n_steps)
     rec = np.concatenate(chunks)
-    return SampledRun(time=rec[:, 0].copy(), states=rec[:, 1:1 + ns].copy(),
-                      inputs=rec[:, 1 + ns:1 + ns + n].copy(),
-                      measurements=rec[:, 1 + ns + n:].copy(), completed=message is None,
+    return SampledRun(time=rec[:, rl.offset("t")].copy(), states=rec[:, rl.slice("X")].copy(),
+                      inputs=rec[:, rl.slice("tau")].copy(),
+                      measurements=rec[:, rl.slice("y")].copy(), completed=message is None,
                       message=message, wall_time=_time.perf_counter() - start,
                       n_rhs=n_rhs, method="compiled")
 

@@ -33,11 +33,12 @@ import numpy as np
 
 from zerodyn.control import outputs
 from zerodyn.control.force_rate import ForceRateEstimator, estimator_expressions
+from zerodyn.control.library import GeneratedSample
 from zerodyn.errors import ComputationError
 from zerodyn.model import ArmModel
 from zerodyn.plant import measurement_layout
 from zerodyn.trajectories import (Constraint, EDerivatives, InverseTransposeDerivatives,
-                                  Trajectory, frame4_callback, trajectory_data,
+                                  Trajectory, trajectory_data,
                                   require_order)
 
 __all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationError", "hybrid_terms",
@@ -206,6 +207,45 @@ def loop_calls(n_links: int) -> tuple:
 
 
 @functools.lru_cache(maxsize=None)
+def data_block(n_links: int, n_params: int):
+    """The flexible controller's block of the compiled loop's data
+    (:func:`zerodyn.symbolic.loop.data_layout`), what its sample reads as ``d``.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n (N = 3n coordinates).
+    n_params : int
+        Length of the model's parameter vector.
+
+    Returns
+    -------
+    Layout
+        ``max_condition``, ``zero_rtol``, the force-rate estimator (``fr_method``, the
+        index in :data:`~zerodyn.control.force_rate.FORCE_RATE_METHODS`, ``cutoff``,
+        ``alpha`` = 1 − e^{−ω_c T}, ``fr_period``), ``damped`` and the model's ``p``,
+        ``K`` (N, N) and ``Cd`` (N, N), the line's ``E``, ``Eit`` = E⁻ᵀ and ``s_off``,
+        the servo ``gains`` (K_Pt, K_Pa, K_Pv, K_Pp, K_Fv, K_Fp) and ``egains`` (K_Ev,
+        K_Ep), the desired ``position`` (4 derivatives) and ``force`` (2), and per
+        extra output ``extra<j>``: ``degree``, ``c`` (N) and its ``trajectory`` (4).
+    """
+    from zerodyn.symbolic.layout import Layout
+    from zerodyn.symbolic.loop import trajectory_layout
+
+    N = 3 * n_links
+    extra = tuple((f"extra{j}", Layout("extra", (("degree", ()), ("c", (N,)),
+                                                 ("trajectory", trajectory_layout(4)))))
+                  for j in range(n_links - 2))
+    return Layout("flexible", (("max_condition", ()), ("zero_rtol", ()),
+                               ("fr_method", ()), ("cutoff", ()), ("alpha", ()),
+                               ("fr_period", ()), ("damped", ()), ("p", (n_params,)),
+                               ("K", (N, N)), ("Cd", (N, N)), ("E", (2, 2)),
+                               ("Eit", (2, 2)), ("s_off", ()), ("gains", (6,)),
+                               ("egains", (2,)), ("position", trajectory_layout(4)),
+                               ("force", trajectory_layout(2))) + extra)
+
+
+@functools.lru_cache(maxsize=None)
 def input_layout(n_links: int):
     """The ``ext`` input of the flexible controller's sample: what a caller may impose.
 
@@ -276,10 +316,9 @@ def initial_program(n_links: int, n_params: int):
         ``ctl_flexible_init(y, d, xc)``.
     """
     from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.loop import data_layout
     from zerodyn.symbolic.sample_program import SampleProgram
 
-    data = data_layout(n_links, n_params, "flexible").block("controller")
+    data = data_block(n_links, n_params)
     prog = SampleProgram("ctl_flexible_init", [("y", measurement_layout(n_links).vector),
                                                ("d", data)],
                          Layout("xc", (("xe", (2,)),)), {})
@@ -297,7 +336,7 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     approximations 5 and 6 as :class:`FlexibleHybridController` documents them.
 
     Inputs ``t``, ``y`` (the measurement), ``xc`` (the force-rate estimator's state),
-    ``d`` (the controller block of :func:`zerodyn.symbolic.loop.data_layout`) and
+    ``d`` (:func:`data_block`) and
     ``ext`` (:func:`input_layout`); it calls ``hybrid_full``, the constraint's
     ``frame4`` and the desired motions, and writes :func:`output_layout`. Every
     expression is evaluated in the order it is written here (``exact``), which is the
@@ -319,13 +358,12 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     import sympy as sp
 
     from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.loop import data_layout
     from zerodyn.symbolic.sample_program import SampleProgram, dot, isfinite, not_le
     from zerodyn.trajectories import FRAME4_KERNEL, trajectory_kernel
 
     n, N = n_links, 3 * n_links
     m = n - 2
-    data = data_layout(n, n_params, "flexible").block("controller")
+    data = data_block(n, n_params)
     kernels = dict(kernels, frame4=FRAME4_KERNEL, traj4_position=trajectory_kernel(4),
                    traj2_force=trajectory_kernel(2),
                    **{f"traj4_extra{j}": trajectory_kernel(4) for j in range(m)})
@@ -468,7 +506,7 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     return prog
 
 
-class FlexibleHybridController:
+class FlexibleHybridController(GeneratedSample):
     """Dynamic hybrid position/force controller of the paper, sampled every T.
 
     Parameters
@@ -579,9 +617,11 @@ class FlexibleHybridController:
                     "zerodyn.trajectories", "zerodyn.plant")
     #: Length of the state of its sample (the estimator's, also for ``ideal``).
     loop_states = 2
+    data_block = staticmethod(data_block)
     sample_program = staticmethod(sample_program)
     initial_program = staticmethod(initial_program)
     loop_calls = staticmethod(loop_calls)
+    output_layout = staticmethod(output_layout)
 
     @staticmethod
     def loop_ext(n_links: int) -> int:
@@ -627,7 +667,7 @@ class FlexibleHybridController:
 
     def loop_data(self) -> dict:
         """The controller's block of the compiled loop's data, by name
-        (:func:`zerodyn.symbolic.loop.data_layout`).
+        (:func:`data_block`).
 
         Returns
         -------
@@ -793,36 +833,9 @@ class FlexibleHybridController:
                 if k.startswith("signals.")}
 
     def _sample(self, t, xc, y, *, Fdot=None, servo=None, check: bool = True) -> dict:
-        from zerodyn.control.library import kernel_table, loop_library, run_sample
-        from zerodyn.symbolic.loop import data_layout
-
-        L = self.layout
-        y = np.ascontiguousarray(y, dtype=float)
-        if y.shape != (L.size,):
-            raise ValueError(f"measurement y must have shape ({L.size},), got {y.shape}")
-        n = self.arm.n_links
-        state = np.zeros(2)
-        if xc is not None and self.nstates:
-            state[:] = np.asarray(xc, dtype=float).reshape(2)
-        lib = loop_library(type(self), n)
-        key = (self.max_condition, self.force_rate, self.gains, self.extra_gains,
-               None if self.damping_matrix is None else self.damping_matrix.tobytes())
-        cache = self.__dict__.get("_loop_cache")
-        if cache is None or cache[0] != key:
-            block = data_layout(n, self.arm.p.size, "flexible").block("controller")
-            frame = None if self.constraint.is_line else frame4_callback(self.constraint)
-            table, keep = kernel_table(lib, self.loop_calls(n), frame=frame,
-                                       trajectories=self.loop_trajectories())
-            cache = (key, block.pack(self.loop_data()), table, keep)
-            self.__dict__["_loop_cache"] = cache
-        ext = np.zeros(input_layout(n).size)
+        ext = np.zeros(input_layout(self.arm.n_links).size)
         if Fdot is not None:
             ext[0], ext[1:3] = 1.0, np.asarray(Fdot, dtype=float)
         if servo is not None:
             ext[3], ext[4:] = 1.0, np.asarray(servo, dtype=float)
-        out_layout = output_layout(n)
-        v = out_layout.unpack(run_sample(lib, cache[2], float(t), y, state, cache[1],
-                                         out_layout.size, ext))
-        if check and v["status"] == 1:
-            raise SingularConfigurationError(t, float(v["cond"]), self.max_condition)
-        return v
+        return self.generated_sample(t, xc, y, ext=ext, check=check)

@@ -1,12 +1,16 @@
-"""The compiled loop library of a controller class: built from its one definition.
+"""Controllers whose sample is generated: the loop contract, its library and its step.
 
-A controller that defines its sample as a program (``sample_program`` and
-``initial_program``, :mod:`zerodyn.symbolic.sample_program`) gets a library of its own per
-number of links (:func:`zerodyn.symbolic.loop.load_loop`): the generic sampled-data
-loop compiled with its generated sample, and ``ctl_step``, the same sample for its
-Python ``step``. The cache key holds the text of the modules the class names in
-``loop_modules`` (with the generator's and the arm's kernel layouts), so editing the
-definition rebuilds the library.
+A controller defines its sample once as a program (:mod:`zerodyn.symbolic.sample_program`)
+and declares, on its class (:class:`GeneratedSample` lists the contract):
+``loop_name``, ``loop_modules``, ``loop_states``, ``data_block(n, P)``,
+``sample_program(n, P, kernels)``, ``initial_program(n, P)``, ``loop_calls(n)``,
+``output_layout(n)`` and optionally ``loop_ext(n)``. From that it gets a loop library
+of its own per number of links (:func:`loop_library`,
+:func:`zerodyn.symbolic.loop.load_loop`): the generic sampled-data loop compiled with
+its generated sample, and ``ctl_step``, the same sample for its Python ``step``
+(:meth:`GeneratedSample.generated_sample`). The cache key holds the text of the
+modules the class names in ``loop_modules`` (with the generator's and the arm's kernel
+layouts), so editing the definition rebuilds the library.
 """
 
 from __future__ import annotations
@@ -14,18 +18,21 @@ from __future__ import annotations
 import ctypes
 import functools
 import importlib.util
+import sys
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["loop_library", "kernel_table", "run_sample"]
+__all__ = ["GeneratedSample", "loop_library", "kernel_table", "run_sample", "POLY_ORDERS"]
 
 _LIBRARIES: dict = {}
 
 
 def _source(module: str) -> str:
-    spec = importlib.util.find_spec(module)
-    return Path(spec.origin).read_text(encoding="utf-8")
+    # an imported module by its file (a test module is not always findable by name)
+    loaded = sys.modules.get(module)
+    origin = getattr(loaded, "__file__", None) or importlib.util.find_spec(module).origin
+    return Path(origin).read_text(encoding="utf-8")
 
 
 def loop_library(controller_class, n_links: int, *, progress=None):
@@ -34,9 +41,7 @@ def loop_library(controller_class, n_links: int, *, progress=None):
     Parameters
     ----------
     controller_class : type
-        A controller class with ``loop_name``, ``loop_modules`` and, when its sample is
-        a program, ``sample_program(n, P, kernels)``, ``initial_program(n, P)`` and
-        ``loop_states``.
+        A class fulfilling the loop contract (:class:`GeneratedSample`).
     n_links : int
         Number of links n.
     progress : callable, optional, keyword-only
@@ -52,7 +57,7 @@ def loop_library(controller_class, n_links: int, *, progress=None):
     lib = _LIBRARIES.get(key)
     if lib is None:
         from zerodyn.model import load_kernels
-        from zerodyn.plant import measurement_program
+        from zerodyn.plant import MEASUREMENT_CALLS, measurement_layout, measurement_program
         from zerodyn.symbolic.loop import LoopParts, data_layout, load_loop
         from zerodyn.trajectories import (FRAME4_KERNEL, FRAME_KERNEL, line_frame4_program,
                                           line_frame_program, polynomial_program,
@@ -64,17 +69,18 @@ def loop_library(controller_class, n_links: int, *, progress=None):
         modules = tuple(cls.loop_modules) + tuple(m for m in _PARTS
                                                   if m not in cls.loop_modules)
         sources = "\n".join(_source(m) for m in modules)
-        calls = cls.loop_calls(n_links)
-        bind = tuple((k, _binding(k)) for k in calls)
+        bind = tuple((k, _binding(k)) for k in cls.loop_calls(n_links))
         ext = getattr(cls, "loop_ext", None)
         parts = LoopParts(
-            name=cls.loop_name, data=data_layout(n_links, n_params, cls.loop_name),
+            name=cls.loop_name,
+            data=data_layout(n_links, n_params, cls.data_block(n_links, n_params)),
             n_states=cls.loop_states, n_ext=ext(n_links) if ext is not None else 0,
             program=functools.partial(cls.sample_program, n_links, n_params, lay),
             init=functools.partial(cls.initial_program, n_links, n_params),
             measure=functools.partial(measurement_program, n_links, n_params, lay),
             kernels=lambda: [line_frame_program(), line_frame4_program()]
-            + [polynomial_program(k) for k in POLY_ORDERS], bind=bind)
+            + [polynomial_program(k) for k in POLY_ORDERS], bind=bind,
+            measure_calls=MEASUREMENT_CALLS, measurement=measurement_layout(n_links).vector)
         exported = [("line_frame",) + FRAME_KERNEL, ("line_frame4",) + FRAME4_KERNEL]
         exported += [(f"poly{k}",) + trajectory_kernel(k) for k in POLY_ORDERS]
         lib = load_loop(n_links, arm, parts, sources=sources, exported=exported,
@@ -99,7 +105,7 @@ def _binding(call: str) -> str:
     return call
 
 
-def kernel_table(lib, calls, *, frame=None, trajectories=None):
+def kernel_table(lib, calls, *, constraint=None, trajectories=None):
     """The kernel table ``kt`` of a generated sample: one function pointer per kernel it
     calls, in its order.
 
@@ -110,10 +116,10 @@ def kernel_table(lib, calls, *, frame=None, trajectories=None):
     calls : sequence of str
         The kernels, in the order of the program's table: the arm library's by name,
         ``frame``, and ``traj<k>_<role>`` for a desired motion.
-    frame : ctypes function, optional, keyword-only
-        The ``frame`` or ``frame4`` kernel (default the library's ``line_frame`` /
-        ``line_frame4``; a curved constraint's
-        :func:`zerodyn.trajectories.frame_callback` / ``frame4_callback``).
+    constraint : Constraint, optional, keyword-only
+        The tip constraint of the ``frame`` and ``frame4`` kernels: a straight line
+        (or None) is served by the library's ``line_frame`` / ``line_frame4``, a curve
+        through :func:`zerodyn.trajectories.frame_callback` / ``frame4_callback``.
     trajectories : dict of str -> Trajectory, optional, keyword-only
         The desired motion of each role: a polynomial is evaluated by the library's
         generated ``poly<k>``, any other through
@@ -126,14 +132,18 @@ def kernel_table(lib, calls, *, frame=None, trajectories=None):
         The callbacks the table points to (keep them while it is used).
     """
     from zerodyn.model import load_kernels
-    from zerodyn.trajectories import PolynomialTrajectory, trajectory_callback
+    from zerodyn.trajectories import (PolynomialTrajectory, frame4_callback, frame_callback,
+                                      trajectory_callback)
 
     n_links = lib.specs["loop_integrate"].args[1][1]
     arm = load_kernels(n_links=n_links)
     ptrs, keep = [], []
     for k in calls:
         if k in ("frame", "frame4"):
-            fn = frame if frame is not None else lib.function(f"line_{k}")
+            if constraint is None or constraint.is_line:
+                fn = lib.function(f"line_{k}")
+            else:
+                fn = (frame_callback if k == "frame" else frame4_callback)(constraint)
         elif k.startswith("traj"):
             nder, role = k[4:].split("_", 1)
             tr = (trajectories or {}).get(role)
@@ -180,3 +190,96 @@ def run_sample(lib, table, t: float, y, xc, data, size: int, ext=None) -> np.nda
         args.append(ext.ctypes.data)
     lib.function("ctl_step")(*args, out.ctypes.data)
     return out
+
+
+class GeneratedSample:
+    """The Python side of a controller whose sample is generated, and its contract.
+
+    A subclass defines, at class level:
+
+    ``loop_name`` : str
+        Tag of its loop libraries.
+    ``loop_modules`` : tuple of str
+        The modules whose text defines its sample (part of the libraries' cache key).
+    ``loop_states`` : int
+        Length of its sample's state ``xc`` (at most
+        :data:`zerodyn.symbolic.loop.NCMAX`; ``nstates`` may use fewer of them).
+    ``data_block(n, P) -> Layout``
+        Its block of the loop's data (:func:`zerodyn.symbolic.loop.data_layout`).
+    ``sample_program(n, P, kernels) -> SampleProgram``
+        Its sample: inputs ``t``, ``y``, ``xc``, ``d`` and, with ``loop_ext``, ``ext``;
+        it writes ``output_layout(n)``: ``tau``, ``xc_next``, ``status`` (0, or 1:
+        singular / non-finite) and ``cond``, then anything else it reports.
+    ``initial_program(n, P) -> SampleProgram``
+        Its state before the first sample from ``y`` and ``d``.
+    ``loop_calls(n) -> tuple of str``
+        The kernels its sample calls, in the order of its table: the arm's by name,
+        ``frame`` / ``frame4`` of the constraint, ``traj<k>_<role>`` for the desired
+        motion of ``role`` with k derivatives.
+    ``loop_ext(n) -> int`` (optional)
+        Length of its further input ``ext`` (the loop passes zeros).
+
+    and, per instance: ``arm``, ``constraint``, ``layout`` (the measurement's),
+    ``nstates``, ``max_condition``, ``loop_data()`` (its block's values by name),
+    ``loop_trajectories()`` (role -> Trajectory) and ``singular_error(t, condition)``.
+
+    The packed data and kernel table are made on first use and kept until an
+    attribute of the controller is assigned.
+    """
+
+    def __setattr__(self, name, value):
+        self.__dict__.pop("_loop_cache", None)
+        object.__setattr__(self, name, value)
+
+    def generated_sample(self, t, xc, y, *, ext=None, check: bool = True) -> dict:
+        """One sample by the generated program (the one the compiled loop runs).
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample.
+        xc : ndarray, shape (nstates,) or None
+            The controller state (None: zeros).
+        y : ndarray, shape (6n + 8,)
+            Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
+        ext : ndarray, shape (loop_ext(n),), optional, keyword-only
+            The sample's further input (default zeros).
+        check : bool, keyword-only
+            Raise for a singular sample.
+
+        Returns
+        -------
+        dict
+            ``output_layout(n)`` unpacked by name.
+
+        Raises
+        ------
+        SingularConfigurationError
+            With ``check``, when the sample's status is 1.
+        """
+        L = self.layout
+        y = np.ascontiguousarray(y, dtype=float)
+        if y.shape != (L.size,):
+            raise ValueError(f"measurement y must have shape ({L.size},), got {y.shape}")
+        cls, n = type(self), self.arm.n_links
+        state = np.zeros(cls.loop_states)
+        if xc is not None and self.nstates:
+            state[:self.nstates] = np.asarray(xc, dtype=float).reshape(self.nstates)
+        cache = self.__dict__.get("_loop_cache")
+        if cache is None:
+            lib = loop_library(cls, n)
+            block = cls.data_block(n, self.arm.p.size)
+            table, keep = kernel_table(lib, cls.loop_calls(n), constraint=self.constraint,
+                                       trajectories=self.loop_trajectories())
+            n_ext = cls.loop_ext(n) if getattr(cls, "loop_ext", None) else 0
+            cache = (lib, block.pack(self.loop_data()), table, keep,
+                     cls.output_layout(n), n_ext)
+            self.__dict__["_loop_cache"] = cache
+        lib, data, table, _, out_layout, n_ext = cache
+        if n_ext:
+            ext = np.zeros(n_ext) if ext is None else np.ascontiguousarray(ext, dtype=float)
+        v = out_layout.unpack(run_sample(lib, table, float(t), y, state, data,
+                                         out_layout.size, ext if n_ext else None))
+        if check and v["status"] == 1:
+            raise self.singular_error(float(t), float(v["cond"]))
+        return v

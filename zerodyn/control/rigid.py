@@ -46,10 +46,11 @@ import numpy as np
 
 from zerodyn.control import outputs
 from zerodyn.control.flexible import SingularConfigurationError
+from zerodyn.control.library import GeneratedSample
 from zerodyn.model import ArmModel
 from zerodyn.plant import measurement_layout
 from zerodyn.params import Params
-from zerodyn.trajectories import (REQUIRED_ORDERS, Constraint, Trajectory, frame_callback,
+from zerodyn.trajectories import (REQUIRED_ORDERS, Constraint, Trajectory,
                                   require_order, trajectory_data)
 
 __all__ = ["GAIN_PLACEMENTS", "RigidGains", "RigidHybridController", "RigidSignals",
@@ -251,15 +252,47 @@ def initial_program(n_links: int, n_params: int):
     """
     from zerodyn.plant import measurement_layout
     from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.loop import data_layout
     from zerodyn.symbolic.sample_program import SampleProgram
 
-    data = data_layout(n_links, n_params, "rigid").block("controller")
+    data = data_block(n_links, n_params)
     prog = SampleProgram("ctl_rigid_init", [("y", measurement_layout(n_links).vector),
                                             ("d", data)],
                          Layout("xc", (("xi", ()),)), {})
     prog.output({"xi": 0})
     return prog
+
+
+@functools.lru_cache(maxsize=None)
+def data_block(n_links: int, n_params: int):
+    """The rigid controller's block of the compiled loop's data
+    (:func:`zerodyn.symbolic.loop.data_layout`), what its sample reads as ``d``.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    n_params : int
+        Length of the model's parameter vector.
+
+    Returns
+    -------
+    Layout
+        ``max_condition``, ``gains`` (K_v, K_p, K_nv, K_f, K_fi), ``use_tip``,
+        ``period``, the model's ``p``, the line's ``E`` and ``s_off``, the desired
+        ``position`` (2 derivatives) and ``force`` (0), and per extra output
+        ``extra<j>``: its ``row`` of E Jr (n) and ``trajectory`` (2).
+    """
+    from zerodyn.symbolic.layout import Layout
+    from zerodyn.symbolic.loop import trajectory_layout
+
+    n = n_links
+    extra = tuple((f"extra{j}", Layout("extra", (("row", (n,)),
+                                                 ("trajectory", trajectory_layout(2)))))
+                  for j in range(n - 2))
+    return Layout("rigid", (("max_condition", ()), ("gains", (5,)), ("use_tip", ()),
+                            ("period", ()), ("p", (n_params,)), ("E", (2, 2)),
+                            ("s_off", ()), ("position", trajectory_layout(2)),
+                            ("force", trajectory_layout(0))) + extra)
 
 
 @functools.lru_cache(maxsize=None)
@@ -292,7 +325,7 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     (:class:`~zerodyn.symbolic.sample_program.SampleProgram`).
 
     Inputs ``t`` (1), ``y`` (the measurement), ``xc`` (the force-error integral ξ) and
-    ``d`` (the controller block of :func:`zerodyn.symbolic.loop.data_layout`); it
+    ``d`` (:func:`data_block`); it
     calls the arm's ``rigid`` kernel and the constraint's ``frame``
     (:data:`zerodyn.trajectories.FRAME_KERNEL`) and writes :func:`output_layout`. The
     compiled loop and :meth:`RigidHybridController.step` both run it.
@@ -315,12 +348,11 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
 
     from zerodyn.plant import measurement_layout
     from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.loop import data_layout
     from zerodyn.symbolic.sample_program import SampleProgram, dot, isfinite, not_le
     from zerodyn.trajectories import FRAME_KERNEL, trajectory_kernel
 
     n, N = n_links, 3 * n_links
-    data = data_layout(n, n_params, "rigid").block("controller")
+    data = data_block(n, n_params)
     kernels = dict(kernels, frame=FRAME_KERNEL, traj2_position=trajectory_kernel(2),
                    traj0_force=trajectory_kernel(0),
                    **{f"traj2_extra{e}": trajectory_kernel(2) for e in range(n - 2)})
@@ -392,7 +424,7 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     return prog
 
 
-class RigidHybridController:
+class RigidHybridController(GeneratedSample):
     """Yoshikawa's dynamic hybrid position/force controller on the rigid arm model.
 
     Parameters
@@ -509,6 +541,12 @@ class RigidHybridController:
     loop_modules = ("zerodyn.control.rigid", "zerodyn.trajectories", "zerodyn.plant")
     #: Length of the state of its sample.
     loop_states = 1
+    data_block = staticmethod(data_block)
+    sample_program = staticmethod(sample_program)
+    initial_program = staticmethod(initial_program)
+    loop_calls = staticmethod(loop_calls)
+    output_layout = staticmethod(output_layout)
+
     def loop_trajectories(self) -> dict:
         """Its desired motions by the role its sample calls them under.
 
@@ -519,9 +557,6 @@ class RigidHybridController:
         out = dict(position=self.position, force=self.force)
         out.update({f"extra{j}": tr for j, tr in enumerate(self.extra_trajectories)})
         return out
-    sample_program = staticmethod(sample_program)
-    initial_program = staticmethod(initial_program)
-    loop_calls = staticmethod(loop_calls)
 
     def singular_error(self, t: float, condition: float) -> "SingularConfigurationError":
         """The error of a singular sample at ``t`` (not raised), naming the matrix.
@@ -540,8 +575,7 @@ class RigidHybridController:
         return _singular(t, condition, self.max_condition)
 
     def loop_data(self) -> dict:
-        """The controller's data block of its sample, by name
-        (:func:`zerodyn.symbolic.loop.data_layout`).
+        """The controller's data block of its sample, by name (:func:`data_block`).
 
         Returns
         -------
@@ -648,28 +682,5 @@ class RigidHybridController:
 
     # ---------------------------------------------------------------- internals
     def _sample(self, t, xc, y, *, check: bool = True) -> dict:
-        from zerodyn.control.library import kernel_table, loop_library, run_sample
-        from zerodyn.symbolic.loop import data_layout
-
-        L = self.layout
-        y = np.ascontiguousarray(y, dtype=float)
-        if y.shape != (L.size,):
-            raise ValueError(f"measurement y must have shape ({L.size},), got {y.shape}")
-        xi = np.ascontiguousarray(np.asarray(xc, dtype=float).reshape(1))
-        n = self.arm.n_links
-        lib = loop_library(type(self), n)
-        key = (self.max_condition, self.gains, self.use_measured_tip, self.period)
-        cache = self.__dict__.get("_loop_cache")
-        if cache is None or cache[0] != key:
-            block = data_layout(n, self.arm.p.size, "rigid").block("controller")
-            frame = None if self.constraint.is_line else frame_callback(self.constraint)
-            table, keep = kernel_table(lib, self.loop_calls(n), frame=frame,
-                                       trajectories=self.loop_trajectories())
-            cache = (key, block.pack(self.loop_data()), table, keep)
-            self.__dict__["_loop_cache"] = cache
-        out_layout = output_layout(n)
-        v = out_layout.unpack(run_sample(lib, cache[2], float(t), y, xi, cache[1],
-                                         out_layout.size))
-        if check and v["status"] == 1:
-            raise _singular(t, float(v["cond"]), self.max_condition)
-        return v
+        return self.generated_sample(t, np.asarray(xc, dtype=float).reshape(1), y,
+                                     check=check)

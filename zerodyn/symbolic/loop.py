@@ -27,9 +27,10 @@ inputs and outputs.
     [tₖ, tₖ + T] by DOP853 (:mod:`zerodyn.symbolic.dop853`) restarted at tₖ exactly
     as ``scipy.integrate.solve_ivp`` restarts it: the same initial step selection,
     error norm, step-size control and smallest step; then compare ``abs(X)`` with the
-    state bounds. ``state = [X (2N), controller state (2), held torque (n)]`` is
-    updated in place; ``records`` receives one row ``[t, X, τ, y]`` per sample;
-    ``info = [rows written, status, t, condition number, right-hand-side calls]``.
+    state bounds. ``state`` (:func:`state_layout`: the plant's state, the
+    controller's, the held torque) is updated in place; ``records`` receives one row
+    of :func:`record_layout` per sample; ``info = [rows written, status, t, condition
+    number, right-hand-side calls]``.
     Status 0: the chunk completed; 1: the controller found its matrix (J̃_P M0⁻¹ D,
     E Jr, with the extra rows) singular, its row holds the previous torque;
     2: the integrator's step fell below 10 ulp of t; 3: the state left its bounds
@@ -45,13 +46,16 @@ inputs and outputs.
     One controller step ``xc[2]`` times (for timing) at ``t = xc[3]`` from the
     measurement ``y`` and controller state ``xc[0:2]``: ``out = [τ (n), next state
     (2), status, condition number]``.
-``ctl_step(kt, t, y, xc, d, out)``
+``ctl_step(kt, t, y, xc, d[, ext], out)``
     The controller's generated sample alone, with the kernel table ``kt`` and its data
     block ``d``: the Python ``step`` of the controller (:mod:`zerodyn.control.library`).
 
-The layout of ``data`` is :func:`data_layout` (one :class:`~zerodyn.symbolic.layout.Layout`
-per controller): :func:`zerodyn.simulation.compiled_loop_data` packs it by name and the C
-reads it through the offset macros generated from the same layout.
+The layout of ``data`` is :func:`data_layout`: the loop's own block
+(:func:`loop_layout`) and the controller's, which its class defines (``data_block``,
+:class:`zerodyn.control.library.GeneratedSample`);
+:func:`zerodyn.simulation.compiled_loop_data` packs it by name, the generated sample
+reads its block through its input symbols and the loop's body through the offset
+macros generated from the same layouts (so do ``state`` and ``records``).
 """
 
 from __future__ import annotations
@@ -63,8 +67,8 @@ from zerodyn.symbolic.codegen import KernelSpec
 from zerodyn.symbolic.layout import Layout
 
 __all__ = ["native_specs", "LoopParts", "loop_layout", "loop_specs", "load_loop",
-           "loop_source", "data_layout", "trajectory_layout", "NCOEF", "ARM_KERNELS",
-           "NCMAX"]
+           "loop_source", "data_layout", "state_layout", "record_layout", "trajectory_layout",
+           "NCOEF", "NCMAX"]
 
 #: Most coefficients of a polynomial desired motion the compiled loop evaluates.
 NCOEF = 16
@@ -92,7 +96,7 @@ def trajectory_layout(nder: int) -> Layout:
 
 
 @functools.lru_cache(maxsize=None)
-def data_layout(n_links: int, n_params: int, controller: str) -> Layout:
+def data_layout(n_links: int, n_params: int, controller: Layout) -> Layout:
     """The layout of the compiled loop's ``data`` for one controller.
 
     Parameters
@@ -101,41 +105,19 @@ def data_layout(n_links: int, n_params: int, controller: str) -> Layout:
         Number of links n (N = 3n coordinates).
     n_params : int
         Length of the model's parameter vector.
-    controller : {'flexible', 'rigid'}
-        The controller's name.
+    controller : Layout
+        The controller's own block, as its class defines it (``data_block(n,
+        n_params)``, e.g. :func:`zerodyn.control.flexible.data_block`).
 
     Returns
     -------
     Layout
-        ``loop`` (the sampling period, tolerances, fixed steps, state bounds and the
-        plant's parameters and environment) and
-        ``controller`` (its model parameters, gains, constraint frame and desired
-        motions; the n − 2 extra outputs as ``extra0`` …).
+        ``loop`` (:func:`loop_layout`: the sampling period, tolerances, fixed steps,
+        state bounds and the plant's parameters and environment), then ``controller``.
     """
-    n, N = n_links, 3 * n_links
-    loop = loop_layout(n_links, n_params)
-    if controller == "flexible":
-        extra = tuple((f"extra{j}", Layout("extra", (("degree", ()), ("c", (N,)),
-                                                     ("trajectory", trajectory_layout(4)))))
-                      for j in range(n - 2))
-        ctl = Layout("flexible", (("max_condition", ()), ("zero_rtol", ()),
-                                  ("fr_method", ()), ("cutoff", ()), ("alpha", ()),
-                                  ("fr_period", ()), ("damped", ()), ("p", (n_params,)),
-                                  ("K", (N, N)), ("Cd", (N, N)), ("E", (2, 2)),
-                                  ("Eit", (2, 2)), ("s_off", ()), ("gains", (6,)),
-                                  ("egains", (2,)), ("position", trajectory_layout(4)),
-                                  ("force", trajectory_layout(2))) + extra)
-    elif controller == "rigid":
-        extra = tuple((f"extra{j}", Layout("extra", (("row", (n,)),
-                                                     ("trajectory", trajectory_layout(2)))))
-                      for j in range(n - 2))
-        ctl = Layout("rigid", (("max_condition", ()), ("gains", (5,)), ("use_tip", ()),
-                               ("period", ()), ("p", (n_params,)), ("E", (2, 2)),
-                               ("s_off", ()), ("position", trajectory_layout(2)),
-                               ("force", trajectory_layout(0))) + extra)
-    else:
-        raise ValueError(f"controller = {controller!r} is not one of flexible, rigid")
-    return Layout("data", (("loop", loop), ("controller", ctl)))
+    return Layout("data", (("loop", loop_layout(n_links, n_params)),
+                           ("controller", controller)))
+
 
 STATUS = {0: "chunk", 1: "controller", 2: "integrator", 3: "bounds", 4: "last",
           5: "nonfinite"}
@@ -162,8 +144,6 @@ def native_specs(lay: dict, n_links: int, *, symbolic: bool) -> list[KernelSpec]
     return []
 
 
-#: The arm library's kernels the loop calls, in the order ``loop_bind`` takes them.
-ARM_KERNELS = ("plant_line", "dynamics", "rigid", "hybrid_full")
 #: Largest controller state the loop holds (``state = [X, xc (NCMAX), u]``).
 NCMAX = 2
 
@@ -196,9 +176,13 @@ class LoopParts:
     kernels : callable
         ``kernels() -> list of SampleProgram``: the generated kernels the sample's
         table may hold (a line's frame, the polynomial desired motions), exported.
-    bind : dict of str -> str
+    bind : tuple of (str, str)
         Per kernel of the sample's table (in its order) the function the loop binds:
         an arm kernel's name or one of ``kernels``.
+    measure_calls : tuple of str
+        The arm kernels the measurement calls, in the order of its table.
+    measurement : Layout
+        What the measurement writes (``y``, what the sample reads).
     """
 
     name: str
@@ -210,6 +194,66 @@ class LoopParts:
     measure: object
     kernels: object
     bind: tuple
+    measure_calls: tuple
+    measurement: Layout
+
+    def arm_kernels(self, lay: dict) -> tuple:
+        """The arm library's kernels the loop binds, in the order ``loop_bind`` takes
+        them: ``plant_line`` (the integrator's right-hand side), the measurement's and
+        the sample's.
+
+        Parameters
+        ----------
+        lay : dict
+            The arm library's kernel layouts (name -> (args, outputs)).
+
+        Returns
+        -------
+        tuple of str
+        """
+        names = ["plant_line", *self.measure_calls, *(fn for _, fn in self.bind if fn in lay)]
+        return tuple(dict.fromkeys(names))
+
+
+@functools.lru_cache(maxsize=None)
+def state_layout(n_links: int) -> Layout:
+    """The ``state`` that ``run_samples`` advances in place.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    Layout
+        ``X`` (6n, the plant's state), ``xc`` (:data:`NCMAX`, the controller's state,
+        its first entries used) and ``u`` (n, the torque held since the last sample).
+    """
+    N = 3 * n_links
+    return Layout("state", (("X", (2 * N,)), ("xc", (NCMAX,)), ("u", (n_links,))))
+
+
+@functools.lru_cache(maxsize=None)
+def record_layout(n_links: int, measurement: Layout) -> Layout:
+    """One row of the ``records`` that ``run_samples`` writes per sample.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    measurement : Layout
+        The measurement's layout.
+
+    Returns
+    -------
+    Layout
+        ``t``, ``X`` (6n), ``tau`` (n: the torque of the sample, or the held one when
+        the controller failed) and ``y`` (the measurement).
+    """
+    N = 3 * n_links
+    return Layout("record", (("t", ()), ("X", (2 * N,)), ("tau", (n_links,)),
+                             ("y", (measurement.size,))))
 
 
 def loop_layout(n_links: int, n_params: int) -> Layout:
@@ -259,7 +303,7 @@ def loop_specs(lay: dict, n_links: int, parts: LoopParts, *, symbolic: bool,
         ext], out)`` (the sample with the kernel table ``kt``) and the exported
         kernels.
     """
-    n = n_links
+    n, ny = n_links, parts.measurement.size
     source = loop_source(lay, n, parts) if symbolic else ""
     ext = (("ext", parts.n_ext),) if parts.n_ext else ()
     return ([KernelSpec("run_samples", (("data", 0), ("state", 0), ("span", 3),
@@ -267,10 +311,11 @@ def loop_specs(lay: dict, n_links: int, parts: LoopParts, *, symbolic: bool,
                         source=source, native=True),
              KernelSpec("loop_integrate", (("data", 0), ("u", n), ("span", 4)),
                         (("X", (6 * n,)),), native=True),
-             KernelSpec("loop_controller", (("data", 0), ("y", 6 * n + 8), ("xc", 4)),
+             KernelSpec("loop_controller", (("data", 0), ("y", ny), ("xc", 4)),
                         (("out", (n + 4,)),), native=True),
-             KernelSpec("loop_bind", (), (("arm", (len(ARM_KERNELS),)),), native=True),
-             KernelSpec("ctl_step", (("kt", 0), ("t", 1), ("y", 6 * n + 8),
+             KernelSpec("loop_bind", (), (("arm", (len(parts.arm_kernels(lay)),)),),
+                        native=True),
+             KernelSpec("ctl_step", (("kt", 0), ("t", 1), ("y", ny),
                                      ("xc", parts.n_states), ("d", 0)) + ext,
                         (("out", (0,)),), native=True)]
             + [KernelSpec(name, args, outs, native=True) for name, args, outs in exported])
@@ -318,8 +363,9 @@ def load_loop(n_links: int, arm_library, parts: LoopParts, *, sources: str, expo
         f"loop{n_links}-{parts.name}", definition,
         functools.partial(loop_specs, lay, n_links, parts, exported=tuple(exported)),
         progress=progress)
-    table = (ctypes.c_void_p * len(ARM_KERNELS))(*[
-        ctypes.cast(arm_library.function(k), ctypes.c_void_p).value for k in ARM_KERNELS])
+    arm = parts.arm_kernels(lay)
+    table = (ctypes.c_void_p * len(arm))(*[
+        ctypes.cast(arm_library.function(k), ctypes.c_void_p).value for k in arm])
     bind = lib.function("loop_bind")
     bind.argtypes = [ctypes.c_void_p]
     bind(table)
@@ -364,10 +410,13 @@ def loop_source(lay: dict, n_links: int, parts: LoopParts) -> str:
     n, N = n_links, 3 * n_links
     pl = _offsets(lay["plant_line"][1])
     args = {name: length for name, length in lay["plant_line"][0]}
+    meas, prog, first = parts.measure(), parts.program(), parts.init()
     defs = [f"#define NL {n}", f"#define NQ {N}", f"#define NX {2 * N}",
-            f"#define NY {2 * N + 8}", f"#define NCMAX {NCMAX}",
+            f"#define NY {parts.measurement.size}", f"#define NCMAX {NCMAX}",
             f"#define PL_QDD {pl['qdd']}", f"#define PL_SIZE {pl['_size']}"]
     defs += parts.data.block("loop").c_defines("DL")
+    defs += state_layout(n).c_defines("ST") + record_layout(n, parts.measurement).c_defines(
+        "REC")
     if parts.data.block("loop").size != parts.data.offset("controller") or \
             dict(parts.data.block("loop").leaves)["env"][1] != (args["env"],):
         raise ValueError("the loop's data must start with loop_layout")
@@ -380,7 +429,16 @@ def loop_source(lay: dict, n_links: int, parts: LoopParts) -> str:
 
     tables = [table("RK_A", dop853.A), table("RK_B", dop853.B), table("RK_C", dop853.C),
               table("RK_E3", dop853.E3), table("RK_E5", dop853.E5)]
-    meas, prog, first = parts.measure(), parts.program(), parts.init()
+    if meas.output_layout != parts.measurement:
+        raise ValueError("the measurement program does not write the declared layout")
+    if tuple(meas.calls) != tuple(parts.measure_calls):
+        raise ValueError(f"the measurement's kernel table {meas.calls} is not the declared "
+                         f"{list(parts.measure_calls)}")
+    arm = parts.arm_kernels(lay)
+    # the arm's kernels as function pointers, declared from their layouts
+    pointers = ["/* the arm library's kernels, bound by loop_bind */"] + [
+        f"static void (*{k})({', '.join(['const double *'] * len(lay[k][0]) + ['double *'])});"
+        for k in arm]
     if first.output_layout.size != parts.n_states or parts.n_states > NCMAX:
         raise ValueError(f"{parts.name}: the initial state has {first.output_layout.size} "
                          f"entries, the controller's state {parts.n_states} (at most {NCMAX})")
@@ -408,22 +466,12 @@ def loop_source(lay: dict, n_links: int, parts: LoopParts) -> str:
   {prog.name}(kt, t, y, xc, d{ext_arg}, out);
 }}""")
     binder = ["void loop_bind(const void **arm) {"]
-    binder += [f"  *(const void **)&{k} = arm[{i}];" for i, k in enumerate(ARM_KERNELS)]
+    binder += [f"  *(const void **)&{k} = arm[{i}];" for i, k in enumerate(arm)]
     binder += bind + ["}"]
     return "\n".join(["/* ---- the sampled-data closed loop (zerodyn.symbolic.loop) ---- */",
-                      "#include <string.h>"] + defs + tables + [_BODY_HEAD] + generated
+                      "#include <string.h>"] + defs + tables + pointers + generated
                      + [_BODY] + binder)
 
-
-_BODY_HEAD = r"""
-/* the arm library's kernels, bound by loop_bind */
-static void (*plant_line)(const double *, const double *, const double *, const double *,
-                          const double *, double *);
-static void (*dynamics)(const double *, const double *, const double *, double *);
-static void (*rigid)(const double *, const double *, const double *, double *);
-static void (*hybrid_full)(const double *, const double *, const double *, const double *,
-                           const double *, const double *, double *);
-"""
 
 _BODY = r"""
 typedef struct {
@@ -582,22 +630,21 @@ void run_samples(const double *data, double *state, const double *span, double *
                  double *info) {
   loop_t L;
   parse(data, &L);
-  double *X = state, *xc = state + NX, *u_held = state + NX + 2;
+  double *X = state + ST_X, *xc = state + ST_XC, *u_held = state + ST_U;
   long k0 = (long)span[0], count = (long)span[1], last = (long)span[2], nrhs = 0;
-  const int row = 1 + NX + NL + NY;
   int status = 0;
   long written = 0;
   double t_fail = 0.0, cond = 0.0;
   for (long k = k0; k < k0 + count; k++) {
     double t = k * L.T, y[NY], tau[NL], xc_next[NCMAX] = {0.0};
-    double *out = rec + written * row;
+    double *out = rec + written * REC_SIZE;
     measure(&L, X, u_held, y);
     if (k == 0) ZD_INIT(y, data + ZD_DATA, xc);    /* the controller's initial state */
     int bad = controller(&L, data, t, y, xc, xc_next, tau, &cond);
-    out[0] = t;
-    memcpy(out + 1, X, NX * sizeof(double));
-    memcpy(out + 1 + NX, bad ? u_held : tau, NL * sizeof(double));
-    memcpy(out + 1 + NX + NL, y, NY * sizeof(double));
+    out[REC_T] = t;
+    memcpy(out + REC_X, X, NX * sizeof(double));
+    memcpy(out + REC_TAU, bad ? u_held : tau, NL * sizeof(double));
+    memcpy(out + REC_Y, y, NY * sizeof(double));
     written++;
     if (bad) { status = bad == 1 ? 1 : 5; t_fail = t; break; }
     if (k == last) { status = 4; break; }
