@@ -13,7 +13,10 @@ Im, N`` (all six in every table), link 1 first. The flat keys ``l1 … N2`` of
 other. An arm of n ≥ 3 links needs n − 2 extra task outputs (``[task]
 extra_outputs``, joint angles ``theta<i>`` or absolute tip-body angles ``body<i>``).
 The configurations shipped with zerodyn (:func:`shipped_configs`) are selected by
-name (``paper``, ``three-link``) wherever a file is accepted.
+name (``paper``, ``three-link``) wherever a file is accepted; a file is named by a
+path with a folder separator or a ``.toml`` name (``./paper``, ``arm.toml``), so a
+local file or folder can never be mistaken for a shipped name
+(:func:`is_config_name`).
 
 Examples
 --------
@@ -29,13 +32,14 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from zerodyn.errors import InputError
 
 __all__ = ["Params", "ParamsError", "Link", "LINK_FIELDS", "load_params",
-           "shipped_configs", "resolve_config", "STIFFNESS_MODELS", "ELBOWS",
+           "shipped_configs", "resolve_config", "is_config_name", "STIFFNESS_MODELS", "ELBOWS",
            "EXTRA_OUTPUT_KINDS"]
 
 #: Kinds of extra task outputs of an arm of n ≥ 3 links: ``theta<i>`` is the joint
@@ -48,6 +52,11 @@ STIFFNESS_MODELS = ("decoupled", "cantilever")
 ELBOWS = ("negative", "positive")
 #: Where structural damping is modelled.
 DAMPING_PLACES = ("plant", "both")
+
+
+#: The whole sampling periods of a run must cover the task to this fraction: a run
+#: ends at its last sample not after t_end.
+TASK_COVERAGE = 0.01
 
 
 class ParamsError(InputError):
@@ -215,6 +224,16 @@ class Params:
         if self.sampling_period >= self.t_end:
             raise ParamsError(f"sampling_period = {self.sampling_period!r} must be "
                               f"shorter than t_end = {self.t_end!r}")
+        ratio = self.t_end / self.sampling_period
+        whole = math.floor(ratio * (1 + 1e-12)) if ratio < 1e15 else ratio  # sizes: later
+        covered = whole * self.sampling_period
+        if self.t_end - covered > TASK_COVERAGE * self.t_end:
+            raise ParamsError(
+                f"t_end = {self.t_end!r} holds {whole} whole sampling period"
+                f"{'s' if whole != 1 else ''} of {self.sampling_period!r} s: a run ends "
+                f"at the last sample, {covered:.6g} s, {100 * (1 - covered / self.t_end):.3g} "
+                f"% short of the task (more than {100 * TASK_COVERAGE:g} %); choose t_end "
+                f"near a multiple of the period")
         self._check_task()
 
     def _check_task(self):
@@ -434,6 +453,55 @@ class Params:
                      assumed=f.metadata["assumed"]) for f in dataclasses.fields(cls)
                 if f.name not in _TUPLE_FIELDS]
 
+    def rows(self) -> list[dict]:
+        """Every value of these parameters, one row each, for tables: every link's
+        keys (``l1`` … ``N2`` for links 1 and 2, ``links.<i>.<key>`` beyond), the other
+        fields in :meth:`describe`'s order, and the ``[task]`` lists of an n-link arm.
+
+        ``assumed`` marks a value that is zerodyn's documented assumption (not in the
+        paper) and in force: the field is one of the assumed ones and its value is
+        the default; a value a configuration changed is the configuration's, not
+        marked.
+
+        Returns
+        -------
+        list of dict
+            ``name``, ``value``, ``unit``, ``doc``, ``assumed``.
+        """
+        rows = []
+        meta = {r["name"]: r for r in self.describe()}
+        link_names = {f"{key}{i}" for key in LINK_FIELDS for i in (1, 2)}
+        for r in self.describe():
+            name = r["name"]
+            if name == "l1":                  # every link's keys, where the arm's start
+                for i, link in enumerate(self.links, start=1):
+                    for key, (unit, doc) in LINK_FIELDS.items():
+                        flat = f"{key}{i}"
+                        m = meta.get(flat)
+                        value = getattr(link, key)
+                        rows.append(dict(
+                            name=flat if m else f"links.{i}.{key}", value=value,
+                            unit=unit, doc=m["doc"] if m else f"{doc} of link {i}",
+                            assumed=bool(m and m["assumed"] and value == m["default"])))
+                continue
+            if name in link_names:
+                continue
+            value = getattr(self, name)
+            rows.append(dict(name=name, value=value, unit=r["unit"], doc=r["doc"],
+                             assumed=bool(r["assumed"] and value == r["default"])))
+        if self.n_links > 2:
+            fields_ = {f.name: f for f in dataclasses.fields(self)}
+            for name in _TUPLE_FIELDS[1:]:
+                value = list(getattr(self, name))
+                if name == "extra_gains" and not value:
+                    value = f"default {list(DEFAULT_EXTRA_GAINS)}"
+                elif not value:
+                    value = "default"
+                md = fields_[name].metadata
+                rows.append(dict(name=name, value=value, unit=md["unit"], doc=md["doc"],
+                                 assumed=False))
+        return rows
+
     @classmethod
     def with_links(cls, links, **values) -> "Params":
         """Parameters of the arm ``links`` and the other values by name.
@@ -580,31 +648,66 @@ def shipped_configs() -> dict[str, Path]:
     return {p.stem: p for p in sorted(folder.glob("*.toml"))}
 
 
-def resolve_config(config: str | Path) -> Path:
-    """The file of a configuration given by name (see :func:`shipped_configs`) or path.
+def _shown(path, limit: int = 80) -> str:
+    text = str(path)
+    if len(text) > limit:
+        text = f"{text[:limit // 2]}...{text[-limit // 2:]} ({len(text)} characters)"
+    return repr(text)
+
+
+def is_config_name(config: str | Path) -> bool:
+    """Whether ``config`` is read as the name of a shipped configuration.
+
+    A name is a plain string with no folder separator that does not end in
+    ``.toml``; anything else (a :class:`~pathlib.Path`, ``./three-link``,
+    ``configs/arm.toml``, ``arm.toml``) is a file. So a local file or folder that
+    happens to be called ``paper`` or ``three-link`` can never stand in for the
+    shipped configuration of that name: write ``./paper`` to mean the file.
 
     Parameters
     ----------
     config : str or Path
-        A TOML file, or the name of a shipped configuration (``"three-link"``).
+        What ``--config`` was given.
+
+    Returns
+    -------
+    bool
+    """
+    if isinstance(config, Path):
+        return False
+    text = str(config)
+    seps = {"/", os.sep} | ({os.altsep} if os.altsep else set())
+    return not any(sep in text for sep in seps) and not text.lower().endswith(".toml")
+
+
+def resolve_config(config: str | Path) -> Path:
+    """The file of a configuration given by name (see :func:`shipped_configs`) or path
+    (:func:`is_config_name` tells them apart).
+
+    Parameters
+    ----------
+    config : str or Path
+        A TOML file (a path with a folder separator or a ``.toml`` name), or the name
+        of a shipped configuration (``"three-link"``).
 
     Returns
     -------
     Path
+        The file (not checked for a path: reading it reports a missing one).
 
     Raises
     ------
     ParamsError
-        If ``config`` is neither an existing file nor a shipped name.
+        If ``config`` is a name that is not shipped.
     """
-    path = Path(config)
-    if path.is_file():
-        return path
+    if not is_config_name(config):
+        return Path(config)
     shipped = shipped_configs()
     if str(config) in shipped:
         return shipped[str(config)]
-    raise ParamsError(f"config {str(config)!r} is neither a file nor a shipped "
-                      f"configuration (shipped: {', '.join(shipped)})")
+    raise ParamsError(f"config {_shown(config)} is not a shipped configuration (shipped: "
+                      f"{', '.join(shipped)}); a file is named by a path with a folder "
+                      f"or a .toml name, e.g. ./{config}")
 
 
 def load_params(path: str | Path | None = None) -> Params:
@@ -628,15 +731,17 @@ def load_params(path: str | Path | None = None) -> Params:
     """
     if path is None:
         return Params()
-    path = Path(path)
-    if not path.exists() and str(path) in shipped_configs():
-        path = shipped_configs()[str(path)]
+    path = resolve_config(path)
     import tomllib
 
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except OSError as exc:
-        raise ParamsError(f"cannot read config {str(path)!r}: {exc.strerror}") from None
+        raise ParamsError(f"cannot read config {_shown(path)}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ParamsError(f"config {_shown(path)} is not UTF-8 text (byte "
+                          f"0x{exc.object[exc.start]:02x} at offset {exc.start}); TOML "
+                          "files are UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParamsError(f"config {str(path)!r} is not valid TOML: {exc}") from None
     return Params.from_toml_dict(data, source=str(path))
