@@ -243,8 +243,8 @@ class CompiledLoop:
         ----------
         t : float, s
             Time of the sample.
-        xc : ndarray, shape (0,) or (2,)
-            Controller state (the force-rate estimator's).
+        xc : ndarray, shape (nstates,)
+            Controller state (at most :data:`~zerodyn.symbolic.loop.NCMAX` entries).
         y : ndarray, shape (6n + 8,)
             Measurement.
         repeat : int

@@ -356,9 +356,9 @@ def simulate_task(params: "Params | Task | None" = None, *, controller: str = "f
         Whether the flexible controller's model includes the structural damping.
     method : str
         How the loop runs, one of :data:`zerodyn.simulation.INTEGRATORS`: by default
-        the compiled loop where it serves the task (either controller against a
-        line, polynomial desired motions), else ``solve_ivp`` DOP853 (see
-        :mod:`zerodyn.simulation`).
+        the compiled loop where it serves the task (a controller with a generated
+        sample against a line, polynomial desired motions), else ``solve_ivp`` DOP853
+        (see :mod:`zerodyn.simulation`).
     progress : callable, optional
         ``progress(done, total, message=None)`` in samples (:mod:`zerodyn.progress`).
 

@@ -21,6 +21,12 @@ itself for a task, ``cls.from_task(task, options)`` with the
 :class:`ControllerOptions` of the run: :meth:`zerodyn.task.Task.controller` does
 nothing else. :func:`register_controller` adds a controller defined elsewhere (a
 module of its own, or a test).
+
+A controller that writes its sample once as a program and fulfils the loop contract
+of :class:`zerodyn.control.library.GeneratedSample` also runs on the compiled loop,
+its Python ``step`` running the same generated sample; ``JointPD`` in
+``tests/test_generated_controllers.py`` is a complete one (a joint-space PD with the
+constraint-force feedforward) registered from a test.
 """
 
 from __future__ import annotations

@@ -336,11 +336,10 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     approximations 5 and 6 as :class:`FlexibleHybridController` documents them.
 
     Inputs ``t``, ``y`` (the measurement), ``xc`` (the force-rate estimator's state),
-    ``d`` (:func:`data_block`) and
-    ``ext`` (:func:`input_layout`); it calls ``hybrid_full``, the constraint's
-    ``frame4`` and the desired motions, and writes :func:`output_layout`. Every
-    expression is evaluated in the order it is written here (``exact``), which is the
-    order of the controller's earlier hand-written C.
+    ``d`` (:func:`data_block`) and ``ext`` (:func:`input_layout`); it calls
+    ``hybrid_full``, the constraint's ``frame4`` and the desired motions, and writes
+    :func:`output_layout`. Every expression is evaluated in the order it is written
+    here (``exact``): the rounding is that of the formulas as written.
 
     Parameters
     ----------
