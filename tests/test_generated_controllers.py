@@ -69,7 +69,7 @@ def _sample_program(n_links, n_params, kernels):
     import sympy as sp
 
     from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.sample_program import SampleProgram, isfinite
+    from zerodyn.symbolic.sample_program import SampleProgram, block_entries, isfinite
     from zerodyn.trajectories import trajectory_kernel
 
     n, N = n_links, 3 * n_links
@@ -82,8 +82,7 @@ def _sample_program(n_links, n_params, kernels):
     t, y, d = prog.inputs["t"]["t"][0], prog.inputs["y"], prog.inputs["d"]
     th, thd = list(y["x"][:n, 0]), list(y["xd"][:n, 0])
     Jr = prog.call("rigid", th + [0] * (N - n), thd + [0] * (N - n), d["p"])["Jr"]
-    force = [s for k, v in d.items() if k.startswith("force.") for s in v]
-    fd = prog.call("traj0_force", [t], force)["d"][0]
+    fd = prog.call("traj0_force", [t], block_entries(d, "force"))["d"][0]
     (kp, kd), normal, theta_d = d["gains"], d["normal"], d["theta_d"]
     tau = prog.let("tau", [kp * (theta_d[i] - th[i]) - kd * thd[i]
                            + (Jr[0, i] * normal[0] + Jr[1, i] * normal[1]) * fd

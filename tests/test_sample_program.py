@@ -4,7 +4,7 @@ import pytest
 import sympy as sp
 
 from zerodyn.symbolic.layout import Layout
-from zerodyn.symbolic.sample_program import SampleProgram, dot, not_le
+from zerodyn.symbolic.sample_program import SampleProgram, block_entries, dot, not_le
 
 
 def _program(calls=()):
@@ -46,3 +46,13 @@ def test_outputs_and_arguments_are_checked_by_name_and_size():
         prog.call("twice", [v[0]])
     with pytest.raises(ValueError, match="missing \\['flag'\\]"):
         prog.output({"x": 0})
+
+
+def test_block_entries_are_a_nested_blocks_inputs_in_vector_order():
+    inner = Layout("inner", (("hold", ()), ("coeffs", (2, 3))))
+    lay = Layout("d", (("gain", ()), ("position", inner), ("positions", (2,))))
+    prog = SampleProgram("q", [("d", lay)], Layout("out", (("x", ()),)), {})
+    got = block_entries(prog.inputs["d"], "position")
+    # the block position.* is entries 1 ... 7 of d, and positions (a longer name
+    # with the same start) is not part of it
+    assert [prog._c_names[s] for s in got] == [sp.Symbol(f"d[{i}]") for i in range(1, 8)]

@@ -326,9 +326,6 @@ def initial_program(n_links: int, n_params: int):
     return prog
 
 
-def _block(d: dict, prefix: str) -> list:
-    return [s for k, v in d.items() if k.startswith(prefix + ".") for s in v]
-
 
 def sample_program(n_links: int, n_params: int, kernels: dict):
     """The flexible hybrid controller's sample, written once
@@ -357,7 +354,8 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     import sympy as sp
 
     from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.sample_program import SampleProgram, dot, isfinite, not_le
+    from zerodyn.symbolic.sample_program import (SampleProgram, block_entries, dot, isfinite,
+                                                 not_le)
     from zerodyn.trajectories import FRAME4_KERNEL, trajectory_kernel
 
     n, N = n_links, 3 * n_links
@@ -396,8 +394,8 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
                    list(d["E"]) + list(d["Eit"]) + [d["s_off"][0]])
     s, E, E1, E2, E3 = fr["s"][0], fr["E"], fr["E1"], fr["E2"], fr["E3"]
     Ei, Ei1, Ei2 = fr["Eit"], fr["Eit1"], fr["Eit2"]
-    yd = prog.call("traj4_position", [t], _block(d, "position"))["d"]
-    fd = prog.call("traj2_force", [t], _block(d, "force"))["d"]
+    yd = prog.call("traj4_position", [t], block_entries(d, "position"))["d"]
+    fd = prog.call("traj2_force", [t], block_entries(d, "force"))["d"]
     use_servo = ext["use_servo"][0] > 0.5
     with sp.evaluate(False):
         yv = prog.let("yv", [
@@ -439,7 +437,8 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     for e in range(m):
         ce = list(d[f"extra{e}.c"])
         deg = d[f"extra{e}.degree"][0]
-        ed = prog.call(f"traj4_extra{e}", [t], _block(d, f"extra{e}.trajectory"))["d"]
+        ed = prog.call(f"traj4_extra{e}", [t],
+                       block_entries(d, f"extra{e}.trajectory"))["d"]
         with sp.evaluate(False):
             ev = prog.let(f"ev{e}", [dot(ce, x), dot(ce, xd), -dot(ce, w0), -dot(ce, wd)],
                           exact=True)

@@ -211,11 +211,6 @@ class RigidSignals:
     E_dot: np.ndarray
 
 
-def _block(d: dict, prefix: str) -> list:
-    """The symbols of the nested block ``prefix`` of ``d``, in vector order."""
-    return [s for k, v in d.items() if k.startswith(prefix + ".") for s in v]
-
-
 def loop_calls(n_links: int) -> tuple:
     """The kernels the rigid controller's sample calls, in the order of its table.
 
@@ -348,7 +343,8 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
 
     from zerodyn.plant import measurement_layout
     from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.sample_program import SampleProgram, dot, isfinite, not_le
+    from zerodyn.symbolic.sample_program import (SampleProgram, block_entries, dot, isfinite,
+                                                 not_le)
     from zerodyn.trajectories import FRAME_KERNEL, trajectory_kernel
 
     n, N = n_links, 3 * n_links
@@ -379,7 +375,7 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
                       exact=True)
     fr = prog.call("frame", r, rd, list(d["E"]) + [d["s_off"][0]])
     s, E, E_dot = fr["s"][0], fr["E"], fr["E_dot"]
-    yd = prog.call("traj2_position", [t], _block(d, "position"))["d"]
+    yd = prog.call("traj2_position", [t], block_entries(d, "position"))["d"]
     with sp.evaluate(False):
         yP = prog.let("yP", [s, dot(E[0, :], rd)], exact=True)
         yn_dot = prog.let("yn", [dot(E[1, :], rd)], exact=True)[0]
@@ -388,7 +384,7 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
         # f_F = (E⁻ᵀ F)[1] by Cramer's rule on Eᵀ
         f1 = prog.let("fF", [(E[0, 0] * F[1] - E[0, 1] * F[0])
                              / (E[0, 0] * E[1, 1] - E[1, 0] * E[0, 1])], exact=True)[0]
-    fd = prog.call("traj0_force", [t], _block(d, "force"))["d"][0]
+    fd = prog.call("traj0_force", [t], block_entries(d, "force"))["d"][0]
     with sp.evaluate(False):
         f_cmd = prog.let("fcmd", [fd + Kf * (fd - f1) + Kfi * xi], exact=True)[0]
         Fc = prog.let("Fc", [E[1, 0] * f_cmd, E[1, 1] * f_cmd], exact=True)
@@ -403,7 +399,8 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     for e in range(n - 2):
         # extra output c·θ on the rigid model: ë = ë_d + K_v ė~ + K_p e~
         c = list(d[f"extra{e}.row"])
-        ud = prog.call(f"traj2_extra{e}", [t], _block(d, f"extra{e}.trajectory"))["d"]
+        ud = prog.call(f"traj2_extra{e}", [t],
+                       block_entries(d, f"extra{e}.trajectory"))["d"]
         with sp.evaluate(False):
             A[2 + e] = c
             b[2 + e] = ud[2] + Kv * (ud[1] - dot(c, thd)) + Kp * (ud[0] - dot(c, th))

@@ -3,10 +3,10 @@
 Every controller has a loop library of its own per number of links
 (:func:`load_loop`, cached by :func:`zerodyn.symbolic.codegen.build_or_load`; the arm's
 library holds no loop, :func:`native_specs`). It holds the generic machinery, written
-once for any ``n`` and any controller: the zero-order hold, DOP853 restarted every sample (:mod:`zerodyn.symbolic.dop853`) on
-the arm's generated kernel ``plant_line`` (eq 7 with the line contact), the chunks
-with their status and state bounds. Every part of the loop that is not
-this machinery is generated from its one definition (a
+once for any ``n`` and any controller: the zero-order hold, DOP853 restarted every
+sample (:mod:`zerodyn.symbolic.dop853`) on the arm's generated kernel ``plant_line``
+(eq 7 with the line contact), the chunks with their status and state bounds. Every
+other part of the loop is generated from its one definition (a
 :class:`~zerodyn.symbolic.sample_program.SampleProgram`): the controller's sample and its
 initial state (e.g. :func:`zerodyn.control.flexible.sample_program`,
 :func:`zerodyn.control.rigid.sample_program`), the measurement

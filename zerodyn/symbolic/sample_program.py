@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from zerodyn.symbolic.layout import Layout
 
-__all__ = ["SampleProgram", "HELPERS", "isfinite", "not_le", "dot"]
+__all__ = ["SampleProgram", "HELPERS", "isfinite", "not_le", "dot", "block_entries"]
 
 
 def isfinite(x):
@@ -86,6 +86,25 @@ def dot(a, b):
         for x, y in zip(a[1:], b[1:]):
             out = out + x * y
     return out
+
+
+def block_entries(symbols: dict, prefix: str) -> list:
+    """The symbols of a nested block of an input, in vector order (the argument of a
+    kernel that takes the block whole, e.g. a desired motion's ``poly<k>``).
+
+    Parameters
+    ----------
+    symbols : dict of str -> sympy.Matrix
+        An input of a program (:attr:`SampleProgram.inputs`), by dotted leaf name.
+    prefix : str
+        The nested block's name (``"position"``, ``"extra0.trajectory"``).
+
+    Returns
+    -------
+    list of sympy.Symbol
+    """
+    return [s for key, value in symbols.items() if key.startswith(prefix + ".")
+            for s in value]
 
 
 def not_le(a, b):
