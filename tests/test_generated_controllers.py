@@ -271,3 +271,41 @@ def test_the_compiled_loop_equals_the_python_loop_sample_by_sample(joint_pd, nam
     for k in range(run.time.size):
         tau, xc = ctl.step(run.time[k], xc, run.measurements[k])
         assert np.array_equal(tau, run.inputs[k]), k
+
+
+def test_a_controller_without_a_generated_sample_runs_on_the_python_loop(joint_pd):
+    """Only the contract makes a controller compiled: a Python-only one (the joint PD's
+    step without its class) runs on the Python loop under ``auto``, and ``compiled``
+    says why not."""
+
+    class PythonOnly:
+        def __init__(self, inner):
+            self.inner, self.nstates, self.period = inner, 0, inner.period
+
+        def initial_state(self, y0):
+            return np.zeros(0)
+
+        def step(self, t, xc, y):
+            return self.inner.step(t, xc, y)
+
+    task = Task.from_params(load_params(None))
+    plain = PythonOnly(task.controller(joint_pd))
+    T = task.params.sampling_period
+    run = simulate_sampled(task.plant(), plain, t_end=0.02, period=T)
+    assert run.method == "DOP853" and run.completed
+    with pytest.raises(ValueError, match="PythonOnly has no generated sample"):
+        simulate_sampled(task.plant(), plain, t_end=0.02, period=T, method="compiled")
+
+
+def test_assigning_an_attribute_renews_the_generated_step():
+    """The Python step packs its data once; assigning an attribute of the controller
+    (here the flexible controller's largest accepted condition number) repacks it."""
+    from zerodyn.control.flexible import SingularConfigurationError
+
+    task = Task.from_params(load_params(None))
+    ctl = task.controller("flexible")
+    y = task.plant().measure(0.0, task.plant().initial_state(), np.zeros(2))
+    ctl.step(0.0, ctl.initial_state(y), y)
+    ctl.max_condition = 1.0
+    with pytest.raises(SingularConfigurationError):
+        ctl.step(0.0, ctl.initial_state(y), y)
