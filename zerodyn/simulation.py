@@ -137,7 +137,7 @@ class CompiledLoop:
         if why:
             raise ValueError(f"method = 'compiled' is not available: {why}")
         from zerodyn.control.library import loop_library
-        from zerodyn.symbolic.loop import record_layout, state_layout
+        from zerodyn.symbolic.loop import entry_layouts, record_layout, state_layout
 
         self.plant, self.controller = plant, controller
         self.n_links = plant.arm.n_links
@@ -153,6 +153,11 @@ class CompiledLoop:
         #: What ``run`` advances and what it records per sample (named layouts).
         self.state_layout = state_layout(self.n_links)
         self.record_layout = record_layout(self.n_links, plant.layout.vector)
+        self._io = io = entry_layouts(self.n_links)
+        # offsets of the entry points' small vectors, looked up once (run is called
+        # every chunk)
+        self._at = {name: {k: io[name].offset(k) for k in io[name].leaves}
+                    for name in ("run", "info", "interval", "step_in", "step_out")}
         self._run = self.library.function("run_samples")
         self._integrate = self.library.function("loop_integrate")
         self._controller = self.library.function("loop_controller")
@@ -198,12 +203,15 @@ class CompiledLoop:
             raise ValueError(f"state must be a contiguous float64 array of shape "
                              f"({self.state_layout.size},): {blocks}")
         records = np.empty((count, self.record_layout.size))
-        span = np.array([k0, count, last], dtype=float)
-        info = np.zeros(5)
+        run, got = self._at["run"], self._at["info"]
+        span = np.empty(self._io["run"].size)
+        span[run["k0"]], span[run["count"]], span[run["last"]] = k0, count, last
+        info = np.zeros(self._io["info"].size)
         self._run(self.data.ctypes.data, state.ctypes.data, span.ctypes.data,
                   records.ctypes.data, info.ctypes.data)
-        return (records[:int(info[0])], STATUS[int(info[1])], float(info[2]),
-                float(info[3]), int(info[4]))
+        return (records[:int(info[got["rows"]])], STATUS[int(info[got["status"]])],
+                float(info[got["t"]]), float(info[got["condition"]]),
+                int(info[got["n_rhs"]]))
 
     def integrate(self, X, tau, t0: float, t1: float, *, fixed_steps: int = 0):
         """The plant state at ``t1`` from ``X`` at ``t0`` under the held torque ``tau``.
@@ -228,13 +236,14 @@ class CompiledLoop:
         u = np.ascontiguousarray(tau, dtype=float)
         if out.shape != (self.nstates,) or u.shape != (self.n_links,):
             raise ValueError(f"X must have shape ({self.nstates},) and tau ({self.n_links},)")
-        span = np.array([t0, t1, fixed_steps, 0.0])
+        span = self._io["interval"].pack(dict(t0=t0, t1=t1, fixed=fixed_steps, n_rhs=0))
         self._integrate(self.data.ctypes.data, u.ctypes.data, span.ctypes.data,
                         out.ctypes.data)
-        if span[3] < 0:
+        n_rhs = span[self._at["interval"]["n_rhs"]]
+        if n_rhs < 0:
             raise RuntimeError(f"the step size fell below the spacing of the numbers in "
                                f"[{t0:g}, {t1:g}] s")
-        return out, int(span[3])
+        return out, int(n_rhs)
 
     def controller_step(self, t: float, xc, y, *, repeat: int = 1):
         """One controller step in C: (τ, next controller state, condition number).
@@ -267,16 +276,18 @@ class CompiledLoop:
         y = np.ascontiguousarray(y, dtype=float)
         if y.shape != (self.plant.layout.size,):
             raise ValueError(f"y must have shape ({self.plant.layout.size},)")
-        state = np.zeros(4)
-        state[:len(xc)] = xc
-        state[2], state[3] = repeat, t
-        out = np.zeros(self.n_links + 4)
-        self._controller(self.data.ctypes.data, y.ctypes.data, state.ctypes.data,
+        step_in, step_out = self._io["step_in"], self._io["step_out"]
+        args = np.zeros(step_in.size)
+        at = self._at["step_in"]
+        args[at["xc"]:at["xc"] + len(xc)] = xc
+        args[at["repeat"]], args[at["t"]] = repeat, t
+        out = np.zeros(step_out.size)
+        self._controller(self.data.ctypes.data, y.ctypes.data, args.ctypes.data,
                          out.ctypes.data)
-        n = self.n_links
-        if out[n + 2] == 1:
-            raise self.singular(t, float(out[n + 3]))
-        return out[:n].copy(), out[n:n + 2].copy()[:len(xc)], float(out[n + 3])
+        v = step_out.unpack(out)
+        if v["status"] == 1:
+            raise self.singular(t, float(v["condition"]))
+        return v["tau"].copy(), v["xc_next"][:len(xc)].copy(), float(v["condition"])
 
     def singular(self, t: float, condition: float):
         """The controller's :class:`SingularConfigurationError` at ``t`` (its message

@@ -20,32 +20,34 @@ inputs and outputs.
 
 ``run_samples(data, state, span, records, info)``
     Advances the loop of :func:`zerodyn.simulation.simulate_sampled` over the samples
-    ``k = span[0] … span[0] + span[1] − 1`` (``span[2]`` is the last sample of the
-    run, recorded but not integrated past). Per sample tₖ = kT: measure the plant
-    under the held torque, run the controller's generated sample, record, hold the
-    torque and integrate the plant over
-    [tₖ, tₖ + T] by DOP853 (:mod:`zerodyn.symbolic.dop853`) restarted at tₖ exactly
-    as ``scipy.integrate.solve_ivp`` restarts it: the same initial step selection,
-    error norm, step-size control and smallest step; then compare ``abs(X)`` with the
-    state bounds. ``state`` (:func:`state_layout`: the plant's state, the
-    controller's, the held torque) is updated in place; ``records`` receives one row
-    of :func:`record_layout` per sample; ``info = [rows written, status, t, condition
-    number, right-hand-side calls]``.
-    Status 0: the chunk completed; 1: the controller found its matrix (J̃_P M0⁻¹ D,
-    E Jr, with the extra rows) singular, its row holds the previous torque;
-    2: the integrator's step fell below 10 ulp of t; 3: the state left its bounds
-    after the sample (the state returned is that one); 4: the run's last sample
-    was recorded; 5: the controller returned a non-finite torque (its row holds the
-    previous torque).
+    ``k = k0 … k0 + count − 1`` of ``span`` (``last`` is the last sample of the run,
+    recorded but not integrated past). Per sample tₖ = kT: measure the plant under the
+    held torque, run the controller's generated sample, record, hold the torque and
+    integrate the plant over [tₖ, tₖ + T] by DOP853 (:mod:`zerodyn.symbolic.dop853`)
+    restarted at tₖ exactly as ``scipy.integrate.solve_ivp`` restarts it: the same
+    initial step selection, error norm, step-size control and smallest step; then
+    compare ``abs(X)`` with the state bounds. ``state`` (:func:`state_layout`: the
+    plant's state, the controller's, the held torque) is updated in place;
+    ``records`` receives one row of :func:`record_layout` per sample; ``info`` the
+    rows written, the status, the time and condition number of a failed sample and
+    the right-hand-side calls. Status 0: the chunk completed; 1: the controller found
+    its matrix (J̃_P M0⁻¹ D, E Jr, with the extra rows) singular, its row holds the
+    previous torque; 2: the integrator's step fell below 10 ulp of t; 3: the state
+    left its bounds after the sample (the state returned is that one); 4: the run's
+    last sample was recorded; 5: the controller returned a non-finite torque (its row
+    holds the previous torque).
 ``loop_integrate(data, u, span, X)``
-    The plant under the held torque ``u`` from ``span[0]`` to ``span[1]``, in place;
-    ``span[2]`` = 0 for the adaptive DOP853 above, m > 0 for m fixed steps (the
-    convergence test of the integrator's order); ``span[3]`` receives the number of
+    The plant under the held torque ``u`` from ``t0`` to ``t1`` of ``span``, in
+    place; ``fixed`` = 0 for the adaptive DOP853 above, m > 0 for m fixed steps (the
+    convergence test of the integrator's order); ``n_rhs`` receives the number of
     right-hand-side calls.
 ``loop_controller(data, y, xc, out)``
-    One controller step ``xc[2]`` times (for timing) at ``t = xc[3]`` from the
-    measurement ``y`` and controller state ``xc[0:2]``: ``out = [τ (n), next state
-    (2), status, condition number]``.
+    The controller's sample ``repeat`` times (for timing) at ``t`` from the
+    measurement ``y`` and controller state of ``xc``; ``out`` holds τ, the next
+    state, the status and the condition number.
+
+The ``span``, ``info``, ``xc`` and ``out`` vectors of these entry points are the
+named layouts of :func:`entry_layouts`.
 ``ctl_step(kt, t, y, xc, d[, ext], out)``
     The controller's generated sample alone, with the kernel table ``kt`` and its data
     block ``d``: the Python ``step`` of the controller (:mod:`zerodyn.control.library`).
@@ -256,6 +258,37 @@ def record_layout(n_links: int, measurement: Layout) -> Layout:
                              ("y", (measurement.size,))))
 
 
+@functools.lru_cache(maxsize=None)
+def entry_layouts(n_links: int) -> dict:
+    """The small vectors the loop's entry points take and fill, by name.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    dict of str -> Layout
+        ``run`` (the ``span`` of ``run_samples``: ``k0``, ``count``, ``last``),
+        ``info`` (what it reports: ``rows``, ``status``, ``t``, ``condition``,
+        ``n_rhs``), ``interval`` (the ``span`` of ``loop_integrate``: ``t0``, ``t1``,
+        ``fixed``; ``n_rhs`` written back, −1 for a failed step), ``step_in`` and
+        ``step_out`` (``loop_controller``: ``xc`` (:data:`NCMAX`), ``repeat``, ``t``;
+        ``tau`` (n), ``xc_next`` (:data:`NCMAX`), ``status``, ``condition``).
+    """
+    def scalars(name, *keys):
+        return Layout(name, tuple((k, ()) for k in keys))
+
+    return dict(
+        run=scalars("run", "k0", "count", "last"),
+        info=scalars("info", "rows", "status", "t", "condition", "n_rhs"),
+        interval=scalars("interval", "t0", "t1", "fixed", "n_rhs"),
+        step_in=Layout("step_in", (("xc", (NCMAX,)), ("repeat", ()), ("t", ()))),
+        step_out=Layout("step_out", (("tau", (n_links,)), ("xc_next", (NCMAX,)),
+                                     ("status", ()), ("condition", ()))))
+
+
 def loop_layout(n_links: int, n_params: int) -> Layout:
     """The loop's own block of ``data``.
 
@@ -306,13 +339,16 @@ def loop_specs(lay: dict, n_links: int, parts: LoopParts, *, symbolic: bool,
     n, ny = n_links, parts.measurement.size
     source = loop_source(lay, n, parts) if symbolic else ""
     ext = (("ext", parts.n_ext),) if parts.n_ext else ()
-    return ([KernelSpec("run_samples", (("data", 0), ("state", 0), ("span", 3),
-                                        ("records", 0)), (("info", (5,)),),
+    io = entry_layouts(n)
+    return ([KernelSpec("run_samples", (("data", 0), ("state", 0), ("span", io["run"].size),
+                                        ("records", 0)), (("info", (io["info"].size,)),),
                         source=source, native=True),
-             KernelSpec("loop_integrate", (("data", 0), ("u", n), ("span", 4)),
+             KernelSpec("loop_integrate", (("data", 0), ("u", n),
+                                           ("span", io["interval"].size)),
                         (("X", (6 * n,)),), native=True),
-             KernelSpec("loop_controller", (("data", 0), ("y", ny), ("xc", 4)),
-                        (("out", (n + 4,)),), native=True),
+             KernelSpec("loop_controller", (("data", 0), ("y", ny),
+                                            ("xc", io["step_in"].size)),
+                        (("out", (io["step_out"].size,)),), native=True),
              KernelSpec("loop_bind", (), (("arm", (len(parts.arm_kernels(lay)),)),),
                         native=True),
              KernelSpec("ctl_step", (("kt", 0), ("t", 1), ("y", ny),
@@ -417,6 +453,9 @@ def loop_source(lay: dict, n_links: int, parts: LoopParts) -> str:
     defs += parts.data.block("loop").c_defines("DL")
     defs += state_layout(n).c_defines("ST") + record_layout(n, parts.measurement).c_defines(
         "REC")
+    for name, prefix in (("run", "RUN"), ("info", "INFO"), ("interval", "IV"),
+                         ("step_in", "SI"), ("step_out", "SO")):
+        defs += entry_layouts(n)[name].c_defines(prefix)
     if parts.data.block("loop").size != parts.data.offset("controller") or \
             dict(parts.data.block("loop").leaves)["env"][1] != (args["env"],):
         raise ValueError("the loop's data must start with loop_layout")
@@ -631,7 +670,8 @@ void run_samples(const double *data, double *state, const double *span, double *
   loop_t L;
   parse(data, &L);
   double *X = state + ST_X, *xc = state + ST_XC, *u_held = state + ST_U;
-  long k0 = (long)span[0], count = (long)span[1], last = (long)span[2], nrhs = 0;
+  long k0 = (long)span[RUN_K0], count = (long)span[RUN_COUNT], last = (long)span[RUN_LAST];
+  long nrhs = 0;
   int status = 0;
   long written = 0;
   double t_fail = 0.0, cond = 0.0;
@@ -660,27 +700,28 @@ void run_samples(const double *data, double *state, const double *span, double *
     for (int i = 0; i < NX; i++) if (!(fabs(X[i]) <= L.bounds[i])) out_of_bounds = 1;
     if (out_of_bounds) { status = 3; t_fail = t; break; }
   }
-  info[0] = (double)written; info[1] = status; info[2] = t_fail; info[3] = cond;
-  info[4] = (double)nrhs;
+  info[INFO_ROWS] = (double)written; info[INFO_STATUS] = status; info[INFO_T] = t_fail;
+  info[INFO_CONDITION] = cond; info[INFO_N_RHS] = (double)nrhs;
 }
 
 void loop_integrate(const double *data, const double *u, double *span, double *X) {
   loop_t L;
   long nrhs = 0;
   parse(data, &L);
-  int status = integrate(&L, span[0], span[1], X, u, (int)span[2], &nrhs);
-  span[3] = status ? -1.0 : (double)nrhs;
+  int status = integrate(&L, span[IV_T0], span[IV_T1], X, u, (int)span[IV_FIXED], &nrhs);
+  span[IV_N_RHS] = status ? -1.0 : (double)nrhs;
 }
 
 void loop_controller(const double *data, const double *y, const double *xc, double *out) {
   loop_t L;
   parse(data, &L);
-  long reps = (long)xc[2];
+  long reps = (long)xc[SI_REPEAT];
   double cond = 0.0;
   int bad = 0;
   for (long i = 0; i < reps; i++)
-    bad = controller(&L, data, xc[3], y, xc, out + NL, out, &cond);
-  out[NL + 2] = bad;
-  out[NL + 3] = cond;
+    bad = controller(&L, data, xc[SI_T], y, xc + SI_XC, out + SO_XC_NEXT, out + SO_TAU,
+                     &cond);
+  out[SO_STATUS] = bad;
+  out[SO_CONDITION] = cond;
 }
 """
