@@ -451,3 +451,40 @@ def test_surface_coordinates_at_many_points_are_s_and_p(which, circle, incline):
     assert np.allclose(got, want, rtol=1e-15, atol=1e-15)
     with pytest.raises(ValueError, match="shape \\(m, 2\\)"):
         surface.surface_coordinates(np.zeros(3))
+
+
+@pytest.mark.parametrize("nder", [0, 2, 4])
+def test_the_generated_polynomial_kernel_equals_derivatives(nder):
+    """The compiled loop's desired motions (the generated ``poly<k>`` of
+    :func:`zerodyn.trajectories.polynomial_program`) and the Python
+    :meth:`PolynomialTrajectory.derivatives` agree inside the window, at its ends and
+    outside it (held: the end value, zero derivatives), for the paper's position and
+    force and a trajectory in seconds. Both are Horner on the same coefficients, whose
+    rounding is bounded by 2 m ε Σ|c_i||u|^i / scale^k for m coefficients (Higham,
+    Accuracy and Stability, eq 5.3); a compiler may fuse the multiply-adds, so the two
+    need not agree bit for bit."""
+    import ctypes
+
+    from zerodyn.control.flexible import FlexibleHybridController
+    from zerodyn.control.library import loop_library
+    from zerodyn.symbolic.loop import trajectory_layout
+
+    fn = loop_library(FlexibleHybridController, 2).function(f"poly{nder}")
+    eps = np.finfo(float).eps
+    seconds = PolynomialTrajectory((0.3, -1.0, 0.25, 0.02), t_start=0.5, t_end=3.0,
+                                   argument="time", name="cubic in s")
+    for traj in (paper_position_trajectory(), paper_force_trajectory(), seconds):
+        if nder > traj.order:
+            continue
+        block = trajectory_layout(nder).pack(traj.loop_data(nder))
+        offset, scale = traj._affine()
+        for t in (-0.5, 0.0, 0.7, 1.3, 2.0, 3.0, 3.999, 4.0, 4.5):
+            out = np.empty(nder + 1)
+            fn(ctypes.c_void_p(np.array([t]).ctypes.data), ctypes.c_void_p(block.ctypes.data),
+               ctypes.c_void_p(out.ctypes.data))
+            want = traj.derivatives(t, nder)
+            tc = min(max(t, traj.t_start), traj.t_end) if traj.hold else t
+            u = abs((tc - offset) / scale)
+            for k, c in enumerate(traj._derivative_coeffs(nder)):
+                bound = 2 * len(c) * eps * sum(abs(ci) * u ** i for i, ci in enumerate(c))
+                assert abs(out[k] - want[k]) <= bound / scale ** k, (traj.name, t, k)
