@@ -314,3 +314,32 @@ def test_damped_controller_model_in_c():
     a, b = run.summary(), ref.summary()
     assert a["max_position_error_m"] == pytest.approx(b["max_position_error_m"], rel=1e-5)
     assert a["max_force_error_n"] == pytest.approx(b["max_force_error_n"], rel=1e-5)
+
+
+@pytest.mark.parametrize("config", CONFIGS, ids=["paper", "three-link"])
+def test_the_generated_measurement_equals_the_plants(config):
+    """The compiled loop's measurement (generated from plant.measurement_program, for a
+    line) against :meth:`ArmPlant.measure` (numpy, for any constraint: Ḟ with the
+    normal's rate, zero on a line) every 40 ms of the first second of a run: at t = 0
+    without contact force, then in contact. The state,
+    tip, tip velocity and force come from the same plant_line call; Ḟ = (k ṗ + c p̈) n
+    is summed in another order, so it agrees within 8 N ε times the magnitudes summed
+    (k |ṗ| + c (|J| |q̈| + |J̇ q̇|))."""
+    task = Task.from_params(load_params(config))
+    plant, ctl = task.plant(), task.controller("flexible")
+    loop = CompiledLoop(plant, ctl, period=task.params.sampling_period)
+    run = simulate_task(task, method="compiled", t_end=1.0)
+    N, eps = task.arm.nq, np.finfo(float).eps
+    L = plant.layout
+    in_contact = 0
+    for k in range(0, run.time.size, 20):
+        X, tau = run.states[k], run.torques[k]
+        got, want = loop.measure(X, tau), plant.measure(run.time[k], X, tau)
+        assert np.array_equal(got[:L.force_rate.start], want[:L.force_rate.start])
+        e = plant.evaluate(X, tau)
+        J = task.arm.jacobian(X[:N])
+        size = plant.k * abs(e.penetration_rate) + plant.c * np.max(
+            np.abs(J) @ np.abs(e.qdd) + np.abs(e.Jdot_qd))
+        assert np.max(np.abs(got[L.force_rate] - want[L.force_rate])) <= 8 * N * eps * size
+        in_contact += e.normal_force > 0
+    assert in_contact == 25

@@ -161,6 +161,7 @@ class CompiledLoop:
         self._run = self.library.function("run_samples")
         self._integrate = self.library.function("loop_integrate")
         self._controller = self.library.function("loop_controller")
+        self._measure = self.library.function("loop_measure")
 
     def run(self, state, k0: int, count: int, last: int):
         """Advance samples ``k0 … k0 + count − 1`` (``last``: the run's final sample).
@@ -244,6 +245,30 @@ class CompiledLoop:
             raise RuntimeError(f"the step size fell below the spacing of the numbers in "
                                f"[{t0:g}, {t1:g}] s")
         return out, int(n_rhs)
+
+    def measure(self, X, tau) -> np.ndarray:
+        """The compiled loop's measurement (:func:`zerodyn.plant.measurement_program`)
+        of the plant state ``X`` under the held torque ``tau``.
+
+        Parameters
+        ----------
+        X : ndarray, shape (nstates,)
+            Plant state.
+        tau : ndarray, shape (n,), N m
+            Torque held at that instant (Ḟ depends on the acceleration under it).
+
+        Returns
+        -------
+        ndarray, shape (6n + 8,)
+            As :meth:`zerodyn.plant.ArmPlant.measure` (:class:`MeasurementLayout`).
+        """
+        X = np.ascontiguousarray(X, dtype=float)
+        u = np.ascontiguousarray(tau, dtype=float)
+        if X.shape != (self.nstates,) or u.shape != (self.n_links,):
+            raise ValueError(f"X must have shape ({self.nstates},) and tau ({self.n_links},)")
+        y = np.empty(self.plant.layout.size)
+        self._measure(self.data.ctypes.data, X.ctypes.data, u.ctypes.data, y.ctypes.data)
+        return y
 
     def controller_step(self, t: float, xc, y, *, repeat: int = 1):
         """One controller step in C: (τ, next controller state, condition number).

@@ -41,6 +41,8 @@ inputs and outputs.
     place; ``fixed`` = 0 for the adaptive DOP853 above, m > 0 for m fixed steps (the
     convergence test of the integrator's order); ``n_rhs`` receives the number of
     right-hand-side calls.
+``loop_measure(data, X, u, y)``
+    The generated measurement of the plant state ``X`` under the held torque ``u``.
 ``loop_controller(data, y, xc, out)``
     The controller's sample ``repeat`` times (for timing) at ``t`` from the
     measurement ``y`` and controller state of ``xc``; ``out`` holds τ, the next
@@ -349,6 +351,8 @@ def loop_specs(lay: dict, n_links: int, parts: LoopParts, *, symbolic: bool,
              KernelSpec("loop_controller", (("data", 0), ("y", ny),
                                             ("xc", io["step_in"].size)),
                         (("out", (io["step_out"].size,)),), native=True),
+             KernelSpec("loop_measure", (("data", 0), ("X", 6 * n), ("u", n)),
+                        (("y", (ny,)),), native=True),
              KernelSpec("loop_bind", (), (("arm", (len(parts.arm_kernels(lay)),)),),
                         native=True),
              KernelSpec("ctl_step", (("kt", 0), ("t", 1), ("y", ny),
@@ -710,6 +714,12 @@ void loop_integrate(const double *data, const double *u, double *span, double *X
   parse(data, &L);
   int status = integrate(&L, span[IV_T0], span[IV_T1], X, u, (int)span[IV_FIXED], &nrhs);
   span[IV_N_RHS] = status ? -1.0 : (double)nrhs;
+}
+
+void loop_measure(const double *data, const double *X, const double *u, double *y) {
+  loop_t L;
+  parse(data, &L);
+  measure(&L, X, u, y);
 }
 
 void loop_controller(const double *data, const double *y, const double *xc, double *out) {
