@@ -47,12 +47,12 @@ inputs and outputs.
     The controller's sample ``repeat`` times (for timing) at ``t`` from the
     measurement ``y`` and controller state of ``xc``; ``out`` holds τ, the next
     state, the status and the condition number.
-
-The ``span``, ``info``, ``xc`` and ``out`` vectors of these entry points are the
-named layouts of :func:`entry_layouts`.
 ``ctl_step(kt, t, y, xc, d[, ext], out)``
     The controller's generated sample alone, with the kernel table ``kt`` and its data
     block ``d``: the Python ``step`` of the controller (:mod:`zerodyn.control.library`).
+
+The ``span``, ``info``, ``xc`` and ``out`` vectors of these entry points are the
+named layouts of :func:`entry_layouts`.
 
 The layout of ``data`` is :func:`data_layout`: the loop's own block
 (:func:`loop_layout`) and the controller's, which its class defines (``data_block``,
