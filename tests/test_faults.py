@@ -27,6 +27,7 @@ import pytest
 
 from zerodyn.cli import main
 from zerodyn.errors import exit_code
+from zerodyn.reporting.report import REPORT_FILES
 
 ROOT = Path(__file__).resolve().parents[1]
 UNSTABLE = "[arm]\nIm2 = 3e-4\n"          # (N2 - 1) Im2 > I1: a real zero-dynamics pair
@@ -152,6 +153,15 @@ def _corrupt_sweep_record(tmp: Path) -> None:
     cases.mkdir(parents=True)
     (cases / f"{Params(t_end=0.2, EI2=30.0).digest()}.json").write_text('{"digest": ')
 
+#: A four-link arm (its links from the shipped three-link arm's, a fourth added);
+#: ``EXTRA`` stands for its two extra outputs.
+FOUR_LINKS = "[arm]\n" + "".join(
+    f"[[arm.links]]\nl = {l}\nm = {m}\nEI = {EI}\nI = {I}\nIm = 1e-4\nN = {N}\n"
+    for l, m, EI, I, N in ((0.5, 3.0, 288.8, 1.2e-2, 75), (0.45, 2.0, 150.0, 1e-2, 75),
+                           (0.35, 1.2, 80.0, 1e-2, 50), (0.25, 0.8, 41.4, 2.22e-3, 50))
+) + ("[simulation]\nelbow = \"negative\"\n[task]\nextra_outputs = [EXTRA]\n"
+     "extra_changes = [0.0, 0.0]\ninitial_joints = [0.6, 0.4]\n")
+
 SSH_BANNER = b"SSH-2.0-OpenSSH_9.2p1 Debian-2\r\n"
 
 CASES = [
@@ -260,6 +270,26 @@ CASES = [
          prepare=lambda tmp: (tmp / "c.toml").write_text(
              (ROOT / "zerodyn" / "configs" / "three-link.toml").read_text().replace(
                  'extra_outputs = ["theta2"]', 'extra_outputs = ["body3"]'))),
+    Case("unreachable-extra-output", "parameters", "a three-link arm whose elbow is "
+         "to turn by 3 rad over the task (`[task] extra_changes = [3.0]`)", 2,
+         "the undeflected pose along the task cannot be found (Newton did not converge) "
+         "at t = 3.18 s (smallest singular value of the row-normalised pose Jacobian "
+         "[E J_r; c]:", "no pose puts the tip on its path with the elbow there (the "
+         "pose Jacobian is regular where Newton stops, 0.023: no pose, not a "
+         "singularity); the message gave the smallest singular value as nan and did not "
+         "point to zerodyn outputs, which it now does", argv=("poles", "--config", "{tmp}/c.toml"),
+         prepare=lambda tmp: (tmp / "c.toml").write_text(
+             (ROOT / "zerodyn" / "configs" / "three-link.toml").read_text().replace(
+                 "extra_changes = [0.0]", "extra_changes = [3.0]"))),
+    Case("dependent-extra-outputs", "parameters", "a four-link arm with `[task] "
+         "extra_outputs = [\"theta1\", \"body1\"]`", 2, "do not fix a pose: on the "
+         "undeflected arm (delta = phi = 0), from which the task starts and along which "
+         "it is checked, body1 = theta1; zerodyn outputs --config {tmp}/c.toml lists",
+         "body1 = θ1 + φ1 is θ1 where φ = 0, so the undeflected poses have no unique "
+         "solution (an internal LinAlgError in `poles` and in `zerodyn outputs`); "
+         "refused when the configuration is read", argv=("poles", "--config",
+                                                          "{tmp}/c.toml"),
+         files={"c.toml": FOUR_LINKS.replace("EXTRA", '"theta1", "body1"')}),
     Case("one-point", "options", "`poles --points 1`", 2, "'1' must be at least 2",
          "a time grid needs two points", argv=("poles", "--points", "1")),
     Case("damping-one", "options", "`poles --damping 1`", 2,
@@ -397,6 +427,23 @@ CASES = [
          argv=("simulate", "--t-end", "0.2", "--fail-on-divergence", "--csv",
                "{tmp}/s.csv", "--config", "{tmp}/c.toml"), files={"c.toml": UNSTABLE},
          keeps=("s.csv",), stream="out"),
+    Case("unstable-report", "results", "`report` of the unstable arm (`[arm] Im2 = "
+         "3e-4`, `t_end = 0.5`)", 0, "flexible controller: completed False (stopped at "
+         "0.070 s)", "the summary and the report's verdict give the stop time and reason "
+         "(contact lost at 0.026 s, then the state left its bound); the report no "
+         "longer measures a 'last second' oscillation of a run that stopped, nor says "
+         "the sampled pole is one the continuous analysis does not see when the "
+         "continuous zero dynamics is unstable already",
+         argv=("report", "--points", "11", "--config", "{tmp}/c.toml", "--out",
+               "{tmp}/r"), files={"c.toml": UNSTABLE + "[simulation]\nt_end = 0.5\n"},
+         keeps=("r", *(f"r/{name}" for name in REPORT_FILES)), stream="out"),
+    Case("n-link-rotors-not-assumed", "results", "`model --config three-link` (its "
+         "links give Im = 1e-4, N = 75 as the paper arm's assumptions do)", 0,
+         "     Im1              =     0.0001 kg m^2", "a link table gives every key, so "
+         "an n-link arm's rotor inertias and ratios are the configuration's and are not "
+         "marked * (zerodyn's assumption); they were marked because their values equal "
+         "the paper arm's assumed defaults", argv=("model", "--config", "three-link"),
+         stream="out"),
     Case("negative-effective-inertia", "results", "`[arm] Im2 = 3e-4` in `model`", 0,
          "warning: negative effective inertia (tip body 1: I1 - (N2 - 1) Im2 = 0.0173 - "
          "(75 - 1) 0.0003 = -0.0049 kg m^2)", "the design pitfall of the n-link closed "

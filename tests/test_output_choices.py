@@ -64,25 +64,68 @@ def test_the_command_prints_json(capsys):
     assert {tuple(c["outputs"]) for c in d["choices"]} == set(choice_names(3))
 
 
-def test_a_choice_with_dependent_rows_is_refused_naming_the_pose_jacobian(tmp_path):
+def test_a_singular_pose_jacobian_is_refused_naming_it(tmp_path):
     """Holding theta1 and body1 (= theta1) gives the pose Jacobian [E J_r; c] two equal
-    rows: Newton has no step, and the refusal says so with the row-normalised smallest
-    singular value (0 up to rounding) instead of an internal LinAlgError."""
-    from zerodyn.control.outputs import SingularTaskError
+    rows: Newton has no step, and the task's poses are refused with the row-normalised
+    smallest singular value (0 up to rounding) instead of numpy's LinAlgError. (A
+    configuration refuses this pair when it is read; the poses are asked for it
+    directly, on a 4-link arm configured with theta2, theta3.)"""
+    from zerodyn.control.outputs import (SingularTaskError, extra_outputs,
+                                         extra_trajectories, task_poses)
+    from zerodyn.model import ArmModel
     from zerodyn.params import shipped_configs
-    from zerodyn.task import Task
+    from zerodyn.trajectories import Constraint, paper_position_trajectory
 
     text = shipped_configs()["three-link"].read_text()
     tool = text[text.index("[[arm.links]]        # link 3"):text.index("[simulation]")]
     text = (text.replace(tool, tool + tool.replace("# link 3", "# link 4"))
-            .replace('extra_outputs = ["theta2"]', 'extra_outputs = ["theta1", "body1"]')
+            .replace('extra_outputs = ["theta2"]', 'extra_outputs = ["theta2", "theta3"]')
             .replace("extra_changes = [0.0]", "extra_changes = [0.0, 0.0]")
             .replace("initial_joints = [0.6]", "initial_joints = [-0.15, 0.6]"))
     path = tmp_path / "four.toml"
     path.write_text(text)
     params = load_params(str(path))
     assert params.n_links == 4
+    arm = ArmModel(params)
+    outs = extra_outputs(["theta1", "body1"], 4)
     with pytest.raises(SingularTaskError, match="its Jacobian is singular") as info:
-        Task.from_params(params)
+        task_poses(arm, outs, paper_position_trajectory(), extra_trajectories(outs, arm.x0),
+                   Constraint.plane_y(-0.3), [0.0, 0.1])
     assert "pose Jacobian" in str(info.value)
     assert info.value.t == 0.0 and info.value.sigma_min < 1e-12
+
+
+def test_a_choice_the_configuration_refuses_is_listed_as_refused(monkeypatch):
+    """A choice that Params refuses (on a 4-link arm theta1 with body1, which do not fix
+    the undeflected pose; here, to keep to the three-link model, a pair of names on a
+    three-link arm, refused for its count) is listed as refused with the reason
+    instead of ending the command (the 4-link arm's theta1/body1 was a LinAlgError)."""
+    import zerodyn.analysis.output_choices as oc
+
+    monkeypatch.setattr(oc, "choice_names", lambda n: [("theta2",), ("theta1", "body1")])
+    out = {c.outputs: c for c in oc.output_choices(load_params("three-link"), points=11)}
+    refused = out[("theta1", "body1")]
+    assert not refused.regular and refused.sigma_min is None
+    assert "needs 1 extra output" in refused.reason
+    assert out[("theta2",)].regular
+
+
+def test_a_singular_newton_step_lists_the_choice_as_refused(monkeypatch):
+    """Where the undeflected poses meet a singular Newton matrix (numpy's LinAlgError,
+    as theta1 with body1 did before the configuration refused them), the choice is
+    listed as refused and the other choices are still checked."""
+    import zerodyn.analysis.output_choices as oc
+    import zerodyn.control.outputs as co
+
+    real = co.check_task
+
+    def check(arm, extra, *args, **kwargs):
+        if extra[0].name == "theta3":
+            raise np.linalg.LinAlgError("Singular matrix")
+        return real(arm, extra, *args, **kwargs)
+
+    monkeypatch.setattr(co, "check_task", check)
+    monkeypatch.setattr(oc, "choice_names", lambda n: [("theta2",), ("theta3",)])
+    out = {c.outputs: c for c in oc.output_choices(load_params("three-link"), points=11)}
+    assert out[("theta2",)].regular
+    assert not out[("theta3",)].regular and "singular Newton step" in out[("theta3",)].reason
