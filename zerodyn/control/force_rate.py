@@ -38,7 +38,7 @@ DEFAULT_CUTOFF = 2 * math.pi * 50.0
 
 def estimator_expressions(method, F, Fdot_true, xe, period, cutoff, alpha):
     """The three estimators as expressions: the one definition the generated controller
-    evaluates (:func:`zerodyn.control.flexible.sample_program`) and
+    evaluates (:func:`zerodyn.control.flexible_sample.sample_program`) and
     :meth:`ForceRateEstimator.step` lambdifies.
 
     Parameters

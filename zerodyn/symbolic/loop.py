@@ -8,7 +8,7 @@ sample (:mod:`zerodyn.symbolic.dop853`) on the arm's generated kernel ``plant_li
 (eq 7 with the line contact), the chunks with their status and state bounds. Every
 other part of the loop is generated from its one definition (a
 :class:`~zerodyn.symbolic.sample_program.SampleProgram`): the controller's sample and its
-initial state (e.g. :func:`zerodyn.control.flexible.sample_program`,
+initial state (e.g. :func:`zerodyn.control.flexible_sample.sample_program`,
 :func:`zerodyn.control.rigid.sample_program`), the measurement
 (:func:`zerodyn.plant.measurement_program`), the polynomial desired motions (``poly0``,
 ``poly2``, ``poly4`` of :func:`zerodyn.trajectories.polynomial_program`) and a straight
@@ -111,7 +111,7 @@ def data_layout(n_links: int, n_params: int, controller: Layout) -> Layout:
         Length of the model's parameter vector.
     controller : Layout
         The controller's own block, as its class defines it (``data_block(n,
-        n_params)``, e.g. :func:`zerodyn.control.flexible.data_block`).
+        n_params)``, e.g. :func:`zerodyn.control.flexible_sample.data_block`).
 
     Returns
     -------
