@@ -339,19 +339,26 @@ def nlink_config(n: int, folder: Path) -> str:
 
 
 def _child_usage(cmd: list[str], env: dict) -> dict:
-    """Wall time, CPU time (the process and its compiler) and peak memory of ``cmd``."""
-    import resource
+    """Wall time, CPU time (the process and its compiler) and peak memory of ``cmd``.
 
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    start = time.perf_counter()
-    p = subprocess.run(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.PIPE, text=True)
-    wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    last = (p.stderr.strip().splitlines() or [""])[-1]
-    return {"s": wall, "cpu_s": cpu, "peak_bytes": after.ru_maxrss * 1024.0,
-            "exit": p.returncode, "message": last if p.returncode else ""}
+    The process is reaped with :func:`os.wait4`, whose resource usage is that of this
+    one child and the children it waited for (the compiler), so the peak memory is
+    this command's own, not the largest of every command run before it.
+    """
+    import tempfile
+
+    with tempfile.TemporaryFile("w+") as err:
+        start = time.perf_counter()
+        p = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                             stderr=err)
+        _, status, usage = os.wait4(p.pid, 0)
+        wall = time.perf_counter() - start
+        p.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        last = (err.read().strip().splitlines() or [""])[-1]
+    return {"s": wall, "cpu_s": usage.ru_utime + usage.ru_stime,
+            "peak_bytes": usage.ru_maxrss * 1024.0, "exit": p.returncode,
+            "message": last if p.returncode else ""}
 
 
 def measure_links(ns, *, runs: int, say) -> dict:
