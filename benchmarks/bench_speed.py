@@ -42,12 +42,14 @@ n, the cold build as a whole process (``zerodyn model --config FILE`` with an em
 wall time, CPU time of the process and its compiler, peak memory) and warm ``zerodyn
 simulate`` and ``zerodyn poles`` (median of ``--runs``), each with its ratio to the
 paper's 2-link arm measured in the same run. The n-link arms (n ≥ 3) are the three-link
-arm's shoulder and forearm with its tool link split into n − 2 links (each with a tenth
-of the tool's rotor inertia, so that every tip body's effective inertia
-I_i − (N_{i+1} − 1) Im_{i+1} stays positive), the joints 1 … n − 2 held (extra
-outputs; ``zerodyn outputs`` finds no other regular choice for six links: holding the
-tool joints makes the decoupling matrix singular); a command that refuses the task or
-diverges is timed all the same and says so. ``--plot FILE.png`` draws these costs against n.
+arm's shoulder and forearm followed by n − 2 tool links of 0.175 m (half the three-link
+arm's tool; its mass and inertia shared among them, each with a tenth of its rotor
+inertia, so that every tip body's effective inertia I_i − (N_{i+1} − 1) Im_{i+1} stays
+positive), the joints 1 … n − 2 held (extra outputs: ``zerodyn outputs`` finds no other
+regular choice for six links, holding the tool joints makes the decoupling matrix
+singular), so the last two tool links carry the task (shorter ones cannot reach along
+it: 0.35/(n − 2) m links were refused at t = 2.8 s for n = 8); a command that refuses
+the task or diverges is timed all the same and says so. ``--plot FILE.png`` draws these costs against n.
 
 Run: ``python benchmarks/bench_speed.py [--config NAME ...] [--runs N] [--report-runs N]
 [--report-points N] [--baseline-runs N] [--baseline-t-end S] [--links LIST] [--skip-configs]
@@ -324,7 +326,7 @@ def nlink_config(n: int, folder: Path) -> str:
     k = n - 2
     links = ([dict(l=0.6, m=3.0, EI=288.8, I=1.2e-2, Im=1e-4, N=75.0),
               dict(l=0.5, m=1.5, EI=120.0, I=1.0e-2, Im=1e-4, N=75.0)]
-             + [dict(l=0.35 / k, m=0.8 / k, EI=41.4, I=2.22e-3 / k, Im=1e-5, N=50.0)
+             + [dict(l=0.175, m=0.8 / k, EI=41.4, I=2.22e-3 / k, Im=1e-5, N=50.0)
                 for _ in range(k)])
     text = '[arm]\nstiffness_model = "decoupled"\n'
     text += "".join("\n[[arm.links]]\n" + "".join(f"{a} = {b!r}\n" for a, b in L.items())
