@@ -74,9 +74,10 @@ def expm_batch(A) -> np.ndarray:
     return E.reshape(shape)
 
 
-#: Exponential steps computed in one batch by :func:`integrate_affine` (a batch is
-#: integrated before the next is computed, so a run-away stops early).
-_CHUNK_STEPS = 4096
+#: Exponential steps of the first and of the largest batch of :func:`integrate_affine`
+#: (a batch is integrated before the next is computed, so a run-away stops early;
+#: each batch is twice the previous one up to the largest).
+_FIRST_CHUNK_STEPS, _CHUNK_STEPS = 128, 4096
 
 
 def integrate_affine(times, A, b, *, substeps: int | None = None,
@@ -96,8 +97,8 @@ def integrate_affine(times, A, b, *, substeps: int | None = None,
     error comes from how A varies within a step, fourth order in h (a test compares
     the result with DOP853 at rtol 1e-12 on the same interpolants: 1e-6 of max |z|
     for the paper's arm with the default steps). The exponentials are computed in
-    batches of about 4,096 steps (:func:`expm_batch`), each batch integrated before
-    the next is computed, so that a ``bound`` stops a run-away without the cost of
+    batches (:func:`expm_batch`) of 128 steps, then twice as many each time up to
+    4,096, each batch integrated before the next is computed, so that a ``bound`` stops a run-away without the cost of
     the rest of the grid.
 
     Parameters
@@ -139,9 +140,11 @@ def integrate_affine(times, A, b, *, substeps: int | None = None,
     z = np.zeros((times.size, nz))
     y = np.zeros(nz + 1)
     y[nz] = 1.0
-    per_chunk = max(1, _CHUNK_STEPS // substeps)     # grid intervals per batch
     watched = nz if bounded is None else bounded
-    for first in range(0, times.size - 1, per_chunk):
+    first, chunk = 0, min(_FIRST_CHUNK_STEPS, _CHUNK_STEPS)
+    while first < times.size - 1:
+        per_chunk = max(1, chunk // substeps)        # grid intervals of this batch
+        chunk = min(2 * chunk, _CHUNK_STEPS)
         grid = times[first:min(first + per_chunk, times.size - 1) + 1]
         starts = (grid[:-1, None] + np.diff(grid)[:, None]
                   * (np.arange(substeps) / substeps)[None, :]).reshape(-1)
@@ -167,6 +170,7 @@ def integrate_affine(times, A, b, *, substeps: int | None = None,
                     raise ZeroDynamicsError(
                         f"an internal coordinate of z* exceeds {bound:g} in magnitude at "
                         f"t = {t:.6g} s")
+        first += grid.size - 1
     return z
 
 
