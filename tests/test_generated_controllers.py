@@ -206,6 +206,25 @@ def test_a_controller_registered_here_runs_on_the_compiled_loop(joint_pd, config
     assert not np.linalg.norm(F_static) == pytest.approx(10.0, rel=0.05)
 
 
+def test_the_sampled_loop_poles_use_the_registered_controller(joint_pd):
+    """sampled_loop_poles builds the run's controller through the registry: the
+    one-sample map's torque rows have d tau / d theta_dot = -K_d I, the joint PD's own
+    damping gain (the flexible or rigid controller's would differ), to the
+    central-difference error of an exactly linear dependence (rounding / step,
+    1e-9 of K_d); and at t = 2 s, where the run sits at its static equilibrium
+    (the test above), every pole of the loop has a negative real part."""
+    from zerodyn.analysis.loop_poles import sampled_loop_poles
+
+    task = Task.from_params(load_params(None))
+    run = simulate_task(task, controller=joint_pd, method="compiled")
+    lp = sampled_loop_poles(run, [2.0])
+    n, N = task.arm.n_links, task.arm.nq
+    assert lp.poles.shape[1] == 2 * N + n + JointPD.nstates
+    rows, cols = slice(2 * N, 2 * N + n), slice(N, N + n)
+    assert np.max(np.abs(lp.maps[0][rows, cols] + KD * np.eye(n))) <= 1e-9 * KD
+    assert np.max(lp.poles[0].real) < 0.0
+
+
 #: Every registered controller (the shipped ones and the one of this file) with every
 #: force-rate estimator it can be given, on the paper's arm; each controller's default
 #: on the three-link arm and the flexible controller with damping in its model.

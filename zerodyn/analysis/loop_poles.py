@@ -9,7 +9,6 @@ is exogenous).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +25,7 @@ class LoopPoles:
     times : ndarray, shape (N,), s
     poles : ndarray, shape (N, n), complex, rad/s
         s = ln(λ)/T of the eigenvalues λ of the one-sample map, each row sorted by
-        decreasing real part; n = 12 + 2 + controller states.
+        decreasing real part; n = 6n_links + n_links + controller states.
     period : float, s
     labels : tuple of str
         Names of the state of the one-sample map.
@@ -67,25 +66,28 @@ class LoopPoles:
         return out
 
 
-def _task_controller(params, controller, force_rate, force_rate_cutoff=None, rigid_gains=None):
-    from zerodyn.control.flexible import FlexibleHybridController
-    from zerodyn.control.force_rate import ForceRateEstimator
-    from zerodyn.control.rigid import RigidHybridController
-    from zerodyn.model import ArmModel
-    from zerodyn.plant import ArmPlant
-    from zerodyn.trajectories import (Constraint, paper_force_trajectory,
-                                      paper_position_trajectory)
+def _task_controller(result, force_rate_cutoff=None, rigid_gains=None):
+    """The run's plant and its controller, built through the controller registry
+    (:meth:`zerodyn.task.Task.controller`) from the run's params and options."""
+    from zerodyn.control.force_rate import FORCE_RATE_METHODS
+    from zerodyn.task import Task
 
-    arm = ArmModel(params)
-    constraint = Constraint.plane_y(params.surface_y)
-    plant = ArmPlant(arm, constraint)
-    pos, frc = paper_position_trajectory(), paper_force_trajectory()
-    if controller == "flexible":
-        est = ForceRateEstimator(force_rate, params.sampling_period, force_rate_cutoff)
-        ctl = FlexibleHybridController(arm, pos, frc, constraint, force_rate=est)
-    else:
-        ctl = RigidHybridController(arm, pos, frc, constraint, gains=rigid_gains)
-    return plant, ctl
+    task = Task.from_params(result.params)
+    # a run of a controller without a force-rate estimator records 'none'
+    rate = result.force_rate if result.force_rate in FORCE_RATE_METHODS else "ideal"
+    ctl = task.controller(result.controller, force_rate=rate,
+                          force_rate_cutoff=force_rate_cutoff, rigid_gains=rigid_gains)
+    return task.plant(), ctl
+
+
+def _controller_state(result, ctl, k):
+    """The controller's state before sample k, replayed from the run's measurements
+    (``initial_state`` at the first, then ``step`` on each recorded measurement), so
+    that any registered controller's state is the one it had in the run."""
+    xc = ctl.initial_state(result.measurements[0])
+    for i in range(k):
+        _, xc = ctl.step(float(result.time[i]), xc, result.measurements[i])
+    return np.asarray(xc, float).reshape(-1)
 
 
 def sampled_loop_poles(result, times, *, force_rate_cutoff: float | None = None,
@@ -132,16 +134,17 @@ def sampled_loop_poles(result, times, *, force_rate_cutoff: float | None = None,
 
     p = result.params
     T = p.sampling_period
-    fr = result.force_rate if result.controller == "flexible" else "ideal"
-    plant, ctl = _task_controller(p, result.controller, fr, force_rate_cutoff, rigid_gains)
+    plant, ctl = _task_controller(result, force_rate_cutoff, rigid_gains)
     nc = int(ctl.nstates)
-    labels = (tuple(f"x{i}" for i in range(12)) + ("tau1_held", "tau2_held")
+    nq, nu = plant.arm.nq, plant.arm.n_links
+    labels = (tuple(f"x{i}" for i in range(2 * nq))
+              + tuple(f"tau{i + 1}_held" for i in range(nu))
               + tuple(f"xc{i}" for i in range(nc)))
-    n = 14 + nc
-    steps = np.r_[np.full(6, 1e-7), np.full(6, 1e-5), np.full(2, 1e-6), np.full(nc, 1e-6)]
+    n = 2 * nq + nu + nc
+    steps = np.r_[np.full(nq, 1e-7), np.full(nq, 1e-5), np.full(nu, 1e-6), np.full(nc, 1e-6)]
 
     def step_map(t, w):
-        X, held, xc = w[:12], w[12:14], w[14:]
+        X, held, xc = w[:2 * nq], w[2 * nq:2 * nq + nu], w[2 * nq + nu:]
         y = plant.measure(t, X, held)
         tau, xc_next = ctl.step(t, xc, y)
         sol = solve_ivp(plant.rhs, (t, t + T), X, method="DOP853", rtol=rtol, atol=atol,
@@ -154,14 +157,7 @@ def sampled_loop_poles(result, times, *, force_rate_cutoff: float | None = None,
         t = float(result.time[k])
         X = result.states[k]
         held = result.torques[k - 1]
-        if nc == 0:
-            xc = np.zeros(0)
-        elif result.controller == "flexible" and fr == "difference":
-            xc = result.force[k - 1].copy()
-        elif result.controller == "flexible":
-            xc = _filter_state(result, k, ctl.force_rate)
-        else:
-            xc = np.zeros(nc)
+        xc = _controller_state(result, ctl, k) if nc else np.zeros(0)
         w0 = np.concatenate([X, held, xc])
         Jm = np.empty((n, n))
         for j in range(n):
@@ -178,12 +174,3 @@ def sampled_loop_poles(result, times, *, force_rate_cutoff: float | None = None,
         out_m.append(Jm)
     return LoopPoles(np.array(out_t), np.array(out_p), T, labels, np.array(out_v),
                      np.array(out_m))
-
-
-def _filter_state(result, k, estimator):
-    """State ξ of the ``filtered`` estimator at sample k, replayed from the force."""
-    xi = np.array(result.force[0], float)
-    alpha = 1.0 - math.exp(-estimator.cutoff * estimator.period)
-    for i in range(k):
-        xi = xi + alpha * (result.force[i] - xi)
-    return xi
