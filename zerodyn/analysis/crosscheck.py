@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zerodyn.control.flexible import hybrid_terms_batch
+from zerodyn.control.terms import hybrid_terms_batch
 
 __all__ = ["InternalMotionCheck", "predict_internal_motion"]
 

@@ -154,7 +154,7 @@ def quasi_static_error_prediction(result, arm, *, constraint=None) -> QuasiStati
     ----------
     Paper eqs (7), (10)–(17), (24); ERRATA (J̃_P, eq 24).
     """
-    from zerodyn.control.flexible import hybrid_terms
+    from zerodyn.control.terms import hybrid_terms
     from zerodyn.plant import ArmPlant
     from zerodyn.trajectories import Constraint
 

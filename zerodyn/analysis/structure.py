@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from zerodyn.control.flexible import hybrid_terms
+from zerodyn.control.terms import hybrid_terms
 from zerodyn.model import ArmModel
 
 __all__ = ["StructureFacts", "input_output_structure", "linear_zero_dynamics_poles",

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from zerodyn.control.terms import hybrid_terms
 from zerodyn.errors import InfeasibleTaskError
 from zerodyn.model import ArmModel
 from zerodyn.trajectories import PolynomialTrajectory, require_order
@@ -222,8 +223,6 @@ def output_structure(arm: ArmModel, outputs, q, qd=None, F=None, Fdot=None
         Names, relative degrees, decoupling matrix and its row-normalised singular
         values.
     """
-    from zerodyn.control.flexible import hybrid_terms
-
     N = arm.nq
     qd = np.zeros(N) if qd is None else qd
     F = np.zeros(2) if F is None else F

@@ -45,8 +45,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.control import outputs
-from zerodyn.control.flexible import SingularConfigurationError
 from zerodyn.control.library import GeneratedSample
+from zerodyn.control.terms import SingularConfigurationError
 from zerodyn.model import ArmModel
 from zerodyn.plant import measurement_layout
 from zerodyn.params import Params
