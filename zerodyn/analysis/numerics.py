@@ -16,6 +16,8 @@ Tests: ``tests/test_numerics.py`` compares each with scipy (``expm``,
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from zerodyn.errors import ZeroDynamicsError
@@ -32,9 +34,9 @@ def expm_batch(A) -> np.ndarray:
     """exp(A) of a stack of small matrices in one vectorised computation.
 
     Scaling and squaring with a Taylor polynomial: each matrix is divided by 2^s so
-    that ‖A/2^s‖₁ ≤ 1/2, the degree-13 Taylor polynomial is evaluated by Horner's
-    rule for the whole stack at once, and each result is squared s times (its own
-    s). The truncation error is below the rounding of double precision; the result
+    that ‖A/2^s‖₁ ≤ 1/2, the degree-13 Taylor polynomial is evaluated for the whole
+    stack at once by the Paterson–Stockmeyer scheme (6 matrix products instead of
+    Horner's 13), and each result is squared s times (its own s). The truncation error is below the rounding of double precision; the result
     agrees with ``scipy.linalg.expm`` to rounding (a test compares them). Meant for
     the many small exponentials of the zero-dynamics study, where one call per
     matrix would cost far more than the arithmetic.
@@ -64,10 +66,26 @@ def expm_batch(A) -> np.ndarray:
         s = np.maximum(0, np.ceil(np.log2(np.maximum(norms, 1e-300) / _TAYLOR_NORM)))
     s = np.where(np.isfinite(s), s, 0).astype(int)
     X = X / np.exp2(s)[:, None, None]
-    eye = np.eye(shape[-1])
-    E = eye + X / _TAYLOR_DEGREE
-    for k in range(_TAYLOR_DEGREE - 1, 0, -1):
-        E = eye + (X @ E) / k
+    # Paterson–Stockmeyer: with X², X³, X⁴ the polynomial is B0 + X⁴(B1 + X⁴(B2 + X⁴B3)),
+    # B_j = Σ_{i<4} c_{4j+i} Xⁱ: 6 products per matrix instead of Horner's 13
+    c = [1.0 / math.factorial(k) for k in range(_TAYLOR_DEGREE + 1)]
+    X2 = X @ X
+    powers = (X, X2, X2 @ X)
+    X4 = X2 @ X2
+    diagonal = np.arange(shape[-1])
+
+    def block(j):                       # B_j, its identity term added on the diagonal
+        B = c[4 * j + 1] * powers[0]
+        for i in (2, 3):
+            if 4 * j + i <= _TAYLOR_DEGREE:
+                B += c[4 * j + i] * powers[i - 1]
+        B[:, diagonal, diagonal] += c[4 * j]
+        return B
+
+    E = block(3)
+    for j in (2, 1, 0):
+        E = X4 @ E
+        E += block(j)
     for level in range(int(s.max(initial=0))):
         square = s > level
         E[square] = E[square] @ E[square]
