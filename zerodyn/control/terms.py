@@ -18,6 +18,7 @@ Paper eqs (11)–(17); ERRATA.md.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
