@@ -5,14 +5,16 @@ place it comes from in /work/shared/paper/hybrid-control-flexible-2dof.md (secti
 5, "Simulation Results", the text beside Fig. 6–10; the transcription has no page numbers)
 and the reading notes in ERRATA.md beside it. The paper studies the 2-link arm of
 Table 1 only: these values are compared with a report of a 2-link arm, never with
-another arm's.
+another arm's. :func:`compare` holds a report up against them, row by row.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["PublishedValue", "MAX_POSITION_ERROR", "MAX_FORCE_ERROR",
+from zerodyn.reporting.format import format_number
+
+__all__ = ["PublishedValue", "ComparisonRow", "compare", "MAX_POSITION_ERROR", "MAX_FORCE_ERROR",
            "ZERO_DYNAMICS_FREQUENCIES", "UNDAMPED_ON_STABILITY_BOUNDARY",
            "RIGID_LOSES_STABILITY", "FLEXIBLE_STABLE", "RIGID_FORCE_ERROR_AS_SMALL",
            "PAPER_VALUES"]
@@ -82,3 +84,92 @@ PAPER_VALUES = {
     "flexible_stable": FLEXIBLE_STABLE.value,
     "rigid_oscillates": RIGID_LOSES_STABILITY.value,
 }
+
+
+@dataclass(frozen=True)
+class ComparisonRow:
+    """One row of the comparison with the paper.
+
+    Attributes
+    ----------
+    quantity : str
+    paper : str
+        What the paper states.
+    zerodyn : str
+        What zerodyn computed.
+    agrees : bool
+    """
+
+    quantity: str
+    paper: str
+    zerodyn: str
+    agrees: bool
+
+
+def compare(rep) -> list[ComparisonRow]:
+    """The rows comparing a report with the paper's values; the agreement bands are
+    zerodyn's: a factor 2 on the errors, 8 and 10 rad/s on the pole frequencies.
+
+    Parameters
+    ----------
+    rep : zerodyn.reporting.stability_report.StabilityReport
+        The report of the paper's 2-link arm.
+
+    Returns
+    -------
+    list of ComparisonRow
+        Empty until the zero dynamics, the structure and the tracking are in.
+    """
+    if not (rep.zero_dynamics.complete and rep.at_rest and rep.tracking):
+        return []
+    fl, rg = rep.tracking.flexible, rep.tracking.rigid
+    f, r = fl.run, rg.run
+    nd, dp = rep.zero_dynamics.no_damping, rep.zero_dynamics.damping_plant
+    closed = rep.at_rest.closed_form
+    real = bool(closed and closed.real_poles_per_s)
+    w = sorted(nd.frequencies_rad_s_at_t0)
+    w_paper = ZERO_DYNAMICS_FREQUENCIES.value
+    eP, eF = MAX_POSITION_ERROR.value, MAX_FORCE_ERROR.value
+    fmt = format_number
+    rigid = (("diverged at " + fmt(r["t_end_s"]) + " s, oscillation "
+              + fmt(rg.oscillation.frequency_rad_s if rg.oscillation else None)
+              + " rad/s growing at "
+              + fmt(rg.oscillation.growth_per_s if rg.oscillation else None) + " 1/s")
+             if not rg.completed else "completed")
+    return [
+        ComparisonRow("flexible controller completes the task", FLEXIBLE_STABLE.short,
+                      fmt(fl.completed), fl.completed),
+        ComparisonRow("largest position error (flexible) [m]", MAX_POSITION_ERROR.short,
+                      fmt(f["max_position_error_m"]),
+                      f["max_position_error_m"] is not None
+                      and 0.5 <= f["max_position_error_m"] / eP <= 2.0),
+        ComparisonRow("largest force error (flexible) [N]", MAX_FORCE_ERROR.short,
+                      fmt(f["max_force_error_n"]),
+                      f["max_force_error_n"] is not None
+                      and 0.5 <= f["max_force_error_n"] / eF <= 2.0),
+        ComparisonRow("undamped zero-dynamics poles [rad/s]",
+                      ZERO_DYNAMICS_FREQUENCIES.short,
+                      (", ".join(f"±{x:.1f}i" for x in w) if not real else
+                       closed.pairs() + " (closed form; a real pair: unstable)"),
+                      not real and len(w) == 2 and abs(w[0] - w_paper[0]) < 8
+                      and abs(w[1] - w_paper[1]) < 10),
+        ComparisonRow("undamped zero dynamics on the stability boundary",
+                      UNDAMPED_ON_STABILITY_BOUNDARY.short,
+                      nd.verdict, nd.verdict == "marginal"),
+        ComparisonRow("damping moves the poles left", "expected",
+                      fmt(dp.max_real_part) + " 1/s", dp.max_real_part < 0),
+        ComparisonRow("rigid controller: large oscillation, stability lost",
+                      RIGID_LOSES_STABILITY.short,
+                      rigid, not rg.completed),
+        ComparisonRow("rigid force error as small as the proposed method's [N]",
+                      RIGID_FORCE_ERROR_AS_SMALL.short,
+                      fmt(r["max_force_error_n"]) + " vs " + fmt(f["max_force_error_n"])
+                      + (" (until it stopped)" if not rg.completed else ""),
+                      r["max_force_error_n"] is not None
+                      and f["max_force_error_n"] is not None
+                      and r["max_force_error_n"] <= 2.0 * f["max_force_error_n"]),
+        ComparisonRow("flexible controller keeps the contact", "yes (implied)",
+                      "yes" if fl.contact_lost_s is None
+                      else f"lost at {fmt(fl.contact_lost_s)} s",
+                      fl.contact_lost_s is None),
+    ]

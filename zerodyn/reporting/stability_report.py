@@ -1,40 +1,41 @@
-"""The stability report of one configuration as one typed, frozen object.
+"""The stability report of one configuration as one typed, frozen object: its schema.
 
 :class:`StabilityReport` holds every number ``zerodyn report`` states, part by part:
-the configuration, the zero dynamics of the three study cases (frozen-time poles,
+the configuration, the zero dynamics of the three study cases (the values of every
+registered stability measure, :mod:`zerodyn.analysis.measures`: frozen-time poles,
 FTLE, sampled-data poles; undamped and damped), the structure and closed form at
 rest, the tracking of both controllers, the cross-check of the linearised zero
 dynamics against the simulation, the steps that failed, timings and versions.
 :func:`zerodyn.reporting.report.build_report` fills it study by study; each part is
 ``None`` until its study has run. Every view of the report renders this one object:
 
-* :meth:`StabilityReport.to_dict` — ``summary.json`` (:meth:`~StabilityReport.from_dict`
-  reads it back),
-* :meth:`~StabilityReport.to_markdown`, :meth:`~StabilityReport.to_html` — the report,
+* :meth:`StabilityReport.to_dict` — ``summary.json``, written and read back
+  (:meth:`~StabilityReport.from_dict`, every version zerodyn has written) by
+  :mod:`zerodyn.reporting.summary_json`,
+* :meth:`~StabilityReport.comparison` — the rows against the paper
+  (:func:`zerodyn.reporting.paper.compare`),
+* :meth:`~StabilityReport.to_markdown`, :meth:`~StabilityReport.to_html` — the report
+  (:mod:`zerodyn.reporting.render`),
 * :meth:`~StabilityReport.summary_lines` — the command's console summary,
 * :meth:`~StabilityReport.to_pandas` — every number in one table,
 * the docs' results page (``docs/_ext/zerodyn_docs.py``).
-
-In ``summary.json`` the cross-check's ``"coordinates"`` names the two internal
-coordinates compared (the first two of the study's ``internal_coordinates``: φ1, φ2
-for the 2-link arm, e.g. δ2, φ1 for three links); ``"relative_error_phi"``,
-``"relative_error_phi_first_75_percent"`` and ``"max_phi_simulated_rad"`` keep their
-2-link names and hold the values of those two coordinates, in that order.
 """
 
 from __future__ import annotations
 
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from zerodyn.params import Params
-from zerodyn.reporting import paper
-from zerodyn.reporting.format import format_number
+
+if TYPE_CHECKING:
+    from zerodyn.reporting.paper import ComparisonRow
 
 __all__ = ["StabilityReport", "Configuration", "ZeroDynamicsCase", "ZeroDynamicsCases",
            "ClosedForm", "Structure", "Aliasing", "AtRest", "Oscillation",
-           "TrackingResult", "Tracking", "CrossCheck", "ComparisonRow", "CASES", "STEPS",
-           "COMPLETED_MEANS"]
+           "TrackingResult", "Tracking", "CrossCheck", "CASES", "STEPS",
+           "COMPLETED_MEANS", "PER_LINK_RTOL"]
 
 #: What ``completed`` says of a run (the report, ``summary.json`` and
 #: ``zerodyn simulate`` state it beside the value).
@@ -55,18 +56,6 @@ CASES = (("no_damping", "plant", False), ("damping_plant", "plant", True),
 STEPS = ("zero dynamics (no_damping)", "zero dynamics (damping_plant)",
          "zero dynamics (damping_both)", "closed form and structure", "simulations",
          "cross-check", "figures")
-
-
-def _pick(cls, data: dict):
-    """An instance of the dataclass ``cls`` from the entries of ``data`` it names (a
-    field with a default may be missing: a summary written before it existed)."""
-    return cls(**{f.name: data[f.name] for f in fields(cls)
-                  if f.name in data or f.default is MISSING})
-
-
-def _flat(obj) -> dict:
-    """A dataclass's fields by name (one level: nested values as they are)."""
-    return {f.name: getattr(obj, f.name) for f in fields(obj)}
 
 
 @dataclass(frozen=True)
@@ -90,50 +79,6 @@ class Configuration:
         """True for a 2-link arm, the only arm the paper studies: paper-specific prose,
         figure numbers and the comparison with :mod:`zerodyn.reporting.paper` apply."""
         return self.params.n_links == 2
-
-    def to_dict(self) -> dict:
-        """The ``summary.json`` entries: parameters, their digest, the assumed ones.
-
-        Returns
-        -------
-        dict
-        """
-        return {"parameters": self.params.to_dict(),
-                "parameters_digest": self.params.digest(),
-                "assumed_parameters": [r["name"] for r in self.params.rows() if r["assumed"]],
-                "study_damping_ratio": self.study_damping_ratio}
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "Configuration":
-        """Read the entries of :meth:`to_dict` back.
-
-        Parameters
-        ----------
-        data : dict
-            A ``summary.json`` mapping.
-
-        Returns
-        -------
-        Configuration
-
-        Raises
-        ------
-        ValueError
-            The parameters rebuilt from ``data["parameters"]`` do not have the digest
-            ``data["parameters_digest"]``.
-        """
-        from zerodyn.params import Link
-
-        values = dict(data["parameters"])
-        links = tuple(Link(**d) for d in values.pop("further_links", ()))
-        for name in ("extra_outputs", "extra_changes", "initial_joints", "extra_gains"):
-            if name in values:
-                values[name] = tuple(values[name])
-        params = Params(further_links=links, **values)
-        if params.digest() != data["parameters_digest"]:
-            raise ValueError(f"parameters_digest = {data['parameters_digest']!r} is not the "
-                             f"digest of the parameters ({params.digest()!r})")
-        return cls(params, float(data["study_damping_ratio"]))
 
 
 @dataclass(frozen=True)
@@ -178,6 +123,10 @@ class ZeroDynamicsCase:
     poles_at_t0 : dict or None
         The frozen-time poles at t = 0, ``{"real": [...], "imag": [...]}`` (1/s, rad/s;
         None in a summary written before it was kept).
+    measures : dict
+        The values of a registered stability measure
+        (:mod:`zerodyn.analysis.measures`) that the fields above do not name, by key
+        (empty for the shipped measures, whose values are all fields).
     """
 
     max_real_part: float
@@ -198,6 +147,7 @@ class ZeroDynamicsCase:
     wall_time_s: float
     internal_coordinates: list
     poles_at_t0: dict | None = None
+    measures: dict = field(default_factory=dict)
 
     @classmethod
     def from_study(cls, study) -> "ZeroDynamicsCase":
@@ -212,16 +162,8 @@ class ZeroDynamicsCase:
         -------
         ZeroDynamicsCase
         """
-        return _pick(cls, study.to_dict())
-
-    def to_dict(self) -> dict:
-        """The ``summary.json`` entry ``zero_dynamics_<case>``.
-
-        Returns
-        -------
-        dict
-        """
-        return _flat(self)
+        data = study.to_dict()
+        return cls(**{f.name: data[f.name] for f in fields(cls) if f.name in data})
 
 
 @dataclass(frozen=True)
@@ -280,16 +222,6 @@ class ClosedForm:
         return ", ".join([f"±{x:.1f}i" for x in self.frequencies_rad_s]
                          + [f"±{x:.1f}" for x in self.real_poles_per_s])
 
-    def to_dict(self) -> dict:
-        """The ``closed_form_*`` entries of ``summary.json``.
-
-        Returns
-        -------
-        dict
-        """
-        return {"closed_form_frequencies_rad_s": list(self.frequencies_rad_s),
-                "closed_form_real_poles_per_s": list(self.real_poles_per_s)}
-
 
 @dataclass(frozen=True)
 class Structure:
@@ -333,15 +265,6 @@ class Structure:
     invariant_zeros_at_rest_rad_s: list
     invariant_zeros_at_rest: dict | None = None
 
-    def to_dict(self) -> dict:
-        """The ``summary.json`` entry ``structure``.
-
-        Returns
-        -------
-        dict
-        """
-        return _flat(self)
-
 
 @dataclass(frozen=True)
 class Aliasing:
@@ -363,15 +286,6 @@ class Aliasing:
     elastic_modes_above_nyquist_rad_s: list
     zero_dynamics_modes_above_nyquist_rad_s: list
     notes: list
-
-    def to_dict(self) -> dict:
-        """The ``summary.json`` entry ``aliasing``.
-
-        Returns
-        -------
-        dict
-        """
-        return _flat(self)
 
 
 @dataclass(frozen=True)
@@ -406,53 +320,6 @@ class AtRest:
     aliasing: Aliasing
     per_link_law_omega_squared: list | None = None
     per_link_law_at_rest: list | None = None
-
-    def to_dict(self) -> dict:
-        """The ``summary.json`` entries of the step.
-
-        Returns
-        -------
-        dict
-        """
-        closed = (self.closed_form.to_dict() if self.closed_form is not None else
-                  {"closed_form_frequencies_rad_s": None,
-                   "closed_form_real_poles_per_s": None})
-        other = self.other_stiffness_model
-        return {**closed, "per_link_estimates_rad_s": self.per_link_estimates_rad_s,
-                "per_link_law_omega_squared": self.per_link_law_omega_squared,
-                "per_link_law_at_rest": self.per_link_law_at_rest,
-                "structure": self.structure.to_dict(),
-                "other_stiffness_model": (None if other is None else
-                                          {"stiffness_model": other.stiffness_model,
-                                           **other.to_dict()}),
-                "aliasing": self.aliasing.to_dict()}
-
-    @classmethod
-    def from_dict(cls, data: dict, stiffness_model: str) -> "AtRest":
-        """Read the entries of :meth:`to_dict` back.
-
-        Parameters
-        ----------
-        data : dict
-            A ``summary.json`` mapping.
-        stiffness_model : str
-            The configuration's stiffness model (that of ``closed_form``).
-
-        Returns
-        -------
-        AtRest
-        """
-        closed = None
-        if data["closed_form_frequencies_rad_s"] is not None:
-            closed = ClosedForm(stiffness_model, data["closed_form_frequencies_rad_s"],
-                                data["closed_form_real_poles_per_s"])
-        o = data["other_stiffness_model"]
-        other = None if o is None else ClosedForm(
-            o["stiffness_model"], o["closed_form_frequencies_rad_s"],
-            o["closed_form_real_poles_per_s"])
-        return cls(closed, other, data["per_link_estimates_rad_s"],
-                   _pick(Structure, data["structure"]), _pick(Aliasing, data["aliasing"]),
-                   data.get("per_link_law_omega_squared"), data.get("per_link_law_at_rest"))
 
 
 @dataclass(frozen=True)
@@ -504,51 +371,6 @@ class TrackingResult:
         """The run reached the end of the task."""
         return bool(self.run["completed"])
 
-    def to_dict(self) -> dict:
-        """The ``summary.json`` entry ``flexible`` or ``rigid``.
-
-        Returns
-        -------
-        dict
-        """
-        out = dict(self.run)
-        out["completed_means"] = COMPLETED_MEANS
-        if self.late_oscillation is not None:
-            out["contact_lost_s"] = self.contact_lost_s
-            out["late_oscillation_rad_s"] = self.late_oscillation.frequency_rad_s
-            out["late_oscillation_growth_per_s"] = self.late_oscillation.growth_per_s
-        if self.oscillation is not None:
-            out["oscillation_rad_s"] = self.oscillation.frequency_rad_s
-            out["oscillation_growth_per_s"] = self.oscillation.growth_per_s
-            out["oscillation_span_s"] = self.oscillation.span_s
-        return out
-
-    @classmethod
-    def from_dict(cls, data: dict) -> "TrackingResult":
-        """Read the entry of :meth:`to_dict` back.
-
-        Parameters
-        ----------
-        data : dict
-            The ``flexible`` or ``rigid`` entry of ``summary.json``.
-
-        Returns
-        -------
-        TrackingResult
-        """
-        extra = ("late_oscillation_rad_s", "late_oscillation_growth_per_s",
-                 "oscillation_rad_s", "oscillation_growth_per_s", "oscillation_span_s",
-                 "completed_means")
-        run = {k: v for k, v in data.items() if k not in extra}
-        late = osc = None
-        if "late_oscillation_rad_s" in data:
-            late = Oscillation(data["late_oscillation_rad_s"],
-                               data["late_oscillation_growth_per_s"])
-        if "oscillation_rad_s" in data:
-            osc = Oscillation(data["oscillation_rad_s"], data["oscillation_growth_per_s"],
-                              data.get("oscillation_span_s"))
-        return cls(run, data.get("contact_lost_s"), late, osc)
-
 
 @dataclass(frozen=True)
 class Tracking:
@@ -591,41 +413,6 @@ class CrossCheck:
     max_simulated_rad: list
     figure: str | None = None
     z_reference: str | None = None
-
-    def to_dict(self) -> dict:
-        """The ``summary.json`` entry ``crosscheck`` (2-link key names, see the
-        module docstring).
-
-        Returns
-        -------
-        dict
-        """
-        return {"coordinates": list(self.coordinates),
-                "relative_error_phi": list(self.relative_error),
-                "relative_error_phi_first_75_percent": list(
-                    self.relative_error_first_75_percent),
-                "max_phi_simulated_rad": list(self.max_simulated_rad),
-                "z_reference": self.z_reference}
-
-
-@dataclass(frozen=True)
-class ComparisonRow:
-    """One row of the comparison with the paper.
-
-    Attributes
-    ----------
-    quantity : str
-    paper : str
-        What the paper states.
-    zerodyn : str
-        What zerodyn computed.
-    agrees : bool
-    """
-
-    quantity: str
-    paper: str
-    zerodyn: str
-    agrees: bool
 
 
 @dataclass(frozen=True)
@@ -683,116 +470,40 @@ class StabilityReport:
         return (self.zero_dynamics.complete and self.at_rest is not None
                 and self.tracking is not None and self.figures is not None)
 
-    # ------------------------------------------------------------ comparison
     def comparison(self) -> list[ComparisonRow]:
         """The rows comparing the report with the paper's values
-        (:mod:`zerodyn.reporting.paper`); the agreement bands are zerodyn's: a
-        factor 2 on the errors, 8 and 10 rad/s on the pole frequencies.
+        (:func:`zerodyn.reporting.paper.compare`).
 
         Returns
         -------
         list of ComparisonRow
             Empty until the zero dynamics, the structure and the tracking are in.
         """
-        if not (self.zero_dynamics.complete and self.at_rest and self.tracking):
-            return []
-        fl, rg = self.tracking.flexible, self.tracking.rigid
-        f, r = fl.run, rg.run
-        nd, dp = self.zero_dynamics.no_damping, self.zero_dynamics.damping_plant
-        closed = self.at_rest.closed_form
-        real = bool(closed and closed.real_poles_per_s)
-        w = sorted(nd.frequencies_rad_s_at_t0)
-        w_paper = paper.ZERO_DYNAMICS_FREQUENCIES.value
-        eP, eF = paper.MAX_POSITION_ERROR.value, paper.MAX_FORCE_ERROR.value
-        fmt = format_number
-        rigid = (("diverged at " + fmt(r["t_end_s"]) + " s, oscillation "
-                  + fmt(rg.oscillation.frequency_rad_s if rg.oscillation else None)
-                  + " rad/s growing at "
-                  + fmt(rg.oscillation.growth_per_s if rg.oscillation else None) + " 1/s")
-                 if not rg.completed else "completed")
-        return [
-            ComparisonRow("flexible controller completes the task", paper.FLEXIBLE_STABLE.short,
-                          fmt(fl.completed), fl.completed),
-            ComparisonRow("largest position error (flexible) [m]", paper.MAX_POSITION_ERROR.short,
-                          fmt(f["max_position_error_m"]),
-                          f["max_position_error_m"] is not None
-                          and 0.5 <= f["max_position_error_m"] / eP <= 2.0),
-            ComparisonRow("largest force error (flexible) [N]", paper.MAX_FORCE_ERROR.short,
-                          fmt(f["max_force_error_n"]),
-                          f["max_force_error_n"] is not None
-                          and 0.5 <= f["max_force_error_n"] / eF <= 2.0),
-            ComparisonRow("undamped zero-dynamics poles [rad/s]",
-                          paper.ZERO_DYNAMICS_FREQUENCIES.short,
-                          (", ".join(f"±{x:.1f}i" for x in w) if not real else
-                           closed.pairs() + " (closed form; a real pair: unstable)"),
-                          not real and len(w) == 2 and abs(w[0] - w_paper[0]) < 8
-                          and abs(w[1] - w_paper[1]) < 10),
-            ComparisonRow("undamped zero dynamics on the stability boundary",
-                          paper.UNDAMPED_ON_STABILITY_BOUNDARY.short,
-                          nd.verdict, nd.verdict == "marginal"),
-            ComparisonRow("damping moves the poles left", "expected",
-                          fmt(dp.max_real_part) + " 1/s", dp.max_real_part < 0),
-            ComparisonRow("rigid controller: large oscillation, stability lost",
-                          paper.RIGID_LOSES_STABILITY.short,
-                          rigid, not rg.completed),
-            ComparisonRow("rigid force error as small as the proposed method's [N]",
-                          paper.RIGID_FORCE_ERROR_AS_SMALL.short,
-                          fmt(r["max_force_error_n"]) + " vs " + fmt(f["max_force_error_n"])
-                          + (" (until it stopped)" if not rg.completed else ""),
-                          r["max_force_error_n"] is not None
-                          and f["max_force_error_n"] is not None
-                          and r["max_force_error_n"] <= 2.0 * f["max_force_error_n"]),
-            ComparisonRow("flexible controller keeps the contact", "yes (implied)",
-                          "yes" if fl.contact_lost_s is None
-                          else f"lost at {fmt(fl.contact_lost_s)} s",
-                          fl.contact_lost_s is None),
-        ]
+        from zerodyn.reporting.paper import compare
+
+        return compare(self)
 
     # ------------------------------------------------------------ summary.json
     def to_dict(self) -> dict:
-        """``summary.json``: every number the report states, strict JSON once
-        non-finite values are written as ``null`` (:func:`zerodyn.outputs.write_json`).
+        """``summary.json`` (:func:`zerodyn.reporting.summary_json.to_summary`).
 
         Returns
         -------
         dict
-            The parts studied so far; ``figures`` and ``comparison`` once complete
-            (``comparison`` is empty for an arm other than the paper's 2-link arm,
-            whose report compares nothing with the paper).
         """
-        out = {"zerodyn_version": self.versions.get("zerodyn"), "versions": self.versions,
-               **self.configuration.to_dict(), "errors": list(self.errors),
-               "complete": self.complete and self.incomplete is None,
-               "incomplete": self.incomplete}
-        for key, case in self.zero_dynamics.items():
-            out[f"zero_dynamics_{key}"] = case.to_dict()
-        if self.completed_steps:
-            out["completed_steps"] = list(self.completed_steps)
-        if self.at_rest is not None:
-            out.update(self.at_rest.to_dict())
-        if self.tracking is not None:
-            out["flexible"] = self.tracking.flexible.to_dict()
-            out["rigid"] = self.tracking.rigid.to_dict()
-        if self.crosscheck is not None:
-            out["crosscheck"] = self.crosscheck.to_dict()
-        if self.figures is not None:
-            out["figures"] = dict(self.figures)
-            out["comparison"] = ([_flat(row) for row in self.comparison()]
-                                 if self.configuration.is_paper_arm else [])
-        if self.timings_s:
-            out["timings_s"] = dict(self.timings_s)
-        if self.wall_time_s is not None:
-            out["wall_time_s"] = self.wall_time_s
-        return out
+        from zerodyn.reporting.summary_json import to_summary
+
+        return to_summary(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> "StabilityReport":
-        """Read a ``summary.json`` back (the inverse of :meth:`to_dict`).
+        """Read a ``summary.json`` of any version back
+        (:func:`zerodyn.reporting.summary_json.from_summary`).
 
         Parameters
         ----------
         data : dict
-            A mapping written by :meth:`to_dict`.
+            A mapping written by :meth:`to_dict`, now or by an earlier zerodyn.
 
         Returns
         -------
@@ -801,29 +512,11 @@ class StabilityReport:
         Raises
         ------
         ValueError
-            The parameters do not match their digest.
+            The parameters are missing or do not match their digest.
         """
-        config = Configuration.from_dict(data)
-        cases = ZeroDynamicsCases(**{
-            key: _pick(ZeroDynamicsCase, data[f"zero_dynamics_{key}"])
-            for key, _, _ in CASES if f"zero_dynamics_{key}" in data})
-        at_rest = (AtRest.from_dict(data, config.params.stiffness_model)
-                   if "structure" in data else None)
-        tracking = (Tracking(TrackingResult.from_dict(data["flexible"]),
-                             TrackingResult.from_dict(data["rigid"]))
-                    if "flexible" in data else None)
-        figures = data.get("figures")
-        crosscheck = None
-        if "crosscheck" in data:
-            c = data["crosscheck"]
-            crosscheck = CrossCheck(c["coordinates"], c["relative_error_phi"],
-                                    c["relative_error_phi_first_75_percent"],
-                                    c["max_phi_simulated_rad"],
-                                    (figures or {}).get("crosscheck"), c.get("z_reference"))
-        return cls(config, data["versions"], cases, at_rest, tracking, crosscheck,
-                   tuple(data["errors"]), tuple(data.get("completed_steps", ())),
-                   figures, dict(data.get("timings_s", {})), data.get("wall_time_s"),
-                   data.get("incomplete"))
+        from zerodyn.reporting.summary_json import from_summary
+
+        return from_summary(data)
 
     def to_pandas(self):
         """Every number of :meth:`to_dict` in one long table.
