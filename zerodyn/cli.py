@@ -1,4 +1,6 @@
-"""The ``zerodyn`` command: argument parsing only; the work is done by the library.
+"""The ``zerodyn`` command: argument parsing, dispatch and exit codes; the work is
+done by the library, and what a command prints (its JSON object and its table) is made
+by :mod:`zerodyn.reporting.console`.
 
 Errors are mapped to exit codes by their class (:mod:`zerodyn.errors`): 0 completed,
 1 failure, 2 bad input, 3 diverged with ``--fail-on-divergence``, 130 interrupted.
@@ -9,7 +11,6 @@ Every error and every :class:`~zerodyn.errors.ZerodynWarning` is one line on std
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -151,31 +152,23 @@ def _add_run_options(p: argparse.ArgumentParser, *, divergence: str) -> None:
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
-def _emit(data: dict, as_json: bool, table) -> None:
+def _emit(data: dict, as_json: bool, lines) -> None:
+    """Print ``data`` as one JSON object, or as the lines ``lines(data)`` of its table
+    (:mod:`zerodyn.reporting.console`)."""
     if as_json:
         sys.stdout.write(dumps(data) + "\n")
     else:
-        table(data)
+        for line in lines(data):
+            print(line)
 
 
 def _cmd_configs(args) -> int:
-    from zerodyn.params import shipped_configs
+    from zerodyn.reporting.console import configs_lines, configs_summary
 
-    rows = []
-    for name, path in shipped_configs().items():
-        params = load_params(path)
-        first = next((line.lstrip("# ").strip() for line in path.read_text().splitlines()
-                      if line.startswith("#")), "")
-        rows.append({"name": name, "path": str(path), "n_links": params.n_links,
-                     "extra_outputs": list(params.extra_outputs), "description": first})
-
-    def table(d):
-        for r in d["configs"]:
-            print(f"{r['name']:12s} {r['n_links']} links  {r['description']}")
-            print(f"{'':12s} {r['path']}")
-
-    _emit({"configs": rows}, args.json, table)
+    _emit(configs_summary(), args.json, configs_lines)
     return 0
+
+
 #: More controller samples than any run is estimated for (refused before estimating).
 _MAX_SAMPLES_ESTIMATED = 1e15
 
@@ -225,59 +218,19 @@ def _aliasing_line(modes: list[float], period: float, what: str) -> None:
 
 
 def _cmd_model(args) -> int:
-    from zerodyn.control.outputs import extra_outputs, output_structure
-    from zerodyn.model import ArmModel
+    from zerodyn.reporting.console import model_lines, model_summary
 
     params = _load_params(args.config)
     if args.elbow is not None:
         params = params.replace(elbow=args.elbow)
-    arm = ArmModel(params, progress=_log)
-    x0 = arm.x0
-    omega, _ = arm.locked_modes()
-    data = {
-        "parameters": params.to_dict(),
-        "assumed_parameters": [r["name"] for r in params.rows() if r["assumed"]],
-        "state_names": list(arm.state_names),
-        "x0": x0.tolist(),
-        "elbow_position_m": arm.elbow_position(x0).tolist(),
-        "tip_position_m": arm.tip_position(x0).tolist(),
-        "mass_matrix": arm.mass_matrix(x0).tolist(),
-        "stiffness_matrix": arm.K.tolist(),
-        "natural_frequencies_rad_s": sorted(omega.tolist()),
-    }
-    data["parameters"]["links"] = [link.to_dict() for link in params.links]
-    structure = output_structure(arm, extra_outputs(params.extra_outputs, arm.n_links), x0)
-    data["outputs"] = list(structure.names)
-    data["relative_degrees"] = list(structure.relative_degrees)
-
-    def table(d):
-        print(f"zerodyn model: {arm.n_links}-link flexible arm (spring-mass model, eq 7)")
-        print(f"  stiffness model : {params.stiffness_model}")
-        print(f"  elbow           : {params.elbow}")
-        print(f"  x0 [{' '.join(d['state_names'])}] = "
-              + " ".join(f"{v:+.6f}" for v in d["x0"]))
-        print("  outputs (relative degree): " + ", ".join(
-            f"{o} ({r})" for o, r in zip(d["outputs"], d["relative_degrees"])))
-        print("  tip r2(x0)      = ({:.6f}, {:.6f}) m".format(*d["tip_position_m"]))
-        print("  elbow r1(x0)    = ({:.6f}, {:.6f}) m".format(*d["elbow_position_m"]))
-        print("  natural frequencies, joints locked (rad/s): "
-              + ", ".join(f"{w:.3f}" for w in d["natural_frequencies_rad_s"]))
-        for title, key in (("M(x0)", "mass_matrix"), ("K", "stiffness_matrix")):
-            print(f"  {title}:")
-            for row in d[key]:
-                print("    " + " ".join(f"{v:11.4e}" for v in row))
-        print("  parameters (* zerodyn's assumption, not in the paper; a value the config "
-              "changed is not marked):")
-        for r in params.rows():
-            mark = "*" if r["assumed"] else " "
-            print(f"   {mark} {r['name']:16s} = {r['value']!s:>10} {r['unit']}")
-
-    _emit(data, args.json, table)
+    data = model_summary(params, progress=_log)
+    _emit(data, args.json, lambda d: model_lines(d, params))
     return 0
 
 
 def _cmd_outputs(args) -> int:
     from zerodyn.analysis.output_choices import output_choices
+    from zerodyn.reporting.console import outputs_lines, outputs_summary
 
     params = _load_params(args.config)
     if params.n_links < 3:
@@ -290,38 +243,14 @@ def _cmd_outputs(args) -> int:
         choices = output_choices(params, points=args.points, progress=bar)
     finally:
         bar.close()
-    data = {"n_links": params.n_links, "configured": list(params.extra_outputs),
-            "growth_threshold_per_s": 1.0 / (10.0 * params.t_end),
-            "choices": [c.to_dict() for c in choices]}
-
-    def table(d):
-        from zerodyn.reporting.format import format_number
-
-        print(f"zerodyn outputs: the {d['n_links'] - 2} extra output"
-              f"{'s' if d['n_links'] > 3 else ''} of a {d['n_links']}-link arm "
-              f"(configured: {', '.join(d['configured']) or 'none'})")
-        print("  sigma_min: smallest singular value of the row-normalised decoupling "
-              "matrix along the task (singular below 1e-3)")
-        print(f"  {'outputs':22s} {'sigma_min':>10s}  at rest (Z2, t = 0)")
-        for c in d["choices"]:
-            name = ", ".join(c["outputs"])
-            sigma = format_number(c["sigma_min"]) if c["sigma_min"] is not None else "-"
-            if c["regular"]:
-                w = ", ".join(f"{x:.1f}" for x in c["frequencies_at_rest_rad_s"])
-                print(f"  {name:22s} {sigma:>10s}  {c['verdict_at_rest']} (max Re "
-                      f"{format_number(c['max_real_part_at_rest_per_s'])} 1/s; "
-                      f"{w} rad/s)")
-            else:
-                print(f"  {name:22s} {sigma:>10s}  refused: {c['reason']}")
-
-    _emit(data, args.json, table)
+    _emit(outputs_summary(params, choices), args.json, outputs_lines)
     return 0
 
 
 def _cmd_poles(args) -> int:
     from zerodyn.analysis.stability import zero_dynamics_study
-    from zerodyn.model import ArmModel
-    from zerodyn.preflight import estimate_run, modes_above_nyquist
+    from zerodyn.preflight import estimate_run
+    from zerodyn.reporting.console import poles_lines, poles_summary
 
     params = _load_params(args.config)
     if args.damping is not None:
@@ -346,48 +275,17 @@ def _cmd_poles(args) -> int:
                                     sampling_period=args.sampling_period, progress=bar)
     finally:
         bar.close()
-    data = study.to_dict()
+    data = poles_summary(study)
     T = study.sampling_period
-    data["nyquist_rad_s"] = math.pi / T
-    data["zero_dynamics_modes_above_nyquist_rad_s"] = modes_above_nyquist(
-        abs(study.frozen.poles.imag).max(axis=0), T)
-    data["elastic_modes_above_nyquist_rad_s"] = modes_above_nyquist(
-        ArmModel(params).locked_modes()[0], T)
     if args.plot:
         from zerodyn.reporting.figures import save_pole_figure
 
         save_pole_figure(study, args.plot)
         data["plot"] = args.plot
 
-    def table(d):
-        from zerodyn.reporting.format import format_number
-
-        print(f"zerodyn poles: zero dynamics of eq (34) along the task "
-              f"({d['stiffness_model']} stiffness, damping ratio {d['damping_ratio']:g} "
-              f"in {d['damping_in']})")
-        from zerodyn.reporting.render import pole_pairs
-
-        print("  frozen-time poles at t = 0: "
-              + pole_pairs(d["poles_at_t0"]["real"], d["poles_at_t0"]["imag"])
-              + " (real parts 1/s, imaginary parts rad/s)")
-        print("  frequency |Im p| of each pair at t = 0 (rad/s; pairs ranked by frequency, "
-              "a real pair counting as 0): "
-              + ", ".join(f"{w:.3f}" for w in d["frequencies_rad_s_at_t0"]))
-        for (lo, hi) in d["frequency_ranges_rad_s"]:
-            print(f"    range along the task: {lo:.3f} .. {hi:.3f} rad/s")
-        print(f"  largest frozen-time real part : {d['max_real_part']:+.4e} 1/s")
-        print(f"  FTLE of the transition matrix : {d['ftle_per_s']:+.4e} 1/s "
-              f"(max ||Phi|| = {format_number(d['transition_max_norm'])})")
-        for T, v in d["sampled_max_real_part_by_period"].items():
-            print(f"  sampled-data (T = {float(T) * 1e3:g} ms) largest real part: {v:+.4e} 1/s")
-        print(f"  verdict (transition matrix, eq 34): {d['verdict']}; frozen-time poles: "
-              f"{d['frozen_verdict']}; sampled at "
-              f"{d['sampling_period_s'] * 1e3:g} ms: {d['sampled_verdict']} "
-              f"(threshold ±{d['growth_threshold_per_s']:g} 1/s)")
-
     _aliasing_line(data["zero_dynamics_modes_above_nyquist_rad_s"], T, "zero-dynamics poles")
     _aliasing_line(data["elastic_modes_above_nyquist_rad_s"], T, "elastic modes")
-    _emit(data, args.json, table)
+    _emit(data, args.json, poles_lines)
     return _divergence_status(args, data["verdict"] == "unstable")
 
 
@@ -396,9 +294,8 @@ def _divergence_status(args, diverged: bool) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from zerodyn.model import ArmModel
-    from zerodyn.preflight import estimate_run, modes_above_nyquist
-    from zerodyn.reporting.stability_report import COMPLETED_MEANS
+    from zerodyn.preflight import estimate_run
+    from zerodyn.reporting.console import simulate_lines, simulate_summary
     from zerodyn.task import simulate_task
 
     params = _load_params(args.config)
@@ -430,11 +327,7 @@ def _cmd_simulate(args) -> int:
                                progress=bar)
     finally:
         bar.close()
-    data = result.summary()
-    data["completed_means"] = COMPLETED_MEANS
-    data["nyquist_rad_s"] = math.pi / params.sampling_period
-    data["elastic_modes_above_nyquist_rad_s"] = modes_above_nyquist(
-        ArmModel(params).locked_modes()[0], params.sampling_period)
+    data = simulate_summary(result, params)
     if args.csv:
         from zerodyn.outputs import atomic_file
 
@@ -447,29 +340,9 @@ def _cmd_simulate(args) -> int:
         save_tracking_figure(result, args.plot)
         data["plot"] = args.plot
 
-    def table(d):
-        from zerodyn.reporting.format import format_number
-
-        print(f"zerodyn simulate: {d['controller']} controller, T = "
-              f"{d['sampling_period_s'] * 1e3:g} ms, force rate {d['force_rate']}")
-        if d["completed"]:
-            print(f"  completed           : yes, every sample ran to t = {d['t_end_s']:.4f} s "
-                  "without the state leaving its bounds")
-        else:
-            print(f"  completed           : no, stopped at t = {d['t_end_s']:.4f} s")
-        if d["diverged_reason"]:
-            print(f"  reason              : {d['diverged_reason']}")
-        print(f"  max |position error|: {format_number(d['max_position_error_m'])} m "
-              f"(rms {format_number(d['rms_position_error_m'])})")
-        print(f"  max |force error|   : {format_number(d['max_force_error_n'])} N "
-              f"(rms {format_number(d['rms_force_error_n'])})")
-        if d["contact_lost_s"] is not None:
-            print(f"  contact lost        : at t = {d['contact_lost_s']:.4g} s")
-        print(f"  wall time           : {d['wall_time_s']:.2f} s")
-
     _aliasing_line(data["elastic_modes_above_nyquist_rad_s"], params.sampling_period,
                    "elastic modes")
-    _emit(data, args.json, table)
+    _emit(data, args.json, simulate_lines)
     return _divergence_status(args, not data["completed"])
 
 
@@ -485,117 +358,6 @@ def _cmd_sweep(args) -> int:
                              simulate=not args.no_simulation, as_json=args.json,
                              allow_large=args.allow_large,
                              fail_on_divergence=args.fail_on_divergence)
-
-
-def _sweep_summary(result, plots: list, plot_error: str | None,
-             n_warned: int = 0) -> dict:
-    t = result.table
-    failed = [{"case": int(r.case), "values": {a.name: float(getattr(r, a.name))
-                                               for a in result.axes},
-               "digest": r.digest, "error": r.error}
-              for r in t[t["status"] == "failed"].itertuples(index=False)]
-    verdicts = {k: int(v) for k, v in t["verdict"].value_counts().items()}
-    sampled = {k: int(v) for k, v in t["sampled_verdict"].value_counts().items()}
-    return {
-        "out_dir": None if result.out is None else str(result.out),
-        "table": None if result.table_path is None else str(result.table_path),
-        "parameters": [a.to_dict() for a in result.axes],
-        "settings": result.settings.to_dict(),
-        "backend": result.backend,
-        "n_cases": result.n_cases,
-        "n_ok": result.n_ok,
-        "n_failed": result.n_failed,
-        "n_skipped": result.n_skipped,
-        "n_computed": result.n_computed,
-        "n_unfinished": result.n_unfinished,
-        "verdicts": verdicts,
-        "sampled_verdicts": sampled,
-        "failed": failed,
-        "unfinished": [{"case": label, "reason": why} for label, why in result.unfinished],
-        "plots": plots,
-        "plot_error": plot_error,
-        "stopped": result.stopped,
-        "n_diverged": _n_diverged(t),
-        **_simulation_counts(t),
-        "n_warned": n_warned,
-        "wall_time_s": result.wall_time,
-    }
-
-
-def _n_warned(result) -> int:
-    """Cases of the grid whose record holds warnings."""
-    if result.out is None:
-        return 0
-    n = 0
-    for digest in result.table["digest"]:
-        try:
-            n += bool(json.loads((result.out / "cases" / f"{digest}.json").read_text())
-                      .get("warnings"))
-        except (OSError, ValueError):
-            pass
-    return n
-
-
-def _simulation_counts(t) -> dict:
-    """Cases whose simulation completed, stopped early, or was not run (failed or
-    ``--no-simulation``), and cases with an unstable zero-dynamics verdict."""
-    ok = t["status"] == "ok"
-    done = t["completed"].eq(True) & ok if "completed" in t else ok & False
-    stopped = t["completed"].eq(False) & ok if "completed" in t else ok & False
-    return {"n_simulations_completed": int(done.sum()),
-            "n_simulations_stopped": int(stopped.sum()),
-            "n_unstable_verdicts": int((t["verdict"] == "unstable").sum())}
-
-
-def _n_diverged(t) -> int:
-    """Cases with an unstable verdict or a simulation that did not complete."""
-    bad = t["verdict"] == "unstable"
-    if "completed" in t:
-        bad |= t["completed"].eq(False)
-    return int(bad.sum())
-
-
-def _print_sweep_summary(d: dict) -> None:
-    axes = " x ".join(f"{a['name']} ({len(a['values'])} {a['scale']})"
-                      for a in d["parameters"])
-    print(f"zerodyn sweep: {d['n_cases']} cases over {axes}; {d['backend']}")
-    print(f"  computed {d['n_computed']}, resumed {d['n_skipped']}, "
-          f"unfinished {d['n_unfinished']}")
-    print(f"  ok {d['n_ok']}, failed {d['n_failed']} (ok: the case was computed; its "
-          "results follow)")
-    if d["settings"].get("simulate", True):
-        print(f"  simulations    : completed {d['n_simulations_completed']}, stopped early "
-              f"(diverged) {d['n_simulations_stopped']}")
-    print(f"  diverged       : {d['n_diverged']} (unstable verdict or stopped simulation)")
-    if d["verdicts"]:
-        print("  verdict        : " + ", ".join(f"{k} {v}" for k, v in
-                                                sorted(d["verdicts"].items())))
-    if d["sampled_verdicts"]:
-        print("  sampled verdict: " + ", ".join(f"{k} {v}" for k, v in
-                                                sorted(d["sampled_verdicts"].items())))
-    for f in d["failed"][:10]:
-        label = ", ".join(f"{k}={v:g}" for k, v in f["values"].items())
-        print(f"  failed  {label}: {f['error']}")
-    if len(d["failed"]) > 10:
-        print(f"  ... and {len(d['failed']) - 10} more failed cases (see the table)")
-    if d["n_warned"]:
-        print(f"  {d['n_warned']} cases computed with warnings (see \"warnings\" in their "
-              "records under cases/)")
-    if d["stopped"]:
-        print(f"  stopped: {d['stopped']}")
-    for u in d["unfinished"][:10]:
-        print(f"  unfinished {u['case']}: {u['reason']}")
-    if len(d["unfinished"]) > 10:
-        print(f"  ... and {len(d['unfinished']) - 10} more unfinished cases")
-    if d["n_unfinished"]:
-        print("  re-run the same command to compute the unfinished cases")
-    if d["table"]:
-        print(f"  table : {d['table']}")
-    for p in d["plots"]:
-        print(f"  plot  : {p}")
-    if d["plot_error"]:
-        print(f"  plots failed: {d['plot_error']}")
-    print(f"  wall time: {d['wall_time_s']:.1f} s")
 
 
 def run_sweep_command(params, grid, *, out, workers: int | None,
@@ -625,6 +387,7 @@ def run_sweep_command(params, grid, *, out, workers: int | None,
         or a diverged simulation; 130 when interrupted (finished cases are kept; re-run
         to resume).
     """
+    from zerodyn.reporting.console import sweep_lines, sweep_summary
     from zerodyn.studies.backends import describe_error
     from zerodyn.studies.grid import SweepError
     from zerodyn.studies.sweep import run_sweep
@@ -661,11 +424,8 @@ def run_sweep_command(params, grid, *, out, workers: int | None,
                                           simulate=result.settings.simulate).values())
         except Exception as exc:
             plot_error = describe_error(exc)
-    data = _sweep_summary(result, plots, plot_error, n_warned=_n_warned(result))
-    if as_json:
-        sys.stdout.write(dumps(data) + "\n")
-    else:
-        _print_sweep_summary(data)
+    data = sweep_summary(result, plots, plot_error)
+    _emit(data, as_json, sweep_lines)
     if data["stopped"]:
         print(f"zerodyn: sweep stopped: {data['stopped']}; {data['n_unfinished']} cases "
               "unfinished, re-run the same command to resume", file=sys.stderr)
