@@ -169,6 +169,35 @@ def _rst_table(header, rows, widths=None) -> str:
     return table(header, rows, style="rst", widths=widths)
 
 
+def _measure_cell(case, column) -> str:
+    """A cell of the results page's zero-dynamics table (the report's, with the page's
+    numbers)."""
+    value = case.value(column.key)
+    if value is None:
+        return "—"
+    if column.kind == "by_period":
+        return ", ".join(f"{_num(v)} ({float(k) * 1e3:g} ms)"
+                         for k, v in sorted(value.items(), key=lambda kv: float(kv[0])))
+    return str(value) if column.kind == "text" else _num(value)
+
+
+def _measures_table(out: Path) -> None:
+    """The registered stability measures (:mod:`zerodyn.analysis.measures`): what each
+    computes, the rate its verdict classes and where its values go."""
+    from zerodyn.analysis.measures import MEASURES, PRIMARY
+
+    def keys(names):
+        return ", ".join(f"``{k}``" for k in names)
+
+    rows = [(f"``{m.name}``" + (" (the verdict)" if m.name == PRIMARY else ""), m.title,
+             f"``{m.rate_key}`` [{m.unit}]", f"``{m.verdict_key}``", m.verdict_rule,
+             keys(c.key for c in m.columns), keys((*m.summary_keys, m.verdict_key)))
+            for m in MEASURES]
+    _write(out / "measures.rst", _rst_table(
+        ("measure", "what", "rate", "verdict key", "verdict rule (ε = 1/(10 t_end))",
+         "sweep columns", "summary.json keys"), rows))
+
+
 def _source_digest() -> str:
     """SHA-256 of zerodyn's source files and this extension: what the results page
     depends on."""
@@ -226,17 +255,14 @@ def _results(out: Path) -> None:
     zeta = rep.configuration.study_damping_ratio
     names = {"no_damping": "no damping", "damping_plant": f"ζ = {zeta:g} in the plant",
              "damping_both": f"ζ = {zeta:g} in the plant and the controller"}
-    periods = sorted(rep.zero_dynamics.no_damping.sampled_max_real_part_by_period,
-                     key=float)
+    from zerodyn.reporting.render import measure_columns
+
+    columns = measure_columns()
     _write(out / "zero_dynamics.rst", _rst_table(
-        ("case", "pole frequencies at t = 0 [rad/s]", "largest frozen-time Re [1/s]",
-         "FTLE [1/s]", "verdict")
-        + tuple(f"sampled Re, T = {float(T) * 1e3:g} ms [1/s]" for T in periods)
-        + ("sampled verdict",),
+        ("case", "pole frequencies at t = 0 [rad/s]", *(c.header for c in columns)),
         [(names[key], ", ".join(f"{w:.2f}" for w in d.frequencies_rad_s_at_t0),
-          _num(d.max_real_part), _num(d.ftle_per_s), d.verdict,
-          *(_num(d.sampled_max_real_part_by_period[T]) for T in periods),
-          d.sampled_verdict) for key, d in rep.zero_dynamics.items()]))
+          *(_measure_cell(d, c) for c in columns))
+         for key, d in rep.zero_dynamics.items()]))
 
     rows = []
     for name, t in (("flexible (the paper's, eqs 17–24)", rep.tracking.flexible),
@@ -409,6 +435,7 @@ def _generate(app):
     out = Path(app.srcdir) / "_generated"
     _cli_help(out / "cli")
     _params_table(out)
+    _measures_table(out)
     _results(out / "results")
 
 

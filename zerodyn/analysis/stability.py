@@ -1,7 +1,8 @@
 """The zero-dynamics stability study of one configuration, and its verdict.
 
-:func:`zero_dynamics_study` runs, for a parameter set: the linearisation of eq (34)
-along the task, the frozen-time poles of Z2 (python-control), the transition-matrix
+:func:`zero_dynamics_study` linearises eq (34) along the task and computes every
+registered stability measure of :mod:`zerodyn.analysis.measures` from it, in the
+registry's order: the frozen-time poles of Z2 (python-control), the transition-matrix
 growth and its finite-time Lyapunov exponent, and the zero-dynamics poles of the
 sampled-data closed loop for the chosen sampling periods.
 
@@ -14,11 +15,12 @@ the paper's 4 s task), a growth rate σ is classed
 * ``unstable`` if σ > ε, ``stable`` if σ < −ε, ``marginal`` otherwise.
 
 ``verdict`` classes the FTLE of the transition matrix of ż = Z2(t) z over the task —
-the rigorous measure of the time-varying zero dynamics of eq (34). The frozen-time
-poles are classed on their own (``frozen_verdict``, by their largest real part): they
+the rigorous measure of the time-varying zero dynamics of eq (34)
+(:data:`zerodyn.analysis.measures.PRIMARY`). Every other measure is classed on its
+own: the frozen-time poles by their largest real part (``frozen_verdict``; they
 describe each instant, not the passage through the task, and are reported beside the
-verdict, not folded into it. ``sampled_verdict`` classes the largest real part of the
-sampled-data zero-dynamics poles at the chosen sampling period.
+verdict, not folded into it), the sampled-data poles by their largest real part at
+the chosen sampling period (``sampled_verdict``).
 """
 
 from __future__ import annotations
@@ -29,9 +31,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from zerodyn.analysis.ltv import TransitionGrowth, transition_growth
-from zerodyn.analysis.poles import FrozenPoles, frozen_poles
-from zerodyn.analysis.sampled import SampledPoles, sampled_zero_dynamics_poles, servo_poles
+from zerodyn.analysis.ltv import TransitionGrowth
+from zerodyn.analysis.measures import MEASURES, StudyInputs, by_name, primary, verdict_keys
+from zerodyn.analysis.measures.base import growth_threshold, verdict
+from zerodyn.analysis.poles import FrozenPoles
+from zerodyn.analysis.sampled import SampledPoles, servo_poles
 from zerodyn.analysis.zero_dynamics import EVALUATIONS, LinearizedZeroDynamics, ZeroDynamicsModel
 from zerodyn.params import DAMPING_PLACES, Params
 from zerodyn.progress import stage
@@ -39,45 +43,6 @@ from zerodyn.task import Task
 
 __all__ = ["ZeroDynamicsStudy", "zero_dynamics_study", "verdict", "growth_threshold",
            "DAMPING_PLACES"]
-
-
-
-def growth_threshold(t_task: float) -> float:
-    """ε = 1/(10 T_task), 1/s.
-
-    Parameters
-    ----------
-    t_task : float, s
-        Duration of the task.
-
-    Returns
-    -------
-    float, 1/s
-        The growth rate below which (in magnitude) a mode counts as marginal.
-    """
-    return 1.0 / (10.0 * t_task)
-
-
-def verdict(rate: float, eps: float) -> str:
-    """Class a growth rate (1/s) by the documented rule (see module docstring).
-
-    Parameters
-    ----------
-    rate : float, 1/s
-        A growth rate (an FTLE or a largest real part).
-    eps : float, 1/s
-        The threshold ε (:func:`growth_threshold`).
-
-    Returns
-    -------
-    {'unstable', 'stable', 'marginal'}
-        ``'unstable'`` if rate > ε, ``'stable'`` if rate < −ε, else ``'marginal'``.
-    """
-    if rate > eps:
-        return "unstable"
-    if rate < -eps:
-        return "stable"
-    return "marginal"
 
 
 @dataclass(frozen=True)
@@ -92,12 +57,9 @@ class ZeroDynamicsStudy:
         Where the structural damping acts.
     linearization : LinearizedZeroDynamics
         Eq (34) along the task.
-    frozen : FrozenPoles
-        The frozen-time poles of Z2.
-    growth : TransitionGrowth
-        Growth of the transition matrix of the time-varying zero dynamics (the FTLE).
-    sampled : SampledPoles
-        The closed-loop zero-dynamics poles, continuous and sampled.
+    results : dict of str to object
+        The result of every registered stability measure, by its name
+        (:data:`zerodyn.analysis.measures.MEASURES`).
     sampling_period : float, s
         The period of ``sampled_max_real_part`` and ``sampled_verdict``.
     wall_time : float, s
@@ -109,34 +71,58 @@ class ZeroDynamicsStudy:
     params: Params
     damping_in: str
     linearization: LinearizedZeroDynamics
-    frozen: FrozenPoles
-    growth: TransitionGrowth
-    sampled: SampledPoles
+    results: dict
     sampling_period: float
     wall_time: float
     servo: dict = field(default_factory=dict)
 
     @property
+    def frozen(self) -> FrozenPoles:
+        """The frozen-time poles of Z2 (measure ``frozen_poles``)."""
+        return self.results["frozen_poles"]
+
+    @property
+    def growth(self) -> TransitionGrowth:
+        """Growth of the transition matrix of the time-varying zero dynamics, the FTLE
+        (measure ``transition_growth``)."""
+        return self.results["transition_growth"]
+
+    @property
+    def sampled(self) -> SampledPoles:
+        """The closed-loop zero-dynamics poles, continuous and sampled (measure
+        ``sampled_poles``)."""
+        return self.results["sampled_poles"]
+
+    @property
     def threshold(self) -> float:
+        """ε = 1/(10 t_end), 1/s (:func:`growth_threshold`)."""
         return growth_threshold(self.params.t_end)
+
+    @property
+    def verdicts(self) -> dict:
+        """Every measure's verdict by its verdict key, the study's verdict first."""
+        by_key = {m.verdict_key: m for m in MEASURES}
+        return {key: by_key[key].classify(self) for key in verdict_keys()}
 
     @property
     def verdict(self) -> str:
         """Class of the FTLE (the time-varying zero dynamics over the task)."""
-        return verdict(self.growth.ftle, self.threshold)
+        return primary().classify(self)
 
     @property
     def frozen_verdict(self) -> str:
         """Class of the largest frozen-time real part."""
-        return verdict(self.frozen.max_real_part, self.threshold)
+        return by_name("frozen_poles").classify(self)
 
     @property
     def sampled_max_real_part(self) -> float:
-        return self.sampled.max_real_part(self.sampling_period)
+        """Largest real part of the sampled-data poles at ``sampling_period``, 1/s."""
+        return by_name("sampled_poles").rate(self)
 
     @property
     def sampled_verdict(self) -> str:
-        return verdict(self.sampled_max_real_part, self.threshold)
+        """Class of :attr:`sampled_max_real_part`."""
+        return by_name("sampled_poles").classify(self)
 
     def to_dict(self) -> dict:
         """The JSON contract of ``zerodyn poles --json`` (see the CLI docs).
@@ -144,44 +130,30 @@ class ZeroDynamicsStudy:
         Returns
         -------
         dict
-            JSON-serialisable: times, poles, growth rates, thresholds, verdicts and
-            the configuration (keys carry their units, e.g. ``ftle_per_s``).
+            JSON-serialisable: each measure's entries
+            (:meth:`~zerodyn.analysis.measures.base.Measure.to_dict`, in registry
+            order), then the study's own (``transform_min_singular_value``,
+            ``internal_coordinates``, ``growth_threshold_per_s``), every measure's
+            verdict, and the configuration (keys carry their units, e.g.
+            ``ftle_per_s``).
         """
-        fp = self.frozen
-        ranges = fp.frequency_range()
-        return {
-            "times_s": fp.times.tolist(),
-            "poles_real": fp.poles.real.tolist(),
-            "poles_imag": fp.poles.imag.tolist(),
-            "max_real_part": fp.max_real_part,
-            "frequencies_rad_s_at_t0": fp.frequencies_at_t0.tolist(),
-            "poles_at_t0": {"real": fp.poles[0].real.tolist(),
-                            "imag": fp.poles[0].imag.tolist()},
-            "frequency_ranges_rad_s": ranges.tolist(),
-            "ftle_per_s": self.growth.ftle,
-            "transition_max_norm": self.growth.max_norm,
-            "sampling_period_s": self.sampling_period,
-            "sampled_max_real_part": self.sampled_max_real_part,
-            "sampled_times_s": self.sampled.times.tolist(),
-            "sampled_poles": {f"{T:g}": {"real": P.real.tolist(), "imag": P.imag.tolist()}
-                              for T, P in self.sampled.sampled.items()},
-            "sampled_max_real_part_by_period": {f"{T:g}": float(P.real.max())
-                                                for T, P in self.sampled.sampled.items()},
-            "continuous_closed_loop_max_real_part": float(self.sampled.continuous.real.max()),
+        out = {}
+        for m in MEASURES:
+            out.update(m.to_dict(self))
+        out.update({
             "transform_min_singular_value": float(
                 self.linearization.transform_min_singular_value.min()),
             "internal_coordinates": list(self.linearization.z_names),
             "growth_threshold_per_s": self.threshold,
-            "verdict": self.verdict,
-            "frozen_verdict": self.frozen_verdict,
-            "sampled_verdict": self.sampled_verdict,
+            **self.verdicts,
             "damping_ratio": self.params.damping_ratio,
             "damping_in": self.damping_in,
             "stiffness_model": self.params.stiffness_model,
             "servo_poles": {k: {"real": v.real.tolist(), "imag": v.imag.tolist()}
                             for k, v in self.servo.items()},
             "wall_time_s": self.wall_time,
-        }
+        })
+        return out
 
 
 def zero_dynamics_study(params: Params | Task | None = None, *, damping_in: str = "plant",
@@ -222,13 +194,14 @@ def zero_dynamics_study(params: Params | Task | None = None, *, damping_in: str 
         computed the same way in both.
     progress : callable, optional
         ``progress(done, total, message=None)`` (:mod:`zerodyn.progress`): the
-        linearisation along the task fills the first 80 % of ``total``, the
-        sampled-data poles the rest.
+        linearisation along the task counts 4 units per grid time, each measure its
+        ``progress_weight`` (the sampled-data poles 1: the last 20 %).
 
     Returns
     -------
     ZeroDynamicsStudy
-        The linearisation, frozen poles, transition growth and sampled-data poles.
+        The linearisation and the result of every registered measure (frozen poles,
+        transition growth, sampled-data poles).
 
     Raises
     ------
@@ -273,19 +246,23 @@ def zero_dynamics_study(params: Params | Task | None = None, *, damping_in: str 
         ctl = task.controller("flexible", damping_in=damping_in)
         zdm = ZeroDynamicsModel(ctl)
         times = np.linspace(0.0, params.t_end, int(points))
-        total = 5 * len(times)
+        total = (4 + sum(m.progress_weight for m in MEASURES)) * len(times)
         lin = zdm.along_task(times, blocks=tuple(sorted(set(blocks) | {"Z2"})),
                              evaluation=evaluation,
                              progress=stage(progress, 0, 4 * len(times), total,
                                             "zero dynamics along the task"))
-        fp = frozen_poles(lin, label=_label(params, damping_in))
-        growth = transition_growth(lin.times, lin.Z2)
         idx = np.unique(np.linspace(0, len(times) - 1,
                                     int(sampled_points)).round().astype(int))
-        sp = sampled_zero_dynamics_poles(zdm, lin, fp, periods, indices=idx,
-                                         progress=stage(progress, 4 * len(times), total,
-                                                        total, "sampled-data poles"))
-        return ZeroDynamicsStudy(params, damping_in, lin, fp, growth, sp, T,
+        inputs = StudyInputs(params, zdm, lin, T, tuple(periods), idx,
+                             _label(params, damping_in), {})
+        done = 4 * len(times)
+        for m in MEASURES:
+            share = m.progress_weight * len(times)
+            part = (stage(progress, done, done + share, total, m.progress_message)
+                    if share else None)
+            inputs.results[m.name] = m.compute(inputs, part)
+            done += share
+        return ZeroDynamicsStudy(params, damping_in, lin, dict(inputs.results), T,
                                  time.perf_counter() - start, servo_poles(params))
 
 

@@ -5,6 +5,9 @@ one JSON object the command prints with ``--json`` (from the result of the libra
 call the command made) and a ``<command>_lines`` that writes the same object as the
 lines of its console table. Nothing here prints; the command prints the lines.
 
+The ``zerodyn poles`` table has the lines of every registered stability measure
+(:mod:`zerodyn.analysis.measures`) and one verdict line naming each measure's verdict.
+
 ``zerodyn report`` prints the report's own summary
 (:meth:`zerodyn.reporting.report.ReportResult.summary_lines`).
 """
@@ -159,8 +162,10 @@ def outputs_summary(params, choices) -> dict:
         ``n_links``, ``configured`` (the config's extra outputs),
         ``growth_threshold_per_s`` and ``choices`` (each choice's ``to_dict()``).
     """
+    from zerodyn.analysis.measures.base import growth_threshold
+
     return {"n_links": params.n_links, "configured": list(params.extra_outputs),
-            "growth_threshold_per_s": 1.0 / (10.0 * params.t_end),
+            "growth_threshold_per_s": growth_threshold(params.t_end),
             "choices": [c.to_dict() for c in choices]}
 
 
@@ -226,7 +231,9 @@ def poles_summary(study) -> dict:
 
 
 def poles_lines(d: dict) -> list[str]:
-    """The ``zerodyn poles`` table.
+    """The ``zerodyn poles`` table: a heading, the lines of each registered stability
+    measure (:mod:`zerodyn.analysis.measures`, in registry order) and one line with
+    every measure's verdict, the study's verdict first.
 
     Parameters
     ----------
@@ -237,29 +244,23 @@ def poles_lines(d: dict) -> list[str]:
     -------
     list of str
     """
+    from types import SimpleNamespace
+
+    from zerodyn.analysis.measures import MEASURES, primary
     from zerodyn.reporting.render import pole_pairs
 
+    fmt = SimpleNamespace(number=format_number, pole_pairs=pole_pairs)
     out = [f"zerodyn poles: zero dynamics of eq (34) along the task "
            f"({d['stiffness_model']} stiffness, damping ratio {d['damping_ratio']:g} "
-           f"in {d['damping_in']})",
-           "  frozen-time poles at t = 0: "
-           + pole_pairs(d["poles_at_t0"]["real"], d["poles_at_t0"]["imag"])
-           + " (real parts 1/s, imaginary parts rad/s)",
-           "  frequency |Im p| of each pair at t = 0 (rad/s; pairs ranked by frequency, "
-           "a real pair counting as 0): "
-           + ", ".join(f"{w:.3f}" for w in d["frequencies_rad_s_at_t0"])]
-    for (lo, hi) in d["frequency_ranges_rad_s"]:
-        out.append(f"    range along the task: {lo:.3f} .. {hi:.3f} rad/s")
-    out.append(f"  largest frozen-time real part : {d['max_real_part']:+.4e} 1/s")
-    out.append(f"  FTLE of the transition matrix : {d['ftle_per_s']:+.4e} 1/s "
-               f"(max ||Phi|| = {format_number(d['transition_max_norm'])})")
-    for T, v in d["sampled_max_real_part_by_period"].items():
-        out.append(f"  sampled-data (T = {float(T) * 1e3:g} ms) largest real part: "
-                   f"{v:+.4e} 1/s")
-    out.append(f"  verdict (transition matrix, eq 34): {d['verdict']}; frozen-time poles: "
-               f"{d['frozen_verdict']}; sampled at "
-               f"{d['sampling_period_s'] * 1e3:g} ms: {d['sampled_verdict']} "
-               f"(threshold ±{d['growth_threshold_per_s']:g} 1/s)")
+           f"in {d['damping_in']})"]
+    for m in MEASURES:
+        out += m.console_lines(d, fmt)
+    first = primary()
+    verdicts = [f"verdict ({first.verdict_phrase(d)}): {d[first.verdict_key]}"]
+    verdicts += [f"{m.verdict_phrase(d)}: {d[m.verdict_key]}" for m in MEASURES
+                 if m is not first]
+    out.append("  " + "; ".join(verdicts)
+               + f" (threshold ±{d['growth_threshold_per_s']:g} 1/s)")
     return out
 
 

@@ -21,7 +21,7 @@ from zerodyn.reporting.format import table
 from zerodyn.reporting.stability_report import COMPLETED_MEANS
 
 __all__ = ["markdown", "html_page", "summary_lines", "symbol", "tracking_labels",
-           "pole_pairs"]
+           "pole_pairs", "measure_columns", "measure_cell"]
 
 _GREEK = {"phi": "φ", "delta": "δ", "theta": "θ"}
 
@@ -333,22 +333,54 @@ def _zero_dynamics(rep) -> list[str]:
     out += ["", *_per_link(rep), ""]
     names = {"no_damping": "no damping", "damping_plant": f"ζ = {zeta:g}, plant",
              "damping_both": f"ζ = {zeta:g}, plant + controller"}
-    rows = []
-    for key, d in rep.zero_dynamics.items():
-        sm = ", ".join(f"{_fmt(v)} ({float(k) * 1e3:g} ms)"
-                       for k, v in d.sampled_max_real_part_by_period.items())
-        rows.append((names[key], _fmt(d.max_real_part), d.frozen_verdict,
-                     _fmt(d.ftle_per_s), _fmt(d.transition_max_norm), d.verdict,
-                     _fmt(d.continuous_closed_loop_max_real_part), sm, d.sampled_verdict))
-    out.append(table(("case", "frozen max Re [1/s]", "frozen verdict", "FTLE [1/s]",
-                      "max ‖Φ‖", "verdict", "closed loop max Re [1/s]",
-                      "sampled max Re [1/s] (T)", "sampled verdict"), rows).rstrip("\n"))
+    columns = measure_columns()
+    rows = [(names[key], *(measure_cell(d, c) for c in columns))
+            for key, d in rep.zero_dynamics.items()]
+    out.append(table(("case", *(c.header for c in columns)), rows).rstrip("\n"))
     out.append("")
     figs = rep.figures
     out += _paragraphs(_figure("pole map", figs.get("pole_map")),
                        _figure("poles against time", figs.get("poles_vs_time")),
                        _figure("transition growth", figs.get("transition")))
     return out
+
+
+def measure_columns() -> list:
+    """The columns of the zero-dynamics table: those of every registered stability
+    measure (:mod:`zerodyn.analysis.measures`), in registry order.
+
+    Returns
+    -------
+    list of zerodyn.analysis.measures.base.ReportColumn
+    """
+    from zerodyn.analysis.measures import MEASURES
+
+    return [c for m in MEASURES for c in m.report_columns]
+
+
+def measure_cell(case, column) -> str:
+    """One cell of the zero-dynamics table.
+
+    Parameters
+    ----------
+    case : ZeroDynamicsCase
+        The study case (its row).
+    column : zerodyn.analysis.measures.base.ReportColumn
+        The column: the key of the value and how it is written.
+
+    Returns
+    -------
+    str
+        A number through the report's formatter, a text as it is, a value by period
+        as ``"<number> (<period> ms)"`` joined by commas; ``"—"`` for a value the
+        case does not hold.
+    """
+    value = case.value(column.key)
+    if value is None:
+        return "—"
+    if column.kind == "by_period":
+        return ", ".join(f"{_fmt(v)} ({float(k) * 1e3:g} ms)" for k, v in value.items())
+    return str(value) if column.kind == "text" else _fmt(value)
 
 
 def _invariant_zeros(st) -> str:

@@ -151,7 +151,10 @@ class ZeroDynamicsCase:
 
     @classmethod
     def from_study(cls, study) -> "ZeroDynamicsCase":
-        """The report's part of a study.
+        """The report's part of a study: the fields above from its
+        :meth:`~zerodyn.analysis.stability.ZeroDynamicsStudy.to_dict`, and under
+        ``measures`` the ``summary_keys`` (and verdict) of every registered measure
+        that no field names.
 
         Parameters
         ----------
@@ -162,8 +165,32 @@ class ZeroDynamicsCase:
         -------
         ZeroDynamicsCase
         """
+        from zerodyn.analysis.measures import MEASURES
+
         data = study.to_dict()
-        return cls(**{f.name: data[f.name] for f in fields(cls) if f.name in data})
+        named = {f.name for f in fields(cls)}
+        more = {k: data[k] for m in MEASURES for k in (*m.summary_keys, m.verdict_key)
+                if k not in named}
+        return cls(**{k: data[k] for k in named if k in data}, measures=more)
+
+    def value(self, key: str):
+        """A value of the case by its ``summary.json`` key: a field, or an entry of
+        :attr:`measures`.
+
+        Parameters
+        ----------
+        key : str
+            The key (``"ftle_per_s"``).
+
+        Returns
+        -------
+        object
+            The value (``None`` when the case does not hold it: a summary written
+            before its measure existed).
+        """
+        if key != "measures" and key in {f.name for f in fields(self)}:
+            return getattr(self, key)
+        return self.measures.get(key)
 
 
 @dataclass(frozen=True)

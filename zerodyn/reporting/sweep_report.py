@@ -4,12 +4,13 @@ Three figures, each drawn against the swept parameters — lines for one paramet
 heat map for two (with more, the first two, the others held at their first grid
 value, said in the title):
 
-* pole frequencies at t = 0 (and, for one parameter, the largest real parts and the
+* pole frequencies at t = 0 (and, for one parameter, the rate of every registered
+  stability measure, :mod:`zerodyn.analysis.measures`: the largest real parts and the
   FTLE);
 * the flexible controller's max position and force errors (cases whose simulation
   stopped early are marked ×);
-* the verdict map: stable / marginal / unstable / failed, for the continuous zero
-  dynamics and for the sampled-data loop.
+* the verdict map: stable / marginal / unstable / failed, for each verdict the
+  measures mark for it (the continuous zero dynamics and the sampled-data loop).
 
 Every ``plot_*`` function takes an optional ``ax`` and returns what it drew on;
 :func:`save_sweep_plots` writes the PNG files.
@@ -27,7 +28,7 @@ from zerodyn.reporting.figures import _pyplot_subplots, new_subplots, save_figur
 from zerodyn.reporting.format import format_number
 
 __all__ = ["plot_sweep_lines", "plot_sweep_heatmap", "plot_verdict_map", "axis_label",
-           "save_sweep_plots", "VERDICT_COLORS", "sweep_slice"]
+           "save_sweep_plots", "VERDICT_COLORS", "sweep_slice", "verdict_map_columns"]
 
 #: Colours of the verdict map; ``failed`` is a case without a verdict.
 VERDICT_COLORS = {"stable": "#2ca02c", "marginal": "#f2c12e", "unstable": "#d62728",
@@ -241,8 +242,34 @@ def _verdict_handles():
     return [Rectangle((0, 0), 1, 1, color=VERDICT_COLORS[v]) for v in _VERDICTS]
 
 
-def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdict"),
-                     legend=True):
+def _measure_columns(kind: str, *, mapped: bool = False) -> list:
+    """The sweep columns of the registered stability measures of one kind (``"rate"``
+    or ``"verdict"``; ``mapped``: only the verdicts of the verdict map), the study's
+    verdict first among the verdicts."""
+    from zerodyn.analysis.measures import MEASURES, verdict_keys
+
+    cols = [c for m in MEASURES for c in m.columns
+            if c.kind == kind and (c.mapped or not mapped)]
+    if kind == "verdict":
+        order = verdict_keys()
+        cols.sort(key=lambda c: order.index(c.key))
+    return cols
+
+
+def verdict_map_columns() -> tuple[str, ...]:
+    """The verdict columns the verdict map draws: those the registered stability
+    measures mark ``mapped`` (:mod:`zerodyn.analysis.measures`), the study's verdict
+    first.
+
+    Returns
+    -------
+    tuple of str
+        ``("verdict", "sampled_verdict")`` for the shipped measures.
+    """
+    return tuple(c.key for c in _measure_columns("verdict", mapped=True))
+
+
+def plot_verdict_map(table, axes, ax=None, *, columns=None, legend=True):
     """The stable / marginal / unstable / failed region.
 
     For one swept parameter: one row of cells per verdict column; for two: the
@@ -256,10 +283,10 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
         One or two (more: the first two are used).
     ax : matplotlib.axes.Axes, optional
         Where to draw (default: a new figure).
-    columns : sequence of str
-        The verdict columns (``verdict`` of the continuous zero dynamics,
-        ``sampled_verdict`` of the sampled-data loop); a cell whose value is not a
-        verdict string is drawn as ``failed``.
+    columns : sequence of str, optional
+        The verdict columns (default :func:`verdict_map_columns`: ``verdict`` of the
+        continuous zero dynamics, ``sampled_verdict`` of the sampled-data loop); a
+        cell whose value is not a verdict string is drawn as ``failed``.
     legend : bool
         Draw the colour key beside the axes.
 
@@ -270,6 +297,7 @@ def plot_verdict_map(table, axes, ax=None, *, columns=("verdict", "sampled_verdi
     """
     if ax is None:
         _, ax = _pyplot_subplots(figsize=(6, 4))
+    columns = verdict_map_columns() if columns is None else tuple(columns)
     cmap = ListedColormap([VERDICT_COLORS[v] for v in _VERDICTS])
     norm = BoundaryNorm(np.arange(len(_VERDICTS) + 1) - 0.5, cmap.N)
     code = {v: i for i, v in enumerate(_VERDICTS)}
@@ -313,11 +341,9 @@ def _save_poles(t, axes, note, path):
             plot_sweep_lines(t, axes[0], freqs, ax=a0,
                              labels=[_mode_label(c) for c in freqs],
                              ylabel="pole frequency at t = 0 [rad/s]")
-        plot_sweep_lines(t, axes[0], ["max_real_part", "ftle_per_s",
-                                      "sampled_max_real_part"], ax=a1,
-                         labels=["max Re (frozen, continuous)", "FTLE",
-                                 "max Re (sampled-data)"],
-                         ylabel="growth [1/s]")
+        rates = _measure_columns("rate")
+        plot_sweep_lines(t, axes[0], [c.key for c in rates], ax=a1,
+                         labels=[c.label for c in rates], ylabel="growth [1/s]")
         a1.axhline(0.0, color="k", lw=0.6)
         a0.set_xlabel("")
     else:
@@ -356,8 +382,10 @@ def _save_verdicts(t, axes, note, path):
         fig, ax = new_subplots(figsize=(7, 2.6))
         plot_verdict_map(t, axes, ax=ax, legend=False)
     else:
-        fig, axs = new_subplots(1, 2, figsize=(11, 4.5))
-        for a, col in zip(axs, ("verdict", "sampled_verdict")):
+        cols = verdict_map_columns()
+        fig, axs = new_subplots(1, len(cols), figsize=(5.5 * len(cols), 4.5),
+                                squeeze=False)
+        for a, col in zip(axs[0], cols):
             plot_verdict_map(t, axes[:2], ax=a, columns=(col,), legend=False)
     fig.legend(_verdict_handles(), _VERDICTS, loc="outside lower center", ncols=4, fontsize=8)
     fig.suptitle("Zero-dynamics verdict (continuous eq 34; sampled-data loop)" + note)

@@ -3,9 +3,10 @@
 Each case runs
 
 * :func:`zerodyn.analysis.stability.zero_dynamics_study` (pole frequencies at t = 0
-  of the mode of each internal coordinate, largest frozen-time real part, FTLE,
-  verdict, sampled-data largest real part and verdict at ``params.sampling_period``),
-  and
+  of the mode of each internal coordinate, and the rate and verdict of every
+  registered stability measure, :mod:`zerodyn.analysis.measures`: largest frozen-time
+  real part, FTLE and the study's verdict, sampled-data largest real part at
+  ``params.sampling_period``), and
 * unless ``simulate=False``, :func:`zerodyn.task.simulate_task` with the flexible
   controller (max position and force errors, whether the run completed).
 
@@ -32,6 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from zerodyn.analysis.measures import MEASURES, verdict_keys
 from zerodyn.analysis.modes import modes_by_coordinate
 from zerodyn.errors import ZerodynWarning
 from zerodyn.params import Params
@@ -42,13 +44,19 @@ if TYPE_CHECKING:
     import pandas as pd
 
 __all__ = ["SweepSettings", "run_case", "accepts", "records_table", "mode_column",
-           "STATUSES", "RESULT_KEYS"]
+           "STATUSES", "RESULT_KEYS", "RATE_COLUMNS", "VERDICT_COLUMNS"]
 
 #: Record statuses of a finished case.
 STATUSES = ("ok", "failed")
+#: The sweep columns of the registered stability measures
+#: (:mod:`zerodyn.analysis.measures`): each measure's rate and verdict.
+_MEASURE_COLUMNS = tuple(c for m in MEASURES for c in m.columns)
+#: The rate columns (floats, 1/s) in registry order, and the verdict columns with the
+#: study's verdict first.
+RATE_COLUMNS = tuple(c.key for c in _MEASURE_COLUMNS if c.kind == "rate")
+VERDICT_COLUMNS = verdict_keys()
 #: Keys of a record's ``results``.
-RESULT_KEYS = ("mode_frequencies_rad_s", "max_real_part", "ftle_per_s", "verdict",
-               "frozen_verdict", "sampled_max_real_part", "sampled_verdict",
+RESULT_KEYS = ("mode_frequencies_rad_s", *RATE_COLUMNS, *VERDICT_COLUMNS,
                "poles_wall_time_s",
                "max_position_error_m", "max_force_error_n", "completed", "sim_t_end_s",
                "diverged_reason", "contact_lost_s", "sim_wall_time_s")
@@ -174,15 +182,10 @@ def _run_case(params: Params, settings: SweepSettings) -> dict:
         study = zero_dynamics_study(task, damping_in=params.damping_in,
                                     points=settings.points,
                                     sampled_points=settings.sampled_points)
-        results.update(
-            mode_frequencies_rad_s=_mode_frequencies(study.linearization),
-            max_real_part=_finite(study.frozen.max_real_part),
-            ftle_per_s=_finite(study.growth.ftle),
-            verdict=study.verdict,
-            frozen_verdict=study.frozen_verdict,
-            sampled_max_real_part=_finite(study.sampled_max_real_part),
-            sampled_verdict=study.sampled_verdict,
-            poles_wall_time_s=float(study.wall_time))
+        values = {k: v for m in MEASURES for k, v in m.to_dict(study).items()}
+        results.update(mode_frequencies_rad_s=_mode_frequencies(study.linearization),
+                       **{key: _finite(values[key]) for key in RATE_COLUMNS},
+                       **study.verdicts, poles_wall_time_s=float(study.wall_time))
     except Exception as exc:
         errors.append(f"zero dynamics: {describe_error(exc)}")
         tracebacks.append(traceback.format_exc())
@@ -262,9 +265,8 @@ _SIM_COLUMNS = ("max_position_error_m", "max_force_error_n", "completed", "sim_t
 
 
 def _columns(axes, coordinates) -> list[str]:
-    return (["case", *(a.name for a in axes), "status", "verdict", "frozen_verdict",
-             "sampled_verdict", *(mode_column(c) for c in coordinates),
-             "max_real_part", "ftle_per_s", "sampled_max_real_part", *_SIM_COLUMNS,
+    return (["case", *(a.name for a in axes), "status", *VERDICT_COLUMNS,
+             *(mode_column(c) for c in coordinates), *RATE_COLUMNS, *_SIM_COLUMNS,
              "wall_time_s", "digest", "error", "worker", "worker_max_rss_mb"])
 
 
@@ -295,11 +297,10 @@ def records_table(cases, records: dict, axes) -> pd.DataFrame:
         res = rec["results"]
         freqs = res.get("mode_frequencies_rad_s") or {}
         row = {"case": case.index, **case.values, "status": rec["status"],
-               "verdict": res.get("verdict"), "frozen_verdict": res.get("frozen_verdict"),
-               "sampled_verdict": res.get("sampled_verdict")}
+               **{key: res.get(key) for key in VERDICT_COLUMNS}}
         for name in coordinates:
             row[mode_column(name)] = freqs.get(name)
-        for key in ("max_real_part", "ftle_per_s", "sampled_max_real_part", *_SIM_COLUMNS):
+        for key in (*RATE_COLUMNS, *_SIM_COLUMNS):
             row[key] = res.get(key)
         row.update(wall_time_s=rec.get("wall_time_s"), digest=rec["digest"],
                    error=rec.get("error"), worker=rec.get("worker"),
@@ -308,13 +309,11 @@ def records_table(cases, records: dict, axes) -> pd.DataFrame:
     columns = _columns(axes, coordinates)
     df = pd.DataFrame(rows, columns=columns)
     floats = [a.name for a in axes] + [c for c in columns if c.endswith(
-        ("_rad_s", "_per_s", "_m", "_n", "_s", "_mb")) or c in ("max_real_part",
-                                                                   "sampled_max_real_part")]
+        ("_rad_s", "_per_s", "_m", "_n", "_s", "_mb")) or c in RATE_COLUMNS]
     for c in floats:
         df[c] = pd.to_numeric(df[c], errors="coerce").astype(float)
     df["case"] = df["case"].astype("int64")
     df["completed"] = df["completed"].astype("boolean")
-    for c in ("status", "verdict", "frozen_verdict", "sampled_verdict", "diverged_reason",
-              "digest", "error", "worker"):
+    for c in ("status", *VERDICT_COLUMNS, "diverged_reason", "digest", "error", "worker"):
         df[c] = df[c].astype(object).where(df[c].notna(), None)
     return df
