@@ -6,6 +6,13 @@ Errors are mapped to exit codes by their class (:mod:`zerodyn.errors`): 0 comple
 1 failure, 2 bad input, 3 diverged with ``--fail-on-divergence``, 130 interrupted.
 Every error and every :class:`~zerodyn.errors.ZerodynWarning` is one line on stderr
 (``ZERODYN_DEBUG=1`` shows the traceback of an unexpected error).
+
+The module is one job, the command line's contract, and longer than a room usually
+is (about 840 lines): the sub-parsers with every option and its check, one handler
+per command (check the paths, call the library with the progress bar, print, return
+the status), and the process around them (the bar on stderr, standard output that
+refuses a short write, warnings and errors as one line, the exit status of each
+error class).
 """
 
 from __future__ import annotations
