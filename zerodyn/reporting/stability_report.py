@@ -15,7 +15,7 @@ dynamics against the simulation, the steps that failed, timings and versions.
 * :meth:`~StabilityReport.comparison` — the rows against the paper
   (:func:`zerodyn.reporting.paper.compare`),
 * :meth:`~StabilityReport.to_markdown`, :meth:`~StabilityReport.to_html` — the report
-  (:mod:`zerodyn.reporting.render`),
+  (:mod:`zerodyn.reporting.render`, :mod:`zerodyn.reporting.html_page`),
 * :meth:`~StabilityReport.summary_lines` — the command's console summary,
 * :meth:`~StabilityReport.to_pandas` — every number in one table,
 * the docs' results page (``docs/_ext/zerodyn_docs.py``).
@@ -597,7 +597,7 @@ class StabilityReport:
         -------
         str
         """
-        from zerodyn.reporting.render import html_page
+        from zerodyn.reporting.html_page import html_page
 
         return html_page(self.to_markdown(), Path(figure_dir))
 
