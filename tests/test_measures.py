@@ -44,10 +44,15 @@ def test_the_registry_refuses_a_measure_before_the_one_it_reads_and_a_reused_key
     class Copy(Measure):
         name, verdict_key = "copy", "verdict"
 
+    class Clash(Measure):
+        name, verdict_key, summary_keys = "clash", "clash_verdict", ("wall_time_s",)
+
     with pytest.raises(RuntimeError, match="registered before"):
         measures._check((Late(),) + measures.MEASURES)
     with pytest.raises(RuntimeError, match="reuses keys"):
         measures._check(measures.MEASURES + (Copy(),))
+    with pytest.raises(RuntimeError, match=r"reuses keys \['wall_time_s'\]"):
+        measures._check(measures.MEASURES + (Clash(),))
     with pytest.raises(RuntimeError, match="name is empty or taken"):
         measures._check(measures.MEASURES + (measures.MEASURES[0],))
 

@@ -378,7 +378,9 @@ def sweep_summary(result, plots: list, plot_error: str | None) -> dict:
         ``n_unfinished``, ``n_diverged``, ``n_simulations_completed``,
         ``n_simulations_stopped``, ``n_unstable_verdicts``, ``n_warned``: cases whose
         record holds warnings), ``verdicts`` and ``sampled_verdicts`` (counts by
-        verdict), ``failed``, ``unfinished``, ``plots``, ``plot_error``, ``stopped``
+        verdict of the study and of the sampled-data loop; ``verdict_counts``: of every
+        registered measure's verdict, by its column), ``failed``, ``unfinished``,
+        ``plots``, ``plot_error``, ``stopped``
         (why a cluster run stopped, or None) and ``wall_time_s``.
     """
     t = result.table
@@ -386,8 +388,10 @@ def sweep_summary(result, plots: list, plot_error: str | None) -> dict:
                                                for a in result.axes},
                "digest": r.digest, "error": r.error}
               for r in t[t["status"] == "failed"].itertuples(index=False)]
-    verdicts = {k: int(v) for k, v in t["verdict"].value_counts().items()}
-    sampled = {k: int(v) for k, v in t["sampled_verdict"].value_counts().items()}
+    from zerodyn.analysis.measures import columns
+
+    counts = {c.key: {k: int(v) for k, v in t[c.key].value_counts().items()}
+              for c in columns("verdict")}
     return {
         "out_dir": None if result.out is None else str(result.out),
         "table": None if result.table_path is None else str(result.table_path),
@@ -400,8 +404,9 @@ def sweep_summary(result, plots: list, plot_error: str | None) -> dict:
         "n_skipped": result.n_skipped,
         "n_computed": result.n_computed,
         "n_unfinished": result.n_unfinished,
-        "verdicts": verdicts,
-        "sampled_verdicts": sampled,
+        "verdicts": counts["verdict"],
+        "sampled_verdicts": counts["sampled_verdict"],
+        "verdict_counts": counts,
         "failed": failed,
         "unfinished": [{"case": label, "reason": why} for label, why in result.unfinished],
         "plots": plots,
@@ -438,12 +443,13 @@ def sweep_lines(d: dict) -> list[str]:
                    f"early (diverged) {d['n_simulations_stopped']}")
     out.append(f"  diverged       : {d['n_diverged']} (unstable verdict or stopped "
                "simulation)")
-    if d["verdicts"]:
-        out.append("  verdict        : " + ", ".join(f"{k} {v}" for k, v in
-                                                     sorted(d["verdicts"].items())))
-    if d["sampled_verdicts"]:
-        out.append("  sampled verdict: " + ", ".join(f"{k} {v}" for k, v in
-                                                     sorted(d["sampled_verdicts"].items())))
+    from zerodyn.analysis.measures import columns
+
+    for c in columns("verdict", mapped=True):      # those of the verdict map
+        counts = d["verdict_counts"].get(c.key)
+        if counts:
+            out.append(f"  {c.label:15s}: " + ", ".join(f"{k} {v}" for k, v in
+                                                        sorted(counts.items())))
     for f in d["failed"][:10]:
         label = ", ".join(f"{k}={v:g}" for k, v in f["values"].items())
         out.append(f"  failed  {label}: {f['error']}")

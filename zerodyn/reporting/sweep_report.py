@@ -242,20 +242,6 @@ def _verdict_handles():
     return [Rectangle((0, 0), 1, 1, color=VERDICT_COLORS[v]) for v in _VERDICTS]
 
 
-def _measure_columns(kind: str, *, mapped: bool = False) -> list:
-    """The sweep columns of the registered stability measures of one kind (``"rate"``
-    or ``"verdict"``; ``mapped``: only the verdicts of the verdict map), the study's
-    verdict first among the verdicts."""
-    from zerodyn.analysis.measures import MEASURES, verdict_keys
-
-    cols = [c for m in MEASURES for c in m.columns
-            if c.kind == kind and (c.mapped or not mapped)]
-    if kind == "verdict":
-        order = verdict_keys()
-        cols.sort(key=lambda c: order.index(c.key))
-    return cols
-
-
 def verdict_map_columns() -> tuple[str, ...]:
     """The verdict columns the verdict map draws: those the registered stability
     measures mark ``mapped`` (:mod:`zerodyn.analysis.measures`), the study's verdict
@@ -266,7 +252,9 @@ def verdict_map_columns() -> tuple[str, ...]:
     tuple of str
         ``("verdict", "sampled_verdict")`` for the shipped measures.
     """
-    return tuple(c.key for c in _measure_columns("verdict", mapped=True))
+    from zerodyn.analysis.measures import columns
+
+    return tuple(c.key for c in columns("verdict", mapped=True))
 
 
 def plot_verdict_map(table, axes, ax=None, *, columns=None, legend=True):
@@ -341,7 +329,9 @@ def _save_poles(t, axes, note, path):
             plot_sweep_lines(t, axes[0], freqs, ax=a0,
                              labels=[_mode_label(c) for c in freqs],
                              ylabel="pole frequency at t = 0 [rad/s]")
-        rates = _measure_columns("rate")
+        from zerodyn.analysis.measures import columns
+
+        rates = columns("rate")
         plot_sweep_lines(t, axes[0], [c.key for c in rates], ax=a1,
                          labels=[c.label for c in rates], ylabel="growth [1/s]")
         a1.axhline(0.0, color="k", lw=0.6)

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from zerodyn.analysis.measures import MEASURES, verdict_keys
+from zerodyn.analysis.measures import MEASURES, columns
 from zerodyn.analysis.modes import modes_by_coordinate
 from zerodyn.errors import ZerodynWarning
 from zerodyn.params import Params
@@ -49,12 +49,10 @@ __all__ = ["SweepSettings", "run_case", "accepts", "records_table", "mode_column
 #: Record statuses of a finished case.
 STATUSES = ("ok", "failed")
 #: The sweep columns of the registered stability measures
-#: (:mod:`zerodyn.analysis.measures`): each measure's rate and verdict.
-_MEASURE_COLUMNS = tuple(c for m in MEASURES for c in m.columns)
-#: The rate columns (floats, 1/s) in registry order, and the verdict columns with the
-#: study's verdict first.
-RATE_COLUMNS = tuple(c.key for c in _MEASURE_COLUMNS if c.kind == "rate")
-VERDICT_COLUMNS = verdict_keys()
+#: (:mod:`zerodyn.analysis.measures`): the rates (floats, 1/s) in registry order, and
+#: the verdicts with the study's verdict first.
+RATE_COLUMNS = tuple(c.key for c in columns("rate"))
+VERDICT_COLUMNS = tuple(c.key for c in columns("verdict"))
 #: Keys of a record's ``results``.
 RESULT_KEYS = ("mode_frequencies_rad_s", *RATE_COLUMNS, *VERDICT_COLUMNS,
                "poles_wall_time_s",

@@ -27,7 +27,7 @@ from zerodyn.analysis.measures import frozen_poles, sampled_poles, transition_gr
 from zerodyn.analysis.measures.base import (Column, Measure, ReportColumn, StudyInputs,
                                             growth_threshold, verdict)
 
-__all__ = ["MEASURES", "PRIMARY", "primary", "by_name", "verdict_keys", "Measure",
+__all__ = ["MEASURES", "PRIMARY", "primary", "by_name", "verdict_keys", "columns", "Measure",
            "Column", "ReportColumn", "StudyInputs", "growth_threshold", "verdict"]
 
 #: The registered measures, in the order they are computed and shown (a measure that
@@ -88,9 +88,39 @@ def verdict_keys() -> tuple[str, ...]:
     return (first.verdict_key, *(m.verdict_key for m in MEASURES if m is not first))
 
 
+def columns(kind: str, *, mapped: bool = False) -> list[Column]:
+    """The sweep columns of the registered measures of one kind.
+
+    Parameters
+    ----------
+    kind : {'rate', 'verdict'}
+        The growth rates (registry order) or the verdicts (the study's verdict first,
+        then registry order).
+    mapped : bool, keyword-only
+        Only the verdicts drawn on the sweep's verdict map.
+
+    Returns
+    -------
+    list of Column
+    """
+    cols = [c for m in MEASURES for c in m.columns
+            if c.kind == kind and (c.mapped or not mapped)]
+    if kind == "verdict":
+        order = verdict_keys()
+        cols.sort(key=lambda c: order.index(c.key))
+    return cols
+
+
+#: Keys of ``zerodyn poles --json`` that the study writes itself (no measure may
+#: declare them).
+STUDY_KEYS = ("transform_min_singular_value", "internal_coordinates",
+              "growth_threshold_per_s", "damping_ratio", "damping_in", "stiffness_model",
+              "servo_poles", "wall_time_s")
+
+
 def _check(measures) -> None:
     """Names and keys unique, every measure after those it reads."""
-    seen, keys = [], set()
+    seen, keys = [], set(STUDY_KEYS)
     for m in measures:
         missing = [r for r in getattr(m, "requires", ()) if r not in seen]
         if not m.name or m.name in seen or missing:
