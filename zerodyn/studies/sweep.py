@@ -57,12 +57,15 @@ class SweepResult:
     ----------
     table : pandas.DataFrame
         One row per finished case of the grid, in grid order: ``case``, the swept
-        parameters, ``status``, ``verdict``, ``sampled_verdict``,
+        parameters, ``status``, the verdict of every registered stability measure
+        (:data:`zerodyn.studies.case.VERDICT_COLUMNS`: ``verdict``,
+        ``frozen_verdict``, ``sampled_verdict``),
         ``pole_frequency_<q>_rad_s`` (the frequency |Im p| at t = 0 of the mode of
         each internal coordinate q, e.g. ``pole_frequency_phi2_rad_s`` for the
         link-2 mode of the paper's arm: told apart by :func:`~zerodyn.analysis.modes.modes_by_coordinate`,
-        so that a column follows one mode across a crossing of frequencies),
-        ``max_real_part`` and ``sampled_max_real_part`` (1/s), ``ftle_per_s``,
+        so that a column follows one mode across a crossing of frequencies), the
+        rate of every measure (:data:`zerodyn.studies.case.RATE_COLUMNS`, 1/s:
+        ``max_real_part``, ``ftle_per_s``, ``sampled_max_real_part``),
         ``max_position_error_m``, ``max_force_error_n``, ``completed``,
         ``sim_t_end_s``, ``diverged_reason``, ``contact_lost_s`` (s, or NaN),
         ``wall_time_s``, ``digest``, ``error``, ``worker`` (``host/pid``),
