@@ -5,7 +5,9 @@ errors → progress → outputs → params → symbolic → model → trajectori
 control → simulation → task → iosys → analysis → studies → reporting → cli. An import
 inside a function may reach to the right only for the plotting conveniences listed in
 :data:`TO_THE_RIGHT` (``TaskResult.plot`` draws through ``zerodyn.reporting``), so that
-analysis code never pulls in matplotlib at import.
+analysis code never pulls in matplotlib at import. No two modules import each other,
+directly or through others, except through a result object's conversion methods
+(:data:`CONVERSIONS`).
 """
 
 import ast
@@ -88,3 +90,69 @@ def test_importing_zerodyn_is_light():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ["False", "False"], out
+
+
+#: A result object's conversions (to a dict, Markdown, HTML, console lines, the paper
+#: comparison, a plot) may import the module that converts it, which imports the
+#: object's class back: the one kind of cycle allowed.
+CONVERSIONS = {"to_dict", "from_dict", "to_markdown", "to_html", "summary_lines",
+               "comparison", "plot"}
+
+
+def _module_graph():
+    """module -> the package's modules it imports (anywhere in its text but inside a
+    conversion method, :data:`CONVERSIONS`), ``zerodyn`` itself (the lazy public API)
+    left out."""
+    names = {}
+    for path in ROOT.rglob("*.py"):
+        name = ".".join(path.relative_to(ROOT.parent).with_suffix("").parts)
+        names[name.removesuffix(".__init__")] = path
+    graph = {}
+    for name, path in names.items():
+        deps = set()
+        for function, mod in imports(path):
+            if function in CONVERSIONS:
+                continue
+            deps.add(mod)
+            deps.update(f"{mod}.{a}" for a in _imported_names(path, mod))
+        graph[name] = {d for d in deps if d in names and d not in (name, "zerodyn")}
+    return graph
+
+
+def _imported_names(path: Path, module: str):
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.module == module and not node.level:
+            yield from (a.name for a in node.names)
+
+
+def test_no_module_imports_itself_through_others():
+    """No cycle of imports between modules (inside functions included): a cycle means
+    two modules that can only be understood together, as control/outputs.py and
+    control/flexible.py once were."""
+    graph, index, low, stack, on, cycles = _module_graph(), {}, {}, [], set(), []
+
+    def visit(v):                       # Tarjan's strongly connected components
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    assert not cycles, cycles
