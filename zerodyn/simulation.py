@@ -23,13 +23,15 @@ low at tight tolerance.
 ``method`` chooses how the loop runs (:data:`INTEGRATORS`):
 
 ``"compiled"``
-    The whole loop in the generated C of :mod:`zerodyn.symbolic.loop`: measurement,
-    the flexible hybrid controller, zero-order hold and an embedded DOP853 restarted
-    every sample exactly as ``solve_ivp`` restarts it (the same initial step, error
-    norm and step-size control), in chunks of :data:`CHUNK` samples between which
-    Python checks progress. It serves the :class:`~zerodyn.plant.ArmPlant` against a
-    straight line with the :class:`~zerodyn.control.FlexibleHybridController` or the
-    :class:`~zerodyn.control.RigidHybridController` on polynomial desired motions
+    The whole loop in C (:mod:`zerodyn.symbolic.loop`): the generated measurement and
+    controller sample, zero-order hold and an embedded DOP853 restarted every sample
+    exactly as ``solve_ivp`` restarts it (the same initial step, error norm and
+    step-size control), in chunks of :data:`CHUNK` samples between which Python checks
+    progress. It serves the :class:`~zerodyn.plant.ArmPlant` against a straight line
+    with any controller whose sample is generated
+    (:class:`~zerodyn.control.library.GeneratedSample`: the flexible hybrid and rigid
+    controllers, or one registered by
+    :func:`~zerodyn.control.register_controller`) on polynomial desired motions
     (:func:`compiled_loop_unavailable` says why another pair is not served).
 ``"DOP853"``, ``"RK45"``, ``"Radau"``, ``"BDF"``, ``"LSODA"``
     The Python loop: ``controller.step`` in Python and ``scipy.integrate.solve_ivp``
@@ -111,7 +113,7 @@ class CompiledLoop:
     ----------
     plant : ArmPlant
         The plant (straight-line contact surface).
-    controller : FlexibleHybridController or RigidHybridController
+    controller : GeneratedSample
         The controller (straight-line constraint, polynomial desired motions).
     period : float, s
         Sampling period of the controller (zero-order hold).
@@ -134,12 +136,13 @@ class CompiledLoop:
         why = compiled_loop_unavailable(plant, controller)
         if why:
             raise ValueError(f"method = 'compiled' is not available: {why}")
-        from zerodyn.model import load_kernels
+        from zerodyn.control.library import loop_library
+        from zerodyn.symbolic.loop import entry_layouts, record_layout, state_layout
 
         self.plant, self.controller = plant, controller
         self.n_links = plant.arm.n_links
         self.nstates = plant.nstates
-        self.library = load_kernels(n_links=self.n_links)
+        self.library = loop_library(type(controller), self.n_links)
         bounds = np.full(self.nstates, np.inf) if bounds is None else np.asarray(
             bounds, float)
         if bounds.shape != (self.nstates,):
@@ -147,18 +150,27 @@ class CompiledLoop:
         self.data = compiled_loop_data(plant, controller, period=period, rtol=rtol,
                                        atol=atol, bounds=bounds, fixed_steps=fixed_steps)
         self.period = float(period)
-        self.row = 1 + self.nstates + self.n_links + plant.layout.size
+        #: What ``run`` advances and what it records per sample (named layouts).
+        self.state_layout = state_layout(self.n_links)
+        self.record_layout = record_layout(self.n_links, plant.layout.vector)
+        self._io = io = entry_layouts(self.n_links)
+        # offsets of the entry points' small vectors, looked up once (run is called
+        # every chunk)
+        self._at = {name: {k: io[name].offset(k) for k in io[name].leaves}
+                    for name in ("run", "info", "interval", "step_in", "step_out")}
         self._run = self.library.function("run_samples")
         self._integrate = self.library.function("loop_integrate")
         self._controller = self.library.function("loop_controller")
+        self._measure = self.library.function("loop_measure")
 
     def run(self, state, k0: int, count: int, last: int):
         """Advance samples ``k0 … k0 + count − 1`` (``last``: the run's final sample).
 
         Parameters
         ----------
-        state : ndarray, shape (nstates + 2 + n,)
-            [X, controller state, held torque], updated in place.
+        state : ndarray, shape (state_layout.size,)
+            :func:`~zerodyn.symbolic.loop.state_layout` (the plant's state, the
+            controller's, the held torque), updated in place.
         k0 : int
             First sample to run.
         count : int
@@ -168,8 +180,8 @@ class CompiledLoop:
 
         Returns
         -------
-        records : ndarray, shape (rows, 1 + nstates + n + ny)
-            ``[t, X, τ, y]`` per sample written.
+        records : ndarray, shape (rows, record_layout.size)
+            One row of :func:`~zerodyn.symbolic.loop.record_layout` per sample written.
         status : str
             ``chunk``, ``controller``, ``integrator``, ``bounds`` or ``last`` (see
             :mod:`zerodyn.symbolic.loop`).
@@ -185,16 +197,22 @@ class CompiledLoop:
         """
         from zerodyn.symbolic.loop import STATUS
 
-        if state.dtype != np.float64 or state.shape != (self.nstates + 2 + self.n_links,) \
+        if state.dtype != np.float64 or state.shape != (self.state_layout.size,) \
                 or not state.flags.c_contiguous:
-            raise ValueError("state must be a contiguous float64 array [X, xc (2), u (n)]")
-        records = np.empty((count, self.row))
-        span = np.array([k0, count, last], dtype=float)
-        info = np.zeros(5)
+            blocks = ", ".join(f"{k} {shape}" for k, (_, shape)
+                               in self.state_layout.leaves.items())
+            raise ValueError(f"state must be a contiguous float64 array of shape "
+                             f"({self.state_layout.size},): {blocks}")
+        records = np.empty((count, self.record_layout.size))
+        run, got = self._at["run"], self._at["info"]
+        span = np.empty(self._io["run"].size)
+        span[run["k0"]], span[run["count"]], span[run["last"]] = k0, count, last
+        info = np.zeros(self._io["info"].size)
         self._run(self.data.ctypes.data, state.ctypes.data, span.ctypes.data,
                   records.ctypes.data, info.ctypes.data)
-        return (records[:int(info[0])], STATUS[int(info[1])], float(info[2]),
-                float(info[3]), int(info[4]))
+        return (records[:int(info[got["rows"]])], STATUS[int(info[got["status"]])],
+                float(info[got["t"]]), float(info[got["condition"]]),
+                int(info[got["n_rhs"]]))
 
     def integrate(self, X, tau, t0: float, t1: float, *, fixed_steps: int = 0):
         """The plant state at ``t1`` from ``X`` at ``t0`` under the held torque ``tau``.
@@ -219,13 +237,38 @@ class CompiledLoop:
         u = np.ascontiguousarray(tau, dtype=float)
         if out.shape != (self.nstates,) or u.shape != (self.n_links,):
             raise ValueError(f"X must have shape ({self.nstates},) and tau ({self.n_links},)")
-        span = np.array([t0, t1, fixed_steps, 0.0])
+        span = self._io["interval"].pack(dict(t0=t0, t1=t1, fixed=fixed_steps, n_rhs=0))
         self._integrate(self.data.ctypes.data, u.ctypes.data, span.ctypes.data,
                         out.ctypes.data)
-        if span[3] < 0:
+        n_rhs = span[self._at["interval"]["n_rhs"]]
+        if n_rhs < 0:
             raise RuntimeError(f"the step size fell below the spacing of the numbers in "
                                f"[{t0:g}, {t1:g}] s")
-        return out, int(span[3])
+        return out, int(n_rhs)
+
+    def measure(self, X, tau) -> np.ndarray:
+        """The compiled loop's measurement (:func:`zerodyn.plant.measurement_program`)
+        of the plant state ``X`` under the held torque ``tau``.
+
+        Parameters
+        ----------
+        X : ndarray, shape (nstates,)
+            Plant state.
+        tau : ndarray, shape (n,), N m
+            Torque held at that instant (Ḟ depends on the acceleration under it).
+
+        Returns
+        -------
+        ndarray, shape (6n + 8,)
+            As :meth:`zerodyn.plant.ArmPlant.measure` (:class:`MeasurementLayout`).
+        """
+        X = np.ascontiguousarray(X, dtype=float)
+        u = np.ascontiguousarray(tau, dtype=float)
+        if X.shape != (self.nstates,) or u.shape != (self.n_links,):
+            raise ValueError(f"X must have shape ({self.nstates},) and tau ({self.n_links},)")
+        y = np.empty(self.plant.layout.size)
+        self._measure(self.data.ctypes.data, X.ctypes.data, u.ctypes.data, y.ctypes.data)
+        return y
 
     def controller_step(self, t: float, xc, y, *, repeat: int = 1):
         """One controller step in C: (τ, next controller state, condition number).
@@ -234,8 +277,8 @@ class CompiledLoop:
         ----------
         t : float, s
             Time of the sample.
-        xc : ndarray, shape (0,) or (2,)
-            Controller state (the force-rate estimator's).
+        xc : ndarray, shape (nstates,)
+            Controller state (at most :data:`~zerodyn.symbolic.loop.NCMAX` entries).
         y : ndarray, shape (6n + 8,)
             Measurement.
         repeat : int
@@ -258,16 +301,18 @@ class CompiledLoop:
         y = np.ascontiguousarray(y, dtype=float)
         if y.shape != (self.plant.layout.size,):
             raise ValueError(f"y must have shape ({self.plant.layout.size},)")
-        state = np.zeros(4)
-        state[:len(xc)] = xc
-        state[2], state[3] = repeat, t
-        out = np.zeros(self.n_links + 4)
-        self._controller(self.data.ctypes.data, y.ctypes.data, state.ctypes.data,
+        step_in, step_out = self._io["step_in"], self._io["step_out"]
+        args = np.zeros(step_in.size)
+        at = self._at["step_in"]
+        args[at["xc"]:at["xc"] + len(xc)] = xc
+        args[at["repeat"]], args[at["t"]] = repeat, t
+        out = np.zeros(step_out.size)
+        self._controller(self.data.ctypes.data, y.ctypes.data, args.ctypes.data,
                          out.ctypes.data)
-        n = self.n_links
-        if out[n + 2] == 1:
-            raise self.singular(t, float(out[n + 3]))
-        return out[:n].copy(), out[n:n + 2].copy()[:len(xc)], float(out[n + 3])
+        v = step_out.unpack(out)
+        if v["status"] == 1:
+            raise self.singular(t, float(v["condition"]))
+        return v["tau"].copy(), v["xc_next"][:len(xc)].copy(), float(v["condition"])
 
     def singular(self, t: float, condition: float):
         """The controller's :class:`SingularConfigurationError` at ``t`` (its message
@@ -285,13 +330,7 @@ class CompiledLoop:
         SingularConfigurationError
             The exception (not raised).
         """
-        from zerodyn.control.rigid import RigidHybridController, _singular
-
-        if type(self.controller) is RigidHybridController:
-            return _singular(t, condition, self.controller.max_condition)
-        from zerodyn.control.flexible import SingularConfigurationError
-
-        return SingularConfigurationError(t, condition, self.controller.max_condition)
+        return self.controller.singular_error(t, condition)
 
 
 def compiled_loop_unavailable(plant, controller) -> str | None:
@@ -302,61 +341,53 @@ def compiled_loop_unavailable(plant, controller) -> str | None:
     plant : object
         The plant; served: an :class:`~zerodyn.plant.ArmPlant` on a straight line.
     controller : object
-        The controller; served: a :class:`~zerodyn.control.flexible.FlexibleHybridController`
-        or :class:`~zerodyn.control.rigid.RigidHybridController` on a straight line,
-        on an arm of the plant's number of links, with polynomial desired motions.
+        The controller; served: a
+        :class:`~zerodyn.control.library.GeneratedSample` on a straight line, on an
+        arm of the plant's number of links, with polynomial desired motions.
 
     Returns
     -------
     str or None
         The first reason found, or None.
     """
-    from zerodyn.control.flexible import FlexibleHybridController
-    from zerodyn.control.rigid import RigidHybridController
+    from zerodyn.control.library import GeneratedSample
     from zerodyn.plant import ArmPlant
+    from zerodyn.symbolic.loop import NCOEF
     from zerodyn.trajectories import PolynomialTrajectory
 
     if type(plant) is not ArmPlant:
         return f"the plant is a {type(plant).__name__}, not an ArmPlant"
     if plant._env is None:
         return "the contact surface is not a straight line"
-    if type(controller) not in (FlexibleHybridController, RigidHybridController):
-        return (f"the controller is a {type(controller).__name__}, not the "
-                "FlexibleHybridController or the RigidHybridController")
+    if not isinstance(controller, GeneratedSample):
+        return (f"the controller {type(controller).__name__} has no generated sample "
+                "(zerodyn.control.library.GeneratedSample)")
     if not controller.constraint.is_line:
         return "the controller's constraint is not a straight line"
     if controller.arm.n_links != plant.arm.n_links:
         return "the controller's arm and the plant's arm differ in the number of links"
-    for name, tr in ([("position", controller.position), ("force", controller.force)]
-                     + [(e.name, tr) for e, tr in zip(controller.extra,
-                                                       controller.extra_trajectories)]):
+    names = {f"extra{j}": e.name for j, e in enumerate(getattr(controller, "extra", ()))}
+    for role, tr in controller.loop_trajectories().items():
+        name = names.get(role, role)
         if type(tr) is not PolynomialTrajectory:
             return f"the {name} trajectory is a {type(tr).__name__}, not a polynomial"
+        if len(tr.coeffs) > NCOEF:
+            return (f"the {name} trajectory has {len(tr.coeffs)} coefficients, more than "
+                    f"the compiled loop's {NCOEF}")
     return None
-
-
-def _trajectory_record(tr, nder: int) -> list:
-    coeffs = tr._derivative_coeffs(nder)
-    width = len(coeffs[0])
-    offset, scale = tr._affine()
-    out = [float(tr.hold), tr.t_start, tr.t_end, offset, scale, nder, width]
-    out += [len(c) for c in coeffs]
-    for c in coeffs:
-        out += list(c) + [0.0] * (width - len(c))
-    return out
 
 
 def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: float,
                        bounds, fixed_steps: int = 0) -> np.ndarray:
-    """The data vector of the compiled loop, in the order :mod:`zerodyn.symbolic.loop`
-    reads it (plant, controller, gains, desired motions, extra outputs).
+    """The data vector of the compiled loop, packed by the names of its layout
+    (:func:`zerodyn.symbolic.loop.data_layout`).
 
     Parameters
     ----------
     plant : ArmPlant
         The plant (parameters and contact surface).
-    controller : FlexibleHybridController or RigidHybridController
-        The controller (model, gains, desired motions, force-rate estimator).
+    controller : GeneratedSample
+        The controller (its :meth:`loop_data`).
     period : float, s, keyword-only
         Sampling period.
     rtol, atol : float, keyword-only
@@ -371,44 +402,13 @@ def compiled_loop_data(plant, controller, *, period: float, rtol: float, atol: f
     ndarray, float64, C-contiguous
         The flat data vector.
     """
-    from zerodyn.control.force_rate import FORCE_RATE_METHODS
-    from zerodyn.control.outputs import ZERO_ROW_RTOL
+    from zerodyn.symbolic.loop import data_layout
 
-    from zerodyn.control.rigid import RigidHybridController
-
-    c, arm = controller, controller.arm
-    N = plant.arm.nq
-    zero = np.zeros(2)
-    E = c.constraint.E(zero)
-    Eit = np.linalg.inv(E).T
-    rigid = type(c) is RigidHybridController
-    damped = not rigid and c.damping_matrix is not None
-    if rigid:
-        fr = (0, 0.0, 0.0, 1.0)
-    else:
-        f = c.force_rate
-        fr = (FORCE_RATE_METHODS.index(f.method), f.cutoff,
-              1.0 - math.exp(-f.cutoff * f.period), f.period)
-    data = [period, rtol, atol, c.max_condition, ZERO_ROW_RTOL, fr[0], fr[1], fr[2],
-            fixed_steps, float(damped), fr[3], float(rigid)]
-    data += list(bounds) + list(plant._p) + list(arm.p) + list(plant._env)
-    data += list(arm.K_flat)
-    data += list(c.damping_matrix.ravel()) if damped else [0.0] * (N * N)
-    data += list(np.ravel(E)) + list(np.ravel(Eit)) + [c.constraint.s(zero)]
-    if rigid:
-        k = c.gains
-        data += [k.K_v, k.K_p, k.K_nv, k.K_f, k.K_fi, float(c.use_measured_tip), c.period]
-        data += _trajectory_record(c.position, 2) + _trajectory_record(c.force, 0)
-        data += [len(c.extra)]
-        for row, tr in zip(c._extra_rows, c.extra_trajectories):
-            data += list(row) + _trajectory_record(tr, 2)
-        return np.ascontiguousarray(data, dtype=float)
-    data += list(c.gains) + list(c.extra_gains)
-    data += _trajectory_record(c.position, 4) + _trajectory_record(c.force, 2)
-    data += [len(c.extra)]
-    for e, tr, degree in zip(c.extra, c.extra_trajectories, c.extra_degrees):
-        data += [degree] + list(np.asarray(e.c, float)) + _trajectory_record(tr, degree)
-    return np.ascontiguousarray(data, dtype=float)
+    n, P = plant.arm.n_links, len(plant._p)
+    layout = data_layout(n, P, type(controller).data_block(n, P))
+    loop = dict(T=period, rtol=rtol, atol=atol, fixed=fixed_steps, bounds=bounds,
+                p=plant._p, env=plant._env)
+    return layout.pack(dict(loop=loop, controller=controller.loop_data()))
 
 
 def simulate_sampled(plant, controller, *, t_end: float, period: float, X0=None,
@@ -484,9 +484,9 @@ def _simulate_compiled(plant, controller, X, *, n_steps, period, rtol, atol, sta
     start = _time.perf_counter()
     loop = CompiledLoop(plant, controller, period=period, rtol=rtol, atol=atol,
                         bounds=bounds)
-    n, ns = loop.n_links, plant.nstates
-    state = np.zeros(ns + 2 + n)
-    state[:ns] = X
+    sl, rl = loop.state_layout, loop.record_layout
+    state = np.zeros(sl.size)
+    state[sl.slice("X")] = X
     chunks, message, n_rhs, k = [], None, 0, 0
     while k <= n_steps:
         count = min(CHUNK, n_steps + 1 - k)
@@ -505,7 +505,7 @@ def _simulate_compiled(plant, controller, X, *, n_steps, period, rtol, atol, sta
                        "size is less than spacing between numbers.")
             break
         if status == "bounds":
-            Xn = state[:ns]
+            Xn = state[sl.slice("X")]
             why = _check_divergence(Xn, state_limit) or (guard(t + period, Xn)
                                                          if guard else None)
             if why is None:
@@ -519,9 +519,9 @@ def _simulate_compiled(plant, controller, X, *, n_steps, period, rtol, atol, sta
         notify(progress, k, n_steps)
     notify(progress, n_steps, n_steps)
     rec = np.concatenate(chunks)
-    return SampledRun(time=rec[:, 0].copy(), states=rec[:, 1:1 + ns].copy(),
-                      inputs=rec[:, 1 + ns:1 + ns + n].copy(),
-                      measurements=rec[:, 1 + ns + n:].copy(), completed=message is None,
+    return SampledRun(time=rec[:, rl.offset("t")].copy(), states=rec[:, rl.slice("X")].copy(),
+                      inputs=rec[:, rl.slice("tau")].copy(),
+                      measurements=rec[:, rl.slice("y")].copy(), completed=message is None,
                       message=message, wall_time=_time.perf_counter() - start,
                       n_rhs=n_rhs, method="compiled")
 

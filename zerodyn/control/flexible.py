@@ -24,189 +24,27 @@ Paper eqs (8)–(24); ERRATA.md.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from zerodyn.control import outputs
+from zerodyn.control.flexible_sample import (data_block, initial_program, input_layout,
+                                             loop_calls, output_layout, sample_program)
 from zerodyn.control.force_rate import ForceRateEstimator
-from zerodyn.errors import ComputationError
+from zerodyn.control.library import GeneratedSample
+from zerodyn.control.terms import (HybridTerms, SingularConfigurationError, hybrid_terms,
+                                   hybrid_terms_batch)
 from zerodyn.model import ArmModel
 from zerodyn.plant import measurement_layout
-from zerodyn.trajectories import (Constraint, EDerivatives, Trajectory, inv_T_derivatives,
-                                  require_order)
+from zerodyn.trajectories import (Constraint, EDerivatives, InverseTransposeDerivatives,
+                                  Trajectory, require_order, trajectory_data)
 
 __all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationError", "hybrid_terms",
            "hybrid_terms_batch"]
 
 
-class SingularConfigurationError(ComputationError):
-    """The decoupling matrix of eq (15) lost rank; names the time and condition number.
-
-    Parameters
-    ----------
-    t : float, s
-        Time of the sample.
-    condition : float
-        Condition number of the decoupling matrix found (inf when it is singular).
-    threshold : float
-        The largest condition number accepted (``max_condition``).
-    """
-
-    def __init__(self, t: float, condition: float, threshold: float):
-        super().__init__(f"singular configuration at t = {t:.6g} s: condition number of "
-                         f"J̃_P M0⁻¹ D is {condition:.3e} (limit {threshold:.1e})")
-        self.t = t
-        self.condition = condition
-
-
-@dataclass(frozen=True)
-class HybridTerms:
-    """The controller's model quantities at one state (eqs 11–15).
-
-    Attributes
-    ----------
-    J_F : ndarray, shape (2, 2)
-    J_P : ndarray, shape (2, N)
-    J_tilde : ndarray, shape (2, N)
-        J̃_P = ∂(J_P x + J_F F)/∂x at fixed F.
-    v1 : ndarray, shape (2,)
-    decoupling : ndarray, shape (2, n)
-        J̃_P M0⁻¹ D, the coefficient of τ in eq (15).
-    w : ndarray, shape (N,)
-        M0⁻¹ (J0ᵀ F + K x).
-    r2_ddot, r2_dddot : ndarray, shape (2,)
-        The model's r̈2 = g (eq 11) and r⃛2 (eq 12).
-    M0_inv : ndarray, shape (N, N)
-    J0 : ndarray, shape (2, N)
-    w_dot, w_ddot : ndarray, shape (N,)
-        ẇ and ẅ at ẍ = 0, F̈ = 0 (the parts of the derivatives of w without the input).
-    dw_dx : ndarray, shape (N, N)
-        ∂w/∂x at fixed F.
-    """
-
-    J_F: np.ndarray
-    J_P: np.ndarray
-    J_tilde: np.ndarray
-    v1: np.ndarray
-    decoupling: np.ndarray
-    w: np.ndarray
-    r2_ddot: np.ndarray
-    r2_dddot: np.ndarray
-    M0_inv: np.ndarray
-    J0: np.ndarray
-    w_dot: np.ndarray
-    w_ddot: np.ndarray
-    dw_dx: np.ndarray
-
-    def row(self, k: int) -> "HybridTerms":
-        """The terms of state ``k`` of a batch (:func:`hybrid_terms_batch`).
-
-        Parameters
-        ----------
-        k : int
-            Index along the batch's leading axis.
-
-        Returns
-        -------
-        HybridTerms
-            Each field without the leading axis, as :func:`hybrid_terms` gives it.
-        """
-        return HybridTerms(*(getattr(self, f.name)[k] for f in dataclasses.fields(self)))
-
-
-def hybrid_terms(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
-    """Evaluate the quantities of eqs (11)–(15) under approximations 5 and 6.
-
-    With M0 = M(θ, 0), J0 = J(θ, 0), the directional derivatives M0' = Σ ∂M0/∂θk θ̇k,
-    M0'' = Σ ∂²M0/∂θk∂θl θ̇k θ̇l (likewise J0', J0'') and w = M0⁻¹(J0ᵀF + Kx):
-
-    * g = −J0 w, J_F = −J0 M0⁻¹ J0ᵀ, J_P = −J0 M0⁻¹ K;
-    * J̃_P = J_P, with its θ columns j adding −∂J0/∂θj w − J0 M0⁻¹(∂J0ᵀ/∂θj F − ∂M0/∂θj w);
-    * ẇ = M0⁻¹(J0'ᵀF + J0ᵀḞ + Kẋ − M0' w), r⃛2 = −J0' w − J0 ẇ;
-    * ẅ = M0⁻¹(J0''ᵀF + 2J0'ᵀḞ − 2M0' ẇ − M0'' w), v1 = −J0'' w − 2J0' ẇ − J0 ẅ.
-
-    The arithmetic runs in the generated kernel ``hybrid_full``
-    (:mod:`zerodyn.symbolic.kernels`).
-
-    Parameters
-    ----------
-    arm : ArmModel
-        The arm whose compiled kernels evaluate the terms.
-    q, qd : ndarray, shape (N,)
-        Generalised coordinates [θ, φ] (rad) and their rates (rad/s).
-    F, Fdot : ndarray, shape (2,)
-        Measured force of the end effector on the environment and its rate, N and
-        N/s.
-
-    Returns
-    -------
-    HybridTerms
-    """
-    out = arm._hybrid_full(np.ascontiguousarray(q, dtype=float),
-                           np.ascontiguousarray(qd, dtype=float),
-                           np.ascontiguousarray(F, dtype=float),
-                           np.ascontiguousarray(Fdot, dtype=float), arm.p, arm.K_flat)
-    v = arm.kernels["hybrid_full"].unpack(out)
-    return HybridTerms(v["J_F"], v["J_P"], v["J_tilde"], v["v1"], v["decoupling"], v["w"],
-                       v["g"], v["r3"], v["M0_inv"], v["J0"], v["w_dot"], v["w_ddot"],
-                       v["dw_dx"])
-
-
-def hybrid_terms_batch(arm: ArmModel, q, qd, F, Fdot) -> HybridTerms:
-    """:func:`hybrid_terms` at many states in one call of the kernel ``hybrid_full``.
-
-    Parameters
-    ----------
-    arm : ArmModel
-        The arm whose compiled kernels evaluate the terms.
-    q, qd : ndarray, shape (count, N)
-        Generalised coordinates (rad, m) and their rates, one state a row.
-    F, Fdot : ndarray, shape (count, 2) or (2,)
-        Measured force (N) and its rate (N/s), stacked or one value shared by all
-        states.
-
-    Returns
-    -------
-    HybridTerms
-        Each field stacked along a leading axis of length count.
-    """
-    from zerodyn.model import unpack_batch
-
-    def arr(v):
-        return np.ascontiguousarray(v, dtype=float)
-
-    out = arm._hybrid_full_batch(arr(q), arr(qd), arr(F), arr(Fdot), arm.p, arm.K_flat)
-    v = unpack_batch(arm.kernels["hybrid_full"], out)
-    return HybridTerms(v["J_F"], v["J_P"], v["J_tilde"], v["v1"], v["decoupling"], v["w"],
-                       v["g"], v["r3"], v["M0_inv"], v["J0"], v["w_dot"], v["w_ddot"],
-                       v["dw_dx"])
-
-
-def _condition_2x2(A) -> float:
-    """2-norm condition number of a 2×2 matrix in closed form (inf if singular).
-
-    With f = ‖A‖_F² and r = √(f² − 4 det²), σ_max² = (f + r)/2 and σ_min² = 2det²/(f + r),
-    so cond = (f + r)/(2|det|): no cancellation, accurate to about eps·cond.
-    """
-    fro2 = A[0, 0] ** 2 + A[0, 1] ** 2 + A[1, 0] ** 2 + A[1, 1] ** 2
-    det = abs(A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])
-    if det == 0.0 or not np.isfinite(fro2):
-        return float("inf")
-    root = np.sqrt(max(fro2 * fro2 - 4.0 * det * det, 0.0))
-    return float((fro2 + root) / (2.0 * det))
-
-
-def _solve2(A, b):
-    """x = A⁻¹ b for a 2×2 A by Cramer's rule (A is checked nonsingular by the caller)."""
-    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-    return np.array([(A[1, 1] * b[0] - A[0, 1] * b[1]) / det,
-                     (A[0, 0] * b[1] - A[1, 0] * b[0]) / det])
-
-
-class FlexibleHybridController:
+class FlexibleHybridController(GeneratedSample):
     """Dynamic hybrid position/force controller of the paper, sampled every T.
 
     Parameters
@@ -273,12 +111,6 @@ class FlexibleHybridController:
         self.max_condition = max_condition
         self.damping_matrix = None if damping_matrix is None else np.asarray(
             damping_matrix, float)
-        self._frame = None
-        if self.constraint.is_line:
-            E = self.constraint.E(arm.x0[:2] * 0.0)
-            Z = np.zeros((2, 2))
-            self._frame = (EDerivatives(E, Z, Z, Z), inv_T_derivatives(E, Z, Z))
-            self._s_offset = self.constraint.s(np.zeros(2))
         p = arm.params
         self.gains = (p.K_Pt, p.K_Pa, p.K_Pv, p.K_Pp, p.K_Fv, p.K_Fp)
         self.extra_gains = p.extra_servo_gains
@@ -288,9 +120,117 @@ class FlexibleHybridController:
             raise ValueError("damping in the controller's model is not available with an "
                              "extra output of relative degree 4")
 
+    @classmethod
+    def from_task(cls, task, options) -> "FlexibleHybridController":
+        """The paper's controller of ``task`` (its builder in the registry).
+
+        Parameters
+        ----------
+        task : Task
+            Arm, desired motions, constraint and extra outputs.
+        options : ControllerOptions
+            Reads ``force_rate``, ``force_rate_cutoff`` and ``damping_in`` (``'both'``
+            with a nonzero damping ratio puts the structural damping in the model).
+
+        Returns
+        -------
+        FlexibleHybridController
+        """
+        estimator = ForceRateEstimator(options.force_rate, task.params.sampling_period,
+                                       options.force_rate_cutoff)
+        damped = options.damping_in == "both" and task.params.damping_ratio > 0
+        return cls(task.arm, task.position, task.force, task.constraint,
+                   force_rate=estimator,
+                   damping_matrix=task.arm.damping_matrix if damped else None,
+                   extra=task.extra, extra_trajectories=task.extra_trajectories)
+
     @property
     def nstates(self) -> int:
         return self.force_rate.nstates
+
+    #: The compiled loop's name for this controller (its data layout and library).
+    loop_name = "flexible"
+    #: The modules whose text defines its sample (part of the library's cache key).
+    loop_modules = ("zerodyn.control.flexible_sample", "zerodyn.control.flexible",
+                    "zerodyn.control.force_rate", "zerodyn.trajectories", "zerodyn.plant")
+    #: Length of the state of its sample (the estimator's, also for ``ideal``).
+    loop_states = 2
+    data_block = staticmethod(data_block)
+    sample_program = staticmethod(sample_program)
+    initial_program = staticmethod(initial_program)
+    loop_calls = staticmethod(loop_calls)
+    output_layout = staticmethod(output_layout)
+
+    @staticmethod
+    def loop_ext(n_links: int) -> int:
+        """Length of the sample's ``ext`` input (:func:`~zerodyn.control.flexible_sample.input_layout`).
+
+        Parameters
+        ----------
+        n_links : int
+            Number of links n.
+
+        Returns
+        -------
+        int
+        """
+        return input_layout(n_links).size
+
+    def loop_trajectories(self) -> dict:
+        """Its desired motions by the role its sample calls them under.
+
+        Returns
+        -------
+        dict of str -> Trajectory
+        """
+        out = dict(position=self.position, force=self.force)
+        out.update({f"extra{j}": tr for j, tr in enumerate(self.extra_trajectories)})
+        return out
+
+    def singular_error(self, t: float, condition: float) -> "SingularConfigurationError":
+        """The error of a singular sample at ``t`` (not raised), naming the matrix.
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample.
+        condition : float
+            Its condition number.
+
+        Returns
+        -------
+        SingularConfigurationError
+        """
+        return SingularConfigurationError(t, condition, self.max_condition)
+
+    def loop_data(self) -> dict:
+        """The controller's block of the compiled loop's data, by name
+        (:func:`~zerodyn.control.flexible_sample.data_block`).
+
+        Returns
+        -------
+        dict
+        """
+        N = self.arm.nq
+        E = self.constraint.E(np.zeros(2))
+        f = self.force_rate
+        damped = self.damping_matrix is not None
+        from zerodyn.control.force_rate import FORCE_RATE_METHODS
+
+        out = dict(max_condition=self.max_condition, zero_rtol=outputs.ZERO_ROW_RTOL,
+                   fr_method=FORCE_RATE_METHODS.index(f.method), cutoff=f.cutoff,
+                   alpha=1.0 - math.exp(-f.cutoff * f.period), fr_period=f.period,
+                   damped=float(damped), p=self.arm.p, K=self.arm.K,
+                   Cd=self.damping_matrix if damped else np.zeros((N, N)), E=E,
+                   Eit=np.linalg.inv(E).T, s_off=self.constraint.s(np.zeros(2)),
+                   gains=self.gains, egains=self.extra_gains,
+                   position=trajectory_data(self.position, 4),
+                   force=trajectory_data(self.force, 2))
+        for j, (e, tr, degree) in enumerate(zip(self.extra, self.extra_trajectories,
+                                                self.extra_degrees)):
+            out[f"extra{j}"] = dict(degree=degree, c=np.asarray(e.c, float),
+                                    trajectory=trajectory_data(tr, 4))
+        return out
 
     def initial_state(self, y0) -> np.ndarray:
         """Controller state before the first sample (the force-rate estimator's).
@@ -307,7 +247,8 @@ class FlexibleHybridController:
         return self.force_rate.initial_state(y0[self.layout.force])
 
     def step(self, t, xc, y):
-        """One sample: (τ, next controller state).
+        """One sample: (τ, next controller state), by the generated sample of
+        :func:`~zerodyn.control.flexible_sample.sample_program` (the one the compiled loop runs).
 
         Parameters
         ----------
@@ -328,13 +269,12 @@ class FlexibleHybridController:
         Raises
         ------
         SingularConfigurationError
-            If J̃_P M0⁻¹ D is (near) singular.
+            If J̃_P M0⁻¹ D (with the extra rows) is (near) singular.
         """
-        L = self.layout
-        Fdot, xc_next = self.force_rate.step(xc, y[L.force], y[L.force_rate])
-        return self.torque(t, y, Fdot), xc_next
+        v = self._sample(t, xc, y)
+        return v["tau"].copy(), v["xc_next"][:self.nstates].copy()
 
-    def servo_signals(self, t, y, Fdot, terms: HybridTerms):
+    def servo_signals(self, t, y, Fdot, terms: HybridTerms | None = None):
         """Measured and desired constraint-frame signals and the servo inputs (eq 24).
 
         Parameters
@@ -345,8 +285,9 @@ class FlexibleHybridController:
             Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
         Fdot : ndarray, shape (2,), N/s
             Force-rate estimate.
-        terms : HybridTerms
-            The controller's model at the measured state (:func:`hybrid_terms`).
+        terms : HybridTerms, optional
+            Not needed: the sample evaluates the controller's model at ``y`` and
+            ``Fdot`` itself (accepted from callers that hold them).
 
         Returns
         -------
@@ -355,31 +296,12 @@ class FlexibleHybridController:
             [f_F, ḟ_F], ``f_Fd`` (3,), ``u_P``, ``u_F``, the E derivatives and the
             tip derivatives r2, ṙ2, r̈2, r⃛2.
         """
-        L = self.layout
-        r, rd, F = y[L.tip], y[L.tip_velocity], y[L.force]
-        rdd, rddd = terms.r2_ddot, terms.r2_dddot
-        if self._frame is None:
-            Ed = self.constraint.E_derivatives(r, rd, rdd, rddd)
-            Ei = inv_T_derivatives(Ed.E, Ed.E_dot, Ed.E_ddot)
-        else:
-            Ed, Ei = self._frame
-        E, E1, E2, E3 = Ed
-        if self._frame is None:
-            yv = np.array([self.constraint.s(r), E[0] @ rd, E[0] @ rdd + E1[0] @ rd,
-                           E[0] @ rddd + 2 * E1[0] @ rdd + E2[0] @ rd])
-        else:                           # a line: E is constant, its derivatives vanish
-            e = E[0]
-            yv = np.array([e @ r + self._s_offset, e @ rd, e @ rdd, e @ rddd])
-        yd = self.position.derivatives(t, 4)
-        K_Pt, K_Pa, K_Pv, K_Pp, K_Fv, K_Fp = self.gains
-        u_P = (yd[4] + K_Pt * (yd[3] - yv[3]) + K_Pa * (yd[2] - yv[2])
-               + K_Pv * (yd[1] - yv[1]) + K_Pp * (yd[0] - yv[0]))
-        f = Ei.E_inv_T @ F
-        fdot = Ei.E_inv_T_dot @ F + Ei.E_inv_T @ Fdot
-        fd = self.force.derivatives(t, 2)
-        u_F = fd[2] + K_Fv * (fd[1] - fdot[1]) + K_Fp * (fd[0] - f[1])
-        return dict(r=r, rd=rd, rdd=rdd, rddd=rddd, E=Ed, E_inv_T=Ei, y_P=yv, y_Pd=yd,
-                    f_F=np.array([f[1], fdot[1]]), f_Fd=fd, u_P=u_P, u_F=u_F)
+        g = self._signals(self._sample(t, None, y, Fdot=Fdot, check=False))
+        return dict(r=g["r"], rd=g["rd"], rdd=g["rdd"], rddd=g["rddd"],
+                    E=EDerivatives(g["E"], g["E1"], g["E2"], g["E3"]),
+                    E_inv_T=InverseTransposeDerivatives(g["Eit"], g["Eit1"], g["Eit2"]),
+                    y_P=g["y_P"], y_Pd=g["y_Pd"], f_F=g["f_F"], f_Fd=g["f_Fd"],
+                    u_P=float(g["u_P"]), u_F=float(g["u_F"]))
 
     def torque(self, t, y, Fdot, *, servo_inputs=None) -> np.ndarray:
         """τ* of eq (17) at time t for the measurement ``y`` and force rate ``Fdot``.
@@ -407,46 +329,12 @@ class FlexibleHybridController:
         SingularConfigurationError
             If J̃_P M0⁻¹ D is (near) singular.
         """
-        L = self.layout
-        F = y[L.force]
-        terms = hybrid_terms(self.arm, y[L.x], y[L.xd], F, Fdot)
-        if not self.extra:
-            cond = _condition_2x2(terms.decoupling)
-            if not cond <= self.max_condition:
-                raise SingularConfigurationError(t, cond, self.max_condition)
-        sig = self.servo_signals(t, y, Fdot, terms)
-        E, E1, E2, E3 = sig["E"]
-        Ei = sig["E_inv_T"]
         if servo_inputs is not None and len(servo_inputs) != self.arm.n_links:
             raise ValueError(f"servo_inputs must give {self.arm.n_links} values "
                              "(u_P, u_F and one per extra output)")
-        u_P, u_F = ((sig["u_P"], sig["u_F"]) if servo_inputs is None
-                    else (servo_inputs[0], servo_inputs[1]))
-        if self._frame is None:
-            r4d = _solve2(E, np.array([u_P, 0.0]) - 3 * E1 @ sig["rddd"]
-                          - 3 * E2 @ sig["rdd"] - E3 @ sig["rd"])
-            Fdd_d = E.T @ (np.array([0.0, u_F]) - Ei.E_inv_T_ddot @ F
-                           - 2 * Ei.E_inv_T_dot @ Fdot)
-        else:                           # a line: eqs (18)-(19) without E derivatives
-            r4d = _solve2(E, np.array([u_P, 0.0]))
-            Fdd_d = E[1] * u_F
-        w = terms.w if self.damping_matrix is None else (
-            terms.w + terms.M0_inv @ (self.damping_matrix @ y[L.xd]))
-        rhs = r4d - terms.J_F @ Fdd_d + terms.J_tilde @ w - terms.v1
-        if not self.extra:
-            tau = _solve2(terms.decoupling, rhs)
-        else:
-            A, b = self._extra_rows(t, y, terms, w, Fdd_d, servo_inputs)
-            A, rhs = np.vstack([terms.decoupling, A]), np.concatenate([rhs, b])
-            cond = float(np.linalg.cond(A / np.linalg.norm(A, axis=1, keepdims=True)))
-            if not cond <= self.max_condition:
-                raise SingularConfigurationError(t, cond, self.max_condition)
-            tau = np.linalg.solve(A, rhs)
-        if not np.all(np.isfinite(tau)):
-            raise SingularConfigurationError(t, float(cond), self.max_condition)
-        return tau
+        return self._sample(t, None, y, Fdot=Fdot, servo=servo_inputs)["tau"].copy()
 
-    def extra_signals(self, t, y, terms: HybridTerms):
+    def extra_signals(self, t, y, terms: HybridTerms | None = None, *, Fdot=None):
         """Measured and desired derivatives of each extra output and its servo input.
 
         Parameters
@@ -455,8 +343,10 @@ class FlexibleHybridController:
             Time of the sample.
         y : ndarray, shape (6n + 8,)
             Measurement, see :class:`zerodyn.plant.MeasurementLayout`.
-        terms : HybridTerms
-            The controller's model at the measured state (:func:`hybrid_terms`).
+        terms : HybridTerms, optional
+            Not needed (as for :meth:`servo_signals`).
+        Fdot : ndarray, shape (2,), N/s, optional, keyword-only
+            Force rate of the controller's model (default the measured one of ``y``).
 
         Returns
         -------
@@ -465,35 +355,25 @@ class FlexibleHybridController:
             to degree − 1, the higher ones from the controller's model), ``e_d``
             (degree + 1 values) and ``u``.
         """
-        L = self.layout
-        x, xd = y[L.x], y[L.xd]
+        Fdot = y[self.layout.force_rate] if Fdot is None else Fdot
+        g = self._signals(self._sample(t, None, y, Fdot=Fdot, check=False))
         out = []
-        K_Pt, K_Pa, K_Pv, K_Pp = self.gains[:4]
-        K_Ev, K_Ep = self.extra_gains
-        for e, tr, degree in zip(self.extra, self.extra_trajectories, self.extra_degrees):
-            ed = tr.derivatives(float(t), degree)
-            if degree == 2:
-                ev = np.array([e.c @ x, e.c @ xd])
-                u = ed[2] + K_Ev * (ed[1] - ev[1]) + K_Ep * (ed[0] - ev[0])
-            else:
-                ev = np.array([e.c @ x, e.c @ xd, -e.c @ terms.w, -e.c @ terms.w_dot])
-                u = (ed[4] + K_Pt * (ed[3] - ev[3]) + K_Pa * (ed[2] - ev[2])
-                     + K_Pv * (ed[1] - ev[1]) + K_Pp * (ed[0] - ev[0]))
-            out.append(dict(degree=degree, e=ev, e_d=ed, u=u))
+        for k in range(len(self.extra)):
+            degree = int(g["degree"][k])
+            out.append(dict(degree=degree, e=g["e"][k][:degree].copy(),
+                            e_d=g["e_d"][k][:degree + 1].copy(), u=float(g["u"][k])))
         return out
 
-    def _extra_rows(self, t, y, terms, w, Fdd_d, servo_inputs):
-        rows = outputs.extra_rows(self.extra, terms, self.arm.n_links)
-        if servo_inputs is None:
-            u = [s["u"] for s in self.extra_signals(t, y, terms)]
-        else:
-            u = list(servo_inputs[2:])
-        A, b = [], []
-        for (degree, row, drift, Frow), ui, expected in zip(rows, u, self.extra_degrees):
-            if degree != expected:
-                raise SingularConfigurationError(t, float("inf"), self.max_condition)
-            if degree == 2:
-                drift = -self.extra[len(A)].c @ w
-            A.append(row)
-            b.append(ui - drift - Frow @ Fdd_d)
-        return np.array(A), np.array(b)
+    # ---------------------------------------------------------------- internals
+    @staticmethod
+    def _signals(v: dict) -> dict:
+        return {k[len("signals."):]: np.array(a) for k, a in v.items()
+                if k.startswith("signals.")}
+
+    def _sample(self, t, xc, y, *, Fdot=None, servo=None, check: bool = True) -> dict:
+        ext = np.zeros(input_layout(self.arm.n_links).size)
+        if Fdot is not None:
+            ext[0], ext[1:3] = 1.0, np.asarray(Fdot, dtype=float)
+        if servo is not None:
+            ext[3], ext[4:] = 1.0, np.asarray(servo, dtype=float)
+        return self.generated_sample(t, xc, y, ext=ext, check=check)

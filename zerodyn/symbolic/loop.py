@@ -1,61 +1,135 @@
-"""The whole sampled-data closed loop as generated C: controller, plant and integrator.
+"""The sampled-data closed loop in C: generic loop machinery around generated samples.
 
-:func:`native_specs` adds three functions to the compiled library of an n-link arm
-(:mod:`zerodyn.symbolic.kernels`). They are written once for any ``n``: every
-model-specific number is computed by the generated kernels ``plant_line`` (eq 7 with
-the line contact), ``dynamics`` (the tip Jacobian for the force rate),
-``hybrid_full`` (eqs 11–15 under approximations 5 and 6) and ``rigid`` (the rigid
-model of the comparison controller) of the same library, and
-the sizes and output offsets come from :func:`zerodyn.symbolic.kernels.layout`.
+Every controller has a loop library of its own per number of links
+(:func:`load_loop`, cached by :func:`zerodyn.symbolic.codegen.build_or_load`; the arm's
+library holds no loop, :func:`native_specs`). It holds the generic machinery, written
+once for any ``n`` and any controller: the zero-order hold, DOP853 restarted every
+sample (:mod:`zerodyn.symbolic.dop853`) on the arm's generated kernel ``plant_line``
+(eq 7 with the line contact), the chunks with their status and state bounds. Every
+other part of the loop is generated from its one definition (a
+:class:`~zerodyn.symbolic.sample_program.SampleProgram`): the controller's sample and its
+initial state (e.g. :func:`zerodyn.control.flexible_sample.sample_program`,
+:func:`zerodyn.control.rigid.sample_program`), the measurement
+(:func:`zerodyn.plant.measurement_program`), the polynomial desired motions (``poly0``,
+``poly2``, ``poly4`` of :func:`zerodyn.trajectories.polynomial_program`) and a straight
+line's frames (``line_frame``, ``line_frame4``). They call the arm's kernels
+(``plant_line``, ``dynamics``, ``rigid``, ``hybrid_full``) through kernel tables bound
+when the library is loaded (``loop_bind``). Sizes and offsets come from the arm's
+kernel layouts and the named layouts of :func:`data_layout` and of the programs'
+inputs and outputs.
 
 ``run_samples(data, state, span, records, info)``
     Advances the loop of :func:`zerodyn.simulation.simulate_sampled` over the samples
-    ``k = span[0] … span[0] + span[1] − 1`` (``span[2]`` is the last sample of the
-    run, recorded but not integrated past). Per sample tₖ = kT: measure the plant
-    under the held torque, run the controller — the flexible hybrid controller
-    (force-rate estimate, the 4th-order position servo and 2nd-order force servo of
-    eq 24 on polynomial desired motions, eqs 17–19 for a line, the servos and rows of
-    the extra outputs of an arm of n ≥ 3 links; ``hybrid_full``) or the rigid
-    comparison controller (Yoshikawa's law on the ``rigid`` kernel, with its force
-    integral) — record, hold the torque and integrate the plant over
-    [tₖ, tₖ + T] by DOP853 (:mod:`zerodyn.symbolic.dop853`) restarted at tₖ exactly
-    as ``scipy.integrate.solve_ivp`` restarts it: the same initial step selection,
-    error norm, step-size control and smallest step; then compare ``abs(X)`` with the
-    state bounds. ``state = [X (2N), controller state (2), held torque (n)]`` is
-    updated in place; ``records`` receives one row ``[t, X, τ, y]`` per sample;
-    ``info = [rows written, status, t, condition number, right-hand-side calls]``.
-    Status 0: the chunk completed; 1: the controller found J̃_P M0⁻¹ D (or the
-    n×n matrix with the extra rows) singular, its row holds the previous torque;
-    2: the integrator's step fell below 10 ulp of t; 3: the state left its bounds
-    after the sample (the state returned is that one); 4: the run's last sample
-    was recorded; 5: the controller returned a non-finite torque (its row holds the
-    previous torque).
+    ``k = k0 … k0 + count − 1`` of ``span`` (``last`` is the last sample of the run,
+    recorded but not integrated past). Per sample tₖ = kT: measure the plant under the
+    held torque, run the controller's generated sample, record, hold the torque and
+    integrate the plant over [tₖ, tₖ + T] by DOP853 (:mod:`zerodyn.symbolic.dop853`)
+    restarted at tₖ exactly as ``scipy.integrate.solve_ivp`` restarts it: the same
+    initial step selection, error norm, step-size control and smallest step; then
+    compare ``abs(X)`` with the state bounds. ``state`` (:func:`state_layout`: the
+    plant's state, the controller's, the held torque) is updated in place;
+    ``records`` receives one row of :func:`record_layout` per sample; ``info`` the
+    rows written, the status, the time and condition number of a failed sample and
+    the right-hand-side calls. Status 0: the chunk completed; 1: the controller found
+    its matrix (J̃_P M0⁻¹ D, E Jr, with the extra rows) singular, its row holds the
+    previous torque; 2: the integrator's step fell below 10 ulp of t; 3: the state
+    left its bounds after the sample (the state returned is that one); 4: the run's
+    last sample was recorded; 5: the controller returned a non-finite torque (its row
+    holds the previous torque).
 ``loop_integrate(data, u, span, X)``
-    The plant under the held torque ``u`` from ``span[0]`` to ``span[1]``, in place;
-    ``span[2]`` = 0 for the adaptive DOP853 above, m > 0 for m fixed steps (the
-    convergence test of the integrator's order); ``span[3]`` receives the number of
+    The plant under the held torque ``u`` from ``t0`` to ``t1`` of ``span``, in
+    place; ``fixed`` = 0 for the adaptive DOP853 above, m > 0 for m fixed steps (the
+    convergence test of the integrator's order); ``n_rhs`` receives the number of
     right-hand-side calls.
+``loop_measure(data, X, u, y)``
+    The generated measurement of the plant state ``X`` under the held torque ``u``.
 ``loop_controller(data, y, xc, out)``
-    One controller step ``xc[2]`` times (for timing) at ``t = xc[3]`` from the
-    measurement ``y`` and controller state ``xc[0:2]``: ``out = [τ (n), next state
-    (2), status, condition number]``.
+    The controller's sample ``repeat`` times (for timing) at ``t`` from the
+    measurement ``y`` and controller state of ``xc``; ``out`` holds τ, the next
+    state, the status and the condition number.
+``ctl_step(kt, t, y, xc, d[, ext], out)``
+    The controller's generated sample alone, with the kernel table ``kt`` and its data
+    block ``d``: the Python ``step`` of the controller (:mod:`zerodyn.control.library`).
 
-The layout of ``data`` is written by :func:`zerodyn.simulation.compiled_loop_data`
-and read here in the same order.
+The ``span``, ``info``, ``xc`` and ``out`` vectors of these entry points are the
+named layouts of :func:`entry_layouts`.
+
+The layout of ``data`` is :func:`data_layout`: the loop's own block
+(:func:`loop_layout`) and the controller's, which its class defines (``data_block``,
+:class:`zerodyn.control.library.GeneratedSample`);
+:func:`zerodyn.simulation.compiled_loop_data` packs it by name, the generated sample
+reads its block through its input symbols and the loop's body through the offset
+macros generated from the same layouts (so do ``state`` and ``records``).
 """
 
 from __future__ import annotations
 
-from zerodyn.symbolic.codegen import KernelSpec
+import functools
+from dataclasses import dataclass
 
-__all__ = ["native_specs", "loop_source"]
+from zerodyn.symbolic.codegen import KernelSpec
+from zerodyn.symbolic.layout import Layout
+
+__all__ = ["native_specs", "LoopParts", "loop_layout", "loop_specs", "load_loop",
+           "loop_source", "data_layout", "state_layout", "record_layout", "trajectory_layout",
+           "NCOEF", "NCMAX"]
+
+#: Most coefficients of a polynomial desired motion the compiled loop evaluates.
+NCOEF = 16
+
+
+@functools.lru_cache(maxsize=None)
+def trajectory_layout(nder: int) -> Layout:
+    """A polynomial desired motion with ``nder`` derivatives in the loop's data.
+
+    Parameters
+    ----------
+    nder : int
+        Highest derivative evaluated.
+
+    Returns
+    -------
+    Layout
+        ``hold`` (1 or 0), ``t_start``, ``t_end``, ``offset``, ``scale`` (u = (t −
+        offset)/scale) and ``coeffs`` (nder + 1, :data:`NCOEF`): row k the coefficients
+        of the k-th derivative in ascending powers of u, zero-padded.
+    """
+    return Layout(f"trajectory{nder}", (("hold", ()), ("t_start", ()), ("t_end", ()),
+                                        ("offset", ()), ("scale", ()),
+                                        ("coeffs", (nder + 1, NCOEF))))
+
+
+@functools.lru_cache(maxsize=None)
+def data_layout(n_links: int, n_params: int, controller: Layout) -> Layout:
+    """The layout of the compiled loop's ``data`` for one controller.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n (N = 3n coordinates).
+    n_params : int
+        Length of the model's parameter vector.
+    controller : Layout
+        The controller's own block, as its class defines it (``data_block(n,
+        n_params)``, e.g. :func:`zerodyn.control.flexible_sample.data_block`).
+
+    Returns
+    -------
+    Layout
+        ``loop`` (:func:`loop_layout`: the sampling period, tolerances, fixed steps,
+        state bounds and the plant's parameters and environment), then ``controller``.
+    """
+    return Layout("data", (("loop", loop_layout(n_links, n_params)),
+                           ("controller", controller)))
+
 
 STATUS = {0: "chunk", 1: "controller", 2: "integrator", 3: "bounds", 4: "last",
           5: "nonfinite"}
 
 
 def native_specs(lay: dict, n_links: int, *, symbolic: bool) -> list[KernelSpec]:
-    """The native loop functions of an ``n_links`` arm (C source only if ``symbolic``).
+    """The loop functions the arm's library holds: none (the loop has a library of its
+    own per controller, :func:`load_loop`).
 
     Parameters
     ----------
@@ -64,24 +138,279 @@ def native_specs(lay: dict, n_links: int, *, symbolic: bool) -> list[KernelSpec]
     n_links : int
         Number of links n.
     symbolic : bool, keyword-only
-        Generate the C source (for a build); False gives the layout only (for a
-        cached load).
+        Whether the arm's library is being built.
 
     Returns
     -------
     list of KernelSpec
-        ``run_samples`` (holding the source of all three), ``loop_integrate`` and
-        ``loop_controller``, all native.
+        Empty.
     """
-    source = loop_source(lay, n_links) if symbolic else ""
-    return [KernelSpec("run_samples", (("data", 0), ("state", 0), ("span", 3),
-                                       ("records", 0)), (("info", (5,)),),
-                       source=source, native=True),
-            KernelSpec("loop_integrate", (("data", 0), ("u", n_links), ("span", 4)),
-                       (("X", (6 * n_links,)),), native=True),
-            KernelSpec("loop_controller", (("data", 0), ("y", 6 * n_links + 8),
-                                           ("xc", 4)), (("out", (n_links + 4,)),),
-                       native=True)]
+    return []
+
+
+#: Largest controller state the loop holds (``state = [X, xc (NCMAX), u]``).
+NCMAX = 2
+
+
+@dataclass(frozen=True)
+class LoopParts:
+    """What the generic loop is compiled with: the generated parts of one closed loop.
+
+    Attributes
+    ----------
+    name : str
+        The controller's name (tag of its cache entry).
+    data : Layout
+        The loop's ``data``: a ``loop`` block (:func:`loop_layout`) then the
+        controller's block ``controller``.
+    n_states : int
+        Length of the controller's state (at most :data:`NCMAX`).
+    n_ext : int
+        Length of the sample's further input ``ext`` (0: none; the loop passes zeros).
+    program : callable
+        ``program() -> SampleProgram`` of the controller's sample: inputs ``t``, ``y``,
+        ``xc``, ``d`` (its data block) and, with ``n_ext``, ``ext``; its output layout
+        has ``tau``, ``xc_next``, ``status`` (0; 1: singular; 2: a non-finite torque)
+        and ``cond``.
+    init : callable
+        ``init() -> SampleProgram`` of its initial state from ``y`` and ``d``.
+    measure : callable
+        ``measure() -> SampleProgram`` of the measurement from ``X``, ``u`` and the
+        plant's ``p`` and ``env`` (the loop block's, consecutive).
+    kernels : callable
+        ``kernels() -> list of SampleProgram``: the generated kernels the sample's
+        table may hold (a line's frame, the polynomial desired motions), exported.
+    bind : tuple of (str, str)
+        Per kernel of the sample's table (in its order) the function the loop binds:
+        an arm kernel's name or one of ``kernels``.
+    measure_calls : tuple of str
+        The arm kernels the measurement calls, in the order of its table.
+    measurement : Layout
+        What the measurement writes (``y``, what the sample reads).
+    """
+
+    name: str
+    data: Layout
+    n_states: int
+    n_ext: int
+    program: object
+    init: object
+    measure: object
+    kernels: object
+    bind: tuple
+    measure_calls: tuple
+    measurement: Layout
+
+    def arm_kernels(self, lay: dict) -> tuple:
+        """The arm library's kernels the loop binds, in the order ``loop_bind`` takes
+        them: ``plant_line`` (the integrator's right-hand side), the measurement's and
+        the sample's.
+
+        Parameters
+        ----------
+        lay : dict
+            The arm library's kernel layouts (name -> (args, outputs)).
+
+        Returns
+        -------
+        tuple of str
+        """
+        names = ["plant_line", *self.measure_calls, *(fn for _, fn in self.bind if fn in lay)]
+        return tuple(dict.fromkeys(names))
+
+
+@functools.lru_cache(maxsize=None)
+def state_layout(n_links: int) -> Layout:
+    """The ``state`` that ``run_samples`` advances in place.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    Layout
+        ``X`` (6n, the plant's state), ``xc`` (:data:`NCMAX`, the controller's state,
+        its first entries used) and ``u`` (n, the torque held since the last sample).
+    """
+    N = 3 * n_links
+    return Layout("state", (("X", (2 * N,)), ("xc", (NCMAX,)), ("u", (n_links,))))
+
+
+@functools.lru_cache(maxsize=None)
+def record_layout(n_links: int, measurement: Layout) -> Layout:
+    """One row of the ``records`` that ``run_samples`` writes per sample.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    measurement : Layout
+        The measurement's layout.
+
+    Returns
+    -------
+    Layout
+        ``t``, ``X`` (6n), ``tau`` (n: the torque of the sample, or the held one when
+        the controller failed) and ``y`` (the measurement).
+    """
+    N = 3 * n_links
+    return Layout("record", (("t", ()), ("X", (2 * N,)), ("tau", (n_links,)),
+                             ("y", (measurement.size,))))
+
+
+@functools.lru_cache(maxsize=None)
+def entry_layouts(n_links: int) -> dict:
+    """The small vectors the loop's entry points take and fill, by name.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+
+    Returns
+    -------
+    dict of str -> Layout
+        ``run`` (the ``span`` of ``run_samples``: ``k0``, ``count``, ``last``),
+        ``info`` (what it reports: ``rows``, ``status``, ``t``, ``condition``,
+        ``n_rhs``), ``interval`` (the ``span`` of ``loop_integrate``: ``t0``, ``t1``,
+        ``fixed``; ``n_rhs`` written back, −1 for a failed step), ``step_in`` and
+        ``step_out`` (``loop_controller``: ``xc`` (:data:`NCMAX`), ``repeat``, ``t``;
+        ``tau`` (n), ``xc_next`` (:data:`NCMAX`), ``status``, ``condition``).
+    """
+    def scalars(name, *keys):
+        return Layout(name, tuple((k, ()) for k in keys))
+
+    return dict(
+        run=scalars("run", "k0", "count", "last"),
+        info=scalars("info", "rows", "status", "t", "condition", "n_rhs"),
+        interval=scalars("interval", "t0", "t1", "fixed", "n_rhs"),
+        step_in=Layout("step_in", (("xc", (NCMAX,)), ("repeat", ()), ("t", ()))),
+        step_out=Layout("step_out", (("tau", (n_links,)), ("xc_next", (NCMAX,)),
+                                     ("status", ()), ("condition", ()))))
+
+
+def loop_layout(n_links: int, n_params: int) -> Layout:
+    """The loop's own block of ``data``.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    n_params : int
+        Length of the model's parameter vector.
+
+    Returns
+    -------
+    Layout
+        ``T``, ``rtol``, ``atol``, ``fixed``, ``bounds`` (6n) and the plant's ``p`` and
+        ``env`` (of ``plant_line``).
+    """
+    N = 3 * n_links
+    return Layout("loop", (("T", ()), ("rtol", ()), ("atol", ()), ("fixed", ()),
+                           ("bounds", (2 * N,)), ("p", (n_params,)),
+                           ("env", (2 * N * N + 5,))))
+
+
+def loop_specs(lay: dict, n_links: int, parts: LoopParts, *, symbolic: bool,
+               exported=()) -> list[KernelSpec]:
+    """The functions of the loop library of one controller.
+
+    Parameters
+    ----------
+    lay : dict
+        The arm library's kernel layouts (name -> (args, outputs)).
+    n_links : int
+        Number of links n.
+    parts : LoopParts
+        The generated parts.
+    symbolic : bool, keyword-only
+        Generate the C source (for a build); False gives the layout only.
+    exported : sequence of (str, tuple, tuple), keyword-only
+        The generated kernels' names and layouts (known without building them).
+
+    Returns
+    -------
+    list of KernelSpec
+        All native: ``run_samples`` (holding the source), ``loop_integrate``,
+        ``loop_controller``, ``loop_bind(arm kernels)``, ``ctl_step(kt, t, y, xc, d[,
+        ext], out)`` (the sample with the kernel table ``kt``) and the exported
+        kernels.
+    """
+    n, ny = n_links, parts.measurement.size
+    source = loop_source(lay, n, parts) if symbolic else ""
+    ext = (("ext", parts.n_ext),) if parts.n_ext else ()
+    io = entry_layouts(n)
+    return ([KernelSpec("run_samples", (("data", 0), ("state", 0), ("span", io["run"].size),
+                                        ("records", 0)), (("info", (io["info"].size,)),),
+                        source=source, native=True),
+             KernelSpec("loop_integrate", (("data", 0), ("u", n),
+                                           ("span", io["interval"].size)),
+                        (("X", (6 * n,)),), native=True),
+             KernelSpec("loop_controller", (("data", 0), ("y", ny),
+                                            ("xc", io["step_in"].size)),
+                        (("out", (io["step_out"].size,)),), native=True),
+             KernelSpec("loop_measure", (("data", 0), ("X", 6 * n), ("u", n)),
+                        (("y", (ny,)),), native=True),
+             KernelSpec("loop_bind", (), (("arm", (len(parts.arm_kernels(lay)),)),),
+                        native=True),
+             KernelSpec("ctl_step", (("kt", 0), ("t", 1), ("y", ny),
+                                     ("xc", parts.n_states), ("d", 0)) + ext,
+                        (("out", (0,)),), native=True)]
+            + [KernelSpec(name, args, outs, native=True) for name, args, outs in exported])
+
+
+def load_loop(n_links: int, arm_library, parts: LoopParts, *, sources: str, exported=(),
+              progress=None):
+    """The compiled loop library of one controller, built on first use and cached
+    (:func:`zerodyn.symbolic.codegen.build_or_load`), its kernels bound to the arm's.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links n.
+    arm_library : CompiledLibrary
+        The arm's kernels (:func:`zerodyn.model.load_kernels`).
+    parts : LoopParts
+        The generated parts.
+    sources : str, keyword-only
+        The text of every module that defines the parts; part of the cache key with
+        this module's, the generator's and the arm's kernel layouts.
+    exported : sequence of (str, tuple, tuple), keyword-only
+        As :func:`loop_specs`.
+    progress : callable, optional, keyword-only
+        ``progress(done, total, message=None)`` of a cold build.
+
+    Returns
+    -------
+    CompiledLibrary
+    """
+    import ctypes
+    import functools
+    import importlib.util
+    from pathlib import Path
+
+    from zerodyn.symbolic import codegen
+
+    lay = {name: (spec.args, spec.outputs) for name, spec in arm_library.specs.items()}
+    own = [Path(importlib.util.find_spec(f"zerodyn.symbolic.{m}").origin).read_text(
+        encoding="utf-8") for m in ("loop", "dop853", "sample_program", "layout")]
+    definition = "\n".join([f"sampled-data loop, n_links = {n_links}, {parts.name}",
+                             repr(sorted(lay.items())), repr(parts.bind),
+                             parts.data.describe(), sources] + own)
+    lib = codegen.build_or_load(
+        f"loop{n_links}-{parts.name}", definition,
+        functools.partial(loop_specs, lay, n_links, parts, exported=tuple(exported)),
+        progress=progress)
+    arm = parts.arm_kernels(lay)
+    table = (ctypes.c_void_p * len(arm))(*[
+        ctypes.cast(arm_library.function(k), ctypes.c_void_p).value for k in arm])
+    bind = lib.function("loop_bind")
+    bind.argtypes = [ctypes.c_void_p]
+    bind(table)
+    lib.bound = table               # the pointers stay valid with the arm's library
+    return lib
 
 
 def _offsets(outputs) -> dict:
@@ -96,37 +425,44 @@ def _offsets(outputs) -> dict:
     return out
 
 
-def loop_source(lay: dict, n_links: int) -> str:
-    """The C source of the loop functions for an ``n_links``-link arm.
+def loop_source(lay: dict, n_links: int, parts: LoopParts) -> str:
+    """The C source of the loop library of one controller for an ``n_links``-link arm.
 
     Parameters
     ----------
     lay : dict
-        :func:`zerodyn.symbolic.kernels.layout` of the arm (sizes and offsets of the
-        kernels the loop calls).
+        The arm library's kernel layouts (sizes and offsets of the kernels the loop
+        calls), name -> (args, outputs).
     n_links : int
         Number of links n.
+    parts : LoopParts
+        The generated parts.
 
     Returns
     -------
     str
-        C: the size and offset macros, the DOP853 tables and the loop's body.
+        C: the size and offset macros, the DOP853 tables, the numeric helper, the
+        generated programs and the loop's generic body.
     """
     from zerodyn.symbolic import dop853
+    from zerodyn.symbolic.sample_program import HELPERS
 
     n, N = n_links, 3 * n_links
-    pl, hf, dy, rg = (_offsets(lay[k][1])
-                      for k in ("plant_line", "hybrid_full", "dynamics", "rigid"))
+    pl = _offsets(lay["plant_line"][1])
     args = {name: length for name, length in lay["plant_line"][0]}
+    meas, prog, first = parts.measure(), parts.program(), parts.init()
     defs = [f"#define NL {n}", f"#define NQ {N}", f"#define NX {2 * N}",
-            f"#define NY {2 * N + 8}", f"#define NP {args['p']}",
-            f"#define NENV {args['env']}"]
-    defs += [f"#define PL_{k.upper()} {v}" for k, v in pl.items() if k != "_size"]
-    defs += [f"#define HF_{k.upper()} {v}" for k, v in hf.items() if k != "_size"]
-    defs += [f"#define RG_{k.upper()} {v}" for k, v in rg.items() if k != "_size"]
-    defs += [f"#define RG_SIZE {rg['_size']}"]
-    defs += [f"#define PL_SIZE {pl['_size']}", f"#define HF_SIZE {hf['_size']}",
-             f"#define DY_SIZE {dy['_size']}", f"#define DY_J {dy['J']}"]
+            f"#define NY {parts.measurement.size}", f"#define NCMAX {NCMAX}",
+            f"#define PL_QDD {pl['qdd']}", f"#define PL_SIZE {pl['_size']}"]
+    defs += parts.data.block("loop").c_defines("DL")
+    defs += state_layout(n).c_defines("ST") + record_layout(n, parts.measurement).c_defines(
+        "REC")
+    for name, prefix in (("run", "RUN"), ("info", "INFO"), ("interval", "IV"),
+                         ("step_in", "SI"), ("step_out", "SO")):
+        defs += entry_layouts(n)[name].c_defines(prefix)
+    if parts.data.block("loop").size != parts.data.offset("controller") or \
+            dict(parts.data.block("loop").leaves)["env"][1] != (args["env"],):
+        raise ValueError("the loop's data must start with loop_layout")
 
     def table(name, rows):
         if isinstance(rows[0], tuple):
@@ -136,111 +472,60 @@ def loop_source(lay: dict, n_links: int) -> str:
 
     tables = [table("RK_A", dop853.A), table("RK_B", dop853.B), table("RK_C", dop853.C),
               table("RK_E3", dop853.E3), table("RK_E5", dop853.E5)]
+    if meas.output_layout != parts.measurement:
+        raise ValueError("the measurement program does not write the declared layout")
+    if tuple(meas.calls) != tuple(parts.measure_calls):
+        raise ValueError(f"the measurement's kernel table {meas.calls} is not the declared "
+                         f"{list(parts.measure_calls)}")
+    arm = parts.arm_kernels(lay)
+    # the arm's kernels as function pointers, declared from their layouts
+    pointers = ["/* the arm library's kernels, bound by loop_bind */"] + [
+        f"static void (*{k})({', '.join(['const double *'] * len(lay[k][0]) + ['double *'])});"
+        for k in arm]
+    if first.output_layout.size != parts.n_states or parts.n_states > NCMAX:
+        raise ValueError(f"{parts.name}: the initial state has {first.output_layout.size} "
+                         f"entries, the controller's state {parts.n_states} (at most {NCMAX})")
+    if tuple(prog.calls) != tuple(k for k, _ in parts.bind):
+        raise ValueError(f"{parts.name}: the sample's kernel table {prog.calls} is not the "
+                         f"declared {[k for k, _ in parts.bind]}")
+    n_ext = parts.n_ext
+    generated = [HELPERS] + [k.c_source() for k in parts.kernels()] + [
+        meas.c_source(), prog.c_source(), first.c_source()]
+    defs += prog.output_layout.c_defines("ZD_OUT")
+    ext_arg = ", ext" if n_ext else ""
+    defs += [f"#define ZD_INIT {first.name}", f"#define ZD_NC {parts.n_states}",
+             f"#define ZD_NEXT {max(n_ext, 1)}",
+             f"#define ZD_DATA {parts.data.offset('controller')}",
+             f"#define ZD_MEASURE {meas.name}",
+             f"#define ZD_CALL(kt, t, y, xc, d, ext, out) {prog.name}(kt, t, y, xc, d"
+             f"{ext_arg}, out)",
+             f"static const void *ZD_KT[{max(len(prog.calls), 1)}];",
+             f"static const void *ZD_KT_MEASURE[{max(len(meas.calls), 1)}];"]
+    bind = [f"  ZD_KT[{i}] = (const void *){fn};" for i, (_, fn) in enumerate(parts.bind)]
+    bind += [f"  ZD_KT_MEASURE[{i}] = (const void *){k};" for i, k in enumerate(meas.calls)]
+    generated.append(f"""void ctl_step(const void *const *kt, const double *t, const double *y,
+              const double *xc, const double *d{', const double *ext' if n_ext else ''},
+              double *out) {{
+  {prog.name}(kt, t, y, xc, d{ext_arg}, out);
+}}""")
+    binder = ["void loop_bind(const void **arm) {"]
+    binder += [f"  *(const void **)&{k} = arm[{i}];" for i, k in enumerate(arm)]
+    binder += bind + ["}"]
     return "\n".join(["/* ---- the sampled-data closed loop (zerodyn.symbolic.loop) ---- */",
-                      "#include <string.h>"] + defs + tables + [_BODY])
+                      "#include <string.h>"] + defs + tables + pointers + generated
+                     + [_BODY] + binder)
 
 
 _BODY = r"""
-void plant_line(const double *restrict q, const double *restrict qd,
-                const double *restrict tau, const double *restrict p,
-                const double *restrict env, double *restrict out);
-void dynamics(const double *restrict q, const double *restrict qd,
-              const double *restrict p, double *restrict out);
-void rigid(const double *restrict q, const double *restrict qd,
-           const double *restrict p, double *restrict out);
-void hybrid_full(const double *restrict q, const double *restrict qd,
-                 const double *restrict F, const double *restrict Fdot,
-                 const double *restrict p, const double *restrict K,
-                 double *restrict out);
-
-#define MAXCOEF 64
 typedef struct {
-  int hold, nder, ncoef;
-  double t0, t1, off, scale;
-  int len[8];
-  const double *c;          /* (nder + 1) rows of ncoef */
-} traj_t;
-
-typedef struct {
-  double T, rtol, atol, maxcond, zero_rtol, cutoff, alpha;
-  int fr_method, fixed, damped, nextra, rigid, use_tip;
-  double rg[5], rg_period;          /* K_v, K_p, K_nv, K_f, K_fi; the integral's T */
-  const double *bounds, *p, *pc, *env, *K, *Cd, *E, *Eit, *gains, *egains;
-  double s_off, fr_period;
-  traj_t pos, frc;
-  int edeg[NL];
-  const double *ec[NL];
-  traj_t ext[NL];
+  double T, rtol, atol;
+  int fixed;
+  const double *bounds, *p, *env, *plant;
 } loop_t;
 
-static const double *read_traj(const double *d, traj_t *tr) {
-  tr->hold = (int)d[0]; tr->t0 = d[1]; tr->t1 = d[2]; tr->off = d[3]; tr->scale = d[4];
-  tr->nder = (int)d[5]; tr->ncoef = (int)d[6];
-  d += 7;
-  for (int k = 0; k <= tr->nder; k++) tr->len[k] = (int)d[k];
-  d += tr->nder + 1;
-  tr->c = d;
-  return d + (tr->nder + 1) * tr->ncoef;
-}
-
 static void parse(const double *d, loop_t *L) {
-  L->T = d[0]; L->rtol = d[1]; L->atol = d[2]; L->maxcond = d[3]; L->zero_rtol = d[4];
-  L->fr_method = (int)d[5]; L->cutoff = d[6]; L->alpha = d[7]; L->fixed = (int)d[8];
-  L->damped = (int)d[9]; L->fr_period = d[10]; L->rigid = (int)d[11];
-  d += 12;
-  L->bounds = d; d += NX;
-  L->p = d; d += NP;
-  L->pc = d; d += NP;
-  L->env = d; d += NENV;
-  L->K = d; d += NQ * NQ;
-  L->Cd = d; d += NQ * NQ;
-  L->E = d; d += 4;
-  L->Eit = d; d += 4;
-  L->s_off = d[0]; d += 1;
-  if (L->rigid) {
-    for (int i = 0; i < 5; i++) L->rg[i] = d[i];
-    L->use_tip = (int)d[5]; L->rg_period = d[6];
-    d += 7;
-    d = read_traj(d, &L->pos);
-    d = read_traj(d, &L->frc);
-    L->nextra = (int)d[0]; d += 1;
-    for (int j = 0; j < L->nextra; j++) {
-      L->edeg[j] = 2;
-      L->ec[j] = d; d += NL;
-      d = read_traj(d, &L->ext[j]);
-    }
-    return;
-  }
-  L->gains = d; d += 6;
-  L->egains = d; d += 2;
-  d = read_traj(d, &L->pos);
-  d = read_traj(d, &L->frc);
-  L->nextra = (int)d[0]; d += 1;
-  for (int j = 0; j < L->nextra; j++) {
-    L->edeg[j] = (int)d[0]; d += 1;
-    L->ec[j] = d; d += NQ;
-    d = read_traj(d, &L->ext[j]);
-  }
-}
-
-/* value and n derivatives, as PolynomialTrajectory._derivatives computes them */
-static void traj_eval(const traj_t *tr, double t, int n, double *out) {
-  if (tr->hold && (t < tr->t0 || t > tr->t1)) {
-    double tc = t > tr->t0 ? t : tr->t0;
-    tc = tc < tr->t1 ? tc : tr->t1;
-    double v;
-    traj_eval(tr, tc, 0, &v);
-    for (int k = 0; k <= n; k++) out[k] = 0.0;
-    out[0] = v;
-    return;
-  }
-  double u = (t - tr->off) / tr->scale;
-  for (int k = 0; k <= n; k++) {
-    const double *c = tr->c + k * tr->ncoef;
-    double acc = 0.0;
-    for (int i = tr->len[k] - 1; i >= 0; i--) acc = acc * u + c[i];
-    out[k] = acc / pow(tr->scale, (double)k);
-  }
+  L->T = d[DL_T]; L->rtol = d[DL_RTOL]; L->atol = d[DL_ATOL]; L->fixed = (int)d[DL_FIXED];
+  L->bounds = d + DL_BOUNDS; L->p = d + DL_P; L->env = d + DL_ENV; L->plant = d + DL_P;
 }
 
 /* ------------------------------------------------------------------ plant */
@@ -250,34 +535,9 @@ static void rhs(const loop_t *L, const double *X, const double *u, double *dX) {
   for (int i = 0; i < NQ; i++) { dX[i] = X[NQ + i]; dX[NQ + i] = o[PL_QDD + i]; }
 }
 
-/* y = [X, tip, tip velocity, F, Fdot] under the held torque (ArmPlant.measure) */
+/* y under the held torque: the generated measurement (plant.measurement_program) */
 static void measure(const loop_t *L, const double *X, const double *u, double *y) {
-  double o[PL_SIZE];
-  plant_line(X, X + NQ, u, L->p, L->env, o);
-  for (int i = 0; i < NX; i++) y[i] = X[i];
-  const double *g = L->env + 2 * NQ * NQ;
-  double kenv = L->env[2 * NQ * NQ + 3], cenv = L->env[2 * NQ * NQ + 4];
-  for (int i = 0; i < 2; i++) {
-    y[NX + i] = o[PL_TIP + i]; y[NX + 2 + i] = o[PL_TIP_VELOCITY + i];
-    y[NX + 4 + i] = o[PL_F + i]; y[NX + 6 + i] = 0.0;
-  }
-  double fn = o[PL_FN];
-  if (fn > 0.0) {
-    double d[DY_SIZE];
-    dynamics(X, X + NQ, L->p, d);
-    const double *J = d + DY_J, *qdd = o + PL_QDD, *v = o + PL_TIP_VELOCITY;
-    double a[2];
-    for (int r = 0; r < 2; r++) {
-      double s = 0.0;
-      for (int i = 0; i < NQ; i++) s += J[r * NQ + i] * qdd[i];
-      a[r] = s + o[PL_JDOT_QD + r];
-    }
-    double acc = g[0] * a[0] + g[1] * a[1];
-    double rate = g[0] * v[0] + g[1] * v[1];
-    double fn_dot = kenv * rate + cenv * acc;
-    y[NX + 6] = fn_dot * g[0];
-    y[NX + 7] = fn_dot * g[1];
-  }
+  ZD_MEASURE(ZD_KT_MEASURE, X, u, L->plant, y);
 }
 
 /* ------------------------------------------------------------- DOP853 */
@@ -395,259 +655,17 @@ static int integrate(const loop_t *L, double t0, double t1, double *y, const dou
 }
 
 /* ------------------------------------------------------------- controller */
-static double cond_2x2(const double *A) {
-  double fro2 = A[0] * A[0] + A[1] * A[1] + A[2] * A[2] + A[3] * A[3];
-  double det = fabs(A[0] * A[3] - A[1] * A[2]);
-  if (det == 0.0 || !isfinite(fro2)) return INFINITY;
-  double x = fro2 * fro2 - 4.0 * det * det;
-  double root = sqrt(x > 0.0 ? x : 0.0);
-  return (fro2 + root) / (2.0 * det);
-}
-
-static void solve_2x2(const double *A, const double *b, double *x) {
-  double det = A[0] * A[3] - A[1] * A[2];
-  x[0] = (A[3] * b[0] - A[1] * b[1]) / det;
-  x[1] = (A[0] * b[1] - A[2] * b[0]) / det;
-}
-
-/* 2-norm condition number of an n x n matrix (one-sided Jacobi SVD; A destroyed) */
-static double cond_nxn(double *A) {
-  for (int i = 0; i < NL * NL; i++) if (!isfinite(A[i])) return NAN;
-  for (int sweep = 0; sweep < 60; sweep++) {
-    int rotated = 0;
-    for (int p = 0; p < NL - 1; p++)
-      for (int q = p + 1; q < NL; q++) {
-        double al = 0, be = 0, ga = 0;
-        for (int i = 0; i < NL; i++) {
-          al += A[i * NL + p] * A[i * NL + p]; be += A[i * NL + q] * A[i * NL + q];
-          ga += A[i * NL + p] * A[i * NL + q];
-        }
-        if (ga == 0.0 || fabs(ga) <= 1e-17 * sqrt(al * be)) continue;
-        rotated = 1;
-        double zeta = (be - al) / (2 * ga);
-        double tt = (zeta >= 0 ? 1.0 : -1.0) / (fabs(zeta) + sqrt(1 + zeta * zeta));
-        double c = 1 / sqrt(1 + tt * tt), s = c * tt;
-        for (int i = 0; i < NL; i++) {
-          double ap = A[i * NL + p], aq = A[i * NL + q];
-          A[i * NL + p] = c * ap - s * aq; A[i * NL + q] = s * ap + c * aq;
-        }
-      }
-    if (!rotated) break;
-  }
-  double smax = 0, smin = INFINITY;
-  for (int j = 0; j < NL; j++) {
-    double s = 0;
-    for (int i = 0; i < NL; i++) s += A[i * NL + j] * A[i * NL + j];
-    s = sqrt(s);
-    if (s > smax) smax = s;
-    if (s < smin) smin = s;
-  }
-  return smin == 0.0 ? INFINITY : smax / smin;
-}
-
-/* x = A^-1 b by LU with partial pivoting (A, b destroyed) */
-static void solve_nxn(double *A, double *b, double *x) {
-  for (int k = 0; k < NL; k++) {
-    int piv = k;
-    for (int i = k + 1; i < NL; i++) if (fabs(A[i * NL + k]) > fabs(A[piv * NL + k])) piv = i;
-    if (piv != k) {
-      for (int j = 0; j < NL; j++) {
-        double tmp = A[k * NL + j]; A[k * NL + j] = A[piv * NL + j]; A[piv * NL + j] = tmp;
-      }
-      double tmp = b[k]; b[k] = b[piv]; b[piv] = tmp;
-    }
-    for (int i = k + 1; i < NL; i++) {
-      double m = A[i * NL + k] / A[k * NL + k];
-      for (int j = k; j < NL; j++) A[i * NL + j] -= m * A[k * NL + j];
-      b[i] -= m * b[k];
-    }
-  }
-  for (int i = NL - 1; i >= 0; i--) {
-    double s = b[i];
-    for (int j = i + 1; j < NL; j++) s -= A[i * NL + j] * x[j];
-    x[i] = s / A[i * NL + i];
-  }
-}
-
-static double dot(const double *a, const double *b, int n) {
-  double s = 0.0;
-  for (int i = 0; i < n; i++) s += a[i] * b[i];
-  return s;
-}
-
-/* FlexibleHybridController.step for a line: returns 0, or 1 (singular; *cond set) */
-static int flexible_controller(const loop_t *L, double t, const double *y, const double *xc,
-                      double *xc_next, double *tau, double *cond) {
-  const double *x = y, *xd = y + NQ, *r = y + NX, *rd = y + NX + 2, *F = y + NX + 4;
-  double Fdot[2];
-  xc_next[0] = xc[0]; xc_next[1] = xc[1];
-  if (L->fr_method == 0) { Fdot[0] = y[NX + 6]; Fdot[1] = y[NX + 7]; }
-  else if (L->fr_method == 1) {
-    for (int i = 0; i < 2; i++) { Fdot[i] = (F[i] - xc[i]) / L->fr_period; xc_next[i] = F[i]; }
-  } else {
-    for (int i = 0; i < 2; i++) {
-      Fdot[i] = L->cutoff * (F[i] - xc[i]); xc_next[i] = xc[i] + L->alpha * (F[i] - xc[i]);
-    }
-  }
-  double o[HF_SIZE];
-  hybrid_full(x, xd, F, Fdot, L->pc, L->K, o);
-  const double *JF = o + HF_J_F, *Jt = o + HF_J_TILDE, *v1 = o + HF_V1,
-               *dec = o + HF_DECOUPLING, *w0 = o + HF_W, *g = o + HF_G, *r3 = o + HF_R3,
-               *Mi = o + HF_M0_INV, *J0 = o + HF_J0, *wd = o + HF_W_DOT,
-               *wdd = o + HF_W_DDOT, *dw = o + HF_DW_DX;
-  *cond = 0.0;
-  if (L->nextra == 0) {
-    *cond = cond_2x2(dec);
-    if (!(*cond <= L->maxcond)) return 1;
-  }
-  const double *E = L->E, *Ei = L->Eit, *G = L->gains;
-  double yv[4] = {E[0] * r[0] + E[1] * r[1] + L->s_off, E[0] * rd[0] + E[1] * rd[1],
-                  E[0] * g[0] + E[1] * g[1], E[0] * r3[0] + E[1] * r3[1]};
-  double yd[5], fd[3];
-  traj_eval(&L->pos, t, 4, yd);
-  double u_P = (yd[4] + G[0] * (yd[3] - yv[3]) + G[1] * (yd[2] - yv[2])
-                + G[2] * (yd[1] - yv[1]) + G[3] * (yd[0] - yv[0]));
-  double f1 = Ei[2] * F[0] + Ei[3] * F[1];
-  double fdot1 = Ei[2] * Fdot[0] + Ei[3] * Fdot[1];
-  traj_eval(&L->frc, t, 2, fd);
-  double u_F = fd[2] + G[4] * (fd[1] - fdot1) + G[5] * (fd[0] - f1);
-  double r4d[2], bP[2] = {u_P, 0.0};
-  solve_2x2(E, bP, r4d);
-  double Fdd[2] = {E[2] * u_F, E[3] * u_F};
-  double w[NQ];
-  for (int i = 0; i < NQ; i++) w[i] = w0[i];
-  if (L->damped) {
-    double cx[NQ];
-    for (int i = 0; i < NQ; i++) cx[i] = dot(L->Cd + i * NQ, xd, NQ);
-    for (int i = 0; i < NQ; i++) w[i] = w0[i] + dot(Mi + i * NQ, cx, NQ);
-  }
-  double b[NL];
-  for (int rr = 0; rr < 2; rr++)
-    b[rr] = r4d[rr] - (JF[2 * rr] * Fdd[0] + JF[2 * rr + 1] * Fdd[1])
-            + dot(Jt + rr * NQ, w, NQ) - v1[rr];
-  if (L->nextra == 0) {
-    solve_2x2(dec, b, tau);
-  } else {
-    double A[NL * NL], An[NL * NL];
-    for (int j = 0; j < 2 * NL; j++) A[j] = dec[j];
-    double scale = 0.0;
-    for (int i = 0; i < NQ; i++)
-      for (int j = 0; j < NL; j++) scale += Mi[i * NQ + j] * Mi[i * NQ + j];
-    scale = sqrt(scale);
-    const double *Ge = L->egains;
-    for (int e = 0; e < L->nextra; e++) {
-      const double *c = L->ec[e];
-      int deg = L->edeg[e];
-      double ed[5], u;
-      traj_eval(&L->ext[e], t, deg, ed);
-      if (deg == 2) {
-        double ev0 = dot(c, x, NQ), ev1 = dot(c, xd, NQ);
-        u = ed[2] + Ge[0] * (ed[1] - ev1) + Ge[1] * (ed[0] - ev0);
-      } else {
-        double ev[4] = {dot(c, x, NQ), dot(c, xd, NQ), -dot(c, w0, NQ), -dot(c, wd, NQ)};
-        u = (ed[4] + G[0] * (ed[3] - ev[3]) + G[1] * (ed[2] - ev[2])
-             + G[2] * (ed[1] - ev[1]) + G[3] * (ed[0] - ev[0]));
-      }
-      double row2[NL], n2 = 0.0, nc = sqrt(dot(c, c, NQ));
-      for (int j = 0; j < NL; j++) {
-        double s = 0.0;
-        for (int i = 0; i < NQ; i++) s += c[i] * Mi[i * NQ + j];
-        row2[j] = s; n2 += s * s;
-      }
-      double *row = A + (2 + e) * NL, drift, Fr[2] = {0.0, 0.0};
-      int degree;
-      if (sqrt(n2) > L->zero_rtol * nc * scale) {
-        degree = 2;
-        for (int j = 0; j < NL; j++) row[j] = row2[j];
-      } else {
-        degree = 4;
-        double dG[NQ], cMi[NQ];
-        for (int j = 0; j < NQ; j++) {
-          double s = 0.0, s2 = 0.0;
-          for (int i = 0; i < NQ; i++) { s += c[i] * dw[i * NQ + j]; s2 += c[i] * Mi[i * NQ + j]; }
-          dG[j] = -s; cMi[j] = s2;
-        }
-        for (int j = 0; j < NL; j++) {
-          double s = 0.0;
-          for (int i = 0; i < NQ; i++) s += dG[i] * Mi[i * NQ + j];
-          row[j] = s;
-        }
-        drift = -dot(dG, w0, NQ) - dot(c, wdd, NQ);
-        for (int k = 0; k < 2; k++) Fr[k] = -dot(cMi, J0 + k * NQ, NQ);
-      }
-      if (degree != deg) { *cond = INFINITY; return 1; }
-      if (degree == 2) drift = -dot(c, w, NQ);
-      b[2 + e] = u - drift - (Fr[0] * Fdd[0] + Fr[1] * Fdd[1]);
-    }
-    for (int i = 0; i < NL; i++) {
-      double s = 0.0;
-      for (int j = 0; j < NL; j++) s += A[i * NL + j] * A[i * NL + j];
-      s = sqrt(s);
-      for (int j = 0; j < NL; j++) An[i * NL + j] = A[i * NL + j] / s;
-    }
-    *cond = cond_nxn(An);
-    if (!(*cond <= L->maxcond)) return 1;
-    solve_nxn(A, b, tau);
-  }
-  for (int i = 0; i < NL; i++) if (!isfinite(tau[i])) return 1;
-  return 0;
-}
-
-/* RigidHybridController.step for a line: 0, 1 (singular; *cond set) or 2 (a
-   non-finite torque) */
-static int rigid_controller(const loop_t *L, double t, const double *y, const double *xc,
-                            double *xc_next, double *tau, double *cond) {
-  double q[NQ], qd[NQ], o[RG_SIZE];
-  for (int i = 0; i < NQ; i++) { q[i] = 0.0; qd[i] = 0.0; }
-  for (int i = 0; i < NL; i++) { q[i] = y[i]; qd[i] = y[NQ + i]; }
-  rigid(q, qd, L->pc, o);
-  const double *Mr = o + RG_MR, *hr = o + RG_HR, *Jr = o + RG_JR, *Jdq = o + RG_JR_DOT_QD;
-  const double *E = L->E, *F = y + NX + 4;
-  double r[2], rd[2];
-  for (int k = 0; k < 2; k++) {
-    if (L->use_tip) { r[k] = y[NX + k]; rd[k] = y[NX + 2 + k]; }
-    else { r[k] = o[RG_TIP_R + k]; rd[k] = dot(Jr + k * NL, qd, NL); }
-  }
-  double Kv = L->rg[0], Kp = L->rg[1], Knv = L->rg[2], Kf = L->rg[3], Kfi = L->rg[4];
-  double yP0 = E[0] * r[0] + E[1] * r[1] + L->s_off, yP1 = E[0] * rd[0] + E[1] * rd[1];
-  double yd[3], fd;
-  traj_eval(&L->pos, t, 2, yd);
-  double yn_dot = E[2] * rd[0] + E[3] * rd[1];
-  double acc[2] = {yd[2] + Kv * (yd[1] - yP1) + Kp * (yd[0] - yP0), -Knv * yn_dot};
-  double ET[4] = {E[0], E[2], E[1], E[3]}, f[2];
-  solve_2x2(ET, F, f);
-  traj_eval(&L->frc, t, 0, &fd);
-  double xi = xc[0];
-  double f_cmd = fd + Kf * (fd - f[1]) + Kfi * xi;
-  double Fc[2] = {E[2] * f_cmd, E[3] * f_cmd};
-  double A[NL * NL], An[NL * NL], b[NL], thdd[NL];
-  for (int rr = 0; rr < 2; rr++) {
-    for (int j = 0; j < NL; j++) A[rr * NL + j] = E[2 * rr] * Jr[j] + E[2 * rr + 1] * Jr[NL + j];
-    b[rr] = acc[rr] - (E[2 * rr] * Jdq[0] + E[2 * rr + 1] * Jdq[1]);
-  }
-  for (int e = 0; e < L->nextra; e++) {
-    const double *c = L->ec[e];
-    double ud[3];
-    traj_eval(&L->ext[e], t, 2, ud);
-    for (int j = 0; j < NL; j++) A[(2 + e) * NL + j] = c[j];
-    b[2 + e] = ud[2] + Kv * (ud[1] - dot(c, qd, NL)) + Kp * (ud[0] - dot(c, q, NL));
-  }
-  memcpy(An, A, sizeof A);
-  *cond = cond_nxn(An);
-  if (!(*cond <= L->maxcond)) return 1;
-  solve_nxn(A, b, thdd);
-  for (int i = 0; i < NL; i++)
-    tau[i] = dot(Mr + i * NL, thdd, NL) + hr[i] + (Jr[i] * Fc[0] + Jr[NL + i] * Fc[1]);
-  xc_next[0] = xi + L->rg_period * (fd - f[1]);
-  xc_next[1] = 0.0;
-  for (int i = 0; i < NL; i++) if (!isfinite(tau[i])) return 2;
-  return 0;
-}
-
-static int controller(const loop_t *L, double t, const double *y, const double *xc,
-                      double *xc_next, double *tau, double *cond) {
-  return L->rigid ? rigid_controller(L, t, y, xc, xc_next, tau, cond)
-                  : flexible_controller(L, t, y, xc, xc_next, tau, cond);
+/* the controller's generated sample (its SampleProgram): 0, 1 (singular; *cond set)
+   or 2 (a non-finite torque) */
+static int controller(const loop_t *L, const double *data, double t, const double *y,
+                      const double *xc, double *xc_next, double *tau, double *cond) {
+  (void)L;
+  double out[ZD_OUT_SIZE], tv[1] = {t}, ext[ZD_NEXT] = {0.0};
+  ZD_CALL(ZD_KT, tv, y, xc, data + ZD_DATA, ext, out);
+  for (int i = 0; i < NL; i++) tau[i] = out[ZD_OUT_TAU + i];
+  for (int i = 0; i < ZD_NC; i++) xc_next[i] = out[ZD_OUT_XC_NEXT + i];
+  *cond = out[ZD_OUT_COND];
+  return (int)out[ZD_OUT_STATUS];
 }
 
 /* ------------------------------------------------------------- entry points */
@@ -655,28 +673,26 @@ void run_samples(const double *data, double *state, const double *span, double *
                  double *info) {
   loop_t L;
   parse(data, &L);
-  double *X = state, *xc = state + NX, *u_held = state + NX + 2;
-  long k0 = (long)span[0], count = (long)span[1], last = (long)span[2], nrhs = 0;
-  const int row = 1 + NX + NL + NY;
+  double *X = state + ST_X, *xc = state + ST_XC, *u_held = state + ST_U;
+  long k0 = (long)span[RUN_K0], count = (long)span[RUN_COUNT], last = (long)span[RUN_LAST];
+  long nrhs = 0;
   int status = 0;
   long written = 0;
   double t_fail = 0.0, cond = 0.0;
   for (long k = k0; k < k0 + count; k++) {
-    double t = k * L.T, y[NY], tau[NL], xc_next[2];
-    double *out = rec + written * row;
+    double t = k * L.T, y[NY], tau[NL], xc_next[NCMAX] = {0.0};
+    double *out = rec + written * REC_SIZE;
     measure(&L, X, u_held, y);
-    if (k == 0) {               /* initial_state: the force (flexible), 0 N s (rigid) */
-      xc[0] = L.rigid ? 0.0 : y[NX + 4]; xc[1] = L.rigid ? 0.0 : y[NX + 5];
-    }
-    int bad = controller(&L, t, y, xc, xc_next, tau, &cond);
-    out[0] = t;
-    memcpy(out + 1, X, NX * sizeof(double));
-    memcpy(out + 1 + NX, bad ? u_held : tau, NL * sizeof(double));
-    memcpy(out + 1 + NX + NL, y, NY * sizeof(double));
+    if (k == 0) ZD_INIT(y, data + ZD_DATA, xc);    /* the controller's initial state */
+    int bad = controller(&L, data, t, y, xc, xc_next, tau, &cond);
+    out[REC_T] = t;
+    memcpy(out + REC_X, X, NX * sizeof(double));
+    memcpy(out + REC_TAU, bad ? u_held : tau, NL * sizeof(double));
+    memcpy(out + REC_Y, y, NY * sizeof(double));
     written++;
     if (bad) { status = bad == 1 ? 1 : 5; t_fail = t; break; }
     if (k == last) { status = 4; break; }
-    xc[0] = xc_next[0]; xc[1] = xc_next[1];
+    for (int i = 0; i < NCMAX; i++) xc[i] = xc_next[i];
     memcpy(u_held, tau, NL * sizeof(double));
     double Xn[NX];
     memcpy(Xn, X, sizeof Xn);
@@ -688,27 +704,34 @@ void run_samples(const double *data, double *state, const double *span, double *
     for (int i = 0; i < NX; i++) if (!(fabs(X[i]) <= L.bounds[i])) out_of_bounds = 1;
     if (out_of_bounds) { status = 3; t_fail = t; break; }
   }
-  info[0] = (double)written; info[1] = status; info[2] = t_fail; info[3] = cond;
-  info[4] = (double)nrhs;
+  info[INFO_ROWS] = (double)written; info[INFO_STATUS] = status; info[INFO_T] = t_fail;
+  info[INFO_CONDITION] = cond; info[INFO_N_RHS] = (double)nrhs;
 }
 
 void loop_integrate(const double *data, const double *u, double *span, double *X) {
   loop_t L;
   long nrhs = 0;
   parse(data, &L);
-  int status = integrate(&L, span[0], span[1], X, u, (int)span[2], &nrhs);
-  span[3] = status ? -1.0 : (double)nrhs;
+  int status = integrate(&L, span[IV_T0], span[IV_T1], X, u, (int)span[IV_FIXED], &nrhs);
+  span[IV_N_RHS] = status ? -1.0 : (double)nrhs;
+}
+
+void loop_measure(const double *data, const double *X, const double *u, double *y) {
+  loop_t L;
+  parse(data, &L);
+  measure(&L, X, u, y);
 }
 
 void loop_controller(const double *data, const double *y, const double *xc, double *out) {
   loop_t L;
   parse(data, &L);
-  long reps = (long)xc[2];
+  long reps = (long)xc[SI_REPEAT];
   double cond = 0.0;
   int bad = 0;
   for (long i = 0; i < reps; i++)
-    bad = controller(&L, xc[3], y, xc, out + NL, out, &cond);
-  out[NL + 2] = bad;
-  out[NL + 3] = cond;
+    bad = controller(&L, data, xc[SI_T], y, xc + SI_XC, out + SO_XC_NEXT, out + SO_TAU,
+                     &cond);
+  out[SO_STATUS] = bad;
+  out[SO_CONDITION] = cond;
 }
 """
