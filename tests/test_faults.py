@@ -131,7 +131,7 @@ SHORT = "[simulation]\nt_end = 0.2\n"
 
 def _while_held(argv):
     """Run the command while another run holds its ``--out`` folder ``{tmp}/o``."""
-    from zerodyn.outputs import OutputFolder
+    from zerodyn.files import OutputFolder
 
     def run(tmp):
         with OutputFolder(tmp / "o"):
@@ -650,6 +650,11 @@ def _run_process(case: Case, argv, tmp: Path, env: dict):
             resource.setrlimit(resource.RLIMIT_FSIZE, (case.file_limit, case.file_limit))
 
     cmd = [sys.executable, "-m", "zerodyn.cli", *argv]
+    if case.file_limit is not None:
+        # the limit is for the command's output: run it once without, so that a cold
+        # cache of compiled models (this test run first, or a changed code generator)
+        # is not built under it
+        subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, timeout=300)
     if case.stdout_to is None and not case.stdout_closed:
         r = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True,
                            timeout=300, preexec_fn=limit)
@@ -724,14 +729,14 @@ def test_docs_page_is_generated_from_this_table():
 # ----------------------------------------------------------- folders in use
 def test_busy_folder_across_processes(tmp_path):
     out = tmp_path / "s"
-    code = ("import sys, time; from zerodyn.outputs import OutputFolder\n"
+    code = ("import sys, time; from zerodyn.files import OutputFolder\n"
             f"with OutputFolder({str(out)!r}):\n"
             "    print('held', flush=True); time.sleep(30)\n")
     holder = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, text=True,
                               stdout=subprocess.PIPE)
     try:
         assert holder.stdout.readline().strip() == "held"
-        from zerodyn.outputs import OutputFolder
+        from zerodyn.files import OutputFolder
         from zerodyn.errors import OutputBusyError
 
         with pytest.raises(OutputBusyError, match="another zerodyn run"):

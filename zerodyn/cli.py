@@ -28,7 +28,7 @@ from zerodyn.control import CONTROLLERS
 from zerodyn.control.force_rate import FORCE_RATE_METHODS
 from zerodyn.errors import (EXIT_BAD_INPUT, EXIT_COMPLETED, EXIT_DIVERGED, EXIT_FAILURE,
                             EXIT_INTERRUPTED, InputError, ZerodynError, ZerodynWarning)
-from zerodyn.outputs import check_output_file, check_output_folder, dumps
+from zerodyn.files import check_output_file, check_output_folder, dumps
 from zerodyn.params import DAMPING_PLACES, ELBOWS, BeamArmError, ParamsError, load_params
 
 __all__ = ["main", "run"]
@@ -412,7 +412,7 @@ def _cmd_simulate(args) -> int:
         bar.close()
     data = simulate_summary(result, params)
     if args.csv:
-        from zerodyn.outputs import atomic_file
+        from zerodyn.files import atomic_file
 
         with atomic_file(args.csv) as tmp:
             result.to_pandas().to_csv(tmp, index=False)

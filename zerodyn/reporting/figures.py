@@ -94,7 +94,7 @@ def save_figure(fig, path) -> str:
     str
         ``path``.
     """
-    from zerodyn.outputs import atomic_file
+    from zerodyn.files import atomic_file
 
     laid_out = fig.get_layout_engine() is not None
     bbox = None if laid_out else "tight"

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from zerodyn import __version__
-from zerodyn.outputs import OutputFolder, write_json, write_text_atomic
+from zerodyn.files import OutputFolder, write_json, write_text_atomic
 from zerodyn.params import Params
 from zerodyn.progress import notify, stage
 from zerodyn.reporting.render import symbol

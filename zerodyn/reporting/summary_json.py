@@ -159,7 +159,7 @@ def _crosscheck(c: CrossCheck) -> dict:
 
 def to_summary(rep: StabilityReport) -> dict:
     """``summary.json``: every number the report states, strict JSON once non-finite
-    values are written as ``null`` (:func:`zerodyn.outputs.write_json`).
+    values are written as ``null`` (:func:`zerodyn.files.write_json`).
 
     Parameters
     ----------

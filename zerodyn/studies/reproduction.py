@@ -40,7 +40,7 @@ from zerodyn.analysis.quasi_static import quasi_static_error_prediction
 from zerodyn.analysis.sampled import servo_poles
 from zerodyn.analysis.signals import (contact_loss_time, dominant_oscillation,
                                       exponential_modes)
-from zerodyn.outputs import OutputFolder
+from zerodyn.files import OutputFolder
 from zerodyn.params import Params
 from zerodyn.progress import Progress, notify
 from zerodyn.studies.backends import Job

@@ -18,7 +18,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from zerodyn.errors import ClusterError
-from zerodyn.outputs import json_safe
+from zerodyn.files import json_safe
 from zerodyn.progress import Progress, notify
 from zerodyn.studies.backends import Job, check_workers, make_backend
 from zerodyn.studies.store import TABLE_INTERVAL_S, Store
@@ -63,7 +63,7 @@ def run_jobs(fn: Callable, jobs: Sequence[Job], *, workers: int | None = None,
     ----------
     fn : callable
         The study's function; returns a record (a dict, JSON-serialisable after
-        :func:`zerodyn.outputs.json_safe`) and records its own errors instead of
+        :func:`zerodyn.files.json_safe`) and records its own errors instead of
         raising. Module-level, so that workers can unpickle it.
     jobs : sequence of Job
         Distinct keys.

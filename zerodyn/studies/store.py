@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from zerodyn.errors import ZerodynWarning
-from zerodyn.outputs import atomic_file, dumps, write_text_atomic
+from zerodyn.files import atomic_file, dumps, write_text_atomic
 
 if TYPE_CHECKING:
     import pandas as pd

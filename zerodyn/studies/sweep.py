@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from zerodyn.outputs import OutputFolder
+from zerodyn.files import OutputFolder
 from zerodyn.params import Params
 from zerodyn.progress import Progress
 from zerodyn.studies.backends import Job, check_workers

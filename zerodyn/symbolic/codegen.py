@@ -59,7 +59,7 @@ import platformdirs
 from filelock import FileLock, Timeout
 
 from zerodyn.errors import ComputationError
-from zerodyn.outputs import flush_to_disk, write_text_atomic
+from zerodyn.files import flush_to_disk, write_text_atomic
 from zerodyn.progress import notify, stage
 
 __all__ = ["KernelSpec", "ArrayOp", "ARRAY_OPS", "CompiledLibrary", "cache_dir", "build_or_load",

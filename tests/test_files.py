@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from zerodyn.errors import OutputBusyError, OutputPathError
-from zerodyn.outputs import (NON_FINITE_LISTED, OutputFolder, check_output_file,
+from zerodyn.files import (NON_FINITE_LISTED, OutputFolder, check_output_file,
                              check_output_folder, dumps, write_json, write_text_atomic)
 
 
@@ -96,7 +96,7 @@ def test_output_folder_is_exclusive(tmp_path):
 
 def test_atomic_file_flushes_before_it_renames(tmp_path, monkeypatch):
     """write, fsync, rename: the data reach the disk before the new name points at them."""
-    from zerodyn import outputs
+    from zerodyn import files
 
     calls = []
     real_fsync, real_replace = os.fsync, os.replace
@@ -104,7 +104,7 @@ def test_atomic_file_flushes_before_it_renames(tmp_path, monkeypatch):
     monkeypatch.setattr(os, "replace",
                         lambda a, b: (calls.append("replace"), real_replace(a, b))[1])
     target = tmp_path / "out.json"
-    outputs.write_text_atomic(target, "{}")
+    files.write_text_atomic(target, "{}")
     assert calls == ["fsync", "replace"]
     assert target.read_text() == "{}"
     assert [p.name for p in tmp_path.iterdir()] == ["out.json"]
