@@ -351,8 +351,9 @@ CASES = [
          "'1' must be a damping ratio in [0, 1)", "as for the config's damping_ratio",
          argv=("poles", "--damping", "1")),
     Case("rigid-force-rate", "options", "`simulate --controller rigid --force-rate "
-         "difference`", 2, "apply to the flexible controller only",
-         "an option that would do nothing is refused", argv=("simulate", "--controller",
+         "difference`", 2, "--force-rate would do nothing for the rigid controller (it "
+         "reads rigid_gains)", "an option that would do nothing is refused: each "
+         "registered controller says which run options it reads", argv=("simulate", "--controller",
                                                              "rigid", "--force-rate",
                                                              "difference")),
     # ----------------------------------------------------------- output paths

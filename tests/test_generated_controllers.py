@@ -328,3 +328,14 @@ def test_assigning_an_attribute_renews_the_generated_step():
     ctl.max_condition = 1.0
     with pytest.raises(SingularConfigurationError):
         ctl.step(0.0, ctl.initial_state(y), y)
+
+
+def test_an_option_the_registered_controller_does_not_read_is_refused(joint_pd, capsys):
+    """The joint PD declares no run options: --force-rate given to it is refused
+    (exit 2, one line naming it), as for the rigid controller, instead of ignored."""
+    from zerodyn.cli import main
+
+    assert main(["simulate", "--controller", joint_pd, "--force-rate", "difference"]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("zerodyn:")]
+    assert err == ["zerodyn: --force-rate would do nothing for the joint-pd controller "
+                   "(it reads no run options)"]

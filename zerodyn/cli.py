@@ -24,7 +24,7 @@ import sys
 import time
 import warnings
 
-from zerodyn.control import CONTROLLERS
+from zerodyn.control import CONTROLLERS, controller_names
 from zerodyn.control.force_rate import FORCE_RATE_METHODS
 from zerodyn.errors import (EXIT_BAD_INPUT, EXIT_COMPLETED, EXIT_DIVERGED, EXIT_FAILURE,
                             EXIT_INTERRUPTED, InputError, ZerodynError, ZerodynWarning)
@@ -390,10 +390,16 @@ def _cmd_simulate(args) -> int:
     if args.t_end is not None:
         changes["t_end"] = args.t_end
     params = params.replace(**changes)
-    if args.controller == "rigid" and (args.force_rate != "ideal" or args.damping_in == "both"):
-        raise InputError("--force-rate and --damping-in both apply to the flexible "
-                         "controller only (the rigid controller uses no force rate and no "
-                         "elastic model)")
+    from zerodyn.control import controller_reads
+
+    reads = controller_reads(args.controller)
+    ignored = [flag for flag, key, given in (
+        ("--force-rate", "force_rate", args.force_rate != "ideal"),
+        ("--damping-in", "damping_in", args.damping_in == "both")) if given and key not in reads]
+    if ignored:
+        raise InputError(f"{' and '.join(ignored)} would do nothing for the "
+                         f"{args.controller} controller (it reads "
+                         f"{', '.join(reads) if reads else 'no run options'})")
     if args.csv:
         check_output_file(args.csv, option="--csv")
     if args.plot:
@@ -658,8 +664,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Simulate the paper's task: the full nonlinear arm "
                        "against the spring-damper environment, the controller sampled "
                        "every T with a zero-order hold.")
-    p.add_argument("--controller", choices=CONTROLLERS, default=CONTROLLERS[0],
-                   help="the paper's controller or the rigid-manipulator comparison")
+    p.add_argument("--controller", choices=controller_names(), default=CONTROLLERS[0],
+                   help="the paper's controller, the rigid-manipulator comparison, or "
+                   "one registered in this process (zerodyn.control.register_controller)")
     _add_config(p)
     _add_damping(p)
     p.add_argument("--force-rate", choices=FORCE_RATE_METHODS,

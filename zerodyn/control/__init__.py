@@ -38,7 +38,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 __all__ = ["Controller", "CONTROLLERS", "ControllerOptions", "controller_class",
-           "controller_names", "register_controller", "unregister_controller"]
+           "controller_names", "controller_reads", "register_controller",
+           "unregister_controller"]
 
 #: Where the controller's model takes the structural damping from.
 DAMPING_IN = ("plant", "both")
@@ -204,6 +205,24 @@ def unregister_controller(name: str) -> None:
     if name in CONTROLLERS or name not in _REGISTRY:
         raise ValueError(f"{name!r} is not a controller added by register_controller")
     del _REGISTRY[name]
+
+
+def controller_reads(name: str) -> tuple:
+    """The run options the controller registered under ``name`` reads.
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`controller_names`.
+
+    Returns
+    -------
+    tuple of str
+        Fields of :class:`ControllerOptions` its builder uses (its class's
+        ``reads_options``; none when the class does not declare any), so that an
+        option given for a controller that would ignore it can be refused.
+    """
+    return tuple(getattr(controller_class(name), "reads_options", ()))
 
 
 def controller_class(name: str):

@@ -91,6 +91,8 @@ class FlexibleHybridController(GeneratedSample):
     """
 
     requires = (4, 2)
+    #: The run options (:class:`~zerodyn.control.ControllerOptions`) its builder reads.
+    reads_options = ("force_rate", "force_rate_cutoff", "damping_in")
 
     def __init__(self, arm: ArmModel, position: Trajectory, force: Trajectory,
                  constraint: Constraint | None = None, *,

@@ -485,6 +485,8 @@ class RigidHybridController(GeneratedSample):
 
     requires = (REQUIRED_ORDERS["rigid"]["position"], REQUIRED_ORDERS["rigid"]["force"])
     nstates = 1
+    #: The run options (:class:`~zerodyn.control.ControllerOptions`) its builder reads.
+    reads_options = ("rigid_gains",)
 
     def __init__(self, arm: ArmModel, position: Trajectory, force: Trajectory,
                  constraint: Constraint | None = None, *, gains: RigidGains | None = None,
