@@ -1,7 +1,7 @@
 """The rooms of zerodyn import only rooms to their left, at module level and inside
 functions alike.
 
-errors → progress → files → params → symbolic → model → trajectories → plant → preflight →
+errors → progress → files → params → symbolic → model → constraints → trajectories → plant → preflight →
 control → simulation → task → iosys → analysis → studies → reporting → cli. An import
 inside a function may reach to the right only for the plotting conveniences listed in
 :data:`TO_THE_RIGHT` (``TaskResult.plot`` draws through ``zerodyn.reporting``), so that
@@ -13,7 +13,7 @@ directly or through others, except through a result object's conversion methods
 import ast
 from pathlib import Path
 
-ORDER = ["errors", "progress", "files", "params", "symbolic", "model", "trajectories", "plant", "preflight", "control", "simulation",
+ORDER = ["errors", "progress", "files", "params", "symbolic", "model", "constraints", "trajectories", "plant", "preflight", "control", "simulation",
          "task", "iosys", "analysis", "studies", "reporting", "cli"]
 ROOT = Path(__file__).resolve().parents[1] / "zerodyn"
 

@@ -39,7 +39,8 @@ from zerodyn.control.flexible import (FlexibleHybridController, SingularConfigur
                                       hybrid_terms)
 from zerodyn.model import ArmModel
 from zerodyn.params import Params
-from zerodyn.trajectories import (CallableTrajectory, Constraint, PolynomialTrajectory,
+from zerodyn.constraints import Constraint
+from zerodyn.trajectories import (CallableTrajectory, PolynomialTrajectory,
                                   paper_force_trajectory, paper_position_trajectory)
 
 EPS = np.finfo(float).eps

@@ -25,7 +25,8 @@ from zerodyn.control.rigid import RigidHybridController
 from zerodyn.model import ArmModel
 from zerodyn.params import load_params, shipped_configs
 from zerodyn.task import simulate_task
-from zerodyn.trajectories import Constraint, paper_force_trajectory, paper_position_trajectory
+from zerodyn.constraints import Constraint
+from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
 
 @pytest.fixture(scope="module")

@@ -29,7 +29,8 @@ from zerodyn.model import ArmModel
 from zerodyn.params import Params
 from zerodyn.plant import MEASUREMENT_NAMES, ArmPlant
 from zerodyn.simulation import SampledRun, simulate_sampled
-from zerodyn.trajectories import (CallableTrajectory, Constraint, PolynomialTrajectory,
+from zerodyn.constraints import Constraint
+from zerodyn.trajectories import (CallableTrajectory, PolynomialTrajectory,
                                   paper_force_trajectory, paper_position_trajectory)
 
 RTOL = 1e-9

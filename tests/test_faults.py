@@ -113,14 +113,14 @@ def _study(**kw):
 
 
 def _curve():
-    from zerodyn.trajectories import Constraint
+    from zerodyn.constraints import Constraint
 
     return Constraint.from_expressions("-0.3 - y - 0.1*(x - 1.2)**2", "x",
                                        reference_point=(1.2, -0.3))
 
 
 def _line(point, angle):
-    from zerodyn.trajectories import Constraint
+    from zerodyn.constraints import Constraint
 
     return Constraint.line(point, angle)
 

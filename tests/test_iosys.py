@@ -30,8 +30,8 @@ from zerodyn.control.flexible import FlexibleHybridController
 from zerodyn.control.force_rate import ForceRateEstimator
 from zerodyn.model import ArmModel, state_names
 from zerodyn.plant import MEASUREMENT_NAMES, ArmPlant
-from zerodyn.trajectories import (Constraint, paper_force_trajectory,
-                                  paper_position_trajectory)
+from zerodyn.constraints import Constraint
+from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
 RTOL, ATOL = 1e-8, 1e-10
 

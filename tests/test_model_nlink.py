@@ -159,7 +159,7 @@ def test_controller_terms_match_their_formulas(arm3):
 
 def test_line_contact_kernel_matches_eq7(arm3):
     from zerodyn.plant import ArmPlant
-    from zerodyn.trajectories import Constraint
+    from zerodyn.constraints import Constraint
 
     rng = np.random.default_rng(6)
     q, qd = _state(arm3, rng)

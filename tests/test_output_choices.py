@@ -74,7 +74,8 @@ def test_a_singular_pose_jacobian_is_refused_naming_it(tmp_path):
                                          extra_trajectories, task_poses)
     from zerodyn.model import ArmModel
     from zerodyn.params import shipped_configs
-    from zerodyn.trajectories import Constraint, paper_position_trajectory
+    from zerodyn.constraints import Constraint
+    from zerodyn.trajectories import paper_position_trajectory
 
     text = shipped_configs()["three-link"].read_text()
     tool = text[text.index("[[arm.links]]        # link 3"):text.index("[simulation]")]

@@ -26,7 +26,7 @@ from scipy.integrate import solve_ivp
 from zerodyn.model import ArmModel
 from zerodyn.params import Params
 from zerodyn.plant import MEASUREMENT_NAMES, ArmPlant
-from zerodyn.trajectories import Constraint
+from zerodyn.constraints import Constraint
 
 EPS = np.finfo(float).eps
 K_ENV, C_ENV = 15000.0, 2000.0          # section 5

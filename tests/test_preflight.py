@@ -9,7 +9,8 @@ from zerodyn.errors import InfeasibleTaskError, SizeLimitError
 from zerodyn.params import Params
 from zerodyn.preflight import (SINGULAR_MARGIN, RunEstimate, check_task, contact_loss_time,
                                estimate_run, modes_above_nyquist, reach_bounds)
-from zerodyn.trajectories import (Constraint, PolynomialTrajectory, paper_force_trajectory,
+from zerodyn.constraints import Constraint
+from zerodyn.trajectories import (PolynomialTrajectory, paper_force_trajectory,
                                   paper_position_trajectory)
 
 SHAPE = np.array([0, 0, 0, 0, 0, 126, -420, 540, -315, 70], dtype=float)

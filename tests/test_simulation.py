@@ -25,7 +25,8 @@ from zerodyn.simulation import (CHUNK, CompiledLoop, compiled_loop_unavailable,
 from zerodyn.symbolic import dop853
 from zerodyn.control.flexible import FlexibleHybridController
 from zerodyn.task import Task, _arm_guard, simulate_task
-from zerodyn.trajectories import CallableTrajectory, inv_T_derivatives
+from zerodyn.constraints import inv_T_derivatives
+from zerodyn.trajectories import CallableTrajectory
 
 CONFIGS = [None, "three-link"]
 

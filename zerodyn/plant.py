@@ -2,7 +2,7 @@
 
 The plant integrates eq (7) with no approximation: full M(x), h(x, ẋ), K, the
 optional structural damping, and the contact force of a compliant environment
-behind a constraint curve p(r) = 0 (:class:`zerodyn.trajectories.Constraint`,
+behind a constraint curve p(r) = 0 (:class:`zerodyn.constraints.Constraint`,
 p > 0 inside). The environment can only push::
 
     f_n = max(0, k p + c ṗ)  while p > 0,   f_n = 0 otherwise,
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.model import ArmModel
-from zerodyn.trajectories import Constraint
+from zerodyn.constraints import Constraint
 
 __all__ = ["ArmPlant", "PlantState", "MeasurementLayout", "measurement_layout",
            "measurement_program", "MEASUREMENT_CALLS", "MEASUREMENT_NAMES"]

@@ -26,8 +26,8 @@ from zerodyn.plant import ArmPlant
 from zerodyn import preflight
 from zerodyn.preflight import contact_loss_time
 from zerodyn.simulation import simulate_sampled
-from zerodyn.trajectories import (Constraint, inv_T_derivatives, paper_force_trajectory,
-                                  paper_position_trajectory)
+from zerodyn.constraints import Constraint, inv_T_derivatives
+from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
 __all__ = ["Task", "TaskResult", "simulate_task", "CONTROLLERS"]
 

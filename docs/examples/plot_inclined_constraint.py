@@ -3,7 +3,7 @@ An inclined surface
 ===================
 
 The paper's surface is the plane :math:`y = -0.3` m. Any straight line works the
-same way: :meth:`zerodyn.trajectories.Constraint.line` takes a point and a
+same way: :meth:`zerodyn.constraints.Constraint.line` takes a point and a
 direction, and the controller, the plant's contact and the zero-dynamics analysis
 all follow it. Here the surface passes through the start point
 :math:`(1.2, -0.3)` m rising at 10°, with the environment below it.
@@ -25,8 +25,8 @@ import numpy as np
 from zerodyn.analysis.stability import zero_dynamics_study
 from zerodyn.params import Params
 from zerodyn.task import simulate_task
-from zerodyn.trajectories import (Constraint, PolynomialTrajectory,
-                                  paper_force_trajectory)
+from zerodyn.constraints import Constraint
+from zerodyn.trajectories import PolynomialTrajectory, paper_force_trajectory
 
 surface = Constraint.line((1.2, -0.3), np.deg2rad(10.0))
 shape = np.array([0, 0, 0, 0, 0, 126, -420, 540, -315, 70], dtype=float)

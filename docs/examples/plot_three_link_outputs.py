@@ -30,7 +30,8 @@ from zerodyn.control.outputs import (SingularTaskError, check_task, extra_output
 from zerodyn.model import ArmModel
 from zerodyn.params import load_params
 from zerodyn.task import simulate_task
-from zerodyn.trajectories import Constraint, paper_force_trajectory, paper_position_trajectory
+from zerodyn.constraints import Constraint
+from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
 base = load_params("three-link")
 position, force = paper_position_trajectory(), paper_force_trajectory()

@@ -133,8 +133,8 @@ def output_choices(params: Params, *, points: int = 81, progress=None
     n = params.n_links
     if n < 3:
         raise ValueError("a 2-link arm has no extra outputs to choose")
-    from zerodyn.trajectories import (Constraint, paper_force_trajectory,
-                                      paper_position_trajectory)
+    from zerodyn.constraints import Constraint
+    from zerodyn.trajectories import paper_force_trajectory, paper_position_trajectory
 
     arm = ArmModel(params)
     position, force = paper_position_trajectory(), paper_force_trajectory()

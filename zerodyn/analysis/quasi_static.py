@@ -156,7 +156,7 @@ def quasi_static_error_prediction(result, arm, *, constraint=None) -> QuasiStati
     """
     from zerodyn.control.terms import hybrid_terms
     from zerodyn.plant import ArmPlant
-    from zerodyn.trajectories import Constraint
+    from zerodyn.constraints import Constraint
 
     if result.controller != "flexible":
         raise ValueError(f"the prediction is for the flexible controller, not "

@@ -37,8 +37,8 @@ from zerodyn.control.terms import (HybridTerms, SingularConfigurationError, hybr
                                    hybrid_terms_batch)
 from zerodyn.model import ArmModel
 from zerodyn.plant import measurement_layout
-from zerodyn.trajectories import (Constraint, EDerivatives, InverseTransposeDerivatives,
-                                  Trajectory, require_order, trajectory_data)
+from zerodyn.constraints import Constraint, EDerivatives, InverseTransposeDerivatives
+from zerodyn.trajectories import Trajectory, require_order, trajectory_data
 
 __all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationError", "hybrid_terms",
            "hybrid_terms_batch"]

@@ -194,7 +194,8 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     from zerodyn.symbolic.layout import Layout
     from zerodyn.symbolic.sample_program import (SampleProgram, block_entries, dot, isfinite,
                                                  not_le)
-    from zerodyn.trajectories import FRAME4_KERNEL, trajectory_kernel
+    from zerodyn.constraints import FRAME4_KERNEL
+    from zerodyn.trajectories import trajectory_kernel
 
     n, N = n_links, 3 * n_links
     m = n - 2

@@ -59,9 +59,9 @@ def loop_library(controller_class, n_links: int, *, progress=None):
         from zerodyn.model import load_kernels
         from zerodyn.plant import MEASUREMENT_CALLS, measurement_layout, measurement_program
         from zerodyn.symbolic.loop import LoopParts, data_layout, load_loop
-        from zerodyn.trajectories import (FRAME4_KERNEL, FRAME_KERNEL, line_frame4_program,
-                                          line_frame_program, polynomial_program,
-                                          trajectory_kernel)
+        from zerodyn.constraints import (FRAME4_KERNEL, FRAME_KERNEL, line_frame4_program,
+                                         line_frame_program)
+        from zerodyn.trajectories import polynomial_program, trajectory_kernel
 
         arm = load_kernels(n_links=n_links)
         lay = {name: (spec.args, spec.outputs) for name, spec in arm.specs.items()}
@@ -91,7 +91,7 @@ def loop_library(controller_class, n_links: int, *, progress=None):
 
 #: The modules that define the loop's other generated parts (the measurement, a
 #: line's frames, the polynomial desired motions), in every library's cache key.
-_PARTS = ("zerodyn.plant", "zerodyn.trajectories")
+_PARTS = ("zerodyn.plant", "zerodyn.trajectories", "zerodyn.constraints")
 #: Derivative counts of the generated polynomial kernels ``poly<k>``.
 POLY_ORDERS = (0, 2, 4)
 
@@ -119,7 +119,7 @@ def kernel_table(lib, calls, *, constraint=None, trajectories=None):
     constraint : Constraint, optional, keyword-only
         The tip constraint of the ``frame`` and ``frame4`` kernels: a straight line
         (or None) is served by the library's ``line_frame`` / ``line_frame4``, a curve
-        through :func:`zerodyn.trajectories.frame_callback` / ``frame4_callback``.
+        through :func:`zerodyn.constraints.frame_callback` / ``frame4_callback``.
     trajectories : dict of str -> Trajectory, optional, keyword-only
         The desired motion of each role: a polynomial is evaluated by the library's
         generated ``poly<k>``, any other through
@@ -132,8 +132,8 @@ def kernel_table(lib, calls, *, constraint=None, trajectories=None):
         The callbacks the table points to (keep them while it is used).
     """
     from zerodyn.model import load_kernels
-    from zerodyn.trajectories import (PolynomialTrajectory, frame4_callback, frame_callback,
-                                      trajectory_callback)
+    from zerodyn.constraints import frame4_callback, frame_callback
+    from zerodyn.trajectories import PolynomialTrajectory, trajectory_callback
 
     n_links = lib.specs["loop_integrate"].args[1][1]
     arm = load_kernels(n_links=n_links)

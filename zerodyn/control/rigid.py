@@ -6,7 +6,7 @@ joint angles θ and rates θ̇ and the rigid model of :meth:`zerodyn.model.ArmMo
 (Mr, hr, Jr, J̇r θ̇, r2r with every deflection held at zero); it knows nothing of δ, φ.
 
 In the constraint frame y = [s(r), p(r)] (rows of ``E`` = [∂s/∂r; ∂p/∂r], see
-:class:`zerodyn.trajectories.Constraint`), with ``r`` the tip position as the
+:class:`zerodyn.constraints.Constraint`), with ``r`` the tip position as the
 controller sees it:
 
     ÿ*  = [ÿ_Pd + K_v (ẏ_Pd − ẏ_P) + K_p (y_Pd − y_P),  −K_nv ẏ_n]
@@ -50,8 +50,8 @@ from zerodyn.control.terms import SingularConfigurationError
 from zerodyn.model import ArmModel
 from zerodyn.plant import measurement_layout
 from zerodyn.params import Params
-from zerodyn.trajectories import (REQUIRED_ORDERS, Constraint, Trajectory,
-                                  require_order, trajectory_data)
+from zerodyn.constraints import Constraint
+from zerodyn.trajectories import REQUIRED_ORDERS, Trajectory, require_order, trajectory_data
 
 __all__ = ["GAIN_PLACEMENTS", "RigidGains", "RigidHybridController", "RigidSignals",
            "default_rigid_gains"]
@@ -322,7 +322,7 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     Inputs ``t`` (1), ``y`` (the measurement), ``xc`` (the force-error integral ξ) and
     ``d`` (:func:`data_block`); it
     calls the arm's ``rigid`` kernel and the constraint's ``frame``
-    (:data:`zerodyn.trajectories.FRAME_KERNEL`) and writes :func:`output_layout`. The
+    (:data:`zerodyn.constraints.FRAME_KERNEL`) and writes :func:`output_layout`. The
     compiled loop and :meth:`RigidHybridController.step` both run it.
 
     Parameters
@@ -345,7 +345,8 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     from zerodyn.symbolic.layout import Layout
     from zerodyn.symbolic.sample_program import (SampleProgram, block_entries, dot, isfinite,
                                                  not_le)
-    from zerodyn.trajectories import FRAME_KERNEL, trajectory_kernel
+    from zerodyn.constraints import FRAME_KERNEL
+    from zerodyn.trajectories import trajectory_kernel
 
     n, N = n_links, 3 * n_links
     data = data_block(n, n_params)
