@@ -32,7 +32,7 @@ from zerodyn.control import outputs
 from zerodyn.control.flexible_sample import (data_block, initial_program, input_layout,
                                              loop_calls, output_layout, sample_program)
 from zerodyn.control.force_rate import ForceRateEstimator
-from zerodyn.control.library import GeneratedSample
+from zerodyn.control.library import HybridSample
 from zerodyn.control.terms import (HybridTerms, SingularConfigurationError, hybrid_terms,
                                    hybrid_terms_batch)
 from zerodyn.model import ArmModel
@@ -44,7 +44,7 @@ __all__ = ["FlexibleHybridController", "HybridTerms", "SingularConfigurationErro
            "hybrid_terms_batch"]
 
 
-class FlexibleHybridController(GeneratedSample):
+class FlexibleHybridController(HybridSample):
     """Dynamic hybrid position/force controller of the paper, sampled every T.
 
     Parameters
@@ -177,33 +177,6 @@ class FlexibleHybridController(GeneratedSample):
         int
         """
         return input_layout(n_links).size
-
-    def loop_trajectories(self) -> dict:
-        """Its desired motions by the role its sample calls them under.
-
-        Returns
-        -------
-        dict of str -> Trajectory
-        """
-        out = dict(position=self.position, force=self.force)
-        out.update({f"extra{j}": tr for j, tr in enumerate(self.extra_trajectories)})
-        return out
-
-    def singular_error(self, t: float, condition: float) -> "SingularConfigurationError":
-        """The error of a singular sample at ``t`` (not raised), naming the matrix.
-
-        Parameters
-        ----------
-        t : float, s
-            Time of the sample.
-        condition : float
-            Its condition number.
-
-        Returns
-        -------
-        SingularConfigurationError
-        """
-        return SingularConfigurationError(t, condition, self.max_condition)
 
     def loop_data(self) -> dict:
         """The controller's block of the compiled loop's data, by name

@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["GeneratedSample", "loop_library", "kernel_table", "run_sample", "POLY_ORDERS"]
+__all__ = ["GeneratedSample", "HybridSample", "loop_library", "kernel_table", "run_sample",
+           "POLY_ORDERS"]
 
 _LIBRARIES: dict = {}
 
@@ -283,3 +284,46 @@ class GeneratedSample:
         if check and v["status"] == 1:
             raise self.singular_error(float(t), float(v["cond"]))
         return v
+
+
+class HybridSample(GeneratedSample):
+    """A generated controller of the hybrid task (the flexible and the rigid one).
+
+    Its sample calls the desired motions of the task under their roles: ``position``,
+    ``force`` and ``extra<j>`` for each extra output (the instance's ``position``,
+    ``force`` and ``extra_trajectories``); a singular sample names the matrix of the
+    class's ``singular_matrix``.
+    """
+
+    #: The matrix whose conditioning a singular sample reports.
+    singular_matrix = "J̃_P M0⁻¹ D"
+
+    def loop_trajectories(self) -> dict:
+        """Its desired motions by the role its sample calls them under.
+
+        Returns
+        -------
+        dict of str -> Trajectory
+        """
+        out = dict(position=self.position, force=self.force)
+        out.update({f"extra{j}": tr for j, tr in enumerate(self.extra_trajectories)})
+        return out
+
+    def singular_error(self, t: float, condition: float):
+        """The error of a singular sample at ``t`` (not raised), naming the matrix.
+
+        Parameters
+        ----------
+        t : float, s
+            Time of the sample.
+        condition : float
+            Its condition number.
+
+        Returns
+        -------
+        SingularConfigurationError
+        """
+        from zerodyn.control.terms import SingularConfigurationError
+
+        return SingularConfigurationError(t, condition, self.max_condition,
+                                          matrix=self.singular_matrix)

@@ -45,8 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from zerodyn.control import outputs
-from zerodyn.control.library import GeneratedSample
-from zerodyn.control.terms import SingularConfigurationError
+from zerodyn.control.library import HybridSample
 from zerodyn.model import ArmModel
 from zerodyn.plant import measurement_layout
 from zerodyn.params import Params
@@ -60,14 +59,6 @@ __all__ = ["GAIN_PLACEMENTS", "RigidGains", "RigidHybridController", "RigidSigna
 GAIN_PLACEMENTS = ("critical", "dominant")
 
 _CONSUMER = "the rigid hybrid controller"
-
-
-def _singular(t: float, cond: float, threshold: float) -> SingularConfigurationError:
-    """The shared singularity error, its message naming this controller's matrix."""
-    err = SingularConfigurationError(t, cond, threshold)
-    err.args = (f"singular configuration at t = {t:.6g} s: condition number of E Jr "
-                f"is {cond:.3e} (limit {threshold:.1e})",)
-    return err
 
 
 @dataclass(frozen=True)
@@ -422,7 +413,7 @@ def sample_program(n_links: int, n_params: int, kernels: dict):
     return prog
 
 
-class RigidHybridController(GeneratedSample):
+class RigidHybridController(HybridSample):
     """Yoshikawa's dynamic hybrid position/force controller on the rigid arm model.
 
     Parameters
@@ -541,38 +532,12 @@ class RigidHybridController(GeneratedSample):
     loop_modules = ("zerodyn.control.rigid", "zerodyn.trajectories", "zerodyn.plant")
     #: Length of the state of its sample.
     loop_states = 1
+    singular_matrix = "E Jr"
     data_block = staticmethod(data_block)
     sample_program = staticmethod(sample_program)
     initial_program = staticmethod(initial_program)
     loop_calls = staticmethod(loop_calls)
     output_layout = staticmethod(output_layout)
-
-    def loop_trajectories(self) -> dict:
-        """Its desired motions by the role its sample calls them under.
-
-        Returns
-        -------
-        dict of str -> Trajectory
-        """
-        out = dict(position=self.position, force=self.force)
-        out.update({f"extra{j}": tr for j, tr in enumerate(self.extra_trajectories)})
-        return out
-
-    def singular_error(self, t: float, condition: float) -> "SingularConfigurationError":
-        """The error of a singular sample at ``t`` (not raised), naming the matrix.
-
-        Parameters
-        ----------
-        t : float, s
-            Time of the sample.
-        condition : float
-            Its condition number.
-
-        Returns
-        -------
-        SingularConfigurationError
-        """
-        return _singular(t, condition, self.max_condition)
 
     def loop_data(self) -> dict:
         """The controller's data block of its sample, by name (:func:`data_block`).

@@ -40,11 +40,15 @@ class SingularConfigurationError(ComputationError):
         Condition number of the decoupling matrix found (inf when it is singular).
     threshold : float
         The largest condition number accepted (``max_condition``).
+    matrix : str, optional, keyword-only
+        The matrix named (default the flexible controller's J̃_P M0⁻¹ D; the rigid
+        one's is E Jr).
     """
 
-    def __init__(self, t: float, condition: float, threshold: float):
+    def __init__(self, t: float, condition: float, threshold: float, *,
+                 matrix: str = "J̃_P M0⁻¹ D"):
         super().__init__(f"singular configuration at t = {t:.6g} s: condition number of "
-                         f"J̃_P M0⁻¹ D is {condition:.3e} (limit {threshold:.1e})")
+                         f"{matrix} is {condition:.3e} (limit {threshold:.1e})")
         self.t = t
         self.condition = condition
 
