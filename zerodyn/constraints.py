@@ -503,6 +503,20 @@ FRAME_KERNEL = ((("r", 2), ("rd", 2), ("line", 5)),
                 (("s", (1,)), ("E", (2, 2)), ("E_dot", (2, 2))))
 
 
+def _line_program(name: str, kernel, outputs):
+    """A line's frame kernel as a :class:`~zerodyn.symbolic.sample_program.SampleProgram`
+    ``name`` with the inputs and outputs of ``kernel``; ``outputs(prog, r, line)`` gives
+    the values by output name."""
+    from zerodyn.symbolic.layout import Layout
+    from zerodyn.symbolic.sample_program import SampleProgram
+
+    args, outs = kernel
+    prog = SampleProgram(name, [(a, Layout(a, ((a, (k,)),))) for a, k in args],
+                         Layout(name.removeprefix("line_"), outs), {})
+    prog.output(outputs(prog, prog.inputs["r"]["r"], prog.inputs["line"]["line"]))
+    return prog
+
+
 def line_frame_program():
     """The frame of a straight line as a generated kernel ``line_frame``: s = E₀·r +
     s_offset, E constant, Ė = 0 (:data:`FRAME_KERNEL`).
@@ -513,16 +527,9 @@ def line_frame_program():
     """
     import sympy as sp
 
-    from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.sample_program import SampleProgram
-
-    args, outs = FRAME_KERNEL
-    prog = SampleProgram("line_frame", [(a, Layout(a, ((a, (k,)),))) for a, k in args],
-                         Layout("frame", outs), {})
-    r, line = prog.inputs["r"]["r"], prog.inputs["line"]["line"]
-    prog.output({"s": [line[0] * r[0] + line[1] * r[1] + line[4]],
-                 "E": sp.Matrix(2, 2, list(line[:4])), "E_dot": sp.zeros(2, 2)})
-    return prog
+    return _line_program("line_frame", FRAME_KERNEL, lambda prog, r, line: {
+        "s": [line[0] * r[0] + line[1] * r[1] + line[4]],
+        "E": sp.Matrix(2, 2, list(line[:4])), "E_dot": sp.zeros(2, 2)})
 
 
 #: The ``frame4`` kernel of the flexible controller: s and E with its first three time
@@ -543,21 +550,30 @@ def line_frame4_program():
     """
     import sympy as sp
 
-    from zerodyn.symbolic.layout import Layout
-    from zerodyn.symbolic.sample_program import SampleProgram
+    def outputs(prog, r, line):
+        with sp.evaluate(False):
+            s = line[0] * r[0] + line[1] * r[1] + line[8]
+        zero = sp.zeros(2, 2)
+        return {"s": prog.let("s", [s], exact=True)[0], "E": sp.Matrix(2, 2, list(line[:4])),
+                "E1": zero, "E2": zero, "E3": zero,
+                "Eit": sp.Matrix(2, 2, list(line[4:8])), "Eit1": zero, "Eit2": zero}
 
-    args, outs = FRAME4_KERNEL
-    prog = SampleProgram("line_frame4", [(a, Layout(a, ((a, (k,)),))) for a, k in args],
-                         Layout("frame4", outs), {})
-    r, line = prog.inputs["r"]["r"], prog.inputs["line"]["line"]
-    with sp.evaluate(False):
-        s = line[0] * r[0] + line[1] * r[1] + line[8]
-    s = prog.let("s", [s], exact=True)[0]
-    zero = sp.zeros(2, 2)
-    prog.output({"s": s, "E": sp.Matrix(2, 2, list(line[:4])),
-                 "E1": zero, "E2": zero, "E3": zero,
-                 "Eit": sp.Matrix(2, 2, list(line[4:8])), "Eit1": zero, "Eit2": zero})
-    return prog
+    return _line_program("line_frame4", FRAME4_KERNEL, outputs)
+
+
+def _c_callback(n_vectors: int, values):
+    """``values(*vectors)`` (each input a 2-vector) as a C-callable kernel
+    ``(in_1, …, in_n, line, out)`` writing the flat values into ``out``."""
+    import ctypes
+
+    ptr = ctypes.POINTER(ctypes.c_double)
+
+    def kernel(*args):
+        *ins, _line, out = args
+        for i, value in enumerate(values(*(np.array([v[0], v[1]]) for v in ins))):
+            out[i] = float(value)
+
+    return ctypes.CFUNCTYPE(None, *[ptr] * (n_vectors + 2))(kernel)
 
 
 def frame4_callback(constraint: "Constraint"):
@@ -574,21 +590,14 @@ def frame4_callback(constraint: "Constraint"):
     ctypes function
         ``frame4(r, rd, rdd, rddd, line, out)``; keep a reference while it may be called.
     """
-    import ctypes
-
-    ptr = ctypes.POINTER(ctypes.c_double)
-
-    def frame4(r, rd, rdd, rddd, line, out):
-        vec = [np.array([v[0], v[1]]) for v in (r, rd, rdd, rddd)]
-        Ed = constraint.E_derivatives(*vec)
+    def values(r, rd, rdd, rddd):
+        Ed = constraint.E_derivatives(r, rd, rdd, rddd)
         Ei = inv_T_derivatives(Ed.E, Ed.E_dot, Ed.E_ddot)
-        values = np.concatenate([[constraint.s(vec[0])]] + [np.ravel(m) for m in Ed]
-                                + [np.ravel(Ei.E_inv_T), np.ravel(Ei.E_inv_T_dot),
-                                   np.ravel(Ei.E_inv_T_ddot)])
-        for i, value in enumerate(values):
-            out[i] = float(value)
+        return np.concatenate([[constraint.s(r)]] + [np.ravel(m) for m in Ed]
+                              + [np.ravel(Ei.E_inv_T), np.ravel(Ei.E_inv_T_dot),
+                                 np.ravel(Ei.E_inv_T_ddot)])
 
-    return ctypes.CFUNCTYPE(None, ptr, ptr, ptr, ptr, ptr, ptr)(frame4)
+    return _c_callback(4, values)
 
 
 def frame_callback(constraint: "Constraint"):
@@ -606,18 +615,9 @@ def frame_callback(constraint: "Constraint"):
         ``frame(r, rd, line, out)`` writing s, E and Ė = (∂E/∂r) ṙ; keep a reference
         while it may be called.
     """
-    import ctypes
-
-    ptr = ctypes.POINTER(ctypes.c_double)
-
-    def frame(r, rd, line, out):
-        rv = np.array([r[0], r[1]])
-        v = np.array([rd[0], rd[1]])
+    def values(r, rd):
         zero = np.zeros(2)
-        E = constraint.E(rv)
-        E_dot = constraint.E_derivatives(rv, v, zero, zero).E_dot
-        values = np.concatenate([[constraint.s(rv)], E.ravel(), E_dot.ravel()])
-        for i, value in enumerate(values):
-            out[i] = float(value)
+        E_dot = constraint.E_derivatives(r, rd, zero, zero).E_dot
+        return np.concatenate([[constraint.s(r)], constraint.E(r).ravel(), E_dot.ravel()])
 
-    return ctypes.CFUNCTYPE(None, ptr, ptr, ptr, ptr)(frame)
+    return _c_callback(2, values)
