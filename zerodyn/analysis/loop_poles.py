@@ -80,14 +80,17 @@ def _task_controller(result, force_rate_cutoff=None, rigid_gains=None):
     return task.plant(), ctl
 
 
-def _controller_state(result, ctl, k):
-    """The controller's state before sample k, replayed from the run's measurements
-    (``initial_state`` at the first, then ``step`` on each recorded measurement), so
-    that any registered controller's state is the one it had in the run."""
-    xc = ctl.initial_state(result.measurements[0])
-    for i in range(k):
+def _controller_states(result, ctl, samples) -> dict:
+    """The controller's state before each sample of ``samples``, replayed once from the
+    run's measurements (``initial_state``, then ``step`` on each recorded measurement),
+    so that any registered controller's state is the one it had in the run."""
+    states, xc = {}, ctl.initial_state(result.measurements[0])
+    wanted = set(samples)
+    for i in range(max(wanted, default=-1) + 1):
+        if i in wanted:
+            states[i] = np.asarray(xc, float).reshape(-1)
         _, xc = ctl.step(float(result.time[i]), xc, result.measurements[i])
-    return np.asarray(xc, float).reshape(-1)
+    return states
 
 
 def sampled_loop_poles(result, times, *, force_rate_cutoff: float | None = None,
@@ -152,12 +155,13 @@ def sampled_loop_poles(result, times, *, force_rate_cutoff: float | None = None,
         return np.concatenate([sol.y[:, -1], tau, np.asarray(xc_next, float).reshape(-1)])
 
     out_t, out_p, out_v, out_m = [], [], [], []
-    for tq in times:
-        k = int(np.clip(round(float(tq) / T), 1, len(result.time) - 1))
+    samples = [int(np.clip(round(float(tq) / T), 1, len(result.time) - 1)) for tq in times]
+    replayed = _controller_states(result, ctl, samples) if nc else {}
+    for k in samples:
         t = float(result.time[k])
         X = result.states[k]
         held = result.torques[k - 1]
-        xc = _controller_state(result, ctl, k) if nc else np.zeros(0)
+        xc = replayed[k] if nc else np.zeros(0)
         w0 = np.concatenate([X, held, xc])
         Jm = np.empty((n, n))
         for j in range(n):
